@@ -1,0 +1,5 @@
+"""``python -m kgnav.cli``."""
+
+from kgnav.cli import main
+
+raise SystemExit(main())

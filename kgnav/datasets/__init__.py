@@ -1,0 +1,1 @@
+"""Dataset readers below the environments: VLN annotations, object placements, predictions."""

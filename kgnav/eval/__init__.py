@@ -1,0 +1,1 @@
+"""Metrics (official definitions) and batched scoring."""

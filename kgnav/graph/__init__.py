@@ -1,0 +1,6 @@
+"""Navigation graphs: ``NavGraph``, sub-graph views, loaders and conversions (no torch here)."""
+
+from kgnav.graph.mp3d import MatterportScans, load_connectivity
+from kgnav.graph.navgraph import NavGraph, NavGraphView
+
+__all__ = ["MatterportScans", "NavGraph", "NavGraphView", "load_connectivity"]

@@ -1,0 +1,33 @@
+"""The examples run as tests."""
+
+from __future__ import annotations
+
+import runpy
+import sys
+from pathlib import Path
+
+import pytest
+
+from kgnav.paths import REPO_ROOT
+
+EXAMPLES = REPO_ROOT / "examples"
+
+
+def run_example(name: str, *args: str) -> object:
+    argv = sys.argv
+    sys.argv = [name, *args]
+    try:
+        return runpy.run_path(str(EXAMPLES / name), run_name="example")["main"](list(args))
+    finally:
+        sys.argv = argv
+
+
+def test_score_predictions_toy(capsys: pytest.CaptureFixture[str]) -> None:
+    summary = run_example("score_predictions.py")
+    assert isinstance(summary, dict) and summary["sr"] == 0.0  # "stop early" is printed last
+    assert "shortest path" in capsys.readouterr().out
+
+
+def test_score_predictions_real(mp3d_dir: Path) -> None:
+    summary = run_example("score_predictions.py", "--connectivity", str(mp3d_dir), "--scan", "17DRP5sb8fy")
+    assert isinstance(summary, dict)
