@@ -169,25 +169,31 @@ class Scorer:
         *,
         is_reference: bool,
     ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-        lengths = np.fromiter((len(p) for p in paths), dtype=np.int64, count=len(paths))
-        out = np.empty((len(paths), int(lengths.max())), dtype=np.int64)
-        index_of = graph.index_of
-        for b, path in enumerate(paths):
-            try:
-                idx = [index_of[v] for v in path]
-            except KeyError:
-                step = next(t for t, v in enumerate(path) if v not in index_of)
-                what = "ground-truth path" if is_reference else "trajectory"
-                raise PredictionError(
-                    f"{what} viewpoint {path[step]!r} is not in scan {graph.name}",
-                    source=None if is_reference else self.source,
-                    instr_id=episodes[b].instr_id,
-                    step=step,
-                    fix="use viewpoint ids of the episode's scan",
-                ) from None
-            out[b, : len(idx)] = idx
-            out[b, len(idx) :] = idx[-1]
+        lengths = np.fromiter(map(len, paths), dtype=np.int64, count=len(paths))
+        flat = [v for path in paths for v in path]
+        try:
+            idx = np.fromiter(map(graph.index_of.__getitem__, flat), dtype=np.int64, count=len(flat))
+        except KeyError:
+            raise self._unknown_viewpoint(graph, paths, episodes, is_reference) from None
+        # padded[b, t] = path b's t-th node, its last node once the path has ended
+        ends = np.cumsum(lengths)
+        starts = ends - lengths
+        steps = np.minimum(np.arange(int(lengths.max()))[None, :], (lengths - 1)[:, None])
+        out = idx[starts[:, None] + steps]
         return out, lengths
+
+    def _unknown_viewpoint(
+        self, graph: NavGraph, paths: Sequence[Sequence[str]], episodes: Sequence[Episode], is_reference: bool
+    ) -> PredictionError:
+        b, step = next((b, t) for b, p in enumerate(paths) for t, v in enumerate(p) if v not in graph.index_of)
+        what = "ground-truth path" if is_reference else "trajectory"
+        return PredictionError(
+            f"{what} viewpoint {paths[b][step]!r} is not in scan {graph.name}",
+            source=None if is_reference else self.source,
+            instr_id=episodes[b].instr_id,
+            step=step,
+            fix="use viewpoint ids of the episode's scan",
+        )
 
     def _check_moves(
         self,

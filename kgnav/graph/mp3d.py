@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from kgnav.errors import DataFormatError, DataNotFound, NodeNotFound
 from kgnav.graph.navgraph import NavGraph
@@ -67,15 +68,14 @@ def parse_connectivity(records: object, *, name: str = "", source: str | None = 
     if not isinstance(records, list):
         raise DataFormatError(f"expected a JSON array of viewpoint records, got {type(records).__name__}", source=src)
     n = len(records)
-    ids: list[str] = []
-    poses = np.empty((n, 16), dtype=np.float64)
-    included = np.empty(n, dtype=bool)
-    heights = np.full(n, np.nan)
-    unob = np.zeros((n, n), dtype=bool)
-    visible = np.zeros((n, n), dtype=bool)
+    fast = _fast_arrays(records, n)
+    if fast is None:  # something is malformed: find and name the first bad record
+        for k, rec in enumerate(records):
+            _check_record(rec, k, n, src)
+        raise DataFormatError("malformed connectivity records", source=src)  # pragma: no cover
+    ids, poses, included, heights, unob, visible = fast
     seen: dict[str, int] = {}
-    for k, rec in enumerate(records):
-        image_id, poses[k], included[k], heights[k] = _check_record(rec, k, n, src)
+    for k, image_id in enumerate(ids):
         if image_id in seen:
             raise DataFormatError(
                 f"duplicate image_id {image_id!r} (first at record {seen[image_id]})",
@@ -84,9 +84,6 @@ def parse_connectivity(records: object, *, name: str = "", source: str | None = 
                 fix="each viewpoint must appear once",
             )
         seen[image_id] = k
-        ids.append(image_id)
-        unob[k] = rec["unobstructed"]
-        visible[k] = rec["visible"]
     asym = np.argwhere(unob != unob.T)
     if asym.size:
         i, j = (int(x) for x in asym[0])
@@ -98,8 +95,6 @@ def parse_connectivity(records: object, *, name: str = "", source: str | None = 
             fix="the navigability relation must be symmetric",
         )
     keep = np.flatnonzero(included)
-    local = np.full(n, -1, dtype=np.int64)
-    local[keep] = np.arange(keep.size)
     sub = unob[np.ix_(keep, keep)]
     rows, cols = np.nonzero(np.triu(sub, k=1))
     pos = poses[keep][:, [3, 7, 11]]
@@ -111,6 +106,40 @@ def parse_connectivity(records: object, *, name: str = "", source: str | None = 
         name=name,
         meta={"records": n, "source": src},
     )
+
+
+_Arrays = tuple[
+    list[str], NDArray[np.float64], NDArray[np.bool_], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_]
+]
+
+
+def _fast_arrays(records: list[Any], n: int) -> _Arrays | None:
+    """All fields as arrays in a few C-level conversions, or ``None`` if any record is malformed."""
+    if n == 0:
+        return [], np.zeros((0, 16)), np.zeros(0, bool), np.zeros(0), np.zeros((0, 0), bool), np.zeros((0, 0), bool)
+    try:
+        ids = [r["image_id"] for r in records]
+        poses = np.array([r["pose"] for r in records])
+        included = np.array([r["included"] for r in records])
+        heights = np.array([r.get("height", float("nan")) for r in records])
+        unob = np.array([r["unobstructed"] for r in records])
+        visible = np.array([r["visible"] for r in records])
+    except (TypeError, KeyError, ValueError, AttributeError):
+        return None
+    well_formed = (
+        all(isinstance(i, str) and i for i in ids)
+        and poses.shape == (n, 16)
+        and poses.dtype.kind in "fiu"
+        and included.dtype == np.bool_
+        and heights.dtype.kind in "fiu"
+        and unob.shape == (n, n)
+        and unob.dtype == np.bool_
+        and visible.shape == (n, n)
+        and visible.dtype == np.bool_
+    )
+    if not well_formed or (n and included.shape != (n,)):
+        return None
+    return ids, poses.astype(np.float64), included, heights.astype(np.float64), unob, visible
 
 
 def _check_record(rec: object, k: int, n: int, src: str | None) -> tuple[str, Sequence[float], bool, float]:

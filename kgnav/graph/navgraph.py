@@ -35,6 +35,8 @@ __all__ = ["NavGraph", "NavGraphView", "PathMethod"]
 
 PathMethod = Literal["D", "FW", "auto"]
 _NO_PRED = -9999  # scipy.sparse.csgraph's marker for "no predecessor"
+FW_MAX_NODES = 400
+"""Largest graph for which ``all_pairs("auto")`` uses Floyd-Warshall rather than Dijkstra."""
 
 
 _A = TypeVar("_A", bound=np.ndarray)  # type: ignore[type-arg]
@@ -209,8 +211,9 @@ class NavGraph:
         """All-pairs distances and predecessors, computed once and cached.
 
         Args:
-            method: ``"D"`` (Dijkstra from every source), ``"FW"`` (Floyd-Warshall), or ``"auto"``
-                (Dijkstra, the faster on sparse navigation graphs; see the shortest-path benchmark).
+            method: ``"D"`` (Dijkstra from every source), ``"FW"`` (Floyd-Warshall), or ``"auto"``:
+                Floyd-Warshall up to :data:`FW_MAX_NODES` nodes (faster on Matterport3D-sized graphs,
+                whose cubic cost is small), Dijkstra above (see ``benchmarks/bench_shortest_paths.py``).
 
         Returns:
             ``(dist, pred)``: ``dist[i, j]`` is the length of a shortest path (``inf`` when unreachable),
@@ -218,7 +221,7 @@ class NavGraph:
         """
         cached: tuple[NDArray[np.float64], NDArray[np.int32]] | None = self.__dict__.get("_all_pairs")
         if cached is None:
-            algo = "D" if method == "auto" else method
+            algo = ("FW" if self.num_nodes <= FW_MAX_NODES else "D") if method == "auto" else method
             dist, pred = csgraph.shortest_path(self.adjacency, method=algo, directed=False, return_predecessors=True)
             cached = (_readonly(dist), _readonly(pred.astype(np.int32, copy=False)))
             self.__dict__["_all_pairs"] = cached
