@@ -1,0 +1,177 @@
+"""Knowledge graphs: a fast triple store, loaders for real files, aliases, queries, priors, persistence.
+
+Examples:
+    >>> from kgnav.knowledge import default_knowledge
+    >>> kg = default_knowledge()
+    >>> kg.top_k("pillow", 1, relation="AtLocation")[0].tail
+    'bedroom'
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterable, Sequence
+from functools import lru_cache
+from pathlib import Path
+from typing import Literal
+
+from kgnav.errors import ConfigError, DataFormatError, DataNotFound
+from kgnav.knowledge.aliases import AliasMap
+from kgnav.knowledge.loaders import (
+    Errors,
+    LoadReport,
+    iter_lines,
+    open_text,
+    read_conceptnet,
+    read_conceptnet_jsonld,
+    read_table,
+    read_triple_lines,
+    read_vg_relations,
+)
+from kgnav.knowledge.store import Fact, FactList, GraphBuilder, KnowledgeGraph
+
+__all__ = [
+    "AliasMap",
+    "Fact",
+    "FactList",
+    "Format",
+    "GraphBuilder",
+    "KnowledgeGraph",
+    "default_knowledge",
+    "detect_format",
+    "load",
+]
+
+Format = Literal["auto", "conceptnet", "jsonld", "vg", "rdf", "csv", "triples", "store"]
+RDF_SUFFIXES = (".ttl", ".nt", ".rdf", ".owl", ".xml", ".n3", ".jsonld", ".trig", ".nq")
+
+
+def detect_format(path: str | Path) -> Format:
+    """Guess a file's format from its name and first bytes."""
+    p = Path(path)
+    from kgnav.knowledge.persist import is_store
+
+    if p.is_dir():
+        if is_store(p):
+            return "store"
+        raise DataFormatError("a folder that is not a saved store", source=p, fix="pass a file, or a store folder")
+    name = p.name.lower().removesuffix(".gz")
+    if name.endswith(RDF_SUFFIXES):
+        return "rdf"
+    with open_text(p) as fh:
+        head = fh.read(4096)
+    first = head.lstrip().split("\n", 1)[0]
+    if name.endswith(".json"):
+        return "jsonld" if '"edges"' in head or '"@context"' in head else "vg"
+    if first.startswith("/a/[") and first.count("\t") == 4:
+        return "conceptnet"
+    if first.startswith("<") and "> <" in first:
+        return "triples"
+    if name.endswith((".csv", ".tsv", ".txt")):
+        return "csv"
+    raise DataFormatError("cannot tell the format", source=p, fix="pass --format conceptnet|jsonld|vg|rdf|csv|triples")
+
+
+def load(
+    sources: str | Path | Sequence[str | Path],
+    *,
+    format: Format = "auto",
+    lang: str | None = "en",
+    errors: Errors = "skip",
+    aliases: AliasMap | None = None,
+    provenance: bool = True,
+    progress: bool = False,
+    reports: list[LoadReport] | None = None,
+) -> KnowledgeGraph:
+    """Load one or more knowledge files (or a saved store) into one graph.
+
+    Args:
+        sources: Files of any supported format, mixed; or one saved store folder.
+        format: Force a format instead of detecting it per file.
+        lang: Language filter for ConceptNet (``None``: all languages).
+        errors: ``"skip"`` bad rows (counted in ``reports``) or ``"strict"`` (raise, naming file:line).
+        aliases: Alias map applied while loading.
+        provenance: Keep per-edge provenance.
+        progress: Show progress bars.
+        reports: A list that receives one :class:`LoadReport` per file.
+    """
+    paths = [Path(sources)] if isinstance(sources, str | Path) else [Path(s) for s in sources]
+    if not paths:
+        raise ConfigError("sources", [], fix="give at least one file")
+    formats = [detect_format(p) if format == "auto" else format for p in paths]
+    if "store" in formats:
+        if len(paths) > 1:
+            raise ConfigError("sources", [str(p) for p in paths], fix="open a saved store on its own")
+        from kgnav.knowledge.persist import open_store
+
+        return open_store(paths[0])
+    builder = GraphBuilder(aliases=aliases or AliasMap(), provenance=provenance)
+    for path, fmt in zip(paths, formats, strict=True):
+        report = _load_one(path, fmt, builder, lang=lang, errors=errors, progress=progress)
+        if reports is not None:
+            reports.append(report)
+    return builder.build()
+
+
+def _load_one(
+    path: Path, fmt: Format, builder: GraphBuilder, *, lang: str | None, errors: Errors, progress: bool
+) -> LoadReport:
+    source = str(path)
+    if not path.is_file():
+        raise DataNotFound(path, what="knowledge file")
+    if fmt == "conceptnet":
+        from kgnav.knowledge.conceptnet_fast import read_conceptnet_file
+
+        if not _is_gzip(path):
+            fast = read_conceptnet_file(path, builder, lang=lang, errors=errors, progress=progress)
+            if fast is not None:
+                return fast
+        with open_text(path) as fh:
+            return read_conceptnet(fh, builder, source=source, lang=lang, errors=errors, progress=progress)
+    if fmt in ("jsonld", "vg"):
+        try:
+            with open_text(path) as fh:
+                data = json.load(fh)
+        except json.JSONDecodeError as err:
+            raise DataFormatError(f"not valid JSON ({err.msg})", source=path, line=err.lineno) from None
+        if fmt == "jsonld":
+            return read_conceptnet_jsonld(data, builder, source=source, lang=lang, errors=errors)
+        return read_vg_relations(data, builder, source=source, errors=errors)
+    if fmt == "triples":
+        return read_triple_lines(iter_lines(path), builder, source=source, errors=errors)
+    if fmt == "csv":
+        return read_table(path, builder, errors=errors)
+    if fmt == "rdf":
+        from kgnav.knowledge.rdf import read_rdf
+
+        return read_rdf(path, builder)
+    raise ConfigError("format", fmt, fix="use auto, conceptnet, jsonld, vg, rdf, csv, triples or store")
+
+
+def _is_gzip(path: Path) -> bool:
+    with path.open("rb") as fh:
+        return fh.read(2) == b"\x1f\x8b"
+
+
+@lru_cache(maxsize=1)
+def default_knowledge() -> KnowledgeGraph:
+    """The shipped household knowledge base (the top-level ``knowledge/`` folder)."""
+    from kgnav.paths import knowledge_root
+
+    root = knowledge_root()
+    files = sorted(root.glob("*.tsv"))
+    if not files:
+        raise DataNotFound(root, what="shipped knowledge (*.tsv)", fix="reinstall kgnav or set KGNAV_KNOWLEDGE")
+    return load(files, format="csv")
+
+
+def iter_sources(paths: Iterable[str | Path]) -> list[Path]:
+    """Expand folders (that are not stores) into the knowledge files they hold."""
+    out: list[Path] = []
+    for p in map(Path, paths):
+        out.extend(
+            sorted(x for x in p.iterdir() if x.is_file() and not x.name.endswith(".md"))
+            if p.is_dir() and not (p / "CURRENT").exists()
+            else [p]
+        )
+    return out
