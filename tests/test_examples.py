@@ -31,3 +31,9 @@ def test_score_predictions_toy(capsys: pytest.CaptureFixture[str]) -> None:
 def test_score_predictions_real(mp3d_dir: Path) -> None:
     summary = run_example("score_predictions.py", "--connectivity", str(mp3d_dir), "--scan", "17DRP5sb8fy")
     assert isinstance(summary, dict)
+
+
+def test_query_knowledge(capsys: pytest.CaptureFixture[str]) -> None:
+    result = run_example("query_knowledge.py")
+    assert isinstance(result, dict) and result["edges"] == result["pyg_edges"]
+    assert "P(room | toilet)" in capsys.readouterr().out

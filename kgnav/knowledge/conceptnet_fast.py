@@ -11,6 +11,7 @@ UTF-8, and ``errors="strict"`` when some row is bad (the row-by-row reader then 
 
 from __future__ import annotations
 
+import codecs
 from pathlib import Path
 
 import numpy as np
@@ -54,9 +55,11 @@ def read_conceptnet_file(
             )
         return "skip"
 
+    if not _is_utf8(path):
+        return None  # the row reader decodes with replacement characters and counts what breaks
     try:
         table = _read(path, on_invalid, progress)
-    except (pa.ArrowInvalid, UnicodeDecodeError):
+    except (pa.ArrowException, UnicodeDecodeError):
         return None  # not UTF-8, or something Arrow cannot split: the row reader reports it
     info = table.column("f4")
     weight_ok, weights = _weights(info)
@@ -87,8 +90,20 @@ def read_conceptnet_file(
     return report
 
 
+def _is_utf8(path: str | Path) -> bool:
+    decoder = codecs.getincrementaldecoder("utf-8")()
+    with open(path, "rb") as fh:
+        try:
+            while chunk := fh.read(1 << 24):
+                decoder.decode(chunk)
+            decoder.decode(b"", final=True)
+        except UnicodeDecodeError:
+            return False
+    return True
+
+
 def _read(path: str | Path, on_invalid: object, progress: bool) -> pa.Table:
-    read = pcsv.ReadOptions(autogenerate_column_names=True, use_threads=False, block_size=1 << 24)
+    read = pcsv.ReadOptions(column_names=[f"f{i}" for i in range(5)], use_threads=False, block_size=1 << 24)
     parse = pcsv.ParseOptions(
         delimiter="\t",
         quote_char=False,

@@ -9,10 +9,10 @@ Gzip is transparent. ``errors="skip"`` counts bad rows and goes on; ``errors="st
 
 Examples:
     >>> import io
-    >>> row = ("/a/[/r/AtLocation/,/c/en/cup/,/c/en/kitchen/]\\t/r/AtLocation\\t/c/en/cup\\t/c/en/kitchen\\t"
-    ...        '{"dataset": "/d/conceptnet/4/en", "weight": 2.0}\\n')
+    >>> row = ("/a/[/r/AtLocation/,/c/en/cup/,/c/en/kitchen/]\t/r/AtLocation\t/c/en/cup\t/c/en/kitchen\t"
+    ...        '{"dataset": "/d/conceptnet/4/en", "weight": 2.0}\n')
     >>> b = GraphBuilder()
-    >>> report = read_conceptnet(io.StringIO(row + "not a row\\n"), b, source="toy.csv")
+    >>> report = read_conceptnet(io.StringIO(row + "not a row\n"), b, source="toy.csv")
     >>> report.rows, report.bad, b.build().facts("cup")[0].weight
     (1, 1, 2.0)
 """
@@ -24,6 +24,7 @@ import gzip
 import io
 import json
 import re
+import zlib
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -74,15 +75,41 @@ class LoadReport:
 
 
 def open_text(path: str | Path) -> IO[str]:
-    """Open a text file for reading, gunzipping ``.gz`` files transparently."""
+    """Open a text file for reading, gunzipping ``.gz`` files transparently.
+
+    Undecodable bytes become U+FFFD; a corrupt gzip stream raises :class:`DataFormatError` when read.
+    """
     p = Path(path)
     if not p.is_file():
         raise DataNotFound(p, what="knowledge file")
     with p.open("rb") as fh:
         magic = fh.read(2)
     if magic == b"\x1f\x8b":
-        return io.TextIOWrapper(gzip.open(p, "rb"), encoding="utf-8", errors="replace")
+        return io.TextIOWrapper(io.BufferedReader(_CheckedGzip(p)), encoding="utf-8", errors="replace")
     return p.open(encoding="utf-8", errors="replace")
+
+
+class _CheckedGzip(io.RawIOBase):
+    """A gzip stream whose corruption surfaces as a typed, located error."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self._inner = gzip.open(path, "rb")  # noqa: SIM115 (closed by close())
+
+    def readable(self) -> bool:
+        return True
+
+    def readinto(self, buffer: Any) -> int:
+        try:
+            data = self._inner.read(len(buffer))
+        except (OSError, EOFError, zlib.error) as err:
+            raise DataFormatError(f"corrupt gzip data ({err})", source=self.path, fix="re-download the file") from None
+        buffer[: len(data)] = data
+        return len(data)
+
+    def close(self) -> None:
+        self._inner.close()
+        super().close()
 
 
 def _check_errors(errors: str) -> Errors:
@@ -194,7 +221,7 @@ def read_conceptnet_jsonld(
     """Read a ConceptNet JSON-LD API response (``{"edges": [...]}``)."""
     errors = _check_errors(errors)
     report = LoadReport(source)
-    edges = data.get("edges")
+    edges = data.get("edges") if isinstance(data, Mapping) else None
     if not isinstance(edges, list):
         raise DataFormatError("no 'edges' list: not a ConceptNet JSON-LD response", source=source)
     for k, edge in enumerate(edges):

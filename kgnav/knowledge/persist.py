@@ -61,7 +61,6 @@ def save(kg: KnowledgeGraph, path: str | Path) -> Path:
     """Write ``kg`` to the directory ``path`` atomically; returns the version folder written."""
     root = Path(path)
     root.mkdir(parents=True, exist_ok=True)
-    old = (root / "CURRENT").read_text().strip() if is_store(root) else None
     n = 1 + max([int(p.name[2:]) for p in root.glob("v-*") if p.name[2:].isdigit()], default=0)
     version = root / f"v-{n}"
     version.mkdir()
@@ -92,8 +91,9 @@ def save(kg: KnowledgeGraph, path: str | Path) -> Path:
     _write_text(tmp, version.name)
     os.replace(tmp, root / "CURRENT")
     _fsync_dir(root)
-    if old and old != version.name:
-        shutil.rmtree(root / old, ignore_errors=True)
+    for stale in root.glob("v-*"):  # the old version, and any left by a writer that was killed
+        if stale.name != version.name:
+            shutil.rmtree(stale, ignore_errors=True)
     return version
 
 

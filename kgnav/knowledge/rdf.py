@@ -1,6 +1,7 @@
 """RDF both ways (rdflib), and SPARQL over a knowledge graph (rdflib, or pyoxigraph when installed).
 
-Entities become IRIs ``urn:kgnav:e:<label>`` (percent-encoded), relations ``urn:kgnav:r:<name>``;
+Entities become IRIs ``urn:kgnav:e:<label>``, relations ``urn:kgnav:r:<name>`` (characters other than
+ASCII letters, digits, ``-`` and ``_`` written as ``.XX`` UTF-8 hex, so RDF/XML can name them);
 edge weights travel as RDF-star-free reification only when asked (``weights=True``: a
 ``urn:kgnav:Fact`` node with ``subject``/``predicate``/``object``/``weight``). Reading RDF takes any
 triple: the local name of an IRI (after ``#`` or the last ``/``, percent-decoded, ``_`` as space) or a
@@ -19,7 +20,7 @@ from __future__ import annotations
 
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
-from urllib.parse import quote, unquote
+from urllib.parse import unquote
 
 from kgnav.errors import DataFormatError
 from kgnav.knowledge.labels import normalize
@@ -39,8 +40,32 @@ SUFFIX_FORMATS = {".ttl": "turtle", ".nt": "nt", ".rdf": "xml", ".owl": "xml", "
                   ".jsonld": "json-ld", ".trig": "trig", ".nq": "nquads"}  # fmt: skip
 
 
+def _encode(name: str) -> str:
+    """A name as an XML-safe local name: ASCII letters, digits, ``-`` and ``_`` kept, others ``.XX``."""
+    out = []
+    for ch in name:
+        if ch.isascii() and (ch.isalnum() or ch in "-_"):
+            out.append(ch)
+        else:
+            out.extend(f".{b:02X}" for b in ch.encode("utf-8"))
+    return "".join(out)
+
+
+def _decode_name(text: str) -> str:
+    raw = bytearray()
+    i = 0
+    while i < len(text):
+        if text[i] == "." and i + 2 < len(text) and all(c in "0123456789ABCDEF" for c in text[i + 1 : i + 3]):
+            raw.append(int(text[i + 1 : i + 3], 16))
+            i += 3
+        else:
+            raw.extend(text[i].encode("utf-8"))
+            i += 1
+    return raw.decode("utf-8", errors="replace")
+
+
 def _iri(prefix: str, name: str) -> str:
-    return prefix + quote(name, safe="")
+    return prefix + _encode(name)
 
 
 def to_rdflib(kg: KnowledgeGraph, *, weights: bool = False) -> rdflib.Graph:
@@ -75,7 +100,7 @@ def _label(term: Any) -> str:
         return normalize(text)
     for prefix in (ENTITY, RELATION):
         if text.startswith(prefix):
-            return unquote(text[len(prefix) :])
+            return _decode_name(text[len(prefix) :])
     local = text.rsplit("#", 1)[-1].rsplit("/", 1)[-1] if "#" in text or "/" in text else text.rsplit(":", 1)[-1]
     return normalize(unquote(local))
 
@@ -83,7 +108,7 @@ def _label(term: Any) -> str:
 def _relation(term: Any) -> str:
     text = str(term)
     if text.startswith(RELATION):
-        return unquote(text[len(RELATION) :])
+        return _decode_name(text[len(RELATION) :])
     local = text.rsplit("#", 1)[-1].rsplit("/", 1)[-1]
     return unquote(local)
 
@@ -193,5 +218,5 @@ def _decode(value: Any) -> str:
     text = str(value)
     for prefix in (ENTITY, RELATION):
         if text.startswith(prefix):
-            return unquote(text[len(prefix) :])
+            return _decode_name(text[len(prefix) :])
     return text
