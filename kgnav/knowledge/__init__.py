@@ -10,7 +10,7 @@ Examples:
 from __future__ import annotations
 
 import json
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from functools import lru_cache
 from pathlib import Path
 from typing import Literal
@@ -163,15 +163,3 @@ def default_knowledge() -> KnowledgeGraph:
     if not files:
         raise DataNotFound(root, what="shipped knowledge (*.tsv)", fix="reinstall kgnav or set KGNAV_KNOWLEDGE")
     return load(files, format="csv")
-
-
-def iter_sources(paths: Iterable[str | Path]) -> list[Path]:
-    """Expand folders (that are not stores) into the knowledge files they hold."""
-    out: list[Path] = []
-    for p in map(Path, paths):
-        out.extend(
-            sorted(x for x in p.iterdir() if x.is_file() and not x.name.endswith(".md"))
-            if p.is_dir() and not (p / "CURRENT").exists()
-            else [p]
-        )
-    return out

@@ -531,33 +531,34 @@ class KnowledgeGraph:
         )
 
     def neighbors(self, e: int, relation: int | None = None) -> NDArray[np.int32]:
-        """Entity ids adjacent to entity id ``e`` in either direction."""
-        lo, hi = int(self.out_indptr[e]), int(self.out_indptr[e + 1])
-        out_edges = np.arange(lo, hi)
-        lo2, hi2 = int(self.in_indptr[e]), int(self.in_indptr[e + 1])
-        in_edges = self.in_by_rel[lo2:hi2]
-        if relation is not None:
-            out_edges = out_edges[self.rel[out_edges] == relation]
-            in_edges = in_edges[self.rel[in_edges] == relation]
-        return np.concatenate([self.tail[out_edges], self.head[in_edges]])
+        """Entity ids adjacent to entity id ``e`` in either direction (with repeats)."""
+        return self._expand(np.array([e]), relation)
 
     def neighborhood(self, term: str, hops: int = 1, relation: str | None = None) -> list[str]:
         """Labels within ``hops`` of an entity (either direction), the entity first, then by distance."""
         r = self.relation_id(relation) if relation is not None else None
         start = self.entity_id(term)
-        seen = {start}
-        order = [start]
-        frontier = [start]
+        seen = np.zeros(self.num_entities, dtype=bool)
+        seen[start] = True
+        order = [np.array([start])]
+        frontier = order[0]
         for _ in range(hops):
-            nxt: list[int] = []
-            for e in frontier:
-                for v in self.neighbors(e, r).tolist():
-                    if v not in seen:
-                        seen.add(v)
-                        nxt.append(v)
-            order.extend(sorted(nxt))
-            frontier = nxt
-        return [self.entities[e] for e in order]
+            if frontier.size == 0:
+                break
+            reached = np.unique(self._expand(frontier, r))
+            frontier = reached[~seen[reached]]
+            seen[frontier] = True
+            order.append(frontier)
+        return [self.entities[e] for e in np.concatenate(order).tolist()]
+
+    def _expand(self, frontier: NDArray[np.integer], relation: int | None) -> NDArray[np.int32]:
+        """Every entity adjacent (either direction) to some entity of ``frontier``, with repeats."""
+        out_edges = _ranges(self.out_indptr[frontier], self.out_indptr[frontier + 1])
+        in_edges = self.in_by_rel[_ranges(self.in_indptr[frontier], self.in_indptr[frontier + 1])]
+        if relation is not None:
+            out_edges = out_edges[self.rel[out_edges] == relation]
+            in_edges = in_edges[self.rel[in_edges] == relation]
+        return np.concatenate([self.tail[out_edges], self.head[in_edges]])
 
     def relation_path(self, source: str, target: str, relations: Sequence[str] | None = None) -> FactList:
         """The strongest chain of facts between two concepts (either direction).
@@ -640,6 +641,16 @@ class KnowledgeGraph:
                 walk.append(int(self.tail[lo + rng.choice(hi - lo, p=p)]))
             walks.append([self.entities[e] for e in walk])
         return walks
+
+
+def _ranges(starts: NDArray[np.integer], stops: NDArray[np.integer]) -> NDArray[np.int64]:
+    """The concatenation of ``arange(start, stop)`` for each pair, without a Python loop."""
+    lengths = (stops - starts).astype(np.int64)
+    total = int(lengths.sum())
+    if total == 0:
+        return np.zeros(0, dtype=np.int64)
+    offsets = np.repeat(starts.astype(np.int64) - np.cumsum(lengths) + lengths, lengths)
+    return offsets + np.arange(total, dtype=np.int64)
 
 
 def _indptr(index: NDArray[np.integer], n: int) -> NDArray[np.int64]:

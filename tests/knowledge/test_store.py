@@ -132,3 +132,21 @@ def test_non_english_keys_do_not_collide() -> None:
     kg = b.build()
     assert set(kg.entities) == {"test", "test@fr"}
     assert np.asarray(kg.attrs["lang"]).tolist() == ["en", "fr"]
+
+
+@settings(max_examples=60, deadline=None)
+@given(triples, st.sampled_from(NAMES), st.integers(0, 3), st.sampled_from([None, *RELS]))
+def test_neighbourhood_matches_networkx(rows, term, hops, rel) -> None:  # type: ignore[no-untyped-def]
+    import networkx as nx
+
+    kg = build(rows)
+    if term not in kg or (rel is not None and rel not in kg.relations):
+        return
+    g = nx.Graph()
+    g.add_node(term)
+    g.add_edges_from((h, t) for h, r, t, _ in rows if rel is None or r == rel)
+    expected = nx.single_source_shortest_path_length(g, term, cutoff=hops)
+    got = kg.neighborhood(term, hops, relation=rel)
+    assert got[0] == term and len(got) == len(set(got))
+    assert set(got) == set(expected)
+    assert [expected[v] for v in got] == sorted(expected[v] for v in got)
