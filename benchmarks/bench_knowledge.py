@@ -11,7 +11,10 @@ Each system loads in its own fresh process (peak RSS = that process's VmHWM). We
 networkx keep them on the edge; the RDF stores get one extra triple per edge,
 ``<urn:kgnav:edge:h.r.t> <urn:kgnav:weight> w`` (so they hold 2N triples), which their top-5 queries join.
 Queries on a typical entity (median out-degree) and on the hub (largest out-degree): facts by relation,
-top-5 by weight, 2-hop neighbourhood; median microseconds over repeats.
+top-5 by weight, 2-hop neighbourhood (either direction); median microseconds over repeats (capped at
+about 2 s per query; a query slower than 0.5 s is timed once). Each system's process gets
+``--worker-timeout`` seconds; queries still unfinished then (SPARQL 2-hop on large graphs) show nan.
+Peak memory is read right after loading, before the queries run.
 
 Also: a 3.4M-edge ConceptNet-format dump loaded by kgnav (with and without provenance), reopening the
 saved store, and the whole-process ``kgnav kg load`` (which must not import torch).
@@ -43,7 +46,9 @@ RELATIONS = ["RelatedTo", "IsA", "AtLocation", "UsedFor", "PartOf", "HasA", "Cap
 def synthetic(n: int, seed: int) -> tuple[list[str], np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     rng = np.random.default_rng(seed)
     n_ent = max(1000, n // 3)
-    heads = np.minimum(rng.zipf(1.6, n) - 1, n_ent - 1)
+    ranks = np.arange(1, n_ent + 1, dtype=np.float64)
+    p = ranks**-1.1 / np.sum(ranks**-1.1)  # Zipf-like: P(rank k) ∝ k^-1.1, the hub holds ~7% of facts
+    heads = rng.choice(n_ent, size=n, p=p)
     tails = rng.integers(0, n_ent, n)
     rels = rng.integers(0, len(RELATIONS), n)
     weights = np.round(rng.uniform(0.5, 5.0, n), 3)
@@ -87,11 +92,21 @@ WORKER = r"""
 import json, re, statistics, sys, time
 system, path, typical, hub, rel, repeats = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4], sys.argv[5], int(sys.argv[6])
 def timed(fn):
-    fn()
+    t = time.perf_counter(); fn(); first = time.perf_counter() - t  # warm
+    if first > 0.5:
+        return first * 1e6  # slow queries: one timing is enough
     out = []
-    for _ in range(repeats):
+    while len(out) < repeats and (len(out) < 3 or sum(out) < 2.0):  # at most ~2 s per query
         t = time.perf_counter(); fn(); out.append(time.perf_counter() - t)
     return statistics.median(out) * 1e6
+def sparql_queries(term):
+    pre = "PREFIX kge: <urn:kgnav:e:> PREFIX kgr: <urn:kgnav:r:> PREFIX kg: <urn:kgnav:> "
+    qrel = pre + f"SELECT ?o WHERE {{ kge:{term} kgr:{rel} ?o }}"
+    qtop = pre + (f"SELECT ?o ?w WHERE {{ kge:{term} ?p ?o . BIND(IRI(CONCAT('urn:kgnav:edge:{term}.', "
+                  f"STRAFTER(STR(?p), 'urn:kgnav:r:'), '.', STRAFTER(STR(?o), 'urn:kgnav:e:'))) AS ?e) "
+                  f"?e kg:weight ?w }} ORDER BY DESC(?w) LIMIT 5")
+    q2 = pre + f"SELECT DISTINCT ?v WHERE {{ {{ kge:{term} ?a ?m }} UNION {{ ?m ?a kge:{term} }} {{ ?m ?b ?v }} UNION {{ ?v ?b ?m }} }}"
+    return qrel, qtop, q2
 t0 = time.perf_counter()
 if system == "kgnav":
     typical, hub = typical.replace("_", " "), hub.replace("_", " ")  # kgnav's labels use spaces
@@ -120,12 +135,7 @@ elif system == "rdflib":
                     two |= {o for _, _, o in g.triples((v, None, None))} | {x for x, _, _ in g.triples((None, None, v))}
                 return two
             api = {"rel": lambda: list(g.triples((s, p, None))), "top5": top5, "2hop": hop2}
-        pre = "PREFIX kge: <urn:kgnav:e:> PREFIX kgr: <urn:kgnav:r:> PREFIX kg: <urn:kgnav:> "
-        qrel = pre + f"SELECT ?o WHERE {{ kge:{term} kgr:{rel} ?o }}"
-        qtop = pre + (f"SELECT ?o ?w WHERE {{ kge:{term} ?p ?o . BIND(IRI(CONCAT('urn:kgnav:edge:{term}.', "
-                      f"STRAFTER(STR(?p), 'urn:kgnav:r:'), '.', STRAFTER(STR(?o), 'urn:kgnav:e:'))) AS ?e) "
-                      f"?e kg:weight ?w }} ORDER BY DESC(?w) LIMIT 5")
-        q2 = pre + f"SELECT DISTINCT ?v WHERE {{ {{ kge:{term} ?a ?m }} UNION {{ ?m ?a kge:{term} }} {{ ?m ?b ?v }} UNION {{ ?v ?b ?m }} }}"
+        qrel, qtop, q2 = sparql_queries(term)
         sparql = {"sparql_rel": lambda: list(g.query(qrel)), "sparql_top5": lambda: list(g.query(qtop)),
                   "sparql_2hop": lambda: list(g.query(q2))}
         return {**api, **sparql}
@@ -135,12 +145,7 @@ elif system == "pyoxigraph":
     store.bulk_load(path=path, format=ox.RdfFormat.N_TRIPLES)
     load_s = time.perf_counter() - t0
     def q(term):
-        pre = "PREFIX kge: <urn:kgnav:e:> PREFIX kgr: <urn:kgnav:r:> PREFIX kg: <urn:kgnav:> "
-        qrel = pre + f"SELECT ?o WHERE {{ kge:{term} kgr:{rel} ?o }}"
-        qtop = pre + (f"SELECT ?o ?w WHERE {{ kge:{term} ?p ?o . BIND(IRI(CONCAT('urn:kgnav:edge:{term}.', "
-                      f"STRAFTER(STR(?p), 'urn:kgnav:r:'), '.', STRAFTER(STR(?o), 'urn:kgnav:e:'))) AS ?e) "
-                      f"?e kg:weight ?w }} ORDER BY DESC(?w) LIMIT 5")
-        q2 = pre + f"SELECT DISTINCT ?v WHERE {{ {{ kge:{term} ?a ?m }} UNION {{ ?m ?a kge:{term} }} {{ ?m ?b ?v }} UNION {{ ?v ?b ?m }} }}"
+        qrel, qtop, q2 = sparql_queries(term)
         return {k: (lambda s=s: list(store.query(s))) for k, s in (("rel", qrel), ("top5", qtop), ("2hop", q2))}
 elif system == "networkx":
     import networkx as nx
@@ -162,29 +167,37 @@ elif system == "networkx":
                 out |= set(g.successors(v)) | set(g.predecessors(v))
             return out
         return {"rel": by_rel, "top5": top5, "2hop": hop2}
-res = {"load_s": load_s}
-for label, term in (("typical", typical), ("hub", hub)):
-    for name, fn in q(term).items():
-        slow = name.startswith("sparql") and system == "rdflib"
-        if slow:
-            repeats, keep = max(1, repeats // 10), repeats
-        res[f"{label}_{name}_us"] = timed(fn)
-        if slow:
-            repeats = keep
+def emit(key, value):
+    print(json.dumps({key: value}), flush=True)
+emit("load_s", load_s)
 hwm = re.search(r"VmHWM:\s+(\d+)", open("/proc/self/status").read()).group(1)
-res["peak_mib"] = int(hwm) / 1024
-print(json.dumps(res))
+emit("peak_mib", int(hwm) / 1024)  # after loading, before the queries allocate anything
+queries = [(label, name, fn) for label, term in (("typical", typical), ("hub", hub)) for name, fn in q(term).items()]
+queries.sort(key=lambda x: ("2hop" in x[1], "sparql" in x[1], x[0] == "hub"))  # the slowest last
+for label, name, fn in queries:
+    if name.startswith("sparql") and system == "rdflib":
+        repeats = max(1, repeats // 10)
+    emit(f"{label}_{name}_us", timed(fn))
 """
 
 
-def run_worker(system: str, path: Path, typical: str, hub: str, rel: str, repeats: int) -> dict[str, float]:
-    proc = subprocess.run(
-        [sys.executable, "-c", WORKER, system, str(path), typical, hub, rel, str(repeats)],
-        capture_output=True, text=True, check=False, env={**os.environ, "PYTHONWARNINGS": "ignore"},
-    )  # fmt: skip
-    if proc.returncode:
-        raise SystemExit(f"{system} failed:\n{proc.stderr[-2000:]}")
-    return json.loads(proc.stdout.strip().splitlines()[-1])
+def run_worker(
+    system: str, path: Path, typical: str, hub: str, rel: str, repeats: int, timeout: float
+) -> dict[str, float]:
+    """One system in a fresh process; measurements that did not finish within ``timeout`` are nan."""
+    cmd = [sys.executable, "-c", WORKER, system, str(path), typical, hub, rel, str(repeats)]
+    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, check=False, env=env, timeout=timeout)
+        if proc.returncode:
+            raise SystemExit(f"{system} failed:\n{proc.stderr[-2000:]}")
+        out = proc.stdout
+    except subprocess.TimeoutExpired as err:
+        out = err.stdout.decode() if isinstance(err.stdout, bytes) else (err.stdout or "")
+    res: dict[str, float] = {}
+    for line in out.splitlines():
+        res.update(json.loads(line))
+    return res
 
 
 def compare(name: str, paths: dict[str, Path], heads: np.ndarray, names: list[str], args: argparse.Namespace) -> None:
@@ -205,8 +218,8 @@ def compare(name: str, paths: dict[str, Path], heads: np.ndarray, names: list[st
     results = {}
     for system, path in systems:
         repeats = args.repeats if system in ("kgnav", "networkx") else max(3, args.repeats // 10)
-        results[system] = run_worker(system, path, typical, hub, rel, repeats)
-        print(f"  {name}: {system} done ({results[system]['load_s']:.1f} s load)", file=sys.stderr)
+        results[system] = run_worker(system, path, typical, hub, rel, repeats, args.worker_timeout)
+        print(f"  {name}: {system} done ({results[system].get('load_s', float('nan')):.1f} s load)", file=sys.stderr)
     if "rdflib" in results:  # one load, two query APIs
         both = results.pop("rdflib")
         results["rdflib (triple API)"] = {k: v for k, v in both.items() if "sparql" not in k}
@@ -216,7 +229,7 @@ def compare(name: str, paths: dict[str, Path], heads: np.ndarray, names: list[st
     print(f"\n{name}: {len(heads)} facts; typical entity {typical!r} ({degree[names.index(typical)]} out-facts), "
           f"hub {hub!r} ({degree.max()} out-facts)")  # fmt: skip
     cols = ["load_s", "peak_mib", *(f"{w}_{q}_us" for w in ("typical", "hub") for q in ("rel", "top5", "2hop"))]
-    rows = [[s, *[results[s][c] for c in cols]] for s in results]
+    rows = [[s, *[results[s].get(c, float("nan")) for c in cols]] for s in results]
     print(table(["system", "load s", "peak MiB", "typ rel µs", "typ top5 µs", "typ 2hop µs",
                  "hub rel µs", "hub top5 µs", "hub 2hop µs"], rows))  # fmt: skip
     if "rdflib (triple API)" in results:
@@ -268,6 +281,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=200)
     parser.add_argument("--skip-rdflib", action="store_true", help="rdflib takes minutes and GBs at 1M")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--worker-timeout", type=float, default=420, help="seconds per system; unfinished: nan")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)

@@ -76,5 +76,14 @@ for _name, _path in {
     "mp3d": "kgnav.graph.mp3d:load_connectivity",
     "mp3d-dir": "kgnav.graph.mp3d:MatterportScans",
     "networkx": "kgnav.graph.convert:from_networkx",
+    # knowledge formats (the names `kgnav kg load --format` takes); each reads into a GraphBuilder
+    "conceptnet": "kgnav.knowledge.loaders:read_conceptnet",
+    "jsonld": "kgnav.knowledge.loaders:read_conceptnet_jsonld",
+    "vg": "kgnav.knowledge.loaders:read_vg_relations",
+    "vg-sgg": "kgnav.knowledge.vg:load_sgg_dicts",
+    "rdf": "kgnav.knowledge.rdf:read_rdf",
+    "csv": "kgnav.knowledge.loaders:read_table",
+    "triples": "kgnav.knowledge.loaders:read_triple_lines",
+    "store": "kgnav.knowledge.persist:open_store",
 }.items():
     register("loader", _name, _path)

@@ -32,3 +32,15 @@ def test_data_format_error_message() -> None:
     err = DataFormatError("bad weight 'x'", source="f.csv", line=12, fix="use a number")
     assert str(err) == "f.csv:12: bad weight 'x'; use a number"
     assert isinstance(err, ValueError)
+
+
+def test_every_registered_component_resolves() -> None:
+    for kind in registry.REGISTRY.kinds():
+        for name in registry.names(kind):
+            assert callable(registry.get(kind, name)), (kind, name)
+
+
+def test_kg_formats_are_registered() -> None:
+    from kgnav.cli.kg_cmd import FORMATS
+
+    assert set(FORMATS) - {"auto"} <= set(registry.names("loader"))

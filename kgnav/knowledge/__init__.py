@@ -43,6 +43,9 @@ __all__ = [
 ]
 
 Format = Literal["auto", "conceptnet", "jsonld", "vg", "rdf", "csv", "triples", "store"]
+ARROW_MIN_BYTES = 8 << 20
+"""ConceptNet dumps from this size up are read by the vectorised Arrow reader (smaller ones row by row,
+which is as fast for them and spares the Arrow import)."""
 RDF_SUFFIXES = (".ttl", ".nt", ".rdf", ".owl", ".xml", ".n3", ".jsonld", ".trig", ".nq")
 
 
@@ -122,7 +125,7 @@ def _load_one(
     if fmt == "conceptnet":
         from kgnav.knowledge.conceptnet_fast import read_conceptnet_file
 
-        if not _is_gzip(path):
+        if not _is_gzip(path) and path.stat().st_size >= ARROW_MIN_BYTES:
             fast = read_conceptnet_file(path, builder, lang=lang, errors=errors, progress=progress)
             if fast is not None:
                 return fast

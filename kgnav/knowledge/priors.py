@@ -36,6 +36,7 @@ __all__ = [
     "ObjectRelations",
     "ObjectRoomPrior",
     "RoomTransitions",
+    "laplace_rows",
     "object_relations",
     "object_room_prior",
     "room_transitions",
@@ -67,16 +68,12 @@ class ObjectRoomPrior:
     @property
     def p_room_given_object(self) -> F:
         """``(O, R)``: (counts + α) / row sums: P(room | object)."""
-        smoothed = self.counts + self.alpha
-        out: F = smoothed / smoothed.sum(axis=1, keepdims=True)
-        return out
+        return laplace_rows(self.counts, self.alpha)
 
     @property
     def p_object_given_room(self) -> F:
         """``(R, O)``: (countsᵀ + α) / row sums: P(object | room)."""
-        smoothed = self.counts.T + self.alpha
-        out: F = smoothed / smoothed.sum(axis=1, keepdims=True)
-        return out
+        return laplace_rows(self.counts.T, self.alpha)
 
     def room_given_object(self, obj: str) -> F:
         """P(room | ``obj``) over :attr:`rooms`."""
@@ -90,6 +87,17 @@ class ObjectRoomPrior:
         """A JSON-ready form: vocabularies, counts and P(room | object)."""
         return {"objects": self.objects, "rooms": self.rooms, "alpha": self.alpha,
                 "counts": self.counts.tolist(), "p_room_given_object": self.p_room_given_object.tolist()}  # fmt: skip
+
+
+def laplace_rows(counts: F, alpha: float) -> F:
+    """Additive (Laplace) smoothing then row normalisation: (c_ij + α) / Σ_j (c_ij + α).
+
+    A row that is all zero with α = 0 stays zero (no evidence, no smoothing).
+    """
+    smoothed = counts + alpha
+    sums = smoothed.sum(axis=1, keepdims=True)
+    out: F = np.divide(smoothed, sums, out=np.zeros_like(smoothed), where=sums > 0)
+    return out
 
 
 def _ids(kg: KnowledgeGraph, names: Iterable[str]) -> tuple[list[str], NDArray[np.int64]]:
@@ -215,10 +223,7 @@ class RoomTransitions:
     @property
     def matrix(self) -> F:
         """Row-normalised (counts + α): each row a distribution over next rooms."""
-        smoothed = self.counts + self.alpha
-        sums = smoothed.sum(axis=1, keepdims=True)
-        out: F = np.divide(smoothed, sums, out=np.zeros_like(smoothed), where=sums > 0)
-        return out
+        return laplace_rows(self.counts, self.alpha)
 
 
 def room_transitions(

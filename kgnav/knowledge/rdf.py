@@ -200,7 +200,9 @@ def oxigraph_store(kg: KnowledgeGraph) -> Any:
 
 
 def _sparql_oxigraph(kg: KnowledgeGraph, query: str) -> list[dict[str, str]]:
-    store = oxigraph_store(kg)
+    store = kg.__dict__.get("_oxigraph")
+    if store is None:  # built once per graph, then reused by every query
+        store = kg.__dict__["_oxigraph"] = oxigraph_store(kg)
     solutions = store.query(query)
     names = [v.value for v in solutions.variables]
     out = []

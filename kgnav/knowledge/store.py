@@ -274,7 +274,7 @@ class GraphBuilder:
         weight = np.frombuffer(self._weight, dtype=np.float64).copy()
         n_rel = max(len(self.relation_index), 1)
         key = (head.astype(np.int64) * n_rel + rel) * max(n_ent, 1) + tail
-        order = np.lexsort((-weight, key))  # by key, heaviest first within a key
+        order = _then_by(key, np.argsort(-weight, kind="stable"))  # by key, heaviest first within a key
         key_sorted = key[order]
         first = np.ones(order.size, dtype=bool)
         first[1:] = key_sorted[1:] != key_sorted[:-1]
@@ -302,36 +302,46 @@ class GraphBuilder:
             merged=merged,
         )
 
-    def _all_info(self) -> Any:
+    def _all_info(self) -> Sequence[str]:
+        """Every row's record in edge order: a plain list, or Arrow strings once Arrow chunks exist."""
+        chunks = [*self._info_chunks, self._info] if self._info else list(self._info_chunks)
+        if all(isinstance(c, list) for c in chunks):
+            return [x for c in chunks for x in c]
         import pyarrow as pa
 
-        chunks = [*self._info_chunks, self._info] if self._info else list(self._info_chunks)
         arrays = [pa.array(c, type=pa.string()) if isinstance(c, list) else c for c in chunks]
-        return pa.chunked_array(arrays, type=pa.string())
+        return ArrowStrings(pa.chunked_array(arrays, type=pa.string()).combine_chunks())
 
     def _merged_provenance(
         self, order: NDArray[np.int64], first: NDArray[np.bool_], keep: NDArray[np.int64]
     ) -> Provenance:
-        import pyarrow as pa
-
         dataset = np.frombuffer(self._dataset, dtype=np.int16)[keep].copy()
         everything = self._all_info()
-        info = everything.take(pa.array(keep))
-        if not first.all():  # union the records of merged rows into the kept edge
+        info = _take_strings(everything, keep)
+        if first.all():
+            return Provenance(list(self._datasets), dataset, info)
+        # union the records of each merged group into its kept edge, in weight order, without repeats
+        group = np.cumsum(first) - 1
+        size = np.bincount(group)
+        multi = size[group] > 1
+        rows = _take_strings(everything, order[multi])[:]
+        joined = [
+            "\n".join(dict.fromkeys(r for _, r in members if r))
+            for _, members in itertools.groupby(zip(group[multi].tolist(), rows, strict=True), key=lambda x: x[0])
+        ]
+        targets = np.flatnonzero(size > 1)
+        if isinstance(info, ArrowStrings):
+            import pyarrow as pa
             import pyarrow.compute as pc
 
-            group = np.cumsum(first) - 1
-            size = np.bincount(group)
-            multi = size[group] > 1
-            rows = everything.take(pa.array(order[multi])).to_pylist()
-            joined: list[str] = []
-            for _, members in itertools.groupby(zip(group[multi].tolist(), rows, strict=True), key=lambda x: x[0]):
-                texts = list(dict.fromkeys(r for _, r in members if r))
-                joined.append("\n".join(texts))
             mask = np.zeros(len(info), dtype=bool)
-            mask[np.flatnonzero(size > 1)] = True
-            info = pc.replace_with_mask(info.combine_chunks(), pa.array(mask), pa.array(joined, type=pa.string()))
-        return Provenance(list(self._datasets), dataset, ArrowStrings(info))
+            mask[targets] = True
+            info = ArrowStrings(pc.replace_with_mask(info.array, pa.array(mask), pa.array(joined, type=pa.string())))
+        else:
+            info = list(info)
+            for g, text in zip(targets.tolist(), joined, strict=True):
+                info[g] = text
+        return Provenance(list(self._datasets), dataset, info)
 
 
 class KnowledgeGraph:
@@ -383,8 +393,11 @@ class KnowledgeGraph:
     ) -> KnowledgeGraph:
         """Index de-duplicated edge arrays (sorting them by ``(head, relation, -weight)``)."""
         n = len(entities)
-        order = np.lexsort((-weight, rel, head))
+        n_rel = max(len(relations), 1)
+        by_weight = np.argsort(-weight, kind="stable")  # one float sort, shared by all four orders
+        order = _then_by(head.astype(np.int64) * n_rel + rel, by_weight)
         head, rel, tail, weight = head[order], rel[order], tail[order], weight[order]
+        by_weight = np.argsort(-weight, kind="stable")
         prov = kwargs.get("provenance")
         if isinstance(prov, Provenance):
             kwargs["provenance"] = prov.take(order)
@@ -395,9 +408,9 @@ class KnowledgeGraph:
             "weight": weight.astype(np.float64),
             "out_indptr": _indptr(head, n),
             "in_indptr": _indptr(tail, n),
-            "out_by_weight": np.lexsort((-weight, head)).astype(np.int32),
-            "in_by_rel": np.lexsort((-weight, rel, tail)).astype(np.int32),
-            "in_by_weight": np.lexsort((-weight, tail)).astype(np.int32),
+            "out_by_weight": _then_by(head, by_weight).astype(np.int32),
+            "in_by_rel": _then_by(tail.astype(np.int64) * n_rel + rel, by_weight).astype(np.int32),
+            "in_by_weight": _then_by(tail, by_weight).astype(np.int32),
         }
         return cls(entities, relations, arrays, **kwargs)  # type: ignore[arg-type]
 
@@ -641,6 +654,16 @@ class KnowledgeGraph:
                 walk.append(int(self.tail[lo + rng.choice(hi - lo, p=p)]))
             walks.append([self.entities[e] for e in walk])
         return walks
+
+
+def _then_by(key: NDArray[np.integer], pre: NDArray[np.integer]) -> NDArray[np.int64]:
+    """Indices sorting by ``key``, ties kept in the order ``pre`` gives (a stable two-key sort).
+
+    ``pre`` is usually the heaviest-first order; computing it once and reusing it costs one float sort
+    and one integer sort per index instead of ``np.lexsort``'s pass per key.
+    """
+    out: NDArray[np.int64] = np.asarray(pre[np.argsort(key[pre], kind="stable")], dtype=np.int64)
+    return out
 
 
 def _ranges(starts: NDArray[np.integer], stops: NDArray[np.integer]) -> NDArray[np.int64]:

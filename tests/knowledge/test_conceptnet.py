@@ -135,20 +135,23 @@ def test_fuzz_rows_never_crash(tmp_path: Path, lines: list[str], errors: str) ->
     text = "\n".join(lines) + "\n"
     path = tmp_path / "fuzz.csv"
     path.write_text(text, encoding="utf-8", errors="replace")
-    for source in ("file", "stream"):
+    for source in ("file", "stream", "arrow"):
         try:
             if source == "file":
                 load(path, format="conceptnet", errors=errors)  # type: ignore[arg-type]
-            else:
+            elif source == "stream":
                 read_conceptnet(io.StringIO(text), GraphBuilder(), errors=errors)  # type: ignore[arg-type]
+            else:  # the Arrow reader either reads the file or declines (None); it never raises
+                report = read_conceptnet_file(path, GraphBuilder(), errors=errors)  # type: ignore[arg-type]
+                assert report is None or report.rows + report.bad + report.filtered <= len(lines) + 1
         except KgnavError:
-            assert errors == "strict"
+            assert errors == "strict" and source != "arrow"
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(st.binary(max_size=300))
 def test_fuzz_random_bytes(tmp_path: Path, data: bytes) -> None:
-    path = tmp_path / "bytes.csv"
+    path = tmp_path / "bytes.ttl"
     path.write_bytes(data)
     stopped = None
     try:
@@ -156,7 +159,7 @@ def test_fuzz_random_bytes(tmp_path: Path, data: bytes) -> None:
     except KgnavError as err:  # in skip mode only a corrupt container may stop a load
         stopped = err
     assert stopped is None or data[:2] == b"\x1f\x8b"
-    for fmt in ("jsonld", "vg", "triples", "csv"):
+    for fmt in ("jsonld", "vg", "triples", "csv", "rdf"):
         with contextlib.suppress(KgnavError):  # a typed error is fine; anything else fails the test
             load(path, format=fmt)  # type: ignore[arg-type]
 
@@ -173,3 +176,28 @@ def test_jsonld(knowledge_data_dir: Path, tmp_path: Path) -> None:
     copy.write_text(copy.read_text()[:-20])
     with pytest.raises(DataFormatError, match="bad.json:.*not valid JSON"):
         load(copy)
+
+
+def test_line_numbers_across_chunks(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import kgnav.knowledge.conceptnet_fast as fast
+
+    monkeypatch.setattr(fast, "CHUNK_BYTES", 700)  # several rows per chunk, many chunks
+    lines = []
+    for i in range(60):
+        row = ROW.replace("cup", f"cup{i}")
+        lines.append(row if i % 7 else row.replace('"weight": 2.0', '"w": 1'))
+        if i % 11 == 5:
+            lines.append("three\tcolumns\tonly")
+        if i % 13 == 3:
+            lines.append("")
+    path = tmp_path / "chunks.csv"
+    path.write_text("\n".join(lines) + "\n")
+    b = GraphBuilder()
+    arrow = fast.read_conceptnet_file(path, b)
+    with open_text(path) as fh:
+        rows = read_conceptnet(fh, GraphBuilder(), source=str(path))
+    assert arrow is not None
+    assert (arrow.rows, arrow.bad, arrow.filtered) == (rows.rows, rows.bad, rows.filtered)
+    truly_bad = {n for n, line in enumerate(lines, start=1) if "three" in line or '"w"' in line}
+    reported = {int(x.split(":")[1]) for x in arrow.first_bad}
+    assert len(reported) == 5 and reported <= truly_bad

@@ -68,3 +68,23 @@ def test_tables_and_dataframes(tmp_path: Path) -> None:
     b = GraphBuilder(aliases=AliasMap({"mug": "cup"}))
     read_dataframe(pd.DataFrame({"head": ["mug"], "relation": ["on"], "tail": ["table"], "weight": [1.5]}), b)
     assert b.build().facts("cup")[0] == ("cup", "on", "table", 1.5)
+
+
+def test_sgg_dicts(knowledge_data_dir: Path) -> None:
+    from kgnav.knowledge.vg import load_sgg_dicts
+
+    vocab = load_sgg_dicts(knowledge_data_dir / "vg150_sgg" / "VG-SGG-dicts-with-attri.json")
+    assert (len(vocab.objects), len(vocab.predicates), len(vocab.attributes)) == (151, 51, 201)
+    assert vocab.objects[0] == "__background__" and vocab.object_index("airplane") == 1
+    assert vocab.predicate_count["on"] == 712_409 and vocab.object_count["man"] == 54_659
+    listed = (knowledge_data_dir / "vg150_sgg" / "object_list.txt").read_text().splitlines()
+    assert set(vocab.objects[1:]) == {line.strip() for line in listed}
+
+
+def test_sgg_dicts_bad(tmp_path: Path) -> None:
+    from kgnav.knowledge.vg import load_sgg_dicts
+
+    path = tmp_path / "d.json"
+    path.write_text(json.dumps({"label_to_idx": {"a": 1, "b": 1}}))
+    with pytest.raises(DataFormatError, match="repeated"):
+        load_sgg_dicts(path)
