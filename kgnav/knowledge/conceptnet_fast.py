@@ -14,7 +14,10 @@ UTF-8, and ``errors="strict"`` when some row is bad (the row-by-row reader then 
 from __future__ import annotations
 
 import codecs
-from collections.abc import Iterator
+from collections import deque
+from collections.abc import Callable, Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -44,61 +47,66 @@ def read_conceptnet_file(
     errors: Errors = "skip",
     progress: bool = False,
 ) -> LoadReport | None:
-    """Read a ConceptNet assertion dump into ``builder``; ``None`` when the row reader must do it."""
-    source = str(path)
-    report = LoadReport(source)
-    invalid: list[int] = []
-    blank: list[int] = []
+    """Read a ConceptNet assertion dump into ``builder``; ``None`` when the row reader must do it.
 
-    def on_invalid(row: pcsv.InvalidRow) -> str:
-        line = batches.line_offset + int(row.number or 0)
-        (blank if not row.text.strip() else invalid).append(line)
-        if row.text.strip() and len(report.first_bad) < 5:
-            report.first_bad.append(f"{source}:{line}: expected 5 tab-separated columns, found {row.actual_columns}")
-        return "skip"
-
-    batches = _Batches(path, on_invalid, progress)
-
+    Chunks are parsed and their JSON columns read by two worker threads (Arrow's kernels release the
+    GIL); everything that interns a name runs on the calling thread, in file order, so ids do not
+    depend on timing.
+    """
     if not _is_utf8(path):
         return None  # the row reader decodes with replacement characters and counts what breaks
+    source = str(path)
+    report = LoadReport(source)
     relations: dict[str, int] = {}
     ordinal = 0  # parsed rows so far (their file lines differ by the rows Arrow skipped)
-    kept: list[tuple[NDArray[np.int64], pa.Array, pa.Array]] = []  # per chunk: rows kept, their ends
-    columns: list[list[NDArray[np.generic]]] = [[], [], [], []]  # rel ids, weights, datasets, (info)
-    infos: list[pa.Array] = []
+    skipped: list[int] = []  # file lines Arrow did not parse (wrong column count)
+    parts: list[_Chunk] = []
     try:
-        for rel_col, start_col, end_col, info in batches:
-            weight_ok, weights = _weights(info)
-            empty = pc.and_(pc.equal(pc.utf8_length(info), 0), pc.equal(pc.utf8_length(rel_col), 0))
-            bad = ~weight_ok & ~empty.to_numpy(zero_copy_only=False)  # a blank line is no bad row
-            report.bad += int(bad.sum())
-            if errors == "strict" and (report.bad or invalid):
+        for chunk in _parse_chunks(Path(path), progress, keep_info=builder.provenance):
+            report.bad += int(chunk.bad.sum()) + len(chunk.invalid)
+            if errors == "strict" and report.bad:
                 return None  # the row reader names the first bad line
-            if bad.any() and len(report.first_bad) < 5:
-                lines = _line_numbers(
-                    ordinal + np.flatnonzero(bad)[: 5 - len(report.first_bad)], sorted(invalid + blank)
-                )
+            skipped.extend(chunk.invalid)
+            for line, columns in chunk.invalid_text[: 5 - len(report.first_bad)]:
+                report.first_bad.append(f"{source}:{line}: expected 5 tab-separated columns, found {columns}")
+            if chunk.bad.any() and len(report.first_bad) < 5:
+                lines = _line_numbers(ordinal + np.flatnonzero(chunk.bad)[: 5 - len(report.first_bad)], skipped)
                 report.first_bad.extend(
                     f"{source}:{n}: JSON column is not an object with a numeric 'weight'" for n in lines
                 )
-            rows = np.flatnonzero(weight_ok)
-            take = pa.array(rows)
-            kept.append((rows, start_col.take(take), end_col.take(take)))
-            columns[0].append(_intern_relations(builder, relations, rel_col)[rows])
-            columns[1].append(weights[rows])
+            chunk.rel_ids = _map_names(chunk.rel_names, chunk.rel_codes, lambda r: _relation_id(builder, relations, r))
             if builder.provenance:
-                columns[2].append(_datasets(builder, info)[rows])
-                infos.append(info.take(take))
-            ordinal += len(info)
+                chunk.dataset_ids = _map_names(chunk.dataset_names, chunk.dataset_codes, builder.dataset_code)
+            ordinal += chunk.n_rows
+            parts.append(chunk)
     except (pa.ArrowException, UnicodeDecodeError):
         return None  # something Arrow cannot split: the row reader reports it
-    report.bad += len(invalid)
-    if errors == "strict" and invalid:
-        return None
-    # the node URIs of the whole file, interned in one pass (the JSON column is gone by now)
-    n = sum(len(k[1]) for k in kept)
-    ends = pa.chunked_array([k[1] for k in kept] + [k[2] for k in kept], type=pa.string())
-    ids = _node_ids(builder, ends.combine_chunks(), lang, keep_external) if n else np.zeros(0, np.int64)
+    _extend(builder, parts, lang, keep_external, report)
+    return report
+
+
+def _relation_id(builder: GraphBuilder, known: dict[str, int], uri: str) -> int:
+    from kgnav.knowledge.labels import relation_name
+
+    rid = known.get(uri)
+    if rid is None:
+        rid = known[uri] = builder.relation(relation_name(uri))
+    return rid
+
+
+def _map_names(names: list[str | None], codes: NDArray[np.int64], to_id: Callable[[str], int]) -> NDArray[np.int64]:
+    table = np.array([to_id(n) if n is not None else -1 for n in names] + [-1], dtype=np.int64)
+    out: NDArray[np.int64] = table[codes]
+    return out
+
+
+def _extend(builder: GraphBuilder, parts: list[_Chunk], lang: str | None, external: bool, report: LoadReport) -> None:
+    """Intern the node URIs of the whole file in one pass and hand the edges to the builder."""
+    n = sum(len(p.starts) for p in parts)
+    if n == 0:
+        return
+    ends = pa.chunked_array([p.starts for p in parts] + [p.ends for p in parts], type=pa.string())
+    ids = _node_ids(builder, ends.combine_chunks(), lang, external)
     heads, tails = ids[:n], ids[n:]
     keep = (heads >= 0) & (tails >= 0)
     report.filtered = int((~keep).sum())
@@ -106,13 +114,94 @@ def read_conceptnet_file(
     sel = np.flatnonzero(keep)
     builder.extend(
         heads[sel],
-        np.concatenate(columns[0])[sel] if n else heads,
+        np.concatenate([p.rel_ids for p in parts])[sel],
         tails[sel],
-        np.concatenate(columns[1])[sel] if n else np.zeros(0),
-        np.concatenate(columns[2])[sel] if builder.provenance and n else None,
-        pa.chunked_array(infos, type=pa.string()).take(pa.array(sel)) if builder.provenance and n else None,
+        np.concatenate([p.weights for p in parts])[sel],
+        np.concatenate([p.dataset_ids for p in parts])[sel] if builder.provenance else None,
+        pa.chunked_array([p.info for p in parts], type=pa.string()).take(pa.array(sel)) if builder.provenance else None,
     )
-    return report
+
+
+@dataclass
+class _Chunk:
+    """What a worker extracts from one chunk of lines (rows with a weight only, but ``bad`` covers all)."""
+
+    n_rows: int
+    bad: NDArray[np.bool_]
+    invalid: list[int]
+    invalid_text: list[tuple[int, int]]
+    starts: pa.Array
+    ends: pa.Array
+    weights: NDArray[np.float64]
+    rel_names: list[str | None]
+    rel_codes: NDArray[np.int64]
+    dataset_names: list[str | None] = field(default_factory=list)
+    dataset_codes: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
+    info: pa.Array | None = None
+    rel_ids: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
+    dataset_ids: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
+
+
+def _encode(column: pa.Array) -> tuple[list[str | None], NDArray[np.int64]]:
+    """Distinct values and, per row, the index of its value (nulls: the last index)."""
+    encoded = pc.dictionary_encode(column)
+    names = encoded.dictionary.to_pylist()
+    return names, pc.fill_null(encoded.indices, len(names)).to_numpy(zero_copy_only=False).astype(np.int64)
+
+
+def _work(data: bytes, line_offset: int, keep_info: bool) -> _Chunk:
+    invalid: list[int] = []
+    texts: list[tuple[int, int]] = []
+
+    def on_invalid(row: pcsv.InvalidRow) -> str:
+        line = line_offset + int(row.number or 0)
+        invalid.append(line)
+        texts.append((line, row.actual_columns))
+        return "skip"
+
+    table = pcsv.read_csv(pa.py_buffer(data), read_options=_READ, parse_options=_parse_options(on_invalid),
+                          convert_options=_CONVERT)  # fmt: skip
+    rel_col, start_col, end_col, info = (table.column(i).combine_chunks() for i in range(4))
+    weight_ok, weights = _weights(info)
+    empty = pc.and_(pc.equal(pc.utf8_length(info), 0), pc.equal(pc.utf8_length(rel_col), 0))
+    bad = ~weight_ok & ~empty.to_numpy(zero_copy_only=False)  # a blank line is no bad row
+    rows = np.flatnonzero(weight_ok)
+    take = pa.array(rows)
+    rel_names, rel_codes = _encode(rel_col)
+    chunk = _Chunk(len(info), bad, invalid, texts, start_col.take(take), end_col.take(take), weights[rows],
+                   rel_names, rel_codes[rows])  # fmt: skip
+    if keep_info:
+        names, codes = _encode(_dataset_names(info))
+        chunk.dataset_names, chunk.dataset_codes = names, codes[rows]
+        chunk.info = info.take(take)
+    return chunk
+
+
+def _parse_chunks(path: Path, progress: bool, keep_info: bool) -> Iterator[_Chunk]:
+    """Chunks of whole lines, parsed two at a time, yielded in file order (at most 3 in flight)."""
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(desc=f"loading {path.name}", total=path.stat().st_size, unit="B", unit_scale=True)
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        pending: deque[tuple[Future[_Chunk], int]] = deque()
+        line_offset = 0
+        for data in _line_chunks(path):
+            pending.append((pool.submit(_work, data, line_offset, keep_info), len(data)))
+            line_offset += data.count(b"\n")
+            if len(pending) >= 3:
+                future, size = pending.popleft()
+                yield future.result()
+                if bar is not None:
+                    bar.update(size)
+        while pending:
+            future, size = pending.popleft()
+            yield future.result()
+            if bar is not None:
+                bar.update(size)
+    if bar is not None:
+        bar.close()
 
 
 def _is_utf8(path: str | Path) -> bool:
@@ -131,65 +220,47 @@ CHUNK_BYTES = 8 << 20
 """Bytes parsed per Arrow call: memory stays bounded by a few chunks, whatever the file's size."""
 
 
-class _Batches:
-    """(relation, start, end, info) columns of a dump, one chunk of whole lines at a time.
+_READ = pcsv.ReadOptions(column_names=[f"f{i}" for i in range(5)], use_threads=False, block_size=2 * CHUNK_BYTES)
+_CONVERT = pcsv.ConvertOptions(
+    column_types={f"f{i}": pa.string() for i in range(5)}, include_columns=["f1", "f2", "f3", "f4"]
+)
 
-    The file is cut at line ends into :data:`CHUNK_BYTES` pieces, each parsed by one ``read_csv`` call
-    (Arrow's own streaming reader reads far ahead, holding most of a large file in memory).
-    :attr:`line_offset` is the number of lines before the chunk being parsed, so that the invalid-row
-    handler can turn chunk-relative row numbers into file lines.
+
+def _parse_options(on_invalid: Callable[[pcsv.InvalidRow], str]) -> pcsv.ParseOptions:
+    return pcsv.ParseOptions(
+        delimiter="\t",
+        quote_char=False,
+        escape_char=False,
+        newlines_in_values=False,
+        invalid_row_handler=on_invalid,
+        ignore_empty_lines=False,
+    )
+
+
+def _line_chunks(path: Path) -> Iterator[bytes]:
+    """The file in pieces of about :data:`CHUNK_BYTES`, each cut at a line end.
+
+    Each piece is parsed by one ``read_csv`` call: Arrow's own streaming reader reads far ahead and
+    would hold most of a large file in memory.
     """
-
-    def __init__(self, path: str | Path, on_invalid: object, progress: bool) -> None:
-        self.path, self.progress, self.line_offset = Path(path), progress, 0
-        self.read = pcsv.ReadOptions(
-            column_names=[f"f{i}" for i in range(5)], use_threads=False, block_size=2 * CHUNK_BYTES
-        )
-        self.parse = pcsv.ParseOptions(
-            delimiter="\t",
-            quote_char=False,
-            escape_char=False,
-            newlines_in_values=False,
-            invalid_row_handler=on_invalid,
-            ignore_empty_lines=False,
-        )
-        self.convert = pcsv.ConvertOptions(
-            column_types={f"f{i}": pa.string() for i in range(5)}, include_columns=["f1", "f2", "f3", "f4"]
-        )
-
-    def _chunks(self) -> Iterator[bytes]:
-        rest = b""
-        with self.path.open("rb") as fh:
-            while data := fh.read(CHUNK_BYTES):
-                buf = rest + data
-                cut = buf.rfind(b"\n") + 1
-                chunk, rest = buf[:cut], buf[cut:]
-                if chunk:
-                    yield chunk
-        if rest:
-            yield rest + b"\n"
-
-    def __iter__(self) -> Iterator[list[pa.Array]]:
-        bar = None
-        if self.progress:
-            from tqdm import tqdm
-
-            bar = tqdm(desc=f"loading {self.path.name}", total=self.path.stat().st_size, unit="B", unit_scale=True)
-        for chunk in self._chunks():
-            table = pcsv.read_csv(pa.py_buffer(chunk), read_options=self.read, parse_options=self.parse,
-                                  convert_options=self.convert)  # fmt: skip
-            yield [table.column(i).combine_chunks() for i in range(4)]
-            self.line_offset += chunk.count(b"\n")
-            if bar is not None:
-                bar.update(len(chunk))
-        if bar is not None:
-            bar.close()
+    rest = b""
+    with path.open("rb") as fh:
+        while data := fh.read(CHUNK_BYTES):
+            buf = rest + data
+            cut = buf.rfind(b"\n") + 1
+            chunk, rest = buf[:cut], buf[cut:]
+            if chunk:
+                yield chunk
+    if rest:
+        yield rest + b"\n"
 
 
 def _weights(info: pa.Array) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
     """Weight per row, for rows whose JSON column is an object with a numeric ``weight``."""
     is_object = pc.and_(pc.starts_with(info, "{"), pc.ends_with(info, "}"))
-    values = pc.struct_field(pc.extract_regex(info, _WEIGHT_ANY), [0])
+    # ConceptNet writes "weight" as the last key: search the last 40 bytes, then the whole text
+    tail = pc.binary_slice(info.view(pa.binary()), -40).view(pa.string())
+    values = _with_fallback(info, pc.struct_field(pc.extract_regex(tail, _WEIGHT_ANY), [0]), _WEIGHT_ANY)
     values = pc.if_else(is_object, values, pa.scalar(None, pa.string()))
     ok = pc.is_valid(values).to_numpy(zero_copy_only=False)
     weights = pc.cast(pc.fill_null(values, "0"), pa.float64()).to_numpy(zero_copy_only=False)
@@ -209,13 +280,9 @@ def _with_fallback(info: pa.Array, found: pa.Array, pattern: str) -> pa.Array:
     return pc.replace_with_mask(found, pa.array(mask), again)
 
 
-def _datasets(builder: GraphBuilder, info: pa.Array) -> NDArray[np.int16]:
-    found = _with_fallback(info, pc.struct_field(pc.extract_regex(info, _DATASET_HEAD), [0]), _DATASET_ANY)
-    encoded = pc.dictionary_encode(found)
-    codes = np.array([builder.dataset_code(d) for d in encoded.dictionary.to_pylist()] + [-1], dtype=np.int16)
-    indices = pc.fill_null(encoded.indices, len(encoded.dictionary)).to_numpy(zero_copy_only=False)
-    out: NDArray[np.int16] = codes[indices]
-    return out
+def _dataset_names(info: pa.Array) -> pa.Array:
+    """The ``dataset`` of each row's JSON (usually its first key), null when absent."""
+    return _with_fallback(info, pc.struct_field(pc.extract_regex(info, _DATASET_HEAD), [0]), _DATASET_ANY)
 
 
 def _node_ids(builder: GraphBuilder, uris: pa.Array, lang: str | None, external: bool) -> NDArray[np.int64]:
@@ -253,19 +320,6 @@ def _entity_ids(builder: GraphBuilder, uris: pa.Array, lang: str | None, externa
     if external:
         url_rows = np.flatnonzero(is_url.to_numpy(zero_copy_only=False))
         out[url_rows] = [builder.entity(u) for u in pc.take(uris, pa.array(url_rows)).to_pylist()]
-    return out
-
-
-def _intern_relations(builder: GraphBuilder, known: dict[str, int], rels: pa.Array) -> NDArray[np.int64]:
-    from kgnav.knowledge.labels import relation_name
-
-    encoded = pc.dictionary_encode(rels)
-    names = encoded.dictionary.to_pylist()
-    for r in names:
-        if r not in known:
-            known[r] = builder.relation(relation_name(r))
-    ids = np.array([known[r] for r in names], dtype=np.int64)
-    out: NDArray[np.int64] = ids[encoded.indices.to_numpy(zero_copy_only=False)]
     return out
 
 

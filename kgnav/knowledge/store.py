@@ -141,7 +141,6 @@ class GraphBuilder:
     provenance: bool = True
     entity_index: dict[str, int] = field(default_factory=dict)
     relation_index: dict[str, int] = field(default_factory=dict)
-    lang: dict[int, str] = field(default_factory=dict)
     pos: dict[int, str] = field(default_factory=dict)
     sense: dict[int, str] = field(default_factory=dict)
     skipped: int = 0
@@ -151,6 +150,8 @@ class GraphBuilder:
         self._rel = array("i")
         self._tail = array("i")
         self._weight = array("d")
+        self._lang = array("h")  # language code per entity id (codes index _lang_names)
+        self._lang_names: dict[str, int] = {"": 0}
         self._dataset = array("h")
         self._info: list[str] = []  # rows added one by one, since the last Arrow chunk
         self._info_chunks: list[Any] = []  # Arrow string arrays and closed row lists, in edge order
@@ -165,8 +166,7 @@ class GraphBuilder:
         idx = self.entity_index.get(key)
         if idx is None:
             idx = self.entity_index[key] = len(self.entity_index)
-            if lang:
-                self.lang[idx] = lang
+            self._lang.append(self._lang_names.setdefault(lang, len(self._lang_names)))
             if pos:
                 self.pos[idx] = pos
             if sense:
@@ -186,11 +186,27 @@ class GraphBuilder:
         new = np.flatnonzero(ids >= before)
         if new.size:
             import pyarrow as pa
+            import pyarrow.compute as pc
 
-            take = pa.array(new)
-            for table, values in ((self.lang, langs), (self.pos, pos), (self.sense, sense)):
-                column = values.take(take).to_pylist()
-                table.update((int(i), v) for i, v in zip(ids[new].tolist(), column, strict=True) if v)
+            created, first = np.unique(ids[new], return_index=True)  # in creation order
+            take = pa.array(new[first])
+            names = langs.take(take)
+            encoded = pc.dictionary_encode(names)
+            table = np.array(
+                [self._lang_names.setdefault(x or "", len(self._lang_names)) for x in encoded.dictionary.to_pylist()],
+                dtype=np.int8,
+            )
+            codes = table[pc.fill_null(encoded.indices, 0).to_numpy(zero_copy_only=False)]
+            self._lang.frombytes(codes.astype(np.int16).tobytes())
+            for target, values in ((self.pos, pos), (self.sense, sense)):
+                column = values.take(take)
+                present = np.flatnonzero(
+                    pc.fill_null(pc.greater(pc.utf8_length(column), 0), False).to_numpy(zero_copy_only=False)
+                )
+                if present.size:
+                    target.update(
+                        zip(created[present].tolist(), column.take(pa.array(present)).to_pylist(), strict=True)
+                    )
         return ids
 
     def dataset_code(self, name: str | None) -> int:
@@ -268,16 +284,14 @@ class GraphBuilder:
     def build(self) -> KnowledgeGraph:
         """Merge duplicates (max weight, provenance unioned) and index the edges."""
         n_ent = len(self.entity_index)
-        head = np.frombuffer(self._head, dtype=np.int32).copy()
-        rel = np.frombuffer(self._rel, dtype=np.int32).copy()
-        tail = np.frombuffer(self._tail, dtype=np.int32).copy()
-        weight = np.frombuffer(self._weight, dtype=np.float64).copy()
+        # views, not copies: every array below is a fresh result of indexing them
+        head = np.frombuffer(self._head, dtype=np.int32)
+        rel = np.frombuffer(self._rel, dtype=np.int32)
+        tail = np.frombuffer(self._tail, dtype=np.int32)
+        weight = np.frombuffer(self._weight, dtype=np.float64)
         n_rel = max(len(self.relation_index), 1)
         key = (head.astype(np.int64) * n_rel + rel) * max(n_ent, 1) + tail
-        order = _then_by(key, np.argsort(-weight, kind="stable"))  # by key, heaviest first within a key
-        key_sorted = key[order]
-        first = np.ones(order.size, dtype=bool)
-        first[1:] = key_sorted[1:] != key_sorted[:-1]
+        order, first = _duplicate_groups(key, weight)
         keep = order[first]  # the heaviest row of each (head, rel, tail)
         merged = int(order.size - keep.size)
         provenance = None
@@ -286,9 +300,12 @@ class GraphBuilder:
         entities = list(self.entity_index)
         attrs = {
             name: np.array([table.get(i, "") for i in range(n_ent)], dtype=object)
-            for name, table in (("lang", self.lang), ("pos", self.pos), ("sense", self.sense))
+            for name, table in (("pos", self.pos), ("sense", self.sense))
             if table
         }
+        lang_codes = np.frombuffer(self._lang, dtype=np.int16)
+        if lang_codes.any():
+            attrs["lang"] = np.array(list(self._lang_names), dtype=object)[lang_codes]
         return KnowledgeGraph.from_arrays(
             entities,
             list(self.relation_index),
@@ -389,15 +406,22 @@ class KnowledgeGraph:
         rel: NDArray[np.integer],
         tail: NDArray[np.integer],
         weight: NDArray[np.floating],
+        weight_order: NDArray[np.integer] | None = None,
         **kwargs: object,
     ) -> KnowledgeGraph:
-        """Index de-duplicated edge arrays (sorting them by ``(head, relation, -weight)``)."""
+        """Index de-duplicated edge arrays (sorting them by ``(head, relation, -weight)``).
+
+        ``weight_order``, when the caller has it, is a heaviest-first order of the given edges; it
+        spares the one float sort the four indexes share.
+        """
         n = len(entities)
         n_rel = max(len(relations), 1)
-        by_weight = np.argsort(-weight, kind="stable")  # one float sort, shared by all four orders
-        order = _then_by(head.astype(np.int64) * n_rel + rel, by_weight)
+        by_weight = np.argsort(-weight, kind="stable") if weight_order is None else weight_order
+        rank = np.empty(len(by_weight), dtype=np.int64)
+        rank[by_weight] = np.arange(len(by_weight))  # each edge's place in the heaviest-first order
+        order = _then_by(head.astype(np.int64) * n_rel + rel, rank)
         head, rel, tail, weight = head[order], rel[order], tail[order], weight[order]
-        by_weight = np.argsort(-weight, kind="stable")
+        rank = rank[order]
         prov = kwargs.get("provenance")
         if isinstance(prov, Provenance):
             kwargs["provenance"] = prov.take(order)
@@ -408,9 +432,7 @@ class KnowledgeGraph:
             "weight": weight.astype(np.float64),
             "out_indptr": _indptr(head, n),
             "in_indptr": _indptr(tail, n),
-            "out_by_weight": _then_by(head, by_weight).astype(np.int32),
-            "in_by_rel": _then_by(tail.astype(np.int64) * n_rel + rel, by_weight).astype(np.int32),
-            "in_by_weight": _then_by(tail, by_weight).astype(np.int32),
+            **_secondary_orders(head, rel, tail, rank, n_rel),
         }
         return cls(entities, relations, arrays, **kwargs)  # type: ignore[arg-type]
 
@@ -656,13 +678,58 @@ class KnowledgeGraph:
         return walks
 
 
-def _then_by(key: NDArray[np.integer], pre: NDArray[np.integer]) -> NDArray[np.int64]:
-    """Indices sorting by ``key``, ties kept in the order ``pre`` gives (a stable two-key sort).
+def _duplicate_groups(
+    key: NDArray[np.int64], weight: NDArray[np.float64]
+) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
+    """Rows grouped by ``key``, heaviest first within a group, and a mask of each group's first row.
 
-    ``pre`` is usually the heaviest-first order; computing it once and reusing it costs one float sort
-    and one integer sort per index instead of ``np.lexsort``'s pass per key.
+    Rows whose key is unique come first, as they are; only rows sharing a key are sorted. Keys are
+    hashed (Arrow's dictionary encoding) for large inputs, so a dump without duplicates costs no sort.
     """
-    out: NDArray[np.int64] = np.asarray(pre[np.argsort(key[pre], kind="stable")], dtype=np.int64)
+    if key.size >= 100_000:
+        import pyarrow as pa
+        import pyarrow.compute as pc
+
+        codes = pc.dictionary_encode(pa.array(key)).indices.to_numpy(zero_copy_only=False).astype(np.int64)
+    else:
+        codes = np.unique(key, return_inverse=True)[1].reshape(-1)
+    counts = np.bincount(codes)
+    shared = counts[codes] > 1
+    single = np.flatnonzero(~shared)
+    dup = np.flatnonzero(shared)
+    dup = dup[np.lexsort((-weight[dup], codes[dup]))]
+    starts = np.ones(dup.size, dtype=bool)
+    starts[1:] = codes[dup][1:] != codes[dup][:-1]
+    order = np.concatenate([single, dup])
+    first = np.concatenate([np.ones(single.size, dtype=bool), starts])
+    return order, first
+
+
+def _secondary_orders(
+    head: NDArray[np.integer], rel: NDArray[np.integer], tail: NDArray[np.integer], rank: NDArray[np.int64], n_rel: int
+) -> dict[str, NDArray[np.int32]]:
+    """The three permutations besides the edge order, sorted on two threads (numpy's sort drops the GIL)."""
+    keys = {"out_by_weight": head, "in_by_rel": tail.astype(np.int64) * n_rel + rel, "in_by_weight": tail}
+    if len(head) < 100_000:
+        return {name: _then_by(key, rank).astype(np.int32) for name, key in keys.items()}
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        futures = {name: pool.submit(_then_by, key, rank) for name, key in keys.items()}
+        return {name: f.result().astype(np.int32) for name, f in futures.items()}
+
+
+def _then_by(key: NDArray[np.integer], rank: NDArray[np.int64]) -> NDArray[np.int64]:
+    """Indices sorting by ``key``, ties broken by ``rank`` (each row's place in another order).
+
+    ``key * n + rank`` is unique per row, so numpy's fast unstable sort gives the result of a stable
+    two-key sort; computing the weight order once and ranking by it saves a float sort per index.
+    """
+    n = len(key)
+    top = int(key.max()) + 1 if n else 1
+    if top >= (1 << 62) // max(n, 1):  # the composite key would overflow: two-key stable sort
+        return np.lexsort((rank, key)).astype(np.int64)
+    out: NDArray[np.int64] = np.argsort(key.astype(np.int64) * n + rank)
     return out
 
 

@@ -141,9 +141,12 @@ def test_fuzz_rows_never_crash(tmp_path: Path, lines: list[str], errors: str) ->
                 load(path, format="conceptnet", errors=errors)  # type: ignore[arg-type]
             elif source == "stream":
                 read_conceptnet(io.StringIO(text), GraphBuilder(), errors=errors)  # type: ignore[arg-type]
-            else:  # the Arrow reader either reads the file or declines (None); it never raises
+            else:  # the Arrow reader reads the file as the row reader does, or declines (None); never raises
                 report = read_conceptnet_file(path, GraphBuilder(), errors=errors)  # type: ignore[arg-type]
-                assert report is None or report.rows + report.bad + report.filtered <= len(lines) + 1
+                if report is not None:
+                    with open_text(path) as fh:
+                        rows = read_conceptnet(fh, GraphBuilder(), errors="skip")
+                    assert (report.rows, report.bad, report.filtered) == (rows.rows, rows.bad, rows.filtered)
         except KgnavError:
             assert errors == "strict" and source != "arrow"
 
