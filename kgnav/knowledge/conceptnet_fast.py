@@ -106,7 +106,7 @@ def _extend(builder: GraphBuilder, parts: list[_Chunk], lang: str | None, extern
     if n == 0:
         return
     ends = pa.chunked_array([p.starts for p in parts] + [p.ends for p in parts], type=pa.string())
-    ids = _node_ids(builder, ends.combine_chunks(), lang, external)
+    ids = _node_ids(builder, ends, lang, external)
     heads, tails = ids[:n], ids[n:]
     keep = (heads >= 0) & (tails >= 0)
     report.filtered = int((~keep).sum())
@@ -161,7 +161,7 @@ def _work(data: bytes, line_offset: int, keep_info: bool) -> _Chunk:
 
     table = pcsv.read_csv(pa.py_buffer(data), read_options=_READ, parse_options=_parse_options(on_invalid),
                           convert_options=_CONVERT)  # fmt: skip
-    rel_col, start_col, end_col, info = (table.column(i).combine_chunks() for i in range(4))
+    rel_col, start_col, end_col, info = (_single(table.column(i)) for i in range(4))
     weight_ok, weights = _weights(info)
     empty = pc.and_(pc.equal(pc.utf8_length(info), 0), pc.equal(pc.utf8_length(rel_col), 0))
     bad = ~weight_ok & ~empty.to_numpy(zero_copy_only=False)  # a blank line is no bad row
@@ -175,6 +175,11 @@ def _work(data: bytes, line_offset: int, keep_info: bool) -> _Chunk:
         chunk.dataset_names, chunk.dataset_codes = names, codes[rows]
         chunk.info = info.take(take)
     return chunk
+
+
+def _single(column: pa.ChunkedArray) -> pa.Array:
+    """The column as one array (a chunk smaller than the block size parses into one: no copy)."""
+    return column.chunk(0) if column.num_chunks == 1 else column.combine_chunks()
 
 
 def _parse_chunks(path: Path, progress: bool, keep_info: bool) -> Iterator[_Chunk]:
@@ -285,11 +290,14 @@ def _dataset_names(info: pa.Array) -> pa.Array:
     return _with_fallback(info, pc.struct_field(pc.extract_regex(info, _DATASET_HEAD), [0]), _DATASET_ANY)
 
 
-def _node_ids(builder: GraphBuilder, uris: pa.Array, lang: str | None, external: bool) -> NDArray[np.int64]:
+def _node_ids(builder: GraphBuilder, uris: pa.ChunkedArray, lang: str | None, external: bool) -> NDArray[np.int64]:
     """Entity id of every URI (-1 when filtered), each distinct URI labelled and interned once."""
-    encoded = pc.dictionary_encode(uris)
-    ids = _entity_ids(builder, encoded.dictionary, lang, external)
-    out: NDArray[np.int64] = ids[encoded.indices.to_numpy(zero_copy_only=False)]
+    encoded = pc.dictionary_encode(uris)  # one dictionary shared by all chunks, no concatenated copy
+    if encoded.num_chunks == 0:
+        return np.zeros(0, dtype=np.int64)
+    ids = _entity_ids(builder, encoded.chunk(0).dictionary, lang, external)
+    indices = np.concatenate([c.indices.to_numpy(zero_copy_only=False) for c in encoded.chunks])
+    out: NDArray[np.int64] = ids[indices]
     return out
 
 
