@@ -82,6 +82,8 @@ def read_conceptnet_file(
     except (pa.ArrowException, UnicodeDecodeError):
         return None  # something Arrow cannot split: the row reader reports it
     _extend(builder, parts, lang, keep_external, report)
+    del parts
+    pa.default_memory_pool().release_unused()  # hand Arrow's freed pages back before the build sorts
     return report
 
 

@@ -23,13 +23,12 @@ import os
 import shutil
 from collections.abc import Sequence
 from pathlib import Path
-from typing import overload
 
 import numpy as np
 
 from kgnav.errors import DataFormatError, DataNotFound
 from kgnav.knowledge.aliases import AliasMap
-from kgnav.knowledge.store import KnowledgeGraph, Provenance
+from kgnav.knowledge.store import ArrowStrings, KnowledgeGraph, Provenance
 
 __all__ = ["FORMAT_VERSION", "is_store", "open_store", "save"]
 
@@ -82,10 +81,13 @@ def save(kg: KnowledgeGraph, path: str | Path) -> Path:
     for name, values in kg.attrs.items():
         _write_text(version / f"attr-{name}.txt", "\n".join(str(x) for x in values))
     if kg.provenance is not None:
-        with (version / "dataset.npy").open("wb") as fh:
-            np.save(fh, kg.provenance.dataset)
-        _write_text(version / "datasets.txt", "\n".join(kg.provenance.datasets))
-        _write_text(version / "info.jsonl", "\n".join(json.dumps(x) for x in kg.provenance.info))
+        prov = kg.provenance
+        for name, array in (("dataset", prov.dataset), ("prov_rows", prov.rows)):
+            with (version / f"{name}.npy").open("wb") as fh:
+                np.save(fh, array)
+        _write_text(version / "datasets.txt", "\n".join(prov.datasets))
+        _write_text(version / "merged.json", json.dumps({str(k): v for k, v in prov.merged.items()}))
+        _write_info(version / "info.arrow", prov.info)
     _fsync_dir(version)
     tmp = root / "CURRENT.tmp"
     _write_text(tmp, version.name)
@@ -116,8 +118,13 @@ def open_store(path: str | Path) -> KnowledgeGraph:
     relations = _read_lines(version / "relations.txt")
     provenance = None
     if meta.get("provenance"):
-        info = LazyJsonLines(version / "info.jsonl")
-        provenance = Provenance(_read_lines(version / "datasets.txt"), np.load(version / "dataset.npy"), info)
+        provenance = Provenance(
+            _read_lines(version / "datasets.txt"),
+            np.load(version / "dataset.npy", mmap_mode="r"),
+            _read_info(version / "info.arrow"),
+            np.load(version / "prov_rows.npy", mmap_mode="r"),
+            {int(k): v for k, v in json.loads((version / "merged.json").read_text()).items()},
+        )
     attrs = {k: np.array(_read_lines(version / f"attr-{k}.txt"), dtype=object) for k in meta.get("attrs", [])}
     return KnowledgeGraph(
         entities,
@@ -130,30 +137,20 @@ def open_store(path: str | Path) -> KnowledgeGraph:
     )
 
 
-class LazyJsonLines(Sequence[str]):
-    """A file of JSON strings, one a line, read on first access and decoded item by item."""
+def _write_info(path: Path, info: Sequence[str]) -> None:
+    """Source records as one Arrow IPC file (reopened memory-mapped, read only when asked for)."""
+    import pyarrow as pa
 
-    def __init__(self, path: Path) -> None:
-        self.path = path
-        self._lines: list[str] | None = None
+    array = info.array if isinstance(info, ArrowStrings) else pa.array(list(info), type=pa.string())
+    table = pa.table({"info": array})
+    with pa.OSFile(str(path), "wb") as sink, pa.ipc.new_file(sink, table.schema) as writer:
+        writer.write_table(table)
 
-    def _all(self) -> list[str]:
-        if self._lines is None:
-            self._lines = _read_lines(self.path)
-        return self._lines
 
-    def __len__(self) -> int:
-        return len(self._all())
+def _read_info(path: Path) -> Sequence[str]:
+    import pyarrow as pa
 
-    @overload
-    def __getitem__(self, i: int) -> str: ...
-    @overload
-    def __getitem__(self, i: slice) -> list[str]: ...
-    def __getitem__(self, i: int | slice) -> str | list[str]:
-        lines = self._all()
-        if isinstance(i, slice):
-            return [json.loads(x) for x in lines[i]]
-        return str(json.loads(lines[i]))
+    return ArrowStrings(pa.ipc.open_file(pa.memory_map(str(path))).read_all().column("info"))
 
 
 def _read_lines(path: Path) -> list[str]:

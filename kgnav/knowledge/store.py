@@ -72,28 +72,41 @@ class FactList(list[Fact]):
 
 @dataclass
 class Provenance:
-    """Per-edge provenance, aligned with the edge arrays; never read by queries.
+    """Per-edge provenance, kept beside the edge arrays and never read by queries.
+
+    The source records stay as they were read (one per input row, in Arrow buffers for large files);
+    each edge points at the row it kept, so reordering edges never copies the records.
 
     Attributes:
-        datasets: Dataset names (``/d/conceptnet/4/en``); ``dataset[e]`` indexes it (-1: none).
-        dataset: ``(m,)`` int16 code per edge.
-        info: Per edge, the source's own record (ConceptNet's JSON column: sources, license, surface
-            text), rows of merged duplicates joined by newlines; ``""`` when the source gave none.
+        datasets: Dataset names (``/d/conceptnet/4/en``); a code in ``dataset`` indexes it (-1: none).
+        dataset: ``(rows,)`` int16 code per input row.
+        info: Per input row, the source's own record (ConceptNet's JSON column: sources, license,
+            surface text); ``""`` when the source gave none.
+        rows: ``(m,)`` the input row behind each edge.
+        merged: For an edge that merged duplicates, keyed by its row: the records of all merged rows,
+            joined by newlines.
     """
 
     datasets: list[str]
     dataset: NDArray[np.int16]
     info: Sequence[str]
+    rows: NDArray[np.int64]
+    merged: dict[int, str] = field(default_factory=dict)
 
     def take(self, order: NDArray[np.integer]) -> Provenance:
         """The provenance of edges ``order`` (a permutation or subset), in that order."""
-        return Provenance(self.datasets, self.dataset[order], _take_strings(self.info, order))
+        return Provenance(self.datasets, self.dataset, self.info, self.rows[order], self.merged)
+
+    def record(self, edge: int) -> str:
+        """The source records behind one edge, newline-joined when duplicates were merged."""
+        row = int(self.rows[edge])
+        return self.merged.get(row, self.info[row])
 
     def of(self, edge: int) -> dict[str, object]:
         """Provenance of one edge: its dataset and the raw records merged into it."""
-        code = int(self.dataset[edge])
-        rows = self.info[edge].split("\n") if self.info[edge] else []
-        return {"dataset": self.datasets[code] if code >= 0 else None, "records": rows}
+        code = int(self.dataset[int(self.rows[edge])])
+        text = self.record(edge)
+        return {"dataset": self.datasets[code] if code >= 0 else None, "records": text.split("\n") if text else []}
 
 
 class ArrowStrings(Sequence[str]):
@@ -332,33 +345,20 @@ class GraphBuilder:
     def _merged_provenance(
         self, order: NDArray[np.int64], first: NDArray[np.bool_], keep: NDArray[np.int64]
     ) -> Provenance:
-        dataset = np.frombuffer(self._dataset, dtype=np.int16)[keep].copy()
+        dataset = np.frombuffer(self._dataset, dtype=np.int16).copy()
         everything = self._all_info()
-        info = _take_strings(everything, keep)
-        if first.all():
-            return Provenance(list(self._datasets), dataset, info)
-        # union the records of each merged group into its kept edge, in weight order, without repeats
-        group = np.cumsum(first) - 1
-        size = np.bincount(group)
-        multi = size[group] > 1
-        rows = _take_strings(everything, order[multi])[:]
-        joined = [
-            "\n".join(dict.fromkeys(r for _, r in members if r))
-            for _, members in itertools.groupby(zip(group[multi].tolist(), rows, strict=True), key=lambda x: x[0])
-        ]
-        targets = np.flatnonzero(size > 1)
-        if isinstance(info, ArrowStrings):
-            import pyarrow as pa
-            import pyarrow.compute as pc
-
-            mask = np.zeros(len(info), dtype=bool)
-            mask[targets] = True
-            info = ArrowStrings(pc.replace_with_mask(info.array, pa.array(mask), pa.array(joined, type=pa.string())))
-        else:
-            info = list(info)
-            for g, text in zip(targets.tolist(), joined, strict=True):
-                info[g] = text
-        return Provenance(list(self._datasets), dataset, info)
+        merged: dict[int, str] = {}
+        if not first.all():  # union the records of each merged group, in weight order, without repeats
+            group = np.cumsum(first) - 1
+            size = np.bincount(group)
+            multi = size[group] > 1
+            texts = _take_strings(everything, order[multi])[:]
+            for _, members in itertools.groupby(
+                zip(group[multi].tolist(), order[multi].tolist(), texts, strict=True), key=lambda x: x[0]
+            ):
+                rows = list(members)
+                merged[rows[0][1]] = "\n".join(dict.fromkeys(t for _, _, t in rows if t))
+        return Provenance(list(self._datasets), dataset, everything, keep.astype(np.int64), merged)
 
 
 class KnowledgeGraph:
