@@ -264,12 +264,14 @@ def conceptnet_scale(out: Path, n: int) -> None:
             subprocess.run([sys.executable, "-c", reopen], capture_output=True, text=True, check=True).stdout
         )
         rows.append([f"kgnav load, provenance={prov}", res["edges"], res["load_s"], res["peak_mib"], res["reopen_s"]])
-    cli = [sys.executable, "-c", "import sys; from kgnav.cli import main; rc = main(sys.argv[1:]); "
-           "assert 'torch' not in sys.modules; raise SystemExit(rc)",
-           "kg", "load", str(paths["dump"]), "--out", str(out / "cli_store"), "--quiet"]  # fmt: skip
-    t0 = time.perf_counter()
-    subprocess.run(cli, capture_output=True, check=True)
-    rows.append(["whole process: kgnav kg load (no torch)", n, time.perf_counter() - t0, float("nan"), float("nan")])
+    for extra in ([], ["--no-provenance"]):
+        cli = [sys.executable, "-c", "import sys; from kgnav.cli import main; rc = main(sys.argv[1:]); "
+               "assert 'torch' not in sys.modules; raise SystemExit(rc)",
+               "kg", "load", str(paths["dump"]), "--out", str(out / "cli_store"), "--quiet", *extra]  # fmt: skip
+        t0 = time.perf_counter()
+        subprocess.run(cli, capture_output=True, check=True)
+        label = "whole process: kgnav kg load " + " ".join(extra) + " (load + save, no torch)"
+        rows.append([label, n, time.perf_counter() - t0, float("nan"), float("nan")])
     print(f"\nConceptNet scale: a {n}-row synthetic ConceptNet dump ({paths['dump'].stat().st_size / 2**20:.0f} MiB)")
     print(table(["run", "edges", "load s", "peak MiB", "reopen s (incl. first query)"], rows))
 

@@ -22,6 +22,7 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--out", required=True, help="store folder to write (atomically)")
     _source_options(p)
     p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument("--no-provenance", action="store_true", help="drop per-edge source records (less memory)")
     p.set_defaults(handler=run_load)
 
     p = kg_sub.add_parser("stats", help="entity, relation and edge counts")
@@ -69,7 +70,7 @@ def _load(args: argparse.Namespace, sources: list[str], progress: bool = False) 
     reports: list[Any] = []
     kg = load(
         sources, format=args.format, lang=None if args.lang == "all" else args.lang, errors=args.errors,
-        progress=progress, reports=reports,
+        progress=progress, reports=reports, provenance=not getattr(args, "no_provenance", False),
     )  # fmt: skip
     return kg, reports
 

@@ -119,9 +119,16 @@ def _extend(builder: GraphBuilder, parts: list[_Chunk], lang: str | None, extern
         np.concatenate([p.rel_ids for p in parts])[sel],
         tails[sel],
         np.concatenate([p.weights for p in parts])[sel],
-        np.concatenate([p.dataset_ids for p in parts])[sel] if builder.provenance else None,
-        pa.chunked_array([p.info for p in parts], type=pa.string()).take(pa.array(sel)) if builder.provenance else None,
+        np.concatenate([p.dataset_ids for p in parts]) if builder.provenance else None,
+        pa.chunked_array([p.info for p in parts], type=pa.string()) if builder.provenance else None,
+        _info_rows(parts)[sel] if builder.provenance else None,
     )
+
+
+def _info_rows(parts: list[_Chunk]) -> NDArray[np.int64]:
+    """For every row with a weight, its row among all parsed rows of the file."""
+    offsets = np.cumsum([0] + [p.n_rows for p in parts[:-1]])
+    return np.concatenate([p.info_rows + off for p, off in zip(parts, offsets, strict=True)])
 
 
 @dataclass
@@ -140,6 +147,7 @@ class _Chunk:
     dataset_names: list[str | None] = field(default_factory=list)
     dataset_codes: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
     info: pa.Array | None = None
+    info_rows: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
     rel_ids: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
     dataset_ids: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
 
@@ -172,10 +180,9 @@ def _work(data: bytes, line_offset: int, keep_info: bool) -> _Chunk:
     rel_names, rel_codes = _encode(rel_col)
     chunk = _Chunk(len(info), bad, invalid, texts, start_col.take(take), end_col.take(take), weights[rows],
                    rel_names, rel_codes[rows])  # fmt: skip
-    if keep_info:
-        names, codes = _encode(_dataset_names(info))
-        chunk.dataset_names, chunk.dataset_codes = names, codes[rows]
-        chunk.info = info.take(take)
+    if keep_info:  # records of every row stay as parsed; edges will point at their rows
+        chunk.dataset_names, chunk.dataset_codes = _encode(_dataset_names(info))
+        chunk.info, chunk.info_rows = info, rows
     return chunk
 
 

@@ -165,9 +165,11 @@ class GraphBuilder:
         self._weight = array("d")
         self._lang = array("h")  # language code per entity id (codes index _lang_names)
         self._lang_names: dict[str, int] = {"": 0}
-        self._dataset = array("h")
-        self._info: list[str] = []  # rows added one by one, since the last Arrow chunk
-        self._info_chunks: list[Any] = []  # Arrow string arrays and closed row lists, in edge order
+        self._dataset = array("h")  # dataset code per source row
+        self._info: list[str] = []  # source rows added one by one, since the last Arrow chunk
+        self._info_chunks: list[Any] = []  # Arrow string arrays and closed row lists, in order
+        self._info_base = 0  # source rows in the closed chunks
+        self._edge_rows = array("q")  # per edge: its source row
         self._datasets: dict[str, int] = {}
 
     def __len__(self) -> int:
@@ -234,19 +236,36 @@ class GraphBuilder:
         weights: NDArray[np.floating],
         datasets: NDArray[np.integer] | None = None,
         info: Any = None,
+        info_rows: NDArray[np.integer] | None = None,
     ) -> None:
-        """Append many edges at once (``info``: an Arrow string array aligned with the edges)."""
+        """Append many edges at once.
+
+        Args:
+            heads: Head entity ids, one per edge (likewise ``rels``, ``tails``, ``weights``).
+            rels: Relation ids.
+            tails: Tail entity ids.
+            weights: Weights.
+            datasets: Dataset code per source row of ``info``.
+            info: The source rows' records (an Arrow string array), when provenance is kept.
+            info_rows: Per edge, its row in ``info`` (``arange`` by default).
+        """
         self._head.frombytes(np.ascontiguousarray(heads, dtype=np.int32).tobytes())
         self._rel.frombytes(np.ascontiguousarray(rels, dtype=np.int32).tobytes())
         self._tail.frombytes(np.ascontiguousarray(tails, dtype=np.int32).tobytes())
         self._weight.frombytes(np.ascontiguousarray(weights, dtype=np.float64).tobytes())
         if self.provenance:
-            codes = datasets if datasets is not None else np.full(len(heads), -1)
+            if info is None:
+                info = [""] * len(heads)
+            codes = datasets if datasets is not None else np.full(len(info), -1)
             self._dataset.frombytes(np.ascontiguousarray(codes, dtype=np.int16).tobytes())
             if self._info:
                 self._info_chunks.append(self._info)
+                self._info_base += len(self._info)
                 self._info = []
-            self._info_chunks.append(info if info is not None else [""] * len(heads))
+            rows = np.arange(len(heads)) if info_rows is None else np.asarray(info_rows)
+            self._edge_rows.frombytes((rows.astype(np.int64) + self._info_base).tobytes())
+            self._info_chunks.append(info)
+            self._info_base += len(info)
 
     def relation(self, name: str) -> int:
         """Intern a relation (after relation aliasing) and return its id."""
@@ -264,6 +283,7 @@ class GraphBuilder:
         self._weight.append(weight)
         if self.provenance:
             self._dataset.append(self._datasets.setdefault(dataset, len(self._datasets)) if dataset else -1)
+            self._edge_rows.append(self._info_base + len(self._info))
             self._info.append(info)
 
     def appender(self) -> Callable[[int, int, int, float, str, str], None]:
@@ -278,7 +298,8 @@ class GraphBuilder:
                 weights(w)
 
             return add_plain
-        codes, datasets, infos = self._datasets, self._dataset.append, self._info.append
+        codes, datasets, rows = self._datasets, self._dataset.append, self._edge_rows.append
+        info_list, base = self._info, self._info_base
 
         def add_full(h: int, r: int, t: int, w: float, dataset: str, info: str) -> None:
             heads(h)
@@ -286,7 +307,8 @@ class GraphBuilder:
             tails(t)
             weights(w)
             datasets(codes.setdefault(dataset, len(codes)) if dataset else -1)
-            infos(info)
+            rows(base + len(info_list))
+            info_list.append(info)
 
         return add_full
 
@@ -339,26 +361,33 @@ class GraphBuilder:
             return [x for c in chunks for x in c]
         import pyarrow as pa
 
-        arrays = [pa.array(c, type=pa.string()) if isinstance(c, list) else c for c in chunks]
-        return ArrowStrings(pa.chunked_array(arrays, type=pa.string()).combine_chunks())
+        arrays = []
+        for c in chunks:
+            if isinstance(c, list):
+                arrays.append(pa.array(c, type=pa.string()))
+            else:
+                arrays.extend(c.chunks if isinstance(c, pa.ChunkedArray) else [c])
+        return ArrowStrings(pa.chunked_array(arrays, type=pa.string()))
 
     def _merged_provenance(
         self, order: NDArray[np.int64], first: NDArray[np.bool_], keep: NDArray[np.int64]
     ) -> Provenance:
         dataset = np.frombuffer(self._dataset, dtype=np.int16).copy()
+        source_row = np.frombuffer(self._edge_rows, dtype=np.int64)
         everything = self._all_info()
         merged: dict[int, str] = {}
         if not first.all():  # union the records of each merged group, in weight order, without repeats
             group = np.cumsum(first) - 1
             size = np.bincount(group)
             multi = size[group] > 1
-            texts = _take_strings(everything, order[multi])[:]
+            members_rows = source_row[order[multi]]
+            texts = _take_strings(everything, members_rows)[:]
             for _, members in itertools.groupby(
-                zip(group[multi].tolist(), order[multi].tolist(), texts, strict=True), key=lambda x: x[0]
+                zip(group[multi].tolist(), members_rows.tolist(), texts, strict=True), key=lambda x: x[0]
             ):
                 rows = list(members)
                 merged[rows[0][1]] = "\n".join(dict.fromkeys(t for _, _, t in rows if t))
-        return Provenance(list(self._datasets), dataset, everything, keep.astype(np.int64), merged)
+        return Provenance(list(self._datasets), dataset, everything, source_row[keep].copy(), merged)
 
 
 class KnowledgeGraph:

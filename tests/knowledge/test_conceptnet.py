@@ -204,3 +204,22 @@ def test_line_numbers_across_chunks(tmp_path: Path, monkeypatch: pytest.MonkeyPa
     truly_bad = {n for n, line in enumerate(lines, start=1) if "three" in line or '"w"' in line}
     reported = {int(x.split(":")[1]) for x in arrow.first_bad}
     assert len(reported) == 5 and reported <= truly_bad
+
+
+def test_provenance_same_from_both_readers(knowledge_data_dir: Path) -> None:
+    path = knowledge_data_dir / "conceptnet5_testdata" / "conceptnet4_flat_0.csv"
+    graphs = []
+    for fast in (True, False):
+        b = GraphBuilder()
+        if fast:
+            assert read_conceptnet_file(path, b, lang=None) is not None
+        else:
+            with open_text(path) as fh:
+                read_conceptnet(fh, b, lang=None)
+        graphs.append(b.build())
+    by_fact = [
+        {f: kg.provenance.of(e) for e, f in enumerate(kg.facts_of(range(kg.num_edges)))}  # type: ignore[union-attr]
+        for kg in graphs
+    ]
+    assert by_fact[0] == by_fact[1]
+    assert any(len(p["records"]) > 1 for p in by_fact[0].values())  # type: ignore[arg-type]
