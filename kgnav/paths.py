@@ -7,6 +7,7 @@ is read from ``$KGNAV_DATA`` or, by default, ``../shared/data`` beside the repos
 from __future__ import annotations
 
 import os
+import sys
 from pathlib import Path
 
 __all__ = ["REPO_ROOT", "data_root", "knowledge_root"]
@@ -21,6 +22,15 @@ def data_root() -> Path:
 
 
 def knowledge_root() -> Path:
-    """The shipped default knowledge base (the top-level ``knowledge/`` folder)."""
+    """The shipped default knowledge base.
+
+    ``$KGNAV_KNOWLEDGE`` if set, else the checkout's ``knowledge/`` folder, else (a non-editable
+    install) ``<prefix>/share/kgnav/knowledge``.
+    """
     env = os.environ.get("KGNAV_KNOWLEDGE")
-    return Path(env) if env else REPO_ROOT / "knowledge"
+    if env:
+        return Path(env)
+    checkout = REPO_ROOT / "knowledge"
+    if checkout.is_dir():
+        return checkout
+    return Path(sys.prefix) / "share" / "kgnav" / "knowledge"

@@ -66,7 +66,7 @@ def read_conceptnet_file(
             report.bad += int(chunk.bad.sum()) + len(chunk.invalid)
             if errors == "strict" and report.bad:
                 return None  # the row reader names the first bad line
-            skipped.extend(chunk.invalid)
+            skipped.extend(chunk.skipped)
             for line, columns in chunk.invalid_text[: 5 - len(report.first_bad)]:
                 report.first_bad.append(f"{source}:{line}: expected 5 tab-separated columns, found {columns}")
             if chunk.bad.any() and len(report.first_bad) < 5:
@@ -138,6 +138,7 @@ class _Chunk:
     n_rows: int
     bad: NDArray[np.bool_]
     invalid: list[int]
+    skipped: list[int]
     invalid_text: list[tuple[int, int]]
     starts: pa.Array
     ends: pa.Array
@@ -161,12 +162,15 @@ def _encode(column: pa.Array) -> tuple[list[str | None], NDArray[np.int64]]:
 
 def _work(data: bytes, line_offset: int, keep_info: bool) -> _Chunk:
     invalid: list[int] = []
+    skipped: list[int] = []
     texts: list[tuple[int, int]] = []
 
     def on_invalid(row: pcsv.InvalidRow) -> str:
         line = line_offset + int(row.number or 0)
-        invalid.append(line)
-        texts.append((line, row.actual_columns))
+        skipped.append(line)
+        if row.text.strip():  # a blank line is no bad row
+            invalid.append(line)
+            texts.append((line, row.actual_columns))
         return "skip"
 
     table = pcsv.read_csv(pa.py_buffer(data), read_options=_READ, parse_options=_parse_options(on_invalid),
@@ -178,7 +182,7 @@ def _work(data: bytes, line_offset: int, keep_info: bool) -> _Chunk:
     rows = np.flatnonzero(weight_ok)
     take = pa.array(rows)
     rel_names, rel_codes = _encode(rel_col)
-    chunk = _Chunk(len(info), bad, invalid, texts, start_col.take(take), end_col.take(take), weights[rows],
+    chunk = _Chunk(len(info), bad, invalid, skipped, texts, start_col.take(take), end_col.take(take), weights[rows],
                    rel_names, rel_codes[rows])  # fmt: skip
     if keep_info:  # records of every row stay as parsed; edges will point at their rows
         chunk.dataset_names, chunk.dataset_codes = _encode(_dataset_names(info))
