@@ -18,7 +18,7 @@ HERE = Path(__file__).resolve().parent
 
 def main(argv: list[str] | None = None) -> dict[str, float]:
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--connectivity", default=str(HERE / "data" / "connectivity"))
+    parser.add_argument("--connectivity", default=str(HERE / "data" / "toyhouse.json"))
     parser.add_argument("--scan", default=None, help="scan id (the first one by default)")
     args = parser.parse_args(argv)
 

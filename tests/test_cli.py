@@ -18,7 +18,7 @@ def kgnav(*args: str) -> subprocess.CompletedProcess[str]:
 
 def toy_args(toy_dir: Path, predictions: Path | None = None) -> list[str]:
     return [
-        "eval", "--connectivity", str(toy_dir / "connectivity"), "--annotations", str(toy_dir / "toy_r2r.json"),
+        "eval", "--connectivity", str(toy_dir / "toyhouse.json"), "--annotations", str(toy_dir / "toy_r2r.json"),
         "--predictions", str(predictions or toy_dir / "toy_predictions.json"),
     ]  # fmt: skip
 

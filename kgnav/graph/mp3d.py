@@ -53,8 +53,14 @@ def read_json(path: str | Path, *, what: str) -> Any:
 def load_connectivity(path: str | Path, name: str | None = None) -> NavGraph:
     """Load one ``<scan>_connectivity.json`` file as a :class:`NavGraph` named after its scan."""
     path = Path(path)
-    scan = name or path.name.removesuffix(SUFFIX)
+    scan = name or scan_id(path)
     return parse_connectivity(read_json(path, what="connectivity file"), name=scan, source=str(path))
+
+
+def scan_id(path: Path) -> str:
+    """The scan a connectivity file holds: its name without ``_connectivity.json`` (or ``.json``)."""
+    name = path.name
+    return name.removesuffix(SUFFIX) if name.endswith(SUFFIX) else name.removesuffix(".json")
 
 
 def parse_connectivity(records: object, *, name: str = "", source: str | None = None) -> NavGraph:
@@ -185,11 +191,12 @@ class MatterportScans(Mapping[str, NavGraph]):
     """The scans of a connectivity folder (or one file), loaded lazily by scan id and cached.
 
     Args:
-        path: A directory of ``<scan>_connectivity.json`` files, or one such file.
+        path: A directory of ``<scan>_connectivity.json`` files, or one connectivity file
+            (``<scan>_connectivity.json`` or ``<scan>.json``).
 
     Examples:
         >>> from kgnav.paths import REPO_ROOT
-        >>> scans = MatterportScans(REPO_ROOT / "examples" / "data" / "connectivity")
+        >>> scans = MatterportScans(REPO_ROOT / "examples" / "data" / "toyhouse.json")
         >>> list(scans), scans["toyhouse"].num_nodes
         (['toyhouse'], 9)
     """
@@ -197,7 +204,7 @@ class MatterportScans(Mapping[str, NavGraph]):
     def __init__(self, path: str | Path) -> None:
         root = Path(path)
         if root.is_file():
-            files = {root.name.removesuffix(SUFFIX): root}
+            files = {scan_id(root): root}
         elif root.is_dir():
             files = {p.name.removesuffix(SUFFIX): p for p in sorted(root.glob(f"*{SUFFIX}"))}
             if not files:

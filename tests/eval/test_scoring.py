@@ -67,7 +67,7 @@ def toy_episodes(scans: MatterportScans) -> list[Episode]:
 @settings(max_examples=40, deadline=None)
 @given(st.data(), st.sampled_from(["official", "duet"]))
 def test_batched_equals_scalar_on_toy(toy_dir: Path, data: st.DataObject, variant: str) -> None:
-    scans = MatterportScans(toy_dir / "connectivity")
+    scans = MatterportScans(toy_dir / "toyhouse.json")
     g = scans["toyhouse"]
     episodes = load_annotations(toy_dir / "toy_r2r.json")
     trajs = [data.draw(walks(g, g.index(ep.start))) for ep in episodes]
@@ -119,7 +119,7 @@ def test_reverie_success_uses_object_visibility(scans: MatterportScans, vln_dir:
 
 
 def test_bad_predictions_name_instr_and_step(toy_dir: Path) -> None:
-    scans = MatterportScans(toy_dir / "connectivity")
+    scans = MatterportScans(toy_dir / "toyhouse.json")
     episodes = load_annotations(toy_dir / "toy_r2r.json")
     scorer = Scorer(scans, source="preds.json")
     with pytest.raises(
@@ -135,7 +135,7 @@ def test_bad_predictions_name_instr_and_step(toy_dir: Path) -> None:
 
 
 def test_missing_and_strict(toy_dir: Path) -> None:
-    scans = MatterportScans(toy_dir / "connectivity")
+    scans = MatterportScans(toy_dir / "toyhouse.json")
     episodes = load_annotations(toy_dir / "toy_r2r.json")
     result = evaluate(scans, episodes, [Prediction("1_0", episodes[0].path)])
     assert result.summary["n"] == 1 and result.summary["missing"] == 2

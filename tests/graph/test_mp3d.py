@@ -74,7 +74,7 @@ def test_missing_paths(tmp_path: Path) -> None:
 
 
 def test_lazy_folder(toy_dir: Path) -> None:
-    scans = MatterportScans(toy_dir / "connectivity")
+    scans = MatterportScans(toy_dir / "toyhouse.json")
     assert list(scans) == ["toyhouse"]
     assert not scans._cache
     assert scans["toyhouse"].num_nodes == 9
