@@ -1,0 +1,136 @@
+"""SF-ODNav's image grid worlds as a Gymnasium environment.
+
+States are (cell, heading) with 1.5 m cells and four headings; actions are forward 1.5 m (0), turn
+left 90° (1), stay (2) and turn right 90° (3) (SF-ODNav Sec. III). Observations are the rendered
+image of the current state and of the goal state (target-driven navigation). Choosing "stay" ends
+the episode: success when within 3 cells of the goal in x and in y (SF-ODNav Sec. IV-A). A forward
+move into a cell that does not exist is invalid; as in the paper's evaluation it ends the episode as
+a failure (``invalid="fail"``), or, as its trajectory generation does, it is refused and the agent
+stays where it is (``invalid="stay"``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any, Literal
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+
+from kgnav.errors import ConfigError, UnknownComponent
+from kgnav.eval import metrics as M
+from kgnav.graph.grid import STAY, GridWorld, astar
+
+from .grid_images import GridImages, ImageConfig
+from .rewards import sfodnav_reward
+
+# SF-ODNav Sec. IV: environment 1 has 46 rows of 6-27 cells (592 cells, 2,368 states); rows 1-14 hold
+# 1,320 states and rows 15-46 hold 1,048 (Sec. IV-C), which these row lengths respect. Environment 2
+# has rows 1-30 of 27 cells and rows 31-32 of 16: 842 cells and 3,368 states by the row counts (the
+# paper's text says 844 / 3,376; we follow the row counts).
+ENV1_ROWS = (27, 26, 25, 25, 24, 24, 24, 23, 23, 23, 22, 22, 21, 21) + (9,) * 6 + (10, 6) + (8,) * 24
+ENV2_ROWS = (27,) * 30 + (16,) * 2
+LAYOUTS = {"env1": ENV1_ROWS, "env2": ENV2_ROWS}
+
+
+def layout(name: str) -> GridWorld:
+    """SF-ODNav environment ``"env1"`` or ``"env2"`` as a :class:`GridWorld`."""
+    if name not in LAYOUTS:
+        raise UnknownComponent("grid layout", name, LAYOUTS)
+    return GridWorld(LAYOUTS[name], name=name)
+
+
+class GridNavEnv(gym.Env[dict[str, NDArray[np.uint8]], np.int64]):
+    """Target-driven navigation on an image grid world.
+
+    Args:
+        world: A :class:`GridWorld` or a layout name (``"env1"``, ``"env2"``).
+        max_steps: Step limit.
+        invalid: ``"fail"`` (paper evaluation) or ``"stay"``.
+        images: Image size and dressing.
+        scene_seed: Seeds the rendered world (terrain, landmarks, lighting).
+        render_mode: ``"rgb_array"`` returns the current image.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 4}  # noqa: RUF012
+
+    def __init__(
+        self,
+        world: GridWorld | str = "env1",
+        max_steps: int = 100,
+        invalid: Literal["fail", "stay"] = "fail",
+        images: ImageConfig | None = None,
+        scene_seed: int = 0,
+        render_mode: str | None = None,
+    ) -> None:
+        if invalid not in ("fail", "stay"):
+            raise ConfigError("invalid", invalid, fix="use 'fail' or 'stay'")
+        self.world = layout(world) if isinstance(world, str) else world
+        self.max_steps, self.invalid, self.render_mode = max_steps, invalid, render_mode
+        self.images = GridImages(self.world, scene_seed, images)
+        shape = (self.images.cfg.height, self.images.cfg.width, 3)
+        self.observation_space = spaces.Dict({"image": spaces.Box(0, 255, shape, np.uint8),
+                                              "goal": spaces.Box(0, 255, shape, np.uint8)})  # fmt: skip
+        self.action_space = spaces.Discrete(4)
+        self.state = self.goal = self.start = 0
+        self.steps = 0
+        self.path: list[int] = []
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict[str, Any], dict[str, Any]]:
+        """New episode: ``options={"start": s, "goal": g}`` or seeded random states."""
+        super().reset(seed=seed)
+        options = options or {}
+        n = self.world.num_states
+        self.start = int(options.get("start", self.np_random.integers(n)))
+        self.goal = int(options.get("goal", self.np_random.integers(n)))
+        for name, value in (("start", self.start), ("goal", self.goal)):
+            if not 0 <= value < n:
+                raise ConfigError(name, value, fix=f"a state in 0..{n - 1}")
+        self.state, self.steps, self.path = self.start, 0, [self.start]
+        return self._obs(), self._info(False, False)
+
+    def step(self, action: np.int64 | int) -> tuple[dict[str, Any], float, bool, bool, dict[str, Any]]:
+        """Apply an action (see the module docstring)."""
+        a = int(action)
+        if not 0 <= a < 4:
+            raise ConfigError("action", a, fix="0 forward, 1 left, 2 stay, 3 right")
+        self.steps += 1
+        nxt = self.world.step(self.state, a)
+        invalid = nxt is None
+        terminated = a == STAY or (invalid and self.invalid == "fail")
+        if nxt is not None:
+            self.state = nxt
+            self.path.append(nxt)
+        reached = self.state == self.goal
+        terminated = terminated or reached
+        truncated = not terminated and self.steps >= self.max_steps
+        info = self._info(invalid, a == STAY or reached)
+        return self._obs(), sfodnav_reward(reached), terminated, truncated, info
+
+    def _obs(self) -> dict[str, NDArray[np.uint8]]:
+        return {"image": self.images(self.state).copy(), "goal": self.images(self.goal).copy()}
+
+    def _info(self, invalid: bool, stopped: bool) -> dict[str, Any]:
+        cell, goal = self.world.cell_of(self.state), self.world.cell_of(self.goal)
+        success = M.grid_success(cell, goal, stopped) if not (invalid and self.invalid == "fail") else 0.0
+        return {"state": self.state, "goal_state": self.goal, "cell": cell, "invalid": invalid,
+                "success": success, "steps": self.steps}  # fmt: skip
+
+    def optimal_steps(self) -> int:
+        """A* steps from the start to the goal state (the path-ratio reference)."""
+        return len(astar(self.world, self.start, self.goal)) - 1
+
+    def render(self) -> NDArray[np.uint8] | None:  # type: ignore[override]
+        """The current image (``render_mode="rgb_array"``)."""
+        return np.array(self.images(self.state)) if self.render_mode == "rgb_array" else None
+
+
+def all_pairs(world: GridWorld, rng: np.random.Generator, n: int | None = None) -> Sequence[tuple[int, int]]:
+    """(start, goal) pairs for SF-ODNav's all-pairs evaluation: all of them, or ``n`` drawn at random."""
+    s = world.num_states
+    if n is None:
+        return [(a, b) for a in range(s) for b in range(s) if a != b]
+    starts, goals = rng.integers(s, size=n), rng.integers(s, size=n)
+    return list(zip(starts.tolist(), goals.tolist(), strict=True))

@@ -1,0 +1,400 @@
+"""The graph navigation environment behind ``r2r``, ``reverie``, ``house`` and ``asknav``.
+
+Actions (one ``Discrete`` space): ``a < max_nodes`` moves to node ``a`` — a navigable neighbour, or any
+node of the explored map (visited or frontier; the global action space of DUET / AZHP), reached along
+the shortest path through visited nodes with every hop recorded; ``a == max_nodes`` stops;
+``a == max_nodes + 1 + j`` stops and names the object in slot ``j`` of ``observation["labels"]``
+(REVERIE grounding). An action that is not possible (an unexplored node, the current node, an empty
+slot) changes nothing, counts as a step and sets ``info["invalid"]``.
+
+Observation (``spaces.Dict``, padded to the task set's sizes; ``-1`` pads): current node index,
+position, heading, navigable neighbours with relative heading / elevation / distance, the visited and
+frontier masks of the explored map, the label ids seen here and from each neighbour (with seeded
+detector noise), the instruction (text and encoding), the step count and an action mask.
+"""
+
+from __future__ import annotations
+
+import heapq
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+
+from kgnav.errors import ConfigError
+from kgnav.eval import metrics as M
+from kgnav.text import TextEncoder, make_encoder
+
+from .rewards import azhp_low_level
+from .scene import Scene
+from .tasks import NavTask, TaskSet
+
+I64 = NDArray[np.int64]
+DUET_MAX_STEPS = 15
+"""DUET / AZHP: at most 15 global actions per episode (DUET's ``max_action_len``)."""
+ASKNAV_SUCCESS_RADIUS = 2.0
+"""VNLA / ASKNAV ``success_radius`` (m)."""
+
+
+@dataclass(frozen=True)
+class DetectorNoise:
+    """Seeded noise on the labels an agent sees.
+
+    Attributes:
+        miss_rate: Probability that a visible object is not reported.
+        confusion_rate: Probability that a reported object's label is replaced by a random label.
+    """
+
+    miss_rate: float = 0.0
+    confusion_rate: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("miss_rate", "confusion_rate"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ConfigError(name, getattr(self, name), fix="a probability in [0, 1]")
+
+
+@dataclass
+class _SceneTables:
+    """Per-scene arrays built once: padded neighbour tables, directions, labels, object slots."""
+
+    neighbours: I64  # (N, D) node ids, -1 pad
+    neighbours_pad: I64  # (N, D) node ids, N pad (indexes an all -1 row)
+    direction: NDArray[np.float32]  # (N, D, 3) absolute heading, elevation, distance
+    labels: I64  # (N + 1, L) label ids, -1 pad; last row all -1
+    slots: I64  # (N, L) object index per label slot, -1 pad
+    adjacency: list[list[tuple[int, float]]]
+    nbr_lists: list[I64]
+
+
+@dataclass
+class NavState:
+    """Everything about the running episode (what the teacher, the assistant and wrappers read)."""
+
+    scene: Scene
+    task: NavTask
+    goals: I64
+    goal_distance: NDArray[np.float64]  # (N,) shortest-path distance to the nearest goal
+    node: int
+    heading: float
+    visited: NDArray[np.int8]
+    frontier: NDArray[np.int8]
+    trajectory: list[int] = field(default_factory=list)
+    history: list[int] = field(default_factory=list)  # the node after each step (reset included)
+    steps: int = 0
+    labels: I64 | None = None  # noisy (N + 1, L) table for this episode
+    pred_objid: str | None = None
+    done: bool = False
+
+
+def _wrap(angle: NDArray[np.float32] | float) -> Any:
+    return (np.asarray(angle) + np.pi) % (2 * np.pi) - np.pi
+
+
+class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
+    """Navigation on a scene graph; see the module docstring.
+
+    Args:
+        tasks: Where episodes come from.
+        max_steps: Step limit (actions, not hops); 15 as DUET on real scans.
+        encoder: Text encoder (name or instance) for ``instruction_encoding``.
+        noise: Detector noise on labels.
+        success_radius: Metres within which stopping succeeds (R2R 3.0, ASKNAV 2.0); REVERIE and houses
+            succeed at viewpoints that see the target instead.
+        render_mode: ``"rgb_array"`` for :meth:`render`.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 2}  # noqa: RUF012
+
+    def __init__(
+        self,
+        tasks: TaskSet,
+        max_steps: int = DUET_MAX_STEPS,
+        encoder: TextEncoder | str = "hashing",
+        noise: DetectorNoise | None = None,
+        success_radius: float | None = None,
+        render_mode: str | None = None,
+    ) -> None:
+        if max_steps < 1:
+            raise ConfigError("max_steps", max_steps, fix="allow at least one step")
+        self.tasks, self.max_steps, self.render_mode = tasks, max_steps, render_mode
+        self.encoder = make_encoder(encoder) if isinstance(encoder, str) else encoder
+        self.noise = noise or DetectorNoise()
+        default_radius = ASKNAV_SUCCESS_RADIUS if tasks.kind == "asknav" else M.SUCCESS_DISTANCE
+        self.success_radius = default_radius if success_radius is None else success_radius
+        self.by_object = tasks.kind in ("reverie", "house")
+        n, d, o = tasks.max_nodes, tasks.max_degree, tasks.max_objects
+        self.label_index = {lab: k for k, lab in enumerate(tasks.labels)}
+        v = max(1, len(tasks.labels))
+        self.stop_action = n
+        self.action_space = spaces.Discrete(n + 1 + o)
+        inf = np.float32(np.inf)
+        self.observation_space = spaces.Dict({
+            "node": spaces.Discrete(n),
+            "position": spaces.Box(-inf, inf, (3,), np.float32),
+            "heading": spaces.Box(-np.pi, np.pi, (1,), np.float32),
+            "neighbours": spaces.Box(-1, n - 1, (d,), np.int64),
+            "neighbour_geometry": spaces.Box(-inf, inf, (d, 3), np.float32),
+            "visited": spaces.MultiBinary(n),
+            "frontier": spaces.MultiBinary(n),
+            "labels": spaces.Box(-1, v - 1, (o,), np.int64),
+            "neighbour_labels": spaces.Box(-1, v - 1, (d, o), np.int64),
+            "instruction": spaces.Text(tasks.max_instruction, min_length=0, charset=tasks.charset),
+            "instruction_encoding": spaces.Box(-1.0, 1.0, (self.encoder.dim,), np.float32),
+            "step": spaces.Discrete(max_steps + 1),
+            "action_mask": spaces.MultiBinary(n + 1 + o),
+        })  # fmt: skip
+        self._tables: dict[str, _SceneTables] = {}
+        self.state: NavState | None = None
+        self._encoding = np.zeros(self.encoder.dim, np.float32)
+        self._text = ""
+
+    # ------------------------------------------------------------------ episode
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict[str, Any], dict[str, Any]]:
+        """Start an episode: ``options={"episode": i}`` picks one, otherwise the seeded RNG does."""
+        super().reset(seed=seed)
+        index = (options or {}).get("episode")
+        if index is None:
+            index = int(self.np_random.integers(len(self.tasks)))
+        scene, task = self.tasks.get(int(index))
+        tables = self._scene_tables(scene)
+        g = scene.graph
+        goals = np.array(sorted(g.index_of[v] for v in task.episode.goal_viewpoints if v in g.index_of), np.int64)
+        n = self.tasks.max_nodes
+        start = g.index_of[task.episode.start]
+        self.state = s = NavState(
+            scene, task, goals, g.distances[:, goals].min(axis=1), start, float(task.episode.heading),
+            np.zeros(n, np.int8), np.zeros(n, np.int8), labels=self._noisy_labels(tables),
+        )  # fmt: skip
+        self._text = task.episode.instruction[: self.tasks.max_instruction]
+        self._text = "".join(c if c in self.observation_space["instruction"].character_set else " " for c in self._text)
+        self._encoding = np.clip(self.encoder.encode([task.episode.instruction])[0], -1.0, 1.0)
+        s.trajectory.append(start)
+        s.history.append(start)
+        self._visit(start, tables)
+        return self._observation(tables), self._info(tables, invalid=False, previous=float(s.goal_distance[start]))
+
+    def step(self, action: np.int64 | int) -> tuple[dict[str, Any], float, bool, bool, dict[str, Any]]:
+        """Take one action; see the module docstring."""
+        s = self.state
+        if s is None or s.done:
+            raise ConfigError("step", "called before reset or after the episode ended", fix="call reset() first")
+        tables = self._tables[s.scene.scan]
+        a = int(action)
+        previous_node, previous, hops = s.node, float(s.goal_distance[s.node]), len(s.trajectory)
+        invalid, stopped = False, False
+        if a < self.stop_action:
+            invalid = not self._move(a, tables)
+        else:
+            stopped = True
+            if a > self.stop_action:
+                slot = a - self.stop_action - 1
+                obj = int(tables.slots[s.node, slot]) if slot < tables.slots.shape[1] else -1
+                if obj < 0 or s.labels is None or s.labels[s.node, slot] < 0:
+                    invalid = True
+                else:
+                    s.pred_objid = s.scene.objects[obj].obj_id
+        s.steps += 1
+        s.history.append(s.node)
+        truncated = not stopped and s.steps >= self.max_steps
+        s.done = stopped or truncated
+        info = self._info(tables, invalid, previous, stopped=stopped, left=previous_node)
+        info["moved"] = M.trajectory_length(s.scene.graph.distances, s.trajectory[hops - 1 :])
+        reward = azhp_low_level(previous, info["distance"], stopped, info["success"], info["passed_goal"])
+        return self._observation(tables), reward, stopped, truncated, info
+
+    # ------------------------------------------------------------------ moves
+    def _move(self, target: int, tables: _SceneTables) -> bool:
+        s = self.state
+        assert s is not None
+        n = s.scene.graph.num_nodes
+        if target >= n or target == s.node or not (s.visited[target] or s.frontier[target]):
+            return False
+        path = [target] if target in tables.nbr_lists[s.node].tolist() else self.explored_path(s.node, target)
+        if not path:
+            return False
+        pos = s.scene.graph.pos
+        for hop in path:
+            step = pos[hop] - pos[s.node]
+            s.heading = float(np.arctan2(step[0], step[1]))
+            s.node = hop
+            s.trajectory.append(hop)
+            self._visit(hop, tables)
+        return True
+
+    def explored_path(self, source: int, target: int) -> list[int]:
+        """Shortest path (excluding ``source``) to an explored node, through visited nodes only."""
+        s = self.state
+        assert s is not None
+        adjacency, visited = self._tables[s.scene.scan].adjacency, s.visited
+        best = {source: 0.0}
+        parent: dict[int, int] = {}
+        heap = [(0.0, source)]
+        while heap:
+            d, u = heapq.heappop(heap)
+            if u == target:
+                break
+            if d > best[u] or (u != source and not visited[u]):
+                continue
+            for v, w in adjacency[u]:
+                nd = d + w
+                if (visited[v] or v == target) and nd < best.get(v, np.inf):
+                    best[v], parent[v] = nd, u
+                    heapq.heappush(heap, (nd, v))
+        if target not in parent:
+            return []
+        path = [target]
+        while path[-1] in parent and parent[path[-1]] != source:
+            path.append(parent[path[-1]])
+        return path[::-1]
+
+    def _visit(self, node: int, tables: _SceneTables) -> None:
+        s = self.state
+        assert s is not None
+        if not s.visited[node]:
+            s.visited[node] = 1
+            s.frontier[node] = 0
+            nbrs = tables.nbr_lists[node]
+            s.frontier[nbrs[s.visited[nbrs] == 0]] = 1
+
+    # ------------------------------------------------------------------ observation and info
+    def _observation(self, tables: _SceneTables) -> dict[str, Any]:
+        s = self.state
+        assert s is not None and s.labels is not None
+        node = s.node
+        geometry = tables.direction[node].copy()
+        geometry[:, 0] = _wrap(geometry[:, 0] - s.heading)
+        geometry[tables.neighbours[node] < 0] = 0.0
+        labels = s.labels[node]
+        mask = np.concatenate([s.visited | s.frontier, [1], labels >= 0]).astype(np.int8)
+        mask[node] = 0
+        return {
+            "node": node,
+            "position": s.scene.graph.pos[node].astype(np.float32),
+            "heading": np.array([_wrap(s.heading)], np.float32),
+            "neighbours": tables.neighbours[node].copy(),
+            "neighbour_geometry": geometry,
+            "visited": s.visited.copy(),
+            "frontier": s.frontier.copy(),
+            "labels": labels.copy(),
+            "neighbour_labels": s.labels[tables.neighbours_pad[node]],
+            "instruction": self._text,
+            "instruction_encoding": self._encoding.copy(),
+            "step": s.steps,
+            "action_mask": mask,
+        }
+
+    def at_goal(self, node: int) -> bool:
+        """Whether stopping at ``node`` succeeds."""
+        s = self.state
+        assert s is not None
+        if self.by_object:
+            return bool(np.isin(node, s.goals))
+        d = float(s.goal_distance[node])
+        return d <= self.success_radius if self.tasks.kind == "asknav" else d < self.success_radius
+
+    def _info(self, tables: _SceneTables, invalid: bool, previous: float, stopped: bool = False,
+              left: int | None = None) -> dict[str, Any]:  # fmt: skip
+        s = self.state
+        assert s is not None
+        g = s.scene.graph
+        distance = float(s.goal_distance[s.node])
+        success = self.at_goal(s.node)
+        info: dict[str, Any] = {
+            "viewpoint": g.ids[s.node], "distance": distance, "previous_distance": previous, "invalid": invalid,
+            "success": success, "stopped": stopped, "hops": len(s.trajectory) - 1,
+            "passed_goal": bool(left is not None and not stopped and s.node != left and self.at_goal(left)),
+            "room": s.scene.node_rooms[s.node] if s.scene.node_rooms else None,
+        }  # fmt: skip
+        if s.done:
+            info["metrics"] = self.episode_metrics()
+            info["prediction"] = self.prediction()
+        return info
+
+    def episode_metrics(self) -> dict[str, float]:
+        """The episode's metrics so far (kgnav.eval.metrics definitions)."""
+        s = self.state
+        assert s is not None
+        ep, g = s.task.episode, s.scene.graph
+        dist, traj = g.distances, s.trajectory
+        tl = M.trajectory_length(dist, traj)
+        start = traj[0]
+        final = traj[-1]
+        shortest = float(dist[start, g.index_of[ep.goal]])
+        succ = float(self.at_goal(final)) if s.done else 0.0
+        out = {"tl": tl, "ne": float(s.goal_distance[final]), "sr": succ, "spl": M.spl(succ, shortest, tl),
+               "osr": float(any(self.at_goal(v) for v in traj)), "steps": float(s.steps)}  # fmt: skip
+        if self.by_object:
+            out["rgs"] = M.rgs(s.pred_objid, ep.obj_id)
+            out["rgspl"] = M.spl(out["rgs"], shortest, tl)
+        if s.task.kind == "asknav" and s.scene.node_rooms:
+            out["rsr"] = M.room_success(s.scene.node_rooms[final], s.task.room)
+        return out
+
+    def prediction(self) -> dict[str, Any]:
+        """The episode's answer in the format ``kgnav eval`` reads."""
+        s = self.state
+        assert s is not None
+        ids = s.scene.graph.ids
+        out: dict[str, Any] = {"instr_id": s.task.episode.instr_id, "trajectory": [[ids[v], 0, 0] for v in s.trajectory]}
+        if self.by_object:
+            out["pred_objid"] = s.pred_objid
+        return out
+
+    # ------------------------------------------------------------------ tables
+    def _scene_tables(self, scene: Scene) -> _SceneTables:
+        tables = self._tables.get(scene.scan)
+        if tables is None:
+            if len(self._tables) > 16:
+                self._tables.clear()
+            tables = self._tables[scene.scan] = self._build_tables(scene)
+        return tables
+
+    def _build_tables(self, scene: Scene) -> _SceneTables:
+        g, d, o = scene.graph, self.tasks.max_degree, self.tasks.max_objects
+        n = g.num_nodes
+        nbr = np.full((n, d), -1, np.int64)
+        direction = np.zeros((n, d, 3), np.float32)
+        adjacency: list[list[tuple[int, float]]] = []
+        nbr_lists = []
+        for i in range(n):
+            lo, hi = g.indptr[i], g.indptr[i + 1]
+            js, ws = g.indices[lo:hi].astype(np.int64), g.weights[lo:hi]
+            nbr_lists.append(js)
+            adjacency.append(list(zip(js.tolist(), ws.tolist(), strict=True)))
+            nbr[i, : js.size] = js
+            delta = g.pos[js] - g.pos[i]
+            flat = np.hypot(delta[:, 0], delta[:, 1])
+            direction[i, : js.size] = np.column_stack([np.arctan2(delta[:, 0], delta[:, 1]), np.arctan2(delta[:, 2], flat), ws])
+        labels = np.full((n + 1, o), -1, np.int64)
+        slots = np.full((n, o), -1, np.int64)
+        for i, objs in enumerate(scene.visible):
+            ks = objs[:o]
+            slots[i, : ks.size] = ks
+            labels[i, : ks.size] = [self.label_index.get(scene.objects[k].name, -1) for k in ks.tolist()]
+        pad = np.where(nbr < 0, n, nbr)
+        return _SceneTables(nbr, pad, direction, labels, slots, adjacency, nbr_lists)
+
+    def _noisy_labels(self, tables: _SceneTables) -> I64:
+        labels = tables.labels
+        if self.noise.miss_rate == 0 and self.noise.confusion_rate == 0:
+            return labels
+        rng = np.random.default_rng(self.np_random.integers(2**63))
+        noisy = labels.copy()
+        real = noisy >= 0
+        noisy[real & (rng.random(noisy.shape) < self.noise.miss_rate)] = -1
+        confuse = (noisy >= 0) & (rng.random(noisy.shape) < self.noise.confusion_rate)
+        noisy[confuse] = rng.integers(0, max(1, len(self.tasks.labels)), int(confuse.sum()))
+        return noisy
+
+    def render(self) -> NDArray[np.uint8] | None:  # type: ignore[override]
+        """A top-down picture of the scene and the trajectory so far (``render_mode="rgb_array"``)."""
+        if self.render_mode != "rgb_array" or self.state is None:
+            return None
+        from .render import scene_image
+
+        s = self.state
+        return scene_image(s.scene, s.trajectory, goals=s.goals.tolist())

@@ -1,0 +1,312 @@
+"""Task sets: where episodes come from. Real scans (R2R, REVERIE), procedural houses, ASKNAV.
+
+A task set answers ``len`` and ``get(i) -> (Scene, NavTask)``, and fixes the sizes that make an
+environment's spaces fixed (most nodes, highest degree, most objects a viewpoint sees, label vocabulary).
+Episode ``i`` of a house task set is the same for a given seed whoever asks, in whatever order.
+"""
+
+from __future__ import annotations
+
+import string
+from abc import ABC, abstractmethod
+from collections import OrderedDict
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from kgnav.datasets.vln import Episode, ObjectIndex, load_annotations, load_objects
+from kgnav.errors import ConfigError, DataNotFound
+from kgnav.graph import NavGraph
+from kgnav.graph.mp3d import MatterportScans
+
+from .house import HouseGenerator, HousePriors, shortest_hops
+from .scene import Scene, SceneObject, scene_from_reverie
+
+TaskKind = str  # "r2r" | "reverie" | "house" | "asknav"
+CHARSET = string.ascii_letters + string.digits + " .,;:!?'\"-()/&"
+
+
+@dataclass(frozen=True)
+class NavTask:
+    """One episode and what an environment needs beyond the :class:`~kgnav.datasets.vln.Episode`.
+
+    Attributes:
+        episode: Instruction, path, goal viewpoints, target object.
+        kind: ``"r2r"``, ``"reverie"``, ``"house"`` or ``"asknav"``.
+        target: Target object class (houses, ASKNAV), for reports; never shown to an agent.
+        room: Goal room type (ASKNAV).
+    """
+
+    episode: Episode
+    kind: TaskKind
+    target: str | None = None
+    room: str | None = None
+
+
+class TaskSet(ABC):
+    """Episodes over scenes, with the sizes that fix an environment's spaces."""
+
+    kind: TaskKind
+    max_nodes: int
+    max_degree: int
+    max_objects: int
+    labels: tuple[str, ...]
+    max_instruction: int = 512
+    charset: str = CHARSET
+
+    @abstractmethod
+    def __len__(self) -> int: ...
+
+    @abstractmethod
+    def get(self, i: int) -> tuple[Scene, NavTask]:
+        """Scene and task of episode ``i``."""
+
+    @abstractmethod
+    def graphs(self, indices: Sequence[int]) -> dict[str, NavGraph]:
+        """The graphs of the scenes of episodes ``indices``, by scan id (what ``kgnav eval`` needs)."""
+
+    def check_index(self, i: int) -> int:
+        if not 0 <= i < len(self):
+            raise ConfigError("episode", i, fix=f"choose an episode in 0..{len(self) - 1}")
+        return i
+
+
+class ScanTasks(TaskSet):
+    """R2R or REVERIE episodes on real Matterport3D connectivity graphs.
+
+    Args:
+        connectivity: Folder of ``<scan>_connectivity.json`` files (or a loaded :class:`MatterportScans`).
+        annotations: R2R / REVERIE annotation file, or parsed episodes.
+        objects: REVERIE objects-by-viewpoint file or index (needed for REVERIE goals and labels).
+        kind: ``"r2r"`` or ``"reverie"``; read from the annotations when omitted.
+    """
+
+    def __init__(
+        self,
+        connectivity: str | Path | Mapping[str, NavGraph],
+        annotations: str | Path | Sequence[Episode],
+        objects: str | Path | ObjectIndex | None = None,
+        kind: TaskKind | None = None,
+    ) -> None:
+        self.scans = connectivity if isinstance(connectivity, Mapping) else MatterportScans(connectivity)
+        self.objects = load_objects(objects) if isinstance(objects, str | Path) else objects
+        if isinstance(annotations, str | Path):
+            episodes = load_annotations(annotations, objects=self.objects)
+        else:
+            episodes = list(annotations)
+        self.episodes = [e for e in episodes if e.scan in self.scans]
+        if not self.episodes:
+            raise DataNotFound(str(annotations), what="episodes on the given scans", fix="check --connectivity")
+        self.kind = kind or self.episodes[0].task
+        if self.kind == "reverie" and self.objects is None:
+            raise ConfigError("objects", None, fix="REVERIE needs the objects-by-viewpoint file (--objects)")
+        used = sorted({e.scan for e in self.episodes})
+        self.max_nodes = max(self.scans[s].num_nodes for s in used)
+        self.max_degree = max(int(self.scans[s].degree().max()) for s in used)
+        names: set[str] = set()
+        most = 1
+        if self.objects is not None:
+            for scan in used:
+                for rows in self.objects.by_viewpoint.get(scan, {}).values():
+                    most = max(most, len(rows))
+                    names.update(n.replace("#", " ").replace("_", " ").strip() for _, n, _ in rows)
+        self.max_objects = most
+        self.labels = tuple(sorted(names))
+        self.max_instruction = max(len(e.instruction) for e in self.episodes)
+        self.charset = "".join(sorted(set(CHARSET).union(*(e.instruction for e in self.episodes))))
+        self._scenes: dict[str, Scene] = {}
+
+    def __len__(self) -> int:
+        return len(self.episodes)
+
+    def scene(self, scan: str) -> Scene:
+        """The scene of ``scan`` (built once)."""
+        if scan not in self._scenes:
+            self._scenes[scan] = scene_from_reverie(self.scans[scan], self.objects, scan)
+        return self._scenes[scan]
+
+    def get(self, i: int) -> tuple[Scene, NavTask]:
+        ep = self.episodes[self.check_index(i)]
+        return self.scene(ep.scan), NavTask(ep, self.kind)
+
+    def graphs(self, indices: Sequence[int]) -> dict[str, NavGraph]:
+        return {s: self.scans[s] for s in sorted({self.episodes[i].scan for i in indices})}
+
+
+HOUSE_TEMPLATES = (
+    "Go to the {room} and bring me the {thing}.",
+    "Find the {thing} in the {room}.",
+    "Walk into the {room} and look for the {thing}.",
+    "Head to the {room} and stop next to the {thing}.",
+)
+RELATION_TEMPLATES = ("Go to the {room} and bring me the {thing} {rel} the {other}.",)
+
+
+class HouseTasks(TaskSet):
+    """Find-the-object episodes on procedural houses (REVERIE-style: stop where the object is visible, name it).
+
+    Episode ``i`` lies in house ``i // per_house``; houses and episodes follow from ``seed`` alone.
+
+    Args:
+        seed: Seed of the whole set.
+        episodes: Number of episodes.
+        per_house: Episodes per house.
+        generator: House generator (shipped knowledge, default config when omitted).
+        max_hops: Longest allowed shortest path (edges) start → goal, so that every episode fits the
+            environment's step limit.
+        max_nodes: Largest house the spaces admit.
+    """
+
+    kind = "house"
+    max_degree = 24
+    max_objects = 32
+
+    def __init__(
+        self,
+        seed: int = 0,
+        episodes: int = 100,
+        per_house: int = 10,
+        generator: HouseGenerator | None = None,
+        max_hops: int = 30,
+        max_nodes: int = 512,
+    ) -> None:
+        if episodes < 1 or per_house < 1:
+            raise ConfigError("episodes", episodes, fix="ask for at least one episode and one per house")
+        self.seed, self.n, self.per_house, self.max_hops, self.max_nodes = seed, episodes, per_house, max_hops, max_nodes
+        self.generator = generator or HouseGenerator()
+        self.labels = tuple(sorted(set(self.generator.priors.objects)))
+        self.max_instruction = 200
+        self._houses: OrderedDict[int, Scene] = OrderedDict()
+
+    def __len__(self) -> int:
+        return self.n
+
+    def house(self, h: int) -> Scene:
+        """House ``h`` of this set (the last few are cached)."""
+        scene = self._houses.get(h)
+        if scene is None:
+            scene = self.generator.generate(seed=self.seed * 1_000_003 + h, scan=f"house{self.seed}-{h}")
+            if scene.graph.num_nodes > self.max_nodes or int(scene.graph.degree().max()) > self.max_degree:
+                raise ConfigError("max_nodes", self.max_nodes, fix=f"house {h} has {scene.graph.num_nodes} nodes")
+            self._houses[h] = scene
+            if len(self._houses) > 4:
+                self._houses.popitem(last=False)
+        return scene
+
+    def get(self, i: int) -> tuple[Scene, NavTask]:
+        h = self.check_index(i) // self.per_house
+        scene = self.house(h)
+        rng = np.random.default_rng([self.seed, h, i % self.per_house])
+        return scene, self._task(scene, rng, i)
+
+    def _task(self, scene: Scene, rng: np.random.Generator, i: int) -> NavTask:
+        g, rooms = scene.graph, scene.node_rooms or ()
+        candidates = [k for k, seen in enumerate(scene.seen_from) if seen.size]
+        for _ in range(100):
+            k = candidates[int(rng.integers(len(candidates)))]
+            obj = scene.objects[k]
+            starts = [v for v in range(g.num_nodes) if rooms[v] != obj.room]
+            start = starts[int(rng.integers(len(starts)))] if starts else 0
+            goals = scene.seen_from[k].tolist()
+            hops = shortest_hops(g, start, goals)
+            if 0 < hops <= self.max_hops:
+                break
+        nearest = min(goals, key=lambda v: g.distances[start, v])
+        path = tuple(g.ids[v] for v in g.shortest_path_indices(start, nearest))
+        instruction = self._instruction(scene, obj, rng)
+        ep = Episode(f"{scene.scan}-{i}_0", scene.scan, path, instruction, float(rng.uniform(-np.pi, np.pi)),
+                     "reverie", tuple(g.ids[v] for v in goals), obj.obj_id)  # fmt: skip
+        return NavTask(ep, self.kind, target=obj.name, room=obj.room)
+
+    def _instruction(self, scene: Scene, obj: SceneObject, rng: np.random.Generator) -> str:
+        thing = f"{obj.colour} {obj.name}" if obj.colour else obj.name
+        if obj.relations and rng.random() < 0.5:
+            rel, other = obj.relations[int(rng.integers(len(obj.relations)))]
+            template = RELATION_TEMPLATES[0]
+            other_name = scene.objects[scene.object_index[other]].name
+            return template.format(room=obj.room, thing=thing, rel=rel, other=other_name)
+        return HOUSE_TEMPLATES[int(rng.integers(len(HOUSE_TEMPLATES)))].format(room=obj.room, thing=thing)
+
+    def graphs(self, indices: Sequence[int]) -> dict[str, NavGraph]:
+        out = {}
+        for h in sorted({i // self.per_house for i in indices}):
+            scene = self.house(h)
+            out[scene.scan] = scene.graph
+        return out
+
+    def scenes(self, indices: Sequence[int]) -> list[Scene]:
+        """The distinct scenes of episodes ``indices``."""
+        return [self.house(h) for h in sorted({i // self.per_house for i in indices})]
+
+
+def hanna_vocabulary(root: Path) -> tuple[list[str], dict[str, str]] | None:
+    """ASKNAV's 289 object labels and room names from ``vnla_hanna_labels`` (None when absent).
+
+    Returns:
+        The object labels and a map from kgnav room type to the ASKNAV room name that names it
+        ("laundry room" -> "laundryroom or mudroom" is matched with spaces removed).
+    """
+    objects_file, regions_file = root / "accepted_objects.txt", root / "region_label.txt"
+    if not (objects_file.is_file() and regions_file.is_file()):
+        return None
+    objects = [line.strip() for line in objects_file.read_text().splitlines() if line.strip()]
+    names = {}
+    for line in regions_file.read_text().splitlines():
+        if "=" in line and not line.strip().startswith("'-'"):
+            name = line.split("=", 1)[1].strip().split("(")[0].strip()
+            for alternative in name.split(" or "):
+                names[alternative.replace(" ", "")] = name
+    return objects, names
+
+
+class AskNavTasks(HouseTasks):
+    """ASKNAV-style "Find [O] in [R]" episodes on procedural houses.
+
+    Goals are the viewpoints nearest each instance of class O in rooms of type R; success is stopping
+    within :data:`ASKNAV_SUCCESS_RADIUS` of one (VNLA ``success_radius`` 2.0).
+
+    Args:
+        labels_dir: ``vnla_hanna_labels`` folder; its 289-object vocabulary is used (the objects the
+            knowledge graph can place) when present, the shipped knowledge base's otherwise.
+        seed, episodes, per_house, max_hops: As :class:`HouseTasks`.
+    """
+
+    kind = "asknav"
+
+    def __init__(
+        self,
+        seed: int = 0,
+        episodes: int = 100,
+        per_house: int = 10,
+        labels_dir: Path | None = None,
+        max_hops: int = 24,
+        generator: HouseGenerator | None = None,
+    ) -> None:
+        vocab = hanna_vocabulary(labels_dir) if labels_dir is not None else None
+        self.room_names: dict[str, str] = {}
+        if generator is None and vocab is not None:
+            priors = HousePriors(objects=vocab[0])
+            generator = HouseGenerator(priors)
+            self.room_names = {r: vocab[1].get(r.replace(" ", ""), r) for r in priors.rooms}
+        super().__init__(seed, episodes, per_house, generator, max_hops)
+        self.vocabulary_source = "vnla_hanna_labels" if vocab is not None else "shipped knowledge"
+
+    def _task(self, scene: Scene, rng: np.random.Generator, i: int) -> NavTask:
+        g, rooms = scene.graph, scene.node_rooms or ()
+        pairs = sorted({(o.name, o.room or "") for o in scene.objects if o.node >= 0})
+        for _ in range(100):
+            name, room = pairs[int(rng.integers(len(pairs)))]
+            goals = sorted({o.node for o in scene.objects if o.name == name and o.room == room})
+            starts = [v for v in range(g.num_nodes) if rooms[v] != room]
+            start = starts[int(rng.integers(len(starts)))] if starts else 0
+            if 0 < shortest_hops(g, start, goals) <= self.max_hops:
+                break
+        nearest = min(goals, key=lambda v: g.distances[start, v])
+        path = tuple(g.ids[v] for v in g.shortest_path_indices(start, nearest))
+        article = "an" if name[0] in "aeiou" else "a"
+        text = f"Find {article} {name} in the {self.room_names.get(room, room)}."
+        ep = Episode(f"{scene.scan}-{i}_0", scene.scan, path, text, float(rng.uniform(-np.pi, np.pi)), "r2r",
+                     tuple(g.ids[v] for v in goals))  # fmt: skip
+        return NavTask(ep, self.kind, target=name, room=room)

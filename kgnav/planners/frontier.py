@@ -1,0 +1,73 @@
+"""Greedy frontier exploration: an unvisited neighbour if there is one, else the nearest frontier node.
+
+It stops as soon as the instruction's target label is visible (naming that object) and steps
+towards a neighbour from which it is visible.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from kgnav.envs import GraphNavEnv
+
+from .base import ExploredMap, InstructionParser, Obs, Planner, stop_with
+
+
+class FrontierPlanner(Planner):
+    """Greedy exploration; see the module docstring."""
+
+    name = "frontier"
+
+    def __init__(self) -> None:
+        self._parsers: dict[int, InstructionParser] = {}
+
+    def parser(self, env: GraphNavEnv) -> InstructionParser:
+        """The instruction parser for an environment's vocabulary (built once per environment)."""
+        key = id(env.tasks)
+        if key not in self._parsers:
+            self._parsers[key] = InstructionParser(env.tasks.labels, self.rooms(env))
+        return self._parsers[key]
+
+    def rooms(self, env: GraphNavEnv) -> list[str]:
+        """Room types the instructions may mention."""
+        priors = getattr(getattr(env.tasks, "generator", None), "priors", None)
+        return list(priors.rooms) if priors is not None else []
+
+    def reset(self, env: GraphNavEnv, observation: Obs, info: dict[str, Any], seed: int | None = None) -> None:
+        super().reset(env, observation, info, seed)
+        self.map = ExploredMap(env.tasks.max_nodes, env.tasks.max_objects)
+        self.targets, self.room_cues = self.parser(env).parse(observation["instruction"])
+        self.targets = self.targets[:1]
+
+    def act(self, observation: Obs, info: dict[str, Any]) -> int:
+        self.map.update(observation)
+        stop = stop_with(self.env, observation, self.targets)
+        if stop is not None:
+            return stop
+        toward = self._toward_target(observation)
+        if toward is not None:
+            return toward
+        frontier = np.flatnonzero(observation["frontier"])
+        if frontier.size == 0:
+            return self.env.stop_action
+        return self.choose(observation, frontier)
+
+    def _toward_target(self, obs: Obs) -> int | None:
+        if not self.targets:
+            return None
+        nbrs, labels = obs["neighbours"], obs["neighbour_labels"]
+        for j in range(nbrs.size):
+            if nbrs[j] >= 0 and np.isin(self.targets, labels[j]).any():
+                return int(nbrs[j])
+        return None
+
+    def choose(self, obs: Obs, frontier: NDArray[np.int64]) -> int:
+        """The frontier node to go to: an unvisited neighbour first, else the nearest."""
+        nbrs = obs["neighbours"]
+        local = nbrs[(nbrs >= 0)]
+        local = local[obs["frontier"][local] == 1]
+        node = int(obs["node"])
+        return self.map.nearest(node, local if local.size else frontier)

@@ -1,0 +1,32 @@
+"""The random planner: a uniformly random navigable neighbour, or stop (naming a random visible object)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from .base import Obs, Planner
+
+
+class RandomPlanner(Planner):
+    """Uniform over the navigable neighbours and stop.
+
+    Args:
+        min_steps: Steps before stopping is allowed (0: stop is one choice among the neighbours).
+    """
+
+    name = "random"
+
+    def __init__(self, min_steps: int = 0) -> None:
+        self.min_steps = min_steps
+
+    def act(self, observation: Obs, info: dict[str, Any]) -> int:
+        nbrs = observation["neighbours"]
+        nbrs = nbrs[nbrs >= 0]
+        can_stop = int(observation["step"]) >= self.min_steps
+        k = int(self.rng.integers(nbrs.size + int(can_stop)))
+        if k < nbrs.size:
+            return int(nbrs[k])
+        slots = np.flatnonzero(observation["labels"] >= 0)
+        return self.env.stop_action + (1 + int(self.rng.choice(slots)) if slots.size else 0)
