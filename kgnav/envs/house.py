@@ -95,7 +95,7 @@ class HousePriors:
         self.counts: F = prior.counts[keep]  # (O, R)
         mass = self.counts.sum(axis=0)
         self.room_weight: F = mass / mass.sum()
-        self.adjacency: F = _room_adjacency(kg, self.rooms)
+        self.adjacency: F = room_adjacency(kg, self.rooms)
         self.colours = {o: _tails(kg, o, "HasColor") for o in self.objects}
         self.relations = {o: [(r, t) for r in SPATIAL_RELATIONS for t, _ in _tails(kg, o, r)] for o in self.objects}
 
@@ -106,7 +106,7 @@ def _tails(kg: KnowledgeGraph, term: str, relation: str) -> list[tuple[str, floa
     return [(f.tail, f.weight) for f in kg.facts(term, relation)]
 
 
-def _room_adjacency(kg: KnowledgeGraph, rooms: Sequence[str]) -> F:
+def room_adjacency(kg: KnowledgeGraph, rooms: Sequence[str]) -> F:
     """Symmetric room-to-room weights from ``ConnectedTo`` facts, plus 0.1 everywhere (any two rooms may adjoin)."""
     index = {r: i for i, r in enumerate(rooms)}
     a = np.full((len(rooms), len(rooms)), 0.1)
@@ -375,4 +375,4 @@ def shortest_hops(graph: NavGraph, start: int, goals: Sequence[int]) -> int:
     return -1
 
 
-__all__ = ["HouseConfig", "HouseGenerator", "HousePriors", "shortest_hops"]
+__all__ = ["HouseConfig", "HouseGenerator", "HousePriors", "room_adjacency", "shortest_hops"]

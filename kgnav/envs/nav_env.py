@@ -10,12 +10,14 @@ slot) changes nothing, counts as a step and sets ``info["invalid"]``.
 Observation (``spaces.Dict``, padded to the task set's sizes; ``-1`` pads): current node index,
 position, heading, navigable neighbours with relative heading / elevation / distance, the visited and
 frontier masks of the explored map, the label ids seen here and from each neighbour (with seeded
-detector noise), the instruction (text and encoding), the step count and an action mask.
+detector noise), the room id of the current node and of each neighbour where rooms are labelled
+(houses; -1 elsewhere), the instruction (text and encoding), the step count and an action mask.
 """
 
 from __future__ import annotations
 
 import heapq
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -68,6 +70,11 @@ class _SceneTables:
     slots: I64  # (N, L) object index per label slot, -1 pad
     adjacency: list[list[tuple[int, float]]]
     nbr_lists: list[I64]
+    nbr_sets: list[frozenset[int]]
+    degree: list[int]
+    pos: NDArray[np.float32]
+    pos_list: list[list[float]]
+    rooms: I64  # (N + 1,) room id per node, -1 unknown; last entry -1
 
 
 @dataclass
@@ -78,6 +85,7 @@ class NavState:
     task: NavTask
     goals: I64
     goal_distance: NDArray[np.float64]  # (N,) shortest-path distance to the nearest goal
+    goal_mask: NDArray[np.bool_]  # (N,) where stopping succeeds
     node: int
     heading: float
     visited: NDArray[np.int8]
@@ -129,6 +137,8 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         n, d, o = tasks.max_nodes, tasks.max_degree, tasks.max_objects
         self.label_index = {lab: k for k, lab in enumerate(tasks.labels)}
         v = max(1, len(tasks.labels))
+        self.room_index = {r: k for k, r in enumerate(tasks.rooms)}
+        nr = max(1, len(tasks.rooms))
         self.stop_action = n
         self.action_space = spaces.Discrete(n + 1 + o)
         inf = np.float32(np.inf)
@@ -142,6 +152,8 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
             "frontier": spaces.MultiBinary(n),
             "labels": spaces.Box(-1, v - 1, (o,), np.int64),
             "neighbour_labels": spaces.Box(-1, v - 1, (d, o), np.int64),
+            "room": spaces.Box(-1, nr - 1, (1,), np.int64),
+            "neighbour_rooms": spaces.Box(-1, nr - 1, (d,), np.int64),
             "instruction": spaces.Text(tasks.max_instruction, min_length=0, charset=tasks.charset),
             "instruction_encoding": spaces.Box(-1.0, 1.0, (self.encoder.dim,), np.float32),
             "step": spaces.Discrete(max_steps + 1),
@@ -151,6 +163,7 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         self.state: NavState | None = None
         self._encoding = np.zeros(self.encoder.dim, np.float32)
         self._text = ""
+        self._moved = 0.0
 
     # ------------------------------------------------------------------ episode
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -165,8 +178,16 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         goals = np.array(sorted(g.index_of[v] for v in task.episode.goal_viewpoints if v in g.index_of), np.int64)
         n = self.tasks.max_nodes
         start = g.index_of[task.episode.start]
+        goal_distance = g.distances[:, goals].min(axis=1)
+        if self.by_object:
+            goal_mask = np.zeros(g.num_nodes, dtype=bool)
+            goal_mask[goals] = True
+        elif self.tasks.kind == "asknav":
+            goal_mask = goal_distance <= self.success_radius
+        else:
+            goal_mask = goal_distance < self.success_radius
         self.state = s = NavState(
-            scene, task, goals, g.distances[:, goals].min(axis=1), start, float(task.episode.heading),
+            scene, task, goals, goal_distance, goal_mask, start, float(task.episode.heading),
             np.zeros(n, np.int8), np.zeros(n, np.int8), labels=self._noisy_labels(tables),
         )  # fmt: skip
         self._text = task.episode.instruction[: self.tasks.max_instruction]
@@ -184,8 +205,9 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
             raise ConfigError("step", "called before reset or after the episode ended", fix="call reset() first")
         tables = self._tables[s.scene.scan]
         a = int(action)
-        previous_node, previous, hops = s.node, float(s.goal_distance[s.node]), len(s.trajectory)
+        previous_node, previous = s.node, float(s.goal_distance[s.node])
         invalid, stopped = False, False
+        self._moved = 0.0
         if a < self.stop_action:
             invalid = not self._move(a, tables)
         else:
@@ -202,7 +224,7 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         truncated = not stopped and s.steps >= self.max_steps
         s.done = stopped or truncated
         info = self._info(tables, invalid, previous, stopped=stopped, left=previous_node)
-        info["moved"] = M.trajectory_length(s.scene.graph.distances, s.trajectory[hops - 1 :])
+        info["moved"] = self._moved
         reward = azhp_low_level(previous, info["distance"], stopped, info["success"], info["passed_goal"])
         return self._observation(tables), reward, stopped, truncated, info
 
@@ -213,13 +235,14 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         n = s.scene.graph.num_nodes
         if target >= n or target == s.node or not (s.visited[target] or s.frontier[target]):
             return False
-        path = [target] if target in tables.nbr_lists[s.node].tolist() else self.explored_path(s.node, target)
+        path = [target] if target in tables.nbr_sets[s.node] else self.explored_path(s.node, target)
         if not path:
             return False
-        pos = s.scene.graph.pos
+        pos = tables.pos_list
         for hop in path:
-            step = pos[hop] - pos[s.node]
-            s.heading = float(np.arctan2(step[0], step[1]))
+            (x0, y0, z0), (x1, y1, z1) = pos[s.node], pos[hop]
+            s.heading = math.atan2(x1 - x0, y1 - y0)
+            self._moved += math.dist(pos[s.node], pos[hop])
             s.node = hop
             s.trajectory.append(hop)
             self._visit(hop, tables)
@@ -266,21 +289,30 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         assert s is not None and s.labels is not None
         node = s.node
         geometry = tables.direction[node].copy()
-        geometry[:, 0] = _wrap(geometry[:, 0] - s.heading)
-        geometry[tables.neighbours[node] < 0] = 0.0
+        k = tables.degree[node]
+        turn = geometry[:k, 0]
+        turn -= s.heading - np.pi
+        np.mod(turn, 2 * np.pi, out=turn)
+        turn -= np.pi
         labels = s.labels[node]
-        mask = np.concatenate([s.visited | s.frontier, [1], labels >= 0]).astype(np.int8)
+        n = self.stop_action
+        mask = np.empty(self.action_space.n, np.int8)  # type: ignore[attr-defined]
+        np.bitwise_or(s.visited, s.frontier, out=mask[:n])
         mask[node] = 0
+        mask[n] = 1
+        mask[n + 1 :] = labels >= 0
         return {
             "node": node,
-            "position": s.scene.graph.pos[node].astype(np.float32),
-            "heading": np.array([_wrap(s.heading)], np.float32),
+            "position": tables.pos[node].copy(),
+            "heading": np.array([(s.heading + np.pi) % (2 * np.pi) - np.pi], np.float32),
             "neighbours": tables.neighbours[node].copy(),
             "neighbour_geometry": geometry,
             "visited": s.visited.copy(),
             "frontier": s.frontier.copy(),
             "labels": labels.copy(),
             "neighbour_labels": s.labels[tables.neighbours_pad[node]],
+            "room": tables.rooms[node : node + 1].copy(),
+            "neighbour_rooms": tables.rooms[tables.neighbours_pad[node]],
             "instruction": self._text,
             "instruction_encoding": self._encoding.copy(),
             "step": s.steps,
@@ -291,10 +323,7 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         """Whether stopping at ``node`` succeeds."""
         s = self.state
         assert s is not None
-        if self.by_object:
-            return bool(np.isin(node, s.goals))
-        d = float(s.goal_distance[node])
-        return d <= self.success_radius if self.tasks.kind == "asknav" else d < self.success_radius
+        return bool(s.goal_mask[node])
 
     def _info(self, tables: _SceneTables, invalid: bool, previous: float, stopped: bool = False,
               left: int | None = None) -> dict[str, Any]:  # fmt: skip
@@ -326,7 +355,7 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         shortest = float(dist[start, g.index_of[ep.goal]])
         succ = float(self.at_goal(final)) if s.done else 0.0
         out = {"tl": tl, "ne": float(s.goal_distance[final]), "sr": succ, "spl": M.spl(succ, shortest, tl),
-               "osr": float(any(self.at_goal(v) for v in traj)), "steps": float(s.steps)}  # fmt: skip
+               "osr": float(s.goal_mask[traj].any()), "steps": float(s.steps)}  # fmt: skip
         if self.by_object:
             out["rgs"] = M.rgs(s.pred_objid, ep.obj_id)
             out["rgspl"] = M.spl(out["rgs"], shortest, tl)
@@ -376,7 +405,13 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
             slots[i, : ks.size] = ks
             labels[i, : ks.size] = [self.label_index.get(scene.objects[k].name, -1) for k in ks.tolist()]
         pad = np.where(nbr < 0, n, nbr)
-        return _SceneTables(nbr, pad, direction, labels, slots, adjacency, nbr_lists)
+        rooms = np.full(n + 1, -1, np.int64)
+        if scene.node_rooms:
+            rooms[:n] = [self.room_index.get(r, -1) for r in scene.node_rooms]
+        sets = [frozenset(js.tolist()) for js in nbr_lists]
+        degree = [js.size for js in nbr_lists]
+        return _SceneTables(nbr, pad, direction, labels, slots, adjacency, nbr_lists, sets, degree, g.pos.astype(np.float32),
+                            g.pos.tolist(), rooms)
 
     def _noisy_labels(self, tables: _SceneTables) -> I64:
         labels = tables.labels

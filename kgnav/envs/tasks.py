@@ -53,6 +53,7 @@ class TaskSet(ABC):
     max_degree: int
     max_objects: int
     labels: tuple[str, ...]
+    rooms: tuple[str, ...] = ()
     max_instruction: int = 512
     charset: str = CHARSET
 
@@ -177,6 +178,7 @@ class HouseTasks(TaskSet):
         self.seed, self.n, self.per_house, self.max_hops, self.max_nodes = seed, episodes, per_house, max_hops, max_nodes
         self.generator = generator or HouseGenerator()
         self.labels = tuple(sorted(set(self.generator.priors.objects)))
+        self.rooms = tuple(self.generator.priors.rooms)
         self.max_instruction = 200
         self._houses: OrderedDict[int, Scene] = OrderedDict()
 

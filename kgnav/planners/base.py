@@ -79,30 +79,41 @@ class ExploredMap:
     """What a planner remembers of the explored map: positions of seen nodes (dead-reckoned from the
     neighbour geometry) and the labels seen at each node (its own and from neighbouring viewpoints)."""
 
-    def __init__(self, max_nodes: int, max_objects: int) -> None:
+    def __init__(self, max_nodes: int, num_labels: int) -> None:
         self.pos = np.zeros((max_nodes, 3))
-        self.seen_labels: dict[int, set[int]] = {}
+        self.seen = np.zeros((max_nodes, max(1, num_labels)), dtype=bool)  # (node, label) seen
+        self.done = np.zeros(max_nodes, dtype=bool)  # nodes whose observation was read (it never changes)
+        self.room = np.full(max_nodes, -1, dtype=np.int64)  # room id of seen nodes (-1 unknown)
 
     def update(self, obs: Obs) -> None:
+        """Read an observation (once per node: a viewpoint's observation does not change)."""
         node = int(obs["node"])
-        here = np.asarray(obs["position"], dtype=np.float64)
-        self.pos[node] = here
+        if self.done[node]:
+            return
+        self.done[node] = True
+        here = obs["position"]
         nbrs = obs["neighbours"]
-        geo = obs["neighbour_geometry"]
-        heading = float(obs["heading"][0])
-        valid = nbrs >= 0
-        ang = geo[valid, 0] + heading
-        flat = geo[valid, 2] * np.cos(geo[valid, 1])
-        self.pos[nbrs[valid]] = here + np.column_stack([flat * np.sin(ang), flat * np.cos(ang), geo[valid, 2] * np.sin(geo[valid, 1])])
+        k = int(np.count_nonzero(nbrs >= 0))  # neighbours come first, pads (-1) last
+        js, g = nbrs[:k], obs["neighbour_geometry"][:k]
+        ang = g[:, 0] + obs["heading"][0]
+        flat = g[:, 2] * np.cos(g[:, 1])
+        pos = self.pos
+        pos[node] = here
+        pos[js, 0] = here[0] + flat * np.sin(ang)
+        pos[js, 1] = here[1] + flat * np.cos(ang)
+        pos[js, 2] = here[2] + g[:, 2] * np.sin(g[:, 1])
         labels = obs["labels"]
-        self.seen_labels.setdefault(node, set()).update(labels[labels >= 0].tolist())
-        for j, row in zip(nbrs[valid].tolist(), obs["neighbour_labels"][valid], strict=True):
-            self.seen_labels.setdefault(j, set()).update(row[row >= 0].tolist())
+        self.seen[node, labels[labels >= 0]] = True
+        rows = obs["neighbour_labels"][:k]
+        r, c = np.nonzero(rows >= 0)
+        self.seen[js[r], rows[r, c]] = True
+        self.room[node] = obs["room"][0]
+        self.room[js] = obs["neighbour_rooms"][:k]
 
     def nearest(self, node: int, candidates: NDArray[np.int64]) -> int:
         """The candidate closest (straight line) to ``node``."""
-        d = np.linalg.norm(self.pos[candidates] - self.pos[node], axis=1)
-        return int(candidates[int(np.argmin(d))])
+        delta = self.pos[candidates] - self.pos[node]
+        return int(candidates[int(np.argmin(np.einsum("ij,ij->i", delta, delta)))])
 
 
 def stop_with(env: GraphNavEnv, obs: Obs, target_ids: Sequence[int]) -> int | None:

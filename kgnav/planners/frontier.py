@@ -38,13 +38,13 @@ class FrontierPlanner(Planner):
 
     def reset(self, env: GraphNavEnv, observation: Obs, info: dict[str, Any], seed: int | None = None) -> None:
         super().reset(env, observation, info, seed)
-        self.map = ExploredMap(env.tasks.max_nodes, env.tasks.max_objects)
+        self.map = ExploredMap(env.tasks.max_nodes, len(env.tasks.labels))
         self.targets, self.room_cues = self.parser(env).parse(observation["instruction"])
         self.targets = self.targets[:1]
 
     def act(self, observation: Obs, info: dict[str, Any]) -> int:
         self.map.update(observation)
-        stop = stop_with(self.env, observation, self.targets)
+        stop = stop_with(self.env, observation, self.targets) if self.may_stop(observation) else None
         if stop is not None:
             return stop
         toward = self._toward_target(observation)
@@ -55,19 +55,25 @@ class FrontierPlanner(Planner):
             return self.env.stop_action
         return self.choose(observation, frontier)
 
+    def may_stop(self, obs: Obs) -> bool:
+        """Whether stopping here is allowed when the target is visible (always, for greedy exploration)."""
+        return True
+
     def _toward_target(self, obs: Obs) -> int | None:
         if not self.targets:
             return None
-        nbrs, labels = obs["neighbours"], obs["neighbour_labels"]
-        for j in range(nbrs.size):
-            if nbrs[j] >= 0 and np.isin(self.targets, labels[j]).any():
-                return int(nbrs[j])
-        return None
+        hit = np.flatnonzero((obs["neighbour_labels"] == self.targets[0]).any(axis=1) & self.allowed(obs))
+        return int(obs["neighbours"][hit[0]]) if hit.size else None
+
+    def allowed(self, obs: Obs) -> NDArray[np.bool_] | bool:
+        """Which neighbours may be stepped to for a target seen there (all, for greedy exploration)."""
+        return True
 
     def choose(self, obs: Obs, frontier: NDArray[np.int64]) -> int:
         """The frontier node to go to: an unvisited neighbour first, else the nearest."""
         nbrs = obs["neighbours"]
-        local = nbrs[(nbrs >= 0)]
-        local = local[obs["frontier"][local] == 1]
-        node = int(obs["node"])
-        return self.map.nearest(node, local if local.size else frontier)
+        local = nbrs[obs["frontier"][nbrs] == 1]  # a pad (-1) reads the last node: filtered below
+        local = local[local >= 0]
+        if local.size == 1:
+            return int(local[0])
+        return self.map.nearest(int(obs["node"]), local if local.size else frontier)

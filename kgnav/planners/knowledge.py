@@ -1,12 +1,16 @@
-"""Knowledge-guided frontier exploration: frontier nodes scored by what was seen near them.
+"""Knowledge-guided frontier exploration: frontier nodes scored by what was seen near them and by room priors.
 
-For the instruction's target t and room cue R (if any), a frontier node f scores
+For the instruction's target t and room cue R (if any), a frontier node f in room r_f scores
 
-    score(f) = max_{l seen at f} [ 1{l = t} + Σ_r P(r | l) P(r | t) / max_r P(r | t) + w_R · P(R | l) ] − c · d(f)
+    score(f) = max_{l seen at f} [ 1{l = t} + Σ_r P(r | l) P(r | t) / max_r P(r | t) + w_R · P(R | l) ]
+               + w_room · [ P(r_f | t) / max_r P(r | t) + 1{r_f = R} + A_R(r_f, R) / max A_R(·, R) ]
+               − c · d(f)
 
-with P(room | object) from the knowledge store's location facts (``object_room_prior``), d(f) the
-straight-line distance from the agent in metres and c a travel cost. Labels the store does not know
-are looked up by their last word ("kitchen counter" -> "counter"); unknown labels carry no evidence.
+with P(room | object) from the knowledge store's location facts (``object_room_prior``), A_R the
+room-to-room prior from its ``ConnectedTo`` facts, d(f) the straight-line distance from the agent in
+metres and c a travel cost. The room term applies where viewpoints carry room labels (houses). Labels
+the store does not know are looked up by their last word ("kitchen counter" -> "counter"); unknown
+labels carry no evidence.
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from kgnav.envs import GraphNavEnv
+from kgnav.envs.house import room_adjacency
 from kgnav.knowledge import KnowledgeGraph, default_knowledge
 from kgnav.knowledge.priors import object_room_prior
 
@@ -27,9 +32,9 @@ F = NDArray[np.float64]
 
 
 class LabelRoomPrior:
-    """P(room | label) for an environment's label vocabulary, from a knowledge graph."""
+    """P(room | label) for an environment's label vocabulary, and A_R over its rooms, from a knowledge graph."""
 
-    def __init__(self, kg: KnowledgeGraph, labels: list[str]) -> None:
+    def __init__(self, kg: KnowledgeGraph, labels: list[str], env_rooms: list[str]) -> None:
         prior = object_room_prior(kg, alpha=0.0)
         self.rooms = prior.rooms
         p = prior.p_room_given_object
@@ -40,6 +45,9 @@ class LabelRoomPrior:
             i = index.get(lab, index.get(lab.split()[-1]) if lab.split() else None)
             if i is not None and p[i].sum() > 0:
                 self.table[k], self.known[k] = p[i], True
+        # the environment's room ids -> columns of the table (-1: a room the store does not know)
+        self.env_rooms = np.array([self.rooms.index(r) if r in self.rooms else -1 for r in env_rooms], np.int64)
+        self.adjacency: F = room_adjacency(kg, self.rooms)
 
 
 class KnowledgePlanner(FrontierPlanner):
@@ -47,25 +55,27 @@ class KnowledgePlanner(FrontierPlanner):
 
     Args:
         kg: Knowledge graph (the shipped household knowledge by default).
-        room_weight: w_R, weight of the instruction's room cue.
+        room_weight: w_R, weight of the instruction's room cue on labels.
+        room_prior_weight: w_room, weight of the frontier node's own room.
         travel_cost: c, score lost per metre to the frontier node.
     """
 
     name = "knowledge"
 
-    def __init__(self, kg: KnowledgeGraph | None = None, room_weight: float = 1.0, travel_cost: float = 0.03) -> None:
+    def __init__(self, kg: KnowledgeGraph | None = None, room_weight: float = 1.0, room_prior_weight: float = 1.0,
+                 travel_cost: float = 0.03) -> None:  # fmt: skip
         super().__init__()
         self.kg = kg
-        self.room_weight, self.travel_cost = room_weight, travel_cost
+        self.room_weight, self.room_prior_weight, self.travel_cost = room_weight, room_prior_weight, travel_cost
         self._priors: dict[int, LabelRoomPrior] = {}
 
     def prior(self, env: GraphNavEnv) -> LabelRoomPrior:
-        """The label-room table for an environment's vocabulary (built once)."""
+        """The label-room tables for an environment's vocabulary (built once)."""
         key = id(env.tasks)
         if key not in self._priors:
             if self.kg is None:
                 self.kg = default_knowledge()
-            self._priors[key] = LabelRoomPrior(self.kg, list(env.tasks.labels))
+            self._priors[key] = LabelRoomPrior(self.kg, list(env.tasks.labels), list(env.tasks.rooms))
         return self._priors[key]
 
     def rooms(self, env: GraphNavEnv) -> list[str]:
@@ -75,24 +85,40 @@ class KnowledgePlanner(FrontierPlanner):
         super().reset(env, observation, info, seed)
         prior = self.prior(env)
         table = prior.table
-        if self.targets and prior.known[self.targets[0]]:
-            t = table[self.targets[0]]
-            self.relatedness: F = table @ t / max(float(t.max()), 1e-12)
-        else:
-            self.relatedness = np.zeros(table.shape[0])
-        if self.room_cues:
-            cue = prior.rooms.index(self.room_cues[-1]) if self.room_cues[-1] in prior.rooms else None
-            if cue is not None:
-                self.relatedness = self.relatedness + self.room_weight * table[:, cue]
+        t = table[self.targets[0]] if self.targets and prior.known[self.targets[0]] else np.zeros(len(prior.rooms))
+        self.relatedness: F = table @ t / max(float(t.max()), 1e-12)
+        room_score = t / max(float(t.max()), 1e-12)
+        cue = prior.rooms.index(self.room_cues[-1]) if self.room_cues and self.room_cues[-1] in prior.rooms else None
+        if cue is not None:
+            self.relatedness = self.relatedness + self.room_weight * table[:, cue]
+            a = prior.adjacency[:, cue]
+            room_score = room_score + a / a.max()
+            room_score[cue] += 1.0
         if self.targets:
             self.relatedness[self.targets[0]] += 1.0
+        self.cue_room = -1  # the environment's id of the instruction's room
+        if cue is not None and cue in prior.env_rooms.tolist():
+            self.cue_room = prior.env_rooms.tolist().index(cue)
+        # score of each environment room id (last entry: unknown room)
+        cols = prior.env_rooms
+        self.room_score: F = np.append(np.where(cols >= 0, room_score[np.maximum(cols, 0)], 0.0), 0.0)
+
+    def may_stop(self, obs: Obs) -> bool:
+        """Not in a room other than the instruction's (where rooms are labelled)."""
+        room = int(obs["room"][0])
+        return self.cue_room < 0 or room < 0 or room == self.cue_room
+
+    def allowed(self, obs: Obs) -> NDArray[np.bool_] | bool:
+        """Neighbours in the instruction's room, or of unknown room."""
+        if self.cue_room < 0:
+            return True
+        rooms = obs["neighbour_rooms"]
+        allowed: NDArray[np.bool_] = (rooms < 0) | (rooms == self.cue_room)
+        return allowed
 
     def choose(self, obs: Obs, frontier: NDArray[np.int64]) -> int:
         node = int(obs["node"])
-        score = np.zeros(frontier.size)
-        for k, f in enumerate(frontier.tolist()):
-            seen = self.map.seen_labels.get(f)
-            if seen:
-                score[k] = float(self.relatedness[list(seen)].max())
+        score = (self.map.seen[frontier] * self.relatedness).max(axis=1)
+        score += self.room_prior_weight * self.room_score[self.map.room[frontier]]
         distance = np.linalg.norm(self.map.pos[frontier] - self.map.pos[node], axis=1)
         return int(frontier[int(np.argmax(score - self.travel_cost * distance))])

@@ -1,0 +1,180 @@
+"""``kgnav run``, ``kgnav render`` and ``kgnav demo``: planners on environments, pictures, and the demo."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+from typing import Any
+
+__all__ = ["add_parser", "format_rows"]
+
+SCAN_ENVS = ("r2r", "reverie")
+HOUSE_ENVS = ("house", "asknav")
+SHOWN = ("sr", "spl", "osr", "rgs", "rgspl", "rsr", "ne", "tl", "steps")
+
+
+def _env_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--env", required=True, choices=[*SCAN_ENVS, *HOUSE_ENVS], help="environment name")
+    p.add_argument("--connectivity", help="folder of <scan>_connectivity.json (r2r, reverie; default: $KGNAV_DATA)")
+    p.add_argument("--annotations", help="R2R / REVERIE annotation file (default: the --split file under $KGNAV_DATA)")
+    p.add_argument("--objects", help="REVERIE objects-by-viewpoint file")
+    p.add_argument("--split", default="val_seen", help="split when --annotations is omitted (default val_seen)")
+    p.add_argument("--seed", type=int, default=0, help="seed of episodes, planners and houses (default 0)")
+    p.add_argument("--max-steps", type=int, help="step limit (default: 15 on real scans, 40 on houses, 25 ASKNAV)")
+    p.add_argument("--miss-rate", type=float, default=0.0, help="detector noise: probability an object is missed")
+    p.add_argument("--confusion-rate", type=float, default=0.0, help="detector noise: probability a label is wrong")
+
+
+def add_parser(sub: Any) -> None:
+    """Register ``run``, ``render`` and ``demo``."""
+    from kgnav.registry import names
+
+    p = sub.add_parser("run", help="run a planner on an environment; write predictions for kgnav eval",
+                       description="Roll a planner out on N episodes and write predictions kgnav eval reads.")  # fmt: skip
+    _env_options(p)
+    p.add_argument("--planner", required=True, choices=_planners(names), help="planner name")
+    p.add_argument("--episodes", type=int, help="number of episodes (default: every instruction; 100 on houses)")
+    group = p.add_mutually_exclusive_group()
+    group.add_argument("--workers", type=int, default=1, help="processes (default 1)")
+    group.add_argument("--ray", nargs="?", const=True, default=False, metavar="ADDRESS",
+                       help="run on Ray: a local cluster, or the cluster at ADDRESS")  # fmt: skip
+    p.add_argument("--out", required=True, help="predictions JSON to write")
+    p.add_argument("--records", help="also write per-episode records (CSV)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(handler=run_command)
+
+    r = sub.add_parser("render", help="draw a scene from above with a planner's trajectory (PNG)")
+    _env_options(r)
+    r.add_argument("--planner", default="oracle", choices=_planners(names), help="planner whose trajectory to draw")
+    r.add_argument("--episode", type=int, default=0, help="episode index (default 0)")
+    r.add_argument("--out", required=True, help="PNG to write")
+    r.set_defaults(handler=render_command)
+
+    d = sub.add_parser("demo", help="knowledge-guided vs random search in procedural houses (no data needed)",
+                       description="Build procedural houses from the shipped knowledge, run the knowledge-guided "
+                       "and random planners on find-the-object episodes, print metrics, write a PNG.")  # fmt: skip
+    d.add_argument("--episodes", type=int, default=100, help="episodes (default 100)")
+    d.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+    d.add_argument("--out", default="kgnav-demo.png", help="trajectory picture to write (default kgnav-demo.png)")
+    d.set_defaults(handler=demo_command)
+
+
+def _planners(names: Any) -> list[str]:
+    import kgnav.planners  # noqa: F401  (registers the planners)
+
+    return list(names("planner"))
+
+
+def _env_kwargs(args: argparse.Namespace, episodes: int | None = None) -> dict[str, Any]:
+    kw: dict[str, Any] = {}
+    if args.env in SCAN_ENVS:
+        kw.update(split=args.split, connectivity=args.connectivity, annotations=args.annotations, objects=args.objects)
+    else:
+        kw.update(seed=args.seed, episodes=episodes or 100)
+    if args.max_steps is not None:
+        kw["max_steps"] = args.max_steps
+    if args.miss_rate or args.confusion_rate:
+        from kgnav.envs import DetectorNoise
+
+        kw["noise"] = DetectorNoise(args.miss_rate, args.confusion_rate)
+    return kw
+
+
+def format_rows(rows: dict[str, dict[str, float]]) -> str:
+    """A text table: one row per name, one column per metric (fractions in %, lengths in m)."""
+    cols = [c for c in SHOWN if any(c in r for r in rows.values())]
+    head = ["planner", *[c.upper() for c in cols]]
+    body = [[name, *[_fmt(c, r.get(c)) for c in cols]] for name, r in rows.items()]
+    widths = [max(len(x[k]) for x in [head, *body]) for k in range(len(head))]
+    lines = ["  ".join(x[k].rjust(widths[k]) if k else x[k].ljust(widths[k]) for k in range(len(x))) for x in [head, *body]]
+    return "\n".join(lines) + "\n(SR, SPL, OSR, RGS, RGSPL, RSR in %; NE, TL in m; steps per episode)"
+
+
+def _fmt(col: str, value: float | None) -> str:
+    if value is None:
+        return "-"
+    return f"{value:.2f}" if col in ("ne", "tl") else f"{value:.1f}" if col == "steps" else f"{100 * value:.1f}"
+
+
+def run_command(args: argparse.Namespace) -> int:
+    """Run, write predictions (and scenes for houses), print the means."""
+    from kgnav.eval.runner import RunSpec, run
+
+    spec = RunSpec(args.env, args.planner, _env_kwargs(args, args.episodes), seed=args.seed)
+    start = time.perf_counter()
+    result = run(spec, episodes=args.episodes, workers=args.workers, ray=args.ray, quiet=args.quiet)
+    elapsed = time.perf_counter() - start
+    out = result.write_predictions(args.out)
+    if args.records:
+        result.records.to_csv(args.records, index=False)
+    print(format_rows({args.planner: result.summary}))
+    print(f"{len(result.predictions)} episodes in {elapsed:.1f} s -> {out}")
+    if args.env in HOUSE_ENVS:
+        from kgnav.envs.export import export_tasks
+        from kgnav.eval.runner import _environment
+
+        folder = out.with_suffix(".scenes")
+        paths = export_tasks(_environment(spec).tasks, list(result.records["episode"]), folder)
+        objects = f" --objects {paths['objects']}" if args.env == "house" else ""
+        print(f"scenes -> {folder}; score with: kgnav eval --connectivity {paths['connectivity']} "
+              f"--annotations {paths['annotations']}{objects} --predictions {out}")  # fmt: skip
+    return 0
+
+
+def _rollout(env: Any, planner: Any, episode: int, seed: int) -> dict[str, Any]:
+    obs, info = env.reset(seed=seed + episode, options={"episode": episode})
+    planner.reset(env, obs, info, seed=seed + episode)
+    done = False
+    while not done:
+        obs, _, terminated, truncated, info = env.step(planner.act(obs, info))
+        done = terminated or truncated
+    return info
+
+
+def _draw(env: Any, info: dict[str, Any], out: str | Path, label: str) -> Path:
+    from kgnav.envs.render import plot_scene, save_png
+
+    s = env.state
+    m = info["metrics"]
+    title = f"{label}: {s.task.episode.instruction}\nSR {m['sr']:.0f}  SPL {m['spl']:.2f}  TL {m['tl']:.1f} m"
+    fig = plot_scene(s.scene, s.trajectory, s.goals.tolist(), highlight=s.task.episode.obj_id, title=title)
+    return save_png(fig, out)
+
+
+def render_command(args: argparse.Namespace) -> int:
+    """Run one episode and draw it."""
+    from kgnav.envs import make
+    from kgnav.planners import make_planner
+
+    env = make(args.env, **_env_kwargs(args, args.episode + 1))
+    info = _rollout(env, make_planner(args.planner), args.episode, args.seed)
+    print(f"wrote {_draw(env, info, args.out, args.planner)}")
+    return 0
+
+
+def demo_command(args: argparse.Namespace) -> int:
+    """Knowledge-guided vs random on procedural houses; prints a table and writes one picture."""
+    from kgnav.envs import make
+    from kgnav.eval.runner import RunSpec, _environment, run
+    from kgnav.planners import make_planner
+
+    env_kwargs = {"seed": args.seed, "episodes": args.episodes}
+    rows = {}
+    start = time.perf_counter()
+    for name in ("knowledge", "frontier", "random"):
+        result = run(RunSpec("house", name, env_kwargs, seed=args.seed), quiet=False)
+        rows[name] = result.summary
+        if name == "knowledge":
+            records = result.records
+    env = _environment(RunSpec("house", "knowledge", env_kwargs, seed=args.seed))
+    houses = len({r for r in records["scan"]})
+    print(f"\n{args.episodes} find-the-object episodes in {houses} procedural houses (seed {args.seed}), "
+          f"built from the shipped knowledge base:\n")  # fmt: skip
+    print(format_rows(rows))
+    wins = records[records["sr"] > 0]
+    episode = int(wins["episode"].iloc[0]) if len(wins) else 0
+    env = make("house", **env_kwargs)
+    info = _rollout(env, make_planner("knowledge"), episode, args.seed)
+    print(f"\n{time.perf_counter() - start:.1f} s; trajectory of episode {episode} -> {_draw(env, info, args.out, 'knowledge')}")
+    return 0

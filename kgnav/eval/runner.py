@@ -1,0 +1,190 @@
+"""Rollouts of a planner on an environment: in-process, across processes, or on a Ray cluster.
+
+Episode ``i`` always runs with ``env.reset(seed=seed + i, options={"episode": i})`` and a planner seeded
+with ``seed + i``, in a fresh copy of the environment per worker, so the records are the same
+whichever way the episodes are spread (tested). Results come back in episode order.
+
+Examples:
+    >>> spec = RunSpec("house", "oracle", env_kwargs={"episodes": 4}, seed=0)
+    >>> result = run(spec)
+    >>> result.summary["sr"], len(result.predictions)
+    (1.0, 4)
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import multiprocessing as mp
+import os
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+from tqdm.auto import tqdm
+
+from kgnav.errors import ConfigError, DataNotFound
+
+Record = dict[str, Any]
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """What to run: an environment and a planner by registry name, with their arguments.
+
+    Attributes:
+        env: Environment name (``r2r``, ``reverie``, ``house``, ``asknav``).
+        planner: Planner name (``random``, ``oracle``, ``frontier``, ``knowledge``).
+        env_kwargs: Arguments of the environment factory.
+        planner_kwargs: Arguments of the planner.
+        seed: Base seed; episode ``i`` uses ``seed + i``.
+    """
+
+    env: str
+    planner: str
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    planner_kwargs: dict[str, Any] = field(default_factory=dict)
+    seed: int = 0
+
+
+@dataclass
+class RunResult:
+    """Per-episode records, predictions in ``kgnav eval``'s format, and the means.
+
+    Attributes:
+        records: One row per episode: index, instr_id, scan, target, the metrics, steps, hops.
+        predictions: ``{"instr_id", "trajectory", "pred_objid"?}`` per episode.
+        summary: Mean of each metric over episodes.
+    """
+
+    records: pd.DataFrame
+    predictions: list[Record]
+    summary: dict[str, float]
+
+    def write_predictions(self, path: str | Path) -> Path:
+        """Write the predictions as JSON (``kgnav eval --predictions`` reads it)."""
+        out = Path(path)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(self.predictions))
+        return out
+
+
+_ENV_CACHE: dict[str, Any] = {}
+
+
+def _environment(spec: RunSpec) -> Any:
+    """A worker's environment for ``spec`` (built once per process)."""
+    from kgnav.envs import make
+
+    key = json.dumps([spec.env, spec.env_kwargs], sort_keys=True, default=str)
+    if key not in _ENV_CACHE:
+        _ENV_CACHE.clear()
+        _ENV_CACHE[key] = make(spec.env, **spec.env_kwargs)
+    return _ENV_CACHE[key]
+
+
+def run_episodes(spec: RunSpec, indices: Sequence[int], progress: Any = None) -> tuple[list[Record], list[Record]]:
+    """Run episodes ``indices`` in this process; returns (records, predictions) in that order."""
+    from kgnav.planners import make_planner
+
+    env = _environment(spec)
+    planner = make_planner(spec.planner, **spec.planner_kwargs)
+    records, predictions = [], []
+    for i in indices:
+        obs, info = env.reset(seed=spec.seed + i, options={"episode": i})
+        planner.reset(env, obs, info, seed=spec.seed + i)
+        done = False
+        while not done:
+            obs, _, terminated, truncated, info = env.step(planner.act(obs, info))
+            done = terminated or truncated
+        task = env.state.task
+        records.append({"episode": i, "instr_id": task.episode.instr_id, "scan": task.episode.scan,
+                        "target": task.target, **info["metrics"], "hops": info["hops"]})  # fmt: skip
+        predictions.append(info["prediction"])
+        if progress is not None:
+            progress.update(1)
+    return records, predictions
+
+
+def _chunks(indices: Sequence[int], parts: int) -> list[list[int]]:
+    size = max(1, math.ceil(len(indices) / parts))
+    return [list(indices[k : k + size]) for k in range(0, len(indices), size)]
+
+
+def _run_chunk(spec: RunSpec, chunk: list[int]) -> tuple[list[Record], list[Record]]:
+    return run_episodes(spec, chunk)
+
+
+def run(
+    spec: RunSpec,
+    episodes: int | Sequence[int] | None = None,
+    workers: int = 1,
+    ray: bool | str = False,
+    quiet: bool = True,
+) -> RunResult:
+    """Run a planner over episodes and collect records, predictions and means.
+
+    Args:
+        spec: Environment and planner.
+        episodes: How many (the first N), which indices, or all of the environment's when omitted.
+        workers: Processes (``1``: in this process).
+        ray: ``True`` for a local Ray cluster, or a cluster address (``"ray://host:10001"``, ``"auto"``).
+        quiet: No progress bar.
+    """
+    if workers < 1:
+        raise ConfigError("workers", workers, fix="use 1 or more workers")
+    env = _environment(spec)
+    total = len(env.tasks) if hasattr(env, "tasks") else 0
+    if episodes is None:
+        indices = list(range(total))
+    elif isinstance(episodes, int):
+        if episodes < 1:
+            raise ConfigError("episodes", episodes, fix="run at least one episode")
+        indices = list(range(min(episodes, total)))
+    else:
+        indices = [int(i) for i in episodes]
+    if ray:
+        parts = _run_ray(spec, indices, workers, ray, quiet)
+    elif workers > 1:
+        parts = _run_processes(spec, indices, workers, quiet)
+    else:
+        with tqdm(total=len(indices), disable=quiet, desc=f"{spec.planner} on {spec.env}", unit="ep") as bar:
+            parts = [run_episodes(spec, indices, bar)]
+    records = [r for recs, _ in parts for r in recs]
+    predictions = [p for _, preds in parts for p in preds]
+    frame = pd.DataFrame.from_records(records)
+    metrics = [c for c in frame.columns if c not in ("episode", "instr_id", "scan", "target")]
+    summary = {c: float(frame[c].mean()) for c in metrics} if len(frame) else {}
+    return RunResult(frame, predictions, summary)
+
+
+def _run_processes(spec: RunSpec, indices: list[int], workers: int, quiet: bool) -> list[tuple[list[Record], list[Record]]]:
+    method = "fork" if "fork" in mp.get_all_start_methods() and os.name == "posix" else "spawn"
+    chunks = _chunks(indices, workers * 4)
+    with ProcessPoolExecutor(workers, mp_context=mp.get_context(method)) as pool:
+        futures = [pool.submit(_run_chunk, spec, c) for c in chunks]
+        return [f.result() for f in tqdm(futures, disable=quiet, desc=f"{spec.planner} x{workers}", unit="chunk")]
+
+
+def _run_ray(spec: RunSpec, indices: list[int], workers: int, address: bool | str, quiet: bool) -> list[tuple[list[Record], list[Record]]]:
+    try:
+        import ray
+    except ImportError:
+        raise DataNotFound("ray", what="Ray", fix="pip install 'kgnav[distributed]'") from None
+    if not ray.is_initialized():
+        kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False, "ignore_reinit_error": True}
+        if isinstance(address, str):
+            kwargs["address"] = address
+        else:
+            kwargs["num_cpus"] = max(workers, 1)
+        ray.init(**kwargs)
+    remote = ray.remote(_run_chunk)
+    chunks = _chunks(indices, max(workers, 1) * 4)
+    refs = [remote.remote(spec, c) for c in chunks]
+    out: list[tuple[list[Record], list[Record]]] = []
+    for ref in tqdm(refs, disable=quiet, desc=f"{spec.planner} on ray", unit="chunk"):
+        out.append(ray.get(ref))
+    return out
