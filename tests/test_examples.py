@@ -37,3 +37,16 @@ def test_query_knowledge(capsys: pytest.CaptureFixture[str]) -> None:
     result = run_example("query_knowledge.py")
     assert isinstance(result, dict) and result["edges"] == result["pyg_edges"]
     assert "P(room | toilet)" in capsys.readouterr().out
+
+
+def test_explore_house(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    png = tmp_path / "house.png"
+    results = run_example("explore_house.py", "--episodes", "20", "--out", str(png))
+    assert isinstance(results, dict) and results["knowledge"]["sr"] > results["random"]["sr"]
+    assert png.is_file() and "rooms:" in capsys.readouterr().out
+
+
+def test_reverie_baselines(mp3d_dir: Path, vln_dir: Path) -> None:
+    table = run_example("reverie_baselines.py", "--episodes", "60")
+    assert isinstance(table, dict) and table["oracle"]["sr"] == 1.0
+    assert table["random"]["sr"] < table["frontier"]["sr"]

@@ -31,7 +31,7 @@ def add_parser(sub: Any) -> None:
     from kgnav.registry import names
 
     p = sub.add_parser("run", help="run a planner on an environment; write predictions for kgnav eval",
-                       description="Roll a planner out on N episodes and write predictions kgnav eval reads.")  # fmt: skip
+                       description="Roll a planner out on N episodes; write predictions kgnav eval reads.")  # fmt: skip
     _env_options(p)
     p.add_argument("--planner", required=True, choices=_planners(names), help="planner name")
     p.add_argument("--episodes", type=int, help="number of episodes (default: every instruction; 100 on houses)")
@@ -87,7 +87,9 @@ def format_rows(rows: dict[str, dict[str, float]]) -> str:
     head = ["planner", *[c.upper() for c in cols]]
     body = [[name, *[_fmt(c, r.get(c)) for c in cols]] for name, r in rows.items()]
     widths = [max(len(x[k]) for x in [head, *body]) for k in range(len(head))]
-    lines = ["  ".join(x[k].rjust(widths[k]) if k else x[k].ljust(widths[k]) for k in range(len(x))) for x in [head, *body]]
+    lines = [
+        "  ".join(x[k].rjust(widths[k]) if k else x[k].ljust(widths[k]) for k in range(len(x))) for x in [head, *body]
+    ]
     return "\n".join(lines) + "\n(SR, SPL, OSR, RGS, RGSPL, RSR in %; NE, TL in m; steps per episode)"
 
 
@@ -112,10 +114,10 @@ def run_command(args: argparse.Namespace) -> int:
     print(f"{len(result.predictions)} episodes in {elapsed:.1f} s -> {out}")
     if args.env in HOUSE_ENVS:
         from kgnav.envs.export import export_tasks
-        from kgnav.eval.runner import _environment
+        from kgnav.eval.runner import environment
 
         folder = out.with_suffix(".scenes")
-        paths = export_tasks(_environment(spec).tasks, list(result.records["episode"]), folder)
+        paths = export_tasks(environment(spec).tasks, list(result.records["episode"]), folder)
         objects = f" --objects {paths['objects']}" if args.env == "house" else ""
         print(f"scenes -> {folder}; score with: kgnav eval --connectivity {paths['connectivity']} "
               f"--annotations {paths['annotations']}{objects} --predictions {out}")  # fmt: skip
@@ -129,7 +131,8 @@ def _rollout(env: Any, planner: Any, episode: int, seed: int) -> dict[str, Any]:
     while not done:
         obs, _, terminated, truncated, info = env.step(planner.act(obs, info))
         done = terminated or truncated
-    return info
+    out: dict[str, Any] = info
+    return out
 
 
 def _draw(env: Any, info: dict[str, Any], out: str | Path, label: str) -> Path:
@@ -156,7 +159,7 @@ def render_command(args: argparse.Namespace) -> int:
 def demo_command(args: argparse.Namespace) -> int:
     """Knowledge-guided vs random on procedural houses; prints a table and writes one picture."""
     from kgnav.envs import make
-    from kgnav.eval.runner import RunSpec, _environment, run
+    from kgnav.eval.runner import RunSpec, run
     from kgnav.planners import make_planner
 
     env_kwargs = {"seed": args.seed, "episodes": args.episodes}
@@ -167,7 +170,6 @@ def demo_command(args: argparse.Namespace) -> int:
         rows[name] = result.summary
         if name == "knowledge":
             records = result.records
-    env = _environment(RunSpec("house", "knowledge", env_kwargs, seed=args.seed))
     houses = len({r for r in records["scan"]})
     print(f"\n{args.episodes} find-the-object episodes in {houses} procedural houses (seed {args.seed}), "
           f"built from the shipped knowledge base:\n")  # fmt: skip
@@ -176,5 +178,8 @@ def demo_command(args: argparse.Namespace) -> int:
     episode = int(wins["episode"].iloc[0]) if len(wins) else 0
     env = make("house", **env_kwargs)
     info = _rollout(env, make_planner("knowledge"), episode, args.seed)
-    print(f"\n{time.perf_counter() - start:.1f} s; trajectory of episode {episode} -> {_draw(env, info, args.out, 'knowledge')}")
+    print(
+        f"\n{time.perf_counter() - start:.1f} s; trajectory of episode {episode} -> "
+        f"{_draw(env, info, args.out, 'knowledge')}"
+    )
     return 0

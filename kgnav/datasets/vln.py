@@ -183,7 +183,7 @@ def _episodes_of(rec: object, k: int, task: Task, objects: ObjectIndex | None, s
     if task == "reverie":
         assert objects is not None  # checked by parse_annotations
         obj_id = str(_field(rec, "objId", k, source))
-        base = str(rec.get("id", f"{_field(rec, 'path_id', k, source)}_{obj_id}"))
+        base = str(rec["id"]) if "id" in rec else f"{_field(rec, 'path_id', k, source)}_{obj_id}"
         goals = objects.viewpoints_seeing(scan, obj_id)
         if not goals:
             raise DataFormatError(

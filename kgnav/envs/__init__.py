@@ -20,7 +20,7 @@ import gymnasium as gym
 from kgnav.paths import data_root
 from kgnav.registry import get, register
 
-from .assistant import AskForHelp, Assistant, AskRules
+from .assistant import AskForHelp, AskRules, Assistant
 from .grid_env import GridNavEnv
 from .house import HouseConfig, HouseGenerator, HousePriors
 from .nav_env import DUET_MAX_STEPS, DetectorNoise, GraphNavEnv, NavState
@@ -54,8 +54,9 @@ def _vln_paths(
     return conn, ann, obj if (task == "reverie" or objects) else None
 
 
-def make_r2r(split: str = "val_seen", connectivity: str | Path | None = None, annotations: str | Path | None = None,
-             objects: str | Path | None = None, max_steps: int = DUET_MAX_STEPS, **kwargs: Any) -> GraphNavEnv:  # fmt: skip
+def make_r2r(split: str = "val_seen", connectivity: str | Path | None = None,
+             annotations: str | Path | None = None, objects: str | Path | None = None,
+             max_steps: int = DUET_MAX_STEPS, **kwargs: Any) -> GraphNavEnv:  # fmt: skip
     """R2R on the real scans (data under ``$KGNAV_DATA`` unless paths are given)."""
     conn, ann, obj = _vln_paths("r2r", split, connectivity, annotations, objects)
     return GraphNavEnv(ScanTasks(conn, ann, obj, kind="r2r"), max_steps=max_steps, **kwargs)

@@ -89,9 +89,9 @@ class Assistant:
             return "arrive"
         if r.deviate is not None and _off_path(s) > r.deviate:
             return "deviate"
-        if r.uncertain is not None and probs is not None and len(probs) > 1:
-            if np.log(len(probs)) - entropy(probs) < r.uncertain:
-                return "uncertain"
+        confused = probs is not None and len(probs) > 1 and np.log(len(probs)) - entropy(probs) < (r.uncertain or 0)
+        if r.uncertain is not None and confused:
+            return "uncertain"
         if r.unmoved is not None and len(s.history) >= r.unmoved and len(set(s.history[-r.unmoved :])) == 1:
             return "unmoved"
         if r.why_not and self.budget >= env.max_steps - s.steps:
@@ -131,12 +131,14 @@ class AskForHelp(gym.Wrapper[Any, Any, Any, Any]):
         self.policy_probs: Sequence[float] | None = None
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        """Reset the environment and refill the budget."""
         self.assistant.reset()
         obs, info = self.env.reset(**kwargs)
         info["budget"] = self.assistant.budget
         return obs, info
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        """Step with the agent's action, or the teacher's when the assistant helps."""
         base = self.env.unwrapped
         assert isinstance(base, GraphNavEnv)
         action, why = self.assistant.consult(base, int(action), self.policy_probs)

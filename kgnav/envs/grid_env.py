@@ -71,14 +71,16 @@ class GridNavEnv(gym.Env[dict[str, NDArray[np.uint8]], np.int64]):
         self.max_steps, self.invalid, self.render_mode = max_steps, invalid, render_mode
         self.images = GridImages(self.world, scene_seed, images)
         shape = (self.images.cfg.height, self.images.cfg.width, 3)
-        self.observation_space = spaces.Dict({"image": spaces.Box(0, 255, shape, np.uint8),
-                                              "goal": spaces.Box(0, 255, shape, np.uint8)})  # fmt: skip
+        image = spaces.Box(0, 255, shape, np.uint8)
+        self.observation_space = spaces.Dict({"image": image, "goal": image})  # type: ignore[assignment]
         self.action_space = spaces.Discrete(4)
         self.state = self.goal = self.start = 0
         self.steps = 0
         self.path: list[int] = []
 
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict[str, Any], dict[str, Any]]:
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, Any], dict[str, Any]]:
         """New episode: ``options={"start": s, "goal": g}`` or seeded random states."""
         super().reset(seed=seed)
         options = options or {}

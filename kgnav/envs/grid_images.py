@@ -19,7 +19,11 @@ from kgnav.graph.grid import GridWorld
 U8 = NDArray[np.uint8]
 TERRAINS = np.array([[86, 140, 62], [120, 120, 118], [150, 122, 84], [70, 112, 50], [170, 168, 160]], np.float32)
 """Grass, asphalt, dirt, dark grass, paving (RGB)."""
-LANDMARKS = {"tree": ([40, 110, 40], 1.6, 0.5), "hydrant": ([200, 30, 30], 0.5, 0.18), "bench": ([110, 70, 35], 0.45, 0.7)}
+LANDMARKS = {
+    "tree": ([40, 110, 40], 1.6, 0.5),
+    "hydrant": ([200, 30, 30], 0.5, 0.18),
+    "bench": ([110, 70, 35], 0.45, 0.7),
+}
 """Name -> (colour, height in cells, width in cells)."""
 _HEADING = np.array([(-1, 0), (0, 1), (1, 0), (0, -1)])  # (drow, dcol) for N, E, S, W
 
@@ -79,7 +83,7 @@ class GridImages:
         return np.stack([self(s) for s in range(self.world.num_states)])
 
     def _render(self, state: int) -> U8:
-        h, w, cfg = self.cfg.height, self.cfg.width, self.cfg
+        h, w = self.cfg.height, self.cfg.width
         row, col = self.world.cell_of(state)
         heading = self.world.heading_of(state)
         fwd, right = _HEADING[heading], _HEADING[(heading + 1) % 4]

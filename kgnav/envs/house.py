@@ -10,7 +10,8 @@ The same seed always gives the same house.
 Examples:
     >>> gen = HouseGenerator()
     >>> house = gen.generate(seed=3)
-    >>> house == gen.generate(seed=3), house.graph.num_nodes > 20, len(house.graph.components()) == 1
+    >>> again = gen.generate(seed=3)
+    >>> house.objects == again.objects, house.graph.num_nodes > 20, len(house.graph.components()) == 1
     (True, True, True)
 """
 
@@ -40,8 +41,10 @@ CAMERA_HEIGHT = 1.5
 
 @dataclass(frozen=True)
 class HouseConfig:
-    """How houses are drawn. Defaults make their graphs look like the 90 Matterport3D scans
-    (nodes per scene, degree, edge lengths; ``benchmarks/bench_envs.py`` prints the comparison).
+    """How houses are drawn.
+
+    Defaults make their graphs look like the 90 Matterport3D scans (nodes per scene, degree, edge
+    lengths; ``benchmarks/bench_envs.py`` prints the comparison).
 
     Attributes:
         rooms: Range of the number of rooms (inclusive).
@@ -139,14 +142,20 @@ class HouseGenerator:
         ids, pos, room_of, edges, door_nodes = _viewpoints(rng, self.config, boxes, doors)
         node_rooms = tuple(kinds[r] for r in room_of)
         graph = NavGraph.from_edges(
-            ids, pos, np.array(edges, dtype=np.int64).reshape(-1, 2), attrs={"room": np.array(node_rooms), "door": door_nodes}, name=scan or f"house{seed}"
+            ids,
+            pos,
+            np.array(edges, dtype=np.int64).reshape(-1, 2),
+            attrs={"room": np.array(node_rooms), "door": door_nodes},
+            name=scan or f"house{seed}",
         )
         objects, visible = self._objects(rng, boxes, kinds, pos, room_of, door_nodes, doors)
         rooms = tuple(Room(k, b) for k, b in zip(kinds, boxes, strict=True))
         door_list = tuple((x, y, a, b) for (a, b), (x, y) in doors.items())
         return Scene(graph.name, graph, objects, visible, node_rooms, rooms, door_list)
 
-    def _room_types(self, rng: np.random.Generator, boxes: list[Box], walls: Mapping[tuple[int, int], Wall]) -> list[str]:
+    def _room_types(
+        self, rng: np.random.Generator, boxes: list[Box], walls: Mapping[tuple[int, int], Wall]
+    ) -> list[str]:
         p = self.priors
         index = {r: i for i, r in enumerate(p.rooms)}
         degree = np.zeros(len(boxes))
@@ -218,7 +227,7 @@ class HouseGenerator:
         index = {r: i for i, r in enumerate(p.rooms)}
         objects: list[SceneObject] = []
         seen: list[list[int]] = [[] for _ in range(len(pos))]
-        door_rooms = {i: set() for i in np.flatnonzero(door_nodes).tolist()}
+        door_rooms: dict[int, set[int]] = {i: set() for i in np.flatnonzero(door_nodes).tolist()}
         for (a, b), _ in doors.items():
             for i in door_rooms:
                 if room_of[i] in (a, b):
@@ -237,7 +246,9 @@ class HouseGenerator:
                 xy = np.array([rng.uniform(box[0] + 0.3, box[2] - 0.3), rng.uniform(box[1] + 0.3, box[3] - 0.3)])
                 near = mine[int(np.argmin(np.linalg.norm(pos[mine, :2] - xy, axis=1)))]
                 colours = p.colours.get(name, [])
-                colour = colours[int(rng.choice(len(colours), p=_norm([w for _, w in colours])))][0] if colours else None
+                colour = (
+                    colours[int(rng.choice(len(colours), p=_norm([w for _, w in colours])))][0] if colours else None
+                )
                 obj = SceneObject(str(len(objects) + len(placed)), name, int(near), kind, colour,
                                   (float(xy[0]), float(xy[1]), 0.5))  # fmt: skip
                 placed.append(obj)
@@ -255,7 +266,8 @@ Doors = dict[tuple[int, int], tuple[float, float]]
 
 def _norm(w: Sequence[float]) -> F:
     a = np.asarray(w, dtype=np.float64)
-    return a / a.sum()
+    out: F = a / a.sum()
+    return out
 
 
 def _relate(placed: list[SceneObject], relations: Mapping[str, list[tuple[str, str]]]) -> list[SceneObject]:
@@ -297,8 +309,18 @@ def _shared_walls(boxes: list[Box], min_length: float = 1.4) -> dict[tuple[int, 
         for b in range(a + 1, len(boxes)):
             bx0, by0, bx1, by1 = boxes[b]
             for axis, touch, lo, hi in (
-                (0, ax1 if np.isclose(ax1, bx0) else ax0 if np.isclose(ax0, bx1) else None, max(ay0, by0), min(ay1, by1)),
-                (1, ay1 if np.isclose(ay1, by0) else ay0 if np.isclose(ay0, by1) else None, max(ax0, bx0), min(ax1, bx1)),
+                (
+                    0,
+                    ax1 if np.isclose(ax1, bx0) else ax0 if np.isclose(ax0, bx1) else None,
+                    max(ay0, by0),
+                    min(ay1, by1),
+                ),
+                (
+                    1,
+                    ay1 if np.isclose(ay1, by0) else ay0 if np.isclose(ay0, by1) else None,
+                    max(ax0, bx0),
+                    min(ax1, bx1),
+                ),
             ):
                 if touch is not None and hi - lo >= min_length:
                     walls[(a, b)] = (axis, float(touch), float(lo), float(hi))
@@ -345,12 +367,12 @@ def _viewpoints(
         members.append(grid.ravel())
     xy = np.array(pos)
     door_flags = [False] * len(pos)
-    for (a, b), (dx, dy) in doors.items():
+    for (ra, rb), (dx, dy) in doors.items():
         d = len(pos)
         pos.append((dx, dy))
-        room_of.append(a)
+        room_of.append(ra)
         door_flags.append(True)
-        for room in (a, b):
+        for room in (ra, rb):
             near = members[room][np.argsort(np.linalg.norm(xy[members[room]] - (dx, dy), axis=1))]
             edges += [(d, int(v)) for v in near[: 1 + int(rng.random() < 0.5)]]
     xyz = np.column_stack([np.array(pos), np.full(len(pos), CAMERA_HEIGHT)])

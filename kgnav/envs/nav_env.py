@@ -10,8 +10,9 @@ slot) changes nothing, counts as a step and sets ``info["invalid"]``.
 Observation (``spaces.Dict``, padded to the task set's sizes; ``-1`` pads): current node index,
 position, heading, navigable neighbours with relative heading / elevation / distance, the visited and
 frontier masks of the explored map, the label ids seen here and from each neighbour (with seeded
-detector noise), the room id of the current node and of each neighbour where rooms are labelled
-(houses; -1 elsewhere), the instruction (text and encoding), the step count and an action mask.
+detector noise) and how far each is where positions are known (houses; -1 elsewhere), the room id
+of the current node and of each neighbour where rooms are labelled (houses; -1 elsewhere), the
+instruction (text and encoding), the step count and an action mask.
 """
 
 from __future__ import annotations
@@ -75,6 +76,7 @@ class _SceneTables:
     pos: NDArray[np.float32]
     pos_list: list[list[float]]
     rooms: I64  # (N + 1,) room id per node, -1 unknown; last entry -1
+    label_dist: NDArray[np.float32]  # (N + 1, L) metres to each slot's object, -1 unknown or pad
 
 
 @dataclass
@@ -152,6 +154,8 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
             "frontier": spaces.MultiBinary(n),
             "labels": spaces.Box(-1, v - 1, (o,), np.int64),
             "neighbour_labels": spaces.Box(-1, v - 1, (d, o), np.int64),
+            "label_distances": spaces.Box(-1.0, inf, (o,), np.float32),
+            "neighbour_label_distances": spaces.Box(-1.0, inf, (d, o), np.float32),
             "room": spaces.Box(-1, nr - 1, (1,), np.int64),
             "neighbour_rooms": spaces.Box(-1, nr - 1, (d,), np.int64),
             "instruction": spaces.Text(tasks.max_instruction, min_length=0, charset=tasks.charset),
@@ -166,7 +170,9 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         self._moved = 0.0
 
     # ------------------------------------------------------------------ episode
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict[str, Any], dict[str, Any]]:
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, Any], dict[str, Any]]:
         """Start an episode: ``options={"episode": i}`` picks one, otherwise the seeded RNG does."""
         super().reset(seed=seed)
         index = (options or {}).get("episode")
@@ -191,7 +197,8 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
             np.zeros(n, np.int8), np.zeros(n, np.int8), labels=self._noisy_labels(tables),
         )  # fmt: skip
         self._text = task.episode.instruction[: self.tasks.max_instruction]
-        self._text = "".join(c if c in self.observation_space["instruction"].character_set else " " for c in self._text)
+        charset = set(self.tasks.charset)
+        self._text = "".join(c if c in charset else " " for c in self._text)
         self._encoding = np.clip(self.encoder.encode([task.episode.instruction])[0], -1.0, 1.0)
         s.trajectory.append(start)
         s.history.append(start)
@@ -240,8 +247,8 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
             return False
         pos = tables.pos_list
         for hop in path:
-            (x0, y0, z0), (x1, y1, z1) = pos[s.node], pos[hop]
-            s.heading = math.atan2(x1 - x0, y1 - y0)
+            here, there = pos[s.node], pos[hop]
+            s.heading = math.atan2(there[0] - here[0], there[1] - here[1])
             self._moved += math.dist(pos[s.node], pos[hop])
             s.node = hop
             s.trajectory.append(hop)
@@ -311,6 +318,8 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
             "frontier": s.frontier.copy(),
             "labels": labels.copy(),
             "neighbour_labels": s.labels[tables.neighbours_pad[node]],
+            "label_distances": tables.label_dist[node].copy(),
+            "neighbour_label_distances": tables.label_dist[tables.neighbours_pad[node]],
             "room": tables.rooms[node : node + 1].copy(),
             "neighbour_rooms": tables.rooms[tables.neighbours_pad[node]],
             "instruction": self._text,
@@ -368,7 +377,10 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         s = self.state
         assert s is not None
         ids = s.scene.graph.ids
-        out: dict[str, Any] = {"instr_id": s.task.episode.instr_id, "trajectory": [[ids[v], 0, 0] for v in s.trajectory]}
+        out: dict[str, Any] = {
+            "instr_id": s.task.episode.instr_id,
+            "trajectory": [[ids[v], 0, 0] for v in s.trajectory],
+        }
         if self.by_object:
             out["pred_objid"] = s.pred_objid
         return out
@@ -397,21 +409,41 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
             nbr[i, : js.size] = js
             delta = g.pos[js] - g.pos[i]
             flat = np.hypot(delta[:, 0], delta[:, 1])
-            direction[i, : js.size] = np.column_stack([np.arctan2(delta[:, 0], delta[:, 1]), np.arctan2(delta[:, 2], flat), ws])
+            direction[i, : js.size] = np.column_stack(
+                [np.arctan2(delta[:, 0], delta[:, 1]), np.arctan2(delta[:, 2], flat), ws]
+            )
         labels = np.full((n + 1, o), -1, np.int64)
         slots = np.full((n, o), -1, np.int64)
+        label_dist = np.full((n + 1, o), -1.0, np.float32)
         for i, objs in enumerate(scene.visible):
             ks = objs[:o]
             slots[i, : ks.size] = ks
             labels[i, : ks.size] = [self.label_index.get(scene.objects[k].name, -1) for k in ks.tolist()]
+            for j, k in enumerate(ks.tolist()):
+                where = scene.objects[k].position
+                if where is not None:
+                    label_dist[i, j] = math.dist(where[:2], g.pos[i, :2].tolist())
         pad = np.where(nbr < 0, n, nbr)
         rooms = np.full(n + 1, -1, np.int64)
         if scene.node_rooms:
             rooms[:n] = [self.room_index.get(r, -1) for r in scene.node_rooms]
         sets = [frozenset(js.tolist()) for js in nbr_lists]
         degree = [js.size for js in nbr_lists]
-        return _SceneTables(nbr, pad, direction, labels, slots, adjacency, nbr_lists, sets, degree, g.pos.astype(np.float32),
-                            g.pos.tolist(), rooms)
+        return _SceneTables(
+            nbr,
+            pad,
+            direction,
+            labels,
+            slots,
+            adjacency,
+            nbr_lists,
+            sets,
+            degree,
+            g.pos.astype(np.float32),
+            g.pos.tolist(),
+            rooms,
+            label_dist,
+        )
 
     def _noisy_labels(self, tables: _SceneTables) -> I64:
         labels = tables.labels

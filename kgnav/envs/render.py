@@ -84,12 +84,18 @@ def plot_scene(
                 ax.annotate(o.name, p, textcoords="offset points", xytext=(4, 4), fontsize=8)
     if goals is not None and len(goals):
         gi = np.asarray(goals)
-        ax.scatter(xy[gi, 0], xy[gi, 1], s=70, facecolors="none", edgecolors="red", linewidths=1.2, zorder=3, label="goal")
+        ax.scatter(
+            xy[gi, 0], xy[gi, 1], s=70, facecolors="none", edgecolors="red", linewidths=1.2, zorder=3, label="goal"
+        )
     if trajectory is not None and len(trajectory):
         t = np.asarray(trajectory)
         for a, b in zip(t[:-1], t[1:], strict=True):
-            ax.annotate("", xy=xy[b], xytext=xy[a], arrowprops={"arrowstyle": "->", "color": "black", "lw": 1.1}, zorder=4)
-        ax.scatter([xy[t[0], 0]], [xy[t[0], 1]], marker="s", s=60, color="limegreen", edgecolors="k", zorder=5, label="start")
+            ax.annotate(
+                "", xy=xy[b], xytext=xy[a], arrowprops={"arrowstyle": "->", "color": "black", "lw": 1.1}, zorder=4
+            )
+        ax.scatter(
+            [xy[t[0], 0]], [xy[t[0], 1]], marker="s", s=60, color="limegreen", edgecolors="k", zorder=5, label="start"
+        )
         ax.scatter([xy[t[-1], 0]], [xy[t[-1], 1]], marker="o", s=40, color="black", zorder=5, label="end")
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
@@ -115,11 +121,13 @@ def save_png(fig: Figure, path: str | Path) -> Path:
     return out
 
 
-def scene_image(scene: Scene, trajectory: Sequence[int] | None = None, goals: Sequence[int] | None = None) -> NDArray[np.uint8]:
+def scene_image(
+    scene: Scene, trajectory: Sequence[int] | None = None, goals: Sequence[int] | None = None
+) -> NDArray[np.uint8]:
     """The picture as an ``(H, W, 3)`` uint8 array (what ``render()`` returns)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
     fig = plot_scene(scene, trajectory, goals)
     canvas = FigureCanvasAgg(fig)
-    canvas.draw()
-    return np.asarray(canvas.buffer_rgba())[..., :3].copy()
+    canvas.draw()  # type: ignore[no-untyped-call]
+    return np.asarray(canvas.buffer_rgba())[..., :3].copy()  # type: ignore[no-untyped-call]

@@ -73,6 +73,7 @@ def hspnav_reward(
         previous_distance: Distance to the closest target object before the step.
         distance: The same after the step (ΔD_t = previous − current).
         stopped: Whether the robot executed stop (R_succ when within 1.0 m of the target).
+        cfg: The constants (the paper's by default).
 
     Examples:
         >>> round(hspnav_reward(0.25, 3.0, 2.75, stopped=False), 3)
@@ -108,8 +109,11 @@ class HSPNavReward(gym.Wrapper[Any, Any, Any, Any]):
         self.cfg = cfg or HSPNavRewardConfig()
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        """Step; the reward is HSPNav eq. (2) from the step's info."""
         obs, _, terminated, truncated, info = self.env.step(action)
-        reward = hspnav_reward(info.get("moved", 0.0), info["previous_distance"], info["distance"], info["stopped"], self.cfg)
+        reward = hspnav_reward(
+            info.get("moved", 0.0), info["previous_distance"], info["distance"], info["stopped"], self.cfg
+        )
         return obs, reward, terminated, truncated, info
 
 
@@ -125,10 +129,12 @@ class AZHPHighLevelReward(gym.Wrapper[Any, Any, Any, Any]):
         self.interval: list[float] = []
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        """Reset and start an empty interval."""
         self.interval = []
         return self.env.reset(**kwargs)
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        """Step; ``info["high_level_reward"]`` is r^H of the interval so far."""
         obs, reward, terminated, truncated, info = self.env.step(action)
         self.interval.append(float(reward))
         info["high_level_reward"] = azhp_high_level(self.interval)

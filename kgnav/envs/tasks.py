@@ -69,6 +69,7 @@ class TaskSet(ABC):
         """The graphs of the scenes of episodes ``indices``, by scan id (what ``kgnav eval`` needs)."""
 
     def check_index(self, i: int) -> int:
+        """``i`` when it names an episode; raises :class:`ConfigError` otherwise."""
         if not 0 <= i < len(self):
             raise ConfigError("episode", i, fix=f"choose an episode in 0..{len(self) - 1}")
         return i
@@ -129,10 +130,12 @@ class ScanTasks(TaskSet):
         return self._scenes[scan]
 
     def get(self, i: int) -> tuple[Scene, NavTask]:
+        """The scan's scene and episode ``i``."""
         ep = self.episodes[self.check_index(i)]
         return self.scene(ep.scan), NavTask(ep, self.kind)
 
     def graphs(self, indices: Sequence[int]) -> dict[str, NavGraph]:
+        """The scans of episodes ``indices``."""
         return {s: self.scans[s] for s in sorted({self.episodes[i].scan for i in indices})}
 
 
@@ -175,7 +178,13 @@ class HouseTasks(TaskSet):
     ) -> None:
         if episodes < 1 or per_house < 1:
             raise ConfigError("episodes", episodes, fix="ask for at least one episode and one per house")
-        self.seed, self.n, self.per_house, self.max_hops, self.max_nodes = seed, episodes, per_house, max_hops, max_nodes
+        self.seed, self.n, self.per_house, self.max_hops, self.max_nodes = (
+            seed,
+            episodes,
+            per_house,
+            max_hops,
+            max_nodes,
+        )
         self.generator = generator or HouseGenerator()
         self.labels = tuple(sorted(set(self.generator.priors.objects)))
         self.rooms = tuple(self.generator.priors.rooms)
@@ -198,6 +207,7 @@ class HouseTasks(TaskSet):
         return scene
 
     def get(self, i: int) -> tuple[Scene, NavTask]:
+        """House ``i // per_house`` and its episode ``i`` (deterministic)."""
         h = self.check_index(i) // self.per_house
         scene = self.house(h)
         rng = np.random.default_rng([self.seed, h, i % self.per_house])
@@ -232,6 +242,7 @@ class HouseTasks(TaskSet):
         return HOUSE_TEMPLATES[int(rng.integers(len(HOUSE_TEMPLATES)))].format(room=obj.room, thing=thing)
 
     def graphs(self, indices: Sequence[int]) -> dict[str, NavGraph]:
+        """The houses of episodes ``indices``."""
         out = {}
         for h in sorted({i // self.per_house for i in indices}):
             scene = self.house(h)

@@ -44,8 +44,11 @@ def shortest_path_action(env: GraphNavEnv) -> int:
 
 
 def r2r_teacher_action(env: GraphNavEnv) -> int:
-    """The R2R teacher for the global action space: the unvisited explored node v minimising
-    d(current, v) + d(v, goal), or stop at the goal (DUET's ``_teacher_action`` rule)."""
+    """The R2R teacher for the global action space.
+
+    The unvisited explored node v minimising d(current, v) + d(v, goal), or stop at the goal (DUET's
+    teacher rule).
+    """
     s = _state(env)
     if env.at_goal(s.node):
         return stop_action(env)

@@ -75,7 +75,7 @@ class RunResult:
 _ENV_CACHE: dict[str, Any] = {}
 
 
-def _environment(spec: RunSpec) -> Any:
+def environment(spec: RunSpec) -> Any:
     """A worker's environment for ``spec`` (built once per process)."""
     from kgnav.envs import make
 
@@ -86,11 +86,22 @@ def _environment(spec: RunSpec) -> Any:
     return _ENV_CACHE[key]
 
 
+def score(spec: RunSpec, result: RunResult) -> Any:
+    """Score a run's predictions with :func:`kgnav.eval.scoring.evaluate` (the code behind ``kgnav eval``)."""
+    from kgnav.datasets.vln import parse_predictions
+    from kgnav.eval.scoring import evaluate
+
+    tasks = environment(spec).tasks
+    indices = [int(i) for i in result.records["episode"]]
+    episodes = [tasks.get(i)[1].episode for i in indices]
+    return evaluate(tasks.graphs(indices), episodes, parse_predictions(result.predictions))
+
+
 def run_episodes(spec: RunSpec, indices: Sequence[int], progress: Any = None) -> tuple[list[Record], list[Record]]:
     """Run episodes ``indices`` in this process; returns (records, predictions) in that order."""
     from kgnav.planners import make_planner
 
-    env = _environment(spec)
+    env = environment(spec)
     planner = make_planner(spec.planner, **spec.planner_kwargs)
     records, predictions = [], []
     for i in indices:
@@ -136,7 +147,7 @@ def run(
     """
     if workers < 1:
         raise ConfigError("workers", workers, fix="use 1 or more workers")
-    env = _environment(spec)
+    env = environment(spec)
     total = len(env.tasks) if hasattr(env, "tasks") else 0
     if episodes is None:
         indices = list(range(total))
@@ -161,7 +172,9 @@ def run(
     return RunResult(frame, predictions, summary)
 
 
-def _run_processes(spec: RunSpec, indices: list[int], workers: int, quiet: bool) -> list[tuple[list[Record], list[Record]]]:
+def _run_processes(
+    spec: RunSpec, indices: list[int], workers: int, quiet: bool
+) -> list[tuple[list[Record], list[Record]]]:
     method = "fork" if "fork" in mp.get_all_start_methods() and os.name == "posix" else "spawn"
     chunks = _chunks(indices, workers * 4)
     with ProcessPoolExecutor(workers, mp_context=mp.get_context(method)) as pool:
@@ -169,7 +182,9 @@ def _run_processes(spec: RunSpec, indices: list[int], workers: int, quiet: bool)
         return [f.result() for f in tqdm(futures, disable=quiet, desc=f"{spec.planner} x{workers}", unit="chunk")]
 
 
-def _run_ray(spec: RunSpec, indices: list[int], workers: int, address: bool | str, quiet: bool) -> list[tuple[list[Record], list[Record]]]:
+def _run_ray(
+    spec: RunSpec, indices: list[int], workers: int, address: bool | str, quiet: bool
+) -> list[tuple[list[Record], list[Record]]]:
     try:
         import ray
     except ImportError:

@@ -76,8 +76,11 @@ class InstructionParser:
 
 
 class ExploredMap:
-    """What a planner remembers of the explored map: positions of seen nodes (dead-reckoned from the
-    neighbour geometry) and the labels seen at each node (its own and from neighbouring viewpoints)."""
+    """What a planner remembers of the explored map.
+
+    Positions of seen nodes (dead-reckoned from the neighbour geometry), the labels seen at each node
+    (its own and from neighbouring viewpoints) and room ids where viewpoints carry them.
+    """
 
     def __init__(self, max_nodes: int, num_labels: int) -> None:
         self.pos = np.zeros((max_nodes, 3))

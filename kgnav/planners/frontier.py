@@ -37,13 +37,18 @@ class FrontierPlanner(Planner):
         return list(priors.rooms) if priors is not None else []
 
     def reset(self, env: GraphNavEnv, observation: Obs, info: dict[str, Any], seed: int | None = None) -> None:
+        """Forget the last episode; read the instruction's target and room."""
         super().reset(env, observation, info, seed)
         self.map = ExploredMap(env.tasks.max_nodes, len(env.tasks.labels))
         self.targets, self.room_cues = self.parser(env).parse(observation["instruction"])
         self.targets = self.targets[:1]
 
     def act(self, observation: Obs, info: dict[str, Any]) -> int:
+        """Approach or stop at a visible target, else explore."""
         self.map.update(observation)
+        closer = self._closer(observation)
+        if closer is not None:
+            return closer
         stop = stop_with(self.env, observation, self.targets) if self.may_stop(observation) else None
         if stop is not None:
             return stop
@@ -54,6 +59,24 @@ class FrontierPlanner(Planner):
         if frontier.size == 0:
             return self.env.stop_action
         return self.choose(observation, frontier)
+
+    def _closer(self, obs: Obs) -> int | None:
+        """Step to a neighbour that sees the target at least 0.5 m closer than here.
+
+        Only where success is a radius around the object (ASKNAV) rather than seeing it.
+        """
+        if self.env.by_object or not self.targets:
+            return None
+        t = self.targets[0]
+        here = obs["label_distances"][obs["labels"] == t]
+        if here.size == 0 or here.min() < 0:
+            return None
+        there = np.where(obs["neighbour_labels"] == t, obs["neighbour_label_distances"], np.inf).min(axis=1)
+        there[obs["neighbours"] < 0] = np.inf
+        if self.allowed(obs) is not True:
+            there[~np.asarray(self.allowed(obs))] = np.inf
+        j = int(np.argmin(there))
+        return int(obs["neighbours"][j]) if there[j] >= 0 and there[j] < here.min() - 0.5 else None
 
     def may_stop(self, obs: Obs) -> bool:
         """Whether stopping here is allowed when the target is visible (always, for greedy exploration)."""

@@ -79,9 +79,11 @@ class KnowledgePlanner(FrontierPlanner):
         return self._priors[key]
 
     def rooms(self, env: GraphNavEnv) -> list[str]:
+        """The knowledge store's room types."""
         return list(self.prior(env).rooms)
 
     def reset(self, env: GraphNavEnv, observation: Obs, info: dict[str, Any], seed: int | None = None) -> None:
+        """Read the instruction and precompute each label's and room's score for its target."""
         super().reset(env, observation, info, seed)
         prior = self.prior(env)
         table = prior.table
@@ -117,6 +119,7 @@ class KnowledgePlanner(FrontierPlanner):
         return allowed
 
     def choose(self, obs: Obs, frontier: NDArray[np.int64]) -> int:
+        """The frontier node of highest score."""
         node = int(obs["node"])
         score = (self.map.seen[frontier] * self.relatedness).max(axis=1)
         score += self.room_prior_weight * self.room_score[self.map.room[frontier]]

@@ -15,4 +15,5 @@ class OraclePlanner(Planner):
     name = "oracle"
 
     def act(self, observation: Obs, info: dict[str, Any]) -> int:
+        """The teacher's next hop, or stop."""
         return shortest_path_action(self.env)

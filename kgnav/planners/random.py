@@ -22,6 +22,7 @@ class RandomPlanner(Planner):
         self.min_steps = min_steps
 
     def act(self, observation: Obs, info: dict[str, Any]) -> int:
+        """A uniformly random neighbour or stop."""
         nbrs = observation["neighbours"]
         nbrs = nbrs[nbrs >= 0]
         can_stop = int(observation["step"]) >= self.min_steps

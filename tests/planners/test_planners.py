@@ -1,0 +1,60 @@
+"""Planners: every registered one runs; the oracle is perfect; knowledge beats frontier beats random on houses."""
+
+from __future__ import annotations
+
+import pytest
+
+from kgnav.eval.runner import RunSpec, run
+from kgnav.planners import InstructionParser, make_planner
+from kgnav.registry import names
+
+HOUSES = {"seed": 3, "episodes": 60, "per_house": 6}
+
+
+@pytest.fixture(scope="module")
+def results() -> dict[str, dict[str, float]]:
+    return {p: run(RunSpec("house", p, HOUSES, seed=3)).summary for p in names("planner")}
+
+
+def test_every_planner_runs(results: dict[str, dict[str, float]]) -> None:
+    assert set(results) == {"random", "oracle", "frontier", "knowledge"}
+    for summary in results.values():
+        assert 0.0 <= summary["sr"] <= 1.0 and summary["steps"] >= 1
+
+
+def test_oracle_is_perfect(results: dict[str, dict[str, float]]) -> None:
+    assert results["oracle"]["sr"] == results["oracle"]["rgs"] == 1.0
+    assert results["oracle"]["spl"] == pytest.approx(1.0)
+
+
+def test_ranking_on_houses(results: dict[str, dict[str, float]]) -> None:
+    assert results["knowledge"]["sr"] > results["frontier"]["sr"] > results["random"]["sr"]
+
+
+def test_knowledge_beats_frontier_on_asknav() -> None:
+    spec = {"seed": 1, "episodes": 60, "per_house": 6}
+    k = run(RunSpec("asknav", "knowledge", spec, seed=1)).summary
+    f = run(RunSpec("asknav", "frontier", spec, seed=1)).summary
+    assert k["sr"] > f["sr"] and k["rsr"] > f["rsr"]
+
+
+def test_instruction_parser_takes_the_last_object() -> None:
+    parser = InstructionParser(["pillow", "bed", "white board", "board", "bedroom"], rooms=["bedroom"])
+    targets, rooms = parser.parse("Go to the bedroom and bring me the pillow on the bed.")
+    assert targets[0] == 1 and 0 in targets and rooms == ["bedroom"]
+    targets, _ = parser.parse("Clean the white board")
+    assert targets[0] == 2  # the longer label wins over its part
+    assert parser.parse("Find the pillows")[0] == [0]
+
+
+def test_random_planner_is_seeded() -> None:
+    from kgnav.envs import make
+
+    env = make("house", seed=0, episodes=3)
+    actions = []
+    for _ in range(2):
+        planner = make_planner("random")
+        obs, info = env.reset(seed=1, options={"episode": 0})
+        planner.reset(env, obs, info, seed=9)
+        actions.append([planner.act(obs, info) for _ in range(5)])
+    assert actions[0] == actions[1]

@@ -1,0 +1,70 @@
+"""``kgnav run`` -> ``kgnav eval`` chains; ``kgnav demo`` and ``kgnav render`` write pictures without torch."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from kgnav.cli import main
+
+
+def test_run_then_eval_on_houses(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "pred.json"
+    assert main(["run", "--env", "house", "--planner", "oracle", "--episodes", "12", "--out", str(out), "--quiet"]) == 0
+    printed = capsys.readouterr().out
+    assert "oracle" in printed and out.is_file() and len(json.loads(out.read_text())) == 12
+    scenes = tmp_path / "pred.scenes"
+    args = ["eval", "--connectivity", str(scenes / "connectivity"), "--annotations", str(scenes / "annotations.json"),
+            "--objects", str(scenes / "objects.json"), "--predictions", str(out), "--json", "--strict"]  # fmt: skip
+    assert main(args) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["sr"] == summary["rgs"] == 1.0 and summary["n"] == 12
+
+
+def test_run_reverie_then_eval(
+    tmp_path: Path, mp3d_dir: Path, vln_dir: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "reverie.json"
+    records = tmp_path / "records.csv"
+    assert main(["run", "--env", "reverie", "--planner", "oracle", "--split", "val_seen", "--episodes", "30",
+                 "--connectivity", str(mp3d_dir), "--out", str(out), "--records", str(records), "--quiet",
+                 "--workers", "2"]) == 0  # fmt: skip
+    capsys.readouterr()
+    assert records.read_text().startswith("episode,instr_id")
+    assert main(["eval", "--connectivity", str(mp3d_dir), "--annotations", str(vln_dir / "REVERIE_v2_val_seen.json"),
+                 "--objects", str(vln_dir / "REVERIE_objects_by_viewpoint.json"), "--predictions", str(out),
+                 "--json"]) == 0  # fmt: skip
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["sr"] == 1.0 and summary["n"] == 30
+
+
+def test_demo_without_torch(tmp_path: Path) -> None:
+    png = tmp_path / "demo.png"
+    code = (
+        "import sys; from kgnav.cli import main; "
+        f"rc = main(['demo', '--episodes', '20', '--out', {str(png)!r}]); "
+        "assert 'torch' not in sys.modules, 'demo imported torch'; sys.exit(rc)"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
+    assert done.returncode == 0, done.stderr
+    assert "knowledge" in done.stdout and "random" in done.stdout and "SPL" in done.stdout
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_render(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    png = tmp_path / "house.png"
+    assert main(["render", "--env", "house", "--planner", "knowledge", "--episode", "2", "--out", str(png)]) == 0
+    assert png.stat().st_size > 10_000 and "wrote" in capsys.readouterr().out
+
+
+def test_bad_input_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert (
+        main(["run", "--env", "house", "--planner", "random", "--episodes", "0", "--out", str(tmp_path / "p.json")])
+        == 2
+    )
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("kgnav run: error:") and "episodes" in err and "\n" not in err
