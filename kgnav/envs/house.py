@@ -311,13 +311,13 @@ def _shared_walls(boxes: list[Box], min_length: float = 1.4) -> dict[tuple[int, 
             for axis, touch, lo, hi in (
                 (
                     0,
-                    ax1 if np.isclose(ax1, bx0) else ax0 if np.isclose(ax0, bx1) else None,
+                    ax1 if _near(ax1, bx0) else ax0 if _near(ax0, bx1) else None,
                     max(ay0, by0),
                     min(ay1, by1),
                 ),
                 (
                     1,
-                    ay1 if np.isclose(ay1, by0) else ay0 if np.isclose(ay0, by1) else None,
+                    ay1 if _near(ay1, by0) else ay0 if _near(ay0, by1) else None,
                     max(ax0, bx0),
                     min(ax1, bx1),
                 ),
@@ -325,6 +325,10 @@ def _shared_walls(boxes: list[Box], min_length: float = 1.4) -> dict[tuple[int, 
                 if touch is not None and hi - lo >= min_length:
                     walls[(a, b)] = (axis, float(touch), float(lo), float(hi))
     return walls
+
+
+def _near(a: float, b: float) -> bool:
+    return abs(a - b) < 1e-6
 
 
 def _neighbours(box: int, walls: Mapping[tuple[int, int], Wall]) -> list[int]:
