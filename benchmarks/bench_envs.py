@@ -63,7 +63,7 @@ def throughput(env_name: str, env_kwargs: dict[str, Any], episodes: int) -> list
     rows = []
     for name in PLANNERS:
         planner = make_planner(name)
-        for rep in range(2):  # the first pass builds per-scene tables and caches
+        for _ in range(2):  # the first pass builds per-scene tables and caches
             steps, t_step, start = 0, 0.0, time.perf_counter()
             for i in range(episodes):
                 obs, info = env.reset(seed=i, options={"episode": i})
