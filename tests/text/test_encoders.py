@@ -50,3 +50,9 @@ def test_minilm_offline() -> None:
     assert tokens == ["bring", "me", "the", "pillow"] and vectors.shape == (4, 384)
     enc.encode_labels(["bed", "bed", "sofa"])
     assert enc.cached_labels == 2
+    from kgnav.envs import make
+
+    env = make("house", seed=0, episodes=2, encoder=enc)
+    obs, _ = env.reset(seed=0, options={"episode": 0})
+    assert obs["instruction_encoding"].shape == (384,) and env.observation_space.contains(obs)
+    assert np.allclose(obs["instruction_encoding"], enc.encode([obs["instruction"]])[0], atol=1e-5)
