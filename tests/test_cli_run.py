@@ -68,3 +68,22 @@ def test_bad_input_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str
     )
     err = capsys.readouterr().err.strip()
     assert err.startswith("kgnav run: error:") and "episodes" in err and "\n" not in err
+
+
+def test_train_azhp_then_run_and_render(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "azhp"
+    assert main(["train", "azhp", "--env", "house", "--variant", "full", "--iterations", "2", "--batch", "2",
+                 "--dim", "32", "--episodes", "20", "--out", str(out), "--quiet"]) == 0  # fmt: skip
+    assert (out / "checkpoint.pt").is_file() and (out / "log.csv").read_text().count("\n") == 3
+    pred = tmp_path / "p.json"
+    assert main(["run", "--env", "house", "--planner", "azhp", "--checkpoint", str(out), "--episodes", "4",
+                 "--max-steps", "15", "--out", str(pred), "--quiet"]) == 0  # fmt: skip
+    assert len(json.loads(pred.read_text())) == 4
+    png = tmp_path / "z.png"
+    assert main(["render", "--env", "house", "--planner", "azhp", "--checkpoint", str(out), "--max-steps", "15",
+                 "--out", str(png)]) == 0  # fmt: skip
+    assert (tmp_path / "z_zones.png").is_file()
+    capsys.readouterr()
+    assert main(["run", "--env", "house", "--planner", "azhp", "--checkpoint", str(tmp_path / "none"),
+                 "--episodes", "1", "--out", str(pred)]) == 2  # fmt: skip
+    assert "AZHP checkpoint not found" in capsys.readouterr().err

@@ -19,13 +19,13 @@ Handler = Callable[[argparse.Namespace], int]
 
 def build_parser() -> argparse.ArgumentParser:
     """The full argument parser, with one sub-parser per subcommand."""
-    from kgnav.cli import eval_cmd, kg_cmd, run_cmd
+    from kgnav.cli import eval_cmd, kg_cmd, run_cmd, train_cmd
 
     parser = argparse.ArgumentParser(
         prog="kgnav", description="Commonsense knowledge and embodied navigation on one graph substrate."
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for module in (eval_cmd, kg_cmd, run_cmd):
+    for module in (eval_cmd, kg_cmd, run_cmd, train_cmd):
         module.add_parser(sub)
     return parser
 
@@ -38,7 +38,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return handler(args)
     except KgnavError as err:
-        command = " ".join(filter(None, [args.command, getattr(args, "kg_command", None)]))
+        command = " ".join(
+            filter(None, [args.command, getattr(args, "kg_command", None), getattr(args, "model", None)])
+        )
         print(f"kgnav {command}: error: {err}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # e.g. piped into `head`

@@ -39,6 +39,7 @@ def add_parser(sub: Any) -> None:
     group.add_argument("--workers", type=int, default=1, help="processes (default 1)")
     group.add_argument("--ray", nargs="?", const=True, default=False, metavar="ADDRESS",
                        help="run on Ray: a local cluster, or the cluster at ADDRESS")  # fmt: skip
+    p.add_argument("--checkpoint", help="model checkpoint of a learned planner (azhp)")
     p.add_argument("--out", required=True, help="predictions JSON to write")
     p.add_argument("--records", help="also write per-episode records (CSV)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -48,6 +49,7 @@ def add_parser(sub: Any) -> None:
     _env_options(r)
     r.add_argument("--planner", default="oracle", choices=_planners(names), help="planner whose trajectory to draw")
     r.add_argument("--episode", type=int, default=0, help="episode index (default 0)")
+    r.add_argument("--checkpoint", help="model checkpoint of a learned planner (azhp: also draws its zones)")
     r.add_argument("--out", required=True, help="PNG to write")
     r.set_defaults(handler=render_command)
 
@@ -103,7 +105,8 @@ def run_command(args: argparse.Namespace) -> int:
     """Run, write predictions (and scenes for houses), print the means."""
     from kgnav.eval.runner import RunSpec, run
 
-    spec = RunSpec(args.env, args.planner, _env_kwargs(args, args.episodes), seed=args.seed)
+    planner_kwargs = {"checkpoint": args.checkpoint} if args.checkpoint else {}
+    spec = RunSpec(args.env, args.planner, _env_kwargs(args, args.episodes), planner_kwargs, seed=args.seed)
     start = time.perf_counter()
     result = run(spec, episodes=args.episodes, workers=args.workers, ray=args.ray, quiet=args.quiet)
     elapsed = time.perf_counter() - start
@@ -151,8 +154,18 @@ def render_command(args: argparse.Namespace) -> int:
     from kgnav.planners import make_planner
 
     env = make(args.env, **_env_kwargs(args, args.episode + 1))
-    info = _rollout(env, make_planner(args.planner), args.episode, args.seed)
+    planner = make_planner(args.planner, **({"checkpoint": args.checkpoint} if args.checkpoint else {}))
+    info = _rollout(env, planner, args.episode, args.seed)
     print(f"wrote {_draw(env, info, args.out, args.planner)}")
+    agent = getattr(planner, "agent", None)
+    if agent is not None and agent.zones_history:
+        from kgnav.envs.render import plot_zones, save_png
+
+        s = env.unwrapped.state  # type: ignore[attr-defined]
+        fig = plot_zones(s.scene, s.trajectory, agent.zones_history, agent.partition_steps,
+                         title=s.task.episode.instruction)  # fmt: skip
+        zones_png = Path(args.out).with_name(Path(args.out).stem + "_zones.png")
+        print(f"wrote {save_png(fig, zones_png)} (zone partitions over time)")
     return 0
 
 

@@ -106,6 +106,41 @@ def plot_scene(
     return fig
 
 
+def plot_zones(
+    scene: Scene,
+    trajectory: Sequence[int],
+    partitions: Sequence[dict[int, int]],
+    at: Sequence[int],
+    panels: int = 4,
+    title: str | None = None,
+) -> Figure:
+    """Zone partitions over time, as AZHP's Fig. 4 / 5.
+
+    One panel per partition: nodes of G_t coloured by zone, unexplored nodes grey, the trajectory up to
+    that moment.
+
+    Args:
+        scene: The scene.
+        trajectory: The whole trajectory (node indices).
+        partitions: ``{node: zone}`` per partition, in order.
+        at: Trajectory length when each partition was made.
+        panels: At most this many panels (evenly chosen, the last always included).
+        title: Figure title.
+    """
+    chosen = sorted({round(x) for x in np.linspace(0, len(partitions) - 1, min(panels, len(partitions)))})
+    fig = Figure(figsize=(4.2 * max(1, len(chosen)), 4.2), dpi=100)
+    axes = fig.subplots(1, max(1, len(chosen)), squeeze=False)[0]
+    for ax, k in zip(axes, chosen, strict=False):
+        zones = np.full(scene.graph.num_nodes, -1, dtype=np.int64)
+        for node, zone in partitions[k].items():
+            zones[node] = zone
+        plot_scene(scene, list(trajectory[: max(1, at[k])]), zones=zones, ax=ax, show_objects=False,
+                   title=f"partition {k + 1}: {int(zones.max()) + 1} zones, step {at[k]}")  # fmt: skip
+    if title:
+        fig.suptitle(title, fontsize=9)
+    return fig
+
+
 def _rect(x: float, y: float, w: float, h: float, colour: NDArray[np.float64]) -> Any:
     from matplotlib.patches import Rectangle
 

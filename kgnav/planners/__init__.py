@@ -19,6 +19,7 @@ for _name, _path in {
     "oracle": "kgnav.planners.oracle:OraclePlanner",
     "frontier": "kgnav.planners.frontier:FrontierPlanner",
     "knowledge": "kgnav.planners.knowledge:KnowledgePlanner",
+    "azhp": "kgnav.planners.azhp:AZHPPlanner",
 }.items():
     register("planner", _name, _path)
 

@@ -1,0 +1,86 @@
+"""``kgnav train azhp``: train (or resume) an AZHP variant; ``--eval`` scores it on validation splits."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+__all__ = ["add_parser"]
+
+
+def add_parser(sub: Any) -> None:
+    """Register ``train``."""
+    p = sub.add_parser("train", help="train a learned planner (azhp)")
+    models = p.add_subparsers(dest="model", metavar="MODEL", required=True)
+    a = models.add_parser("azhp", help="AZHP: zone-aware hierarchical planner (CVPR 2023)",
+                          description="Train AZHP with imitation, auxiliary zone losses and hierarchical RL; "
+                          "resumes from OUT/checkpoint.pt.")  # fmt: skip
+    a.add_argument("--env", default="reverie", choices=["reverie", "r2r", "house"], help="training environment")
+    a.add_argument("--split", default="train", help="annotation split on real scans (default train)")
+    a.add_argument("--variant", default="full", choices=["base", "heuristic", "ssm", "szp", "full"],
+                   help="Table 4 row: base (Base-Net), heuristic (#1), ssm (#2), szp (#3), full (#4)")  # fmt: skip
+    a.add_argument("--minutes", type=float, default=15.0, help="training-time budget (default 15)")
+    a.add_argument("--iterations", type=int, help="or an update budget")
+    a.add_argument("--seed", type=int, default=0)
+    a.add_argument("--ratio", type=float, help="zone ratio (eq. 5; default 0.3)")
+    a.add_argument("--thr-d", type=float, help="SZP distance threshold in m (eq. 6; default 6)")
+    a.add_argument("--dim", type=int, help="D_h (default 128)")
+    a.add_argument("--batch", type=int, help="episodes per update (default 8)")
+    a.add_argument("--lr", type=float, help="learning rate (default 3e-4)")
+    a.add_argument("--episodes", type=int, default=2000, help="house episodes to train on (env house)")
+    a.add_argument("--out", required=True, help="run folder (checkpoint.pt, log.csv, config.json)")
+    a.add_argument(
+        "--eval", nargs="*", metavar="SPLIT", help="after training, score these splits (e.g. val_seen val_unseen)"
+    )
+    a.add_argument("--eval-episodes", type=int, help="at most this many episodes per split, evenly spaced over it")
+    a.add_argument("--workers", type=int, default=2, help="processes for evaluation")
+    a.add_argument("--quiet", action="store_true")
+    a.set_defaults(handler=run_azhp)
+
+
+def run_azhp(args: argparse.Namespace) -> int:
+    """Train, then optionally evaluate through the runner and kgnav eval's scorer."""
+    from kgnav.nn.azhp import AZHPConfig
+    from kgnav.train.azhp import TrainSpec, train
+
+    overrides = {k: v for k, v in {"ratio": args.ratio, "thr_d": args.thr_d, "dim": args.dim, "batch": args.batch,
+                                   "lr": args.lr}.items() if v is not None}  # fmt: skip
+    config = AZHPConfig(variant=args.variant, **overrides)
+    env_kwargs: dict[str, Any] = (
+        {"split": args.split} if args.env != "house" else {"seed": args.seed, "episodes": args.episodes}
+    )
+    spec = TrainSpec(args.env, env_kwargs, minutes=args.minutes, iterations=args.iterations, seed=args.seed)
+    summary = train(config, spec, args.out, quiet=args.quiet)
+    print(json.dumps(summary))
+    if args.eval:
+        results = evaluate_run(args.out, args.env, args.eval, args.eval_episodes, args.workers, args.seed, args.quiet)
+        print(json.dumps(results, indent=1))
+    return 0
+
+
+def evaluate_run(out: str | Path, env: str, splits: list[str], episodes: int | None, workers: int, seed: int,
+                 quiet: bool) -> dict[str, dict[str, float]]:  # fmt: skip
+    """Score a run's checkpoint on ``splits``; writes ``eval_<split>.json`` and predictions beside it."""
+    import numpy as np
+
+    from kgnav.eval.runner import RunSpec, run, score
+
+    folder = Path(out)
+    results = {}
+    for split in splits:
+        kwargs: dict[str, Any] = {"split": split} if env != "house" else {"seed": 10_000 + seed, "episodes": int(split)}
+        spec = RunSpec(env, "azhp", kwargs, {"checkpoint": str(folder / "checkpoint.pt")}, seed=seed)
+        chosen: list[int] | None = None
+        if episodes is not None:
+            from kgnav.eval.runner import environment
+
+            total = len(environment(spec).tasks)
+            chosen = sorted({int(i) for i in np.linspace(0, total - 1, min(episodes, total))})
+        result = run(spec, episodes=chosen, workers=workers, quiet=quiet)
+        result.write_predictions(folder / f"predictions_{split}.json")
+        summary = score(spec, result).summary
+        (folder / f"eval_{split}.json").write_text(json.dumps(summary, indent=1))
+        results[split] = summary
+    return results

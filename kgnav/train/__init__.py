@@ -1,0 +1,1 @@
+"""Training loops: imitation, auxiliary losses with a curriculum, hierarchical TD actor-critic."""

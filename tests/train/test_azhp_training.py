@@ -1,0 +1,118 @@
+"""AZHP training and the agent: losses fall, it beats random on houses, SSM switching, zone growth, seeds, resume."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+
+from kgnav.envs import make
+from kgnav.eval.runner import RunSpec, run
+from kgnav.nn.azhp import AZHPConfig, AZHPModel
+from kgnav.planners.azhp import AZHPAgent, Learn
+from kgnav.train.azhp import TrainSpec, load_model, train
+
+SMALL = {"dim": 32, "width": 16, "heads": 4, "layers": 1, "batch": 4}
+HOUSE = TrainSpec(env="house", env_kwargs={"seed": 0, "episodes": 40, "per_house": 10}, iterations=4, minutes=10)
+
+
+def test_seeded_runs_repeat_exactly(tmp_path: Path) -> None:
+    cfg = AZHPConfig(variant="full", **SMALL)
+    train(cfg, HOUSE, tmp_path / "a", quiet=True)
+    train(cfg, HOUSE, tmp_path / "b", quiet=True)
+    a, b = load_model(tmp_path / "a"), load_model(tmp_path / "b")
+    assert all(torch.equal(x, y) for x, y in zip(a.state_dict().values(), b.state_dict().values(), strict=True))
+    la, lb = pd.read_csv(tmp_path / "a" / "log.csv"), pd.read_csv(tmp_path / "b" / "log.csv")
+    assert la.drop(columns="elapsed_s").equals(lb.drop(columns="elapsed_s"))
+
+
+def test_resume_continues_where_it_stopped(tmp_path: Path) -> None:
+    cfg = AZHPConfig(variant="ssm", aux_fraction=0.5, **SMALL)
+    straight = TrainSpec(env="house", env_kwargs=HOUSE.env_kwargs, iterations=4, minutes=10)
+    train(cfg, straight, tmp_path / "straight", quiet=True)
+    half = TrainSpec(env="house", env_kwargs=HOUSE.env_kwargs, iterations=2, minutes=10)
+    train(cfg, half, tmp_path / "resumed", quiet=True)
+    summary = train(cfg, straight, tmp_path / "resumed", quiet=True)  # picks the checkpoint up
+    assert summary["iterations"] == 4 and summary["episodes"] == 16
+    log = pd.read_csv(tmp_path / "resumed" / "log.csv")
+    assert log["iteration"].tolist() == [1, 2, 3, 4]
+    with pytest.raises(Exception, match="config"):
+        train(AZHPConfig(variant="full", **SMALL), straight, tmp_path / "resumed", quiet=True)
+
+
+def test_training_lowers_the_loss_and_beats_random(tmp_path: Path) -> None:
+    cfg = AZHPConfig(variant="full", aux_fraction=1.0, lr=1e-3, **SMALL)
+    spec = TrainSpec(env="house", env_kwargs={"seed": 0, "episodes": 200, "per_house": 20}, iterations=40, minutes=10)
+    train(cfg, spec, tmp_path / "run", quiet=True)
+    log = pd.read_csv(tmp_path / "run" / "log.csv")
+    assert log["nav"].iloc[-8:].mean() < log["nav"].iloc[:8].mean()
+    env_kwargs = {"seed": 77, "episodes": 40, "per_house": 10, "max_steps": 15}
+    azhp = run(RunSpec("house", "azhp", env_kwargs, {"checkpoint": str(tmp_path / "run")}, seed=1)).summary
+    rand = run(RunSpec("house", "random", env_kwargs, seed=1)).summary
+    assert azhp["sr"] > rand["sr"]
+
+
+def _agent(variant: str, **kw: object) -> tuple[AZHPAgent, object]:
+    torch.manual_seed(0)
+    env = make("house", seed=0, episodes=4, max_steps=15)
+    model = AZHPModel(AZHPConfig(variant=variant, **{**SMALL, **kw}))  # type: ignore[arg-type]
+    return AZHPAgent(model, env), env
+
+
+def _walk(agent: AZHPAgent, env, steps: int) -> list[int]:  # type: ignore[no-untyped-def]
+    obs, _ = env.reset(seed=0, options={"episode": 1})
+    agent.reset(obs)
+    partitions = []
+    with torch.no_grad():
+        for _ in range(steps):
+            action = agent.act(obs)
+            partitions.append(len(agent.zones_history))
+            if action >= env.stop_action:
+                break
+            obs, _, terminated, truncated, _ = env.step(action)
+            if terminated or truncated:
+                break
+    return partitions
+
+
+def test_ssm_threshold_decides_switching() -> None:
+    always, env = _agent("ssm", thr_s=0.0, move_to_centre=False)
+    counts = _walk(always, env, 6)
+    assert counts == list(range(1, len(counts) + 1))  # re-partition at every step
+    never, env = _agent("ssm", thr_s=1.0, move_to_centre=False)
+    counts = _walk(never, env, 6)
+    assert counts[0] == 1 and len(set(counts)) <= 2  # only the first partition (and an exhausted zone)
+    fixed, env = _agent("heuristic", switch_every=3, move_to_centre=False)
+    counts = _walk(fixed, env, 7)
+    assert counts[:7] == [1, 1, 1, 2, 2, 2, 3][: len(counts)]
+
+
+def test_new_nodes_join_the_current_zone() -> None:
+    agent, env = _agent("ssm", thr_s=1.0, move_to_centre=False)
+    obs, _ = env.reset(seed=0, options={"episode": 2})
+    agent.reset(obs)
+    with torch.no_grad():
+        action = agent.act(obs)
+        zone_before = set(agent.zone or set())
+        obs, *_ = env.step(action)
+        agent.act(obs)
+    explored = set(np.flatnonzero(obs["visited"] | obs["frontier"]).tolist())
+    new = explored - zone_before
+    assert zone_before <= (agent.zone or set()) and new <= (agent.zone or set())
+
+
+def test_learning_collects_every_loss() -> None:
+    agent, env = _agent("full")
+    learn = Learn(aux=True, sample=True)
+    obs, _ = env.reset(seed=0, options={"episode": 0})
+    agent.reset(obs)
+    for _ in range(6):
+        action = agent.act(obs, learn)
+        obs, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            break
+    assert {"nav", "zp", "zs"} <= set(learn.losses)
+    assert any("value_high" in s for s in learn.steps) and all("value" in s for s in learn.steps)
