@@ -155,4 +155,5 @@ class AZHPModel(nn.Module):
 
     def object_scores(self, labels: Tensor, sentence: Tensor, valid: Tensor) -> Tensor:
         """Grounding scores of the visible objects, ``(B, O)`` (−inf at empty slots)."""
-        return (self.object_in(labels) * sentence[:, None, :]).sum(-1).masked_fill(~valid, float("-inf"))
+        scores: Tensor = (self.object_in(labels) * sentence[:, None, :]).sum(-1)
+        return scores.masked_fill(~valid, float("-inf"))
