@@ -67,10 +67,14 @@ def evaluate_run(out: str | Path, env: str, splits: list[str], episodes: int | N
 
     from kgnav.eval.runner import RunSpec, run, score
 
+    from kgnav.train.azhp import load_model
+
     folder = Path(out)
+    max_steps = load_model(folder).config.max_steps  # evaluate under the step limit it was trained with
     results = {}
     for split in splits:
         kwargs: dict[str, Any] = {"split": split} if env != "house" else {"seed": 10_000 + seed, "episodes": int(split)}
+        kwargs["max_steps"] = max_steps
         spec = RunSpec(env, "azhp", kwargs, {"checkpoint": str(folder / "checkpoint.pt")}, seed=seed)
         chosen: list[int] | None = None
         if episodes is not None:

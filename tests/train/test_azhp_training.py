@@ -44,15 +44,16 @@ def test_resume_continues_where_it_stopped(tmp_path: Path) -> None:
 
 
 def test_training_lowers_the_loss_and_beats_random(tmp_path: Path) -> None:
+    """A short run on one house: the imitation loss falls and the agent finds more than random search."""
     cfg = AZHPConfig(variant="full", aux_fraction=1.0, lr=1e-3, **SMALL)
-    spec = TrainSpec(env="house", env_kwargs={"seed": 0, "episodes": 200, "per_house": 20}, iterations=40, minutes=10)
-    train(cfg, spec, tmp_path / "run", quiet=True)
+    house = {"seed": 0, "episodes": 240, "per_house": 240}
+    train(cfg, TrainSpec(env="house", env_kwargs=house, iterations=40, minutes=10), tmp_path / "run", quiet=True)
     log = pd.read_csv(tmp_path / "run" / "log.csv")
     assert log["nav"].iloc[-8:].mean() < log["nav"].iloc[:8].mean()
-    env_kwargs = {"seed": 77, "episodes": 40, "per_house": 10, "max_steps": 15}
-    azhp = run(RunSpec("house", "azhp", env_kwargs, {"checkpoint": str(tmp_path / "run")}, seed=1)).summary
-    rand = run(RunSpec("house", "random", env_kwargs, seed=1)).summary
-    assert azhp["sr"] > rand["sr"]
+    ev = {**house, "max_steps": 15}
+    azhp = run(RunSpec("house", "azhp", ev, {"checkpoint": str(tmp_path / "run")}, seed=1), episodes=range(200, 240))
+    rand = run(RunSpec("house", "random", ev, seed=1), episodes=range(200, 240))
+    assert azhp.summary["sr"] > rand.summary["sr"] + 0.05
 
 
 def _agent(variant: str, **kw: object) -> tuple[AZHPAgent, object]:
