@@ -66,7 +66,6 @@ def evaluate_run(out: str | Path, env: str, splits: list[str], episodes: int | N
     import numpy as np
 
     from kgnav.eval.runner import RunSpec, run, score
-
     from kgnav.train.azhp import load_model
 
     folder = Path(out)
