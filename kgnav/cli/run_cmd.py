@@ -128,14 +128,9 @@ def run_command(args: argparse.Namespace) -> int:
 
 
 def _rollout(env: Any, planner: Any, episode: int, seed: int) -> dict[str, Any]:
-    obs, info = env.reset(seed=seed + episode, options={"episode": episode})
-    planner.reset(env, obs, info, seed=seed + episode)
-    done = False
-    while not done:
-        obs, _, terminated, truncated, info = env.step(planner.act(obs, info))
-        done = terminated or truncated
-    out: dict[str, Any] = info
-    return out
+    from kgnav.eval.runner import rollout
+
+    return rollout(env, planner, episode, seed)
 
 
 def _draw(env: Any, info: dict[str, Any], out: str | Path, label: str) -> Path:

@@ -97,6 +97,21 @@ def score(spec: RunSpec, result: RunResult) -> Any:
     return evaluate(tasks.graphs(indices), episodes, parse_predictions(result.predictions))
 
 
+def rollout(env: Any, planner: Any, episode: int, seed: int = 0) -> dict[str, Any]:
+    """Run one episode to its end; returns the last ``info`` (with ``metrics`` and ``prediction``).
+
+    The environment is reset with ``seed + episode`` and the planner seeded the same way.
+    """
+    obs, info = env.reset(seed=seed + episode, options={"episode": episode})
+    planner.reset(env, obs, info, seed=seed + episode)
+    done = False
+    while not done:
+        obs, _, terminated, truncated, info = env.step(planner.act(obs, info))
+        done = terminated or truncated
+    out: dict[str, Any] = info
+    return out
+
+
 def run_episodes(spec: RunSpec, indices: Sequence[int], progress: Any = None) -> tuple[list[Record], list[Record]]:
     """Run episodes ``indices`` in this process; returns (records, predictions) in that order."""
     from kgnav.planners import make_planner
@@ -105,12 +120,7 @@ def run_episodes(spec: RunSpec, indices: Sequence[int], progress: Any = None) ->
     planner = make_planner(spec.planner, **spec.planner_kwargs)
     records, predictions = [], []
     for i in indices:
-        obs, info = env.reset(seed=spec.seed + i, options={"episode": i})
-        planner.reset(env, obs, info, seed=spec.seed + i)
-        done = False
-        while not done:
-            obs, _, terminated, truncated, info = env.step(planner.act(obs, info))
-            done = terminated or truncated
+        info = rollout(env, planner, i, spec.seed)
         task = env.state.task
         records.append({"episode": i, "instr_id": task.episode.instr_id, "scan": task.episode.scan,
                         "target": task.target, **info["metrics"], "hops": info["hops"]})  # fmt: skip

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
-
 import pytest
 
 from kgnav.envs import GraphNavEnv, make
@@ -29,13 +27,3 @@ def r2r_env(mp3d_dir: Path, vln_dir: Path) -> GraphNavEnv:
     env = make("r2r", split="val_seen", connectivity=mp3d_dir)
     assert isinstance(env, GraphNavEnv)
     return env
-
-
-def rollout(env: GraphNavEnv, planner: Any, episode: int, seed: int = 0) -> dict[str, Any]:
-    obs, info = env.reset(seed=seed + episode, options={"episode": episode})
-    planner.reset(env, obs, info, seed=seed + episode)
-    done = False
-    while not done:
-        obs, _, terminated, truncated, info = env.step(planner.act(obs, info))
-        done = terminated or truncated
-    return info
