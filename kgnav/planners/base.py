@@ -82,7 +82,8 @@ class ExploredMap:
     (its own and from neighbouring viewpoints) and room ids where viewpoints carry them.
     """
 
-    def __init__(self, max_nodes: int, num_labels: int) -> None:
+    def __init__(self, max_nodes: int, num_labels: int, labels: bool = True) -> None:
+        self.labels = labels  # remember labels and rooms (what knowledge-guided scoring reads)
         self.pos = np.zeros((max_nodes, 3))
         self.seen = np.zeros((max_nodes, max(1, num_labels)), dtype=bool)  # (node, label) seen
         self.done = np.zeros(max_nodes, dtype=bool)  # nodes whose observation was read (it never changes)
@@ -96,15 +97,17 @@ class ExploredMap:
         self.done[node] = True
         here = obs["position"]
         nbrs = obs["neighbours"]
-        k = int(np.count_nonzero(nbrs >= 0))  # neighbours come first, pads (-1) last
+        listed = nbrs.tolist()
+        k = listed.index(-1) if listed[-1] == -1 else len(listed)  # neighbours first, pads (-1) last
         js, g = nbrs[:k], obs["neighbour_geometry"][:k]
-        ang = g[:, 0] + obs["heading"][0]
-        flat = g[:, 2] * np.cos(g[:, 1])
-        pos = self.pos
-        pos[node] = here
-        pos[js, 0] = here[0] + flat * np.sin(ang)
-        pos[js, 1] = here[1] + flat * np.cos(ang)
-        pos[js, 2] = here[2] + g[:, 2] * np.sin(g[:, 1])
+        polar = g[:, 2] * np.exp(1j * g[:, 1])  # distance · (cos elevation + i sin elevation)
+        flat = polar.real * np.exp(1j * (g[:, 0] + obs["heading"][0]))  # x = sin(heading), y = cos(heading)
+        offset = np.column_stack([flat.imag, flat.real, polar.imag])
+        offset += here
+        self.pos[node] = here
+        self.pos[js] = offset
+        if not self.labels:
+            return
         labels = obs["labels"]
         self.seen[node, labels[labels >= 0]] = True
         rows = obs["neighbour_labels"][:k]

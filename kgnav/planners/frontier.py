@@ -20,6 +20,7 @@ class FrontierPlanner(Planner):
     """Greedy exploration; see the module docstring."""
 
     name = "frontier"
+    remembers_labels = False  # greedy exploration reads only the current observation's labels
 
     def __init__(self) -> None:
         self._parsers: dict[int, InstructionParser] = {}
@@ -39,7 +40,7 @@ class FrontierPlanner(Planner):
     def reset(self, env: GraphNavEnv, observation: Obs, info: dict[str, Any], seed: int | None = None) -> None:
         """Forget the last episode; read the instruction's target and room."""
         super().reset(env, observation, info, seed)
-        self.map = ExploredMap(env.tasks.max_nodes, len(env.tasks.labels))
+        self.map = ExploredMap(env.tasks.max_nodes, len(env.tasks.labels), labels=self.remembers_labels)
         self.targets, self.room_cues = self.parser(env).parse(observation["instruction"])
         self.targets = self.targets[:1]
 
@@ -55,10 +56,19 @@ class FrontierPlanner(Planner):
         toward = self._toward_target(observation)
         if toward is not None:
             return toward
-        frontier = np.flatnonzero(observation["frontier"])
-        if frontier.size == 0:
-            return self.env.stop_action
-        return self.choose(observation, frontier)
+        return self.explore(observation)
+
+    def explore(self, obs: Obs) -> int:
+        """An unvisited neighbour (the nearest of several), else the nearest frontier node, else stop."""
+        nbrs = obs["neighbours"]
+        local = nbrs[obs["frontier"][nbrs] == 1]  # a pad (-1) reads the last node: filtered below
+        local = local[local >= 0]
+        if local.size == 1:
+            return int(local[0])
+        if local.size:
+            return self.map.nearest(int(obs["node"]), local)
+        frontier = np.flatnonzero(obs["frontier"])
+        return self.map.nearest(int(obs["node"]), frontier) if frontier.size else self.env.stop_action
 
     def _closer(self, obs: Obs) -> int | None:
         """Step to a neighbour that sees the target at least 0.5 m closer than here.

@@ -61,6 +61,7 @@ class KnowledgePlanner(FrontierPlanner):
     """
 
     name = "knowledge"
+    remembers_labels = True
 
     def __init__(self, kg: KnowledgeGraph | None = None, room_weight: float = 1.0, room_prior_weight: float = 1.0,
                  travel_cost: float = 0.03) -> None:  # fmt: skip
@@ -117,6 +118,11 @@ class KnowledgePlanner(FrontierPlanner):
         rooms = obs["neighbour_rooms"]
         allowed: NDArray[np.bool_] = (rooms < 0) | (rooms == self.cue_room)
         return allowed
+
+    def explore(self, obs: Obs) -> int:
+        """The best-scoring frontier node, or stop when nothing is left to explore."""
+        frontier = np.flatnonzero(obs["frontier"])
+        return self.choose(obs, frontier) if frontier.size else self.env.stop_action
 
     def choose(self, obs: Obs, frontier: NDArray[np.int64]) -> int:
         """The frontier node of highest score."""
