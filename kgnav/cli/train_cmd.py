@@ -29,6 +29,7 @@ def add_parser(sub: Any) -> None:
     a.add_argument("--dim", type=int, help="D_h (default 128)")
     a.add_argument("--batch", type=int, help="episodes per update (default 8)")
     a.add_argument("--lr", type=float, help="learning rate (default 3e-4)")
+    a.add_argument("--ssm-label", choices=["grown", "core"], help="SSM's switch label (default grown)")
     a.add_argument("--episodes", type=int, default=2000, help="house episodes to train on (env house)")
     a.add_argument("--out", required=True, help="run folder (checkpoint.pt, log.csv, config.json)")
     a.add_argument(
@@ -46,7 +47,7 @@ def run_azhp(args: argparse.Namespace) -> int:
     from kgnav.train.azhp import TrainSpec, train
 
     overrides = {k: v for k, v in {"ratio": args.ratio, "thr_d": args.thr_d, "dim": args.dim, "batch": args.batch,
-                                   "lr": args.lr}.items() if v is not None}  # fmt: skip
+                                   "lr": args.lr, "ssm_label": args.ssm_label}.items() if v is not None}  # fmt: skip
     config = AZHPConfig(variant=args.variant, **overrides)
     env_kwargs: dict[str, Any] = (
         {"split": args.split} if args.env != "house" else {"seed": args.seed, "episodes": args.episodes}

@@ -67,6 +67,9 @@ class AZHPConfig:
             hierarchical RL follows.
         rl_weight: Weight of the actor-critic losses in the second phase.
         move_to_centre: After a zone is selected, move to its centre first (AZHP Sec. 3.3).
+        ssm_label: Our label for SSM (the paper states none): switch when the teacher's node lies outside
+            the current zone as it has ``"grown"`` (newly seen nodes included), or outside its ``"core"``
+            (the members when the zone was selected).
         max_steps: Environment step limit (15 as DUET).
     """
 
@@ -91,6 +94,7 @@ class AZHPConfig:
     aux_fraction: float = 0.5
     rl_weight: float = 0.2
     move_to_centre: bool = True
+    ssm_label: str = "grown"
     max_steps: int = 15
     extra: dict[str, Any] = field(default_factory=dict)
 
@@ -99,6 +103,8 @@ class AZHPConfig:
             raise ConfigError("variant", self.variant, fix=f"use one of {sorted(VARIANTS)}")
         if not 0.0 <= self.thr_s <= 1.0:
             raise ConfigError("thr_s", self.thr_s, fix="THR_S lies in [0, 1]")
+        if self.ssm_label not in ("grown", "core"):
+            raise ConfigError("ssm_label", self.ssm_label, fix="use 'grown' or 'core'")
         if self.dim % self.heads:
             raise ConfigError("dim", self.dim, fix=f"dim must be a multiple of heads ({self.heads})")
 

@@ -91,6 +91,7 @@ class AZHPAgent:
         self.map = ExploredMap(self.env.tasks.max_nodes, len(self.env.tasks.labels))
         self.visit_order: list[int] = []
         self.zone: set[int] | None = None
+        self.zone_core: set[int] = set()
         self.zone_steps = 0
         self.zones_history: list[dict[int, int]] = []  # node -> zone at each partition (for pictures)
         self.partition_steps: list[int] = []  # trajectory length when each partition was made
@@ -140,7 +141,8 @@ class AZHPAgent:
                 self.zone.update(int(v) for v in g.nodes.tolist() if int(v) not in self._known)
             switch_logit = self.model.ssm.logit(self.sentence, h[:, g.current])
             if learn is not None and parts["switch"] == "ssm" and self.zone is not None and teacher is not None:
-                outside = float(teacher < n and int(g.nodes[teacher]) not in self.zone)
+                members = self.zone_core if self.cfg.ssm_label == "core" else self.zone
+                outside = float(teacher < n and int(g.nodes[teacher]) not in members)
                 learn.add("ssm", F.binary_cross_entropy_with_logits(switch_logit, torch.tensor([outside])))
             if self._switch(g, switch_logit):
                 centre = self._new_subgoal(g, h, mask, learn, teacher, record)
@@ -248,6 +250,7 @@ class AZHPAgent:
                         learn.add("zs", F.cross_entropy(scores[None], torch.tensor([label])))
             record["value_high"] = self.model.value(self.model.value_high, h, mask, self.sentence)[0]
         self.zone = {int(g.nodes[j]) for j in torch.nonzero(assign == k).flatten().tolist()}
+        self.zone_core = set(self.zone)
         self.zone_steps = 0
         self.zones_history.append({int(v): int(a) for v, a in zip(g.nodes.tolist(), assign.tolist(), strict=True)})
         self.partition_steps.append(len(self.env.state.trajectory) if self.env.state is not None else 0)

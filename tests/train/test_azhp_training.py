@@ -117,3 +117,16 @@ def test_learning_collects_every_loss() -> None:
             break
     assert {"nav", "zp", "zs"} <= set(learn.losses)
     assert any("value_high" in s for s in learn.steps) and all("value" in s for s in learn.steps)
+
+
+def test_ssm_core_label_keeps_the_selected_members() -> None:
+    agent, env = _agent("ssm", thr_s=1.0, move_to_centre=False, ssm_label="core")
+    obs, _ = env.reset(seed=0, options={"episode": 2})
+    agent.reset(obs)
+    learn = Learn(aux=True)
+    action = agent.act(obs, learn)
+    core = set(agent.zone_core)
+    assert core == agent.zone
+    obs, *_ = env.step(action)
+    agent.act(obs, learn)
+    assert agent.zone_core == core and core <= (agent.zone or set()) and "ssm" in learn.losses
