@@ -87,3 +87,13 @@ for _name, _path in {
     "store": "kgnav.knowledge.persist:open_store",
 }.items():
     register("loader", _name, _path)
+
+# Planners (the names `kgnav run --planner` takes), registered here so that listing them imports nothing.
+for _name, _path in {
+    "random": "kgnav.planners.random:RandomPlanner",
+    "oracle": "kgnav.planners.oracle:OraclePlanner",
+    "frontier": "kgnav.planners.frontier:FrontierPlanner",
+    "knowledge": "kgnav.planners.knowledge:KnowledgePlanner",
+    "azhp": "kgnav.planners.azhp:AZHPPlanner",
+}.items():
+    register("planner", _name, _path)

@@ -87,3 +87,13 @@ def test_train_azhp_then_run_and_render(tmp_path: Path, capsys: pytest.CaptureFi
     assert main(["run", "--env", "house", "--planner", "azhp", "--checkpoint", str(tmp_path / "none"),
                  "--episodes", "1", "--out", str(pred)]) == 2  # fmt: skip
     assert "AZHP checkpoint not found" in capsys.readouterr().err
+
+
+def test_cli_start_up_imports_no_environment_or_torch() -> None:
+    code = (
+        "import sys; from kgnav.cli import build_parser; build_parser(); "
+        "heavy = [m for m in sys.modules if m.split('.')[0] in ('torch', 'gymnasium', 'matplotlib')]; "
+        "assert not heavy, heavy"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
+    assert done.returncode == 0, done.stderr

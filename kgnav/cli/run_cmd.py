@@ -63,8 +63,6 @@ def add_parser(sub: Any) -> None:
 
 
 def _planners(names: Any) -> list[str]:
-    import kgnav.planners  # noqa: F401  (registers the planners)
-
     return list(names("planner"))
 
 
