@@ -100,10 +100,6 @@ class NavState:
     done: bool = False
 
 
-def _wrap(angle: NDArray[np.float32] | float) -> Any:
-    return (np.asarray(angle) + np.pi) % (2 * np.pi) - np.pi
-
-
 class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
     """Navigation on a scene graph; see the module docstring.
 

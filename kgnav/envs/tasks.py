@@ -225,8 +225,7 @@ class HouseTasks(TaskSet):
             hops = shortest_hops(g, start, goals)
             if 0 < hops <= self.max_hops:
                 break
-        nearest = min(goals, key=lambda v: g.distances[start, v])
-        path = tuple(g.ids[v] for v in g.shortest_path_indices(start, nearest))
+        path = path_to_nearest(g, start, goals)
         instruction = self._instruction(scene, obj, rng)
         ep = Episode(f"{scene.scan}-{i}_0", scene.scan, path, instruction, float(rng.uniform(-np.pi, np.pi)),
                      "reverie", tuple(g.ids[v] for v in goals), obj.obj_id)  # fmt: skip
@@ -252,6 +251,12 @@ class HouseTasks(TaskSet):
     def scenes(self, indices: Sequence[int]) -> list[Scene]:
         """The distinct scenes of episodes ``indices``."""
         return [self.house(h) for h in sorted({i // self.per_house for i in indices})]
+
+
+def path_to_nearest(g: NavGraph, start: int, goals: Sequence[int]) -> tuple[str, ...]:
+    """The shortest path (viewpoint ids) from ``start`` to the nearest of ``goals``."""
+    nearest = min(goals, key=lambda v: g.distances[start, v])
+    return tuple(g.ids[v] for v in g.shortest_path_indices(start, nearest))
 
 
 def hanna_vocabulary(root: Path) -> tuple[list[str], dict[str, str]] | None:
@@ -316,8 +321,7 @@ class AskNavTasks(HouseTasks):
             start = starts[int(rng.integers(len(starts)))] if starts else 0
             if 0 < shortest_hops(g, start, goals) <= self.max_hops:
                 break
-        nearest = min(goals, key=lambda v: g.distances[start, v])
-        path = tuple(g.ids[v] for v in g.shortest_path_indices(start, nearest))
+        path = path_to_nearest(g, start, goals)
         article = "an" if name[0] in "aeiou" else "a"
         text = f"Find {article} {name} in the {self.room_names.get(room, room)}."
         ep = Episode(f"{scene.scan}-{i}_0", scene.scan, path, text, float(rng.uniform(-np.pi, np.pi)), "r2r",
