@@ -39,8 +39,9 @@ class LabelRoomPrior:
         self.rooms = prior.rooms
         p = prior.p_room_given_object
         index = {o: i for i, o in enumerate(prior.objects)}
-        self.table: F = np.zeros((len(labels), len(self.rooms)))
-        self.known = np.zeros(len(labels), dtype=bool)
+        # one row per label, at least one (an all-zero row where the vocabulary is empty, as on R2R)
+        self.table: F = np.zeros((max(1, len(labels)), len(self.rooms)))
+        self.known = np.zeros(len(self.table), dtype=bool)
         for k, lab in enumerate(labels):
             i = index.get(lab, index.get(lab.split()[-1]) if lab.split() else None)
             if i is not None and p[i].sum() > 0:

@@ -58,3 +58,11 @@ def test_random_planner_is_seeded() -> None:
         planner.reset(env, obs, info, seed=9)
         actions.append([planner.act(obs, info) for _ in range(5)])
     assert actions[0] == actions[1]
+
+
+@pytest.mark.parametrize("planner", ["random", "frontier", "knowledge", "oracle"])
+def test_every_planner_runs_on_r2r(planner: str, mp3d_dir: object, vln_dir: object) -> None:
+    """R2R has no object labels: label-reading planners fall back to exploration."""
+    summary = run(RunSpec("r2r", planner, {"split": "val_seen"}, seed=0), episodes=8).summary
+    assert summary["steps"] >= 1
+    assert summary["sr"] == 1.0 if planner == "oracle" else 0.0 <= summary["sr"] <= 1.0
