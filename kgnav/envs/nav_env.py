@@ -8,11 +8,15 @@ the shortest path through visited nodes with every hop recorded; ``a == max_node
 slot) changes nothing, counts as a step and sets ``info["invalid"]``.
 
 Observation (``spaces.Dict``, padded to the task set's sizes; ``-1`` pads): current node index,
-position, heading, navigable neighbours with relative heading / elevation / distance, the visited and
+position, heading, navigable neighbours with their positions (as MatterSim's navigable locations) and
+relative heading / elevation / distance, the visited and
 frontier masks of the explored map, the label ids seen here and from each neighbour (with seeded
 detector noise) and how far each is where positions are known (houses; -1 elsewhere), the room id
 of the current node and of each neighbour where rooms are labelled (houses; -1 elsewhere), the
 instruction (text and encoding), the step count and an action mask.
+
+Every array of an observation is fresh (users keep observations); the rows they are copied from are
+built once per scene (per node, and per edge for the geometry seen on arrival along it).
 """
 
 from __future__ import annotations
@@ -66,6 +70,7 @@ class _SceneTables:
 
     neighbours: I64  # (N, D) node ids, -1 pad
     neighbours_pad: I64  # (N, D) node ids, N pad (indexes an all -1 row)
+    neighbour_pos: NDArray[np.float32]  # (N, D, 3) neighbour positions, 0 pad
     direction: NDArray[np.float32]  # (N, D, 3) absolute heading, elevation, distance
     labels: I64  # (N + 1, L) label ids, -1 pad; last row all -1
     slots: I64  # (N, L) object index per label slot, -1 pad
@@ -74,9 +79,17 @@ class _SceneTables:
     nbr_sets: list[frozenset[int]]
     degree: list[int]
     pos: NDArray[np.float32]
-    pos_list: list[list[float]]
     rooms: I64  # (N + 1,) room id per node, -1 unknown; last entry -1
     label_dist: NDArray[np.float32]  # (N + 1, L) metres to each slot's object, -1 unknown or pad
+    neighbour_labels: I64  # (N, D, L) labels seen from each neighbour (no noise), -1 pad
+    neighbour_label_dist: NDArray[np.float32]  # (N, D, L)
+    neighbour_rooms: I64  # (N, D)
+    named: NDArray[np.int8]  # (N + 1, L) 1 where a label slot shows an object (no noise)
+    hop_edge: list[dict[int, int]]  # hop_edge[u][v]: index of the edge u -> v (CSR order)
+    edge_heading: list[float]  # heading on arriving along each edge (as _heading computes it)
+    edge_length: list[float]  # metres
+    edge_view: list[tuple[NDArray[np.float32], NDArray[np.float32]]]  # geometry and wrapped heading on arrival
+    static: list[tuple[NDArray[Any], ...] | None]  # per node: views of the rows observed there (built lazily)
 
 
 @dataclass
@@ -92,12 +105,55 @@ class NavState:
     heading: float
     visited: NDArray[np.int8]
     frontier: NDArray[np.int8]
+    labels: I64  # (N + 1, L) label table of this episode (detector noise applied; read-only)
+    named: NDArray[np.int8]  # (N + 1, L) 1 where a label slot shows an object
+    explored: NDArray[np.int8]  # action mask of the explored map: visited | frontier, and stop
+    view: tuple[NDArray[np.float32], NDArray[np.float32]]  # the observed neighbour geometry and heading
+    at_goal: list[bool]  # goal_mask as a list (read every step)
+    distance: list[float]  # goal_distance as a list
     trajectory: list[int] = field(default_factory=list)
     history: list[int] = field(default_factory=list)  # the node after each step (reset included)
     steps: int = 0
-    labels: I64 | None = None  # noisy (N + 1, L) table for this episode
     pred_objid: str | None = None
     done: bool = False
+
+
+def _heading(here: list[float], there: list[float]) -> float:
+    """The heading (radians, clockwise from +y) of the hop from ``here`` to ``there``."""
+    return math.atan2(there[0] - here[0], there[1] - here[1])
+
+
+def _wrap(angle: Any) -> Any:
+    """An angle (or array of angles) wrapped to [-pi, pi)."""
+    return (angle + np.pi) % (2 * np.pi) - np.pi
+
+
+def _relative(
+    direction: NDArray[np.float32], degree: int, heading: float
+) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    """Neighbour (heading, elevation, distance) relative to facing ``heading``, and the wrapped heading."""
+    geometry = direction.copy()
+    turn = geometry[:degree, 0]
+    turn -= heading - np.pi
+    np.mod(turn, 2 * np.pi, out=turn)
+    turn -= np.pi
+    return geometry, np.array([_wrap(heading)], np.float32)
+
+
+def _arrivals(
+    direction: NDArray[np.float32], degree: I64, ends: I64, headings: NDArray[np.float64]
+) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    """:func:`_relative` for every edge at once: the geometry at ``ends[e]`` facing ``headings[e]``.
+
+    The same float32 operations in the same order, so each row equals ``_relative``'s exactly.
+    """
+    geometry = direction[ends]
+    turn = geometry[:, :, 0]
+    turn -= (headings - np.pi).astype(np.float32)[:, None]
+    np.mod(turn, np.float32(2 * np.pi), out=turn)
+    turn -= np.float32(np.pi)
+    turn[np.arange(direction.shape[1])[None, :] >= degree[ends][:, None]] = 0.0  # pads stay 0
+    return geometry, _wrap(headings).astype(np.float32)
 
 
 class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
@@ -145,6 +201,7 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
             "position": spaces.Box(-inf, inf, (3,), np.float32),
             "heading": spaces.Box(-np.pi, np.pi, (1,), np.float32),
             "neighbours": spaces.Box(-1, n - 1, (d,), np.int64),
+            "neighbour_positions": spaces.Box(-inf, inf, (d, 3), np.float32),
             "neighbour_geometry": spaces.Box(-inf, inf, (d, 3), np.float32),
             "visited": spaces.MultiBinary(n),
             "frontier": spaces.MultiBinary(n),
@@ -160,6 +217,7 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
             "action_mask": spaces.MultiBinary(n + 1 + o),
         })  # fmt: skip
         self._tables: dict[str, _SceneTables] = {}
+        self._current: _SceneTables  # the running episode's scene tables (set by reset)
         self.state: NavState | None = None
         self._encoding = np.zeros(self.encoder.dim, np.float32)
         self._text = ""
@@ -188,27 +246,36 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
             goal_mask = goal_distance <= self.success_radius
         else:
             goal_mask = goal_distance < self.success_radius
+        labels = self._noisy_labels(tables)
+        explored = np.zeros(self.action_space.n, np.int8)  # type: ignore[attr-defined]
+        explored[self.stop_action] = 1
+        heading = float(task.episode.heading)
         self.state = s = NavState(
-            scene, task, goals, goal_distance, goal_mask, start, float(task.episode.heading),
-            np.zeros(n, np.int8), np.zeros(n, np.int8), labels=self._noisy_labels(tables),
+            scene=scene, task=task, goals=goals, goal_distance=goal_distance, goal_mask=goal_mask, node=start,
+            heading=heading, visited=np.zeros(n, np.int8), frontier=np.zeros(n, np.int8), labels=labels,
+            named=tables.named if labels is tables.labels else (labels >= 0).astype(np.int8), explored=explored,
+            view=_relative(tables.direction[start], tables.degree[start], heading),
+            at_goal=goal_mask.tolist(), distance=goal_distance.tolist(),
         )  # fmt: skip
+        self._current = tables
         self._text = task.episode.instruction[: self.tasks.max_instruction]
         charset = set(self.tasks.charset)
         self._text = "".join(c if c in charset else " " for c in self._text)
         self._encoding = np.clip(self.encoder.encode([task.episode.instruction])[0], -1.0, 1.0)
+        self._encoding.flags.writeable = False
         s.trajectory.append(start)
         s.history.append(start)
         self._visit(start, tables)
-        return self._observation(tables), self._info(tables, invalid=False, previous=float(s.goal_distance[start]))
+        return self._observation(tables), self._info(tables, invalid=False, previous=s.distance[start])
 
     def step(self, action: np.int64 | int) -> tuple[dict[str, Any], float, bool, bool, dict[str, Any]]:
         """Take one action; see the module docstring."""
         s = self.state
         if s is None or s.done:
             raise ConfigError("step", "called before reset or after the episode ended", fix="call reset() first")
-        tables = self._tables[s.scene.scan]
+        tables = self._current
         a = int(action)
-        previous_node, previous = s.node, float(s.goal_distance[s.node])
+        previous_node, previous = s.node, s.distance[s.node]
         invalid, stopped = False, False
         self._moved = 0.0
         if a < self.stop_action:
@@ -218,7 +285,7 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
             if a > self.stop_action:
                 slot = a - self.stop_action - 1
                 obj = int(tables.slots[s.node, slot]) if slot < tables.slots.shape[1] else -1
-                if obj < 0 or s.labels is None or s.labels[s.node, slot] < 0:
+                if obj < 0 or s.labels[s.node, slot] < 0:
                     invalid = True
                 else:
                     s.pred_objid = s.scene.objects[obj].obj_id
@@ -235,27 +302,27 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
     def _move(self, target: int, tables: _SceneTables) -> bool:
         s = self.state
         assert s is not None
-        n = s.scene.graph.num_nodes
-        if target >= n or target == s.node or not (s.visited[target] or s.frontier[target]):
+        if target >= len(tables.degree) or target == s.node or not s.explored[target]:
             return False
         path = [target] if target in tables.nbr_sets[s.node] else self.explored_path(s.node, target)
         if not path:
             return False
-        pos = tables.pos_list
+        edge = -1
         for hop in path:
-            here, there = pos[s.node], pos[hop]
-            s.heading = math.atan2(there[0] - here[0], there[1] - here[1])
-            self._moved += math.dist(pos[s.node], pos[hop])
+            edge = tables.hop_edge[s.node][hop]
+            s.heading = tables.edge_heading[edge]
+            self._moved += tables.edge_length[edge]
             s.node = hop
             s.trajectory.append(hop)
             self._visit(hop, tables)
+        s.view = tables.edge_view[edge]
         return True
 
     def explored_path(self, source: int, target: int) -> list[int]:
         """Shortest path (excluding ``source``) to an explored node, through visited nodes only."""
         s = self.state
         assert s is not None
-        adjacency, visited = self._tables[s.scene.scan].adjacency, s.visited
+        adjacency, visited = self._current.adjacency, s.visited
         best = {source: 0.0}
         parent: dict[int, int] = {}
         heap = [(0.0, source)]
@@ -284,40 +351,45 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
             s.visited[node] = 1
             s.frontier[node] = 0
             nbrs = tables.nbr_lists[node]
-            s.frontier[nbrs[s.visited[nbrs] == 0]] = 1
+            s.frontier[nbrs] = s.visited[nbrs] ^ 1  # unvisited neighbours join; visited ones are not frontier
+            s.explored[node] = 1
+            s.explored[nbrs] = 1
 
     # ------------------------------------------------------------------ observation and info
     def _observation(self, tables: _SceneTables) -> dict[str, Any]:
         s = self.state
-        assert s is not None and s.labels is not None
+        assert s is not None
         node = s.node
-        geometry = tables.direction[node].copy()
-        k = tables.degree[node]
-        turn = geometry[:k, 0]
-        turn -= s.heading - np.pi
-        np.mod(turn, 2 * np.pi, out=turn)
-        turn -= np.pi
-        labels = s.labels[node]
-        n = self.stop_action
-        mask = np.empty(self.action_space.n, np.int8)  # type: ignore[attr-defined]
-        np.bitwise_or(s.visited, s.frontier, out=mask[:n])
+        static = tables.static[node]
+        if static is None:
+            static = tables.static[node] = (
+                tables.pos[node], tables.neighbours[node], tables.neighbour_pos[node], tables.labels[node],
+                tables.neighbour_labels[node], tables.label_dist[node], tables.neighbour_label_dist[node],
+                tables.rooms[node : node + 1], tables.neighbour_rooms[node],
+            )  # fmt: skip
+        position, neighbours, neighbour_pos, labels, seen_there, label_dist, seen_dist, room, rooms = static
+        if s.labels is not tables.labels:  # this episode's detector noise
+            labels, seen_there = s.labels[node], s.labels[tables.neighbours_pad[node]]
+        geometry, heading = s.view
+        mask = s.explored.copy()
         mask[node] = 0
-        mask[n] = 1
-        mask[n + 1 :] = labels >= 0
+        mask[self.stop_action + 1 :] = s.named[node]
+        # every array is a copy: users keep observations, and no two may share memory (Gymnasium's check)
         return {
             "node": node,
-            "position": tables.pos[node].copy(),
-            "heading": np.array([(s.heading + np.pi) % (2 * np.pi) - np.pi], np.float32),
-            "neighbours": tables.neighbours[node].copy(),
-            "neighbour_geometry": geometry,
+            "position": position.copy(),
+            "heading": heading.copy(),
+            "neighbours": neighbours.copy(),
+            "neighbour_positions": neighbour_pos.copy(),
+            "neighbour_geometry": geometry.copy(),
             "visited": s.visited.copy(),
             "frontier": s.frontier.copy(),
             "labels": labels.copy(),
-            "neighbour_labels": s.labels[tables.neighbours_pad[node]],
-            "label_distances": tables.label_dist[node].copy(),
-            "neighbour_label_distances": tables.label_dist[tables.neighbours_pad[node]],
-            "room": tables.rooms[node : node + 1].copy(),
-            "neighbour_rooms": tables.rooms[tables.neighbours_pad[node]],
+            "neighbour_labels": seen_there.copy(),
+            "label_distances": label_dist.copy(),
+            "neighbour_label_distances": seen_dist.copy(),
+            "room": room.copy(),
+            "neighbour_rooms": rooms.copy(),
             "instruction": self._text,
             "instruction_encoding": self._encoding.copy(),
             "step": s.steps,
@@ -328,20 +400,18 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         """Whether stopping at ``node`` succeeds."""
         s = self.state
         assert s is not None
-        return bool(s.goal_mask[node])
+        return s.at_goal[node]
 
     def _info(self, tables: _SceneTables, invalid: bool, previous: float, stopped: bool = False,
               left: int | None = None) -> dict[str, Any]:  # fmt: skip
         s = self.state
         assert s is not None
-        g = s.scene.graph
-        distance = float(s.goal_distance[s.node])
-        success = self.at_goal(s.node)
+        node, scene = s.node, s.scene
         info: dict[str, Any] = {
-            "viewpoint": g.ids[s.node], "distance": distance, "previous_distance": previous, "invalid": invalid,
-            "success": success, "stopped": stopped, "hops": len(s.trajectory) - 1,
-            "passed_goal": bool(left is not None and not stopped and s.node != left and self.at_goal(left)),
-            "room": s.scene.node_rooms[s.node] if s.scene.node_rooms else None,
+            "viewpoint": scene.graph.ids[node], "distance": s.distance[node], "previous_distance": previous,
+            "invalid": invalid, "success": self.at_goal(node), "stopped": stopped, "hops": len(s.trajectory) - 1,
+            "passed_goal": left is not None and not stopped and node != left and self.at_goal(left),
+            "room": scene.node_rooms[node] if scene.node_rooms else None,
         }  # fmt: skip
         if s.done:
             info["metrics"] = self.episode_metrics()
@@ -391,55 +461,87 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         return tables
 
     def _build_tables(self, scene: Scene) -> _SceneTables:
-        g, d, o = scene.graph, self.tasks.max_degree, self.tasks.max_objects
+        g, d = scene.graph, self.tasks.max_degree
         n = g.num_nodes
+        # one entry per directed edge (CSR order): from rows[e] to ends[e], slot[e]-th in rows[e]'s list
+        ends, indptr = g.indices, g.indptr
+        degree_arr = np.diff(indptr)
+        rows = np.repeat(np.arange(n), degree_arr)
+        slot = np.arange(ends.size) - indptr[rows]
         nbr = np.full((n, d), -1, np.int64)
+        nbr[rows, slot] = ends
+        nbr_pos = np.zeros((n, d, 3), np.float32)
+        nbr_pos[rows, slot] = g.pos[ends]
+        delta = g.pos[ends] - g.pos[rows]
         direction = np.zeros((n, d, 3), np.float32)
-        adjacency: list[list[tuple[int, float]]] = []
-        nbr_lists = []
-        for i in range(n):
-            lo, hi = g.indptr[i], g.indptr[i + 1]
-            js, ws = g.indices[lo:hi].astype(np.int64), g.weights[lo:hi]
-            nbr_lists.append(js)
-            adjacency.append(list(zip(js.tolist(), ws.tolist(), strict=True)))
-            nbr[i, : js.size] = js
-            delta = g.pos[js] - g.pos[i]
-            flat = np.hypot(delta[:, 0], delta[:, 1])
-            direction[i, : js.size] = np.column_stack(
-                [np.arctan2(delta[:, 0], delta[:, 1]), np.arctan2(delta[:, 2], flat), ws]
-            )
-        labels = np.full((n + 1, o), -1, np.int64)
-        slots = np.full((n, o), -1, np.int64)
-        label_dist = np.full((n + 1, o), -1.0, np.float32)
-        for i, objs in enumerate(scene.visible):
-            ks = objs[:o]
-            slots[i, : ks.size] = ks
-            labels[i, : ks.size] = [self.label_index.get(scene.objects[k].name, -1) for k in ks.tolist()]
-            for j, k in enumerate(ks.tolist()):
-                where = scene.objects[k].position
-                if where is not None:
-                    label_dist[i, j] = math.dist(where[:2], g.pos[i, :2].tolist())
+        direction[rows, slot, 0] = np.arctan2(delta[:, 0], delta[:, 1])
+        direction[rows, slot, 1] = np.arctan2(delta[:, 2], np.hypot(delta[:, 0], delta[:, 1]))
+        direction[rows, slot, 2] = g.weights
+        pos_list, ends_list, ws_list = g.pos.tolist(), ends.tolist(), g.weights.tolist()
+        spans = list(zip(indptr[:-1].tolist(), indptr[1:].tolist(), strict=True))
+        hop_edge = [dict(zip(ends_list[lo:hi], range(lo, hi), strict=True)) for lo, hi in spans]
+        adjacency = [list(zip(ends_list[lo:hi], ws_list[lo:hi], strict=True)) for lo, hi in spans]
+        nbr_lists = [ends[lo:hi] for lo, hi in spans]
+        edge_heading = [_heading(pos_list[i], pos_list[j]) for i, j in zip(rows.tolist(), ends_list, strict=True)]
+        edge_length = [math.dist(pos_list[i], pos_list[j]) for i, j in zip(rows.tolist(), ends_list, strict=True)]
+        labels, slots, label_dist = self._label_slots(scene)
         pad = np.where(nbr < 0, n, nbr)
         rooms = np.full(n + 1, -1, np.int64)
         if scene.node_rooms:
             rooms[:n] = [self.room_index.get(r, -1) for r in scene.node_rooms]
-        sets = [frozenset(js.tolist()) for js in nbr_lists]
-        degree = [js.size for js in nbr_lists]
-        return _SceneTables(
-            nbr,
-            pad,
-            direction,
-            labels,
-            slots,
-            adjacency,
-            nbr_lists,
-            sets,
-            degree,
-            g.pos.astype(np.float32),
-            g.pos.tolist(),
-            rooms,
-            label_dist,
+        sets = [frozenset(ends_list[lo:hi]) for lo, hi in spans]
+        degree = degree_arr.tolist()
+        edge_geometry, wrapped = _arrivals(direction, degree_arr, ends, np.array(edge_heading, np.float64))
+        tables = _SceneTables(
+            neighbours=nbr,
+            neighbours_pad=pad,
+            neighbour_pos=nbr_pos,
+            direction=direction,
+            labels=labels,
+            slots=slots,
+            adjacency=adjacency,
+            nbr_lists=nbr_lists,
+            nbr_sets=sets,
+            degree=degree,
+            pos=g.pos.astype(np.float32),
+            rooms=rooms,
+            label_dist=label_dist,
+            neighbour_labels=labels[pad],
+            neighbour_label_dist=label_dist[pad],
+            neighbour_rooms=rooms[pad],
+            named=(labels >= 0).astype(np.int8),
+            hop_edge=hop_edge,
+            edge_heading=edge_heading,
+            edge_length=edge_length,
+            edge_view=[],
+            static=[None] * n,
         )
+        for value in (*vars(tables).values(), edge_geometry, wrapped):  # shared by every episode: never written
+            if isinstance(value, np.ndarray):
+                value.flags.writeable = False
+        tables.edge_view = [(edge_geometry[e], wrapped[e : e + 1]) for e in range(len(edge_heading))]
+        return tables
+
+    def _label_slots(self, scene: Scene) -> tuple[I64, I64, NDArray[np.float32]]:
+        """Label ids, object indices and object distances (m) of the first objects visible from each node."""
+        g, o, n = scene.graph, self.tasks.max_objects, scene.graph.num_nodes
+        label_of = np.array([self.label_index.get(ob.name, -1) for ob in scene.objects] + [-1], np.int64)
+        xy = np.array([ob.position[:2] if ob.position is not None else (np.nan, np.nan) for ob in scene.objects]
+                      + [(np.nan, np.nan)], np.float64).reshape(-1, 2)  # fmt: skip
+        shown = [objs[:o] for objs in scene.visible]
+        counts = np.array([ks.size for ks in shown], np.int64)
+        ks = np.concatenate(shown) if shown else np.zeros(0, np.int64)
+        at = np.repeat(np.arange(n), counts)
+        col = np.arange(ks.size) - np.repeat(np.cumsum(counts) - counts, counts)
+        labels = np.full((n + 1, o), -1, np.int64)
+        labels[at, col] = label_of[ks]
+        slots = np.full((n, o), -1, np.int64)
+        slots[at, col] = ks
+        label_dist = np.full((n + 1, o), -1.0, np.float32)
+        far = np.hypot(xy[ks, 0] - g.pos[at, 0], xy[ks, 1] - g.pos[at, 1])
+        known = ~np.isnan(far)
+        label_dist[at[known], col[known]] = far[known]
+        return labels, slots, label_dist
 
     def _noisy_labels(self, tables: _SceneTables) -> I64:
         labels = tables.labels
@@ -451,6 +553,7 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         noisy[real & (rng.random(noisy.shape) < self.noise.miss_rate)] = -1
         confuse = (noisy >= 0) & (rng.random(noisy.shape) < self.noise.confusion_rate)
         noisy[confuse] = rng.integers(0, max(1, len(self.tasks.labels)), int(confuse.sum()))
+        noisy.flags.writeable = False
         return noisy
 
     def render(self) -> NDArray[np.uint8] | None:  # type: ignore[override]

@@ -255,7 +255,7 @@ class HouseTasks(TaskSet):
 
 def path_to_nearest(g: NavGraph, start: int, goals: Sequence[int]) -> tuple[str, ...]:
     """The shortest path (viewpoint ids) from ``start`` to the nearest of ``goals``."""
-    nearest = min(goals, key=lambda v: g.distances[start, v])
+    nearest = min(goals, key=g.distances[start].__getitem__)
     return tuple(g.ids[v] for v in g.shortest_path_indices(start, nearest))
 
 

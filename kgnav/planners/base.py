@@ -1,12 +1,14 @@
 """The planner protocol and what planners share: a memory of the explored map and instruction parsing.
 
 A planner is anything with ``reset(env, observation, info, seed)`` and ``act(observation, info) -> int``;
-learned policies follow the same protocol. Planners read observations only — positions of seen nodes
-are dead-reckoned from the neighbour geometry — except the oracle, which asks the environment's teacher.
+learned policies follow the same protocol. Planners read observations only — the positions of seen
+nodes are those of the navigable locations the observations list — except the oracle, which asks the
+environment's teacher.
 """
 
 from __future__ import annotations
 
+import math
 import re
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
@@ -78,13 +80,14 @@ class InstructionParser:
 class ExploredMap:
     """What a planner remembers of the explored map.
 
-    Positions of seen nodes (dead-reckoned from the neighbour geometry), the labels seen at each node
+    Positions of seen nodes (the observed navigable locations), the labels seen at each node
     (its own and from neighbouring viewpoints) and room ids where viewpoints carry them.
     """
 
     def __init__(self, max_nodes: int, num_labels: int, labels: bool = True) -> None:
         self.labels = labels  # remember labels and rooms (what knowledge-guided scoring reads)
         self.pos = np.zeros((max_nodes, 3))
+        self.xyz: dict[int, list[float]] = {}  # the same positions as Python floats (for few candidates)
         self.seen = np.zeros((max_nodes, max(1, num_labels)), dtype=bool)  # (node, label) seen
         self.done = np.zeros(max_nodes, dtype=bool)  # nodes whose observation was read (it never changes)
         self.room = np.full(max_nodes, -1, dtype=np.int64)  # room id of seen nodes (-1 unknown)
@@ -95,17 +98,14 @@ class ExploredMap:
         if self.done[node]:
             return
         self.done[node] = True
-        here = obs["position"]
         nbrs = obs["neighbours"]
-        listed = nbrs.tolist()
-        k = listed.index(-1) if listed[-1] == -1 else len(listed)  # neighbours first, pads (-1) last
-        js, g = nbrs[:k], obs["neighbour_geometry"][:k]
-        polar = g[:, 2] * np.exp(1j * g[:, 1])  # distance · (cos elevation + i sin elevation)
-        flat = polar.real * np.exp(1j * (g[:, 0] + obs["heading"][0]))  # x = sin(heading), y = cos(heading)
-        offset = np.column_stack([flat.imag, flat.real, polar.imag])
-        offset += here
+        k = neighbour_count(nbrs)
+        js = nbrs[:k]
+        here, there = obs["position"], obs["neighbour_positions"][:k]
         self.pos[node] = here
-        self.pos[js] = offset
+        self.pos[js] = there
+        self.xyz[node] = here.tolist()
+        self.xyz.update(zip(js.tolist(), there.tolist(), strict=True))
         if not self.labels:
             return
         labels = obs["labels"]
@@ -116,17 +116,39 @@ class ExploredMap:
         self.room[node] = obs["room"][0]
         self.room[js] = obs["neighbour_rooms"][:k]
 
-    def nearest(self, node: int, candidates: NDArray[np.int64]) -> int:
-        """The candidate closest (straight line) to ``node``."""
-        delta = self.pos[candidates] - self.pos[node]
-        return int(candidates[int(np.argmin(np.einsum("ij,ij->i", delta, delta)))])
+    def nearest(self, node: int, candidates: Sequence[int] | NDArray[np.int64]) -> int:
+        """The candidate closest (straight line) to ``node``; the first listed of equally close ones.
+
+        Squared distances are summed as (dx² + dy²) + dz² on both paths, so they agree exactly.
+        """
+        if len(candidates) > 12:
+            delta = self.pos[candidates] - self.pos[node]
+            delta *= delta
+            d2 = delta[:, 0] + delta[:, 1]
+            d2 += delta[:, 2]
+            return int(candidates[int(np.argmin(d2))])
+        xyz = self.xyz
+        hx, hy, hz = xyz[node]
+        best, best_d2 = -1, math.inf
+        for v in candidates.tolist() if isinstance(candidates, np.ndarray) else candidates:
+            x, y, z = xyz[v]
+            d2 = (x - hx) * (x - hx) + (y - hy) * (y - hy) + (z - hz) * (z - hz)
+            if d2 < best_d2:
+                best, best_d2 = v, d2
+        return best
+
+
+def neighbour_count(neighbours: NDArray[np.int64]) -> int:
+    """How many entries of an observation's padded ``neighbours`` are real (they come first, pads -1 last)."""
+    return int(np.count_nonzero(neighbours >= 0))
 
 
 def stop_with(env: GraphNavEnv, obs: Obs, target_ids: Sequence[int]) -> int | None:
     """Stop naming the first label slot that shows a target, or None when no target is visible here."""
-    labels = obs["labels"]
+    if not target_ids:
+        return None
+    labels = obs["labels"].tolist()
     for t in target_ids:
-        slots = np.flatnonzero(labels == t)
-        if slots.size:
-            return env.stop_action + 1 + int(slots[0])
+        if t in labels:
+            return int(env.stop_action + 1 + labels.index(t))
     return None

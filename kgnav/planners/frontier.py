@@ -16,6 +16,18 @@ from kgnav.envs import GraphNavEnv
 from .base import ExploredMap, InstructionParser, Obs, Planner, stop_with
 
 
+def unvisited_neighbours(obs: Obs) -> list[int]:
+    """The navigable neighbours not yet visited (frontier nodes next to the agent), in listed order."""
+    frontier = obs["frontier"]
+    local = []
+    for v in obs["neighbours"].tolist():
+        if v < 0:  # pads come last
+            break
+        if frontier[v]:
+            local.append(v)
+    return local
+
+
 class FrontierPlanner(Planner):
     """Greedy exploration; see the module docstring."""
 
@@ -60,15 +72,13 @@ class FrontierPlanner(Planner):
 
     def explore(self, obs: Obs) -> int:
         """An unvisited neighbour (the nearest of several), else the nearest frontier node, else stop."""
-        nbrs = obs["neighbours"]
-        local = nbrs[obs["frontier"][nbrs] == 1]  # a pad (-1) reads the last node: filtered below
-        local = local[local >= 0]
-        if local.size == 1:
-            return int(local[0])
-        if local.size:
+        local = unvisited_neighbours(obs)
+        if len(local) == 1:
+            return local[0]
+        if local:
             return self.map.nearest(int(obs["node"]), local)
         frontier = np.flatnonzero(obs["frontier"])
-        return self.map.nearest(int(obs["node"]), frontier) if frontier.size else self.env.stop_action
+        return self.choose(obs, frontier) if frontier.size else self.env.stop_action
 
     def _closer(self, obs: Obs) -> int | None:
         """Step to a neighbour that sees the target at least 0.5 m closer than here.
@@ -95,18 +105,19 @@ class FrontierPlanner(Planner):
     def _toward_target(self, obs: Obs) -> int | None:
         if not self.targets:
             return None
-        hit = np.flatnonzero((obs["neighbour_labels"] == self.targets[0]).any(axis=1) & self.allowed(obs))
-        return int(obs["neighbours"][hit[0]]) if hit.size else None
+        seen = obs["neighbour_labels"]
+        rows = np.flatnonzero(seen == self.targets[0]) // seen.shape[1]  # neighbours that see it, in order
+        if rows.size == 0:
+            return None
+        allowed = self.allowed(obs)
+        if allowed is not True:
+            rows = rows[np.asarray(allowed)[rows]]
+        return int(obs["neighbours"][rows[0]]) if rows.size else None
 
     def allowed(self, obs: Obs) -> NDArray[np.bool_] | bool:
         """Which neighbours may be stepped to for a target seen there (all, for greedy exploration)."""
         return True
 
     def choose(self, obs: Obs, frontier: NDArray[np.int64]) -> int:
-        """The frontier node to go to: an unvisited neighbour first, else the nearest."""
-        nbrs = obs["neighbours"]
-        local = nbrs[obs["frontier"][nbrs] == 1]  # a pad (-1) reads the last node: filtered below
-        local = local[local >= 0]
-        if local.size == 1:
-            return int(local[0])
-        return self.map.nearest(int(obs["node"]), local if local.size else frontier)
+        """The frontier node to go to when no neighbour is unexplored: the nearest."""
+        return self.map.nearest(int(obs["node"]), frontier)

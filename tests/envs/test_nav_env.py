@@ -154,6 +154,50 @@ def test_neighbour_geometry_is_relative_to_heading(house_env: GraphNavEnv) -> No
         assert np.isclose(dist, np.linalg.norm(delta), atol=1e-5)
 
 
+@settings(max_examples=20, deadline=None)
+@given(episode=st.integers(0, 19), seed=st.integers(0, 10_000))
+def test_observed_geometry_after_moves_is_exact(house_env: GraphNavEnv, episode: int, seed: int) -> None:
+    """After any hop the per-edge table gives what facing the state's heading gives, bit for bit."""
+    from kgnav.envs.nav_env import _relative
+
+    env = house_env
+    obs, _ = env.reset(seed=seed, options={"episode": episode})
+    rng = np.random.default_rng(seed)
+    for _ in range(12):
+        moves = np.flatnonzero(obs["action_mask"][: env.stop_action])
+        obs, _, terminated, truncated, _ = env.step(int(rng.choice(moves)) if moves.size else env.stop_action)
+        s = env.state
+        assert s is not None
+        tables = env._current
+        geometry, heading = _relative(tables.direction[s.node], tables.degree[s.node], s.heading)
+        assert np.array_equal(obs["neighbour_geometry"], geometry) and np.array_equal(obs["heading"], heading)
+        k = tables.degree[s.node]
+        assert np.array_equal(
+            obs["neighbour_positions"][:k], s.scene.graph.pos[obs["neighbours"][:k]].astype(np.float32)
+        )
+        assert not obs["neighbour_positions"][k:].any()
+        if terminated or truncated:
+            break
+
+
+def test_observations_never_share_memory(house_env: GraphNavEnv) -> None:
+    """Users keep observations: no two steps (an invalid one repeats the state) may share an array."""
+    from gymnasium.utils.passive_env_checker import data_shares_objects
+
+    env = house_env
+    obs, _ = env.reset(seed=0, options={"episode": 1})
+    kept = [obs, env.step(int(obs["neighbours"][0]))[0]]
+    for _ in range(2):  # invalid moves (to an unexplored node, to where it stands) repeat the state
+        kept.append(env.step(env.stop_action - 1)[0])
+        kept.append(env.step(int(kept[1]["node"]))[0])
+    assert all(not data_shares_objects(a, b) for i, a in enumerate(kept) for b in kept[i + 1 :])
+    assert all(np.array_equal(o["neighbour_geometry"], kept[1]["neighbour_geometry"]) for o in kept[2:])
+    before = kept[1]["neighbour_geometry"].copy()
+    kept[2]["neighbour_geometry"][:] = 99.0  # writing one observation changes no other, nor the environment
+    assert np.array_equal(kept[1]["neighbour_geometry"], before)
+    assert np.array_equal(env.step(env.stop_action - 1)[0]["neighbour_geometry"], before)
+
+
 def test_reverie_observations_show_real_objects(reverie_env: GraphNavEnv) -> None:
     env = reverie_env
     obs, _ = env.reset(seed=0, options={"episode": 0})

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from kgnav.eval.runner import RunSpec, run
 from kgnav.planners import InstructionParser, make_planner
@@ -66,3 +69,22 @@ def test_every_planner_runs_on_r2r(planner: str, mp3d_dir: object, vln_dir: obje
     summary = run(RunSpec("r2r", planner, {"split": "val_seen"}, seed=0), episodes=8).summary
     assert summary["steps"] >= 1
     assert summary["sr"] == 1.0 if planner == "oracle" else 0.0 <= summary["sr"] <= 1.0
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    points=st.lists(st.tuples(*[st.integers(-8, 8)] * 3), min_size=2, max_size=30),
+    scale=st.sampled_from([0.5, 1.5, 0.1]),
+)
+def test_nearest_agrees_on_both_paths(points: list[tuple[int, int, int]], scale: float) -> None:
+    """Few candidates are compared in Python, many with numpy: the same node, ties to the first listed."""
+    from kgnav.planners.base import ExploredMap
+
+    m = ExploredMap(len(points), 1, labels=False)
+    xyz = np.asarray(points, np.float32) * np.float32(scale)  # lattice points: many exact ties
+    m.pos[:] = xyz
+    m.xyz = dict(enumerate(xyz.tolist()))
+    cands = np.arange(1, len(points))
+    d2 = ((xyz[cands].astype(np.float64) - xyz[0]) ** 2).sum(axis=1)
+    expected = int(cands[np.flatnonzero(d2 == d2.min())[0]])
+    assert m.nearest(0, cands) == m.nearest(0, cands.tolist()) == expected
