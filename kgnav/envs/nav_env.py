@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import heapq
 import math
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -44,6 +45,8 @@ DUET_MAX_STEPS = 15
 """DUET / AZHP: at most 15 global actions per episode (DUET's ``max_action_len``)."""
 ASKNAV_SUCCESS_RADIUS = 2.0
 """VNLA / ASKNAV ``success_radius`` (m)."""
+TABLE_CACHE = 32
+"""Scenes whose prepared tables are kept (about 1-2 MB each on Matterport3D scans)."""
 
 
 @dataclass(frozen=True)
@@ -81,9 +84,6 @@ class _SceneTables:
     pos: NDArray[np.float32]
     rooms: I64  # (N + 1,) room id per node, -1 unknown; last entry -1
     label_dist: NDArray[np.float32]  # (N + 1, L) metres to each slot's object, -1 unknown or pad
-    neighbour_labels: I64  # (N, D, L) labels seen from each neighbour (no noise), -1 pad
-    neighbour_label_dist: NDArray[np.float32]  # (N, D, L)
-    neighbour_rooms: I64  # (N, D)
     named: NDArray[np.int8]  # (N + 1, L) 1 where a label slot shows an object (no noise)
     hop_edge: list[dict[int, int]]  # hop_edge[u][v]: index of the edge u -> v (CSR order)
     edge_heading: list[float]  # heading on arriving along each edge (as _heading computes it)
@@ -116,6 +116,12 @@ class NavState:
     steps: int = 0
     pred_objid: str | None = None
     done: bool = False
+
+
+def _readonly(*arrays: NDArray[Any]) -> tuple[NDArray[Any], ...]:
+    for a in arrays:
+        a.flags.writeable = False
+    return arrays
 
 
 def _heading(here: list[float], there: list[float]) -> float:
@@ -216,7 +222,7 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
             "step": spaces.Discrete(max_steps + 1),
             "action_mask": spaces.MultiBinary(n + 1 + o),
         })  # fmt: skip
-        self._tables: dict[str, _SceneTables] = {}
+        self._tables: OrderedDict[str, _SceneTables] = OrderedDict()  # least recently used first
         self._current: _SceneTables  # the running episode's scene tables (set by reset)
         self.state: NavState | None = None
         self._encoding = np.zeros(self.encoder.dim, np.float32)
@@ -361,11 +367,12 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         assert s is not None
         node = s.node
         static = tables.static[node]
-        if static is None:
-            static = tables.static[node] = (
+        if static is None:  # built on the first visit (what is seen from the neighbours is (D, L) per node)
+            pad = tables.neighbours_pad[node]
+            static = tables.static[node] = _readonly(
                 tables.pos[node], tables.neighbours[node], tables.neighbour_pos[node], tables.labels[node],
-                tables.neighbour_labels[node], tables.label_dist[node], tables.neighbour_label_dist[node],
-                tables.rooms[node : node + 1], tables.neighbour_rooms[node],
+                tables.labels[pad], tables.label_dist[node], tables.label_dist[pad], tables.rooms[node : node + 1],
+                tables.rooms[pad],
             )  # fmt: skip
         position, neighbours, neighbour_pos, labels, seen_there, label_dist, seen_dist, room, rooms = static
         if s.labels is not tables.labels:  # this episode's detector noise
@@ -455,9 +462,10 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
     def _scene_tables(self, scene: Scene) -> _SceneTables:
         tables = self._tables.get(scene.scan)
         if tables is None:
-            if len(self._tables) > 16:
-                self._tables.clear()
             tables = self._tables[scene.scan] = self._build_tables(scene)
+            if len(self._tables) > TABLE_CACHE:
+                self._tables.popitem(last=False)
+        self._tables.move_to_end(scene.scan)
         return tables
 
     def _build_tables(self, scene: Scene) -> _SceneTables:
@@ -506,9 +514,6 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
             pos=g.pos.astype(np.float32),
             rooms=rooms,
             label_dist=label_dist,
-            neighbour_labels=labels[pad],
-            neighbour_label_dist=label_dist[pad],
-            neighbour_rooms=rooms[pad],
             named=(labels >= 0).astype(np.int8),
             hop_edge=hop_edge,
             edge_heading=edge_heading,

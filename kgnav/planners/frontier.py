@@ -33,6 +33,7 @@ class FrontierPlanner(Planner):
 
     name = "frontier"
     remembers_labels = False  # greedy exploration reads only the current observation's labels
+    remembers_rooms = False
 
     def __init__(self) -> None:
         self._parsers: dict[int, InstructionParser] = {}
@@ -52,13 +53,15 @@ class FrontierPlanner(Planner):
     def reset(self, env: GraphNavEnv, observation: Obs, info: dict[str, Any], seed: int | None = None) -> None:
         """Forget the last episode; read the instruction's target and room."""
         super().reset(env, observation, info, seed)
-        self.map = ExploredMap(env.tasks.max_nodes, len(env.tasks.labels), labels=self.remembers_labels)
+        self.map = ExploredMap(env.tasks.max_nodes, len(env.tasks.labels), labels=self.remembers_labels,
+                               rooms=self.remembers_rooms)  # fmt: skip
         self.targets, self.room_cues = self.parser(env).parse(observation["instruction"])
         self.targets = self.targets[:1]
 
     def act(self, observation: Obs, info: dict[str, Any]) -> int:
         """Approach or stop at a visible target, else explore."""
-        self.map.update(observation)
+        if self.map.update(observation):
+            self.read(observation)
         closer = self._closer(observation)
         if closer is not None:
             return closer
@@ -69,6 +72,9 @@ class FrontierPlanner(Planner):
         if toward is not None:
             return toward
         return self.explore(observation)
+
+    def read(self, obs: Obs) -> None:
+        """Hook: an observation of a node seen for the first time (after the map has read it)."""
 
     def explore(self, obs: Obs) -> int:
         """An unvisited neighbour (the nearest of several), else the nearest frontier node, else stop."""

@@ -25,7 +25,7 @@ from kgnav.envs.house import room_adjacency
 from kgnav.knowledge import KnowledgeGraph, default_knowledge
 from kgnav.knowledge.priors import object_room_prior
 
-from .base import Obs
+from .base import Obs, neighbour_count
 from .frontier import FrontierPlanner
 
 F = NDArray[np.float64]
@@ -62,7 +62,8 @@ class KnowledgePlanner(FrontierPlanner):
     """
 
     name = "knowledge"
-    remembers_labels = True
+    remembers_labels = False  # what it needs of the labels is kept in label_score
+    remembers_rooms = True
 
     def __init__(self, kg: KnowledgeGraph | None = None, room_weight: float = 1.0, room_prior_weight: float = 1.0,
                  travel_cost: float = 0.03) -> None:  # fmt: skip
@@ -106,6 +107,23 @@ class KnowledgePlanner(FrontierPlanner):
         # score of each environment room id (last entry: unknown room)
         cols = prior.env_rooms
         self.room_score: F = np.append(np.where(cols >= 0, room_score[np.maximum(cols, 0)], 0.0), 0.0)
+        # max over labels seen at each node of their relatedness (0 where none): kept as labels are read
+        self.label_score: F = np.zeros(env.tasks.max_nodes)
+
+    def read(self, obs: Obs) -> None:
+        """Raise the label score of this node and its neighbours by the labels seen there."""
+        rel, best = self.relatedness, self.label_score
+        labels = obs["labels"]
+        own = labels[labels >= 0]
+        node = int(obs["node"])
+        if own.size:
+            best[node] = max(best[node], rel[own].max())
+        nbrs = obs["neighbours"]
+        js = nbrs[: neighbour_count(nbrs)]
+        rows = obs["neighbour_labels"][: js.size]
+        r, c = np.nonzero(rows >= 0)
+        if r.size:
+            np.maximum.at(best, js[r], rel[rows[r, c]])
 
     def may_stop(self, obs: Obs) -> bool:
         """Not in a room other than the instruction's (where rooms are labelled)."""
@@ -128,7 +146,7 @@ class KnowledgePlanner(FrontierPlanner):
     def choose(self, obs: Obs, frontier: NDArray[np.int64]) -> int:
         """The frontier node of highest score."""
         node = int(obs["node"])
-        score = (self.map.seen[frontier] * self.relatedness).max(axis=1)
+        score = self.label_score[frontier]  # = (self.map.seen[frontier] * self.relatedness).max(axis=1)
         score += self.room_prior_weight * self.room_score[self.map.room[frontier]]
         distance = np.linalg.norm(self.map.pos[frontier] - self.map.pos[node], axis=1)
         return int(frontier[int(np.argmax(score - self.travel_cost * distance))])
