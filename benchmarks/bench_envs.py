@@ -2,7 +2,8 @@
 
 1. Procedural houses vs the 90 Matterport3D scans: nodes per scene, degree, edge lengths; generation time.
 2. Throughput per planner on ``house`` and ``reverie``: environment steps/s (planner included, one core,
-   episode resets included and excluded) and episodes/s, after one warm-up pass that builds per-scene tables.
+   episode resets included and excluded) and episodes/s, the median of 3 passes after one warm-up pass
+   that builds per-scene tables; a reference timing tells how fast the (shared) machine was.
 3. Speed-up of ``kgnav.eval.runner.run`` with 2 processes and with a local 2-CPU Ray cluster over one process.
 4. SR / SPL / RGS of random, frontier, knowledge, oracle on REVERIE val_seen and val_unseen (every
    episode) and on houses (scored by the environments' metrics, which equal ``kgnav eval``'s; tested).
@@ -15,6 +16,7 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
+import timeit
 from typing import Any
 
 import numpy as np
@@ -58,12 +60,14 @@ def houses_vs_scans(n: int) -> None:
           f"p95 {1000 * np.percentile(times, 95):.1f} ms over {n} houses (target < 50 ms)\n")  # fmt: skip
 
 
-def throughput(env_name: str, env_kwargs: dict[str, Any], episodes: int) -> list[list[object]]:
+def throughput(env_name: str, env_kwargs: dict[str, Any], episodes: int, passes: int) -> list[list[object]]:
+    """Per planner: one warm-up pass, then ``passes`` timed passes; the median of each rate."""
     env = make(env_name, **env_kwargs)
     rows = []
     for name in PLANNERS:
         planner = make_planner(name)
-        for _ in range(2):  # the first pass builds per-scene tables and caches
+        rates: list[tuple[float, float, float]] = []
+        for k in range(passes + 1):  # the first pass builds per-scene tables and caches
             steps, t_step, start = 0, 0.0, time.perf_counter()
             for i in range(episodes):
                 obs, info = env.reset(seed=i, options={"episode": i})
@@ -76,9 +80,19 @@ def throughput(env_name: str, env_kwargs: dict[str, Any], episodes: int) -> list
                     done = terminated or truncated
                 t_step += time.perf_counter() - t0
             total = time.perf_counter() - start
-        rows.append([env_name, name, episodes, steps, f"{steps / total:,.0f}", f"{steps / t_step:,.0f}",
-                     f"{episodes / total:,.0f}"])  # fmt: skip
+            if k:
+                rates.append((steps / total, steps / t_step, episodes / total))
+        with_resets, without, per_episode = (statistics.median(r) for r in zip(*rates, strict=True))
+        rows.append([env_name, name, episodes, steps, f"{with_resets:,.0f}", f"{without:,.0f}",
+                     f"{1e6 / without:.1f}", f"{per_episode:,.0f}"])  # fmt: skip
     return rows
+
+
+def machine_speed() -> str:
+    """A reference timing to read the others by (shared machines change speed during a day)."""
+    buf = np.zeros(348, np.int8)
+    per = min(timeit.repeat(buf.copy, number=200_000, repeat=5)) / 200_000
+    return f"reference: copying a 348-byte numpy array takes {1e9 * per:.0f} ns on this machine now"
 
 
 def parallel(episodes: int) -> None:
@@ -129,6 +143,7 @@ def results(house_episodes: int, reverie: bool) -> None:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--episodes", type=int, default=400, help="episodes per planner for throughput")
+    p.add_argument("--passes", type=int, default=3, help="timed passes per planner (the median is shown)")
     p.add_argument("--houses", type=int, default=200, help="houses for the statistics")
     p.add_argument("--house-episodes", type=int, default=500, help="house episodes for the results table")
     p.add_argument("--parallel-episodes", type=int, default=2000, help="episodes for the speed-up")
@@ -137,12 +152,13 @@ def main() -> None:
     args = p.parse_args()
     reverie = not args.no_reverie and (data_root() / "vln_annotations").is_dir()
     houses_vs_scans(args.houses)
-    rows = throughput("house", {"seed": 0, "episodes": args.episodes}, args.episodes)
+    rows = throughput("house", {"seed": 0, "episodes": args.episodes}, args.episodes, args.passes)
     if reverie:
-        rows += throughput("reverie", {"split": "val_seen"}, args.episodes)
-    print("## Throughput (one core)\n")
-    print(table(["env", "planner", "episodes", "steps", "steps/s", "steps/s w/o resets", "episodes/s"], rows))
-    print()
+        rows += throughput("reverie", {"split": "val_seen"}, args.episodes, args.passes)
+    print(f"## Throughput (one core, median of {args.passes} passes; target: frontier >= 20,000 steps/s)\n")
+    head = ["env", "planner", "episodes", "steps", "steps/s", "steps/s w/o resets", "us/step", "episodes/s"]
+    print(table(head, rows))
+    print(f"\n{machine_speed()}\n")
     if not args.no_parallel:
         parallel(args.parallel_episodes)
     results(args.house_episodes, reverie)

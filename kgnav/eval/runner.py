@@ -17,6 +17,7 @@ import json
 import math
 import multiprocessing as mp
 import os
+import sys
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
@@ -151,7 +152,9 @@ def run(
     Args:
         spec: Environment and planner.
         episodes: How many (the first N), which indices, or all of the environment's when omitted.
-        workers: Processes (``1``: in this process).
+        workers: Processes (``1``: in this process). They are forked, except once torch is imported here:
+            then they start fresh (``spawn``), so a script calling this needs the usual
+            ``if __name__ == "__main__":`` guard.
         ray: ``True`` for a local Ray cluster, or a cluster address (``"ray://host:10001"``, ``"auto"``).
         quiet: No progress bar.
     """
@@ -185,7 +188,10 @@ def run(
 def _run_processes(
     spec: RunSpec, indices: list[int], workers: int, quiet: bool
 ) -> list[tuple[list[Record], list[Record]]]:
-    method = "fork" if "fork" in mp.get_all_start_methods() and os.name == "posix" else "spawn"
+    # fork is fast, but not once torch has started its thread pools here: a forked child that uses them
+    # (loading a checkpoint does) waits forever on locks no thread holds; start clean processes then
+    forkable = "fork" in mp.get_all_start_methods() and os.name == "posix" and "torch" not in sys.modules
+    method = "fork" if forkable else "spawn"
     chunks = _chunks(indices, workers * 4)
     with ProcessPoolExecutor(workers, mp_context=mp.get_context(method)) as pool:
         futures = [pool.submit(_run_chunk, spec, c) for c in chunks]

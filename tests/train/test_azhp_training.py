@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -130,3 +132,27 @@ def test_ssm_core_label_keeps_the_selected_members() -> None:
     obs, *_ = env.step(action)
     agent.act(obs, learn)
     assert agent.zone_core == core and core <= (agent.zone or set()) and "ssm" in learn.losses
+
+
+def test_worker_processes_after_a_checkpoint_was_loaded_here(tmp_path: Path) -> None:
+    """Loading a checkpoint starts torch's thread pool; children forked after that hang, so none are forked.
+
+    Checked in a fresh interpreter (this one has trained models already, which hides the hang).
+    """
+    cfg = AZHPConfig(variant="full", dim=128, width=16, heads=4, layers=1, batch=2)  # tensors big enough to split
+    house = {"seed": 0, "episodes": 20, "per_house": 10, "max_steps": 15}
+    train(cfg, TrainSpec(env="house", env_kwargs=house, iterations=1, minutes=10), tmp_path / "run", quiet=True)
+    code = (
+        "from kgnav.eval.runner import RunSpec, run\n"
+        "from kgnav.train.azhp import load_model\n"
+        f"load_model({str(tmp_path / 'run')!r})\n"
+        f"spec = RunSpec('house', 'azhp', {house!r}, {{'checkpoint': {str(tmp_path / 'run')!r}}}, seed=1)\n"
+        "a, b = run(spec, episodes=range(4), workers=2), run(spec, episodes=range(4))\n"
+        "print(a.records.equals(b.records))\n"
+    )
+    try:
+        done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=180)
+    except subprocess.TimeoutExpired:
+        pytest.fail("worker processes hung")
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "True"
