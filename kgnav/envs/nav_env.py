@@ -78,7 +78,7 @@ class _SceneTables:
     labels: I64  # (N + 1, L) label ids, -1 pad; last row all -1
     slots: I64  # (N, L) object index per label slot, -1 pad
     adjacency: list[list[tuple[int, float]]]
-    nbr_lists: list[I64]
+    nbr_lists: list[list[int]]
     nbr_sets: list[frozenset[int]]
     degree: list[int]
     pos: NDArray[np.float32]
@@ -113,6 +113,8 @@ class NavState:
     distance: list[float]  # goal_distance as a list
     trajectory: list[int] = field(default_factory=list)
     history: list[int] = field(default_factory=list)  # the node after each step (reset included)
+    been: set[int] = field(default_factory=set)  # the visited nodes
+    known: set[int] = field(default_factory=set)  # the visited and frontier nodes
     steps: int = 0
     pred_objid: str | None = None
     done: bool = False
@@ -308,7 +310,7 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
     def _move(self, target: int, tables: _SceneTables) -> bool:
         s = self.state
         assert s is not None
-        if target >= len(tables.degree) or target == s.node or not s.explored[target]:
+        if target == s.node or target not in s.known:
             return False
         path = [target] if target in tables.nbr_sets[s.node] else self.explored_path(s.node, target)
         if not path:
@@ -353,13 +355,19 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
     def _visit(self, node: int, tables: _SceneTables) -> None:
         s = self.state
         assert s is not None
-        if not s.visited[node]:
-            s.visited[node] = 1
-            s.frontier[node] = 0
-            nbrs = tables.nbr_lists[node]
-            s.frontier[nbrs] = s.visited[nbrs] ^ 1  # unvisited neighbours join; visited ones are not frontier
-            s.explored[node] = 1
-            s.explored[nbrs] = 1
+        if node in s.been:
+            return
+        s.been.add(node)
+        s.visited[node] = 1
+        s.frontier[node] = 0
+        s.explored[node] = 1
+        s.known.add(node)
+        known, frontier, explored = s.known, s.frontier, s.explored
+        for v in tables.nbr_lists[node]:  # neighbours not seen before join the frontier
+            if v not in known:
+                known.add(v)
+                frontier[v] = 1
+                explored[v] = 1
 
     # ------------------------------------------------------------------ observation and info
     def _observation(self, tables: _SceneTables) -> dict[str, Any]:
@@ -489,7 +497,7 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         spans = list(zip(indptr[:-1].tolist(), indptr[1:].tolist(), strict=True))
         hop_edge = [dict(zip(ends_list[lo:hi], range(lo, hi), strict=True)) for lo, hi in spans]
         adjacency = [list(zip(ends_list[lo:hi], ws_list[lo:hi], strict=True)) for lo, hi in spans]
-        nbr_lists = [ends[lo:hi] for lo, hi in spans]
+        nbr_lists = [ends_list[lo:hi] for lo, hi in spans]
         edge_heading = [_heading(pos_list[i], pos_list[j]) for i, j in zip(rows.tolist(), ends_list, strict=True)]
         edge_length = [math.dist(pos_list[i], pos_list[j]) for i, j in zip(rows.tolist(), ends_list, strict=True)]
         labels, slots, label_dist = self._label_slots(scene)

@@ -99,13 +99,14 @@ class ExploredMap:
             return False
         self.read.add(node)
         nbrs = obs["neighbours"]
-        k = neighbour_count(nbrs)
+        listed = nbrs.tolist()
+        k = listed.index(-1) if listed[-1] < 0 else len(listed)  # neighbours first, pads (-1) last
         js = nbrs[:k]
         here, there = obs["position"], obs["neighbour_positions"][:k]
         self.pos[node] = here
         self.pos[js] = there
         self.xyz[node] = here.tolist()
-        self.xyz.update(zip(js.tolist(), there.tolist(), strict=True))
+        self.xyz.update(zip(listed[:k], there.tolist(), strict=True))
         if self.labels:
             labels = obs["labels"]
             self.seen[node, labels[labels >= 0]] = True

@@ -112,9 +112,10 @@ class FrontierPlanner(Planner):
         if not self.targets:
             return None
         seen = obs["neighbour_labels"]
-        rows = np.flatnonzero(seen == self.targets[0]) // seen.shape[1]  # neighbours that see it, in order
-        if rows.size == 0:
+        hit = seen == self.targets[0]
+        if not np.count_nonzero(hit):
             return None
+        rows = np.flatnonzero(hit) // seen.shape[1]  # neighbours that see it, in order
         allowed = self.allowed(obs)
         if allowed is not True:
             rows = rows[np.asarray(allowed)[rows]]
