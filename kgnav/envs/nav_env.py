@@ -113,7 +113,6 @@ class NavState:
     distance: list[float]  # goal_distance as a list
     trajectory: list[int] = field(default_factory=list)
     history: list[int] = field(default_factory=list)  # the node after each step (reset included)
-    been: set[int] = field(default_factory=set)  # the visited nodes
     known: set[int] = field(default_factory=set)  # the visited and frontier nodes
     steps: int = 0
     pred_objid: str | None = None
@@ -121,6 +120,7 @@ class NavState:
 
 
 def _readonly(*arrays: NDArray[Any]) -> tuple[NDArray[Any], ...]:
+    """The arrays, made read-only: tables every episode shares are never written."""
     for a in arrays:
         a.flags.writeable = False
     return arrays
@@ -270,11 +270,10 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         charset = set(self.tasks.charset)
         self._text = "".join(c if c in charset else " " for c in self._text)
         self._encoding = np.clip(self.encoder.encode([task.episode.instruction])[0], -1.0, 1.0)
-        self._encoding.flags.writeable = False
         s.trajectory.append(start)
         s.history.append(start)
         self._visit(start, tables)
-        return self._observation(tables), self._info(tables, invalid=False, previous=s.distance[start])
+        return self._observation(tables), self._info(invalid=False, previous=s.distance[start])
 
     def step(self, action: np.int64 | int) -> tuple[dict[str, Any], float, bool, bool, dict[str, Any]]:
         """Take one action; see the module docstring."""
@@ -301,7 +300,7 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         s.history.append(s.node)
         truncated = not stopped and s.steps >= self.max_steps
         s.done = stopped or truncated
-        info = self._info(tables, invalid, previous, stopped=stopped, left=previous_node)
+        info = self._info(invalid, previous, stopped=stopped, left=previous_node)
         info["moved"] = self._moved
         reward = azhp_low_level(previous, info["distance"], stopped, info["success"], info["passed_goal"])
         return self._observation(tables), reward, stopped, truncated, info
@@ -355,9 +354,8 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
     def _visit(self, node: int, tables: _SceneTables) -> None:
         s = self.state
         assert s is not None
-        if node in s.been:
+        if s.visited[node]:
             return
-        s.been.add(node)
         s.visited[node] = 1
         s.frontier[node] = 0
         s.explored[node] = 1
@@ -417,7 +415,7 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         assert s is not None
         return s.at_goal[node]
 
-    def _info(self, tables: _SceneTables, invalid: bool, previous: float, stopped: bool = False,
+    def _info(self, invalid: bool, previous: float, stopped: bool = False,
               left: int | None = None) -> dict[str, Any]:  # fmt: skip
         s = self.state
         assert s is not None
@@ -529,9 +527,7 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
             edge_view=[],
             static=[None] * n,
         )
-        for value in (*vars(tables).values(), edge_geometry, wrapped):  # shared by every episode: never written
-            if isinstance(value, np.ndarray):
-                value.flags.writeable = False
+        _readonly(*(v for v in (*vars(tables).values(), edge_geometry, wrapped) if isinstance(v, np.ndarray)))
         tables.edge_view = [(edge_geometry[e], wrapped[e : e + 1]) for e in range(len(edge_heading))]
         return tables
 
@@ -566,8 +562,7 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         noisy[real & (rng.random(noisy.shape) < self.noise.miss_rate)] = -1
         confuse = (noisy >= 0) & (rng.random(noisy.shape) < self.noise.confusion_rate)
         noisy[confuse] = rng.integers(0, max(1, len(self.tasks.labels)), int(confuse.sum()))
-        noisy.flags.writeable = False
-        return noisy
+        return _readonly(noisy)[0]
 
     def render(self) -> NDArray[np.uint8] | None:  # type: ignore[override]
         """A top-down picture of the scene and the trajectory so far (``render_mode="rgb_array"``)."""
