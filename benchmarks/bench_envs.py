@@ -71,7 +71,7 @@ def throughput(env_name: str, env_kwargs: dict[str, Any], episodes: int, passes:
             steps, t_step, start = 0, 0.0, time.perf_counter()
             for i in range(episodes):
                 obs, info = env.reset(seed=i, options={"episode": i})
-                planner.reset(env, obs, info, seed=i)
+                planner.reset(info["task"], obs, info, seed=i)
                 done = False
                 t0 = time.perf_counter()
                 while not done:

@@ -39,7 +39,7 @@ def main(argv: list[str] | None = None) -> dict[str, dict[str, float]]:
 
     planner = make_planner("knowledge")
     obs, info = env.reset(seed=args.seed, options={"episode": 0})
-    planner.reset(env, obs, info, seed=args.seed)
+    planner.reset(info["task"], obs, info, seed=args.seed)
     done = False
     while not done:
         obs, _, terminated, truncated, info = env.step(planner.act(obs, info))

@@ -40,7 +40,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     env = make("house", **test)
     planner = make_planner("azhp", checkpoint=args.out)
     obs, info = env.reset(seed=0, options={"episode": 0})
-    planner.reset(env, obs, info, seed=0)
+    planner.reset(info["task"], obs, info, seed=0)
     done = False
     while not done:
         obs, _, terminated, truncated, info = env.step(planner.act(obs, info))

@@ -22,6 +22,8 @@ __all__ = [
     "ConfigError",
     "DataFormatError",
     "DataNotFound",
+    "EmptyRun",
+    "IncompatibleAgent",
     "KgnavError",
     "NoPathError",
     "NodeNotFound",
@@ -151,3 +153,22 @@ class ConfigError(KgnavError, ValueError):
         self.field = field
         self.value = value
         super().__init__(f"bad value for {field}: {value!r}; {fix}")
+
+
+class IncompatibleAgent(ConfigError):
+    """An agent cannot act on a task: it needs something the task (or its wrappers) does not provide."""
+
+    def __init__(self, agent: str, task: str, missing: Iterable[str]) -> None:
+        self.agent = agent
+        self.task = task
+        self.missing = list(missing)
+        needs = "; ".join(self.missing)
+        super().__init__("agent", agent, fix=f"{agent!r} cannot act on a {task!r} task; it needs {needs}")
+
+
+class EmptyRun(KgnavError, ValueError):
+    """A run produced no episode (an environment without episodes, or an empty selection)."""
+
+    def __init__(self, env: str, *, fix: str) -> None:
+        self.env = env
+        super().__init__(f"the run on {env!r} produced no episode; {fix}")

@@ -97,3 +97,20 @@ for _name, _path in {
     "azhp": "kgnav.planners.azhp:AZHPPlanner",
 }.items():
     register("planner", _name, _path)
+
+# Environments (the names `kgnav run --env` takes; `gymnasium.make("kgnav/House-v0")` works too).
+for _name, _path in {
+    "r2r": "kgnav.envs:make_r2r",
+    "reverie": "kgnav.envs:make_reverie",
+    "house": "kgnav.envs:make_house",
+    "asknav": "kgnav.envs:make_asknav",
+    "grid": "kgnav.envs:make_grid",
+}.items():
+    register("env", _name, _path)
+
+# Environment wrappers (the names `kgnav run --wrapper` takes).
+for _name, _path in {
+    "teacher": "kgnav.envs.wrappers:TeacherSignals",
+    "assistant": "kgnav.envs.assistant:AskForHelp",
+}.items():
+    register("wrapper", _name, _path)

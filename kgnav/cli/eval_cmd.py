@@ -14,7 +14,7 @@ def add_parser(sub: Any) -> None:
     p = sub.add_parser(
         "eval",
         help="score predictions (R2R / REVERIE) on the real navigation graphs",
-        description="Score VLN predictions with the official metric definitions (kgnav.eval.metrics).",
+        description="Score VLN predictions with the official metric definitions (kgnav.metrics).",
     )
     p.add_argument("--connectivity", required=True, help="folder of <scan>_connectivity.json (or one file)")
     p.add_argument("--annotations", required=True, help="R2R or REVERIE annotation JSON")
@@ -29,7 +29,7 @@ def add_parser(sub: Any) -> None:
 
 def format_table(summary: dict[str, float | int]) -> str:
     """A two-row text table: metric names, then values (fractions as percentages, lengths in metres)."""
-    from kgnav.eval.metrics import METRICS
+    from kgnav.metrics import METRICS
 
     names, values = [], []
     for key, value in summary.items():

@@ -11,11 +11,16 @@ __all__ = ["add_parser", "format_rows"]
 
 SCAN_ENVS = ("r2r", "reverie")
 HOUSE_ENVS = ("house", "asknav")
-SHOWN = ("sr", "spl", "osr", "rgs", "rgspl", "rsr", "ne", "tl", "steps")
+SHOWN = ("sr", "spl", "osr", "rgs", "rgspl", "rsr", "ne", "tl", "steps", "path_ratio")
 
 
 def _env_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--env", required=True, choices=[*SCAN_ENVS, *HOUSE_ENVS], help="environment name")
+    from kgnav.registry import names
+
+    p.add_argument("--env", required=True, choices=names("env"), help="environment name")
+    wrappers = names("wrapper")
+    p.add_argument("--wrapper", action="append", default=[], choices=wrappers, metavar="NAME",
+                   help=f"wrap the environment (repeatable, innermost first): {', '.join(wrappers)}")  # fmt: skip
     p.add_argument("--connectivity", help="folder of <scan>_connectivity.json (r2r, reverie; default: $KGNAV_DATA)")
     p.add_argument("--annotations", help="R2R / REVERIE annotation file (default: the --split file under $KGNAV_DATA)")
     p.add_argument("--objects", help="REVERIE objects-by-viewpoint file")
@@ -70,6 +75,16 @@ def _env_kwargs(args: argparse.Namespace, episodes: int | None = None) -> dict[s
     kw: dict[str, Any] = {}
     if args.env in SCAN_ENVS:
         kw.update(split=args.split, connectivity=args.connectivity, annotations=args.annotations, objects=args.objects)
+    elif args.env == "grid":
+        kw.update(episode_seed=args.seed, episodes=episodes or 100)
+        if args.miss_rate or args.confusion_rate:
+            from kgnav.errors import ConfigError
+
+            raise ConfigError("--miss-rate/--confusion-rate", args.miss_rate or args.confusion_rate,
+                              fix="detector noise applies to labelled graph environments, not grid worlds")  # fmt: skip
+        if args.max_steps is not None:
+            kw["max_steps"] = args.max_steps
+        return kw
     else:
         kw.update(seed=args.seed, episodes=episodes or 100)
     if args.max_steps is not None:
@@ -90,13 +105,15 @@ def format_rows(rows: dict[str, dict[str, float]]) -> str:
     lines = [
         "  ".join(x[k].rjust(widths[k]) if k else x[k].ljust(widths[k]) for k in range(len(x))) for x in [head, *body]
     ]
-    return "\n".join(lines) + "\n(SR, SPL, OSR, RGS, RGSPL, RSR in %; NE, TL in m; steps per episode)"
+    return "\n".join(lines) + "\n(SR, SPL, OSR, RGS, RGSPL, RSR in %; NE, TL in m; steps per episode; PR a ratio)"
 
 
 def _fmt(col: str, value: float | None) -> str:
     if value is None:
         return "-"
-    return f"{value:.2f}" if col in ("ne", "tl") else f"{value:.1f}" if col == "steps" else f"{100 * value:.1f}"
+    if col in ("ne", "tl", "path_ratio"):
+        return f"{value:.2f}"
+    return f"{value:.1f}" if col == "steps" else f"{100 * value:.1f}"
 
 
 def run_command(args: argparse.Namespace) -> int:
@@ -104,7 +121,8 @@ def run_command(args: argparse.Namespace) -> int:
     from kgnav.eval.runner import RunSpec, run
 
     planner_kwargs = {"checkpoint": args.checkpoint} if args.checkpoint else {}
-    spec = RunSpec(args.env, args.planner, _env_kwargs(args, args.episodes), planner_kwargs, seed=args.seed)
+    spec = RunSpec(args.env, args.planner, _env_kwargs(args, args.episodes), planner_kwargs, seed=args.seed,
+                   wrappers=tuple(args.wrapper))  # fmt: skip
     start = time.perf_counter()
     result = run(spec, episodes=args.episodes, workers=args.workers, ray=args.ray, quiet=args.quiet)
     elapsed = time.perf_counter() - start
@@ -118,7 +136,7 @@ def run_command(args: argparse.Namespace) -> int:
         from kgnav.eval.runner import environment
 
         folder = out.with_suffix(".scenes")
-        paths = export_tasks(environment(spec).tasks, list(result.records["episode"]), folder)
+        paths = export_tasks(environment(spec).unwrapped.tasks, list(result.records["episode"]), folder)
         objects = f" --objects {paths['objects']}" if args.env == "house" else ""
         print(f"scenes -> {folder}; score with: kgnav eval --connectivity {paths['connectivity']} "
               f"--annotations {paths['annotations']}{objects} --predictions {out}")  # fmt: skip
@@ -133,9 +151,10 @@ def _rollout(env: Any, planner: Any, episode: int, seed: int) -> dict[str, Any]:
 
 def _draw(env: Any, info: dict[str, Any], out: str | Path, label: str) -> Path:
     from kgnav.envs.render import plot_scene, save_png
+    from kgnav.metrics import episode_metrics
 
-    s = env.state
-    m = info["metrics"]
+    s = env.unwrapped.state
+    m = episode_metrics(info["episode"])
     title = f"{label}: {s.task.episode.instruction}\nSR {m['sr']:.0f}  SPL {m['spl']:.2f}  TL {m['tl']:.1f} m"
     fig = plot_scene(s.scene, s.trajectory, s.goals.tolist(), highlight=s.task.episode.obj_id, title=title)
     return save_png(fig, out)
@@ -143,11 +162,18 @@ def _draw(env: Any, info: dict[str, Any], out: str | Path, label: str) -> Path:
 
 def render_command(args: argparse.Namespace) -> int:
     """Run one episode and draw it."""
-    from kgnav.envs import make
+    from kgnav.eval.runner import RunSpec, environment
     from kgnav.planners import make_planner
 
-    env = make(args.env, **_env_kwargs(args, args.episode + 1))
-    planner = make_planner(args.planner, **({"checkpoint": args.checkpoint} if args.checkpoint else {}))
+    if args.env == "grid":
+        from kgnav.errors import ConfigError
+
+        raise ConfigError("--env", "grid", fix="kgnav render draws graph environments (r2r, reverie, house, asknav)")
+    planner_kwargs = {"checkpoint": args.checkpoint} if args.checkpoint else {}
+    spec = RunSpec(args.env, args.planner, _env_kwargs(args, args.episode + 1), planner_kwargs, seed=args.seed,
+                   wrappers=tuple(args.wrapper))  # fmt: skip
+    env = environment(spec)
+    planner = make_planner(args.planner, **planner_kwargs)
     info = _rollout(env, planner, args.episode, args.seed)
     print(f"wrote {_draw(env, info, args.out, args.planner)}")
     agent = getattr(planner, "agent", None)
@@ -164,8 +190,7 @@ def render_command(args: argparse.Namespace) -> int:
 
 def demo_command(args: argparse.Namespace) -> int:
     """Knowledge-guided vs random on procedural houses; prints a table and writes one picture."""
-    from kgnav.envs import make
-    from kgnav.eval.runner import RunSpec, run
+    from kgnav.eval.runner import RunSpec, environment, run
     from kgnav.planners import make_planner
 
     env_kwargs = {"seed": args.seed, "episodes": args.episodes}
@@ -182,7 +207,7 @@ def demo_command(args: argparse.Namespace) -> int:
     print(format_rows(rows))
     wins = records[records["sr"] > 0]
     episode = int(wins["episode"].iloc[0]) if len(wins) else 0
-    env = make("house", **env_kwargs)
+    env = environment(RunSpec("house", "knowledge", env_kwargs, seed=args.seed))
     info = _rollout(env, make_planner("knowledge"), episode, args.seed)
     print(
         f"\n{time.perf_counter() - start:.1f} s; trajectory of episode {episode} -> "

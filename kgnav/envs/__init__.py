@@ -18,7 +18,7 @@ from typing import Any
 import gymnasium as gym
 
 from kgnav.paths import data_root
-from kgnav.registry import get, register
+from kgnav.registry import get
 
 from .assistant import AskForHelp, AskRules, Assistant
 from .grid_env import GridNavEnv
@@ -28,13 +28,44 @@ from .rewards import AZHPHighLevelReward, HSPNavReward, azhp_high_level, azhp_lo
 from .scene import Room, Scene, SceneObject, scene_from_reverie
 from .tasks import AskNavTasks, HouseTasks, NavTask, ScanTasks, TaskSet
 from .teacher import r2r_teacher_action, shortest_path_action
+from .wrappers import TeacherSignals, wrap
 
 __all__ = [
-    "AZHPHighLevelReward", "AskForHelp", "AskNavTasks", "AskRules", "Assistant", "DetectorNoise", "GraphNavEnv",
-    "GridNavEnv", "HSPNavReward", "HouseConfig", "HouseGenerator", "HousePriors", "HouseTasks", "NavState", "NavTask",
-    "Room", "ScanTasks", "Scene", "SceneObject", "TaskSet", "azhp_high_level", "azhp_low_level", "hspnav_reward",
-    "make", "make_asknav", "make_grid", "make_house", "make_r2r", "make_reverie", "r2r_teacher_action",
-    "scene_from_reverie", "sfodnav_reward", "shortest_path_action",
+    "AZHPHighLevelReward",
+    "AskForHelp",
+    "AskNavTasks",
+    "AskRules",
+    "Assistant",
+    "DetectorNoise",
+    "GraphNavEnv",
+    "GridNavEnv",
+    "HSPNavReward",
+    "HouseConfig",
+    "HouseGenerator",
+    "HousePriors",
+    "HouseTasks",
+    "NavState",
+    "NavTask",
+    "Room",
+    "ScanTasks",
+    "Scene",
+    "SceneObject",
+    "TaskSet",
+    "TeacherSignals",
+    "azhp_high_level",
+    "azhp_low_level",
+    "hspnav_reward",
+    "make",
+    "make_asknav",
+    "make_grid",
+    "make_house",
+    "make_r2r",
+    "make_reverie",
+    "r2r_teacher_action",
+    "scene_from_reverie",
+    "sfodnav_reward",
+    "shortest_path_action",
+    "wrap",
 ]  # fmt: skip
 
 HOUSE_MAX_STEPS = 40
@@ -93,8 +124,7 @@ def make_grid(world: str = "env1", **kwargs: Any) -> GridNavEnv:
 ENVS = {"r2r": make_r2r, "reverie": make_reverie, "house": make_house, "asknav": make_asknav, "grid": make_grid}
 GYM_IDS = {"r2r": "kgnav/R2R-v0", "reverie": "kgnav/REVERIE-v0", "house": "kgnav/House-v0",
            "asknav": "kgnav/AskNav-v0", "grid": "kgnav/Grid-v0"}  # fmt: skip
-for _name, _factory in ENVS.items():
-    register("env", _name, f"kgnav.envs:{_factory.__name__}")
+for _name, _factory in ENVS.items():  # kgnav's names are registered in kgnav.registry
     if GYM_IDS[_name] not in gym.registry:
         gym.register(GYM_IDS[_name], entry_point=f"kgnav.envs:{_factory.__name__}")
 

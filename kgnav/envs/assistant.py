@@ -23,8 +23,8 @@ import numpy as np
 
 from kgnav.errors import ConfigError
 
-from .nav_env import GraphNavEnv, NavState
-from .teacher import r2r_teacher_action
+from .nav_env import GraphNavEnv
+from .teacher import off_path, r2r_teacher_action
 
 AKCR_BUDGET = 10
 """AKCR-AH Sec. 3.5: maximum query budget B0 = 10."""
@@ -87,7 +87,7 @@ class Assistant:
         r = self.rules
         if r.arrive and env.at_goal(s.node) and action < env.stop_action:
             return "arrive"
-        if r.deviate is not None and _off_path(s) > r.deviate:
+        if r.deviate is not None and off_path(s) > r.deviate:
             return "deviate"
         confused = probs is not None and len(probs) > 1 and np.log(len(probs)) - entropy(probs) < (r.uncertain or 0)
         if r.uncertain is not None and confused:
@@ -107,12 +107,6 @@ class Assistant:
         self.budget -= 1
         self.asked.append(why)
         return teacher(env), why
-
-
-def _off_path(s: NavState) -> float:
-    g = s.scene.graph
-    path = [g.index_of[v] for v in s.task.episode.path]
-    return float(g.distances[s.node, path].min())
 
 
 class AskForHelp(gym.Wrapper[Any, Any, Any, Any]):

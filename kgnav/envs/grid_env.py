@@ -19,8 +19,9 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
+from kgnav import metrics as M
+from kgnav.contract import EpisodeRecord, TaskSpec
 from kgnav.errors import ConfigError, UnknownComponent
-from kgnav.eval import metrics as M
 from kgnav.graph.grid import STAY, GridWorld, astar
 
 from .grid_images import GridImages, ImageConfig
@@ -51,6 +52,9 @@ class GridNavEnv(gym.Env[dict[str, NDArray[np.uint8]], np.int64]):
         invalid: ``"fail"`` (paper evaluation) or ``"stay"``.
         images: Image size and dressing.
         scene_seed: Seeds the rendered world (terrain, landmarks, lighting).
+        episodes: Number of fixed (start, goal) episodes, drawn from ``episode_seed``, that
+            ``reset(options={"episode": i})`` picks from (what ``kgnav run`` iterates over).
+        episode_seed: Seed of those episodes.
         render_mode: ``"rgb_array"`` returns the current image.
     """
 
@@ -63,10 +67,14 @@ class GridNavEnv(gym.Env[dict[str, NDArray[np.uint8]], np.int64]):
         invalid: Literal["fail", "stay"] = "fail",
         images: ImageConfig | None = None,
         scene_seed: int = 0,
+        episodes: int = 100,
+        episode_seed: int = 0,
         render_mode: str | None = None,
     ) -> None:
         if invalid not in ("fail", "stay"):
             raise ConfigError("invalid", invalid, fix="use 'fail' or 'stay'")
+        if episodes < 1:
+            raise ConfigError("episodes", episodes, fix="ask for at least one episode")
         self.world = layout(world) if isinstance(world, str) else world
         self.max_steps, self.invalid, self.render_mode = max_steps, invalid, render_mode
         self.images = GridImages(self.world, scene_seed, images)
@@ -75,23 +83,43 @@ class GridNavEnv(gym.Env[dict[str, NDArray[np.uint8]], np.int64]):
         self.observation_space = spaces.Dict({"image": image, "goal": image})  # type: ignore[assignment]
         self.action_space = spaces.Discrete(4)
         self.state = self.goal = self.start = 0
-        self.steps = 0
+        self.steps = self.invalid_moves = 0
         self.path: list[int] = []
+        n = self.world.num_states
+        rng = np.random.default_rng(episode_seed)
+        starts = rng.integers(n, size=episodes)
+        goals = (starts + 1 + rng.integers(n - 1, size=episodes)) % n  # never the start
+        self.episodes = list(zip(starts.tolist(), goals.tolist(), strict=True))
+
+    @property
+    def num_episodes(self) -> int:
+        """How many fixed episodes ``reset(options={"episode": i})`` can pick from."""
+        return len(self.episodes)
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, Any], dict[str, Any]]:
-        """New episode: ``options={"start": s, "goal": g}`` or seeded random states."""
+        """New episode: ``options={"episode": i}``, ``options={"start": s, "goal": g}`` or seeded random states."""
         super().reset(seed=seed)
-        options = options or {}
+        options = dict(options or {})
         n = self.world.num_states
+        if "episode" in options:
+            i = int(options.pop("episode"))
+            if not 0 <= i < len(self.episodes):
+                raise ConfigError("episode", i, fix=f"choose an episode in 0..{len(self.episodes) - 1}")
+            options.setdefault("start", self.episodes[i][0])
+            options.setdefault("goal", self.episodes[i][1])
         self.start = int(options.get("start", self.np_random.integers(n)))
         self.goal = int(options.get("goal", self.np_random.integers(n)))
         for name, value in (("start", self.start), ("goal", self.goal)):
             if not 0 <= value < n:
                 raise ConfigError(name, value, fix=f"a state in 0..{n - 1}")
-        self.state, self.steps, self.path = self.start, 0, [self.start]
-        return self._obs(), self._info(False, False)
+        self.state, self.steps, self.invalid_moves, self.path = self.start, 0, 0, [self.start]
+        info = self._info(False, False)
+        info["task"] = TaskSpec(kind="grid", num_actions=4, stop_action=STAY, node_actions=0, object_stop=False,
+                                success="cells", max_steps=self.max_steps,
+                                episode_id=f"{self.world.name}-{self.start}-{self.goal}")  # fmt: skip
+        return self._obs(), info
 
     def step(self, action: np.int64 | int) -> tuple[dict[str, Any], float, bool, bool, dict[str, Any]]:
         """Apply an action (see the module docstring)."""
@@ -101,6 +129,7 @@ class GridNavEnv(gym.Env[dict[str, NDArray[np.uint8]], np.int64]):
         self.steps += 1
         nxt = self.world.step(self.state, a)
         invalid = nxt is None
+        self.invalid_moves += invalid
         terminated = a == STAY or (invalid and self.invalid == "fail")
         if nxt is not None:
             self.state = nxt
@@ -109,7 +138,33 @@ class GridNavEnv(gym.Env[dict[str, NDArray[np.uint8]], np.int64]):
         terminated = terminated or reached
         truncated = not terminated and self.steps >= self.max_steps
         info = self._info(invalid, a == STAY or reached)
+        if terminated or truncated:
+            scored = (a == STAY or reached) and not (invalid and self.invalid == "fail")
+            info["episode"] = self.record(finished=scored, stopped=a == STAY)
         return self._obs(), sfodnav_reward(reached), terminated, truncated, info
+
+    def within(self, state: int) -> bool:
+        """Whether choosing "stay" at ``state`` succeeds (SF-ODNav Sec. IV-A)."""
+        return bool(M.grid_success(self.world.cell_of(state), self.world.cell_of(self.goal), True))
+
+    def record(self, finished: bool, stopped: bool) -> EpisodeRecord:
+        """The episode as an :class:`~kgnav.contract.EpisodeRecord` (``info["episode"]`` at its end).
+
+        Hop lengths and distances are in actions; ``finished`` is whether the final state is scored (the
+        agent chose "stay", or reached the goal, without a failing invalid move).
+        """
+        (gr, gc) = self.world.cell_of(self.goal)
+        cells = [self.world.cell_of(v) for v in self.path]
+        optimal = self.optimal_steps()
+        return EpisodeRecord(
+            kind="grid", instr_id=f"{self.world.name}-{self.start}-{self.goal}", scan=self.world.name or "grid",
+            target=None, trajectory=tuple(str(v) for v in self.path), nodes=tuple(self.path),
+            hop_lengths=(1.0,) * (len(self.path) - 1),
+            goal_distances=tuple(float(max(abs(r - gr), abs(c - gc))) for r, c in cells),
+            at_goal=tuple(self.within(v) for v in self.path), shortest=float(optimal),
+            steps=self.steps, stopped=stopped, finished=finished,
+            invalid=self.invalid_moves, optimal_steps=optimal,
+        )  # fmt: skip
 
     def _obs(self) -> dict[str, NDArray[np.uint8]]:
         return {"image": self.images(self.state).copy(), "goal": self.images(self.goal).copy()}

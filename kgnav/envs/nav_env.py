@@ -32,8 +32,9 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
+from kgnav import metrics as M
+from kgnav.contract import EpisodeRecord, TaskSpec, Vocabulary
 from kgnav.errors import ConfigError
-from kgnav.eval import metrics as M
 from kgnav.text import TextEncoder, make_encoder
 
 from .rewards import azhp_low_level
@@ -116,6 +117,7 @@ class NavState:
     known: set[int] = field(default_factory=set)  # the visited and frontier nodes
     steps: int = 0
     pred_objid: str | None = None
+    invalid: int = 0  # actions that were not possible
     done: bool = False
 
 
@@ -203,6 +205,7 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         nr = max(1, len(tasks.rooms))
         self.stop_action = n
         self.action_space = spaces.Discrete(n + 1 + o)
+        self.vocabulary = Vocabulary(tuple(tasks.labels), tuple(tasks.rooms))
         inf = np.float32(np.inf)
         self.observation_space = spaces.Dict({
             "node": spaces.Discrete(n),
@@ -273,7 +276,24 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         s.trajectory.append(start)
         s.history.append(start)
         self._visit(start, tables)
-        return self._observation(tables), self._info(invalid=False, previous=s.distance[start])
+        info = self._info(invalid=False, previous=s.distance[start])
+        info["task"] = self.task_spec(task)
+        return self._observation(tables), info
+
+    @property
+    def num_episodes(self) -> int:
+        """How many episodes ``reset(options={"episode": i})`` can pick from."""
+        return len(self.tasks)
+
+    def task_spec(self, task: NavTask) -> TaskSpec:
+        """The :class:`~kgnav.contract.TaskSpec` of an episode (what agents read from ``info["task"]``)."""
+        return TaskSpec(
+            kind=self.tasks.kind, num_actions=int(self.action_space.n), stop_action=self.stop_action,  # type: ignore[attr-defined]
+            node_actions=self.stop_action, object_stop=self.tasks.max_objects > 0,
+            success="view" if self.by_object else "radius", max_steps=self.max_steps, vocabulary=self.vocabulary,
+            instruction=task.episode.instruction, episode_id=task.episode.instr_id,
+            max_degree=self.tasks.max_degree, max_objects=self.tasks.max_objects,
+        )  # fmt: skip
 
     def step(self, action: np.int64 | int) -> tuple[dict[str, Any], float, bool, bool, dict[str, Any]]:
         """Take one action; see the module docstring."""
@@ -297,6 +317,7 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
                 else:
                     s.pred_objid = s.scene.objects[obj].obj_id
         s.steps += 1
+        s.invalid += invalid
         s.history.append(s.node)
         truncated = not stopped and s.steps >= self.max_steps
         s.done = stopped or truncated
@@ -427,42 +448,30 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
             "room": scene.node_rooms[node] if scene.node_rooms else None,
         }  # fmt: skip
         if s.done:
-            info["metrics"] = self.episode_metrics()
-            info["prediction"] = self.prediction()
+            info["episode"] = self.record(stopped)
         return info
 
-    def episode_metrics(self) -> dict[str, float]:
-        """The episode's metrics so far (kgnav.eval.metrics definitions)."""
+    def record(self, stopped: bool = False) -> EpisodeRecord:
+        """The running episode as an :class:`~kgnav.contract.EpisodeRecord` (``info["episode"]`` at its end)."""
         s = self.state
         assert s is not None
-        ep, g = s.task.episode, s.scene.graph
-        dist, traj = g.distances, s.trajectory
-        tl = M.trajectory_length(dist, traj)
-        start = traj[0]
-        final = traj[-1]
-        shortest = float(dist[start, g.index_of[ep.goal]])
-        succ = float(self.at_goal(final)) if s.done else 0.0
-        out = {"tl": tl, "ne": float(s.goal_distance[final]), "sr": succ, "spl": M.spl(succ, shortest, tl),
-               "osr": float(s.goal_mask[traj].any()), "steps": float(s.steps)}  # fmt: skip
-        if self.by_object:
-            out["rgs"] = M.rgs(s.pred_objid, ep.obj_id)
-            out["rgspl"] = M.spl(out["rgs"], shortest, tl)
-        if s.task.kind == "asknav" and s.scene.node_rooms:
-            out["rsr"] = M.room_success(s.scene.node_rooms[final], s.task.room)
-        return out
+        ep, g, scene = s.task.episode, s.scene.graph, s.scene
+        traj = np.asarray(s.trajectory)
+        final = s.trajectory[-1]
+        return EpisodeRecord(
+            kind=s.task.kind, instr_id=ep.instr_id, scan=ep.scan, target=s.task.target,
+            trajectory=tuple(g.ids[v] for v in s.trajectory), nodes=tuple(s.trajectory),
+            hop_lengths=tuple(g.distances[traj[:-1], traj[1:]].tolist()),
+            goal_distances=tuple(s.goal_distance[traj].tolist()),
+            at_goal=tuple(s.goal_mask[traj].tolist()), shortest=float(g.distances[traj[0], g.index_of[ep.goal]]),
+            steps=s.steps, stopped=stopped, finished=s.done, pred_objid=s.pred_objid, target_objid=ep.obj_id,
+            final_room=scene.node_rooms[final] if scene.node_rooms else None, target_room=s.task.room,
+            invalid=s.invalid,
+        )  # fmt: skip
 
-    def prediction(self) -> dict[str, Any]:
-        """The episode's answer in the format ``kgnav eval`` reads."""
-        s = self.state
-        assert s is not None
-        ids = s.scene.graph.ids
-        out: dict[str, Any] = {
-            "instr_id": s.task.episode.instr_id,
-            "trajectory": [[ids[v], 0, 0] for v in s.trajectory],
-        }
-        if self.by_object:
-            out["pred_objid"] = s.pred_objid
-        return out
+    def episode_metrics(self) -> dict[str, float]:
+        """The running episode's metrics so far (:func:`kgnav.metrics.episode_metrics` of its record)."""
+        return M.episode_metrics(self.record())
 
     # ------------------------------------------------------------------ tables
     def _scene_tables(self, scene: Scene) -> _SceneTables:

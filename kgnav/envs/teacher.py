@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .grid_env import GridNavEnv
 from .nav_env import GraphNavEnv, NavState
 
 
@@ -13,6 +14,13 @@ def _state(env: GraphNavEnv) -> NavState:
 
         raise ConfigError("teacher", "no episode", fix="reset the environment first")
     return env.state
+
+
+def off_path(s: NavState) -> float:
+    """Distance (m) from the agent to the closest viewpoint of the episode's reference path."""
+    g = s.scene.graph
+    path = [g.index_of[v] for v in s.task.episode.path]
+    return float(g.distances[s.node, path].min())
 
 
 def stop_action(env: GraphNavEnv) -> int:
@@ -58,3 +66,13 @@ def r2r_teacher_action(env: GraphNavEnv) -> int:
         return shortest_path_action(env)
     cost = s.scene.graph.distances[s.node, frontier] + s.goal_distance[frontier]
     return int(frontier[int(np.argmin(cost))])
+
+
+def grid_teacher_action(env: GridNavEnv) -> int:
+    """The next action of an A* path to the goal state; "stay" there (and on an unreachable goal)."""
+    from kgnav.graph.grid import STAY, astar
+
+    path = astar(env.world, env.state, env.goal) if env.state != env.goal else [env.state]
+    if len(path) < 2:
+        return STAY
+    return next(a for a in range(4) if env.world.step(env.state, a) == path[1])

@@ -27,7 +27,7 @@ from typing import Any
 import pandas as pd
 from tqdm.auto import tqdm
 
-from kgnav.errors import ConfigError, DataNotFound
+from kgnav.errors import ConfigError, DataNotFound, EmptyRun
 
 Record = dict[str, Any]
 
@@ -37,11 +37,13 @@ class RunSpec:
     """What to run: an environment and a planner by registry name, with their arguments.
 
     Attributes:
-        env: Environment name (``r2r``, ``reverie``, ``house``, ``asknav``).
-        planner: Planner name (``random``, ``oracle``, ``frontier``, ``knowledge``).
+        env: Environment name (``r2r``, ``reverie``, ``house``, ``asknav``, ``grid``).
+        planner: Planner name (``random``, ``oracle``, ``frontier``, ``knowledge``, ``azhp``).
         env_kwargs: Arguments of the environment factory.
         planner_kwargs: Arguments of the planner.
         seed: Base seed; episode ``i`` uses ``seed + i``.
+        wrappers: Registered wrappers around the environment, innermost first (``teacher``, ``assistant``);
+            the wrappers a planner needs (the oracle: ``teacher``) are added innermost when missing.
     """
 
     env: str
@@ -49,6 +51,7 @@ class RunSpec:
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     planner_kwargs: dict[str, Any] = field(default_factory=dict)
     seed: int = 0
+    wrappers: tuple[str, ...] = ()
 
 
 @dataclass
@@ -76,14 +79,25 @@ class RunResult:
 _ENV_CACHE: dict[str, Any] = {}
 
 
-def environment(spec: RunSpec) -> Any:
-    """A worker's environment for ``spec`` (built once per process)."""
-    from kgnav.envs import make
+def wrappers(spec: RunSpec) -> tuple[str, ...]:
+    """The wrappers a run applies: those the planner needs (innermost), then the spec's."""
+    from kgnav.registry import get
 
-    key = json.dumps([spec.env, spec.env_kwargs], sort_keys=True, default=str)
+    needs = getattr(get("planner", spec.planner), "needs", None)
+    extra = ("teacher",) if needs is not None and needs.teacher and "teacher" not in spec.wrappers else ()
+    return extra + tuple(spec.wrappers)
+
+
+def environment(spec: RunSpec) -> Any:
+    """A worker's environment for ``spec``, inside its wrappers (built once per process)."""
+    from kgnav.envs import make
+    from kgnav.envs.wrappers import wrap
+
+    layers = wrappers(spec)
+    key = json.dumps([spec.env, spec.env_kwargs, layers], sort_keys=True, default=str)
     if key not in _ENV_CACHE:
         _ENV_CACHE.clear()
-        _ENV_CACHE[key] = make(spec.env, **spec.env_kwargs)
+        _ENV_CACHE[key] = wrap(make(spec.env, **spec.env_kwargs), layers)
     return _ENV_CACHE[key]
 
 
@@ -92,19 +106,20 @@ def score(spec: RunSpec, result: RunResult) -> Any:
     from kgnav.datasets.vln import parse_predictions
     from kgnav.eval.scoring import evaluate
 
-    tasks = environment(spec).tasks
+    tasks = environment(spec).unwrapped.tasks
     indices = [int(i) for i in result.records["episode"]]
     episodes = [tasks.get(i)[1].episode for i in indices]
     return evaluate(tasks.graphs(indices), episodes, parse_predictions(result.predictions))
 
 
 def rollout(env: Any, planner: Any, episode: int, seed: int = 0) -> dict[str, Any]:
-    """Run one episode to its end; returns the last ``info`` (with ``metrics`` and ``prediction``).
+    """Run one episode to its end; returns the last ``info`` (its ``episode`` is the :class:`EpisodeRecord`).
 
-    The environment is reset with ``seed + episode`` and the planner seeded the same way.
+    The environment is reset with ``seed + episode`` and the planner seeded the same way, with the task
+    description the environment put in ``info["task"]``.
     """
     obs, info = env.reset(seed=seed + episode, options={"episode": episode})
-    planner.reset(env, obs, info, seed=seed + episode)
+    planner.reset(info["task"], obs, info, seed=seed + episode)
     done = False
     while not done:
         obs, _, terminated, truncated, info = env.step(planner.act(obs, info))
@@ -115,17 +130,17 @@ def rollout(env: Any, planner: Any, episode: int, seed: int = 0) -> dict[str, An
 
 def run_episodes(spec: RunSpec, indices: Sequence[int], progress: Any = None) -> tuple[list[Record], list[Record]]:
     """Run episodes ``indices`` in this process; returns (records, predictions) in that order."""
+    from kgnav.metrics import episode_metrics
     from kgnav.planners import make_planner
 
     env = environment(spec)
     planner = make_planner(spec.planner, **spec.planner_kwargs)
     records, predictions = [], []
     for i in indices:
-        info = rollout(env, planner, i, spec.seed)
-        task = env.state.task
-        records.append({"episode": i, "instr_id": task.episode.instr_id, "scan": task.episode.scan,
-                        "target": task.target, **info["metrics"], "hops": info["hops"]})  # fmt: skip
-        predictions.append(info["prediction"])
+        record = rollout(env, planner, i, spec.seed)["episode"]
+        records.append({"episode": i, "instr_id": record.instr_id, "scan": record.scan, "target": record.target,
+                        **episode_metrics(record), "hops": len(record.nodes) - 1})  # fmt: skip
+        predictions.append(record.prediction())
         if progress is not None:
             progress.update(1)
     return records, predictions
@@ -161,7 +176,7 @@ def run(
     if workers < 1:
         raise ConfigError("workers", workers, fix="use 1 or more workers")
     env = environment(spec)
-    total = len(env.tasks) if hasattr(env, "tasks") else 0
+    total = int(env.unwrapped.num_episodes)
     if episodes is None:
         indices = list(range(total))
     elif isinstance(episodes, int):
@@ -178,6 +193,8 @@ def run(
         with tqdm(total=len(indices), disable=quiet, desc=f"{spec.planner} on {spec.env}", unit="ep") as bar:
             parts = [run_episodes(spec, indices, bar)]
     records = [r for recs, _ in parts for r in recs]
+    if not records:
+        raise EmptyRun(spec.env, fix=f"it has {total} episodes; ask for at least one (episodes=N, --episodes N)")
     predictions = [p for _, preds in parts for p in preds]
     frame = pd.DataFrame.from_records(records)
     metrics = [c for c in frame.columns if c not in ("episode", "instr_id", "scan", "target")]

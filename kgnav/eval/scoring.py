@@ -1,7 +1,7 @@
 """Batched scoring of VLN trajectories on navigation graphs.
 
 :class:`Scorer` computes, for many episodes at once, exactly the numbers that the scalar definitions in
-:mod:`kgnav.eval.metrics` give one episode at a time: trajectories of one scan are padded into an index
+:mod:`kgnav.metrics` give one episode at a time: trajectories of one scan are padded into an index
 matrix (by repeating their last node, which adds no length and leaves minima unchanged) and every metric
 becomes a few fancy-indexing operations on the scan's distance matrix; DTW runs its recurrence over the
 padded table with the batch as the vector dimension.
@@ -29,8 +29,8 @@ from numpy.typing import NDArray
 
 from kgnav.datasets.vln import Episode, Prediction, Task
 from kgnav.errors import NodeNotFound, PredictionError
-from kgnav.eval.metrics import SPL_FLOOR, SUCCESS_DISTANCE
 from kgnav.graph.navgraph import NavGraph
+from kgnav.metrics import SPL_FLOOR, SUCCESS_DISTANCE
 
 if TYPE_CHECKING:
     import pandas as pd

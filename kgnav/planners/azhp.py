@@ -10,7 +10,9 @@ join. Stopping grounds the target among the visible objects. Moves to a chosen n
 environment's shortest path over G_t.
 
 With ``learn`` given, the agent also collects the losses of AZHP eq. 15 and the quantities of the
-hierarchical TD actor-critic (eqs. 1-4), reading the teacher from the environment.
+hierarchical TD actor-critic (eqs. 1-4), reading the teacher's signals from ``info["teacher"]`` (the
+``teacher`` wrapper); like every agent it holds no environment, only the episode's
+:class:`~kgnav.contract.TaskSpec`.
 """
 
 from __future__ import annotations
@@ -24,9 +26,9 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-from kgnav.envs import GraphNavEnv
-from kgnav.envs.teacher import r2r_teacher_action
+from kgnav.contract import Requirements, TaskSpec, TeacherSignal, Vocabulary
 from kgnav.nn.azhp import AZHPConfig, AZHPModel
+from kgnav.nn.checkpoint import load_model
 from kgnav.nn.szp import centre_probs
 from kgnav.nn.zones import heuristic_partition, zone_number
 from kgnav.text import HashingEncoder
@@ -67,19 +69,19 @@ class _Graph:
 
 
 class AZHPAgent:
-    """Runs an :class:`AZHPModel` on a :class:`GraphNavEnv`; see the module docstring."""
+    """Runs an :class:`AZHPModel` on the tasks of one vocabulary; see the module docstring."""
 
-    def __init__(self, model: AZHPModel, env: GraphNavEnv) -> None:
-        self.model, self.cfg, self.env = model, model.config, env
+    def __init__(self, model: AZHPModel, vocabulary: Vocabulary) -> None:
+        self.model, self.cfg, self.vocabulary = model, model.config, vocabulary
         self.encoder = HashingEncoder(dim=self.cfg.text_dim)
-        table = (
-            self.encoder.encode_labels(list(env.tasks.labels)) if env.tasks.labels else np.zeros((1, self.cfg.text_dim))
-        )
+        labels = list(vocabulary.labels)
+        table = self.encoder.encode_labels(labels) if labels else np.zeros((1, self.cfg.text_dim))
         self.labels = torch.tensor(np.asarray(table), dtype=torch.float32)
 
     # ------------------------------------------------------------------ episode state
-    def reset(self, obs: Obs) -> None:
+    def reset(self, task: TaskSpec, obs: Obs) -> None:
         """Start an episode: encode the instruction, forget the map and the zone."""
+        self.task = task
         tokens, vectors = self.encoder.encode_tokens(obs["instruction"])
         if not tokens:
             vectors = np.zeros((1, self.cfg.text_dim), np.float32)
@@ -88,7 +90,7 @@ class AZHPAgent:
         # how well each label matches the instruction: max cosine to any token (unit vectors)
         self.label_match = (self.labels @ t[0].T).max(dim=1).values.clamp(min=0)
         self.token_mask = torch.ones(self.tokens.shape[:2], dtype=torch.bool)
-        self.map = ExploredMap(self.env.tasks.max_nodes, len(self.env.tasks.labels))
+        self.map = ExploredMap(task.node_actions, len(task.vocabulary.labels))
         self.visit_order: list[int] = []
         self.zone: set[int] | None = None
         self.zone_core: set[int] = set()
@@ -123,8 +125,14 @@ class AZHPAgent:
         return _Graph(nodes, pos_of, feats, dist, pos_of[node])
 
     # ------------------------------------------------------------------ acting
-    def act(self, obs: Obs, learn: Learn | None = None) -> int:
-        """The next environment action (and, when learning, the step's losses)."""
+    def act(self, obs: Obs, info: dict[str, Any], learn: Learn | None = None) -> int:
+        """The next environment action (and, when learning, the step's losses from ``info["teacher"]``)."""
+        self.hops = int(info.get("hops", 0))
+        self.signal: TeacherSignal | None = info.get("teacher") if learn is not None else None
+        if learn is not None and self.signal is None:
+            from kgnav.errors import IncompatibleAgent
+
+            raise IncompatibleAgent("azhp (training)", self.task.kind, ["info['teacher'] (the 'teacher' wrapper)"])
         self._observe(obs, learning=learn is not None)
         self.map.update(obs)
         g = self._graph(obs)
@@ -196,12 +204,12 @@ class AZHPAgent:
         obs_labels = self._last_labels
         valid = obs_labels >= 0
         if not valid.any():
-            return self.env.stop_action
+            return self.task.stop_action
         emb = self.labels[torch.from_numpy(np.maximum(obs_labels, 0))][None]
         scores = self.model.object_scores(emb, self.sentence, torch.from_numpy(valid)[None])[0]
         if learn is not None and self._target_slot is not None:
             learn.add("og", F.cross_entropy(scores[None], torch.tensor([self._target_slot])))
-        return self.env.stop_action + 1 + int(scores.argmax())
+        return self.task.stop_naming(int(scores.argmax()))
 
     def _switch(self, g: _Graph, switch_logit: Tensor) -> bool:
         if self.zone is None:
@@ -253,22 +261,22 @@ class AZHPAgent:
         self.zone_core = set(self.zone)
         self.zone_steps = 0
         self.zones_history.append({int(v): int(a) for v, a in zip(g.nodes.tolist(), assign.tolist(), strict=True)})
-        self.partition_steps.append(len(self.env.state.trajectory) if self.env.state is not None else 0)
+        self.partition_steps.append(self.hops + 1)
         return int(centres[k])
 
     # ------------------------------------------------------------------ labels from the teacher
     def _teacher(self, g: _Graph) -> int:
         """The R2R teacher's action as a position in G_t (``len(nodes)`` = stop)."""
-        a = r2r_teacher_action(self.env)
-        return g.pos_of.get(a, len(g.nodes)) if a < self.env.stop_action else len(g.nodes)
+        assert self.signal is not None
+        a = self.signal.action
+        return g.pos_of.get(a, len(g.nodes)) if a < self.task.stop_action else len(g.nodes)
 
     def _heuristic_label(self, g: _Graph) -> int:
         """ā^π (eq. 14): the explored node nearest the goal (stop when the agent is at a goal)."""
-        s = self.env.state
-        assert s is not None
-        if self.env.at_goal(s.node):
+        assert self.signal is not None
+        if self.signal.at_goal:
             return len(g.nodes)
-        d = s.goal_distance[g.nodes].copy()
+        d = self.signal.goal_distance[g.nodes].copy()
         d[g.current] = np.inf
         return int(np.argmin(d))
 
@@ -276,12 +284,9 @@ class AZHPAgent:
         """Remember what the stop-and-ground step needs; when learning, where the target's slot is."""
         self._last_labels = np.asarray(obs["labels"])
         self._target_slot = None
-        s = self.env.state
-        if learning and s is not None and s.task.episode.obj_id is not None and self.env.at_goal(s.node):
-            k = s.scene.object_index.get(s.task.episode.obj_id)
-            slots = self.env._tables[s.scene.scan].slots[s.node]
-            hit = np.flatnonzero((slots == k) & (self._last_labels >= 0)) if k is not None else np.zeros(0, np.int64)
-            self._target_slot = int(hit[0]) if len(hit) else None
+        signal = self.signal
+        if learning and signal is not None and signal.at_goal and signal.stop > self.task.stop_action:
+            self._target_slot = signal.stop - self.task.stop_action - 1
 
 
 class AZHPPlanner(Planner):
@@ -292,27 +297,26 @@ class AZHPPlanner(Planner):
     """
 
     name = "azhp"
+    needs = Requirements(graph=True)
 
     def __init__(self, checkpoint: str | Path) -> None:
-        from kgnav.train.azhp import load_model
-
         self.model = load_model(checkpoint)
         self.model.eval()
         torch.set_num_threads(1)
 
-    def reset(self, env: GraphNavEnv, observation: Obs, info: dict[str, Any], seed: int | None = None) -> None:
+    def reset(self, task: TaskSpec, observation: Obs, info: dict[str, Any], *, seed: int | None = None) -> None:
         """Start an episode."""
-        super().reset(env, observation, info, seed)
+        super().reset(task, observation, info, seed=seed)
         agent: AZHPAgent | None = getattr(self, "agent", None)
-        if agent is None or agent.env is not env:
-            self.agent = AZHPAgent(self.model, env)
+        if agent is None or agent.vocabulary != task.vocabulary:
+            self.agent = AZHPAgent(self.model, task.vocabulary)
         with torch.no_grad():
-            self.agent.reset(observation)
+            self.agent.reset(task, observation)
 
     def act(self, observation: Obs, info: dict[str, Any]) -> int:
         """The arg-max action of both levels."""
         with torch.no_grad():
-            return self.agent.act(observation)
+            return self.agent.act(observation, info)
 
 
 __all__ = ["AZHPAgent", "AZHPConfig", "AZHPPlanner", "Learn"]

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from kgnav.envs import GraphNavEnv
+from kgnav.contract import TaskSpec, Vocabulary
 
 from .base import ExploredMap, InstructionParser, Obs, Planner, stop_with
 
@@ -36,26 +36,24 @@ class FrontierPlanner(Planner):
     remembers_rooms = False
 
     def __init__(self) -> None:
-        self._parsers: dict[int, InstructionParser] = {}
+        self._parsers: dict[Vocabulary, InstructionParser] = {}
 
-    def parser(self, env: GraphNavEnv) -> InstructionParser:
-        """The instruction parser for an environment's vocabulary (built once per environment)."""
-        key = id(env.tasks)
-        if key not in self._parsers:
-            self._parsers[key] = InstructionParser(env.tasks.labels, self.rooms(env))
-        return self._parsers[key]
+    def parser(self, vocabulary: Vocabulary) -> InstructionParser:
+        """The instruction parser for a vocabulary (built once per environment's vocabulary)."""
+        if vocabulary not in self._parsers:
+            self._parsers[vocabulary] = InstructionParser(vocabulary.labels, self.rooms(vocabulary))
+        return self._parsers[vocabulary]
 
-    def rooms(self, env: GraphNavEnv) -> list[str]:
+    def rooms(self, vocabulary: Vocabulary) -> list[str]:
         """Room types the instructions may mention."""
-        priors = getattr(getattr(env.tasks, "generator", None), "priors", None)
-        return list(priors.rooms) if priors is not None else []
+        return list(vocabulary.rooms)
 
-    def reset(self, env: GraphNavEnv, observation: Obs, info: dict[str, Any], seed: int | None = None) -> None:
+    def reset(self, task: TaskSpec, observation: Obs, info: dict[str, Any], *, seed: int | None = None) -> None:
         """Forget the last episode; read the instruction's target and room."""
-        super().reset(env, observation, info, seed)
-        self.map = ExploredMap(env.tasks.max_nodes, len(env.tasks.labels), labels=self.remembers_labels,
+        super().reset(task, observation, info, seed=seed)
+        self.map = ExploredMap(task.node_actions, len(task.vocabulary.labels), labels=self.remembers_labels,
                                rooms=self.remembers_rooms)  # fmt: skip
-        self.targets, self.room_cues = self.parser(env).parse(observation["instruction"])
+        self.targets, self.room_cues = self.parser(task.vocabulary).parse(observation["instruction"])
         self.targets = self.targets[:1]
 
     def act(self, observation: Obs, info: dict[str, Any]) -> int:
@@ -65,7 +63,7 @@ class FrontierPlanner(Planner):
         closer = self._closer(observation)
         if closer is not None:
             return closer
-        stop = stop_with(self.env, observation, self.targets) if self.may_stop(observation) else None
+        stop = stop_with(self.task, observation, self.targets) if self.may_stop(observation) else None
         if stop is not None:
             return stop
         toward = self._toward_target(observation)
@@ -84,14 +82,14 @@ class FrontierPlanner(Planner):
         if local:
             return self.map.nearest(int(obs["node"]), local)
         frontier = np.flatnonzero(obs["frontier"])
-        return self.choose(obs, frontier) if frontier.size else self.env.stop_action
+        return self.choose(obs, frontier) if frontier.size else self.task.stop_action
 
     def _closer(self, obs: Obs) -> int | None:
         """Step to a neighbour that sees the target at least 0.5 m closer than here.
 
         Only where success is a radius around the object (ASKNAV) rather than seeing it.
         """
-        if self.env.by_object or not self.targets:
+        if self.task.success == "view" or not self.targets:
             return None
         t = self.targets[0]
         here = obs["label_distances"][obs["labels"] == t]

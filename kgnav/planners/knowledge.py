@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from kgnav.envs import GraphNavEnv
+from kgnav.contract import TaskSpec, Vocabulary
 from kgnav.envs.house import room_adjacency
 from kgnav.knowledge import KnowledgeGraph, default_knowledge
 from kgnav.knowledge.priors import object_room_prior
@@ -70,25 +70,24 @@ class KnowledgePlanner(FrontierPlanner):
         super().__init__()
         self.kg = kg
         self.room_weight, self.room_prior_weight, self.travel_cost = room_weight, room_prior_weight, travel_cost
-        self._priors: dict[int, LabelRoomPrior] = {}
+        self._priors: dict[Vocabulary, LabelRoomPrior] = {}
 
-    def prior(self, env: GraphNavEnv) -> LabelRoomPrior:
+    def prior(self, vocabulary: Vocabulary) -> LabelRoomPrior:
         """The label-room tables for an environment's vocabulary (built once)."""
-        key = id(env.tasks)
-        if key not in self._priors:
+        if vocabulary not in self._priors:
             if self.kg is None:
                 self.kg = default_knowledge()
-            self._priors[key] = LabelRoomPrior(self.kg, list(env.tasks.labels), list(env.tasks.rooms))
-        return self._priors[key]
+            self._priors[vocabulary] = LabelRoomPrior(self.kg, list(vocabulary.labels), list(vocabulary.rooms))
+        return self._priors[vocabulary]
 
-    def rooms(self, env: GraphNavEnv) -> list[str]:
+    def rooms(self, vocabulary: Vocabulary) -> list[str]:
         """The knowledge store's room types."""
-        return list(self.prior(env).rooms)
+        return list(self.prior(vocabulary).rooms)
 
-    def reset(self, env: GraphNavEnv, observation: Obs, info: dict[str, Any], seed: int | None = None) -> None:
+    def reset(self, task: TaskSpec, observation: Obs, info: dict[str, Any], *, seed: int | None = None) -> None:
         """Read the instruction and precompute each label's and room's score for its target."""
-        super().reset(env, observation, info, seed)
-        prior = self.prior(env)
+        super().reset(task, observation, info, seed=seed)
+        prior = self.prior(task.vocabulary)
         table = prior.table
         t = table[self.targets[0]] if self.targets and prior.known[self.targets[0]] else np.zeros(len(prior.rooms))
         self.relatedness: F = table @ t / max(float(t.max()), 1e-12)
@@ -108,7 +107,7 @@ class KnowledgePlanner(FrontierPlanner):
         cols = prior.env_rooms
         self.room_score: F = np.append(np.where(cols >= 0, room_score[np.maximum(cols, 0)], 0.0), 0.0)
         # max over labels seen at each node of their relatedness (0 where none): kept as labels are read
-        self.label_score: F = np.zeros(env.tasks.max_nodes)
+        self.label_score: F = np.zeros(task.node_actions)
 
     def read(self, obs: Obs) -> None:
         """Raise the label score of this node and its neighbours by the labels seen there."""
@@ -141,7 +140,7 @@ class KnowledgePlanner(FrontierPlanner):
     def explore(self, obs: Obs) -> int:
         """The best-scoring frontier node, or stop when nothing is left to explore."""
         frontier = np.flatnonzero(obs["frontier"])
-        return self.choose(obs, frontier) if frontier.size else self.env.stop_action
+        return self.choose(obs, frontier) if frontier.size else self.task.stop_action
 
     def choose(self, obs: Obs, frontier: NDArray[np.int64]) -> int:
         """The frontier node of highest score."""

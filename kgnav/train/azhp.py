@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 import random
 import time
 from dataclasses import dataclass
@@ -37,8 +36,11 @@ import torch
 from tqdm.auto import tqdm
 
 from kgnav.envs import GraphNavEnv, make
-from kgnav.errors import ConfigError, DataNotFound
+from kgnav.envs.wrappers import TeacherSignals
+from kgnav.errors import ConfigError
+from kgnav.metrics import episode_metrics
 from kgnav.nn.azhp import AZHPConfig, AZHPModel
+from kgnav.nn.checkpoint import load_model, save_checkpoint
 from kgnav.planners.azhp import AZHPAgent, Learn
 
 
@@ -64,16 +66,16 @@ class TrainSpec:
 
 
 def episode_losses(
-    agent: AZHPAgent, env: GraphNavEnv, index: int, seed: int, learn: Learn
+    agent: AZHPAgent, env: TeacherSignals, index: int, seed: int, learn: Learn
 ) -> tuple[torch.Tensor, dict[str, float]]:
-    """Run one training episode; returns its total loss and logged parts."""
+    """Run one training episode on ``env`` (which adds the teacher's signals); returns its loss and logged parts."""
     cfg = agent.cfg
     obs, info = env.reset(seed=seed, options={"episode": index})
-    agent.reset(obs)
+    agent.reset(info["task"], obs)
     rewards: list[float] = []
     done = False
     while not done:
-        action = agent.act(obs, learn)
+        action = agent.act(obs, info, learn)
         obs, reward, terminated, truncated, info = env.step(action)
         rewards.append(float(reward))
         done = terminated or truncated
@@ -84,7 +86,7 @@ def episode_losses(
     if learn.sample:
         parts.update(td_losses(learn.steps, rewards, cfg.gamma, cfg.rl_weight))
     total = torch.stack(list(parts.values())).sum() if parts else torch.zeros((), requires_grad=True)
-    log = {k: float(v.detach()) for k, v in parts.items()} | {"sr": info["metrics"]["sr"]}
+    log = {k: float(v.detach()) for k, v in parts.items()} | {"sr": episode_metrics(info["episode"])["sr"]}
     return total, log
 
 
@@ -122,25 +124,6 @@ def _mean(values: list[float]) -> float:
     return float(np.mean(finite)) if finite else float("nan")
 
 
-def _save(path: Path, payload: dict[str, Any]) -> None:
-    tmp = path.with_suffix(".tmp")
-    torch.save(payload, tmp)
-    os.replace(tmp, path)
-
-
-def load_model(checkpoint: str | Path) -> AZHPModel:
-    """The model of a checkpoint file (or of a run folder's ``checkpoint.pt``)."""
-    path = Path(checkpoint)
-    if path.is_dir():
-        path = path / "checkpoint.pt"
-    if not path.is_file():
-        raise DataNotFound(path, what="AZHP checkpoint", fix="train one with `kgnav train azhp --out DIR`")
-    state = torch.load(path, map_location="cpu", weights_only=False)
-    model = AZHPModel(AZHPConfig(**state["config"]))
-    model.load_state_dict(state["model"])
-    return model
-
-
 def train(config: AZHPConfig, spec: TrainSpec, out: str | Path, quiet: bool = False) -> dict[str, Any]:
     """Train (or resume) AZHP into folder ``out``; returns a summary of the run.
 
@@ -155,15 +138,16 @@ def train(config: AZHPConfig, spec: TrainSpec, out: str | Path, quiet: bool = Fa
     torch.set_num_threads(1)
     env_kwargs = dict(spec.env_kwargs or {})
     env_kwargs.setdefault("max_steps", config.max_steps)
-    env = make(spec.env, **env_kwargs)
-    if not isinstance(env, GraphNavEnv):
+    base = make(spec.env, **env_kwargs)
+    if not isinstance(base, GraphNavEnv):
         raise ConfigError("env", spec.env, fix="AZHP trains on a graph navigation env (reverie, r2r, house)")
+    env = TeacherSignals(base)
     ckpt = folder / "checkpoint.pt"
     torch.manual_seed(spec.seed)
     model = AZHPModel(config)
     opt = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     rng = np.random.default_rng(spec.seed)
-    order = rng.permutation(len(env.tasks)).astype(np.int64)
+    order = rng.permutation(base.num_episodes).astype(np.int64)
     state: dict[str, Any] = {"iteration": 0, "elapsed": 0.0, "cursor": 0}
     if ckpt.is_file():
         saved = torch.load(ckpt, map_location="cpu", weights_only=False)
@@ -182,7 +166,7 @@ def train(config: AZHPConfig, spec: TrainSpec, out: str | Path, quiet: bool = Fa
     budget = spec.minutes * 60.0
     log_path = folder / "log.csv"
     new_log = not log_path.is_file() or state["iteration"] == 0
-    agent = AZHPAgent(model, env)
+    agent = AZHPAgent(model, base.vocabulary)
     start_elapsed = state["elapsed"]
     bar = tqdm(disable=quiet, desc=f"azhp {config.variant}", unit="it", initial=state["iteration"])
     with log_path.open("w" if new_log else "a", newline="") as fh:
@@ -231,7 +215,7 @@ def train(config: AZHPConfig, spec: TrainSpec, out: str | Path, quiet: bool = Fa
 def _checkpoint(
     path: Path, model: AZHPModel, opt: torch.optim.Optimizer, config: AZHPConfig, state: dict[str, Any]
 ) -> None:
-    _save(path, {"model": model.state_dict(), "optimizer": opt.state_dict(), "config": config.to_dict(),
+    save_checkpoint(path, {"model": model.state_dict(), "optimizer": opt.state_dict(), "config": config.to_dict(),
                  "state": dict(state), "torch_rng": torch.get_rng_state(), "py_rng": random.getstate()})  # fmt: skip
 
 

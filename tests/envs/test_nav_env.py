@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 from kgnav.envs import DetectorNoise, GraphNavEnv, make
 from kgnav.envs.teacher import shortest_path_action, stop_action
 from kgnav.errors import ConfigError
+from kgnav.metrics import episode_metrics
 
 
 def _frontier_invariant(env: GraphNavEnv) -> None:
@@ -52,7 +53,7 @@ def test_random_masked_actions_keep_the_trajectory_on_graph_edges(
         assert env.observation_space.contains(obs)
         _frontier_invariant(env)
     assert info["hops"] == len(env.state.trajectory) - 1  # type: ignore[union-attr]
-    assert info["metrics"]["tl"] == pytest.approx(
+    assert episode_metrics(info["episode"])["tl"] == pytest.approx(
         env.state.scene.graph.path_length([env.state.scene.graph.ids[v] for v in env.state.trajectory])  # type: ignore[union-attr]
     )
 
@@ -83,7 +84,7 @@ def test_invalid_actions_change_nothing(house_env: GraphNavEnv) -> None:
         assert info["invalid"] and obs["node"] == node and not (terminated or truncated)
     empty_slot = env.stop_action + 1 + int(np.flatnonzero(obs["labels"] < 0)[0])
     _, _, terminated, _, info = env.step(empty_slot)
-    assert terminated and info["invalid"] and info["prediction"]["pred_objid"] is None
+    assert terminated and info["invalid"] and info["episode"].pred_objid is None
 
 
 def test_step_limit_truncates(house_env: GraphNavEnv) -> None:
@@ -94,7 +95,7 @@ def test_step_limit_truncates(house_env: GraphNavEnv) -> None:
         obs, _, terminated, truncated, info = env.step(int(np.flatnonzero(obs["frontier"])[0]))
         outcomes.append((terminated, truncated))
     assert outcomes == [(False, False), (False, False), (False, True)]
-    assert ("metrics" in info and info["metrics"]["sr"] == 0.0) or info["success"]
+    assert ("episode" in info and episode_metrics(info["episode"])["sr"] == 0.0) or info["success"]
     with pytest.raises(ConfigError):
         env.step(0)
 
@@ -108,9 +109,9 @@ def test_oracle_names_the_target_and_succeeds(house_env: GraphNavEnv) -> None:
             _obs, reward, terminated, truncated, info = env.step(shortest_path_action(env))
             done = terminated or truncated
         assert terminated and info["success"] and reward == 10.0
-        assert info["prediction"]["pred_objid"] == env.state.task.episode.obj_id  # type: ignore[union-attr]
-        assert info["metrics"]["sr"] == info["metrics"]["rgs"] == 1.0
-        assert info["metrics"]["spl"] == pytest.approx(1.0)
+        assert info["episode"].pred_objid == env.state.task.episode.obj_id  # type: ignore[union-attr]
+        assert episode_metrics(info["episode"])["sr"] == episode_metrics(info["episode"])["rgs"] == 1.0
+        assert episode_metrics(info["episode"])["spl"] == pytest.approx(1.0)
 
 
 def test_stop_away_from_goal_is_penalised(house_env: GraphNavEnv) -> None:
@@ -118,7 +119,7 @@ def test_stop_away_from_goal_is_penalised(house_env: GraphNavEnv) -> None:
     env.reset(seed=0, options={"episode": 2})
     assert not env.at_goal(env.state.node)  # type: ignore[union-attr]
     _, reward, terminated, _, info = env.step(stop_action(env))
-    assert terminated and reward == -10.0 and info["metrics"]["sr"] == 0.0
+    assert terminated and reward == -10.0 and episode_metrics(info["episode"])["sr"] == 0.0
 
 
 def test_detector_noise() -> None:

@@ -58,7 +58,7 @@ def test_random_planner_is_seeded() -> None:
     for _ in range(2):
         planner = make_planner("random")
         obs, info = env.reset(seed=1, options={"episode": 0})
-        planner.reset(env, obs, info, seed=9)
+        planner.reset(info["task"], obs, info, seed=9)
         actions.append([planner.act(obs, info) for _ in range(5)])
     assert actions[0] == actions[1]
 

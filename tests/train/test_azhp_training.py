@@ -11,11 +11,12 @@ import pandas as pd
 import pytest
 import torch
 
-from kgnav.envs import make
+from kgnav.envs import TeacherSignals, make
 from kgnav.eval.runner import RunSpec, run
 from kgnav.nn.azhp import AZHPConfig, AZHPModel
 from kgnav.planners.azhp import AZHPAgent, Learn
-from kgnav.train.azhp import TrainSpec, load_model, train
+from kgnav.nn.checkpoint import load_model
+from kgnav.train.azhp import TrainSpec, train
 
 SMALL = {"dim": 32, "width": 16, "heads": 4, "layers": 1, "batch": 4}
 HOUSE = TrainSpec(env="house", env_kwargs={"seed": 0, "episodes": 40, "per_house": 10}, iterations=4, minutes=10)
@@ -60,22 +61,22 @@ def test_training_lowers_the_loss_and_beats_random(tmp_path: Path) -> None:
 
 def _agent(variant: str, **kw: object) -> tuple[AZHPAgent, object]:
     torch.manual_seed(0)
-    env = make("house", seed=0, episodes=4, max_steps=15)
+    env = TeacherSignals(make("house", seed=0, episodes=4, max_steps=15))
     model = AZHPModel(AZHPConfig(variant=variant, **{**SMALL, **kw}))  # type: ignore[arg-type]
-    return AZHPAgent(model, env), env
+    return AZHPAgent(model, env.unwrapped.vocabulary), env  # type: ignore[attr-defined]
 
 
 def _walk(agent: AZHPAgent, env, steps: int) -> list[int]:  # type: ignore[no-untyped-def]
-    obs, _ = env.reset(seed=0, options={"episode": 1})
-    agent.reset(obs)
+    obs, info = env.reset(seed=0, options={"episode": 1})
+    agent.reset(info["task"], obs)
     partitions = []
     with torch.no_grad():
         for _ in range(steps):
-            action = agent.act(obs)
+            action = agent.act(obs, info)
             partitions.append(len(agent.zones_history))
-            if action >= env.stop_action:
+            if agent.task.is_stop(action):
                 break
-            obs, _, terminated, truncated, _ = env.step(action)
+            obs, _, terminated, truncated, info = env.step(action)
             if terminated or truncated:
                 break
     return partitions
@@ -95,13 +96,13 @@ def test_ssm_threshold_decides_switching() -> None:
 
 def test_new_nodes_join_the_current_zone() -> None:
     agent, env = _agent("ssm", thr_s=1.0, move_to_centre=False)
-    obs, _ = env.reset(seed=0, options={"episode": 2})
-    agent.reset(obs)
+    obs, info = env.reset(seed=0, options={"episode": 2})
+    agent.reset(info["task"], obs)
     with torch.no_grad():
-        action = agent.act(obs)
+        action = agent.act(obs, info)
         zone_before = set(agent.zone or set())
-        obs, *_ = env.step(action)
-        agent.act(obs)
+        obs, _, _, _, info = env.step(action)
+        agent.act(obs, info)
     explored = set(np.flatnonzero(obs["visited"] | obs["frontier"]).tolist())
     new = explored - zone_before
     assert zone_before <= (agent.zone or set()) and new <= (agent.zone or set())
@@ -110,11 +111,11 @@ def test_new_nodes_join_the_current_zone() -> None:
 def test_learning_collects_every_loss() -> None:
     agent, env = _agent("full")
     learn = Learn(aux=True, sample=True)
-    obs, _ = env.reset(seed=0, options={"episode": 0})
-    agent.reset(obs)
+    obs, info = env.reset(seed=0, options={"episode": 0})
+    agent.reset(info["task"], obs)
     for _ in range(6):
-        action = agent.act(obs, learn)
-        obs, _, terminated, truncated, _ = env.step(action)
+        action = agent.act(obs, info, learn)
+        obs, _, terminated, truncated, info = env.step(action)
         if terminated or truncated:
             break
     assert {"nav", "zp", "zs"} <= set(learn.losses)
@@ -123,14 +124,14 @@ def test_learning_collects_every_loss() -> None:
 
 def test_ssm_core_label_keeps_the_selected_members() -> None:
     agent, env = _agent("ssm", thr_s=1.0, move_to_centre=False, ssm_label="core")
-    obs, _ = env.reset(seed=0, options={"episode": 2})
-    agent.reset(obs)
+    obs, info = env.reset(seed=0, options={"episode": 2})
+    agent.reset(info["task"], obs)
     learn = Learn(aux=True)
-    action = agent.act(obs, learn)
+    action = agent.act(obs, info, learn)
     core = set(agent.zone_core)
     assert core == agent.zone
-    obs, *_ = env.step(action)
-    agent.act(obs, learn)
+    obs, _, _, _, info = env.step(action)
+    agent.act(obs, info, learn)
     assert agent.zone_core == core and core <= (agent.zone or set()) and "ssm" in learn.losses
 
 
