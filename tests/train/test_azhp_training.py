@@ -14,8 +14,8 @@ import torch
 from kgnav.envs import TeacherSignals, make
 from kgnav.eval.runner import RunSpec, run
 from kgnav.nn.azhp import AZHPConfig, AZHPModel
-from kgnav.planners.azhp import AZHPAgent, Learn
 from kgnav.nn.checkpoint import load_model
+from kgnav.planners.azhp import AZHPAgent, Learn
 from kgnav.train.azhp import TrainSpec, train
 
 SMALL = {"dim": 32, "width": 16, "heads": 4, "layers": 1, "batch": 4}
