@@ -1,8 +1,21 @@
 """One registry that names kgnav's components for the CLI and for configs.
 
-Components register under a kind (``"planner"``, ``"env"``, ``"loader"``, ``"encoder"``, ``"metric"``)
-and a name. Registration stores a dotted import path or an object, so naming a component never imports
-its heavy dependencies: the CLI can list planners without importing torch.
+Components register under a kind (``"planner"``, ``"env"``, ``"wrapper"``, ``"format"``, ``"loader"``,
+``"encoder"``) and a name. Registration stores a dotted import path or an object, so naming a component
+never imports its heavy dependencies: the CLI can list planners without importing torch.
+
+Third-party packages add components through the entry-point group ``kgnav.plugins``: each entry point
+names a function that takes the :class:`Registry` and registers what the package brings. Plugins load on
+the first lookup (``names`` or ``get``) of the shared :data:`REGISTRY`; one that fails to load is skipped
+with a warning naming it, so a broken plugin never breaks kgnav.
+
+A plugin package declares, in its ``pyproject.toml``::
+
+    [project.entry-points."kgnav.plugins"]
+    mypkg = "mypkg.kgnav_plugin:register"
+
+and ``mypkg/kgnav_plugin.py`` holds ``def register(registry): registry.register("planner", "mine",
+"mypkg.planner:MyPlanner")``; then ``kgnav run --planner mine`` finds it.
 
 Examples:
     >>> from kgnav.registry import Registry
@@ -17,18 +30,38 @@ Examples:
 from __future__ import annotations
 
 import importlib
+import warnings
 from typing import Any
 
 from kgnav.errors import UnknownComponent
 
-__all__ = ["REGISTRY", "Registry", "get", "names", "register"]
+__all__ = ["PLUGIN_GROUP", "REGISTRY", "Registry", "get", "names", "register"]
+
+PLUGIN_GROUP = "kgnav.plugins"
+"""The entry-point group through which installed packages register components."""
 
 
 class Registry:
     """Maps ``(kind, name)`` to a component or the import path of one."""
 
-    def __init__(self) -> None:
+    def __init__(self, plugins: bool = False) -> None:
         self._entries: dict[str, dict[str, object]] = {}
+        self._plugins_pending = plugins  # load the entry points of PLUGIN_GROUP on the first lookup
+
+    def load_plugins(self) -> list[str]:
+        """Run every installed ``kgnav.plugins`` entry point once; returns the names of those that loaded."""
+        self._plugins_pending = False
+        from importlib.metadata import entry_points
+
+        loaded = []
+        for point in entry_points(group=PLUGIN_GROUP):
+            try:
+                point.load()(self)
+            except Exception as err:  # a broken plugin is reported, never fatal
+                warnings.warn(f"kgnav plugin {point.name!r} ({point.value}) failed to load: {err}", stacklevel=2)
+            else:
+                loaded.append(point.name)
+        return loaded
 
     def register(self, kind: str, name: str, target: object) -> None:
         """Register ``target`` (an object, or ``"module:attribute"``) as ``name`` of ``kind``.
@@ -43,10 +76,14 @@ class Registry:
 
     def names(self, kind: str) -> list[str]:
         """Sorted names registered under ``kind``."""
+        if self._plugins_pending:
+            self.load_plugins()
         return sorted(self._entries.get(kind, {}))
 
     def kinds(self) -> list[str]:
         """Sorted kinds that have at least one component."""
+        if self._plugins_pending:
+            self.load_plugins()
         return sorted(self._entries)
 
     def get(self, kind: str, name: str) -> Any:
@@ -55,6 +92,8 @@ class Registry:
         Raises:
             UnknownComponent: If nothing is registered under that name; the message lists valid names.
         """
+        if self._plugins_pending:
+            self.load_plugins()
         table = self._entries.get(kind, {})
         if name not in table:
             raise UnknownComponent(kind, name, table)
@@ -66,7 +105,7 @@ class Registry:
         return target
 
 
-REGISTRY = Registry()
+REGISTRY = Registry(plugins=True)
 register = REGISTRY.register
 get = REGISTRY.get
 names = REGISTRY.names
@@ -87,6 +126,10 @@ for _name, _path in {
     "store": "kgnav.knowledge.persist:open_store",
 }.items():
     register("loader", _name, _path)
+
+# Knowledge file formats: readers with one signature, what kgnav.knowledge.load dispatches through.
+for _name in ("conceptnet", "jsonld", "vg", "rdf", "csv", "triples"):
+    register("format", _name, f"kgnav.knowledge.formats:{_name}")
 
 # Planners (the names `kgnav run --planner` takes), registered here so that listing them imports nothing.
 for _name, _path in {

@@ -40,7 +40,30 @@ def test_every_registered_component_resolves() -> None:
             assert callable(registry.get(kind, name)), (kind, name)
 
 
-def test_kg_formats_are_registered() -> None:
-    from kgnav.cli.kg_cmd import FORMATS
+def test_kg_formats_come_from_the_registry() -> None:
+    from kgnav.cli import build_parser
 
-    assert set(FORMATS) - {"auto"} <= set(registry.names("loader"))
+    parser = build_parser()
+    args = parser.parse_args(["kg", "load", "x.csv", "--format", "triples", "--out", "o"])
+    assert args.format == "triples"
+    assert {"conceptnet", "jsonld", "vg", "rdf", "csv", "triples"} <= set(registry.names("format"))
+
+
+def test_load_dispatches_a_registered_format(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """A format registered under kind "format" is what kgnav.knowledge.load reads files with."""
+    from kgnav.knowledge import load
+    from kgnav.knowledge.loaders import LoadReport
+
+    def upper_pairs(path, builder, *, lang, errors, progress):  # type: ignore[no-untyped-def]
+        rows = [line.split("=") for line in path.read_text().splitlines()]
+        for head, tail in rows:
+            builder.add(head, "IsA", tail)
+        return LoadReport(source=str(path), rows=len(rows))
+
+    registry.register("format", "pairs-test", upper_pairs)
+    path = tmp_path / "facts.txt"
+    path.write_text("cat=animal\ndog=animal\n")
+    kg = load(path, format="pairs-test")
+    assert kg.num_edges == 2 and {"cat", "dog", "animal"} == set(kg.entities)
+    with pytest.raises(UnknownComponent, match="pairs-test"):
+        load(path, format="nope")

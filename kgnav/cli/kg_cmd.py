@@ -9,8 +9,6 @@ from typing import Any
 
 __all__ = ["add_parser"]
 
-FORMATS = ["auto", "conceptnet", "jsonld", "vg", "rdf", "csv", "triples", "store"]
-
 
 def add_parser(sub: Any) -> None:
     """Register ``kg`` and its subcommands."""
@@ -59,7 +57,9 @@ def add_parser(sub: Any) -> None:
 
 
 def _source_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--format", choices=FORMATS, default="auto")
+    from kgnav.registry import names
+
+    p.add_argument("--format", choices=["auto", *names("format"), "store"], default="auto")
     p.add_argument("--lang", default="en", help="ConceptNet language filter ('all' for none)")
     p.add_argument("--errors", choices=["skip", "strict"], default="skip")
 

@@ -89,16 +89,15 @@ def wrappers(spec: RunSpec) -> tuple[str, ...]:
 
 
 def environment(spec: RunSpec) -> Any:
-    """A worker's environment for ``spec``, inside its wrappers (built once per process)."""
+    """A worker's environment for ``spec``, inside fresh wrappers (the environment is built once per process)."""
     from kgnav.envs import make
     from kgnav.envs.wrappers import wrap
 
-    layers = wrappers(spec)
-    key = json.dumps([spec.env, spec.env_kwargs, layers], sort_keys=True, default=str)
+    key = json.dumps([spec.env, spec.env_kwargs], sort_keys=True, default=str)
     if key not in _ENV_CACHE:
         _ENV_CACHE.clear()
-        _ENV_CACHE[key] = wrap(make(spec.env, **spec.env_kwargs), layers)
-    return _ENV_CACHE[key]
+        _ENV_CACHE[key] = make(spec.env, **spec.env_kwargs)
+    return wrap(_ENV_CACHE[key], wrappers(spec))
 
 
 def score(spec: RunSpec, result: RunResult) -> Any:

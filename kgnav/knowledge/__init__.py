@@ -9,25 +9,13 @@ Examples:
 
 from __future__ import annotations
 
-import json
 from collections.abc import Sequence
 from functools import lru_cache
 from pathlib import Path
-from typing import Literal
 
 from kgnav.errors import ConfigError, DataFormatError, DataNotFound
 from kgnav.knowledge.aliases import AliasMap
-from kgnav.knowledge.loaders import (
-    Errors,
-    LoadReport,
-    iter_lines,
-    open_text,
-    read_conceptnet,
-    read_conceptnet_jsonld,
-    read_table,
-    read_triple_lines,
-    read_vg_relations,
-)
+from kgnav.knowledge.loaders import Errors, LoadReport, open_text
 from kgnav.knowledge.store import Fact, FactList, GraphBuilder, KnowledgeGraph
 
 __all__ = [
@@ -42,10 +30,10 @@ __all__ = [
     "load",
 ]
 
-Format = Literal["auto", "conceptnet", "jsonld", "vg", "rdf", "csv", "triples", "store"]
-ARROW_MIN_BYTES = 8 << 20
-"""ConceptNet dumps from this size up are read by the vectorised Arrow reader (smaller ones row by row,
-which is as fast for them and spares the Arrow import)."""
+Format = str
+"""A format name registered under kind ``"format"`` (``conceptnet``, ``jsonld``, ``vg``, ``rdf``, ``csv``,
+``triples``, or a plugin's), ``"store"`` for a saved store, or ``"auto"`` to detect it per file."""
+
 RDF_SUFFIXES = (".ttl", ".nt", ".rdf", ".owl", ".xml", ".n3", ".jsonld", ".trig", ".nq")
 
 
@@ -117,43 +105,16 @@ def load(
 
 
 def _load_one(
-    path: Path, fmt: Format, builder: GraphBuilder, *, lang: str | None, errors: Errors, progress: bool
+    path: Path, fmt: str, builder: GraphBuilder, *, lang: str | None, errors: Errors, progress: bool
 ) -> LoadReport:
-    source = str(path)
+    """Read one file with the reader the registry names for ``fmt`` (kind ``"format"``; plugins add more)."""
+    from kgnav.registry import get
+
     if not path.is_file():
         raise DataNotFound(path, what="knowledge file")
-    if fmt == "conceptnet":
-        from kgnav.knowledge.conceptnet_fast import read_conceptnet_file
-
-        if not _is_gzip(path) and path.stat().st_size >= ARROW_MIN_BYTES:
-            fast = read_conceptnet_file(path, builder, lang=lang, errors=errors, progress=progress)
-            if fast is not None:
-                return fast
-        with open_text(path) as fh:
-            return read_conceptnet(fh, builder, source=source, lang=lang, errors=errors, progress=progress)
-    if fmt in ("jsonld", "vg"):
-        try:
-            with open_text(path) as fh:
-                data = json.load(fh)
-        except json.JSONDecodeError as err:
-            raise DataFormatError(f"not valid JSON ({err.msg})", source=path, line=err.lineno) from None
-        if fmt == "jsonld":
-            return read_conceptnet_jsonld(data, builder, source=source, lang=lang, errors=errors)
-        return read_vg_relations(data, builder, source=source, errors=errors)
-    if fmt == "triples":
-        return read_triple_lines(iter_lines(path), builder, source=source, errors=errors)
-    if fmt == "csv":
-        return read_table(path, builder, errors=errors)
-    if fmt == "rdf":
-        from kgnav.knowledge.rdf import read_rdf
-
-        return read_rdf(path, builder)
-    raise ConfigError("format", fmt, fix="use auto, conceptnet, jsonld, vg, rdf, csv, triples or store")
-
-
-def _is_gzip(path: Path) -> bool:
-    with path.open("rb") as fh:
-        return fh.read(2) == b"\x1f\x8b"
+    reader = get("format", fmt)
+    report: LoadReport = reader(path, builder, lang=lang, errors=errors, progress=progress)
+    return report
 
 
 @lru_cache(maxsize=1)

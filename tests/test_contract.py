@@ -1,0 +1,143 @@
+"""The agent contract across every registered component: each planner on each env, bare and wrapped.
+
+A planner either runs episodes through the runner that ``kgnav run`` uses (records and predictions come
+from the final ``info["episode"]``) or says at reset, with a typed error, what it needs.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import pytest
+import torch
+
+from kgnav.contract import EpisodeRecord, TaskSpec
+from kgnav.envs import make
+from kgnav.envs.wrappers import wrap
+from kgnav.errors import ConfigError, EmptyRun, IncompatibleAgent
+from kgnav.eval.runner import RunSpec, run
+from kgnav.metrics import episode_metrics
+from kgnav.paths import data_root
+from kgnav.registry import names
+
+WRAPPERS = [(), *[(w,) for w in names("wrapper")]]
+SMALL_ENVS: dict[str, dict[str, Any]] = {
+    "house": {"seed": 2, "episodes": 3, "per_house": 3},
+    "asknav": {"seed": 2, "episodes": 3, "per_house": 3},
+    "grid": {"episodes": 3, "max_steps": 200},
+    "r2r": {"split": "val_seen"},
+    "reverie": {"split": "val_seen"},
+}
+GRAPH_ONLY = {"frontier", "knowledge", "azhp"}  # planners that read graph observations
+
+
+@pytest.fixture(scope="module")
+def azhp_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> str:
+    from kgnav.nn.azhp import AZHPConfig, AZHPModel
+    from kgnav.nn.checkpoint import save_checkpoint
+
+    torch.manual_seed(0)
+    config = AZHPConfig(dim=16, width=8, heads=2, layers=1)
+    path = tmp_path_factory.mktemp("azhp") / "checkpoint.pt"
+    save_checkpoint(path, {"config": config.to_dict(), "model": AZHPModel(config).state_dict()})
+    return str(path)
+
+
+def test_every_component_kind_is_registered() -> None:
+    assert set(SMALL_ENVS) == set(names("env"))
+    assert {"random", "oracle", "frontier", "knowledge", "azhp"} <= set(names("planner"))
+    assert {"teacher", "assistant"} <= set(names("wrapper"))
+
+
+@pytest.mark.parametrize("wrappers", WRAPPERS, ids=lambda w: "+".join(w) or "bare")
+@pytest.mark.parametrize("env", sorted(SMALL_ENVS))
+@pytest.mark.parametrize("planner", names("planner"))
+def test_every_planner_on_every_env(planner: str, env: str, wrappers: tuple[str, ...], azhp_checkpoint: str) -> None:
+    if env in ("r2r", "reverie") and not (data_root() / "mp3d_connectivity").is_dir():
+        pytest.skip(f"real scans not found under {data_root()}; set KGNAV_DATA")
+    kwargs = {"checkpoint": azhp_checkpoint} if planner == "azhp" else {}
+    spec = RunSpec(env, planner, SMALL_ENVS[env], kwargs, seed=0, wrappers=wrappers)
+    if env == "grid" and "assistant" in wrappers:
+        with pytest.raises(ConfigError, match="graph navigation"):  # the assistant's rules read a graph
+            run(spec, episodes=2)
+        return
+    if env == "grid" and planner in GRAPH_ONLY:
+        with pytest.raises(IncompatibleAgent, match="graph observations") as err:
+            run(spec, episodes=2)
+        assert err.value.agent == planner and err.value.missing
+        return
+    result = run(spec, episodes=2)
+    assert len(result.records) == len(result.predictions) == 2
+    assert 0.0 <= result.summary["sr"] <= 1.0 and result.summary["steps"] >= 1
+    if planner == "oracle":
+        assert result.summary["sr"] == 1.0
+
+
+@pytest.mark.parametrize("env", ["house", "asknav", "grid"])
+def test_info_carries_the_task_and_the_final_record(env: str) -> None:
+    wrapped = wrap(make(env, **SMALL_ENVS[env]), ["teacher"])
+    _, info = wrapped.reset(seed=0, options={"episode": 1})
+    task = info["task"]
+    assert isinstance(task, TaskSpec) and task.kind == env and task.num_actions == wrapped.action_space.n
+    assert task.graph == (env != "grid") and task.max_steps >= 1
+    done, steps = False, 0
+    while not done:
+        _, _, terminated, truncated, info = wrapped.step(info["teacher"].shortest)
+        done, steps = terminated or truncated, steps + 1
+    record = info["episode"]
+    assert isinstance(record, EpisodeRecord) and record.steps == steps and record.kind == env
+    assert episode_metrics(record)["sr"] == 1.0  # the teacher's shortest path succeeds
+    assert "teacher" not in info  # no signal after the end
+
+
+def test_the_assistant_wraps_any_planner_the_contract_allows() -> None:
+    """The assistant used to break every planner that read ``env.tasks`` through the wrapper."""
+    from kgnav.envs import AskForHelp
+    from kgnav.planners import make_planner
+
+    env = AskForHelp(make("house", **SMALL_ENVS["house"]))
+    for name in ("random", "frontier", "knowledge"):
+        planner = make_planner(name)
+        obs, info = env.reset(seed=0, options={"episode": 0})
+        planner.reset(info["task"], obs, info, seed=0)
+        assert planner.act(obs, info) in range(int(env.action_space.n))
+
+
+def test_the_oracle_without_the_teacher_says_what_it_needs() -> None:
+    from kgnav.planners import make_planner
+
+    env = make("house", **SMALL_ENVS["house"])
+    obs, info = env.reset(seed=0, options={"episode": 0})
+    with pytest.raises(IncompatibleAgent, match="teacher"):
+        make_planner("oracle").reset(info["task"], obs, info, seed=0)
+
+
+def test_a_run_without_episodes_is_an_error() -> None:
+    with pytest.raises(EmptyRun, match="no episode"):
+        run(RunSpec("grid", "random", SMALL_ENVS["grid"]), episodes=[])
+
+
+def test_unknown_wrapper_lists_the_valid_ones() -> None:
+    from kgnav.errors import UnknownComponent
+
+    with pytest.raises(UnknownComponent, match="assistant"):
+        run(RunSpec("house", "random", SMALL_ENVS["house"], wrappers=("nope",)), episodes=1)
+
+
+def test_cli_runs_grid_with_random(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from kgnav.cli import main
+
+    out = tmp_path / "grid.json"
+    assert main(["run", "--env", "grid", "--planner", "random", "--episodes", "5", "--out", str(out), "--quiet"]) == 0
+    assert "5 episodes" in capsys.readouterr().out and out.is_file()
+
+
+def test_cli_applies_repeated_wrappers(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from kgnav.cli import main
+
+    out = tmp_path / "house.json"
+    argv = ["run", "--env", "house", "--planner", "frontier", "--episodes", "3", "--wrapper", "teacher",
+            "--wrapper", "assistant", "--out", str(out), "--quiet"]  # fmt: skip
+    assert main(argv) == 0
+    assert "3 episodes" in capsys.readouterr().out
