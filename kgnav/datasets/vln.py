@@ -89,10 +89,22 @@ class ObjectIndex:
     """REVERIE object placements: ``scan -> viewpoint -> [[obj_id, name, n_views], ...]``.
 
     Answers which viewpoints see an object and which objects a viewpoint sees. Object ids are text.
+    An object is seen from a viewpoint only where it has a visible view there (``n_views >= min_views``,
+    1 by default): the official evaluators (REVERIE ``tasks/REVERIE/eval_release.py``, VLN-DUET
+    ``map_nav_src/reverie/env.py``) skip objects whose ``visible_pos`` is empty, so such a viewpoint is
+    no goal, and the environment does not show the object there. Rows with fewer views are counted in
+    :attr:`hidden` (10,233 of the 38,293 rows of the shipped REVERIE file); ``min_views=0`` keeps them.
+
+    Args:
+        data: The parsed file.
+        source: File name for messages.
+        min_views: Fewest visible views for an object to count as seen from a viewpoint.
     """
 
-    def __init__(self, data: Mapping[str, Mapping[str, Sequence[Sequence[object]]]], source: str = "") -> None:
-        self.source = source
+    def __init__(
+        self, data: Mapping[str, Mapping[str, Sequence[Sequence[object]]]], source: str = "", min_views: int = 1
+    ) -> None:
+        self.source, self.min_views, self.hidden = source, min_views, 0
         self.by_viewpoint: dict[str, dict[str, list[tuple[str, str, int]]]] = {}
         self._viewpoints: dict[tuple[str, str], list[str]] = {}
         if not isinstance(data, Mapping):
@@ -100,7 +112,9 @@ class ObjectIndex:
         for scan, vps in data.items():
             table = self.by_viewpoint[scan] = {}
             for vp, objs in vps.items():
-                table[vp] = [_object_row(o, scan, vp, source) for o in objs]
+                rows = [_object_row(o, scan, vp, source) for o in objs]
+                table[vp] = [r for r in rows if r[2] >= min_views]
+                self.hidden += len(rows) - len(table[vp])
                 for obj_id, _, _ in table[vp]:
                     self._viewpoints.setdefault((scan, obj_id), []).append(vp)
 
@@ -122,9 +136,9 @@ def _object_row(row: Sequence[object], scan: str, vp: str, source: str) -> tuple
     return str(row[0]), str(row[1]), n_views
 
 
-def load_objects(path: str | Path) -> ObjectIndex:
-    """Load a REVERIE objects-by-viewpoint file."""
-    return ObjectIndex(read_json(path, what="REVERIE objects file"), source=str(path))
+def load_objects(path: str | Path, min_views: int = 1) -> ObjectIndex:
+    """Load a REVERIE objects-by-viewpoint file (objects count as seen where they have ``min_views`` views)."""
+    return ObjectIndex(read_json(path, what="REVERIE objects file"), source=str(path), min_views=min_views)
 
 
 def load_annotations(path: str | Path, objects: ObjectIndex | None = None, task: Task | None = None) -> list[Episode]:

@@ -43,3 +43,34 @@ def test_reverie_detection_and_goals() -> None:
         parse_annotations([{"id": "9_5", "scan": "s", "objId": 5, "path": ["v0"], "instructions": []}])
     with pytest.raises(DataFormatError, match="record 0.*missing field 'scan'"):
         parse_annotations([{"path_id": 1, "path": ["a"], "instructions": []}])
+
+
+def test_reverie_goals_need_a_visible_view() -> None:
+    """The official evaluators skip objects with an empty ``visible_pos``: 0 views is not a goal, not seen."""
+    data = {"s": {"v1": [[5, "lamp", 0]], "v2": [[5, "lamp", 2], [6, "bed", 0]]}}
+    objects = ObjectIndex(data)
+    eps = parse_annotations(
+        [{"id": "9_5", "scan": "s", "objId": 5, "path": ["v0", "v2"], "instructions": ["find the lamp"]}],
+        objects=objects,
+    )
+    assert eps[0].goal_viewpoints == ("v2",)
+    assert objects.objects_at("s", "v1") == [] and [o for o, _, _ in objects.objects_at("s", "v2")] == ["5"]
+    assert objects.hidden == 2
+    assert set(ObjectIndex(data, min_views=0).viewpoints_seeing("s", "5")) == {"v1", "v2"}  # the old reading
+
+
+def test_reverie_zero_view_viewpoints_are_no_goals_on_real_data(vln_dir) -> None:  # type: ignore[no-untyped-def]
+    import json
+
+    from kgnav.datasets.vln import load_annotations, load_objects
+
+    path = vln_dir / "REVERIE_objects_by_viewpoint.json"
+    raw = json.loads(path.read_text())
+    zero = {(s, str(o), vp) for s, vps in raw.items() for vp, rows in vps.items() for o, _, n in rows if n == 0}
+    eps = load_annotations(vln_dir / "REVERIE_v2_val_unseen.json", objects=load_objects(path))
+    records = {e.instr_id.rsplit("_", 1)[0]: e for e in eps}  # one per annotated (path, object)
+    affected = [e for e in records.values() if any((e.scan, e.obj_id, vp) in zero for vp in raw[e.scan])]
+    assert (len(records), len(affected)) == (1292, 104)  # SOURCE.md: 104 of the 1,292 val_unseen targets
+    for e in eps:
+        assert not any((e.scan, e.obj_id, vp) in zero for vp in e.goal_viewpoints)
+        assert e.path[-1] in e.goal_viewpoints  # every annotated path still ends at a goal
