@@ -22,9 +22,8 @@ from typing import Any
 import numpy as np
 from _common import table
 
-from kgnav.envs import make
 from kgnav.envs.house import HouseGenerator
-from kgnav.eval.runner import RunSpec, run
+from kgnav.eval.runner import RunSpec, environment, run
 from kgnav.paths import data_root
 from kgnav.planners import make_planner
 
@@ -61,10 +60,13 @@ def houses_vs_scans(n: int) -> None:
 
 
 def throughput(env_name: str, env_kwargs: dict[str, Any], episodes: int, passes: int) -> list[list[object]]:
-    """Per planner: one warm-up pass, then ``passes`` timed passes; the median of each rate."""
-    env = make(env_name, **env_kwargs)
+    """Per planner: one warm-up pass, then ``passes`` timed passes; the median of each rate.
+
+    Each planner steps the environment inside the wrappers it needs (the oracle: the teacher's signals).
+    """
     rows = []
     for name in PLANNERS:
+        env = environment(RunSpec(env_name, name, env_kwargs))
         planner = make_planner(name)
         rates: list[tuple[float, float, float]] = []
         for k in range(passes + 1):  # the first pass builds per-scene tables and caches

@@ -11,6 +11,7 @@ stays where it is (``invalid="stay"``).
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Sequence
 from typing import Any, Literal
 
@@ -91,6 +92,12 @@ class GridNavEnv(gym.Env[dict[str, NDArray[np.uint8]], np.int64]):
         goals = (starts + 1 + rng.integers(n - 1, size=episodes)) % n  # never the start
         self.episodes = list(zip(starts.tolist(), goals.tolist(), strict=True))
 
+    def replica(self) -> GridNavEnv:
+        """Another environment over the same world and rendered images (for lock-step copies)."""
+        twin = copy.copy(self)
+        twin.path, twin._np_random, twin._np_random_seed = [], None, None
+        return twin
+
     @property
     def num_episodes(self) -> int:
         """How many fixed episodes ``reset(options={"episode": i})`` can pick from."""
@@ -103,7 +110,7 @@ class GridNavEnv(gym.Env[dict[str, NDArray[np.uint8]], np.int64]):
         super().reset(seed=seed)
         options = dict(options or {})
         n = self.world.num_states
-        if "episode" in options:
+        if options.get("episode") is not None:
             i = int(options.pop("episode"))
             if not 0 <= i < len(self.episodes):
                 raise ConfigError("episode", i, fix=f"choose an episode in 0..{len(self.episodes) - 1}")

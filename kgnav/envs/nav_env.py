@@ -21,6 +21,7 @@ built once per scene (per node, and per edge for the geometry seen on arrival al
 
 from __future__ import annotations
 
+import copy
 import heapq
 import math
 from collections import OrderedDict
@@ -228,6 +229,7 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
             "action_mask": spaces.MultiBinary(n + 1 + o),
         })  # fmt: skip
         self._tables: OrderedDict[str, _SceneTables] = OrderedDict()  # least recently used first
+        self.table_cache = TABLE_CACHE
         self._current: _SceneTables  # the running episode's scene tables (set by reset)
         self.state: NavState | None = None
         self._encoding = np.zeros(self.encoder.dim, np.float32)
@@ -279,6 +281,18 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         info = self._info(invalid=False, previous=s.distance[start])
         info["task"] = self.task_spec(task)
         return self._observation(tables), info
+
+    def replica(self) -> GraphNavEnv:
+        """Another environment over the same task set, sharing its per-scene tables (for lock-step copies)."""
+        twin = copy.copy(self)
+        twin.state, twin._np_random, twin._np_random_seed = None, None, None
+        return twin
+
+    def prepare_replicas(self, count: int) -> None:
+        """Keep enough scenes and scene tables for ``count`` lock-step copies running different scenes."""
+        self.table_cache = max(self.table_cache, 2 * count)
+        if hasattr(self.tasks, "cache_size"):
+            self.tasks.cache_size = max(self.tasks.cache_size, 2 * count)
 
     @property
     def num_episodes(self) -> int:
@@ -478,7 +492,7 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         tables = self._tables.get(scene.scan)
         if tables is None:
             tables = self._tables[scene.scan] = self._build_tables(scene)
-            if len(self._tables) > TABLE_CACHE:
+            if len(self._tables) > self.table_cache:
                 self._tables.popitem(last=False)
         self._tables.move_to_end(scene.scan)
         return tables

@@ -189,6 +189,7 @@ class HouseTasks(TaskSet):
         self.labels = tuple(sorted(set(self.generator.priors.objects)))
         self.rooms = tuple(self.generator.priors.rooms)
         self.max_instruction = 200
+        self.cache_size = 4  # houses kept (lock-step copies of an env raise it)
         self._houses: OrderedDict[int, Scene] = OrderedDict()
 
     def __len__(self) -> int:
@@ -202,7 +203,7 @@ class HouseTasks(TaskSet):
             if scene.graph.num_nodes > self.max_nodes or int(scene.graph.degree().max()) > self.max_degree:
                 raise ConfigError("max_nodes", self.max_nodes, fix=f"house {h} has {scene.graph.num_nodes} nodes")
             self._houses[h] = scene
-            if len(self._houses) > 4:
+            if len(self._houses) > self.cache_size:
                 self._houses.popitem(last=False)
         return scene
 
