@@ -46,7 +46,8 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
         obs, _, terminated, truncated, info = env.step(planner.act(obs, info))
         done = terminated or truncated
     agent, state = planner.agent, env.state  # type: ignore[attr-defined]
-    fig = plot_zones(state.scene, state.trajectory, agent.zones_history, agent.partition_steps,
+    memory = agent.episode()
+    fig = plot_zones(state.scene, state.trajectory, memory.zones_history, memory.partition_steps,
                      title=state.task.episode.instruction)  # fmt: skip
     print("zones:", save_png(fig, Path(args.out) / "zones.png"))
     return scores

@@ -177,11 +177,12 @@ def render_command(args: argparse.Namespace) -> int:
     info = _rollout(env, planner, args.episode, args.seed)
     print(f"wrote {_draw(env, info, args.out, args.planner)}")
     agent = getattr(planner, "agent", None)
-    if agent is not None and agent.zones_history:
+    memory = agent.episode() if agent is not None else None
+    if memory is not None and memory.zones_history:
         from kgnav.envs.render import plot_zones, save_png
 
         s = env.unwrapped.state  # type: ignore[attr-defined]
-        fig = plot_zones(s.scene, s.trajectory, agent.zones_history, agent.partition_steps,
+        fig = plot_zones(s.scene, s.trajectory, memory.zones_history, memory.partition_steps,
                          title=s.task.episode.instruction)  # fmt: skip
         zones_png = Path(args.out).with_name(Path(args.out).stem + "_zones.png")
         print(f"wrote {save_png(fig, zones_png)} (zone partitions over time)")

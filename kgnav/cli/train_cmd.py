@@ -21,8 +21,12 @@ def add_parser(sub: Any) -> None:
     a.add_argument("--split", default="train", help="annotation split on real scans (default train)")
     a.add_argument("--variant", default="full", choices=["base", "heuristic", "ssm", "szp", "full"],
                    help="Table 4 row: base (Base-Net), heuristic (#1), ssm (#2), szp (#3), full (#4)")  # fmt: skip
-    a.add_argument("--minutes", type=float, default=15.0, help="training-time budget (default 15)")
-    a.add_argument("--iterations", type=int, help="or an update budget")
+    a.add_argument("--iterations", type=int, default=200, help="update budget of fine-tuning (default 200)")
+    a.add_argument("--pretrain-iterations", type=int, default=0,
+                   help="updates of single-step pre-training first (batches of 64; default 0)")  # fmt: skip
+    a.add_argument("--minutes", type=float, help="a wall-clock cap on training (default: none)")
+    a.add_argument("--device", default="cpu", help="cpu or cuda (default cpu)")
+    a.add_argument("--threads", type=int, default=1, help="torch threads on CPU (default 1)")
     a.add_argument("--seed", type=int, default=0)
     a.add_argument("--ratio", type=float, help="zone ratio (eq. 5; default 0.3)")
     a.add_argument("--thr-d", type=float, help="SZP distance threshold in m (eq. 6; default 6)")
@@ -52,7 +56,9 @@ def run_azhp(args: argparse.Namespace) -> int:
     env_kwargs: dict[str, Any] = (
         {"split": args.split} if args.env != "house" else {"seed": args.seed, "episodes": args.episodes}
     )
-    spec = TrainSpec(args.env, env_kwargs, minutes=args.minutes, iterations=args.iterations, seed=args.seed)
+    spec = TrainSpec(args.env, env_kwargs, iterations=args.iterations, minutes=args.minutes, seed=args.seed,
+                     pretrain_iterations=args.pretrain_iterations, device=args.device,
+                     threads=args.threads)  # fmt: skip
     summary = train(config, spec, args.out, quiet=args.quiet)
     print(json.dumps(summary))
     if args.eval:
@@ -67,7 +73,7 @@ def evaluate_run(out: str | Path, env: str, splits: list[str], episodes: int | N
     import numpy as np
 
     from kgnav.eval.runner import RunSpec, run, score
-    from kgnav.train.azhp import load_model
+    from kgnav.nn.checkpoint import load_model
 
     folder = Path(out)
     max_steps = load_model(folder).config.max_steps  # evaluate under the step limit it was trained with
@@ -80,7 +86,7 @@ def evaluate_run(out: str | Path, env: str, splits: list[str], episodes: int | N
         if episodes is not None:
             from kgnav.eval.runner import environment
 
-            total = len(environment(spec).tasks)
+            total = environment(spec).unwrapped.num_episodes
             chosen = sorted({int(i) for i in np.linspace(0, total - 1, min(episodes, total))})
         result = run(spec, episodes=chosen, workers=workers, quiet=quiet)
         result.write_predictions(folder / f"predictions_{split}.json")

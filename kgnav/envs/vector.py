@@ -162,6 +162,32 @@ class NavVectorEnv(VectorEnv[Any, Any, Any]):
             infos = self._add_info(infos, {k: v for k, v in info.items() if k not in ("final_info", "final_obs")}, i)
         return stack_observations(self._obs), rewards, terminated, truncated, infos
 
+    # ------------------------------------------------------------------ episode batches (no autoreset)
+    def begin(self, episodes: Sequence[tuple[int, int]]) -> tuple[list[Any], list[dict[str, Any]]]:
+        """Start ``(episode, seed)`` in sub-environments ``0..len(episodes)-1``; their observations and infos.
+
+        With :meth:`advance`, a fixed batch of episodes runs to its ends in lock-step (no autoreset): what a
+        training update that learns from whole episodes needs.
+        """
+        if not 0 < len(episodes) <= self.num_envs:
+            raise ConfigError("episodes", len(episodes), fix=f"start 1..{self.num_envs} episodes at once")
+        self._obs = [None] * self.num_envs  # type: ignore[list-item]
+        for i, (episode, seed) in enumerate(episodes):
+            self._obs[i], self.infos[i] = self._start(i, seed, episode)
+        n = len(episodes)
+        return self._obs[:n], self.infos[:n]
+
+    def advance(
+        self, slots: Sequence[int], actions: Sequence[int]
+    ) -> list[tuple[Any, float, bool, bool, dict[str, Any]]]:
+        """Step only the sub-environments ``slots`` (running episodes of :meth:`begin`); one 5-tuple each."""
+        out = []
+        for i, action in zip(slots, actions, strict=True):
+            obs, reward, term, trunc, info = self.envs[i].step(action)
+            self._obs[i], self.infos[i] = obs, info
+            out.append((obs, float(reward), bool(term), bool(trunc), info))
+        return out
+
     def close_extras(self, **kwargs: Any) -> None:
         """Close the sub-environments."""
         for env in self.envs:

@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 __all__ = ["ExploredMap", "neighbour_count"]
 
 Obs = dict[str, Any]
+_EMPTY = np.zeros(0, np.int64)
 
 
 class ExploredMap:
@@ -31,11 +32,14 @@ class ExploredMap:
         self.xyz: dict[int, list[float]] = {}  # the same positions as Python floats (for few candidates)
         self.seen = np.zeros((max_nodes, max(1, num_labels) if labels else 1), dtype=bool)  # (node, label) seen
         self.read: set[int] = set()  # nodes whose observation was read (it never changes)
+        self.fresh: tuple[NDArray[np.int64], NDArray[np.int64]] = (_EMPTY, _EMPTY)  # (node, label) pairs first seen
+        # by the last update
         self.room = np.full(max_nodes, -1, dtype=np.int64)  # room id of seen nodes (-1 unknown)
 
     def update(self, obs: Obs) -> bool:
         """Read an observation (once per node: a viewpoint's observation does not change); True if new."""
         node = int(obs["node"])
+        self.fresh = (_EMPTY, _EMPTY)
         if node in self.read:
             return False
         self.read.add(node)
@@ -50,10 +54,18 @@ class ExploredMap:
         self.xyz.update(zip(listed[:k], there.tolist(), strict=True))
         if self.labels:
             labels = obs["labels"]
-            self.seen[node, labels[labels >= 0]] = True
+            own = labels[labels >= 0]
             rows = obs["neighbour_labels"][:k]
             r, c = np.nonzero(rows >= 0)
-            self.seen[js[r], rows[r, c]] = True
+            nodes = np.concatenate([np.full(own.size, node, np.int64), js[r]])
+            labs = np.concatenate([own, rows[r, c]])
+            new = ~self.seen[nodes, labs]
+            nodes, labs = nodes[new], labs[new]
+            if nodes.size > 1:  # a label reported twice for one node counts once
+                _, first = np.unique(nodes * self.seen.shape[1] + labs, return_index=True)
+                nodes, labs = nodes[first], labs[first]
+            self.seen[nodes, labs] = True
+            self.fresh = (nodes, labs)
         if self.rooms:
             self.room[node] = obs["room"][0]
             self.room[js] = obs["neighbour_rooms"][:k]

@@ -1,33 +1,37 @@
-"""The AZHP agent: the explored map G_t as tensors, high-level zone actions, low-level steps, stop and ground.
+"""The AZHP agent: B episodes' explored maps G_t as one padded batch, zone actions, low-level steps, grounding.
 
-Each step: G_t (visited and frontier nodes of the observation; a frontier node's label feature is the
-mean embedding of the labels reported for it from the viewpoints it was seen from, as DUET averages
-views) goes through the cross-modal navigator; when a new sub-goal is due (first step, the SSM score
-≥ THR_S, or every ``switch_every`` steps for the fixed switcher, or an exhausted zone) the agent
-partitions G_t into N_z zones (learned SZP or eq. 11), selects one (GZS or a heuristic), moves to its
-centre (AZHP Sec. 3.3); otherwise it picks a node of the current zone (eq. 9), which newly seen nodes
-join. Stopping grounds the target among the visible objects. Moves to a chosen node follow the
-environment's shortest path over G_t.
+Each decision: every running episode's G_t (visited and frontier nodes of its observation; a node's
+label feature is the mean embedding of the labels reported for it from the viewpoints it was seen from,
+as DUET averages views) is padded into one batch and goes through the cross-modal navigator in one
+forward pass. Per episode, when a new sub-goal is due (first step, the SSM score ≥ THR_S, every
+``switch_every`` steps for the fixed switcher, or an exhausted zone), G_t is partitioned into N_z zones
+(learned SZP or eq. 11) and one is selected (GZS or a heuristic) — batched over the episodes that switch —
+and the agent moves to its centre (AZHP Sec. 3.3) when ``move_to_centre`` is on; otherwise it picks a node
+of the current zone (eq. 9), which newly seen nodes join. Stopping grounds the target among the visible
+objects. Moves to a chosen node follow the environment's shortest path over G_t.
 
-With ``learn`` given, the agent also collects the losses of AZHP eq. 15 and the quantities of the
-hierarchical TD actor-critic (eqs. 1-4), reading the teacher's signals from ``info["teacher"]`` (the
-``teacher`` wrapper); like every agent it holds no environment, only the episode's
-:class:`~kgnav.contract.TaskSpec`.
+:class:`AZHPAgent` holds no environment: it reads each episode's :class:`~kgnav.contract.TaskSpec` and,
+when learning, the teacher's signals in ``info["teacher"]`` (the ``teacher`` wrapper). :meth:`AZHPAgent.act`
+returns the actions and a typed :class:`AZHPStep` — logits, values and the labels of every loss of AZHP
+eq. 15 and of the hierarchical TD actor-critic (eqs. 1-4) — which :mod:`kgnav.train.azhp` turns into losses.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import torch
 import torch.nn.functional as F
+from numpy.typing import NDArray
 from torch import Tensor
 
 from kgnav.contract import Requirements, TaskSpec, TeacherSignal, Vocabulary
-from kgnav.nn.azhp import AZHPConfig, AZHPModel
+from kgnav.errors import IncompatibleAgent
+from kgnav.nn.azhp import NODE_EXTRA, AZHPConfig, AZHPModel
 from kgnav.nn.checkpoint import load_model
 from kgnav.nn.szp import centre_probs
 from kgnav.nn.zones import heuristic_partition, zone_number
@@ -35,288 +39,458 @@ from kgnav.text import HashingEncoder
 
 from .base import ExploredMap, Obs, Planner
 
+Mode = Literal["argmax", "sample", "teacher"]
+IGNORE = -100
+"""Label of a row that has no target for a loss (``F.cross_entropy``'s ``ignore_index``)."""
+
 
 @dataclass
-class Learn:
-    """What a training episode collects.
+class AZHPStep:
+    """What one batched decision produced, for the losses (see :mod:`kgnav.train.azhp`).
+
+    Rows follow ``slots`` (the episodes that decided). Node positions index each episode's G_t; the stop
+    action is column ``N`` of the padded ``(b, N + 1)`` logits.
 
     Attributes:
-        aux: Whether the auxiliary zone losses are on (first curriculum phase).
-        sample: Sample actions from the policies (RL phase) instead of taking the arg-max.
-        teacher_forcing: Probability of taking the teacher's action instead (imitation phase).
-        losses: Imitation / auxiliary loss terms, by name.
-        steps: Per-step RL records (log π^L, v^L, and at sub-goal decisions log π^H, v^H).
+        slots: Episode slots that decided, one row each.
+        logits: ``(b, N + 1)`` scores over the allowed nodes and stop (the policy that acted).
+        full: ``(b, N + 1)`` scores over every explored node and stop (imitation targets them).
+        choice: ``(b,)`` the position acted on (``IGNORE`` for a forced move to a zone centre).
+        teacher: ``(b,)`` the teacher's action as a position (``IGNORE`` without a teacher).
+        heuristic: ``(b,)`` ā^π (eq. 14): the explored node nearest the goal, or stop at a goal.
+        value: ``(b,)`` v^L.
+        high: Rows that made a high-level decision (a new partition and zone).
+        logp_high: ``(len(high),)`` log π^H of the selected zone (learned GZS only, else empty).
+        value_high: ``(len(high),)`` v^H.
+        zp_logp: Per high row with a learned SZP: ``(N,)`` log P of each node's eq. 11 zone (L_zp, eq. 12).
+        zs: Per high row with a learned GZS: ``(K,)`` zone scores and the teacher node's zone (L_zs, eq. 13).
+        ssm: ``(logit, label)`` of the switch score per row that had a zone (SSM variants).
+        og: ``(scores, slot)`` of the grounding head where the target is visible at a goal (L_og).
     """
 
-    aux: bool = True
-    sample: bool = False
-    teacher_forcing: float = 0.0
-    losses: dict[str, list[Tensor]] = field(default_factory=dict)
-    steps: list[dict[str, Any]] = field(default_factory=list)
-
-    def add(self, name: str, value: Tensor) -> None:
-        """Collect one loss term."""
-        self.losses.setdefault(name, []).append(value)
-
-
-@dataclass
-class _Graph:
-    nodes: np.ndarray  # node indices of G_t
-    pos_of: dict[int, int]
-    feats: Tensor  # (1, N, F)
-    dist: Tensor  # (1, N, N)
-    current: int  # position of the current node
+    slots: list[int]
+    logits: Tensor
+    full: Tensor
+    choice: Tensor
+    teacher: Tensor
+    heuristic: Tensor
+    value: Tensor
+    high: list[int] = field(default_factory=list)
+    logp_high: list[Tensor] = field(default_factory=list)
+    value_high: list[Tensor] = field(default_factory=list)
+    zp_logp: list[Tensor] = field(default_factory=list)
+    zs: list[tuple[Tensor, int]] = field(default_factory=list)
+    ssm: list[tuple[Tensor, float]] = field(default_factory=list)
+    og: list[tuple[Tensor, int]] = field(default_factory=list)
 
 
-class AZHPAgent:
-    """Runs an :class:`AZHPModel` on the tasks of one vocabulary; see the module docstring."""
+class _Episode:
+    """One slot's memory: the explored map, per-node label sums, visit order, the current zone."""
 
-    def __init__(self, model: AZHPModel, vocabulary: Vocabulary) -> None:
-        self.model, self.cfg, self.vocabulary = model, model.config, vocabulary
-        self.encoder = HashingEncoder(dim=self.cfg.text_dim)
-        labels = list(vocabulary.labels)
-        table = self.encoder.encode_labels(labels) if labels else np.zeros((1, self.cfg.text_dim))
-        self.labels = torch.tensor(np.asarray(table), dtype=torch.float32)
-
-    # ------------------------------------------------------------------ episode state
-    def reset(self, task: TaskSpec, obs: Obs) -> None:
-        """Start an episode: encode the instruction, forget the map and the zone."""
-        self.task = task
-        tokens, vectors = self.encoder.encode_tokens(obs["instruction"])
-        if not tokens:
-            vectors = np.zeros((1, self.cfg.text_dim), np.float32)
-        t = torch.tensor(vectors, dtype=torch.float32)[None]
-        self.tokens, self.sentence = self.model.encode_instruction(t, torch.ones(t.shape[:2], dtype=torch.bool))
-        # how well each label matches the instruction: max cosine to any token (unit vectors)
-        self.label_match = (self.labels @ t[0].T).max(dim=1).values.clamp(min=0)
-        self.token_mask = torch.ones(self.tokens.shape[:2], dtype=torch.bool)
-        self.map = ExploredMap(task.node_actions, len(task.vocabulary.labels))
+    def __init__(self, task: TaskSpec, tokens: Tensor, label_match: NDArray[np.float32], text_dim: int) -> None:
+        n = task.node_actions
+        self.task, self.tokens, self.label_match = task, tokens, label_match
+        self.map = ExploredMap(n, len(task.vocabulary.labels))
+        self.emb = np.zeros((n, text_dim), np.float32)  # sum of the embeddings of the labels seen at each node
+        self.count = np.zeros(n, np.float32)
+        self.best = np.zeros(n, np.float32)  # best and summed instruction match of those labels
+        self.match = np.zeros(n, np.float32)
         self.visit_order: list[int] = []
+        self.order = np.zeros(n, np.float32)  # (position in the visit order + 1) / 15, 0 if unvisited
         self.zone: set[int] | None = None
         self.zone_core: set[int] = set()
         self.zone_steps = 0
         self.zones_history: list[dict[int, int]] = []  # node -> zone at each partition (for pictures)
         self.partition_steps: list[int] = []  # trajectory length when each partition was made
-        self._known: set[int] = set()
-        self._last_labels = np.asarray(obs["labels"])
-        self._target_slot: int | None = None
+        self.known: set[int] = set()
+        self.labels = np.zeros(0, np.int64)
+        self.signal: TeacherSignal | None = None
+        self.hops = 0
 
-    def _graph(self, obs: Obs) -> _Graph:
+
+class AZHPAgent:
+    """Runs an :class:`AZHPModel` on a batch of episodes of one vocabulary; see the module docstring.
+
+    Args:
+        model: The network.
+        vocabulary: The environment's label vocabulary (label embeddings are computed once).
+        device: Where the model's tensors live (``"cpu"`` or ``"cuda"``).
+    """
+
+    def __init__(self, model: AZHPModel, vocabulary: Vocabulary, device: str | torch.device = "cpu") -> None:
+        self.model, self.cfg, self.vocabulary = model, model.config, vocabulary
+        self.device = torch.device(device)
+        self.encoder = HashingEncoder(dim=self.cfg.text_dim)
+        labels = list(vocabulary.labels)
+        table = self.encoder.encode_labels(labels) if labels else np.zeros((1, self.cfg.text_dim))
+        self.label_table = np.asarray(table, np.float32)
+        self.labels = torch.tensor(self.label_table, device=self.device)
+        self.episodes: dict[int, _Episode] = {}
+
+    # ------------------------------------------------------------------ episode state
+    def reset(self, task: TaskSpec, obs: Obs, slot: int = 0) -> None:
+        """Start an episode in ``slot``: encode the instruction, forget the map and the zone."""
+        _, vectors = self.encoder.encode_tokens(obs["instruction"])
+        if not len(vectors):
+            vectors = np.zeros((1, self.cfg.text_dim), np.float32)
+        tokens = torch.tensor(vectors, dtype=torch.float32, device=self.device)
+        match = (self.labels @ tokens.T).max(dim=1).values.clamp(min=0)  # max cosine to any token (unit vectors)
+        self.episodes[slot] = _Episode(task, tokens, match.cpu().numpy(), self.cfg.text_dim)
+
+    def episode(self, slot: int = 0) -> _Episode:
+        """The memory of the episode in ``slot`` (zones over time, for pictures and tests)."""
+        return self.episodes[slot]
+
+    def observe(self, obs: Obs, info: dict[str, Any], slot: int = 0) -> None:
+        """Read an observation into the slot's memory without deciding (a teacher-forced prefix)."""
+        ep = self.episodes[slot]
+        ep.hops = int(info.get("hops", 0))
         node = int(obs["node"])
-        if node not in self.visit_order:
-            self.visit_order.append(node)
-        nodes = np.flatnonzero(obs["visited"] | obs["frontier"])
-        seen = torch.from_numpy(self.map.seen[nodes].astype(np.float32))
-        counts = seen.sum(1, keepdim=True)
-        label_feat = seen @ self.labels / counts.clamp(min=1)
-        match = seen * self.label_match
-        best, mean = match.max(1).values, match.sum(1) / counts[:, 0].clamp(min=1)
-        rel = (self.map.pos[nodes] - self.map.pos[node]) / 10.0
-        order = {n: k for k, n in enumerate(self.visit_order)}
-        extra = np.column_stack([
-            obs["visited"][nodes], obs["frontier"][nodes], nodes == node, rel, np.linalg.norm(rel, axis=1),
-            [(order[n] + 1) / 15.0 if n in order else 0.0 for n in nodes.tolist()], counts.numpy()[:, 0] / 10.0,
-            best.numpy(), mean.numpy(),
-        ]).astype(np.float32)  # fmt: skip
-        feats = torch.cat([label_feat, torch.from_numpy(extra)], dim=1)[None]
-        xyz = torch.from_numpy(self.map.pos[nodes]).float()
-        dist = torch.cdist(xyz, xyz)[None]
-        pos_of = {int(n): k for k, n in enumerate(nodes.tolist())}
-        return _Graph(nodes, pos_of, feats, dist, pos_of[node])
+        if ep.order[node] == 0:  # first visit
+            ep.visit_order.append(node)
+            ep.order[node] = len(ep.visit_order) / 15.0
+        if ep.map.update(obs):
+            self._read_labels(ep)
+        ep.labels = np.asarray(obs["labels"])
+
+    def _read_labels(self, ep: _Episode) -> None:
+        """Add the labels newly seen at each node to its sums (each (node, label) pair once)."""
+        rows, labs = ep.map.fresh
+        if not rows.size:
+            return
+        np.add.at(ep.emb, rows, self.label_table[labs])
+        np.add.at(ep.count, rows, 1.0)
+        np.add.at(ep.match, rows, ep.label_match[labs])
+        np.maximum.at(ep.best, rows, ep.label_match[labs])
+
+    # ------------------------------------------------------------------ the batch
+    def _batch(self, slots: Sequence[int], obs: Sequence[Obs]) -> dict[str, Any]:
+        """Pad the slots' G_t into ``(b, N, F)`` node features, positions, masks and current positions."""
+        graphs = []
+        for s, o in zip(slots, obs, strict=True):
+            ep = self.episodes[s]
+            nodes = np.flatnonzero(o["visited"] | o["frontier"])
+            graphs.append((ep, o, nodes))
+        b, n = len(slots), max(len(g[2]) for g in graphs)
+        width = self.cfg.text_dim + NODE_EXTRA
+        feats = np.zeros((b, n, width), np.float32)
+        pos = np.zeros((b, n, 3), np.float32)
+        mask = np.zeros((b, n), bool)
+        current = np.zeros(b, np.int64)
+        for r, (ep, o, nodes) in enumerate(graphs):
+            k, node = len(nodes), int(o["node"])
+            count = ep.count[nodes]
+            rel = (ep.map.pos[nodes] - ep.map.pos[node]) / 10.0
+            row = feats[r, :k]
+            row[:, : self.cfg.text_dim] = ep.emb[nodes] / np.maximum(count, 1)[:, None]
+            extra = row[:, self.cfg.text_dim :]
+            extra[:, 0], extra[:, 1], extra[:, 2] = o["visited"][nodes], o["frontier"][nodes], nodes == node
+            extra[:, 3:6] = rel
+            extra[:, 6] = np.linalg.norm(rel, axis=1)
+            extra[:, 7], extra[:, 8] = ep.order[nodes], count / 10.0
+            extra[:, 9], extra[:, 10] = ep.best[nodes], ep.match[nodes] / np.maximum(count, 1)
+            pos[r, :k] = ep.map.pos[nodes]
+            mask[r, :k] = True
+            current[r] = int(np.searchsorted(nodes, node))
+        dev = self.device
+        xyz = torch.from_numpy(pos).to(dev)
+        return {"graphs": graphs, "feats": torch.from_numpy(feats).to(dev), "dist": torch.cdist(xyz, xyz), "n": n,
+                "mask": torch.from_numpy(mask).to(dev), "current": torch.from_numpy(current).to(dev)}  # fmt: skip
+
+    def _instructions(self, slots: Sequence[int]) -> tuple[Tensor, Tensor, Tensor]:
+        eps = [self.episodes[s] for s in slots]
+        length = max(len(ep.tokens) for ep in eps)
+        raw = torch.zeros(len(eps), length, self.cfg.text_dim, device=self.device)
+        token_mask = torch.zeros(len(eps), length, dtype=torch.bool, device=self.device)
+        for r, ep in enumerate(eps):
+            raw[r, : len(ep.tokens)] = ep.tokens
+            token_mask[r, : len(ep.tokens)] = True
+        tokens, sentence = self.model.encode_instruction(raw, token_mask)
+        return tokens, sentence, token_mask
 
     # ------------------------------------------------------------------ acting
-    def act(self, obs: Obs, info: dict[str, Any], learn: Learn | None = None) -> int:
-        """The next environment action (and, when learning, the step's losses from ``info["teacher"]``)."""
-        self.hops = int(info.get("hops", 0))
-        self.signal: TeacherSignal | None = info.get("teacher") if learn is not None else None
-        if learn is not None and self.signal is None:
-            from kgnav.errors import IncompatibleAgent
+    def act(
+        self,
+        obs: Sequence[Obs],
+        infos: Sequence[dict[str, Any]],
+        slots: Sequence[int] | None = None,
+        *,
+        mode: Mode = "argmax",
+        teacher_forcing: float = 0.0,
+        learn: bool = False,
+        aux: bool = True,
+    ) -> tuple[list[int], AZHPStep]:
+        """The next environment action of each slot's episode, from one batched forward.
 
-            raise IncompatibleAgent("azhp (training)", self.task.kind, ["info['teacher'] (the 'teacher' wrapper)"])
-        self._observe(obs, learning=learn is not None)
-        self.map.update(obs)
-        g = self._graph(obs)
-        n = len(g.nodes)
-        mask = torch.ones(1, n, dtype=torch.bool)
-        h = self.model.encode_nodes(g.feats, mask, self.tokens, self.token_mask)
-        explored = torch.ones(1, n, dtype=torch.bool)
-        explored[0, g.current] = False
-        teacher = self._teacher(g) if learn is not None else None
-        record: dict[str, Any] = {}
+        Args:
+            obs: One observation per slot.
+            infos: Their ``info`` dictionaries (``info["teacher"]`` when learning).
+            slots: The slots deciding (``0..len(obs)-1`` by default).
+            mode: ``"argmax"`` (evaluation), ``"sample"`` (both levels sample: the RL phase) or ``"teacher"``
+                (teacher forcing: act on the teacher's node).
+            teacher_forcing: In the other modes, the probability of acting on the teacher's node instead.
+            learn: Collect the labels of the losses (needs the teacher's signals).
+            aux: Collect the auxiliary zone labels (L_zp, L_zs).
+
+        Returns:
+            The environment actions and the :class:`AZHPStep` of the decision.
+        """
+        slots = list(range(len(obs))) if slots is None else list(slots)
+        for s, o, info in zip(slots, obs, infos, strict=True):
+            self.observe(o, info, s)
+            ep = self.episodes[s]
+            ep.signal = info.get("teacher")
+            if (learn or mode == "teacher" or teacher_forcing > 0) and ep.signal is None:
+                raise IncompatibleAgent("azhp (training)", ep.task.kind, ["info['teacher'] (the 'teacher' wrapper)"])
+        batch = self._batch(slots, obs)
+        tokens, sentence, token_mask = self._instructions(slots)
+        mask, current, n = batch["mask"], batch["current"], batch["n"]
+        h = self.model.encode_nodes(batch["feats"], mask, tokens, token_mask)
+        rows = torch.arange(len(slots), device=self.device)
+        explored = mask.clone()
+        explored[rows, current] = False
+        teacher = torch.full((len(slots),), IGNORE, dtype=torch.long)
+        heuristic = torch.full((len(slots),), IGNORE, dtype=torch.long)
+        if learn or mode == "teacher" or teacher_forcing > 0:
+            for r, (ep, _, nodes) in enumerate(batch["graphs"]):
+                teacher[r] = self._teacher(ep, nodes, n)
+                heuristic[r] = self._heuristic_label(ep, nodes, int(current[r]), n)
+        step = AZHPStep(slots, h.new_zeros(0), h.new_zeros(0), teacher.clone(), teacher.to(self.device),
+                        heuristic.to(self.device), h.new_zeros(0))  # fmt: skip
+        allowed, forced = self._zones(batch, h, sentence, step, learn, aux, mode, teacher)
+        logits = self.model.navigator.logits(h, sentence, current, allowed)
+        step.logits = logits
+        step.full = self.model.navigator.logits(h, sentence, current, explored) if learn else logits
+        step.value = self.model.value(self.model.value_low, h, mask, sentence)
+        choice = self._choose(logits, teacher, mode, teacher_forcing)
+        actions = []
+        for r, (ep, _, nodes) in enumerate(batch["graphs"]):
+            ep.zone_steps += 1
+            if forced[r] is not None:
+                step.choice[r] = IGNORE
+                actions.append(int(nodes[forced[r]]))
+                continue
+            step.choice[r] = int(choice[r])
+            actions.append(int(nodes[int(choice[r])]) if int(choice[r]) < n else -1)
+        self._ground(batch, sentence, actions, step, learn)
+        return actions, step
+
+    def _choose(self, logits: Tensor, teacher: Tensor, mode: Mode, teacher_forcing: float) -> Tensor:
+        sampled = mode == "sample"
+        dist = torch.distributions.Categorical(logits=logits) if sampled else None  # type: ignore[no-untyped-call]
+        choice = (dist.sample() if dist is not None else logits.argmax(dim=1)).cpu()  # type: ignore[no-untyped-call]
+        if mode == "teacher":
+            return torch.where(teacher != IGNORE, teacher, choice)
+        if teacher_forcing > 0:
+            follow = (torch.rand(len(choice)) < teacher_forcing) & (teacher != IGNORE)
+            return torch.where(follow, teacher, choice)
+        return choice
+
+    def _zones(
+        self, batch: dict[str, Any], h: Tensor, sentence: Tensor, step: AZHPStep, learn: bool, aux: bool, mode: Mode,
+        teacher: Tensor,
+    ) -> tuple[Tensor, list[int | None]]:  # fmt: skip
+        """The allowed-node masks (zones), and per row a forced move to a new zone's centre (or None)."""
+        mask, current = batch["mask"], batch["current"]
+        graphs = batch["graphs"]
+        b = len(graphs)
+        rows = torch.arange(b, device=self.device)
+        explored = mask.clone()
+        explored[rows, current] = False
+        forced: list[int | None] = [None] * b
         parts = self.cfg.parts
-        if parts["zones"]:
-            if self.zone is not None:
-                self.zone.update(int(v) for v in g.nodes.tolist() if int(v) not in self._known)
-            switch_logit = self.model.ssm.logit(self.sentence, h[:, g.current])
-            if learn is not None and parts["switch"] == "ssm" and self.zone is not None and teacher is not None:
-                members = self.zone_core if self.cfg.ssm_label == "core" else self.zone
-                outside = float(teacher < n and int(g.nodes[teacher]) not in members)
-                learn.add("ssm", F.binary_cross_entropy_with_logits(switch_logit, torch.tensor([outside])))
-            if self._switch(g, switch_logit):
-                centre = self._new_subgoal(g, h, mask, learn, teacher, record)
-                if self.cfg.move_to_centre and centre != g.current:
-                    self._known = set(int(v) for v in g.nodes.tolist())
-                    return self._finish(g, h, mask, explored, learn, teacher, record, forced=centre)
-            allowed = torch.tensor([[int(v) in (self.zone or set()) for v in g.nodes.tolist()]]) & explored
-            if not allowed.any():
-                allowed = explored
-                self.zone_steps = self.cfg.switch_every  # the zone is exhausted: switch next time
-        else:
-            allowed = explored
-        self._known = set(int(v) for v in g.nodes.tolist())
-        return self._finish(g, h, mask, allowed, learn, teacher, record)
+        if not parts["zones"]:
+            return explored, forced
+        switch_logit = self.model.ssm.logit(sentence, h[rows, current])
+        switching = []
+        for r, (ep, _, nodes) in enumerate(graphs):
+            if ep.zone is not None:
+                ep.zone.update(int(v) for v in nodes.tolist() if int(v) not in ep.known)
+                if learn and parts["switch"] == "ssm" and int(teacher[r]) != IGNORE:
+                    members = ep.zone_core if self.cfg.ssm_label == "core" else ep.zone
+                    t = int(teacher[r])
+                    outside = float(t < len(nodes) and int(nodes[t]) not in members)
+                    step.ssm.append((switch_logit[r], outside))
+            if self._switch(ep, switch_logit[r]):
+                switching.append(r)
+        if switching:
+            centres = self._new_subgoals(batch, h, sentence, switching, step, learn, aux, mode, teacher)
+            for r, centre in zip(switching, centres, strict=True):
+                if self.cfg.move_to_centre and centre != int(current[r]):
+                    forced[r] = centre
+        allowed = torch.zeros_like(mask)
+        for r, (ep, _, nodes) in enumerate(graphs):
+            zone = ep.zone or set()
+            member = torch.tensor([int(v) in zone for v in nodes.tolist()], dtype=torch.bool, device=self.device)
+            allowed[r, : len(nodes)] = member
+            allowed[r] &= explored[r]
+            if not bool(allowed[r].any()):
+                allowed[r] = explored[r]
+                ep.zone_steps = self.cfg.switch_every  # the zone is exhausted: switch next time
+            ep.known = set(int(v) for v in nodes.tolist())
+        return allowed, forced
 
-    def _finish(self, g: _Graph, h: Tensor, mask: Tensor, allowed: Tensor, learn: Learn | None,
-                teacher: int | None, record: dict[str, Any], forced: int | None = None) -> int:  # fmt: skip
-        n = len(g.nodes)
-        current = torch.tensor([g.current])
-        logits = self.model.navigator.logits(h, self.sentence, current, allowed)[0]
-        if learn is not None and teacher is not None:
-            explored = torch.ones(1, n, dtype=torch.bool)
-            explored[0, g.current] = False
-            full = self.model.navigator.logits(h, self.sentence, current, explored)[0]
-            learn.add("nav", F.cross_entropy(full[None], torch.tensor([teacher])))
-            heuristic = self._heuristic_label(g)
-            learn.add("nav", F.cross_entropy(full[None], torch.tensor([heuristic])))
-        if forced is not None:
-            choice = forced
-        elif (
-            learn is not None
-            and teacher is not None
-            and learn.teacher_forcing > 0
-            and (float(torch.rand(())) < learn.teacher_forcing)
-        ):
-            choice = teacher
-        elif learn is not None and learn.sample:
-            choice = int(torch.distributions.Categorical(logits=logits).sample())  # type: ignore[no-untyped-call]
-        else:
-            choice = int(logits.argmax())
-        self.zone_steps += 1
-        if learn is not None:
-            record["logp"] = torch.log_softmax(logits, 0)[choice] if forced is None else None
-            record["value"] = self.model.value(self.model.value_low, h, mask, self.sentence)[0]
-            learn.steps.append(record)
-        if choice < n:
-            return int(g.nodes[choice])
-        return self._stop(learn)
-
-    def _stop(self, learn: Learn | None) -> int:
-        obs_labels = self._last_labels
-        valid = obs_labels >= 0
-        if not valid.any():
-            return self.task.stop_action
-        emb = self.labels[torch.from_numpy(np.maximum(obs_labels, 0))][None]
-        scores = self.model.object_scores(emb, self.sentence, torch.from_numpy(valid)[None])[0]
-        if learn is not None and self._target_slot is not None:
-            learn.add("og", F.cross_entropy(scores[None], torch.tensor([self._target_slot])))
-        return self.task.stop_naming(int(scores.argmax()))
-
-    def _switch(self, g: _Graph, switch_logit: Tensor) -> bool:
-        if self.zone is None:
+    def _switch(self, ep: _Episode, switch_logit: Tensor) -> bool:
+        if ep.zone is None:
             return True
         if self.cfg.parts["switch"] == "ssm":
-            return bool(torch.sigmoid(switch_logit) >= self.cfg.thr_s) or self.zone_steps >= 4 * self.cfg.switch_every
-        return self.zone_steps >= self.cfg.switch_every
+            return bool(torch.sigmoid(switch_logit) >= self.cfg.thr_s) or ep.zone_steps >= 4 * self.cfg.switch_every
+        return ep.zone_steps >= self.cfg.switch_every
 
-    def _new_subgoal(self, g: _Graph, h: Tensor, mask: Tensor, learn: Learn | None, teacher: int | None,
-                     record: dict[str, Any]) -> int:  # fmt: skip
-        """High-level action: partition G_t, select a zone; returns the selected zone's centre (position)."""
-        n_z = zone_number(len(self.visit_order), self.cfg.ratio)
-        visit_positions = [g.pos_of[v] for v in self.visit_order if v in g.pos_of]
-        dist_np = g.dist[0].numpy()
-        heur_centres, heur_labels = heuristic_partition(dist_np, visit_positions, n_z)
-        if self.cfg.parts["partition"] == "learned":
-            part = self.model.szp(h, g.dist, mask, torch.tensor([n_z]))
-            centres = part.centres[0][part.centres[0] >= 0]
-            assign = part.assign[0]
-            zone_feats = part.zones[0, centres]
-            if learn is not None and learn.aux:  # L_zp (eq. 12) on the eq. 11 labels
-                probs, _ = centre_probs(part.scores, torch.from_numpy(heur_centres)[None], g.dist)
-                nll = -torch.log(
-                    probs[0, torch.arange(len(heur_labels)), torch.from_numpy(heur_labels)].clamp(min=1e-8)
-                )
-                learn.add("zp", nll.mean())
-        else:
-            centres = torch.from_numpy(heur_centres)
-            assign = torch.from_numpy(heur_labels)
-            zone_feats = torch.stack([h[0, assign == k].mean(0) for k in range(len(centres))])
-        valid = torch.ones(1, len(centres), dtype=torch.bool)
-        if self.cfg.parts["select"] == "learned":
-            scores = self.model.gzs(self.sentence, zone_feats[None], valid)[0]
+    def _new_subgoals(
+        self, batch: dict[str, Any], h: Tensor, sentence: Tensor, rows: list[int], step: AZHPStep, learn: bool,
+        aux: bool, mode: Mode, teacher: Tensor,
+    ) -> list[int]:  # fmt: skip
+        """High-level actions for ``rows``: partition G_t, select a zone; returns each selected centre."""
+        graphs, dist, mask = batch["graphs"], batch["dist"], batch["mask"]
+        index = torch.tensor(rows, device=self.device)
+        n_z, heur = [], []
+        for r in rows:
+            ep, _, nodes = graphs[r]
+            k = len(nodes)
+            n_z.append(zone_number(len(ep.visit_order), self.cfg.ratio))
+            pos_of = {int(v): j for j, v in enumerate(nodes.tolist())}
+            visits = [pos_of[v] for v in ep.visit_order if v in pos_of]
+            heur.append(heuristic_partition(dist[r, :k, :k].detach().cpu().numpy(), visits, n_z[-1]))
+        learned = self.cfg.parts["partition"] == "learned"
+        if learned:
+            part = self.model.szp(h[index], dist[index], mask[index], torch.tensor(n_z, device=self.device))
+        out = []
+        for j, r in enumerate(rows):
+            ep, _, nodes = graphs[r]
+            k = len(nodes)
+            if learned:
+                centres = part.centres[j][part.centres[j] >= 0]
+                assign = part.assign[j, :k]
+                zone_feats = part.zones[j, centres]
+                if learn and aux:  # L_zp (eq. 12) on the eq. 11 labels
+                    hc, hl = (torch.from_numpy(a).to(self.device) for a in heur[j])
+                    probs, _ = centre_probs(part.scores[j : j + 1, :k, :k], hc[None], dist[r : r + 1, :k, :k])
+                    step.zp_logp.append(torch.log(probs[0, torch.arange(k, device=self.device), hl].clamp(min=1e-8)))
+            else:
+                centres = torch.from_numpy(heur[j][0]).to(self.device)
+                assign = torch.from_numpy(heur[j][1]).to(self.device)
+                zone_feats = torch.stack([h[r, :k][assign == c].mean(0) for c in range(len(centres))])
+            out.append(self._select(ep, nodes, r, centres, assign, zone_feats, h, mask, sentence, step, learn, aux,
+                                    mode, teacher))  # fmt: skip
+        return out
+
+    def _select(
+        self, ep: _Episode, nodes: NDArray[np.int64], r: int, centres: Tensor, assign: Tensor, zone_feats: Tensor,
+        h: Tensor, mask: Tensor, sentence: Tensor, step: AZHPStep, learn: bool, aux: bool, mode: Mode,
+        teacher: Tensor,
+    ) -> int:  # fmt: skip
+        """GZS (or the heuristic) picks one of a row's zones; the zone becomes the episode's."""
+        learned = self.cfg.parts["select"] == "learned"
+        valid = torch.ones(1, len(centres), dtype=torch.bool, device=self.device)
+        if learned:
+            scores = self.model.gzs(sentence[r : r + 1], zone_feats[None], valid)[0]
         else:  # heuristic: the zone whose mean feature is closest to the instruction's
-            scores = F.cosine_similarity(zone_feats, self.sentence, dim=-1).detach()
-        if learn is not None and learn.sample and self.cfg.parts["select"] == "learned":
+            scores = F.cosine_similarity(zone_feats, sentence[r], dim=-1).detach()
+        if mode == "sample" and learned:
             k = int(torch.distributions.Categorical(logits=scores).sample())  # type: ignore[no-untyped-call]
         else:
             k = int(scores.argmax())
-        if learn is not None:
-            if self.cfg.parts["select"] == "learned":
-                record["logp_high"] = torch.log_softmax(scores, 0)[k]
-                if learn.aux and teacher is not None and teacher < len(g.nodes):  # L_zs (eq. 13)
-                    label = int(assign[teacher])
-                    if label < len(centres):
-                        learn.add("zs", F.cross_entropy(scores[None], torch.tensor([label])))
-            record["value_high"] = self.model.value(self.model.value_high, h, mask, self.sentence)[0]
-        self.zone = {int(g.nodes[j]) for j in torch.nonzero(assign == k).flatten().tolist()}
-        self.zone_core = set(self.zone)
-        self.zone_steps = 0
-        self.zones_history.append({int(v): int(a) for v, a in zip(g.nodes.tolist(), assign.tolist(), strict=True)})
-        self.partition_steps.append(self.hops + 1)
+        step.high.append(r)
+        if learned:
+            step.logp_high.append(torch.log_softmax(scores, 0)[k])
+        step.value_high.append(self.model.value(self.model.value_high, h[r : r + 1], mask[r : r + 1],
+                                                sentence[r : r + 1])[0])  # fmt: skip
+        t = int(teacher[r])
+        if learn and aux and learned and t != IGNORE and t < len(nodes):  # L_zs (eq. 13)
+            label = int(assign[t])
+            if label < len(centres):
+                step.zs.append((scores, label))
+        members = torch.nonzero(assign == k).flatten().tolist()
+        ep.zone = {int(nodes[j]) for j in members}
+        ep.zone_core = set(ep.zone)
+        ep.zone_steps = 0
+        ep.zones_history.append({int(v): int(a) for v, a in zip(nodes.tolist(), assign.tolist(), strict=True)})
+        ep.partition_steps.append(ep.hops + 1)
         return int(centres[k])
 
-    # ------------------------------------------------------------------ labels from the teacher
-    def _teacher(self, g: _Graph) -> int:
-        """The R2R teacher's action as a position in G_t (``len(nodes)`` = stop)."""
-        assert self.signal is not None
-        a = self.signal.action
-        return g.pos_of.get(a, len(g.nodes)) if a < self.task.stop_action else len(g.nodes)
+    def _ground(self, batch: dict[str, Any], sentence: Tensor, actions: list[int], step: AZHPStep, learn: bool) -> None:
+        """Stop actions (-1 so far) become stop naming the best-scoring visible object; L_og's labels."""
+        graphs = batch["graphs"]
+        need = [r for r, a in enumerate(actions) if a < 0]
+        if not need:
+            return
+        labels = np.stack([graphs[r][0].labels for r in need])
+        valid = torch.from_numpy(labels >= 0).to(self.device)
+        emb = self.labels[torch.from_numpy(np.maximum(labels, 0)).to(self.device)]
+        scores = self.model.object_scores(emb, sentence[need], valid)
+        for j, r in enumerate(need):
+            ep = graphs[r][0]
+            if not bool(valid[j].any()):
+                actions[r] = ep.task.stop_action
+                continue
+            target = self._target_slot(ep) if learn else None
+            if target is not None:
+                step.og.append((scores[j], target))
+            actions[r] = ep.task.stop_naming(int(scores[j].argmax()))
 
-    def _heuristic_label(self, g: _Graph) -> int:
+    # ------------------------------------------------------------------ labels from the teacher
+    @staticmethod
+    def _teacher(ep: _Episode, nodes: NDArray[np.int64], n: int) -> int:
+        """The R2R teacher's action as a position in G_t (``n`` = stop)."""
+        assert ep.signal is not None
+        a = ep.signal.action
+        if a >= ep.task.stop_action:
+            return n
+        hit = np.searchsorted(nodes, a)
+        return int(hit) if hit < len(nodes) and nodes[hit] == a else n
+
+    @staticmethod
+    def _heuristic_label(ep: _Episode, nodes: NDArray[np.int64], current: int, n: int) -> int:
         """ā^π (eq. 14): the explored node nearest the goal (stop when the agent is at a goal)."""
-        assert self.signal is not None
-        if self.signal.at_goal:
-            return len(g.nodes)
-        d = self.signal.goal_distance[g.nodes].copy()
-        d[g.current] = np.inf
+        assert ep.signal is not None
+        if ep.signal.at_goal:
+            return n
+        d = ep.signal.goal_distance[nodes].copy()
+        d[current] = np.inf
         return int(np.argmin(d))
 
-    def _observe(self, obs: Obs, learning: bool) -> None:
-        """Remember what the stop-and-ground step needs; when learning, where the target's slot is."""
-        self._last_labels = np.asarray(obs["labels"])
-        self._target_slot = None
-        signal = self.signal
-        if learning and signal is not None and signal.at_goal and signal.stop > self.task.stop_action:
-            self._target_slot = signal.stop - self.task.stop_action - 1
+    @staticmethod
+    def _target_slot(ep: _Episode) -> int | None:
+        """The label slot showing the target where stopping here succeeds (from the teacher's stop)."""
+        s = ep.signal
+        if s is not None and s.at_goal and ep.task.object_stop and s.stop > ep.task.stop_action:
+            return s.stop - ep.task.stop_action - 1
+        return None
 
 
 class AZHPPlanner(Planner):
     """An AZHP checkpoint behind the planner protocol (``kgnav run --planner azhp --checkpoint FILE``).
 
     Args:
-        checkpoint: A file written by ``kgnav train azhp``.
+        checkpoint: A file written by ``kgnav train azhp`` (or its run folder).
+        device: Where to run the model.
     """
 
     name = "azhp"
     needs = Requirements(graph=True)
 
-    def __init__(self, checkpoint: str | Path) -> None:
-        self.model = load_model(checkpoint)
+    def __init__(self, checkpoint: str | Path, device: str = "cpu") -> None:
+        self.device = device
+        self.model = load_model(checkpoint, device=device)
         self.model.eval()
-        torch.set_num_threads(1)
+        if device == "cpu":
+            torch.set_num_threads(1)
 
     def reset(self, task: TaskSpec, observation: Obs, info: dict[str, Any], *, seed: int | None = None) -> None:
         """Start an episode."""
         super().reset(task, observation, info, seed=seed)
         agent: AZHPAgent | None = getattr(self, "agent", None)
         if agent is None or agent.vocabulary != task.vocabulary:
-            self.agent = AZHPAgent(self.model, task.vocabulary)
+            self.agent = AZHPAgent(self.model, task.vocabulary, self.device)
         with torch.no_grad():
             self.agent.reset(task, observation)
 
     def act(self, observation: Obs, info: dict[str, Any]) -> int:
         """The arg-max action of both levels."""
         with torch.no_grad():
-            return self.agent.act(observation, info)
+            actions, _ = self.agent.act([observation], [info])
+        return actions[0]
 
 
-__all__ = ["AZHPAgent", "AZHPConfig", "AZHPPlanner", "Learn"]
+__all__ = ["IGNORE", "AZHPAgent", "AZHPConfig", "AZHPPlanner", "AZHPStep", "Mode"]

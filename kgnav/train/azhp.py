@@ -1,47 +1,52 @@
-"""Training AZHP: imitation + auxiliary zone losses (curriculum), then hierarchical TD actor-critic.
+"""Training AZHP on the shared loop: batched rollouts, imitation + auxiliary zone losses, hierarchical TD.
 
-Loss of one episode (AZHP eq. 15, plus RL in the second phase):
+Each update runs ``batch`` episodes in lock-step on a :class:`~kgnav.envs.vector.NavVectorEnv` (one
+batched forward per step for every running episode; :func:`kgnav.train.loop.run_episodes`) and turns the
+:class:`~kgnav.planners.azhp.AZHPStep` records into losses (AZHP eq. 15, plus RL in the second phase):
 
     L = λ1 L_zp + λ2 L_zs + λ3 L_nav + L_og + L_ssm  [+ w_RL (L_actor^L + L_critic^L + L_actor^H + L_critic^H)]
 
-- L_nav (eq. 14): −log p(teacher action) − log p(ā^π) over the global action space (student forcing:
-  the agent follows its own choice); L_og: −log p(target object) when stopping where it is visible.
-- L_zp (eq. 12) on the eq. 11 partition labels and L_zs (eq. 13) on the zone holding the teacher's
-  node: first phase only (``aux_fraction`` of the budget), as the paper's curriculum.
+- L_nav (eq. 14): −log p(teacher action) − log p(ā^π) over the global action space (student forcing, with
+  the first phase's teacher-forcing probability); L_og: −log p(target object) when stopping where it is
+  visible. Every term is a mean over the batch's decisions.
+- L_zp (eq. 12) on the eq. 11 partition labels and L_zs (eq. 13) on the zone holding the teacher's node:
+  first phase only (``aux_fraction`` of the budget), as the paper's curriculum.
 - L_ssm: binary cross-entropy of the switch score against "the teacher's node is outside the current
   zone" (the paper trains SSM with the high-level policy without stating a label; this is ours).
-- Hierarchical TD actor-critic (eqs. 1-4): low level per step with the environment's AZHP reward;
-  high level per sub-goal with r^H = Σ r^L over its interval; y = r + γ v(next) (0 after the last
-  step), δ = v − y; actor δ·log π (δ detached), critic ½δ² (eq. 4 writes ln v; a squared TD error
-  is the estimator that gradient actually follows for a linear critic). One AdamW steps all parameters;
-  γ is the configured discount at both levels; zones and masks are per episode and recomputed each step.
+- Hierarchical TD actor-critic (eqs. 1-4), per episode: low level per step with the environment's AZHP
+  reward; high level per sub-goal with r^H = Σ r^L over its interval; y = r + γ v(next) (0 after the last
+  step), δ = v − y; actor δ·log π (δ detached), critic ½δ² (eq. 4 writes ln v; a squared TD error is the
+  estimator that gradient actually follows for a linear critic). γ is the configured discount at both levels.
 
-Checkpoints (``checkpoint.pt``, atomically replaced) hold the model, the optimizer, the RNG states, the
-iteration, the elapsed training time and the position in the episode order, so ``train`` resumes.
-``log.csv`` has one row per update; ``config.json`` the configuration.
+Optional pre-training on single-step samples cut from teacher trajectories (AZHP Sec. 4.2's recipe,
+batches of 64): ``pretrain_iterations`` updates first, each drawing 64 (episode, step) samples; the agent
+reads the teacher's prefix of each episode without deciding, then decides once at the sampled step (a
+fresh partition there), all 64 in one batched forward.
 """
 
 from __future__ import annotations
 
-import csv
-import json
-import random
-import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
-from tqdm.auto import tqdm
+import torch.nn.functional as F
+from torch import Tensor
 
-from kgnav.envs import GraphNavEnv, make
-from kgnav.envs.wrappers import TeacherSignals
+from kgnav.envs.vector import NavVectorEnv
 from kgnav.errors import ConfigError
 from kgnav.metrics import episode_metrics
 from kgnav.nn.azhp import AZHPConfig, AZHPModel
-from kgnav.nn.checkpoint import load_model, save_checkpoint
-from kgnav.planners.azhp import AZHPAgent, Learn
+from kgnav.nn.checkpoint import load_model
+from kgnav.planners.azhp import IGNORE, AZHPAgent, AZHPStep, Mode
+
+from .loop import EpisodeTrace, LoopSpec, Update, run_episodes, train_loop
+
+PRETRAIN_BATCH = 64
+"""AZHP Sec. 4.2: pre-training batches of 64 single-step samples."""
+COLUMNS = ("nav", "og", "zp", "zs", "ssm", "actor", "critic", "actor_high", "critic_high", "train_sr")
 
 
 @dataclass(frozen=True)
@@ -49,51 +54,81 @@ class TrainSpec:
     """Where and how long to train.
 
     Attributes:
-        env: ``"reverie"`` or ``"house"``.
+        env: ``"reverie"``, ``"r2r"`` or ``"house"``.
         env_kwargs: Arguments of the environment (``split="train"`` for REVERIE).
-        minutes: Training-time budget (wall clock of updates); resuming adds to the saved time.
-        iterations: Or an iteration budget (whichever ends first).
+        iterations: The budget in updates (fine-tuning; the same for every variant).
+        minutes: A wall-clock cap (``None``: none).
         seed: Seed of the model, the episode order and the sampled actions.
         checkpoint_every: Updates between checkpoints.
+        pretrain_iterations: Updates of single-step pre-training before fine-tuning (0: none).
+        device: ``"cpu"`` or ``"cuda"``.
+        threads: torch threads on CPU (``None``: torch's default).
+        pause_at: Stop this call after that many updates (see :class:`kgnav.train.loop.LoopSpec`).
+        lockstep: Episodes stepped in lock-step (``None``: all ``batch`` of an update at once); 1 runs them one
+            after another with batch-of-one forwards (the sequential loop, for comparison or little memory).
     """
 
     env: str = "house"
     env_kwargs: dict[str, Any] | None = None
-    minutes: float = 15.0
-    iterations: int | None = None
+    iterations: int = 200
+    minutes: float | None = None
     seed: int = 0
     checkpoint_every: int = 25
+    pretrain_iterations: int = 0
+    device: str = "cpu"
+    threads: int | None = 1
+    pause_at: int | None = None
+    lockstep: int | None = None
 
 
-def episode_losses(
-    agent: AZHPAgent, env: TeacherSignals, index: int, seed: int, learn: Learn
-) -> tuple[torch.Tensor, dict[str, float]]:
-    """Run one training episode on ``env`` (which adds the teacher's signals); returns its loss and logged parts."""
-    cfg = agent.cfg
-    obs, info = env.reset(seed=seed, options={"episode": index})
-    agent.reset(info["task"], obs)
-    rewards: list[float] = []
-    done = False
-    while not done:
-        action = agent.act(obs, info, learn)
-        obs, reward, terminated, truncated, info = env.step(action)
-        rewards.append(float(reward))
-        done = terminated or truncated
-    parts: dict[str, torch.Tensor] = {}
-    weights = {"zp": cfg.lambda_zp, "zs": cfg.lambda_zs, "nav": cfg.lambda_nav, "og": 1.0, "ssm": 1.0}
-    for name, terms in learn.losses.items():
-        parts[name] = weights[name] * torch.stack(terms).mean()
-    if learn.sample:
-        parts.update(td_losses(learn.steps, rewards, cfg.gamma, cfg.rl_weight))
-    total = torch.stack(list(parts.values())).sum() if parts else torch.zeros((), requires_grad=True)
-    log = {k: float(v.detach()) for k, v in parts.items()} | {"sr": episode_metrics(info["episode"])["sr"]}
-    return total, log
+def imitation_losses(steps: list[AZHPStep]) -> dict[str, Tensor]:
+    """L_nav (eq. 14: the teacher's action and ā^π) and L_og over a batch's decisions (means)."""
+    out: dict[str, Tensor] = {}
+    full = [s.full for s in steps if s.full.numel()]
+    if full:
+        width = max(f.shape[1] for f in full)
+        logits = torch.cat([_pad(s.full, width) for s in steps if s.full.numel()])
+        teacher = torch.cat([_remap(s.teacher, s.full.shape[1], width) for s in steps if s.full.numel()])
+        heuristic = torch.cat([_remap(s.heuristic, s.full.shape[1], width) for s in steps if s.full.numel()])
+        terms = [F.cross_entropy(logits, t, ignore_index=IGNORE) for t in (teacher, heuristic) if (t != IGNORE).any()]
+        if terms:  # the mean of both labels' terms, as a sum over the batch's terms of either kind
+            out["nav"] = torch.stack(terms).mean()
+    og = [F.cross_entropy(scores[None], torch.tensor([label], device=scores.device)) for s in steps for scores, label
+          in s.og]  # fmt: skip
+    if og:
+        out["og"] = torch.stack(og).mean()
+    return out
+
+
+def auxiliary_losses(steps: list[AZHPStep]) -> dict[str, Tensor]:
+    """L_zp (eq. 12), L_zs (eq. 13) and L_ssm over a batch's decisions (means)."""
+    out: dict[str, Tensor] = {}
+    zp = [-logp.mean() for s in steps for logp in s.zp_logp]
+    if zp:
+        out["zp"] = torch.stack(zp).mean()
+    zs = [F.cross_entropy(scores[None], torch.tensor([label], device=scores.device)) for s in steps for scores, label
+          in s.zs]  # fmt: skip
+    if zs:
+        out["zs"] = torch.stack(zs).mean()
+    ssm = [(logit, label) for s in steps for logit, label in s.ssm]
+    if ssm:
+        logits = torch.stack([logit for logit, _ in ssm])
+        labels = torch.tensor([label for _, label in ssm], device=logits.device)
+        out["ssm"] = F.binary_cross_entropy_with_logits(logits, labels)
+    return out
 
 
 def td_losses(
     steps: list[dict[str, Any]], rewards: list[float], gamma: float, weight: float
 ) -> dict[str, torch.Tensor]:
-    """TD actor-critic losses of both levels (AZHP eqs. 1-4); see the module docstring."""
+    """TD actor-critic losses of both levels for one episode (AZHP eqs. 1-4); see the module docstring.
+
+    Args:
+        steps: Per step ``{"value", "logp"?, "value_high"?, "logp_high"?}`` (tensors).
+        rewards: The low-level reward after each step.
+        gamma: Discount at both levels.
+        weight: w_RL.
+    """
     out: dict[str, torch.Tensor] = {}
     values = [s["value"] for s in steps]
     actor, critic = [], []
@@ -119,104 +154,185 @@ def td_losses(
     return out
 
 
-def _mean(values: list[float]) -> float:
-    finite = [v for v in values if not np.isnan(v)]
-    return float(np.mean(finite)) if finite else float("nan")
+def episode_steps(trace: EpisodeTrace) -> list[dict[str, Any]]:
+    """One episode's per-step TD quantities, read from the batched records of its decisions."""
+    out = []
+    for step, row in trace.decisions:
+        item: dict[str, Any] = {"value": step.value[row]}
+        c = int(step.choice[row])
+        if c != IGNORE:
+            item["logp"] = torch.log_softmax(step.logits[row], 0)[c]
+        if row in step.high:
+            k = step.high.index(row)
+            item["value_high"] = step.value_high[k]
+            if k < len(step.logp_high):
+                item["logp_high"] = step.logp_high[k]
+        out.append(item)
+    return out
 
 
-def train(config: AZHPConfig, spec: TrainSpec, out: str | Path, quiet: bool = False) -> dict[str, Any]:
-    """Train (or resume) AZHP into folder ``out``; returns a summary of the run.
+def _pad(logits: Tensor, width: int) -> Tensor:
+    """(b, n + 1) logits to (b, width): the stop column moves last, the new node columns are −inf."""
+    n = logits.shape[1] - 1
+    if n + 1 == width:
+        return logits
+    pad = logits.new_full((logits.shape[0], width - n - 1), float("-inf"))
+    return torch.cat([logits[:, :n], pad, logits[:, n:]], dim=1)
+
+
+def _remap(labels: Tensor, n_plus_1: int, width: int) -> Tensor:
+    """Labels of (b, n + 1) logits in the padded width: stop (``n``) becomes ``width - 1``."""
+    return torch.where(labels == n_plus_1 - 1, torch.full_like(labels, width - 1), labels)
+
+
+class AZHPLearner:
+    """AZHP on the shared loop (a :class:`kgnav.train.loop.Learner`).
 
     Args:
         config: Model and loss configuration.
-        spec: Environment, budget, seed.
+        spec: Environment, budgets, seed, device.
+    """
+
+    columns: tuple[str, ...] = COLUMNS
+
+    def __init__(self, config: AZHPConfig, spec: TrainSpec) -> None:
+        self.cfg, self.spec, self.cursor = config, spec, 0
+        if self.spec.env not in ("reverie", "r2r", "house"):
+            raise ConfigError("env", self.spec.env, fix="AZHP trains on a graph navigation env (reverie, r2r, house)")
+        torch.manual_seed(self.spec.seed)
+        self.model: torch.nn.Module = AZHPModel(config)
+        env_kwargs = dict(self.spec.env_kwargs or {})
+        env_kwargs.setdefault("max_steps", config.max_steps)
+        if spec.lockstep is not None and spec.lockstep < 1:
+            raise ConfigError("lockstep", spec.lockstep, fix="step 1 or more episodes at once")
+        self.lockstep = min(spec.lockstep or config.batch, config.batch)
+        width = max(self.lockstep, PRETRAIN_BATCH if self.spec.pretrain_iterations else 1)
+        self.venv = NavVectorEnv.make(self.spec.env, width, env_kwargs=env_kwargs, wrappers=("teacher",))
+        base: Any = self.venv.envs[0].unwrapped
+        self.order = np.random.default_rng(self.spec.seed).permutation(base.num_episodes).astype(np.int64)
+        self.agent = AZHPAgent(self.model, base.vocabulary, self.spec.device)
+        self.rng = np.random.default_rng([self.spec.seed, 1])
+        self._lengths: dict[int, int] = {}  # teacher episode lengths (single-step sampling)
+
+    # ------------------------------------------------------------------ the Learner protocol
+    def phase(self, iteration: int, budget: int) -> str:
+        """``pretrain`` for the first ``pretrain_iterations``, then ``aux+il`` and ``rl+il`` (curriculum)."""
+        pre = min(self.spec.pretrain_iterations, budget)
+        if iteration < pre:
+            return "pretrain"
+        fine = max(budget - pre, 1)
+        return "aux+il" if (iteration - pre) / fine < self.cfg.aux_fraction else "rl+il"
+
+    def config(self) -> dict[str, Any]:
+        """The run's configuration (what a resumed run must repeat; the budgets may grow)."""
+        free = ("iterations", "minutes", "checkpoint_every", "pause_at")
+        spec = {k: v for k, v in asdict(self.spec).items() if k not in free}
+        return {"model": self.cfg.to_dict(), "spec": spec}
+
+    def state_dict(self) -> dict[str, Any]:
+        """The episode cursor and the sampling generator."""
+        return {"cursor": self.cursor, "rng": self.rng.bit_generator.state}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`state_dict`."""
+        self.cursor = int(state["cursor"])
+        self.rng.bit_generator.state = state["rng"]
+
+    def _next(self, count: int) -> list[tuple[int, int]]:
+        out = []
+        for _ in range(count):
+            out.append((int(self.order[self.cursor % len(self.order)]), self.spec.seed * 1_000_003 + self.cursor))
+            self.cursor += 1
+        return out
+
+    def update(self, iteration: int, phase: str) -> Update:
+        """One batch: single-step samples (``pretrain``) or whole episodes, and their losses."""
+        if phase == "pretrain":
+            return self._pretrain()
+        aux = phase == "aux+il"
+        mode: Mode = "argmax" if aux else "sample"
+        tf = self.cfg.teacher_forcing if aux else 0.0
+        episodes = self._next(self.cfg.batch)
+        agent = self.agent
+
+        def start(slot: int, obs: Any, info: dict[str, Any]) -> None:
+            agent.reset(info["task"], obs, slot)
+
+        def decide(slots: list[int], obs: list[Any], infos: list[dict[str, Any]]) -> tuple[list[int], AZHPStep]:
+            return agent.act(obs, infos, slots, mode=mode, teacher_forcing=tf, learn=True, aux=aux)
+
+        traces, env_steps = [], 0
+        for k in range(0, len(episodes), self.lockstep):
+            chunk, steps = run_episodes(self.venv, episodes[k : k + self.lockstep], start, decide)
+            traces += chunk
+            env_steps += steps
+        steps = list({id(s): s for t in traces for s, _ in t.decisions}.values())
+        parts = self._weighted(imitation_losses(steps) | (auxiliary_losses(steps) if aux else {}))
+        if not aux:
+            rl: dict[str, list[Tensor]] = {}
+            for t in traces:
+                for name, value in td_losses(episode_steps(t), t.rewards, self.cfg.gamma,
+                                             self.cfg.rl_weight).items():  # fmt: skip
+                    rl.setdefault(name, []).append(value)
+            parts |= {name: torch.stack(v).mean() for name, v in rl.items()}
+        sr = float(np.mean([episode_metrics(t.final["episode"])["sr"] for t in traces]))
+        return self._update(parts, env_steps, len(traces), sr)
+
+    def _weighted(self, parts: dict[str, Tensor]) -> dict[str, Tensor]:
+        c = self.cfg
+        weights = {"zp": c.lambda_zp, "zs": c.lambda_zs, "nav": c.lambda_nav, "og": 1.0, "ssm": 1.0}
+        return {k: weights[k] * v for k, v in parts.items()}
+
+    def _update(self, parts: dict[str, Tensor], env_steps: int, episodes: int, sr: float) -> Update:
+        loss = torch.stack(list(parts.values())).sum() if parts else None
+        logs = {k: float(v.detach()) for k, v in parts.items()} | {"train_sr": sr}
+        return Update(loss, logs, env_steps, episodes)
+
+    # ------------------------------------------------------------------ single-step samples
+    def _teacher_length(self, episode: int, seed: int) -> int:
+        """Decisions the teacher takes in an episode (found once, by running it)."""
+        if episode not in self._lengths:
+            env = self.venv.envs[0]
+            _, info = env.reset(seed=seed, options={"episode": episode})
+            steps, done = 0, False
+            while not done:
+                _, _, term, trunc, info = env.step(info["teacher"].action)
+                steps, done = steps + 1, term or trunc
+            self._lengths[episode] = steps
+        return self._lengths[episode]
+
+    def _pretrain(self) -> Update:
+        """64 single steps cut from teacher trajectories, decided in one batched forward."""
+        episodes = self._next(PRETRAIN_BATCH)
+        cuts = [int(self.rng.integers(self._teacher_length(e, s))) for e, s in episodes]
+        obs, infos = self.venv.begin(episodes)
+        obs, infos = list(obs), list(infos)
+        env_steps = sum(self._lengths[e] for e, _ in episodes)  # the length runs
+        for slot in range(len(episodes)):
+            self.agent.reset(infos[slot]["task"], obs[slot], slot)
+            for _ in range(cuts[slot]):  # the teacher's prefix, read without deciding
+                self.agent.observe(obs[slot], infos[slot], slot)
+                ((obs[slot], _, _, _, infos[slot]),) = self.venv.advance([slot], [infos[slot]["teacher"].action])
+                env_steps += 1
+        _, step = self.agent.act(obs, infos, list(range(len(episodes))), mode="teacher", learn=True, aux=True)
+        parts = self._weighted(imitation_losses([step]) | auxiliary_losses([step]))
+        return self._update(parts, env_steps, len(episodes), float("nan"))
+
+
+def train(config: AZHPConfig, spec: TrainSpec, out: str | Path, quiet: bool = False) -> dict[str, Any]:
+    """Train (or resume) AZHP into folder ``out`` on the shared loop; returns a summary of the run.
+
+    Args:
+        config: Model and loss configuration (``config.batch`` episodes per update).
+        spec: Environment, budgets (pre-training + fine-tuning iterations), seed, device.
         out: Run folder (``checkpoint.pt``, ``log.csv``, ``config.json``).
         quiet: No progress bar.
     """
-    folder = Path(out)
-    folder.mkdir(parents=True, exist_ok=True)
-    torch.set_num_threads(1)
-    env_kwargs = dict(spec.env_kwargs or {})
-    env_kwargs.setdefault("max_steps", config.max_steps)
-    base = make(spec.env, **env_kwargs)
-    if not isinstance(base, GraphNavEnv):
-        raise ConfigError("env", spec.env, fix="AZHP trains on a graph navigation env (reverie, r2r, house)")
-    env = TeacherSignals(base)
-    ckpt = folder / "checkpoint.pt"
-    torch.manual_seed(spec.seed)
-    model = AZHPModel(config)
-    opt = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
-    rng = np.random.default_rng(spec.seed)
-    order = rng.permutation(base.num_episodes).astype(np.int64)
-    state: dict[str, Any] = {"iteration": 0, "elapsed": 0.0, "cursor": 0}
-    if ckpt.is_file():
-        saved = torch.load(ckpt, map_location="cpu", weights_only=False)
-        if saved["config"] != config.to_dict():
-            raise ConfigError(
-                "config", "differs from the checkpoint's", fix=f"use a new --out or the saved config in {folder}"
-            )
-        model.load_state_dict(saved["model"])
-        opt.load_state_dict(saved["optimizer"])
-        torch.set_rng_state(saved["torch_rng"])
-        random.setstate(saved["py_rng"])
-        state = saved["state"]
-    (folder / "config.json").write_text(
-        json.dumps({"config": config.to_dict(), "spec": spec.__dict__}, indent=2, default=str)
-    )
-    budget = spec.minutes * 60.0
-    log_path = folder / "log.csv"
-    new_log = not log_path.is_file() or state["iteration"] == 0
-    agent = AZHPAgent(model, base.vocabulary)
-    start_elapsed = state["elapsed"]
-    bar = tqdm(disable=quiet, desc=f"azhp {config.variant}", unit="it", initial=state["iteration"])
-    with log_path.open("w" if new_log else "a", newline="") as fh:
-        writer = csv.writer(fh)
-        if new_log:
-            writer.writerow(["iteration", "phase", "elapsed_s", "loss", "nav", "og", "zp", "zs", "ssm", "actor",
-                             "critic", "actor_high", "critic_high", "train_sr"])  # fmt: skip
-        t0 = time.perf_counter()
-        while True:
-            elapsed = start_elapsed + time.perf_counter() - t0
-            if elapsed >= budget or (spec.iterations is not None and state["iteration"] >= spec.iterations):
-                break
-            progress = elapsed / budget if spec.iterations is None else state["iteration"] / max(spec.iterations, 1)
-            aux = progress < config.aux_fraction
-            losses, logs = [], []
-            for _ in range(config.batch):
-                index = int(order[state["cursor"] % len(order)])
-                seed = spec.seed * 1_000_003 + state["cursor"]
-                state["cursor"] += 1
-                learn = Learn(aux=aux, sample=not aux, teacher_forcing=config.teacher_forcing if aux else 0.0)
-                loss, log = episode_losses(agent, env, index, seed, learn)
-                losses.append(loss)
-                logs.append(log)
-            total = torch.stack(losses).mean()
-            opt.zero_grad()
-            total.backward()  # type: ignore[no-untyped-call]
-            torch.nn.utils.clip_grad_norm_(model.parameters(), 5.0)
-            opt.step()
-            state["iteration"] += 1
-            state["elapsed"] = start_elapsed + time.perf_counter() - t0
-            row = {k: _mean([lg.get(k, np.nan) for lg in logs]) for k in
-                   ("nav", "og", "zp", "zs", "ssm", "actor", "critic", "actor_high", "critic_high", "sr")}  # fmt: skip
-            writer.writerow([state["iteration"], "aux+il" if aux else "rl+il", f"{state['elapsed']:.1f}",
-                             f"{float(total.detach()):.4f}", *[f"{row[k]:.4f}" for k in row]])  # fmt: skip
-            bar.update(1)
-            bar.set_postfix(loss=f"{float(total.detach()):.2f}", sr=f"{row['sr']:.2f}")
-            if state["iteration"] % spec.checkpoint_every == 0:
-                fh.flush()
-                _checkpoint(ckpt, model, opt, config, state)
-    bar.close()
-    _checkpoint(ckpt, model, opt, config, state)
-    return {"iterations": state["iteration"], "elapsed_s": state["elapsed"], "episodes": state["cursor"],
-            "checkpoint": str(ckpt)}  # fmt: skip
+    learner = AZHPLearner(config, spec)
+    loop = LoopSpec(iterations=spec.pretrain_iterations + spec.iterations, minutes=spec.minutes, seed=spec.seed,
+                    checkpoint_every=spec.checkpoint_every, device=spec.device, threads=spec.threads, clip=5.0,
+                    lr=config.lr, weight_decay=config.weight_decay, pause_at=spec.pause_at)  # fmt: skip
+    return train_loop(learner, loop, out, quiet=quiet, desc=f"azhp {config.variant}")
 
 
-def _checkpoint(
-    path: Path, model: AZHPModel, opt: torch.optim.Optimizer, config: AZHPConfig, state: dict[str, Any]
-) -> None:
-    save_checkpoint(path, {"model": model.state_dict(), "optimizer": opt.state_dict(), "config": config.to_dict(),
-                 "state": dict(state), "torch_rng": torch.get_rng_state(), "py_rng": random.getstate()})  # fmt: skip
-
-
-__all__ = ["TrainSpec", "episode_losses", "load_model", "td_losses", "train"]
+__all__ = ["AZHPLearner", "TrainSpec", "auxiliary_losses", "imitation_losses", "load_model", "td_losses", "train"]

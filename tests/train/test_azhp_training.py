@@ -15,7 +15,7 @@ from kgnav.envs import TeacherSignals, make
 from kgnav.eval.runner import RunSpec, run
 from kgnav.nn.azhp import AZHPConfig, AZHPModel
 from kgnav.nn.checkpoint import load_model
-from kgnav.planners.azhp import AZHPAgent, Learn
+from kgnav.planners.azhp import AZHPAgent
 from kgnav.train.azhp import TrainSpec, train
 
 SMALL = {"dim": 32, "width": 16, "heads": 4, "layers": 1, "batch": 4}
@@ -36,12 +36,16 @@ def test_resume_continues_where_it_stopped(tmp_path: Path) -> None:
     cfg = AZHPConfig(variant="ssm", aux_fraction=0.5, **SMALL)
     straight = TrainSpec(env="house", env_kwargs=HOUSE.env_kwargs, iterations=4, minutes=10)
     train(cfg, straight, tmp_path / "straight", quiet=True)
-    half = TrainSpec(env="house", env_kwargs=HOUSE.env_kwargs, iterations=2, minutes=10)
-    train(cfg, half, tmp_path / "resumed", quiet=True)
+    half = TrainSpec(env="house", env_kwargs=HOUSE.env_kwargs, iterations=4, minutes=10, pause_at=2)
+    assert train(cfg, half, tmp_path / "resumed", quiet=True)["iterations"] == 2
     summary = train(cfg, straight, tmp_path / "resumed", quiet=True)  # picks the checkpoint up
     assert summary["iterations"] == 4 and summary["episodes"] == 16
     log = pd.read_csv(tmp_path / "resumed" / "log.csv")
-    assert log["iteration"].tolist() == [1, 2, 3, 4]
+    assert log["iteration"].tolist() == [1, 2, 3, 4] and set(log["phase"]) == {"aux+il", "rl+il"}
+    straight_log = pd.read_csv(tmp_path / "straight" / "log.csv")
+    assert log.drop(columns="elapsed_s").equals(straight_log.drop(columns="elapsed_s"))  # the same run exactly
+    a, b = load_model(tmp_path / "straight"), load_model(tmp_path / "resumed")
+    assert all(torch.equal(x, y) for x, y in zip(a.state_dict().values(), b.state_dict().values(), strict=True))
     with pytest.raises(Exception, match="config"):
         train(AZHPConfig(variant="full", **SMALL), straight, tmp_path / "resumed", quiet=True)
 
@@ -72,9 +76,9 @@ def _walk(agent: AZHPAgent, env, steps: int) -> list[int]:  # type: ignore[no-un
     partitions = []
     with torch.no_grad():
         for _ in range(steps):
-            action = agent.act(obs, info)
-            partitions.append(len(agent.zones_history))
-            if agent.task.is_stop(action):
+            (action,), _ = agent.act([obs], [info])
+            partitions.append(len(agent.episode().zones_history))
+            if agent.episode().task.is_stop(action):
                 break
             obs, _, terminated, truncated, info = env.step(action)
             if terminated or truncated:
@@ -99,40 +103,44 @@ def test_new_nodes_join_the_current_zone() -> None:
     obs, info = env.reset(seed=0, options={"episode": 2})
     agent.reset(info["task"], obs)
     with torch.no_grad():
-        action = agent.act(obs, info)
-        zone_before = set(agent.zone or set())
+        (action,), _ = agent.act([obs], [info])
+        zone_before = set(agent.episode().zone or set())
         obs, _, _, _, info = env.step(action)
-        agent.act(obs, info)
+        agent.act([obs], [info])
     explored = set(np.flatnonzero(obs["visited"] | obs["frontier"]).tolist())
     new = explored - zone_before
-    assert zone_before <= (agent.zone or set()) and new <= (agent.zone or set())
+    zone = agent.episode().zone or set()
+    assert zone_before <= zone and new <= zone
 
 
 def test_learning_collects_every_loss() -> None:
     agent, env = _agent("full")
-    learn = Learn(aux=True, sample=True)
+    from kgnav.train.azhp import auxiliary_losses, imitation_losses
+
     obs, info = env.reset(seed=0, options={"episode": 0})
     agent.reset(info["task"], obs)
+    steps = []
     for _ in range(6):
-        action = agent.act(obs, info, learn)
+        (action,), step = agent.act([obs], [info], mode="sample", learn=True, aux=True)
+        steps.append(step)
         obs, _, terminated, truncated, info = env.step(action)
         if terminated or truncated:
             break
-    assert {"nav", "zp", "zs"} <= set(learn.losses)
-    assert any("value_high" in s for s in learn.steps) and all("value" in s for s in learn.steps)
+    assert {"nav", "zp", "zs"} <= set(imitation_losses(steps) | auxiliary_losses(steps))
+    assert any(s.value_high for s in steps) and all(s.value.shape == (1,) for s in steps)
 
 
 def test_ssm_core_label_keeps_the_selected_members() -> None:
     agent, env = _agent("ssm", thr_s=1.0, move_to_centre=False, ssm_label="core")
     obs, info = env.reset(seed=0, options={"episode": 2})
     agent.reset(info["task"], obs)
-    learn = Learn(aux=True)
-    action = agent.act(obs, info, learn)
-    core = set(agent.zone_core)
-    assert core == agent.zone
+    (action,), _ = agent.act([obs], [info], learn=True)
+    ep = agent.episode()
+    core = set(ep.zone_core)
+    assert core == ep.zone
     obs, _, _, _, info = env.step(action)
-    agent.act(obs, info, learn)
-    assert agent.zone_core == core and core <= (agent.zone or set()) and "ssm" in learn.losses
+    _, step = agent.act([obs], [info], learn=True)
+    assert ep.zone_core == core and core <= (ep.zone or set()) and step.ssm
 
 
 def test_worker_processes_after_a_checkpoint_was_loaded_here(tmp_path: Path) -> None:

@@ -1,0 +1,296 @@
+"""The training loop every learned system shares: budgets, one optimiser step per update, logs, checkpoints.
+
+A system plugs in a :class:`Learner`: it owns its model and, for each update, collects data (batched
+rollouts over a :class:`~kgnav.envs.vector.NavVectorEnv`, single-step samples, replay) and returns the
+loss to minimise with its parts. :func:`train_loop` does the rest, the same for every system:
+
+- budgets in iterations (updates), with wall-clock minutes only as a cap;
+- AdamW (or the learner's optimiser), gradient clipping, an optional device;
+- ``log.csv``: one row per update with ``iteration, phase, elapsed_s, env_steps, episodes``, the loss and
+  the learner's logged columns; ``config.json``; tqdm progress (``quiet`` turns it off);
+- ``checkpoint.pt`` (atomically replaced every ``checkpoint_every`` updates and at the end) holding the
+  model, the optimiser, every RNG state and the learner's own state, so that a resumed run repeats a
+  straight run exactly (tested).
+
+:func:`run_episodes` is the batched rollout the learners share: a fixed batch of episodes in lock-step to
+their ends, one batched decision per step for every running episode.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import random
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+from tqdm.auto import tqdm
+
+from kgnav.errors import ConfigError
+from kgnav.nn.checkpoint import checkpoint_path, read_checkpoint, save_checkpoint
+
+__all__ = ["EpisodeTrace", "Learner", "LoopSpec", "Update", "run_episodes", "train_loop"]
+
+BASE_COLUMNS = ("iteration", "phase", "elapsed_s", "env_steps", "episodes", "loss")
+
+
+@dataclass(frozen=True)
+class LoopSpec:
+    """How long and where to train.
+
+    Attributes:
+        iterations: The budget in updates (the same for every variant of a comparison).
+        minutes: A wall-clock cap on training time (``None``: none); resuming adds to the saved time.
+        seed: Seed of the model, the data order and every sampled action.
+        checkpoint_every: Updates between checkpoints.
+        device: ``"cpu"`` or ``"cuda"`` (``"cuda:1"``, ...).
+        threads: torch's intra-op threads on CPU (``None``: torch's default, one per core).
+        clip: Gradient-norm clip (``None``: off).
+        lr: Learning rate of the default optimiser (AdamW).
+        weight_decay: Its weight decay.
+        pause_at: Stop this call after that many updates (a checkpoint is written); the budget still sets
+            the schedule, and calling again resumes it as if it had never stopped.
+    """
+
+    iterations: int = 200
+    minutes: float | None = None
+    seed: int = 0
+    checkpoint_every: int = 25
+    device: str = "cpu"
+    threads: int | None = None
+    clip: float | None = 5.0
+    lr: float = 3e-4
+    weight_decay: float = 0.01
+    pause_at: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.iterations < 0:
+            raise ConfigError("iterations", self.iterations, fix="a budget of 0 or more updates")
+        if self.minutes is not None and self.minutes <= 0:
+            raise ConfigError("minutes", self.minutes, fix="a positive cap, or none")
+        if self.checkpoint_every < 1:
+            raise ConfigError("checkpoint_every", self.checkpoint_every, fix="checkpoint every 1 or more updates")
+
+
+@dataclass
+class Update:
+    """One update's loss and what to log.
+
+    Attributes:
+        loss: The scalar to minimise (``None``: nothing to learn from this batch, no optimiser step).
+        logs: Logged values by column name (``nan`` where a term did not occur).
+        env_steps: Environment steps taken to collect the batch.
+        episodes: Episodes started for it.
+    """
+
+    loss: Tensor | None
+    logs: dict[str, float] = field(default_factory=dict)
+    env_steps: int = 0
+    episodes: int = 0
+
+
+class Learner(Protocol):
+    """A learned system on the shared loop."""
+
+    @property
+    def model(self) -> nn.Module:
+        """The network whose parameters the loop optimises."""
+
+    @property
+    def columns(self) -> tuple[str, ...]:
+        """The logged columns, in order."""
+
+    def phase(self, iteration: int, budget: int) -> str:
+        """The name of the training phase at ``iteration`` of ``budget`` (logged; e.g. ``"il+aux"``)."""
+
+    def update(self, iteration: int, phase: str) -> Update:
+        """Collect one batch and return its loss (the loop steps the optimiser)."""
+
+    def config(self) -> dict[str, Any]:
+        """What defines the run (a resumed run must match it)."""
+
+    def state_dict(self) -> dict[str, Any]:
+        """The learner's own state to checkpoint (data cursor, RNG), beside the model's."""
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`state_dict`."""
+
+
+def _format(value: float) -> str:
+    return "nan" if isinstance(value, float) and math.isnan(value) else f"{value:.4f}"
+
+
+def train_loop(
+    learner: Learner, spec: LoopSpec, out: str | Path, *, optimizer: torch.optim.Optimizer | None = None,
+    quiet: bool = False, desc: str = "train",
+) -> dict[str, Any]:  # fmt: skip
+    """Train (or resume) ``learner`` into folder ``out``; returns a summary of the run.
+
+    Args:
+        learner: The system (its model is moved to ``spec.device``).
+        spec: Budget, seed, device.
+        out: Run folder (``checkpoint.pt``, ``log.csv``, ``config.json``).
+        optimizer: Overrides the default AdamW over the model's parameters.
+        quiet: No progress bar.
+        desc: The progress bar's label.
+
+    Raises:
+        ConfigError: If ``out`` holds a checkpoint of another configuration.
+    """
+    folder = Path(out)
+    folder.mkdir(parents=True, exist_ok=True)
+    if spec.threads is not None and spec.device == "cpu":
+        torch.set_num_threads(spec.threads)
+    learner.model.to(spec.device)
+    opt = optimizer or torch.optim.AdamW(learner.model.parameters(), lr=spec.lr, weight_decay=spec.weight_decay)
+    config = {"learner": learner.config(), "loop": asdict(spec)}
+    ckpt = checkpoint_path(folder)
+    state: dict[str, Any] = {"iteration": 0, "elapsed": 0.0, "env_steps": 0, "episodes": 0}
+    if ckpt.is_file():
+        saved = read_checkpoint(ckpt, device=spec.device)
+        if saved.get("run") != _comparable(config):
+            saved_at = folder / "config.json"
+            raise ConfigError("config", "differs from the checkpoint's",
+                              fix=f"use a new --out, or the configuration saved in {saved_at}")  # fmt: skip
+        learner.model.load_state_dict(saved["model"])
+        opt.load_state_dict(saved["optimizer"])
+        learner.load_state_dict(saved["learner"])
+        _set_rng(saved["rng"])
+        state = saved["state"]
+    (folder / "config.json").write_text(json.dumps(config, indent=2, default=str))
+    log_path = folder / "log.csv"
+    new_log = state["iteration"] == 0 or not log_path.is_file()
+    columns = list(BASE_COLUMNS) + list(learner.columns)
+    cap = None if spec.minutes is None else spec.minutes * 60.0
+    bar = tqdm(total=spec.iterations, initial=state["iteration"], disable=quiet, desc=desc, unit="it")
+    with log_path.open("w" if new_log else "a", newline="") as fh:
+        writer = csv.writer(fh)
+        if new_log:
+            writer.writerow(columns)
+        start_elapsed, t0 = state["elapsed"], time.perf_counter()
+        end = spec.iterations if spec.pause_at is None else min(spec.iterations, spec.pause_at)
+        while state["iteration"] < end:
+            if cap is not None and start_elapsed + time.perf_counter() - t0 >= cap:
+                break
+            phase = learner.phase(state["iteration"], spec.iterations)
+            update = learner.update(state["iteration"], phase)
+            loss = float("nan")
+            if update.loss is not None:
+                opt.zero_grad()
+                update.loss.backward()  # type: ignore[no-untyped-call]
+                if spec.clip is not None:
+                    torch.nn.utils.clip_grad_norm_(learner.model.parameters(), spec.clip)
+                opt.step()
+                loss = float(update.loss.detach())
+            state["iteration"] += 1
+            state["elapsed"] = start_elapsed + time.perf_counter() - t0
+            state["env_steps"] += update.env_steps
+            state["episodes"] += update.episodes
+            row = [state["iteration"], phase, f"{state['elapsed']:.2f}", state["env_steps"], state["episodes"],
+                   _format(loss), *[_format(update.logs.get(c, float("nan"))) for c in learner.columns]]  # fmt: skip
+            writer.writerow(row)
+            bar.update(1)
+            bar.set_postfix(loss=f"{loss:.3f}", refresh=False)
+            if state["iteration"] % spec.checkpoint_every == 0:
+                fh.flush()
+                _checkpoint(ckpt, learner, opt, config, state)
+    bar.close()
+    _checkpoint(ckpt, learner, opt, config, state)
+    return {"iterations": state["iteration"], "elapsed_s": state["elapsed"], "env_steps": state["env_steps"],
+            "episodes": state["episodes"], "checkpoint": str(ckpt)}  # fmt: skip
+
+
+def _comparable(config: dict[str, Any]) -> dict[str, Any]:
+    """The configuration a resumed run must repeat (the budget and the cap may grow)."""
+    free = ("iterations", "minutes", "checkpoint_every", "pause_at")
+    loop = {k: v for k, v in config["loop"].items() if k not in free}
+    return json.loads(json.dumps({"learner": config["learner"], "loop": loop}, default=str))  # type: ignore[no-any-return]
+
+
+def _rng_state() -> dict[str, Any]:
+    legacy = np.random.get_state()  # noqa: NPY002  (the global generator third-party code may draw from)
+    out: dict[str, Any] = {"torch": torch.get_rng_state(), "python": random.getstate(), "numpy": legacy}
+    if torch.cuda.is_available():
+        out["cuda"] = torch.cuda.get_rng_state_all()
+    return out
+
+
+def _set_rng(state: dict[str, Any]) -> None:
+    torch.set_rng_state(state["torch"])
+    random.setstate(state["python"])
+    np.random.set_state(state["numpy"])  # noqa: NPY002
+    if "cuda" in state and torch.cuda.is_available():
+        torch.cuda.set_rng_state_all(state["cuda"])
+
+
+def _checkpoint(
+    path: Path, learner: Learner, opt: torch.optim.Optimizer, config: dict[str, Any], state: dict[str, Any]
+) -> None:
+    save_checkpoint(path, {"model": learner.model.state_dict(), "optimizer": opt.state_dict(),
+                           "config": config["learner"].get("model", {}), "run": _comparable(config),
+                           "learner": learner.state_dict(), "state": dict(state), "rng": _rng_state()})  # fmt: skip
+
+
+@dataclass
+class EpisodeTrace:
+    """One episode of a batched rollout: what each decision produced, the rewards, the final info.
+
+    Attributes:
+        episode: The episode index; ``seed`` its reset seed.
+        decisions: ``(step record, row)`` per step: the decision's batched record and this episode's row in it.
+        rewards: The environment's reward after each step.
+        final: The last ``info`` (``info["episode"]`` is the :class:`~kgnav.contract.EpisodeRecord`).
+    """
+
+    episode: int
+    seed: int
+    decisions: list[tuple[Any, int]] = field(default_factory=list)
+    rewards: list[float] = field(default_factory=list)
+    final: dict[str, Any] = field(default_factory=dict)
+
+
+Decide = Callable[[list[int], list[Any], list[dict[str, Any]]], tuple[list[int], Any]]
+
+
+def run_episodes(
+    venv: Any, episodes: Sequence[tuple[int, int]], start: Callable[[int, Any, dict[str, Any]], None], decide: Decide
+) -> tuple[list[EpisodeTrace], int]:
+    """Run a batch of ``(episode, seed)`` in lock-step to their ends; returns the traces and the env steps.
+
+    Args:
+        venv: A :class:`~kgnav.envs.vector.NavVectorEnv` with at least ``len(episodes)`` sub-environments.
+        episodes: What to run.
+        start: ``start(slot, observation, info)`` at each episode's reset (the agent's ``reset``).
+        decide: ``decide(slots, observations, infos) -> (actions, record)``: one batched decision for the
+            running episodes; ``record`` is kept with each episode's row.
+    """
+    obs, infos = venv.begin(episodes)
+    traces = [EpisodeTrace(int(e), int(s)) for e, s in episodes]
+    for slot, (o, info) in enumerate(zip(obs, infos, strict=True)):
+        start(slot, o, info)
+    running = list(range(len(episodes)))
+    current_obs, current_info = list(obs), list(infos)
+    steps = 0
+    while running:
+        actions, record = decide(running, [current_obs[i] for i in running], [current_info[i] for i in running])
+        results = venv.advance(running, actions)
+        steps += len(running)
+        still = []
+        for row, (slot, (o, reward, term, trunc, info)) in enumerate(zip(running, results, strict=True)):
+            trace = traces[slot]
+            trace.decisions.append((record, row))
+            trace.rewards.append(reward)
+            current_obs[slot], current_info[slot] = o, info
+            if term or trunc:
+                trace.final = info
+            else:
+                still.append(slot)
+        running = still
+    return traces, steps
