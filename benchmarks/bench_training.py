@@ -7,8 +7,9 @@ Side by side in one run, on procedural houses, full AZHP at D_h = 128 (the CPU d
    of one episode: ``TrainSpec(lockstep=1)``, what ``kgnav train azhp`` did before the engine) against the
    batched loop (8 and 64 episodes per update in lock-step, one forward per step for the batch).
    Target: batched ≥ 10× sequential (84-90 steps/s before the engine).
-2. Batched rollout without backward (evaluation: ``torch.no_grad``, arg-max), 64 episodes in lock-step.
-   Target: ≥ 3,000 steps/s.
+2. Batched rollout without backward (evaluation: ``torch.no_grad``, arg-max), 64 episodes in lock-step,
+   a slot whose episode ends starting the next (:func:`kgnav.train.loop.stream_episodes`), after a warm-up
+   pass. Target: ≥ 3,000 steps/s.
 3. The batched forward of one learned AZHP decision (features, navigator, SSM, SZP + GZS where zones
    switch, grounding) at B = 64: median ms per call and per episode. Target: ≤ 1 ms per episode.
 
@@ -33,7 +34,7 @@ from kgnav.envs.vector import NavVectorEnv
 from kgnav.nn.azhp import AZHPConfig, AZHPModel
 from kgnav.planners.azhp import AZHPAgent
 from kgnav.train.azhp import TrainSpec, train
-from kgnav.train.loop import run_episodes
+from kgnav.train.loop import stream_episodes
 
 HOUSES = {"seed": 0, "episodes": 2000, "per_house": 10}
 
@@ -74,14 +75,14 @@ def rollout(batch: int, rounds: int, threads: int) -> tuple[list[object], list[f
         sizes.append(len(slots))
         return out
 
-    steps, t0 = 0, time.perf_counter()
     with torch.no_grad():
-        for r in range(rounds):
-            episodes = [(r * batch + i, r * batch + i) for i in range(batch)]
-            _, n = run_episodes(venv, episodes, start, decide)
-            steps += n
+        stream_episodes(venv, [(i, i) for i in range(batch)], start, decide)  # warm-up: houses, tables, kernels
+        calls.clear()
+        sizes.clear()
+        t0 = time.perf_counter()
+        _, steps = stream_episodes(venv, [(i, i) for i in range(rounds * batch)], start, decide)
     elapsed = time.perf_counter() - t0
-    full = [c for c, s in zip(calls, sizes, strict=True) if s == batch]  # calls with every episode running
+    full = [c for c, s in zip(calls, sizes, strict=True) if s == batch]  # calls with every slot busy
     row = [batch, rounds * batch, steps, f"{elapsed:.2f}", f"{steps / elapsed:,.0f}"]
     return row, full
 
@@ -89,7 +90,7 @@ def rollout(batch: int, rounds: int, threads: int) -> tuple[list[object], list[f
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--iterations", type=int, default=6, help="updates per training variant")
-    p.add_argument("--rounds", type=int, default=4, help="batches of 64 episodes for the rollout")
+    p.add_argument("--rounds", type=int, default=8, help="the rollout runs rounds x 64 episodes, slots kept busy")
     p.add_argument("--threads", type=int, default=1, help="torch threads (the machine has 2 cores)")
     args = p.parse_args()
     torch.set_num_threads(args.threads)

@@ -177,6 +177,11 @@ class NavVectorEnv(VectorEnv[Any, Any, Any]):
         n = len(episodes)
         return self._obs[:n], self.infos[:n]
 
+    def restart(self, slot: int, episode: int, seed: int) -> tuple[Any, dict[str, Any]]:
+        """Start ``(episode, seed)`` in sub-environment ``slot`` (one whose episode ended)."""
+        self._obs[slot], self.infos[slot] = self._start(slot, seed, episode)
+        return self._obs[slot], self.infos[slot]
+
     def advance(
         self, slots: Sequence[int], actions: Sequence[int]
     ) -> list[tuple[Any, float, bool, bool, dict[str, Any]]]:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import torch
+import torch.nn.functional as F
 from torch import Tensor, nn
 
 
@@ -42,11 +43,18 @@ class ZoneNavigator(nn.Module):
         self.stop = nn.Sequential(nn.Linear(2 * dim, dim), nn.ReLU(), nn.Linear(dim, 1))
 
     def encode(self, nodes: Tensor, node_mask: Tensor, tokens: Tensor, token_mask: Tensor) -> Tensor:
-        """Nodes after the cross-attention layers (the features SZP, GZS and SSM read)."""
-        h = nodes
+        """Nodes after the cross-attention layers (the features SZP, GZS and SSM read).
+
+        The layers' projections and feed-forward blocks run on the real nodes only (:func:`packed_layer`);
+        padded positions come out as zeros.
+        """
+        index = node_mask.nonzero(as_tuple=True)
+        h = nodes[index]
         for layer in self.layers:
-            h = layer(h, tokens, tgt_key_padding_mask=~node_mask, memory_key_padding_mask=~token_mask)
-        return h
+            h = packed_layer(layer, h, index, node_mask, tokens, token_mask)  # type: ignore[arg-type]
+        out = nodes.new_zeros(nodes.shape)
+        out[index] = h
+        return out
 
     def logits(self, h: Tensor, sentence: Tensor, current: Tensor, allowed: Tensor) -> Tensor:
         """Node scores (−inf where not allowed) and the stop score, ``(B, N + 1)``."""
@@ -61,3 +69,45 @@ class ZoneNavigator(nn.Module):
         h = self.encode(nodes, node_mask, tokens, token_mask)
         sentence = (tokens * token_mask[..., None]).sum(1) / token_mask.sum(1, keepdim=True).clamp(min=1)
         return h, self.logits(h, sentence, current, allowed & node_mask)
+
+
+def _heads(x: Tensor, heads: int) -> Tensor:
+    """``(B, N, D)`` -> ``(B, H, N, D / H)``."""
+    b, n, d = x.shape
+    return x.view(b, n, heads, d // heads).transpose(1, 2)
+
+
+def packed_layer(
+    layer: nn.TransformerDecoderLayer, x: Tensor, index: tuple[Tensor, Tensor], mask: Tensor, memory: Tensor,
+    memory_mask: Tensor,
+) -> Tensor:  # fmt: skip
+    """One post-norm ``nn.TransformerDecoderLayer`` (ReLU, no dropout) on packed nodes, with its own weights.
+
+    The same function as ``layer(x_padded, memory, tgt_key_padding_mask=~mask,
+    memory_key_padding_mask=~memory_mask)`` at the real nodes (tested), but the linear maps — nearly all of
+    the work — run on the ``T`` real nodes instead of ``B × N`` padded slots (a third of a batch's slots are
+    padding on houses); only the attention itself is padded.
+
+    Shapes:
+        x: ``(T, D)`` real nodes, ``index`` their (row, position) in the ``(B, N)`` ``mask``;
+        memory: ``(B, L, D)``; memory_mask: ``(B, L)``; output: ``(T, D)``
+    """
+    sa, ca = layer.self_attn, layer.multihead_attn
+    heads, (b, n), d = sa.num_heads, mask.shape, x.shape[-1]
+    qkv = F.linear(x, sa.in_proj_weight, sa.in_proj_bias)
+    padded = x.new_zeros(b, n, 3 * d)
+    padded[index] = qkv
+    q, k, v = (_heads(padded[..., j * d : (j + 1) * d], heads) for j in range(3))
+    attn = F.scaled_dot_product_attention(q, k, v, attn_mask=mask[:, None, None, :])
+    y = attn.transpose(1, 2).reshape(b, n, d)[index]
+    x = layer.norm1(x + sa.out_proj(y))
+    wq, wk, wv = ca.in_proj_weight[:d], ca.in_proj_weight[d : 2 * d], ca.in_proj_weight[2 * d :]
+    bias = ca.in_proj_bias
+    bq, bk, bv = (None, None, None) if bias is None else (bias[:d], bias[d : 2 * d], bias[2 * d :])
+    queries = x.new_zeros(b, n, d)
+    queries[index] = F.linear(x, wq, bq)
+    keys, values = F.linear(memory, wk, bk), F.linear(memory, wv, bv)
+    attn = F.scaled_dot_product_attention(_heads(queries, heads), _heads(keys, heads), _heads(values, heads),
+                                          attn_mask=memory_mask[:, None, None, :])  # fmt: skip
+    x = layer.norm2(x + ca.out_proj(attn.transpose(1, 2).reshape(b, n, d)[index]))
+    return layer.norm3(x + layer.linear2(F.relu(layer.linear1(x))))  # type: ignore[no-any-return]

@@ -82,6 +82,13 @@ class AZHPStep:
     zs: list[tuple[Tensor, int]] = field(default_factory=list)
     ssm: list[tuple[Tensor, float]] = field(default_factory=list)
     og: list[tuple[Tensor, int]] = field(default_factory=list)
+    _log_probs: Tensor | None = None
+
+    def log_probs(self) -> Tensor:
+        """``(b, N + 1)`` log π^L of the acting policy (computed once)."""
+        if self._log_probs is None:
+            self._log_probs = torch.log_softmax(self.logits, dim=1)
+        return self._log_probs
 
 
 class _Episode:
@@ -97,15 +104,25 @@ class _Episode:
         self.match = np.zeros(n, np.float32)
         self.visit_order: list[int] = []
         self.order = np.zeros(n, np.float32)  # (position in the visit order + 1) / 15, 0 if unvisited
-        self.zone: set[int] | None = None
-        self.zone_core: set[int] = set()
+        self.zone_mask: NDArray[np.bool_] | None = None  # the current zone (None before the first partition)
+        self.core_mask = np.zeros(n, bool)  # its members when it was selected
+        self.known_mask = np.zeros(n, bool)  # the nodes of G_t at the last decision
         self.zone_steps = 0
         self.zones_history: list[dict[int, int]] = []  # node -> zone at each partition (for pictures)
         self.partition_steps: list[int] = []  # trajectory length when each partition was made
-        self.known: set[int] = set()
         self.labels = np.zeros(0, np.int64)
         self.signal: TeacherSignal | None = None
         self.hops = 0
+
+    @property
+    def zone(self) -> set[int] | None:
+        """The current zone's nodes (None before the first partition)."""
+        return None if self.zone_mask is None else set(np.flatnonzero(self.zone_mask).tolist())
+
+    @property
+    def zone_core(self) -> set[int]:
+        """The current zone's members when it was selected."""
+        return set(np.flatnonzero(self.core_mask).tolist())
 
 
 class AZHPAgent:
@@ -193,9 +210,10 @@ class AZHPAgent:
             mask[r, :k] = True
             current[r] = int(np.searchsorted(nodes, node))
         dev = self.device
-        xyz = torch.from_numpy(pos).to(dev)
-        return {"graphs": graphs, "feats": torch.from_numpy(feats).to(dev), "dist": torch.cdist(xyz, xyz), "n": n,
-                "mask": torch.from_numpy(mask).to(dev), "current": torch.from_numpy(current).to(dev)}  # fmt: skip
+        dist = np.sqrt(((pos[:, :, None, :] - pos[:, None, :, :]) ** 2).sum(-1))  # (b, N, N) metres
+        return {"graphs": graphs, "feats": torch.from_numpy(feats).to(dev), "dist": torch.from_numpy(dist).to(dev),
+                "dist_np": dist, "n": n, "mask": torch.from_numpy(mask).to(dev), "mask_np": mask,
+                "current": torch.from_numpy(current).to(dev), "current_np": current}  # fmt: skip
 
     def _instructions(self, slots: Sequence[int]) -> tuple[Tensor, Tensor, Tensor]:
         eps = [self.episodes[s] for s in slots]
@@ -291,123 +309,130 @@ class AZHPAgent:
         teacher: Tensor,
     ) -> tuple[Tensor, list[int | None]]:  # fmt: skip
         """The allowed-node masks (zones), and per row a forced move to a new zone's centre (or None)."""
-        mask, current = batch["mask"], batch["current"]
-        graphs = batch["graphs"]
-        b = len(graphs)
-        rows = torch.arange(b, device=self.device)
-        explored = mask.clone()
-        explored[rows, current] = False
+        graphs, current = batch["graphs"], batch["current"]
+        b, n = len(graphs), batch["n"]
+        explored = batch["mask_np"].copy()
+        explored[np.arange(b), batch["current_np"]] = False
         forced: list[int | None] = [None] * b
         parts = self.cfg.parts
         if not parts["zones"]:
-            return explored, forced
+            return torch.from_numpy(explored).to(self.device), forced
+        rows = torch.arange(b, device=self.device)
         switch_logit = self.model.ssm.logit(sentence, h[rows, current])
+        switch_prob = torch.sigmoid(switch_logit).tolist()
+        labels = teacher.tolist()
         switching = []
         for r, (ep, _, nodes) in enumerate(graphs):
-            if ep.zone is not None:
-                ep.zone.update(int(v) for v in nodes.tolist() if int(v) not in ep.known)
-                if learn and parts["switch"] == "ssm" and int(teacher[r]) != IGNORE:
-                    members = ep.zone_core if self.cfg.ssm_label == "core" else ep.zone
-                    t = int(teacher[r])
-                    outside = float(t < len(nodes) and int(nodes[t]) not in members)
+            if ep.zone_mask is not None:
+                ep.zone_mask[nodes[~ep.known_mask[nodes]]] = True  # newly seen nodes join the current zone
+                if learn and parts["switch"] == "ssm" and labels[r] != IGNORE:
+                    members = ep.core_mask if self.cfg.ssm_label == "core" else ep.zone_mask
+                    t = labels[r]
+                    outside = float(t < len(nodes) and not members[nodes[t]])
                     step.ssm.append((switch_logit[r], outside))
-            if self._switch(ep, switch_logit[r]):
+            if self._switch(ep, switch_prob[r]):
                 switching.append(r)
         if switching:
-            centres = self._new_subgoals(batch, h, sentence, switching, step, learn, aux, mode, teacher)
+            centres = self._new_subgoals(batch, h, sentence, switching, step, learn, aux, mode, labels)
             for r, centre in zip(switching, centres, strict=True):
-                if self.cfg.move_to_centre and centre != int(current[r]):
+                if self.cfg.move_to_centre and centre != int(batch["current_np"][r]):
                     forced[r] = centre
-        allowed = torch.zeros_like(mask)
+        allowed = np.zeros((b, n), bool)
         for r, (ep, _, nodes) in enumerate(graphs):
-            zone = ep.zone or set()
-            member = torch.tensor([int(v) in zone for v in nodes.tolist()], dtype=torch.bool, device=self.device)
-            allowed[r, : len(nodes)] = member
-            allowed[r] &= explored[r]
-            if not bool(allowed[r].any()):
-                allowed[r] = explored[r]
+            assert ep.zone_mask is not None
+            row = allowed[r]
+            row[: len(nodes)] = ep.zone_mask[nodes]
+            row &= explored[r]
+            if not row.any():
+                row[:] = explored[r]
                 ep.zone_steps = self.cfg.switch_every  # the zone is exhausted: switch next time
-            ep.known = set(int(v) for v in nodes.tolist())
-        return allowed, forced
+            ep.known_mask[nodes] = True
+        return torch.from_numpy(allowed).to(self.device), forced
 
-    def _switch(self, ep: _Episode, switch_logit: Tensor) -> bool:
-        if ep.zone is None:
+    def _switch(self, ep: _Episode, switch_prob: float) -> bool:
+        if ep.zone_mask is None:
             return True
         if self.cfg.parts["switch"] == "ssm":
-            return bool(torch.sigmoid(switch_logit) >= self.cfg.thr_s) or ep.zone_steps >= 4 * self.cfg.switch_every
+            return switch_prob >= self.cfg.thr_s or ep.zone_steps >= 4 * self.cfg.switch_every
         return ep.zone_steps >= self.cfg.switch_every
 
     def _new_subgoals(
         self, batch: dict[str, Any], h: Tensor, sentence: Tensor, rows: list[int], step: AZHPStep, learn: bool,
-        aux: bool, mode: Mode, teacher: Tensor,
+        aux: bool, mode: Mode, labels: list[int],
     ) -> list[int]:  # fmt: skip
-        """High-level actions for ``rows``: partition G_t, select a zone; returns each selected centre."""
+        """High-level actions for ``rows``, batched: partition G_t, select a zone; returns each selected centre."""
         graphs, dist, mask = batch["graphs"], batch["dist"], batch["mask"]
-        index = torch.tensor(rows, device=self.device)
+        dev, s, n = self.device, len(rows), batch["n"]
+        index = torch.tensor(rows, device=dev)
+        dist_np = batch["dist_np"]
         n_z, heur = [], []
         for r in rows:
             ep, _, nodes = graphs[r]
             k = len(nodes)
             n_z.append(zone_number(len(ep.visit_order), self.cfg.ratio))
-            pos_of = {int(v): j for j, v in enumerate(nodes.tolist())}
-            visits = [pos_of[v] for v in ep.visit_order if v in pos_of]
-            heur.append(heuristic_partition(dist[r, :k, :k].detach().cpu().numpy(), visits, n_z[-1]))
-        learned = self.cfg.parts["partition"] == "learned"
-        if learned:
-            part = self.model.szp(h[index], dist[index], mask[index], torch.tensor(n_z, device=self.device))
-        out = []
-        for j, r in enumerate(rows):
-            ep, _, nodes = graphs[r]
-            k = len(nodes)
-            if learned:
-                centres = part.centres[j][part.centres[j] >= 0]
-                assign = part.assign[j, :k]
-                zone_feats = part.zones[j, centres]
-                if learn and aux:  # L_zp (eq. 12) on the eq. 11 labels
-                    hc, hl = (torch.from_numpy(a).to(self.device) for a in heur[j])
-                    probs, _ = centre_probs(part.scores[j : j + 1, :k, :k], hc[None], dist[r : r + 1, :k, :k])
-                    step.zp_logp.append(torch.log(probs[0, torch.arange(k, device=self.device), hl].clamp(min=1e-8)))
-            else:
-                centres = torch.from_numpy(heur[j][0]).to(self.device)
-                assign = torch.from_numpy(heur[j][1]).to(self.device)
-                zone_feats = torch.stack([h[r, :k][assign == c].mean(0) for c in range(len(centres))])
-            out.append(self._select(ep, nodes, r, centres, assign, zone_feats, h, mask, sentence, step, learn, aux,
-                                    mode, teacher))  # fmt: skip
-        return out
+            visits = np.searchsorted(nodes, ep.visit_order).tolist()  # every visited node lies in G_t
+            heur.append(heuristic_partition(dist_np[r, :k, :k], visits, n_z[-1]))
+        width = max(len(c) for c, _ in heur)
+        heur_centres = np.full((s, width), -1, np.int64)
+        heur_labels = np.zeros((s, n), np.int64)
+        for j, (c, lab) in enumerate(heur):
+            heur_centres[j, : len(c)] = c
+            heur_labels[j, : len(lab)] = lab
+        hc, hl = torch.from_numpy(heur_centres).to(dev), torch.from_numpy(heur_labels).to(dev)
+        hs, ms = h[index], mask[index]
+        if self.cfg.parts["partition"] == "learned":
+            part = self.model.szp(hs, dist[index], ms, torch.tensor(n_z, device=dev))
+            centres, assign = part.centres, part.assign
+            zones = torch.gather(part.zones, 1, centres.clamp(min=0)[..., None].expand(-1, -1, hs.shape[-1]))
+            if learn and aux:  # L_zp (eq. 12) on the eq. 11 labels
+                probs, _ = centre_probs(part.scores, hc, dist[index])
+                logp = torch.log(probs.gather(2, hl[..., None]).squeeze(-1).clamp(min=1e-8))
+                step.zp_logp += [logp[j, : len(graphs[r][2])] for j, r in enumerate(rows)]
+        else:
+            centres, assign = hc, hl
+            one_hot = F.one_hot(hl, width).float() * ms[..., None]  # (s, N, K): each node's eq. 11 zone
+            zones = (one_hot.transpose(1, 2) @ hs) / one_hot.sum(1)[..., None].clamp(min=1)
+        valid = centres >= 0
+        if self.cfg.parts["select"] == "learned":
+            scores = self.model.gzs(sentence[index], zones, valid)
+        else:  # heuristic: the zone whose mean feature is closest to the instruction's
+            scores = F.cosine_similarity(zones, sentence[index][:, None, :], dim=-1).detach().masked_fill(~valid, -2.0)
+        return self._select(batch, rows, centres, assign, scores, h, sentence, step, learn, aux, mode, labels)
 
     def _select(
-        self, ep: _Episode, nodes: NDArray[np.int64], r: int, centres: Tensor, assign: Tensor, zone_feats: Tensor,
-        h: Tensor, mask: Tensor, sentence: Tensor, step: AZHPStep, learn: bool, aux: bool, mode: Mode,
-        teacher: Tensor,
-    ) -> int:  # fmt: skip
-        """GZS (or the heuristic) picks one of a row's zones; the zone becomes the episode's."""
+        self, batch: dict[str, Any], rows: list[int], centres: Tensor, assign: Tensor, scores: Tensor, h: Tensor,
+        sentence: Tensor, step: AZHPStep, learn: bool, aux: bool, mode: Mode, labels: list[int],
+    ) -> list[int]:  # fmt: skip
+        """GZS (or the heuristic) picks one zone per row; it becomes the episode's zone. Returns the centres."""
         learned = self.cfg.parts["select"] == "learned"
-        valid = torch.ones(1, len(centres), dtype=torch.bool, device=self.device)
-        if learned:
-            scores = self.model.gzs(sentence[r : r + 1], zone_feats[None], valid)[0]
-        else:  # heuristic: the zone whose mean feature is closest to the instruction's
-            scores = F.cosine_similarity(zone_feats, sentence[r], dim=-1).detach()
         if mode == "sample" and learned:
-            k = int(torch.distributions.Categorical(logits=scores).sample())  # type: ignore[no-untyped-call]
+            picks = torch.distributions.Categorical(logits=scores).sample()  # type: ignore[no-untyped-call]
         else:
-            k = int(scores.argmax())
-        step.high.append(r)
-        if learned:
-            step.logp_high.append(torch.log_softmax(scores, 0)[k])
-        step.value_high.append(self.model.value(self.model.value_high, h[r : r + 1], mask[r : r + 1],
-                                                sentence[r : r + 1])[0])  # fmt: skip
-        t = int(teacher[r])
-        if learn and aux and learned and t != IGNORE and t < len(nodes):  # L_zs (eq. 13)
-            label = int(assign[t])
-            if label < len(centres):
-                step.zs.append((scores, label))
-        members = torch.nonzero(assign == k).flatten().tolist()
-        ep.zone = {int(nodes[j]) for j in members}
-        ep.zone_core = set(ep.zone)
-        ep.zone_steps = 0
-        ep.zones_history.append({int(v): int(a) for v, a in zip(nodes.tolist(), assign.tolist(), strict=True)})
-        ep.partition_steps.append(ep.hops + 1)
-        return int(centres[k])
+            picks = scores.argmax(dim=1)
+        index = torch.tensor(rows, device=self.device)
+        value_high = self.model.value(self.model.value_high, h[index], batch["mask"][index], sentence[index])
+        logp_high = torch.log_softmax(scores, 1).gather(1, picks[:, None]).squeeze(1) if learned else None
+        picks_l, centres_np, assign_np = picks.tolist(), centres.cpu().numpy(), assign.cpu().numpy()
+        out = []
+        for j, r in enumerate(rows):
+            ep, _, nodes = batch["graphs"][r]
+            k, pick, t = len(nodes), picks_l[j], labels[r]
+            step.high.append(r)
+            step.value_high.append(value_high[j])
+            if logp_high is not None:
+                step.logp_high.append(logp_high[j])
+            zone_of = assign_np[j, :k]
+            count = int((centres_np[j] >= 0).sum())
+            if learn and aux and learned and t != IGNORE and t < k and int(zone_of[t]) < count:  # L_zs (eq. 13)
+                step.zs.append((scores[j, :count], int(zone_of[t])))
+            ep.zone_mask = np.zeros(ep.task.node_actions, bool)
+            ep.zone_mask[nodes[zone_of == pick]] = True
+            ep.core_mask = ep.zone_mask.copy()
+            ep.zone_steps = 0
+            ep.zones_history.append(dict(zip(nodes.tolist(), zone_of.tolist(), strict=True)))
+            ep.partition_steps.append(ep.hops + 1)
+            out.append(int(centres_np[j, pick]))
+        return out
 
     def _ground(self, batch: dict[str, Any], sentence: Tensor, actions: list[int], step: AZHPStep, learn: bool) -> None:
         """Stop actions (-1 so far) become stop naming the best-scoring visible object; L_og's labels."""

@@ -161,7 +161,7 @@ def episode_steps(trace: EpisodeTrace) -> list[dict[str, Any]]:
         item: dict[str, Any] = {"value": step.value[row]}
         c = int(step.choice[row])
         if c != IGNORE:
-            item["logp"] = torch.log_softmax(step.logits[row], 0)[c]
+            item["logp"] = step.log_probs()[row, c]
         if row in step.high:
             k = step.high.index(row)
             item["value_high"] = step.value_high[k]
@@ -261,11 +261,12 @@ class AZHPLearner:
         def decide(slots: list[int], obs: list[Any], infos: list[dict[str, Any]]) -> tuple[list[int], AZHPStep]:
             return agent.act(obs, infos, slots, mode=mode, teacher_forcing=tf, learn=True, aux=aux)
 
-        traces, env_steps = [], 0
+        traces: list[EpisodeTrace] = []
+        env_steps = 0
         for k in range(0, len(episodes), self.lockstep):
-            chunk, steps = run_episodes(self.venv, episodes[k : k + self.lockstep], start, decide)
+            chunk, taken = run_episodes(self.venv, episodes[k : k + self.lockstep], start, decide)
             traces += chunk
-            env_steps += steps
+            env_steps += taken
         steps = list({id(s): s for t in traces for s, _ in t.decisions}.values())
         parts = self._weighted(imitation_losses(steps) | (auxiliary_losses(steps) if aux else {}))
         if not aux:

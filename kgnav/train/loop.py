@@ -36,7 +36,7 @@ from tqdm.auto import tqdm
 from kgnav.errors import ConfigError
 from kgnav.nn.checkpoint import checkpoint_path, read_checkpoint, save_checkpoint
 
-__all__ = ["EpisodeTrace", "Learner", "LoopSpec", "Update", "run_episodes", "train_loop"]
+__all__ = ["EpisodeTrace", "Learner", "LoopSpec", "Update", "run_episodes", "stream_episodes", "train_loop"]
 
 BASE_COLUMNS = ("iteration", "phase", "elapsed_s", "env_steps", "episodes", "loss")
 
@@ -294,3 +294,43 @@ def run_episodes(
                 still.append(slot)
         running = still
     return traces, steps
+
+
+def stream_episodes(
+    venv: Any, episodes: Sequence[tuple[int, int]], start: Callable[[int, Any, dict[str, Any]], None], decide: Decide
+) -> tuple[list[dict[str, Any]], int]:
+    """Run many ``(episode, seed)`` with every sub-environment kept busy.
+
+    A slot whose episode ends starts the next one in the same step (evaluation rollouts, where no update
+    waits for whole batches).
+
+    Returns the final ``info`` of each episode, in the order of ``episodes``, and the environment steps.
+    """
+    queue = list(enumerate(episodes))[::-1]
+    finals: list[dict[str, Any]] = [{} for _ in episodes]
+    first = [queue.pop() for _ in range(min(venv.num_envs, len(queue)))]
+    obs, infos = venv.begin([e for _, e in first])
+    owner = [k for k, _ in first]  # which episode each slot runs
+    current_obs, current_info = list(obs), list(infos)
+    for slot in range(len(first)):
+        start(slot, current_obs[slot], current_info[slot])
+    running, steps = list(range(len(first))), 0
+    while running:
+        actions, _ = decide(running, [current_obs[i] for i in running], [current_info[i] for i in running])
+        results = venv.advance(running, actions)
+        steps += len(running)
+        still = []
+        for slot, (o, _, term, trunc, info) in zip(running, results, strict=True):
+            current_obs[slot], current_info[slot] = o, info
+            if not (term or trunc):
+                still.append(slot)
+                continue
+            finals[owner[slot]] = info
+            if queue:
+                k, (episode, seed) = queue.pop()
+                owner[slot] = k
+                current_obs[slot], current_info[slot] = venv.restart(slot, episode, seed)
+                start(slot, current_obs[slot], current_info[slot])
+                still.append(slot)
+        running = still
+    return finals, steps

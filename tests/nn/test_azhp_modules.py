@@ -121,3 +121,20 @@ def test_config_checks() -> None:
         AZHPConfig(variant="deluxe")
     with pytest.raises(ConfigError, match="thr_s"):
         AZHPConfig(thr_s=2.0)
+
+
+def test_packed_layers_equal_the_padded_decoder_layers() -> None:
+    """The navigator runs its projections on real nodes only; the result equals the padded layers'."""
+    from kgnav.nn.navigator import ZoneNavigator
+
+    torch.manual_seed(0)
+    nav = ZoneNavigator(32, 2, 4).eval()
+    x = torch.randn(5, 9, 32)
+    mask = torch.arange(9)[None] < torch.tensor([9, 3, 5, 1, 7])[:, None]
+    tokens = torch.randn(5, 6, 32)
+    token_mask = torch.arange(6)[None] < torch.tensor([6, 2, 4, 1, 5])[:, None]
+    ref = x
+    for layer in nav.layers:
+        ref = layer(ref, tokens, tgt_key_padding_mask=~mask, memory_key_padding_mask=~token_mask)
+    got = nav.encode(x, mask, tokens, token_mask)
+    assert torch.allclose(ref[mask], got[mask], atol=1e-5) and (got[~mask] == 0).all()
