@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 from typing import Any
 
@@ -46,14 +47,18 @@ def format_table(summary: dict[str, float | int]) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Load, score, print."""
-    from kgnav.datasets.vln import load_annotations, load_objects, load_predictions
+    from kgnav.datasets.vln import PendingPredictions, load_annotations, load_objects
     from kgnav.eval.scoring import evaluate
     from kgnav.graph.mp3d import MatterportScans
 
+    pending = PendingPredictions(args.predictions)  # read in a second process while this one loads the rest
     scans = MatterportScans(args.connectivity)
     objects = load_objects(args.objects) if args.objects else None
     episodes = load_annotations(args.annotations, objects=objects, task=args.task)
-    predictions = load_predictions(args.predictions)
+    for scan in sorted({e.scan for e in episodes} & set(scans)):
+        scans[scan].distances  # noqa: B018  (all-pairs distances, computed while the predictions are read)
+    predictions = pending.result()
+    gc.freeze()  # the parsed inputs live to the end: later collections need not walk their millions of objects
     result = evaluate(scans, episodes, predictions, strict=args.strict, spl_variant=args.spl, source=args.predictions)
     if args.json:
         print(json.dumps(result.summary))

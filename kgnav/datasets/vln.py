@@ -16,11 +16,13 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from itertools import accumulate, chain
+from operator import itemgetter
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 from kgnav.errors import ConfigError, DataFormatError, PredictionError
-from kgnav.graph.mp3d import read_json
+from kgnav.graph.mp3d import paused_gc, read_json
 
 __all__ = [
     "Episode",
@@ -172,8 +174,9 @@ def parse_annotations(
             fix="REVERIE goals need object placements: pass --objects REVERIE_objects_by_viewpoint.json",
         )
     episodes: list[Episode] = []
-    for k, rec in enumerate(records):
-        episodes.extend(_episodes_of(rec, k, task, objects, source))
+    with paused_gc():
+        for k, rec in enumerate(records):
+            episodes.extend(_episodes_of(rec, k, task, objects, source))
     return episodes
 
 
@@ -188,7 +191,7 @@ def _episodes_of(rec: object, k: int, task: Task, objects: ObjectIndex | None, s
         raise DataFormatError(f"expected an object, got {type(rec).__name__}", source=source, record=k)
     scan = str(_field(rec, "scan", k, source))
     path = _field(rec, "path", k, source)
-    if not (isinstance(path, list) and path and all(isinstance(v, str) for v in path)):
+    if not (isinstance(path, list) and path and set(map(type, path)) == {str}):
         raise DataFormatError(f"'path' is {path!r}, not a non-empty list of viewpoint ids", source=source, record=k)
     instructions = _field(rec, "instructions", k, source)
     if not isinstance(instructions, list):
@@ -211,20 +214,36 @@ def _episodes_of(rec: object, k: int, task: Task, objects: ObjectIndex | None, s
         base = str(_field(rec, "path_id", k, source))
         goals = (path[-1],)
     distance = rec.get("distance")
+    steps, heading = tuple(path), float(rec.get("heading", 0.0))
+    length = float(distance) if isinstance(distance, int | float) else None
     return [
-        Episode(
-            instr_id=f"{base}_{j}",
-            scan=scan,
-            path=tuple(path),
-            instruction=str(text),
-            heading=float(rec.get("heading", 0.0)),
-            task=task,
-            goal_viewpoints=goals,
-            obj_id=obj_id,
-            distance=float(distance) if isinstance(distance, int | float) else None,
-        )
+        Episode(f"{base}_{j}", scan, steps, str(text), heading, task, goals, obj_id, length)
         for j, text in enumerate(instructions)
     ]
+
+
+_NUMBERS = frozenset({int, float})
+_FIRST, _SECOND, _THIRD = itemgetter(0), itemgetter(1), itemgetter(2)
+
+
+def _official(raw: list[Any]) -> tuple[str, ...] | None:
+    """The viewpoints of a trajectory in the two plain formats, checked in C loops; None for anything else.
+
+    ``[[viewpoint, heading, elevation], ...]`` or ``[viewpoint, ...]``; every other shape (and every
+    error) goes through :func:`parse_trajectory`'s step-by-step reading.
+    """
+    kinds = set(map(type, raw))
+    if kinds == {str}:
+        return tuple(raw)
+    if kinds != {list} or set(map(len, raw)) != {3}:
+        return None
+    ids = tuple(map(_FIRST, raw))
+    if (
+        set(map(type, ids)) == {str}
+        and set(map(type, map(_SECOND, raw))) | set(map(type, map(_THIRD, raw))) <= _NUMBERS
+    ):
+        return ids
+    return None
 
 
 def parse_trajectory(raw: object, *, instr_id: str, source: str | None = None) -> tuple[str, ...]:
@@ -238,6 +257,9 @@ def parse_trajectory(raw: object, *, instr_id: str, source: str | None = None) -
     """
     if not isinstance(raw, list) or not raw:
         raise PredictionError("'trajectory' must be a non-empty list", source=source, instr_id=instr_id)
+    fast = _official(raw)
+    if fast is not None:
+        return fast
     out: list[str] = []
     for step, item in enumerate(raw):
         if isinstance(item, str):
@@ -270,8 +292,14 @@ def parse_predictions(records: object, source: str | None = None) -> list[Predic
     """Predictions from parsed JSON; duplicate instr_ids are an error (one answer per instruction)."""
     if not isinstance(records, list):
         raise PredictionError("expected a JSON array of {instr_id, trajectory} objects", source=source)
+    with paused_gc():
+        return _predictions(records, source)
+
+
+def _predictions(records: list[Any], source: str | None) -> list[Prediction]:
     seen: set[str] = set()
     out = []
+    trajectories = _official_all(records)
     for k, rec in enumerate(records):
         if not isinstance(rec, dict) or "instr_id" not in rec or "trajectory" not in rec:
             raise DataFormatError("each prediction needs 'instr_id' and 'trajectory'", source=source, record=k)
@@ -282,11 +310,85 @@ def parse_predictions(records: object, source: str | None = None) -> list[Predic
             )
         seen.add(instr_id)
         objid = rec.get("pred_objid")
-        out.append(
-            Prediction(
-                instr_id,
-                parse_trajectory(rec["trajectory"], instr_id=instr_id, source=source),
-                str(objid) if objid is not None else None,
-            )
-        )
+        trajectory = trajectories[k] if trajectories is not None else None
+        if trajectory is None:
+            trajectory = parse_trajectory(rec["trajectory"], instr_id=instr_id, source=source)
+        out.append(Prediction(instr_id, trajectory, str(objid) if objid is not None else None))
     return out
+
+
+def _official_all(records: list[Any]) -> list[tuple[str, ...]] | None:
+    """Every record's trajectory at once when all are ``[[viewpoint, heading, elevation], ...]`` (C loops)."""
+    try:
+        raws = [rec["trajectory"] for rec in records]
+    except (TypeError, KeyError, IndexError):
+        return None
+    if not raws or set(map(type, raws)) != {list} or not all(raws):
+        return None
+    steps = list(chain.from_iterable(raws))
+    if set(map(type, steps)) != {list} or set(map(len, steps)) != {3}:
+        return None
+    ids = list(map(_FIRST, steps))
+    if (
+        set(map(type, ids)) != {str}
+        or not set(map(type, map(_SECOND, steps))) | set(map(type, map(_THIRD, steps))) <= _NUMBERS
+    ):
+        return None
+    ends = list(accumulate(map(len, raws)))
+    return [tuple(ids[a:b]) for a, b in zip([0, *ends[:-1]], ends, strict=True)]
+
+
+class PendingPredictions:
+    """A predictions file being read in a forked process while this one does other work (``kgnav eval``).
+
+    :meth:`result` returns what :func:`load_predictions` would. The child sends the parsed predictions back
+    packed (their viewpoint ids as one string); where ``fork`` is unavailable, or the child meets anything
+    unusual (a bad file included), the file is read here instead, so errors are the same either way.
+    """
+
+    def __init__(self, path: str | Path) -> None:
+        import multiprocessing as mp
+
+        self.path = Path(path)
+        self._pool: Any = None
+        self._future: Any = None
+        if "fork" in mp.get_all_start_methods():
+            from concurrent.futures import ProcessPoolExecutor
+
+            self._pool = ProcessPoolExecutor(1, mp_context=mp.get_context("fork"))
+            self._future = self._pool.submit(_packed_predictions, str(self.path))
+
+    def result(self) -> list[Prediction]:
+        """The predictions (waits for the child)."""
+        packed = None
+        if self._future is not None:
+            try:
+                packed = self._future.result()
+            finally:
+                self._pool.shutdown()
+                self._future = None
+        if packed is None:
+            return load_predictions(self.path)
+        ids, objids, joined, lengths = packed
+        with paused_gc():
+            steps = joined.split("\n") if joined else []
+            ends = list(accumulate(lengths))
+            return [Prediction(i, tuple(steps[a:b]), o)
+                    for i, o, a, b in zip(ids, objids, [0, *ends[:-1]], ends, strict=True)]  # fmt: skip
+
+
+def _packed_predictions(path: str) -> tuple[list[str], list[str | None], str, list[int]] | None:
+    """Read and check a predictions file; pack it for the trip back (None: let the caller read it)."""
+    try:
+        preds = load_predictions(path)
+    except Exception:  # the caller reads the file again and raises the typed error there
+        return None
+    steps = [v for p in preds for v in p.trajectory]
+    if any("\n" in v for v in steps):
+        return None
+    return (
+        [p.instr_id for p in preds],
+        [p.pred_objid for p in preds],
+        "\n".join(steps),
+        [len(p.trajectory) for p in preds],
+    )

@@ -74,3 +74,26 @@ def test_reverie_zero_view_viewpoints_are_no_goals_on_real_data(vln_dir) -> None
     for e in eps:
         assert not any((e.scan, e.obj_id, vp) in zero for vp in e.goal_viewpoints)
         assert e.path[-1] in e.goal_viewpoints  # every annotated path still ends at a goal
+
+
+def test_predictions_read_in_a_second_process_equal_the_direct_read(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    import json
+
+    from kgnav.datasets.vln import PendingPredictions, load_predictions
+
+    good = tmp_path / "good.json"
+    records = [
+        {"instr_id": "1_0", "trajectory": [["a", 0, 0], ["b", 1.5, 0]], "pred_objid": 7},
+        {"instr_id": "2_0", "trajectory": ["c", "d"]},
+        {"instr_id": "3_0", "trajectory": [["e", "f"], ["g"]]},
+    ]
+    good.write_text(json.dumps(records))
+    assert PendingPredictions(good).result() == load_predictions(good)
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps([*records, {"instr_id": "1_0", "trajectory": ["a"]}]))
+    with pytest.raises(PredictionError, match="appears twice"):
+        PendingPredictions(bad).result()
+    broken = tmp_path / "broken.json"
+    broken.write_text('[{"instr_id": "1_0",\n "trajectory": [}]')
+    with pytest.raises(DataFormatError, match="broken.json:2"):
+        PendingPredictions(broken).result()
