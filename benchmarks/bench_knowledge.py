@@ -233,10 +233,51 @@ def compare(name: str, paths: dict[str, Path], heads: np.ndarray, names: list[st
     print(table(["system", "load s", "peak MiB", "typ rel µs", "typ top5 µs", "typ 2hop µs",
                  "hub rel µs", "hub top5 µs", "hub 2hop µs"], rows))  # fmt: skip
     if "rdflib (triple API)" in results:
-        k, r = results["kgnav"], results["rdflib (triple API)"]
-        print(f"kgnav vs rdflib: load {r['load_s'] / k['load_s']:.1f}x faster, memory {k['peak_mib'] / r['peak_mib']:.2f} of rdflib's,"
-              f" hub top-5 {r['hub_top5_us'] / k['hub_top5_us']:.0f}x (triple API),"
-              f" {results['rdflib (SPARQL)']['hub_top5_us'] / k['hub_top5_us']:.0f}x (SPARQL)")  # fmt: skip
+        k, r, q = results["kgnav"], results["rdflib (triple API)"], results["rdflib (SPARQL)"]
+        print(f"kgnav vs rdflib: load {ratio(r, k, 'load_s')} faster, memory {ratio(k, r, 'peak_mib')} of rdflib's,"
+              f" hub top-5 {ratio(r, k, 'hub_top5_us')} (triple API), {ratio(q, k, 'hub_top5_us')} (SPARQL)")  # fmt: skip
+
+
+def ratio(a: dict[str, float], b: dict[str, float], key: str) -> str:
+    """``a[key] / b[key]`` as text, ``nan`` where either did not finish."""
+    x, y = a.get(key, float("nan")), b.get(key, float("nan"))
+    return f"{x / y:.1f}x" if np.isfinite(x) and np.isfinite(y) and y > 0 else "nan"
+
+
+def whole_process(out: Path, n: int, timeout: float) -> None:
+    """``kgnav kg load`` (default provenance, load + save) vs rdflib parsing the same triples, fresh processes."""
+    names, h, r, t, w = synthetic(n, seed=2)
+    paths = write_formats(out, names, h, r, t, w)
+    kg_cmd = [
+        sys.executable,
+        "-m",
+        "kgnav.cli",
+        "kg",
+        "load",
+        str(paths["dump"]),
+        "--out",
+        str(out / "store"),
+        "--quiet",
+    ]
+    rdf_cmd = [sys.executable, "-c", f"import rdflib; rdflib.Graph().parse({str(paths['nt'])!r}, format='nt')"]
+    rows, times = [], {}
+    for label, cmd in (("kgnav kg load (ConceptNet dump, provenance kept)", kg_cmd),
+                       ("rdflib Graph.parse (N-Triples, + weight triples)", rdf_cmd)):  # fmt: skip
+        runs = []
+        for _ in range(3 if label.startswith("kgnav") else 1):
+            t0 = time.perf_counter()
+            try:
+                subprocess.run(cmd, capture_output=True, check=True, timeout=timeout)
+                runs.append(time.perf_counter() - t0)
+            except subprocess.TimeoutExpired:
+                runs.append(float("nan"))
+        times[label] = float(np.median(runs))
+        rows.append([label, times[label]])
+    kg, rdf = times[rows[0][0]], times[rows[1][0]]
+    speedup = f"{rdf / kg:.1f}x" if np.isfinite(rdf) and np.isfinite(kg) else "nan"
+    print(f"\nWhole process, {n} ConceptNet rows ({paths['dump'].stat().st_size / 2**20:.1f} MiB dump): "
+          f"kgnav {speedup} rdflib's parse (target >= 10x)")  # fmt: skip
+    print(table(["process", "wall s (kgnav: median of 3)"], rows))
 
 
 def conceptnet_scale(out: Path, n: int) -> None:
@@ -284,6 +325,7 @@ def main() -> None:
     parser.add_argument("--skip-rdflib", action="store_true", help="rdflib takes minutes and GBs at 1M")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--worker-timeout", type=float, default=420, help="seconds per system; unfinished: nan")
+    parser.add_argument("--whole-process-rows", type=int, default=200_000, help="rows of the whole-process race")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
@@ -302,6 +344,8 @@ def main() -> None:
         names, h, r, t, w = synthetic(args.triples, args.seed)
         paths = write_formats(root / "syn", names, h, r, t, w)
         compare("synthetic", paths, h, names, args)
+        (root / "wp").mkdir()
+        whole_process(root / "wp", args.whole_process_rows, args.worker_timeout)
         (root / "cn").mkdir()
         conceptnet_scale(root / "cn", args.conceptnet_edges)
 
