@@ -384,21 +384,4 @@ def _viewpoints(
     return ids, xyz, np.array(room_of, dtype=np.int64), edges, np.array(door_flags)
 
 
-def shortest_hops(graph: NavGraph, start: int, goals: Sequence[int]) -> int:
-    """Fewest edges from ``start`` to any of ``goals`` (breadth-first; -1 when unreachable)."""
-    targets = set(goals)
-    frontier, seen, hops = [start], {start}, 0
-    while frontier:
-        if targets.intersection(frontier):
-            return hops
-        nxt = []
-        for u in frontier:
-            for v in graph.neighbor_indices(u).tolist():
-                if v not in seen:
-                    seen.add(v)
-                    nxt.append(v)
-        frontier, hops = nxt, hops + 1
-    return -1
-
-
-__all__ = ["HouseConfig", "HouseGenerator", "HousePriors", "room_adjacency", "shortest_hops"]
+__all__ = ["HouseConfig", "HouseGenerator", "HousePriors", "room_adjacency"]

@@ -22,7 +22,6 @@ built once per scene (per node, and per edge for the geometry seen on arrival al
 from __future__ import annotations
 
 import copy
-import heapq
 import math
 from collections import OrderedDict
 from dataclasses import dataclass, field
@@ -36,6 +35,7 @@ from numpy.typing import NDArray
 from kgnav import metrics as M
 from kgnav.contract import EpisodeRecord, TaskSpec, Vocabulary
 from kgnav.errors import ConfigError
+from kgnav.graph.algorithms import explored_path
 from kgnav.text import TextEncoder, make_encoder
 
 from .rewards import azhp_low_level
@@ -364,27 +364,7 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         """Shortest path (excluding ``source``) to an explored node, through visited nodes only."""
         s = self.state
         assert s is not None
-        adjacency, visited = self._current.adjacency, s.visited
-        best = {source: 0.0}
-        parent: dict[int, int] = {}
-        heap = [(0.0, source)]
-        while heap:
-            d, u = heapq.heappop(heap)
-            if u == target:
-                break
-            if d > best[u] or (u != source and not visited[u]):
-                continue
-            for v, w in adjacency[u]:
-                nd = d + w
-                if (visited[v] or v == target) and nd < best.get(v, np.inf):
-                    best[v], parent[v] = nd, u
-                    heapq.heappush(heap, (nd, v))
-        if target not in parent:
-            return []
-        path = [target]
-        while path[-1] in parent and parent[path[-1]] != source:
-            path.append(parent[path[-1]])
-        return path[::-1]
+        return explored_path(self._current.adjacency, s.visited, source, target)
 
     def _visit(self, node: int, tables: _SceneTables) -> None:
         s = self.state

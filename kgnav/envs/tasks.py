@@ -19,9 +19,10 @@ import numpy as np
 from kgnav.datasets.vln import Episode, ObjectIndex, load_annotations, load_objects
 from kgnav.errors import ConfigError, DataNotFound
 from kgnav.graph import NavGraph
+from kgnav.graph.algorithms import path_to_nearest, shortest_hops
 from kgnav.graph.mp3d import MatterportScans
 
-from .house import HouseGenerator, HousePriors, shortest_hops
+from .house import HouseGenerator, HousePriors
 from .scene import Scene, SceneObject, scene_from_reverie
 
 TaskKind = str  # "r2r" | "reverie" | "house" | "asknav"
@@ -252,12 +253,6 @@ class HouseTasks(TaskSet):
     def scenes(self, indices: Sequence[int]) -> list[Scene]:
         """The distinct scenes of episodes ``indices``."""
         return [self.house(h) for h in sorted({i // self.per_house for i in indices})]
-
-
-def path_to_nearest(g: NavGraph, start: int, goals: Sequence[int]) -> tuple[str, ...]:
-    """The shortest path (viewpoint ids) from ``start`` to the nearest of ``goals``."""
-    nearest = min(goals, key=g.distances[start].__getitem__)
-    return tuple(g.ids[v] for v in g.shortest_path_indices(start, nearest))
 
 
 def hanna_vocabulary(root: Path) -> tuple[list[str], dict[str, str]] | None:

@@ -15,8 +15,9 @@ from pathlib import Path
 
 from kgnav.errors import ConfigError, DataFormatError, DataNotFound
 from kgnav.knowledge.aliases import AliasMap
+from kgnav.knowledge.builder import GraphBuilder
 from kgnav.knowledge.loaders import Errors, LoadReport, open_text
-from kgnav.knowledge.store import Fact, FactList, GraphBuilder, KnowledgeGraph
+from kgnav.knowledge.store import Fact, FactList, KnowledgeGraph
 
 __all__ = [
     "AliasMap",

@@ -26,8 +26,8 @@ import pyarrow.compute as pc
 import pyarrow.csv as pcsv
 from numpy.typing import NDArray
 
+from kgnav.knowledge.builder import GraphBuilder
 from kgnav.knowledge.loaders import Errors, LoadReport
-from kgnav.knowledge.store import GraphBuilder
 
 __all__ = ["read_conceptnet_file"]
 

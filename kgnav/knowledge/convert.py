@@ -3,7 +3,7 @@
 PyG is imported only inside the functions that build PyG objects.
 
 Examples:
-    >>> from kgnav.knowledge.store import GraphBuilder
+    >>> from kgnav.knowledge.builder import GraphBuilder
     >>> b = GraphBuilder(); b.add("cup", "AtLocation", "kitchen", 2.0)
     >>> kg = b.build()
     >>> to_scipy(kg).toarray().tolist()

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from kgnav.errors import DataFormatError
+from kgnav.knowledge.builder import GraphBuilder
 from kgnav.knowledge.loaders import (
     Errors,
     LoadReport,
@@ -23,7 +24,6 @@ from kgnav.knowledge.loaders import (
     read_triple_lines,
     read_vg_relations,
 )
-from kgnav.knowledge.store import GraphBuilder
 
 __all__ = ["ARROW_MIN_BYTES", "conceptnet", "csv", "jsonld", "rdf", "triples", "vg"]
 

@@ -32,8 +32,8 @@ from typing import IO, TYPE_CHECKING, Any, Literal
 
 from kgnav.errors import ConfigError, DataFormatError, DataNotFound
 from kgnav.knowledge.aliases import AliasMap
+from kgnav.knowledge.builder import GraphBuilder
 from kgnav.knowledge.labels import normalize, parse_node, relation_name
-from kgnav.knowledge.store import GraphBuilder
 
 if TYPE_CHECKING:
     import pandas as pd

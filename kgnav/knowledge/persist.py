@@ -8,7 +8,7 @@ killed at any point leaves the previous store readable.
 
 Examples:
     >>> import tempfile
-    >>> from kgnav.knowledge.store import GraphBuilder
+    >>> from kgnav.knowledge.builder import GraphBuilder
     >>> b = GraphBuilder(); b.add("cup", "AtLocation", "kitchen", 2.0)
     >>> with tempfile.TemporaryDirectory() as tmp:
     ...     version = save(b.build(), tmp + "/kg")
@@ -28,7 +28,8 @@ import numpy as np
 
 from kgnav.errors import DataFormatError, DataNotFound
 from kgnav.knowledge.aliases import AliasMap
-from kgnav.knowledge.store import ArrowStrings, KnowledgeGraph, Provenance
+from kgnav.knowledge.provenance import ArrowStrings, Provenance
+from kgnav.knowledge.store import KnowledgeGraph
 
 __all__ = ["FORMAT_VERSION", "is_store", "open_store", "save"]
 

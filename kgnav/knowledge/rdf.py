@@ -8,7 +8,7 @@ triple: the local name of an IRI (after ``#`` or the last ``/``, percent-decoded
 literal's text is the label; a reified ``urn:kgnav:Fact`` comes back with its weight.
 
 Examples:
-    >>> from kgnav.knowledge.store import GraphBuilder
+    >>> from kgnav.knowledge.builder import GraphBuilder
     >>> b = GraphBuilder(); b.add("cup", "AtLocation", "kitchen", 2.0)
     >>> g = to_rdflib(b.build(), weights=True)
     >>> round_trip = from_rdflib(g)
@@ -23,9 +23,10 @@ from typing import TYPE_CHECKING, Any
 from urllib.parse import unquote
 
 from kgnav.errors import DataFormatError
+from kgnav.knowledge.builder import GraphBuilder
 from kgnav.knowledge.labels import normalize
 from kgnav.knowledge.loaders import LoadReport
-from kgnav.knowledge.store import GraphBuilder, KnowledgeGraph
+from kgnav.knowledge.store import KnowledgeGraph
 
 if TYPE_CHECKING:
     import rdflib
