@@ -22,7 +22,6 @@ built once per scene (per node, and per edge for the geometry seen on arrival al
 from __future__ import annotations
 
 import copy
-import math
 from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Any
@@ -40,6 +39,7 @@ from kgnav.text import TextEncoder, make_encoder
 
 from .rewards import azhp_low_level
 from .scene import Scene
+from .scene_tables import SceneTables, _readonly, _relative, build_tables
 from .tasks import NavTask, TaskSet
 
 I64 = NDArray[np.int64]
@@ -70,31 +70,6 @@ class DetectorNoise:
 
 
 @dataclass
-class _SceneTables:
-    """Per-scene arrays built once: padded neighbour tables, directions, labels, object slots."""
-
-    neighbours: I64  # (N, D) node ids, -1 pad
-    neighbours_pad: I64  # (N, D) node ids, N pad (indexes an all -1 row)
-    neighbour_pos: NDArray[np.float32]  # (N, D, 3) neighbour positions, 0 pad
-    direction: NDArray[np.float32]  # (N, D, 3) absolute heading, elevation, distance
-    labels: I64  # (N + 1, L) label ids, -1 pad; last row all -1
-    slots: I64  # (N, L) object index per label slot, -1 pad
-    adjacency: list[list[tuple[int, float]]]
-    nbr_lists: list[list[int]]
-    nbr_sets: list[frozenset[int]]
-    degree: list[int]
-    pos: NDArray[np.float32]
-    rooms: I64  # (N + 1,) room id per node, -1 unknown; last entry -1
-    label_dist: NDArray[np.float32]  # (N + 1, L) metres to each slot's object, -1 unknown or pad
-    named: NDArray[np.int8]  # (N + 1, L) 1 where a label slot shows an object (no noise)
-    hop_edge: list[dict[int, int]]  # hop_edge[u][v]: index of the edge u -> v (CSR order)
-    edge_heading: list[float]  # heading on arriving along each edge (as _heading computes it)
-    edge_length: list[float]  # metres
-    edge_view: list[tuple[NDArray[np.float32], NDArray[np.float32]]]  # geometry and wrapped heading on arrival
-    static: list[tuple[NDArray[Any], ...] | None]  # per node: views of the rows observed there (built lazily)
-
-
-@dataclass
 class NavState:
     """Everything about the running episode (what the teacher, the assistant and wrappers read)."""
 
@@ -120,51 +95,6 @@ class NavState:
     pred_objid: str | None = None
     invalid: int = 0  # actions that were not possible
     done: bool = False
-
-
-def _readonly(*arrays: NDArray[Any]) -> tuple[NDArray[Any], ...]:
-    """The arrays, made read-only: tables every episode shares are never written."""
-    for a in arrays:
-        a.flags.writeable = False
-    return arrays
-
-
-def _heading(here: list[float], there: list[float]) -> float:
-    """The heading (radians, clockwise from +y) of the hop from ``here`` to ``there``."""
-    return math.atan2(there[0] - here[0], there[1] - here[1])
-
-
-def _wrap(angle: Any) -> Any:
-    """An angle (or array of angles) wrapped to [-pi, pi)."""
-    return (angle + np.pi) % (2 * np.pi) - np.pi
-
-
-def _relative(
-    direction: NDArray[np.float32], degree: int, heading: float
-) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
-    """Neighbour (heading, elevation, distance) relative to facing ``heading``, and the wrapped heading."""
-    geometry = direction.copy()
-    turn = geometry[:degree, 0]
-    turn -= heading - np.pi
-    np.mod(turn, 2 * np.pi, out=turn)
-    turn -= np.pi
-    return geometry, np.array([_wrap(heading)], np.float32)
-
-
-def _arrivals(
-    direction: NDArray[np.float32], degree: I64, ends: I64, headings: NDArray[np.float64]
-) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
-    """:func:`_relative` for every edge at once: the geometry at ``ends[e]`` facing ``headings[e]``.
-
-    The same float32 operations in the same order, so each row equals ``_relative``'s exactly.
-    """
-    geometry = direction[ends]
-    turn = geometry[:, :, 0]
-    turn -= (headings - np.pi).astype(np.float32)[:, None]
-    np.mod(turn, np.float32(2 * np.pi), out=turn)
-    turn -= np.float32(np.pi)
-    turn[np.arange(direction.shape[1])[None, :] >= degree[ends][:, None]] = 0.0  # pads stay 0
-    return geometry, _wrap(headings).astype(np.float32)
 
 
 class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
@@ -198,7 +128,7 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         self.noise = noise or DetectorNoise()
         default_radius = ASKNAV_SUCCESS_RADIUS if tasks.kind == "asknav" else M.SUCCESS_DISTANCE
         self.success_radius = default_radius if success_radius is None else success_radius
-        self.by_object = tasks.kind in ("reverie", "house")
+        self.by_object = tasks.success_rule == "view"
         n, d, o = tasks.max_nodes, tasks.max_degree, tasks.max_objects
         self.label_index = {lab: k for k, lab in enumerate(tasks.labels)}
         v = max(1, len(tasks.labels))
@@ -228,9 +158,9 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
             "step": spaces.Discrete(max_steps + 1),
             "action_mask": spaces.MultiBinary(n + 1 + o),
         })  # fmt: skip
-        self._tables: OrderedDict[str, _SceneTables] = OrderedDict()  # least recently used first
+        self._tables: OrderedDict[str, SceneTables] = OrderedDict()  # least recently used first
         self.table_cache = TABLE_CACHE
-        self._current: _SceneTables  # the running episode's scene tables (set by reset)
+        self._current: SceneTables  # the running episode's scene tables (set by reset)
         self.state: NavState | None = None
         self._encoding = np.zeros(self.encoder.dim, np.float32)
         self._text = ""
@@ -252,13 +182,7 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         n = self.tasks.max_nodes
         start = g.index_of[task.episode.start]
         goal_distance = g.distances[:, goals].min(axis=1)
-        if self.by_object:
-            goal_mask = np.zeros(g.num_nodes, dtype=bool)
-            goal_mask[goals] = True
-        elif self.tasks.kind == "asknav":
-            goal_mask = goal_distance <= self.success_radius
-        else:
-            goal_mask = goal_distance < self.success_radius
+        goal_mask = self.tasks.goal_mask(goal_distance, goals, self.success_radius)
         labels = self._noisy_labels(tables)
         explored = np.zeros(self.action_space.n, np.int8)  # type: ignore[attr-defined]
         explored[self.stop_action] = 1
@@ -341,7 +265,7 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         return self._observation(tables), reward, stopped, truncated, info
 
     # ------------------------------------------------------------------ moves
-    def _move(self, target: int, tables: _SceneTables) -> bool:
+    def _move(self, target: int, tables: SceneTables) -> bool:
         s = self.state
         assert s is not None
         if target == s.node or target not in s.known:
@@ -366,7 +290,7 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         assert s is not None
         return explored_path(self._current.adjacency, s.visited, source, target)
 
-    def _visit(self, node: int, tables: _SceneTables) -> None:
+    def _visit(self, node: int, tables: SceneTables) -> None:
         s = self.state
         assert s is not None
         if s.visited[node]:
@@ -383,7 +307,7 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
                 explored[v] = 1
 
     # ------------------------------------------------------------------ observation and info
-    def _observation(self, tables: _SceneTables) -> dict[str, Any]:
+    def _observation(self, tables: SceneTables) -> dict[str, Any]:
         s = self.state
         assert s is not None
         node = s.node
@@ -468,7 +392,7 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         return M.episode_metrics(self.record())
 
     # ------------------------------------------------------------------ tables
-    def _scene_tables(self, scene: Scene) -> _SceneTables:
+    def _scene_tables(self, scene: Scene) -> SceneTables:
         tables = self._tables.get(scene.scan)
         if tables is None:
             tables = self._tables[scene.scan] = self._build_tables(scene)
@@ -477,85 +401,10 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         self._tables.move_to_end(scene.scan)
         return tables
 
-    def _build_tables(self, scene: Scene) -> _SceneTables:
-        g, d = scene.graph, self.tasks.max_degree
-        n = g.num_nodes
-        # one entry per directed edge (CSR order): from rows[e] to ends[e], slot[e]-th in rows[e]'s list
-        ends, indptr = g.indices, g.indptr
-        degree_arr = np.diff(indptr)
-        rows = np.repeat(np.arange(n), degree_arr)
-        slot = np.arange(ends.size) - indptr[rows]
-        nbr = np.full((n, d), -1, np.int64)
-        nbr[rows, slot] = ends
-        nbr_pos = np.zeros((n, d, 3), np.float32)
-        nbr_pos[rows, slot] = g.pos[ends]
-        delta = g.pos[ends] - g.pos[rows]
-        direction = np.zeros((n, d, 3), np.float32)
-        direction[rows, slot, 0] = np.arctan2(delta[:, 0], delta[:, 1])
-        direction[rows, slot, 1] = np.arctan2(delta[:, 2], np.hypot(delta[:, 0], delta[:, 1]))
-        direction[rows, slot, 2] = g.weights
-        pos_list, ends_list, ws_list = g.pos.tolist(), ends.tolist(), g.weights.tolist()
-        spans = list(zip(indptr[:-1].tolist(), indptr[1:].tolist(), strict=True))
-        hop_edge = [dict(zip(ends_list[lo:hi], range(lo, hi), strict=True)) for lo, hi in spans]
-        adjacency = [list(zip(ends_list[lo:hi], ws_list[lo:hi], strict=True)) for lo, hi in spans]
-        nbr_lists = [ends_list[lo:hi] for lo, hi in spans]
-        edge_heading = [_heading(pos_list[i], pos_list[j]) for i, j in zip(rows.tolist(), ends_list, strict=True)]
-        edge_length = [math.dist(pos_list[i], pos_list[j]) for i, j in zip(rows.tolist(), ends_list, strict=True)]
-        labels, slots, label_dist = self._label_slots(scene)
-        pad = np.where(nbr < 0, n, nbr)
-        rooms = np.full(n + 1, -1, np.int64)
-        if scene.node_rooms:
-            rooms[:n] = [self.room_index.get(r, -1) for r in scene.node_rooms]
-        sets = [frozenset(ends_list[lo:hi]) for lo, hi in spans]
-        degree = degree_arr.tolist()
-        edge_geometry, wrapped = _arrivals(direction, degree_arr, ends, np.array(edge_heading, np.float64))
-        tables = _SceneTables(
-            neighbours=nbr,
-            neighbours_pad=pad,
-            neighbour_pos=nbr_pos,
-            direction=direction,
-            labels=labels,
-            slots=slots,
-            adjacency=adjacency,
-            nbr_lists=nbr_lists,
-            nbr_sets=sets,
-            degree=degree,
-            pos=g.pos.astype(np.float32),
-            rooms=rooms,
-            label_dist=label_dist,
-            named=(labels >= 0).astype(np.int8),
-            hop_edge=hop_edge,
-            edge_heading=edge_heading,
-            edge_length=edge_length,
-            edge_view=[],
-            static=[None] * n,
-        )
-        _readonly(*(v for v in (*vars(tables).values(), edge_geometry, wrapped) if isinstance(v, np.ndarray)))
-        tables.edge_view = [(edge_geometry[e], wrapped[e : e + 1]) for e in range(len(edge_heading))]
-        return tables
+    def _build_tables(self, scene: Scene) -> SceneTables:
+        return build_tables(scene, self.tasks.max_degree, self.tasks.max_objects, self.label_index, self.room_index)
 
-    def _label_slots(self, scene: Scene) -> tuple[I64, I64, NDArray[np.float32]]:
-        """Label ids, object indices and object distances (m) of the first objects visible from each node."""
-        g, o, n = scene.graph, self.tasks.max_objects, scene.graph.num_nodes
-        label_of = np.array([self.label_index.get(ob.name, -1) for ob in scene.objects] + [-1], np.int64)
-        xy = np.array([ob.position[:2] if ob.position is not None else (np.nan, np.nan) for ob in scene.objects]
-                      + [(np.nan, np.nan)], np.float64).reshape(-1, 2)  # fmt: skip
-        shown = [objs[:o] for objs in scene.visible]
-        counts = np.array([ks.size for ks in shown], np.int64)
-        ks = np.concatenate(shown) if shown else np.zeros(0, np.int64)
-        at = np.repeat(np.arange(n), counts)
-        col = np.arange(ks.size) - np.repeat(np.cumsum(counts) - counts, counts)
-        labels = np.full((n + 1, o), -1, np.int64)
-        labels[at, col] = label_of[ks]
-        slots = np.full((n, o), -1, np.int64)
-        slots[at, col] = ks
-        label_dist = np.full((n + 1, o), -1.0, np.float32)
-        far = np.hypot(xy[ks, 0] - g.pos[at, 0], xy[ks, 1] - g.pos[at, 1])
-        known = ~np.isnan(far)
-        label_dist[at[known], col[known]] = far[known]
-        return labels, slots, label_dist
-
-    def _noisy_labels(self, tables: _SceneTables) -> I64:
+    def _noisy_labels(self, tables: SceneTables) -> I64:
         labels = tables.labels
         if self.noise.miss_rate == 0 and self.noise.confusion_rate == 0:
             return labels

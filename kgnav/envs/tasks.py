@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import NDArray
 
 from kgnav.datasets.vln import Episode, ObjectIndex, load_annotations, load_objects
 from kgnav.errors import ConfigError, DataNotFound
@@ -26,6 +27,7 @@ from .house import HouseGenerator, HousePriors
 from .scene import Scene, SceneObject, scene_from_reverie
 
 TaskKind = str  # "r2r" | "reverie" | "house" | "asknav"
+F64 = NDArray[np.float64]
 CHARSET = string.ascii_letters + string.digits + " .,;:!?'\"-()/&"
 
 
@@ -57,6 +59,22 @@ class TaskSet(ABC):
     rooms: tuple[str, ...] = ()
     max_instruction: int = 512
     charset: str = CHARSET
+
+    @property
+    def success_rule(self) -> str:
+        """``"view"`` (stop where the target is visible: REVERIE, houses) or ``"radius"`` (R2R, ASKNAV)."""
+        return "view" if self.kind in ("reverie", "house") else "radius"
+
+    def goal_mask(
+        self, goal_distance: NDArray[np.float64], goals: NDArray[np.int64], radius: float
+    ) -> NDArray[np.bool_]:
+        """Where stopping succeeds: the goal viewpoints (view rule), or strictly within ``radius`` (R2R's NE < 3 m)."""
+        if self.success_rule == "view":
+            mask = np.zeros(goal_distance.size, dtype=bool)
+            mask[goals] = True
+            return mask
+        out: NDArray[np.bool_] = goal_distance < radius
+        return out
 
     @abstractmethod
     def __len__(self) -> int: ...
@@ -306,6 +324,13 @@ class AskNavTasks(HouseTasks):
             self.room_names = {r: vocab[1].get(r.replace(" ", ""), r) for r in priors.rooms}
         super().__init__(seed, episodes, per_house, generator, max_hops)
         self.vocabulary_source = "vnla_hanna_labels" if vocab is not None else "shipped knowledge"
+
+    def goal_mask(
+        self, goal_distance: NDArray[np.float64], goals: NDArray[np.int64], radius: float
+    ) -> NDArray[np.bool_]:
+        """Within ``radius`` of a goal, inclusive (VNLA's ``success_radius`` test is ``<=``)."""
+        out: NDArray[np.bool_] = goal_distance <= radius
+        return out
 
     def _task(self, scene: Scene, rng: np.random.Generator, i: int) -> NavTask:
         g, rooms = scene.graph, scene.node_rooms or ()
