@@ -29,6 +29,7 @@ from typing import Any
 
 import torch
 from _common import table
+from bench_envs import machine_speed
 
 from kgnav.envs.vector import NavVectorEnv
 from kgnav.nn.azhp import AZHPConfig, AZHPModel
@@ -107,7 +108,7 @@ def main() -> None:
     print(table(["calls", "median ms per call", "ms per episode"], [[len(calls), f"{per_call:.1f}",
                                                                      f"{per_call / 64:.3f}"]]))  # fmt: skip
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    print(f"\ntorch threads: {torch.get_num_threads()}; peak resident memory {peak:,.0f} MB")
+    print(f"\ntorch threads: {torch.get_num_threads()}; peak resident memory {peak:,.0f} MB; {machine_speed()}")
 
 
 if __name__ == "__main__":

@@ -213,10 +213,14 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         return twin
 
     def prepare_replicas(self, count: int) -> None:
-        """Keep enough scenes and scene tables for ``count`` lock-step copies running different scenes."""
-        self.table_cache = max(self.table_cache, 2 * count)
+        """Keep enough scenes and scene tables for ``count`` lock-step copies running different scenes.
+
+        Four batches' worth: a batch in random episode order touches about ``count`` scenes, and the next
+        batches come back to most of them.
+        """
+        self.table_cache = max(self.table_cache, 4 * count)
         if hasattr(self.tasks, "cache_size"):
-            self.tasks.cache_size = max(self.tasks.cache_size, 2 * count)
+            self.tasks.cache_size = max(self.tasks.cache_size, 4 * count)
 
     @property
     def num_episodes(self) -> int:
