@@ -1,14 +1,13 @@
-"""AZHP speed: batched SZP + GZS forward, dense padded vs PyG sparse, and training throughput.
+"""AZHP speed: batched SZP + GZS forward, dense padded vs PyG sparse (training throughput: bench_training.py).
 
-The forward pass takes 64 graphs x 100 nodes at D_h = 256; training throughput counts environment steps
-per second with forward and backward passes included.
+The forward pass takes 64 graphs x 100 nodes at D_h = 256.
 
 The dense path is kgnav's (``kgnav.nn.SceneZonePartition`` + ``GoalZoneSelection`` on padded
 ``(B, N, D)`` tensors). The sparse path computes the same equations on a PyG ``Batch`` edge list (edges
 where e_ij < THR_d, ``torch_geometric.utils.softmax`` per row, scatter sums); it is written here only to
 be measured against. Graphs have 60-100 nodes at random positions in a 30 m square.
 
-Run: ``python benchmarks/bench_azhp.py [--repeats 20] [--train-iterations 20] [--env house|reverie]``
+Run: ``python benchmarks/bench_azhp.py [--repeats 20] [--threads 1]``
 """
 
 from __future__ import annotations
@@ -20,7 +19,7 @@ import time
 import torch
 from _common import table
 
-from kgnav.nn import AZHPConfig, GoalZoneSelection, SceneZonePartition
+from kgnav.nn import GoalZoneSelection, SceneZonePartition
 
 
 def graphs(b: int, n_max: int, d: int, seed: int = 0) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, list[int]]:
@@ -106,49 +105,12 @@ def forward_table(repeats: int, threads: int) -> None:
     print(table(["path", "median ms", "x dense"], rows))
 
 
-def training_table(env: str, iterations: int) -> None:
-    import tempfile
-
-    from kgnav.train.azhp import TrainSpec, train
-
-    rows = []
-    for variant in ("base", "full"):
-        kwargs = {"split": "train"} if env == "reverie" else {"seed": 0, "episodes": 400}
-        spec = TrainSpec(env, kwargs, iterations=iterations, minutes=60)
-        with tempfile.TemporaryDirectory() as tmp:
-            counter = {"steps": 0}
-            from kgnav.envs.nav_env import GraphNavEnv
-
-            original = GraphNavEnv.step
-
-            def counting(
-                self: GraphNavEnv, action: object, _o: object = original, _c: dict[str, int] = counter
-            ) -> object:
-                _c["steps"] += 1
-                return _o(self, action)  # type: ignore[operator]
-
-            GraphNavEnv.step = counting  # type: ignore[assignment,method-assign]
-            try:
-                t0 = time.perf_counter()
-                summary = train(AZHPConfig(variant=variant), spec, tmp, quiet=True)
-                elapsed = time.perf_counter() - t0
-            finally:
-                GraphNavEnv.step = original  # type: ignore[method-assign]
-        rows.append([env, variant, summary["episodes"], counter["steps"], f"{counter['steps'] / elapsed:.0f}",
-                     f"{summary['episodes'] / elapsed:.1f}"])  # fmt: skip
-    print(f"\n## Training throughput ({iterations} updates of 8 episodes, D_h = 128, 1 thread)\n")
-    print(table(["env", "variant", "episodes", "env steps", "steps/s", "episodes/s"], rows))
-
-
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--repeats", type=int, default=20)
     p.add_argument("--threads", type=int, default=1)
-    p.add_argument("--train-iterations", type=int, default=20)
-    p.add_argument("--env", default="house", choices=["house", "reverie"])
     args = p.parse_args()
     forward_table(args.repeats, args.threads)
-    training_table(args.env, args.train_iterations)
 
 
 if __name__ == "__main__":

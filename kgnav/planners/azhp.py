@@ -19,7 +19,6 @@ eq. 15 and of the hierarchical TD actor-critic (eqs. 1-4) — which :mod:`kgnav.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
@@ -29,7 +28,7 @@ import torch.nn.functional as F
 from numpy.typing import NDArray
 from torch import Tensor
 
-from kgnav.contract import Requirements, TaskSpec, TeacherSignal, Vocabulary
+from kgnav.contract import Requirements, TaskSpec, Vocabulary
 from kgnav.errors import IncompatibleAgent
 from kgnav.nn.azhp import NODE_EXTRA, AZHPConfig, AZHPModel
 from kgnav.nn.checkpoint import load_model
@@ -37,92 +36,10 @@ from kgnav.nn.szp import centre_probs
 from kgnav.nn.zones import heuristic_partition, zone_number
 from kgnav.text import HashingEncoder
 
-from .base import ExploredMap, Obs, Planner
+from .azhp_state import IGNORE, AZHPStep, EpisodeMemory
+from .base import Obs, Planner
 
 Mode = Literal["argmax", "sample", "teacher"]
-IGNORE = -100
-"""Label of a row that has no target for a loss (``F.cross_entropy``'s ``ignore_index``)."""
-
-
-@dataclass
-class AZHPStep:
-    """What one batched decision produced, for the losses (see :mod:`kgnav.train.azhp`).
-
-    Rows follow ``slots`` (the episodes that decided). Node positions index each episode's G_t; the stop
-    action is column ``N`` of the padded ``(b, N + 1)`` logits.
-
-    Attributes:
-        slots: Episode slots that decided, one row each.
-        logits: ``(b, N + 1)`` scores over the allowed nodes and stop (the policy that acted).
-        full: ``(b, N + 1)`` scores over every explored node and stop (imitation targets them).
-        choice: ``(b,)`` the position acted on (``IGNORE`` for a forced move to a zone centre).
-        teacher: ``(b,)`` the teacher's action as a position (``IGNORE`` without a teacher).
-        heuristic: ``(b,)`` ā^π (eq. 14): the explored node nearest the goal, or stop at a goal.
-        value: ``(b,)`` v^L.
-        high: Rows that made a high-level decision (a new partition and zone).
-        logp_high: ``(len(high),)`` log π^H of the selected zone (learned GZS only, else empty).
-        value_high: ``(len(high),)`` v^H.
-        zp_logp: Per high row with a learned SZP: ``(N,)`` log P of each node's eq. 11 zone (L_zp, eq. 12).
-        zs: Per high row with a learned GZS: ``(K,)`` zone scores and the teacher node's zone (L_zs, eq. 13).
-        ssm: ``(logit, label)`` of the switch score per row that had a zone (SSM variants).
-        og: ``(scores, slot)`` of the grounding head where the target is visible at a goal (L_og).
-    """
-
-    slots: list[int]
-    logits: Tensor
-    full: Tensor
-    choice: Tensor
-    teacher: Tensor
-    heuristic: Tensor
-    value: Tensor
-    high: list[int] = field(default_factory=list)
-    logp_high: list[Tensor] = field(default_factory=list)
-    value_high: list[Tensor] = field(default_factory=list)
-    zp_logp: list[Tensor] = field(default_factory=list)
-    zs: list[tuple[Tensor, int]] = field(default_factory=list)
-    ssm: list[tuple[Tensor, float]] = field(default_factory=list)
-    og: list[tuple[Tensor, int]] = field(default_factory=list)
-    _log_probs: Tensor | None = None
-
-    def log_probs(self) -> Tensor:
-        """``(b, N + 1)`` log π^L of the acting policy (computed once)."""
-        if self._log_probs is None:
-            self._log_probs = torch.log_softmax(self.logits, dim=1)
-        return self._log_probs
-
-
-class _Episode:
-    """One slot's memory: the explored map, per-node label sums, visit order, the current zone."""
-
-    def __init__(self, task: TaskSpec, tokens: Tensor, label_match: NDArray[np.float32], text_dim: int) -> None:
-        n = task.node_actions
-        self.task, self.tokens, self.label_match = task, tokens, label_match
-        self.map = ExploredMap(n, len(task.vocabulary.labels))
-        self.emb = np.zeros((n, text_dim), np.float32)  # sum of the embeddings of the labels seen at each node
-        self.count = np.zeros(n, np.float32)
-        self.best = np.zeros(n, np.float32)  # best and summed instruction match of those labels
-        self.match = np.zeros(n, np.float32)
-        self.visit_order: list[int] = []
-        self.order = np.zeros(n, np.float32)  # (position in the visit order + 1) / 15, 0 if unvisited
-        self.zone_mask: NDArray[np.bool_] | None = None  # the current zone (None before the first partition)
-        self.core_mask = np.zeros(n, bool)  # its members when it was selected
-        self.known_mask = np.zeros(n, bool)  # the nodes of G_t at the last decision
-        self.zone_steps = 0
-        self.zones_history: list[dict[int, int]] = []  # node -> zone at each partition (for pictures)
-        self.partition_steps: list[int] = []  # trajectory length when each partition was made
-        self.labels = np.zeros(0, np.int64)
-        self.signal: TeacherSignal | None = None
-        self.hops = 0
-
-    @property
-    def zone(self) -> set[int] | None:
-        """The current zone's nodes (None before the first partition)."""
-        return None if self.zone_mask is None else set(np.flatnonzero(self.zone_mask).tolist())
-
-    @property
-    def zone_core(self) -> set[int]:
-        """The current zone's members when it was selected."""
-        return set(np.flatnonzero(self.core_mask).tolist())
 
 
 class AZHPAgent:
@@ -142,7 +59,7 @@ class AZHPAgent:
         table = self.encoder.encode_labels(labels) if labels else np.zeros((1, self.cfg.text_dim))
         self.label_table = np.asarray(table, np.float32)
         self.labels = torch.tensor(self.label_table, device=self.device)
-        self.episodes: dict[int, _Episode] = {}
+        self.episodes: dict[int, EpisodeMemory] = {}
 
     # ------------------------------------------------------------------ episode state
     def reset(self, task: TaskSpec, obs: Obs, slot: int = 0) -> None:
@@ -152,9 +69,9 @@ class AZHPAgent:
             vectors = np.zeros((1, self.cfg.text_dim), np.float32)
         tokens = torch.tensor(vectors, dtype=torch.float32, device=self.device)
         match = (self.labels @ tokens.T).max(dim=1).values.clamp(min=0)  # max cosine to any token (unit vectors)
-        self.episodes[slot] = _Episode(task, tokens, match.cpu().numpy(), self.cfg.text_dim)
+        self.episodes[slot] = EpisodeMemory(task, tokens, match.cpu().numpy(), self.cfg.text_dim)
 
-    def episode(self, slot: int = 0) -> _Episode:
+    def episode(self, slot: int = 0) -> EpisodeMemory:
         """The memory of the episode in ``slot`` (zones over time, for pictures and tests)."""
         return self.episodes[slot]
 
@@ -170,7 +87,7 @@ class AZHPAgent:
             self._read_labels(ep)
         ep.labels = np.asarray(obs["labels"])
 
-    def _read_labels(self, ep: _Episode) -> None:
+    def _read_labels(self, ep: EpisodeMemory) -> None:
         """Add the labels newly seen at each node to its sums (each (node, label) pair once)."""
         rows, labs = ep.map.fresh
         if not rows.size:
@@ -349,7 +266,7 @@ class AZHPAgent:
             ep.known_mask[nodes] = True
         return torch.from_numpy(allowed).to(self.device), forced
 
-    def _switch(self, ep: _Episode, switch_prob: float) -> bool:
+    def _switch(self, ep: EpisodeMemory, switch_prob: float) -> bool:
         if ep.zone_mask is None:
             return True
         if self.cfg.parts["switch"] == "ssm":
@@ -456,7 +373,7 @@ class AZHPAgent:
 
     # ------------------------------------------------------------------ labels from the teacher
     @staticmethod
-    def _teacher(ep: _Episode, nodes: NDArray[np.int64], n: int) -> int:
+    def _teacher(ep: EpisodeMemory, nodes: NDArray[np.int64], n: int) -> int:
         """The R2R teacher's action as a position in G_t (``n`` = stop)."""
         assert ep.signal is not None
         a = ep.signal.action
@@ -466,7 +383,7 @@ class AZHPAgent:
         return int(hit) if hit < len(nodes) and nodes[hit] == a else n
 
     @staticmethod
-    def _heuristic_label(ep: _Episode, nodes: NDArray[np.int64], current: int, n: int) -> int:
+    def _heuristic_label(ep: EpisodeMemory, nodes: NDArray[np.int64], current: int, n: int) -> int:
         """ā^π (eq. 14): the explored node nearest the goal (stop when the agent is at a goal)."""
         assert ep.signal is not None
         if ep.signal.at_goal:
@@ -476,7 +393,7 @@ class AZHPAgent:
         return int(np.argmin(d))
 
     @staticmethod
-    def _target_slot(ep: _Episode) -> int | None:
+    def _target_slot(ep: EpisodeMemory) -> int | None:
         """The label slot showing the target where stopping here succeeds (from the teacher's stop)."""
         s = ep.signal
         if s is not None and s.at_goal and ep.task.object_stop and s.stop > ep.task.stop_action:

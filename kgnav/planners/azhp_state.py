@@ -1,0 +1,104 @@
+"""What the AZHP agent keeps per episode, and the typed record of one batched decision.
+
+:class:`EpisodeMemory` is one slot's explored map with per-node label sums, the visit order and the
+current zone; :class:`AZHPStep` is what a decision hands the trainer (:mod:`kgnav.train.azhp`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+from torch import Tensor
+
+from kgnav.contract import TaskSpec, TeacherSignal
+
+from .base import ExploredMap
+
+__all__ = ["IGNORE", "AZHPStep", "EpisodeMemory"]
+
+IGNORE = -100
+"""Label of a row that has no target for a loss (``F.cross_entropy``'s ``ignore_index``)."""
+
+
+@dataclass
+class AZHPStep:
+    """What one batched decision produced, for the losses (see :mod:`kgnav.train.azhp`).
+
+    Rows follow ``slots`` (the episodes that decided). Node positions index each episode's G_t; the stop
+    action is column ``N`` of the padded ``(b, N + 1)`` logits.
+
+    Attributes:
+        slots: Episode slots that decided, one row each.
+        logits: ``(b, N + 1)`` scores over the allowed nodes and stop (the policy that acted).
+        full: ``(b, N + 1)`` scores over every explored node and stop (imitation targets them).
+        choice: ``(b,)`` the position acted on (``IGNORE`` for a forced move to a zone centre).
+        teacher: ``(b,)`` the teacher's action as a position (``IGNORE`` without a teacher).
+        heuristic: ``(b,)`` ā^π (eq. 14): the explored node nearest the goal, or stop at a goal.
+        value: ``(b,)`` v^L.
+        high: Rows that made a high-level decision (a new partition and zone).
+        logp_high: ``(len(high),)`` log π^H of the selected zone (learned GZS only, else empty).
+        value_high: ``(len(high),)`` v^H.
+        zp_logp: Per high row with a learned SZP: ``(N,)`` log P of each node's eq. 11 zone (L_zp, eq. 12).
+        zs: Per high row with a learned GZS: ``(K,)`` zone scores and the teacher node's zone (L_zs, eq. 13).
+        ssm: ``(logit, label)`` of the switch score per row that had a zone (SSM variants).
+        og: ``(scores, slot)`` of the grounding head where the target is visible at a goal (L_og).
+    """
+
+    slots: list[int]
+    logits: Tensor
+    full: Tensor
+    choice: Tensor
+    teacher: Tensor
+    heuristic: Tensor
+    value: Tensor
+    high: list[int] = field(default_factory=list)
+    logp_high: list[Tensor] = field(default_factory=list)
+    value_high: list[Tensor] = field(default_factory=list)
+    zp_logp: list[Tensor] = field(default_factory=list)
+    zs: list[tuple[Tensor, int]] = field(default_factory=list)
+    ssm: list[tuple[Tensor, float]] = field(default_factory=list)
+    og: list[tuple[Tensor, int]] = field(default_factory=list)
+    _log_probs: Tensor | None = None
+
+    def log_probs(self) -> Tensor:
+        """``(b, N + 1)`` log π^L of the acting policy (computed once)."""
+        if self._log_probs is None:
+            self._log_probs = torch.log_softmax(self.logits, dim=1)
+        return self._log_probs
+
+
+class EpisodeMemory:
+    """One slot's memory: the explored map, per-node label sums, visit order, the current zone."""
+
+    def __init__(self, task: TaskSpec, tokens: Tensor, label_match: NDArray[np.float32], text_dim: int) -> None:
+        n = task.node_actions
+        self.task, self.tokens, self.label_match = task, tokens, label_match
+        self.map = ExploredMap(n, len(task.vocabulary.labels))
+        self.emb = np.zeros((n, text_dim), np.float32)  # sum of the embeddings of the labels seen at each node
+        self.count = np.zeros(n, np.float32)
+        self.best = np.zeros(n, np.float32)  # best and summed instruction match of those labels
+        self.match = np.zeros(n, np.float32)
+        self.visit_order: list[int] = []
+        self.order = np.zeros(n, np.float32)  # (position in the visit order + 1) / 15, 0 if unvisited
+        self.zone_mask: NDArray[np.bool_] | None = None  # the current zone (None before the first partition)
+        self.core_mask = np.zeros(n, bool)  # its members when it was selected
+        self.known_mask = np.zeros(n, bool)  # the nodes of G_t at the last decision
+        self.zone_steps = 0
+        self.zones_history: list[dict[int, int]] = []  # node -> zone at each partition (for pictures)
+        self.partition_steps: list[int] = []  # trajectory length when each partition was made
+        self.labels = np.zeros(0, np.int64)
+        self.signal: TeacherSignal | None = None
+        self.hops = 0
+
+    @property
+    def zone(self) -> set[int] | None:
+        """The current zone's nodes (None before the first partition)."""
+        return None if self.zone_mask is None else set(np.flatnonzero(self.zone_mask).tolist())
+
+    @property
+    def zone_core(self) -> set[int]:
+        """The current zone's members when it was selected."""
+        return set(np.flatnonzero(self.core_mask).tolist())
