@@ -110,50 +110,46 @@ register = REGISTRY.register
 get = REGISTRY.get
 names = REGISTRY.names
 
-# Built-in components, named by import path so that looking them up stays cheap.
-for _name, _path in {
-    "mp3d": "kgnav.graph.mp3d:load_connectivity",
-    "mp3d-dir": "kgnav.graph.mp3d:MatterportScans",
-    "networkx": "kgnav.graph.convert:from_networkx",
-    # knowledge formats (the names `kgnav kg load --format` takes); each reads into a GraphBuilder
-    "conceptnet": "kgnav.knowledge.loaders:read_conceptnet",
-    "jsonld": "kgnav.knowledge.loaders:read_conceptnet_jsonld",
-    "vg": "kgnav.knowledge.loaders:read_vg_relations",
-    "vg-sgg": "kgnav.knowledge.vg:load_sgg_dicts",
-    "rdf": "kgnav.knowledge.rdf:read_rdf",
-    "csv": "kgnav.knowledge.loaders:read_table",
-    "triples": "kgnav.knowledge.loaders:read_triple_lines",
-    "store": "kgnav.knowledge.persist:open_store",
-}.items():
-    register("loader", _name, _path)
-
-# Knowledge file formats: readers with one signature, what kgnav.knowledge.load dispatches through.
-for _name in ("conceptnet", "jsonld", "vg", "rdf", "csv", "triples"):
-    register("format", _name, f"kgnav.knowledge.formats:{_name}")
-
-# Planners (the names `kgnav run --planner` takes), registered here so that listing them imports nothing.
-for _name, _path in {
-    "random": "kgnav.planners.random:RandomPlanner",
-    "oracle": "kgnav.planners.oracle:OraclePlanner",
-    "frontier": "kgnav.planners.frontier:FrontierPlanner",
-    "knowledge": "kgnav.planners.knowledge:KnowledgePlanner",
-    "azhp": "kgnav.planners.azhp:AZHPPlanner",
-}.items():
-    register("planner", _name, _path)
-
-# Environments (the names `kgnav run --env` takes; `gymnasium.make("kgnav/House-v0")` works too).
-for _name, _path in {
-    "r2r": "kgnav.envs:make_r2r",
-    "reverie": "kgnav.envs:make_reverie",
-    "house": "kgnav.envs:make_house",
-    "asknav": "kgnav.envs:make_asknav",
-    "grid": "kgnav.envs:make_grid",
-}.items():
-    register("env", _name, _path)
-
-# Environment wrappers (the names `kgnav run --wrapper` takes).
-for _name, _path in {
-    "teacher": "kgnav.envs.wrappers:TeacherSignals",
-    "assistant": "kgnav.envs.assistant:AskForHelp",
-}.items():
-    register("wrapper", _name, _path)
+# Built-in components, named by import path so that looking them up stays cheap: the CLI lists planners
+# and envs without importing torch or gymnasium.
+BUILTINS: dict[str, dict[str, str]] = {
+    # graph loaders, and the readers of knowledge files into a GraphBuilder
+    "loader": {
+        "mp3d": "kgnav.graph.mp3d:load_connectivity",
+        "mp3d-dir": "kgnav.graph.mp3d:MatterportScans",
+        "networkx": "kgnav.graph.convert:from_networkx",
+        "conceptnet": "kgnav.knowledge.loaders:read_conceptnet",
+        "jsonld": "kgnav.knowledge.loaders:read_conceptnet_jsonld",
+        "vg": "kgnav.knowledge.loaders:read_vg_relations",
+        "vg-sgg": "kgnav.knowledge.vg:load_sgg_dicts",
+        "rdf": "kgnav.knowledge.rdf:read_rdf",
+        "csv": "kgnav.knowledge.loaders:read_table",
+        "triples": "kgnav.knowledge.loaders:read_triple_lines",
+        "store": "kgnav.knowledge.persist:open_store",
+    },
+    # knowledge file formats (`kgnav kg load --format`): one reader signature, kgnav.knowledge.load's dispatch
+    "format": {
+        name: f"kgnav.knowledge.formats:{name}" for name in ("conceptnet", "jsonld", "vg", "rdf", "csv", "triples")
+    },
+    # `kgnav run --planner`
+    "planner": {
+        "random": "kgnav.planners.random:RandomPlanner",
+        "oracle": "kgnav.planners.oracle:OraclePlanner",
+        "frontier": "kgnav.planners.frontier:FrontierPlanner",
+        "knowledge": "kgnav.planners.knowledge:KnowledgePlanner",
+        "azhp": "kgnav.planners.azhp:AZHPPlanner",
+    },
+    # `kgnav run --env` (gymnasium.make("kgnav/House-v0") works too)
+    "env": {
+        "r2r": "kgnav.envs:make_r2r",
+        "reverie": "kgnav.envs:make_reverie",
+        "house": "kgnav.envs:make_house",
+        "asknav": "kgnav.envs:make_asknav",
+        "grid": "kgnav.envs:make_grid",
+    },
+    # `kgnav run --wrapper`
+    "wrapper": {"teacher": "kgnav.envs.wrappers:TeacherSignals", "assistant": "kgnav.envs.assistant:AskForHelp"},
+}
+for _kind, _table in BUILTINS.items():
+    for _name, _path in _table.items():
+        register(_kind, _name, _path)
