@@ -391,10 +391,6 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
             invalid=s.invalid,
         )  # fmt: skip
 
-    def episode_metrics(self) -> dict[str, float]:
-        """The running episode's metrics so far (:func:`kgnav.metrics.episode_metrics` of its record)."""
-        return M.episode_metrics(self.record())
-
     # ------------------------------------------------------------------ tables
     def _scene_tables(self, scene: Scene) -> SceneTables:
         tables = self._tables.get(scene.scan)
