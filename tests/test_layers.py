@@ -13,7 +13,7 @@ from pathlib import Path
 from kgnav.paths import REPO_ROOT
 
 LAYERS: list[set[str]] = [
-    {"errors", "paths"},
+    {"errors", "paths", "jsonio"},
     {"registry", "contract"},
     {"metrics"},
     {"text", "graph", "knowledge"},

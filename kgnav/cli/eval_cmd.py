@@ -47,18 +47,20 @@ def format_table(summary: dict[str, float | int]) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Load, score, print."""
-    from kgnav.datasets.vln import PendingPredictions, load_annotations, load_objects
+    from kgnav.datasets.vln import PendingPredictions
+
+    gc.disable()  # a short command that builds millions of acyclic objects: collections would only walk them
+    pending = PendingPredictions(args.predictions)  # read in a second process while this one loads the rest
+    from kgnav.datasets.vln import load_annotations, load_objects
     from kgnav.eval.scoring import evaluate
     from kgnav.graph.mp3d import MatterportScans
 
-    pending = PendingPredictions(args.predictions)  # read in a second process while this one loads the rest
     scans = MatterportScans(args.connectivity)
     objects = load_objects(args.objects) if args.objects else None
     episodes = load_annotations(args.annotations, objects=objects, task=args.task)
     for scan in sorted({e.scan for e in episodes} & set(scans)):
         scans[scan].distances  # noqa: B018  (all-pairs distances, computed while the predictions are read)
     predictions = pending.result()
-    gc.freeze()  # the parsed inputs live to the end: later collections need not walk their millions of objects
     result = evaluate(scans, episodes, predictions, strict=args.strict, spl_variant=args.spl, source=args.predictions)
     if args.json:
         print(json.dumps(result.summary))

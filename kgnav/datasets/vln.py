@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from kgnav.errors import ConfigError, DataFormatError, PredictionError
-from kgnav.graph.mp3d import paused_gc, read_json
+from kgnav.jsonio import paused_gc, read_json
 
 __all__ = [
     "Episode",
