@@ -13,8 +13,8 @@ from pathlib import Path
 from kgnav.paths import REPO_ROOT
 
 LAYERS: list[set[str]] = [
-    {"errors", "paths", "jsonio"},
-    {"registry", "contract"},
+    {"errors", "paths"},
+    {"registry", "contract", "jsonio"},
     {"metrics"},
     {"text", "graph", "knowledge"},
     {"datasets"},
