@@ -18,7 +18,6 @@ Examples:
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal, Protocol, runtime_checkable
 
@@ -207,11 +206,3 @@ class Agent(Protocol):
 
     def act(self, observation: Any, info: dict[str, Any]) -> int:
         """The next action."""
-
-
-def first_valid(actions: Sequence[int], mask: NDArray[np.int8]) -> int | None:
-    """The first of ``actions`` that ``mask`` allows, or None."""
-    for a in actions:
-        if mask[a]:
-            return int(a)
-    return None

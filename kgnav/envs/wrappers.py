@@ -23,6 +23,7 @@ import numpy as np
 
 from kgnav.contract import TeacherSignal
 from kgnav.errors import ConfigError
+from kgnav.graph.grid import STAY
 from kgnav.registry import get
 
 from .grid_env import GridNavEnv
@@ -46,7 +47,7 @@ def teacher_signal(env: gym.Env[Any, Any]) -> TeacherSignal:
                              off_path=off_path(s))  # fmt: skip
     if isinstance(base, GridNavEnv):
         action = grid_teacher_action(base)
-        return TeacherSignal(action=action, shortest=action, stop=2, at_goal=base.within(base.state),
+        return TeacherSignal(action=action, shortest=action, stop=STAY, at_goal=base.within(base.state),
                              goal_distance=np.zeros(0))  # fmt: skip
     raise ConfigError("env", type(base).__name__, fix="the teacher wrapper takes a graph or grid navigation env")
 
