@@ -117,7 +117,7 @@ def make_asknav(seed: int = 0, episodes: int = 100, per_house: int = 10, max_ste
 
 
 def make_grid(world: str = "env1", **kwargs: Any) -> GridNavEnv:
-    """SF-ODNav's image grid world (``"env1"`` or ``"env2"``)."""
+    """SF-ODNav's image grid world or region (``"env1"``, ``"env2"``, ``"X1"``, ``"E3"``, ...; see ``layout``)."""
     return GridNavEnv(world, **kwargs)
 
 

@@ -2,8 +2,10 @@
 
 States are (cell, heading) with 1.5 m cells and four headings; actions are forward 1.5 m (0), turn
 left 90° (1), stay (2) and turn right 90° (3) (SF-ODNav Sec. III). Observations are the rendered
-image of the current state and of the goal state (target-driven navigation). Choosing "stay" ends
-the episode: success when within 3 cells of the goal in x and in y (SF-ODNav Sec. IV-A). A forward
+image of the current state and of the goal state (target-driven navigation). Only choosing "stay" ends
+the episode, successful when within 3 cells of the goal in x and in y (SF-ODNav Sec. IV-A); reaching
+the goal state pays SF-ODNav's +1 but ends nothing (``end_at_goal=True`` ends the episode there, a
+training-time variant, which then scores as a stop). A forward
 move into a cell that does not exist is invalid; as in the paper's evaluation it ends the episode as
 a failure (``invalid="fail"``), or, as its trajectory generation does, it is refused and the agent
 stays where it is (``invalid="stay"``).
@@ -23,25 +25,46 @@ from numpy.typing import NDArray
 from kgnav import metrics as M
 from kgnav.contract import EpisodeRecord, TaskSpec
 from kgnav.errors import ConfigError, UnknownComponent
-from kgnav.graph.grid import STAY, GridWorld, astar
+from kgnav.graph.grid import STAY, GridWorld, SubWorld, astar
 
-from .grid_images import GridImages, ImageConfig
+from .grid_images import ImageConfig, images_for
 from .rewards import sfodnav_reward
 
 # SF-ODNav Sec. IV: environment 1 has 46 rows of 6-27 cells (592 cells, 2,368 states); rows 1-14 hold
-# 1,320 states and rows 15-46 hold 1,048 (Sec. IV-C), which these row lengths respect. Environment 2
-# has rows 1-30 of 27 cells and rows 31-32 of 16: 842 cells and 3,368 states by the row counts (the
-# paper's text says 844 / 3,376; we follow the row counts).
+# 1,320 states and rows 15-46 hold 1,048 (Sec. IV-C), which these row lengths respect.
 ENV1_ROWS = (27, 26, 25, 25, 24, 24, 24, 23, 23, 23, 22, 22, 21, 21) + (9,) * 6 + (10, 6) + (8,) * 24
-ENV2_ROWS = (27,) * 30 + (16,) * 2
-LAYOUTS = {"env1": ENV1_ROWS, "env2": ENV2_ROWS}
+# Environment 2: the paper's text gives rows 1-30 of 27 cells and rows 31-32 of 16, yet 844 cells
+# (3,376 states), and splits it into E2 (columns 1-16, 2,048 states) and E3 (columns 17-27, 1,328
+# states). Those totals add up only with 17 cells in rows 31-32 (30*27 + 2*17 = 844; E2 = 32*16 cells;
+# E3 = 30*11 + 2 cells), so that is our reading; "env2-842" keeps the literal 16.
+ENV2_ROWS = (27,) * 30 + (17,) * 2
+ENV2_842_ROWS = (27,) * 30 + (16,) * 2
+LAYOUTS = {"env1": ENV1_ROWS, "env2": ENV2_ROWS, "env2-842": ENV2_842_ROWS}
+REGIONS: dict[str, tuple[str, tuple[int, int] | None, tuple[int, int] | None]] = {
+    "X1": ("env1", (1, 14), None),  # Sec. IV-C: rows 1-14, 1,320 states
+    "X2": ("env1", (15, 46), None),  # rows 15-46, 1,048 states
+    "E1": ("env1", None, None),  # Sec. IV-D: the first environment
+    "E2": ("env2", None, (1, 16)),  # the forest area: columns 1-16, 2,048 states
+    "E3": ("env2", None, (17, 27)),  # the grassland area: columns 17-27, 1,328 states
+}
+"""SF-ODNav's named regions: (world, 1-based inclusive rows, columns)."""
 
 
 def layout(name: str) -> GridWorld:
-    """SF-ODNav environment ``"env1"`` or ``"env2"`` as a :class:`GridWorld`."""
-    if name not in LAYOUTS:
-        raise UnknownComponent("grid layout", name, LAYOUTS)
-    return GridWorld(LAYOUTS[name], name=name)
+    """An SF-ODNav world (``"env1"``, ``"env2"``, ``"env2-842"``) or region (``"X1"``, ``"X2"``, ``"E1"``-``"E3"``).
+
+    Regions are :class:`~kgnav.graph.grid.SubWorld` views of their world.
+
+    Examples:
+        >>> [layout(n).num_states for n in ("env1", "env2", "X1", "X2", "E2", "E3")]
+        [2368, 3376, 1320, 1048, 2048, 1328]
+    """
+    if name in LAYOUTS:
+        return GridWorld(LAYOUTS[name], name=name)
+    if name in REGIONS:
+        world, rows, cols = REGIONS[name]
+        return SubWorld(layout(world), rows, cols, name=name)
+    raise UnknownComponent("grid world", name, [*LAYOUTS, *REGIONS])
 
 
 class GridNavEnv(gym.Env[dict[str, NDArray[np.uint8]], np.int64]):
@@ -56,6 +79,7 @@ class GridNavEnv(gym.Env[dict[str, NDArray[np.uint8]], np.int64]):
         episodes: Number of fixed (start, goal) episodes, drawn from ``episode_seed``, that
             ``reset(options={"episode": i})`` picks from (what ``kgnav run`` iterates over).
         episode_seed: Seed of those episodes.
+        end_at_goal: End the episode on reaching the goal state (not SF-ODNav's evaluation).
         render_mode: ``"rgb_array"`` returns the current image.
     """
 
@@ -70,6 +94,7 @@ class GridNavEnv(gym.Env[dict[str, NDArray[np.uint8]], np.int64]):
         scene_seed: int = 0,
         episodes: int = 100,
         episode_seed: int = 0,
+        end_at_goal: bool = False,
         render_mode: str | None = None,
     ) -> None:
         if invalid not in ("fail", "stay"):
@@ -78,7 +103,8 @@ class GridNavEnv(gym.Env[dict[str, NDArray[np.uint8]], np.int64]):
             raise ConfigError("episodes", episodes, fix="ask for at least one episode")
         self.world = layout(world) if isinstance(world, str) else world
         self.max_steps, self.invalid, self.render_mode = max_steps, invalid, render_mode
-        self.images = GridImages(self.world, scene_seed, images)
+        self.end_at_goal = end_at_goal
+        self.images = images_for(self.world, scene_seed, images)
         shape = (self.images.cfg.height, self.images.cfg.width, 3)
         image = spaces.Box(0, 255, shape, np.uint8)
         self.observation_space = spaces.Dict({"image": image, "goal": image})  # type: ignore[assignment]
@@ -142,11 +168,12 @@ class GridNavEnv(gym.Env[dict[str, NDArray[np.uint8]], np.int64]):
             self.state = nxt
             self.path.append(nxt)
         reached = self.state == self.goal
-        terminated = terminated or reached
+        ended_at_goal = reached and self.end_at_goal
+        terminated = terminated or ended_at_goal
         truncated = not terminated and self.steps >= self.max_steps
-        info = self._info(invalid, a == STAY or reached)
+        info = self._info(invalid, a == STAY or ended_at_goal)
         if terminated or truncated:
-            scored = (a == STAY or reached) and not (invalid and self.invalid == "fail")
+            scored = (a == STAY or ended_at_goal) and not (invalid and self.invalid == "fail")
             info["episode"] = self.record(finished=scored, stopped=a == STAY)
         return self._obs(), sfodnav_reward(reached), terminated, truncated, info
 

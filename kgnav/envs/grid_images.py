@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from kgnav.graph.grid import GridWorld
+from kgnav.graph.grid import GridWorld, SubWorld
 
 U8 = NDArray[np.uint8]
 TERRAINS = np.array([[86, 140, 62], [120, 120, 118], [150, 122, 84], [70, 112, 50], [170, 168, 160]], np.float32)
@@ -124,3 +124,29 @@ class GridImages:
                 if x + half < 0 or x - half >= w:
                     continue
                 img[top:bottom, max(0, x - half) : min(w, x + half)] = np.array(colour, np.float32)
+
+
+class RegionImages:
+    """The images of a region's states: its parent world's renders (a region looks like its part of the world).
+
+    Args:
+        region: A :class:`~kgnav.graph.grid.SubWorld`.
+        seed, config: As :class:`GridImages`, for the parent world.
+    """
+
+    def __init__(self, region: SubWorld, seed: int = 0, config: ImageConfig | None = None) -> None:
+        self.world, self.parent = region, GridImages(region.parent, seed, config)
+        self.cfg = self.parent.cfg
+
+    def __call__(self, state: int) -> U8:
+        """The image of region state ``state``."""
+        return self.parent(int(self.world.parent_state[state]))
+
+    def all(self) -> U8:
+        """Every region state's image, ``(num_states, height, width, 3)``."""
+        return np.stack([self(s) for s in range(self.world.num_states)])
+
+
+def images_for(world: GridWorld, seed: int = 0, config: ImageConfig | None = None) -> GridImages | RegionImages:
+    """The renderer of a world, or of a region (sharing its parent's images)."""
+    return RegionImages(world, seed, config) if isinstance(world, SubWorld) else GridImages(world, seed, config)

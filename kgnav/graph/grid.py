@@ -49,6 +49,7 @@ __all__ = [
     "STAY",
     "WEST",
     "GridWorld",
+    "SubWorld",
     "astar",
     "heuristic",
 ]
@@ -216,3 +217,65 @@ def astar(world: GridWorld, start: int, goal: int) -> list[int]:
             parent[nxt] = s
             heapq.heappush(frontier, (cost[nxt] + heuristic(world, nxt, goal), next(counter), nxt))
     raise NoPathError(start, goal, where=f"grid {world.name!r}" if world.name else "the grid")
+
+
+class SubWorld(GridWorld):
+    """The cells of a parent grid world inside 1-based inclusive row and column ranges (SF-ODNav's regions).
+
+    Its states map to the parent's (:attr:`parent_state`), so a sub-world shares the parent's rendered
+    images; its own row indices start at 0 with the first row kept.
+
+    Args:
+        parent: The whole world.
+        rows: ``(first, last)`` rows, 1-based and inclusive (``None``: all).
+        cols: ``(first, last)`` columns, 1-based and inclusive (``None``: all).
+        name: A name for messages.
+
+    Raises:
+        ConfigError: If a range is reversed, leaves the parent, or holds no cell.
+
+    Examples:
+        >>> x1 = SubWorld(GridWorld([3, 3, 2]), rows=(2, 3), cols=(2, 3))
+        >>> x1.rows, x1.offsets, x1.parent.cell_of(int(x1.parent_state[0]))
+        ([2, 1], [1, 1], (1, 1))
+    """
+
+    def __init__(
+        self, parent: GridWorld, rows: tuple[int, int] | None = None, cols: tuple[int, int] | None = None,
+        name: str = "",
+    ) -> None:  # fmt: skip
+        height = len(parent.rows)
+        width = max(o + n for n, o in zip(parent.rows, parent.offsets, strict=True))
+        r0, r1 = _range("rows", rows, height)
+        c0, c1 = _range("cols", cols, width)
+        kept_rows: list[int] = []
+        kept_offsets: list[int] = []
+        first_row: int | None = None
+        for r in range(r0 - 1, r1):
+            lo, hi = max(parent.offsets[r], c0 - 1), min(parent.offsets[r] + parent.rows[r], c1)
+            if hi <= lo:
+                if kept_rows:
+                    raise ConfigError("rows", (r0, r1), fix=f"row {r + 1} holds no cell of columns {c0}-{c1}: "
+                                      "a region is one band of consecutive rows")  # fmt: skip
+                continue
+            first_row = r if first_row is None else first_row
+            kept_rows.append(hi - lo)
+            kept_offsets.append(lo)
+        if first_row is None:
+            raise ConfigError(
+                "region", {"rows": (r0, r1), "cols": (c0, c1)}, fix=f"it holds no cell of {parent.name!r}"
+            )
+        super().__init__(kept_rows, kept_offsets, parent.cell_size, name=name or parent.name)
+        self.parent, self.first_row = parent, first_row
+        self.parent_state: NDArray[np.int64] = np.array(
+            [parent.state((int(r) + first_row, int(c)), h) for r, c in self.cells for h in range(4)], dtype=np.int64
+        )
+
+
+def _range(field: str, span: tuple[int, int] | None, size: int) -> tuple[int, int]:
+    if span is None:
+        return 1, size
+    lo, hi = int(span[0]), int(span[1])
+    if not 1 <= lo <= hi <= size:
+        raise ConfigError(field, span, fix=f"a 1-based inclusive range within 1..{size}")
+    return lo, hi

@@ -8,7 +8,7 @@ import pytest
 from kgnav.envs import GridNavEnv
 from kgnav.envs.grid_env import ENV1_ROWS, all_pairs, layout
 from kgnav.errors import ConfigError, UnknownComponent
-from kgnav.graph.grid import EAST, FORWARD, LEFT, NORTH, RIGHT, STAY
+from kgnav.graph.grid import EAST, FORWARD, LEFT, NORTH, RIGHT, STAY, SubWorld
 
 
 def test_layouts_match_the_paper() -> None:
@@ -17,7 +17,8 @@ def test_layouts_match_the_paper() -> None:
     assert min(ENV1_ROWS) == 6 and max(ENV1_ROWS) == 27
     assert 4 * sum(ENV1_ROWS[:14]) == 1320 and 4 * sum(ENV1_ROWS[14:]) == 1048  # SF-ODNav Sec. IV-C split
     env2 = layout("env2")
-    assert (len(env2.rows), env2.num_cells, env2.num_states) == (32, 842, 3368)  # row counts, not the text's 844
+    assert (len(env2.rows), env2.num_cells, env2.num_states) == (32, 844, 3376)  # the text's totals (rows 31-32: 17)
+    assert layout("env2-842").num_cells == 842  # the literal row counts
     with pytest.raises(UnknownComponent):
         layout("env3")
 
@@ -68,9 +69,42 @@ def test_reaching_the_goal_pays_one(env: GridNavEnv) -> None:
     w = env.world
     goal = w.state((5, 4), EAST)
     env.reset(seed=0, options={"start": w.state((5, 3), EAST), "goal": goal})
-    _, r, terminated, _, _ = env.step(FORWARD)
-    assert r == 1.0 and terminated
+    _, r, terminated, _, info = env.step(FORWARD)
+    assert r == 1.0 and not terminated and info["success"] == 0.0  # only "stay" ends a run (Sec. IV-A)
     assert env.optimal_steps() == 1
+    _, _, terminated, _, info = env.step(STAY)
+    assert terminated and info["success"] == 1.0 and info["episode"].stopped
+    ends = GridNavEnv("env1", max_steps=30, end_at_goal=True)
+    ends.reset(seed=0, options={"start": w.state((5, 3), EAST), "goal": goal})
+    _, r, terminated, _, _ = ends.step(FORWARD)
+    assert r == 1.0 and terminated
+
+
+def test_regions_count_like_the_paper_and_share_the_parent_images() -> None:
+    counts = {n: layout(n).num_states for n in ("env1", "env2", "env2-842", "X1", "X2", "E1", "E2", "E3")}
+    assert counts == {"env1": 2368, "env2": 3376, "env2-842": 3368, "X1": 1320, "X2": 1048, "E1": 2368,
+                      "E2": 2048, "E3": 1328}  # fmt: skip
+    x2, whole = GridNavEnv("X2", scene_seed=1), GridNavEnv("env1", scene_seed=1)
+    region = x2.world
+    assert isinstance(region, SubWorld)
+    s = 37
+    assert np.array_equal(x2.images(s), whole.images(int(region.parent_state[s])))
+    assert whole.world.cell_of(int(region.parent_state[s]))[0] == region.cell_of(s)[0] + 14
+    # moves inside a region stay inside it: the top row of X2 has no cell to its north
+    top = region.state(region.cell_of(0), NORTH)
+    assert region.step(top, FORWARD) is None
+
+
+def test_bad_regions_and_names() -> None:
+    world = layout("env1")
+    with pytest.raises(ConfigError, match="1..46"):
+        SubWorld(world, rows=(40, 50))
+    with pytest.raises(ConfigError, match="holds no cell"):
+        SubWorld(world, rows=(20, 46), cols=(20, 27))
+    with pytest.raises(ConfigError):
+        SubWorld(world, rows=(5, 2))
+    with pytest.raises(UnknownComponent, match="E3"):
+        layout("E4")
 
 
 def test_images_are_deterministic_and_distinct() -> None:
