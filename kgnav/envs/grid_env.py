@@ -74,8 +74,10 @@ class GridNavEnv(gym.Env[dict[str, NDArray[np.uint8]], np.int64]):
         world: A :class:`GridWorld` or a layout name (``"env1"``, ``"env2"``).
         max_steps: Step limit.
         invalid: ``"fail"`` (paper evaluation) or ``"stay"``.
-        images: Image size and dressing.
-        scene_seed: Seeds the rendered world (terrain, landmarks, lighting).
+        images: Image size, dressing and appearance variants (``ImageConfig(variants=4)``): each
+            observation then shows its state in a variant drawn by the env's seeded generator.
+        scene_seed: The layout seed of the rendered world (terrain, landmarks, base lighting).
+        appearance_seed: Seeds the appearance variants (evaluate on another one for unseen appearances).
         episodes: Number of fixed (start, goal) episodes, drawn from ``episode_seed``, that
             ``reset(options={"episode": i})`` picks from (what ``kgnav run`` iterates over).
         episode_seed: Seed of those episodes.
@@ -92,6 +94,7 @@ class GridNavEnv(gym.Env[dict[str, NDArray[np.uint8]], np.int64]):
         invalid: Literal["fail", "stay"] = "fail",
         images: ImageConfig | None = None,
         scene_seed: int = 0,
+        appearance_seed: int = 0,
         episodes: int = 100,
         episode_seed: int = 0,
         end_at_goal: bool = False,
@@ -104,7 +107,8 @@ class GridNavEnv(gym.Env[dict[str, NDArray[np.uint8]], np.int64]):
         self.world = layout(world) if isinstance(world, str) else world
         self.max_steps, self.invalid, self.render_mode = max_steps, invalid, render_mode
         self.end_at_goal = end_at_goal
-        self.images = images_for(self.world, scene_seed, images)
+        self.images = images_for(self.world, scene_seed, images, appearance_seed)
+        self.goal_variant = 0
         shape = (self.images.cfg.height, self.images.cfg.width, 3)
         image = spaces.Box(0, 255, shape, np.uint8)
         self.observation_space = spaces.Dict({"image": image, "goal": image})  # type: ignore[assignment]
@@ -148,6 +152,7 @@ class GridNavEnv(gym.Env[dict[str, NDArray[np.uint8]], np.int64]):
             if not 0 <= value < n:
                 raise ConfigError(name, value, fix=f"a state in 0..{n - 1}")
         self.state, self.steps, self.invalid_moves, self.path = self.start, 0, 0, [self.start]
+        self.goal_variant = self._variant()
         info = self._info(False, False)
         info["task"] = TaskSpec(kind="grid", num_actions=4, stop_action=STAY, node_actions=0, object_stop=False,
                                 success="cells", max_steps=self.max_steps,
@@ -200,8 +205,13 @@ class GridNavEnv(gym.Env[dict[str, NDArray[np.uint8]], np.int64]):
             invalid=self.invalid_moves, optimal_steps=optimal,
         )  # fmt: skip
 
+    def _variant(self) -> int:
+        count = self.images.cfg.variants
+        return int(self.np_random.integers(count)) if count > 1 else 0
+
     def _obs(self) -> dict[str, NDArray[np.uint8]]:
-        return {"image": self.images(self.state).copy(), "goal": self.images(self.goal).copy()}
+        return {"image": self.images(self.state, self._variant()).copy(),
+                "goal": self.images(self.goal, self.goal_variant).copy()}  # fmt: skip
 
     def _info(self, invalid: bool, stopped: bool) -> dict[str, Any]:
         cell, goal = self.world.cell_of(self.state), self.world.cell_of(self.goal)

@@ -14,11 +14,18 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from kgnav.errors import ConfigError
 from kgnav.graph.grid import GridWorld, SubWorld
 
 U8 = NDArray[np.uint8]
 TERRAINS = np.array([[86, 140, 62], [120, 120, 118], [150, 122, 84], [70, 112, 50], [170, 168, 160]], np.float32)
-"""Grass, asphalt, dirt, dark grass, paving (RGB)."""
+"""Grassland palette: grass, asphalt, dirt, dark grass, paving (RGB)."""
+FOREST = np.array([[46, 84, 38], [92, 74, 52], [62, 98, 44], [34, 60, 30], [110, 96, 70]], np.float32)
+"""Forest palette: moss, leaf litter, undergrowth, deep shade, forest track (RGB)."""
+PALETTES = {"grassland": TERRAINS, "forest": FOREST}
+FOREST_COLUMNS = {"env2": (1, 16), "env2-842": (1, 16)}
+"""SF-ODNav Sec. IV-D: environment 2's columns 1-16 are the forest area (E2), 17-27 grassland (E3);
+environment 1 is grassland (E1)."""
 LANDMARKS = {
     "tree": ([40, 110, 40], 1.6, 0.5),
     "hydrant": ([200, 30, 30], 0.5, 0.18),
@@ -34,9 +41,15 @@ class ImageConfig:
 
     Attributes:
         width, height: Pixels (96×32 by default).
-        landmark_rate: Probability that a cell holds a landmark.
+        landmark_rate: Probability that a cell holds a landmark (three times as likely in forest cells,
+            and mostly trees there).
         jitter: Std of per-state brightness noise.
         view_depth: Cells visible ahead.
+        variants: Renders per state: variant 0 is the state's base view; the others change the lighting,
+            the colour balance and the camera (a lateral offset and a yaw), drawn from the appearance seed.
+        offset: Largest lateral camera offset of a variant, in cells.
+        yaw: Largest camera yaw of a variant, in degrees.
+        light: Largest relative change of the lighting of a variant.
     """
 
     width: int = 96
@@ -44,18 +57,34 @@ class ImageConfig:
     landmark_rate: float = 0.08
     jitter: float = 0.06
     view_depth: int = 8
+    variants: int = 1
+    offset: float = 0.3
+    yaw: float = 8.0
+    light: float = 0.25
+
+    def __post_init__(self) -> None:
+        for name in ("width", "height", "view_depth", "variants"):
+            if getattr(self, name) < 1:
+                raise ConfigError(name, getattr(self, name), fix="a positive number")
+        for name in ("landmark_rate", "jitter", "offset", "yaw", "light"):
+            if getattr(self, name) < 0:
+                raise ConfigError(name, getattr(self, name), fix="0 or more")
 
 
 class GridImages:
-    """Renders and caches the image of every state of a grid world.
+    """Renders and caches the images of every state of a grid world, in ``config.variants`` appearances.
 
     Args:
         world: The grid world.
-        seed: Seeds terrain, landmarks and lighting (same seed, same pictures).
-        config: Sizes.
+        seed: The layout seed: terrain, landmarks and each state's base lighting (same seed, same world).
+        config: Sizes and appearance variation.
+        appearance_seed: Seeds the variants' lighting, colour balance and camera; evaluating on another
+            appearance seed shows the same world under appearances never trained on.
     """
 
-    def __init__(self, world: GridWorld, seed: int = 0, config: ImageConfig | None = None) -> None:
+    def __init__(
+        self, world: GridWorld, seed: int = 0, config: ImageConfig | None = None, appearance_seed: int = 0
+    ) -> None:
         self.world, self.cfg = world, config or ImageConfig()
         rng = np.random.default_rng([seed, 0x51F])
         rmax, cmax = int(world.cells[:, 0].max()) + 1, int(world.cells[:, 1].max()) + 1
@@ -68,47 +97,76 @@ class GridImages:
         self.landmark[r[has], c[has]] = rng.integers(0, len(LANDMARKS), int(has.sum()))
         self.sun = rng.uniform(0.8, 1.15, size=world.num_states)
         self.tint = rng.normal(0.0, self.cfg.jitter, size=(world.num_states, 3))
-        self._cache: dict[int, U8] = {}
+        self.forest = np.zeros((rmax, cmax), bool)  # cells of the forest palette
+        first_last = FOREST_COLUMNS.get(world.name)
+        if first_last is not None:
+            self.forest[:, first_last[0] - 1 : first_last[1]] = True
+            trees = self.forest[r, c] & (rng.random(len(r)) < 2 * self.cfg.landmark_rate)  # denser, and trees
+            self.landmark[r[trees], c[trees]] = list(LANDMARKS).index("tree")
+        v, n = self.cfg.variants, world.num_states
+        look = np.random.default_rng([appearance_seed, 0xA77])
+        self.light = np.ones((v, n))
+        self.balance = np.zeros((v, n, 3))
+        self.camera = np.zeros((v, n, 2))  # lateral offset (cells), yaw (fraction of the half-width)
+        if v > 1:
+            self.light[1:] = 1.0 + look.uniform(-self.cfg.light, self.cfg.light, size=(v - 1, n))
+            self.balance[1:] = look.normal(0.0, self.cfg.jitter, size=(v - 1, n, 3))
+            self.camera[1:, :, 0] = look.uniform(-self.cfg.offset, self.cfg.offset, size=(v - 1, n))
+            self.camera[1:, :, 1] = look.uniform(-self.cfg.yaw, self.cfg.yaw, size=(v - 1, n)) / 45.0  # 90° HFOV
+        self._cache: dict[tuple[int, int], U8] = {}
 
-    def __call__(self, state: int) -> U8:
-        """The ``(height, width, 3)`` uint8 image of ``state`` (cached)."""
-        image = self._cache.get(state)
+    def __call__(self, state: int, variant: int = 0) -> U8:
+        """The ``(height, width, 3)`` uint8 image of ``state`` in appearance ``variant`` (cached)."""
+        key = (state, variant)
+        image = self._cache.get(key)
         if image is None:
-            image = self._cache[state] = self._render(state)
+            if not 0 <= variant < self.cfg.variants:
+                raise ConfigError("variant", variant, fix=f"a variant in 0..{self.cfg.variants - 1}")
+            image = self._cache[key] = self._render(state, variant)
             image.setflags(write=False)
         return image
 
-    def all(self) -> U8:
-        """Every state's image, ``(num_states, height, width, 3)``."""
-        return np.stack([self(s) for s in range(self.world.num_states)])
+    def all(self, variant: int = 0) -> U8:
+        """Every state's image in one appearance, ``(num_states, height, width, 3)``."""
+        return np.stack([self(s, variant) for s in range(self.world.num_states)])
 
-    def _render(self, state: int) -> U8:
+    def every_variant(self) -> U8:
+        """Every state in every appearance, ``(variants, num_states, height, width, 3)``."""
+        return np.stack([self.all(v) for v in range(self.cfg.variants)])
+
+    def _render(self, state: int, variant: int = 0) -> U8:
         h, w = self.cfg.height, self.cfg.width
         row, col = self.world.cell_of(state)
         heading = self.world.heading_of(state)
         fwd, right = _HEADING[heading], _HEADING[(heading + 1) % 4]
         img = np.zeros((h, w, 3), np.float32)
         horizon = h // 2
+        offset, yaw = self.camera[variant, state]
+        sun = self.sun[state] * self.light[variant, state]
         sky = np.linspace(1.0, 0.7, horizon)[:, None] * np.array([120, 170, 230], np.float32)
-        img[:horizon] = sky[:, None, :] * self.sun[state]
+        img[:horizon] = sky[:, None, :] * sun
         ys = np.arange(horizon, h)
         depth = (h - horizon) / np.maximum(ys - horizon + 0.5, 0.5) * 0.9  # cells ahead per pixel row
-        xs = (np.arange(w) - w / 2) / (w / 2)  # -1 .. 1
-        lateral = xs[None, :] * depth[:, None] * 0.9
+        xs = (np.arange(w) - w / 2) / (w / 2) + yaw  # -1 .. 1, turned by the camera's yaw
+        lateral = xs[None, :] * depth[:, None] * 0.9 + offset
         fr = np.rint(depth[:, None]).astype(np.int64) * fwd[0] + np.rint(lateral).astype(np.int64) * right[0] + row
         fc = np.rint(depth[:, None]).astype(np.int64) * fwd[1] + np.rint(lateral).astype(np.int64) * right[1] + col
         inside = (fr >= 0) & (fr < self.terrain.shape[0]) & (fc >= 0) & (fc < self.terrain.shape[1])
         kind = np.full(fr.shape, -1)
         kind[inside] = self.terrain[fr[inside], fc[inside]]
-        ground = np.where(kind[..., None] >= 0, TERRAINS[np.maximum(kind, 0)], np.array([60, 60, 64], np.float32))
+        forest = np.zeros(fr.shape, bool)
+        forest[inside] = self.forest[fr[inside], fc[inside]]
+        colours = np.where(forest[..., None], FOREST[np.maximum(kind, 0)], TERRAINS[np.maximum(kind, 0)])
+        ground = np.where(kind[..., None] >= 0, colours, np.array([60, 60, 64], np.float32))
         texture = 1.0 + 0.08 * np.sin(fr * 2.1 + fc * 1.3)[..., None]
-        img[horizon:] = ground * texture * self.sun[state]
-        self._draw_landmarks(img, row, col, fwd, right, horizon)
-        img *= 1.0 + self.tint[state]
+        img[horizon:] = ground * texture * sun
+        self._draw_landmarks(img, row, col, fwd, right, horizon, offset, yaw)
+        img *= 1.0 + self.tint[state] + self.balance[variant, state]
         return np.clip(img, 0, 255).astype(np.uint8)
 
     def _draw_landmarks(self, img: NDArray[np.float32], row: int, col: int, fwd: NDArray[np.int64],
-                        right: NDArray[np.int64], horizon: int) -> None:  # fmt: skip
+                        right: NDArray[np.int64], horizon: int, offset: float = 0.0,
+                        yaw: float = 0.0) -> None:  # fmt: skip
         h, w = img.shape[:2]
         names = list(LANDMARKS)
         for d in range(self.cfg.view_depth, 0, -1):  # far to near, so near ones cover far ones
@@ -117,7 +175,7 @@ class GridImages:
                 if not (0 <= r < self.landmark.shape[0] and 0 <= c < self.landmark.shape[1]) or self.landmark[r, c] < 0:
                     continue
                 colour, height, width = LANDMARKS[names[int(self.landmark[r, c])]]
-                x = int(w / 2 + lat / d * w / 2 / 0.9)
+                x = int(w / 2 + ((lat - offset) / d / 0.9 - yaw) * w / 2)
                 half = max(1, int(width / d * w / 4))
                 top = max(0, int(horizon - height / d * h / 2))
                 bottom = min(h, int(horizon + (h - horizon) / (d + 0.5)))
@@ -134,19 +192,29 @@ class RegionImages:
         seed, config: As :class:`GridImages`, for the parent world.
     """
 
-    def __init__(self, region: SubWorld, seed: int = 0, config: ImageConfig | None = None) -> None:
-        self.world, self.parent = region, GridImages(region.parent, seed, config)
+    def __init__(
+        self, region: SubWorld, seed: int = 0, config: ImageConfig | None = None, appearance_seed: int = 0
+    ) -> None:
+        self.world, self.parent = region, GridImages(region.parent, seed, config, appearance_seed)
         self.cfg = self.parent.cfg
 
-    def __call__(self, state: int) -> U8:
-        """The image of region state ``state``."""
-        return self.parent(int(self.world.parent_state[state]))
+    def __call__(self, state: int, variant: int = 0) -> U8:
+        """The image of region state ``state`` in appearance ``variant``."""
+        return self.parent(int(self.world.parent_state[state]), variant)
 
-    def all(self) -> U8:
-        """Every region state's image, ``(num_states, height, width, 3)``."""
-        return np.stack([self(s) for s in range(self.world.num_states)])
+    def all(self, variant: int = 0) -> U8:
+        """Every region state's image in one appearance, ``(num_states, height, width, 3)``."""
+        return np.stack([self(s, variant) for s in range(self.world.num_states)])
+
+    def every_variant(self) -> U8:
+        """Every region state in every appearance, ``(variants, num_states, height, width, 3)``."""
+        return np.stack([self.all(v) for v in range(self.cfg.variants)])
 
 
-def images_for(world: GridWorld, seed: int = 0, config: ImageConfig | None = None) -> GridImages | RegionImages:
+def images_for(
+    world: GridWorld, seed: int = 0, config: ImageConfig | None = None, appearance_seed: int = 0
+) -> GridImages | RegionImages:
     """The renderer of a world, or of a region (sharing its parent's images)."""
-    return RegionImages(world, seed, config) if isinstance(world, SubWorld) else GridImages(world, seed, config)
+    if isinstance(world, SubWorld):
+        return RegionImages(world, seed, config, appearance_seed)
+    return GridImages(world, seed, config, appearance_seed)

@@ -123,3 +123,47 @@ def test_all_pairs() -> None:
     w = layout("env1")
     pairs = all_pairs(w, np.random.default_rng(0), n=50)
     assert len(pairs) == 50 and all(0 <= s < w.num_states and 0 <= g < w.num_states for s, g in pairs)
+
+
+def test_appearance_variants() -> None:
+    from kgnav.envs.grid_images import FOREST, GridImages, ImageConfig
+
+    cfg = ImageConfig(variants=4)
+    world = layout("env1")
+    images = GridImages(world, seed=2, config=cfg, appearance_seed=0)
+    assert np.array_equal(images(50, 0), GridImages(world, seed=2)(50))  # variant 0 is the base view
+    views = [images(50, v).astype(np.int64) for v in range(4)]
+    assert all(np.abs(views[0] - v).mean() > 1 for v in views[1:])  # lighting, colour, camera differ
+    other = GridImages(world, seed=2, config=cfg, appearance_seed=1)
+    assert np.array_equal(other(50, 0), images(50, 0)) and not np.array_equal(other(50, 2), images(50, 2))
+    assert np.array_equal(GridImages(world, seed=2, config=cfg, appearance_seed=1)(50, 2), other(50, 2))
+    with pytest.raises(ConfigError):
+        images(50, 4)
+    with pytest.raises(ConfigError):
+        ImageConfig(variants=0)
+    forest = GridImages(layout("env2"))
+    assert forest.forest[:, :16].all() and not forest.forest[:, 16:].any()  # E2 forest, E3 grassland
+    env2 = layout("env2")
+    in_forest, in_grass = env2.state((10, 3), NORTH), env2.state((10, 24), NORTH)
+    before = forest(in_forest), forest(in_grass)
+    forest.forest[:] = False  # the same world in the grassland palette
+    forest._cache.clear()
+    assert not np.array_equal(forest(in_forest), before[0]) and np.array_equal(forest(in_grass), before[1])
+    assert FOREST.mean() < 80  # darker than the grassland palette
+
+
+def test_observations_draw_seeded_variants() -> None:
+    from kgnav.envs.grid_images import ImageConfig
+
+    def trace(seed: int) -> list[bytes]:
+        env = GridNavEnv("env1", images=ImageConfig(variants=4), episodes=3)
+        obs, _ = env.reset(seed=seed, options={"episode": 0})
+        out = [obs["image"].tobytes()]
+        for a in (LEFT, LEFT, RIGHT, RIGHT):  # turning back: the same state, maybe another appearance
+            obs, *_ = env.step(a)
+            out.append(obs["image"].tobytes())
+        return out
+
+    assert trace(3) == trace(3)
+    first = trace(3)
+    assert len(set(first)) > 3 or first[0] != first[4]  # states repeat, appearances vary
