@@ -1,25 +1,31 @@
-"""SF-ODNav grid worlds: rendering every state in every appearance variant, time and memory.
+"""SF-ODNav grid worlds: rendering every state in every appearance, and the all-pairs evaluation.
 
-Target (the SF-ODNav issue): environment 1 with 4 variants renders in at most 20 s and holds at most
-200 MB. Environment 2 (844 cells) is printed beside it.
+Targets (the SF-ODNav issue): environment 1 with 4 variants renders in at most 20 s and holds at most
+200 MB; every (start, goal) pair evaluated (greedy Q = ψᵀψ(g, stay) from precomputed 512-d ψ, every
+start rolled out at once) in at most 60 s on environment 1 (5.6M pairs) and 120 s on environment 2
+(11.4M), within 2 GB. ψ here is random: the timing does not depend on what was learned.
 
-Run: ``python benchmarks/bench_grid.py [--variants 4]``
+Run: ``python benchmarks/bench_grid.py [--variants 4] [--max-steps 100]``
 """
 
 from __future__ import annotations
 
 import argparse
+import resource
 import time
 
+import torch
 from _common import table
 
 from kgnav.envs.grid_env import layout
 from kgnav.envs.grid_images import GridImages, ImageConfig
+from kgnav.eval.grid_pairs import greedy_actions, roll_all
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--variants", type=int, default=4)
+    p.add_argument("--max-steps", type=int, default=100)
     args = p.parse_args()
     rows = []
     for name in ("env1", "env2"):
@@ -30,6 +36,25 @@ def main() -> None:
         rows.append([name, world.num_states, args.variants, f"{elapsed:.1f}", f"{images.nbytes / 2**20:.0f}"])
     print(f"## Rendering every state x {args.variants} appearances (96 x 32 RGB; target env1 <= 20 s, <= 200 MB)\n")
     print(table(["world", "states", "variants", "s", "MB"], rows))
+    rows = []
+    for name, target in (("env1", 60), ("env2", 120)):
+        world = layout(name)
+        torch.manual_seed(0)
+        psi = torch.randn(world.num_states, 4, 512)
+        t0 = time.perf_counter()
+        actions = greedy_actions(psi)
+        t1 = time.perf_counter()
+        result = roll_all(world, actions, max_steps=args.max_steps)
+        t2 = time.perf_counter()
+        s = result.summary(world)
+        rows.append([name, f"{s['pairs']:,.0f}", f"{t1 - t0:.1f}", f"{t2 - t1:.1f}", f"{t2 - t0:.1f}", target,
+                     f"{100 * s['osr']:.1f}", f"{100 * s['timeout']:.1f}", f"{100 * s['invalid']:.1f}"])  # fmt: skip
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(
+        f"\n## All pairs, random 512-d ψ, {args.max_steps}-step limit (peak resident memory {peak:,.0f} MB; target 2 GB)\n"
+    )
+    print(table(["world", "pairs", "greedy s", "rollout s", "total s", "target s", "OSR %", "timeout %", "invalid %"],
+                rows))  # fmt: skip
 
 
 if __name__ == "__main__":

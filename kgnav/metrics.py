@@ -255,7 +255,8 @@ def episode_metrics(record: EpisodeRecord) -> dict[str, float]:
     Graph tasks: TL, NE, SR, SPL, OSR and steps, plus RGS / RGSPL where stopping names an object (REVERIE,
     houses) and RSR on ASKNAV. SR counts where the episode finished (stopped or at its step limit), as the
     official evaluators score the final viewpoint of every trajectory. Grid worlds: SR (SF-ODNav Sec. IV-A:
-    "stay" within 3 cells), steps, invalid actions and the path ratio to the A* optimum (``nan`` on failure).
+    "stay" within 3 cells), steps, invalid actions and the path ratio: moves (the final "stay" not counted)
+    over the A* optimum (``nan`` on failure).
 
     Examples:
         >>> import numpy as np
@@ -267,7 +268,8 @@ def episode_metrics(record: EpisodeRecord) -> dict[str, float]:
     """
     succ = float(record.finished and record.at_goal[-1])
     if record.kind == "grid":
-        ratio = record.steps / record.optimal_steps if succ and record.optimal_steps else float("nan")
+        moves = record.steps - int(record.stopped)  # the final "stay" is no move (SF-ODNav Sec. IV-B)
+        ratio = moves / record.optimal_steps if succ and record.optimal_steps else float("nan")
         return {"sr": succ, "steps": float(record.steps), "invalid": float(record.invalid), "path_ratio": ratio}
     tl = float(np.sum(np.asarray(record.hop_lengths))) if len(record.nodes) > 1 else 0.0
     out = {"tl": tl, "ne": float(record.goal_distances[-1]), "sr": succ, "spl": spl(succ, record.shortest, tl),
