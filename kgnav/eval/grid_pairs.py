@@ -6,7 +6,8 @@ goal in lock-step under the environment's rules (SF-ODNav Sec. IV-A): only "stay
 when within 3 cells of the goal in x and in y; an invalid forward move ends it as a failure; a run that
 has not stayed by ``max_steps`` times out. OSR is the share of successful pairs (start ≠ goal); PR the
 mean over successes of the moves taken (the final "stay" is no move) over the A* optimum, the fewest
-actions from start to goal state (Sec. IV-B).
+actions from start to goal state (Sec. IV-B). Our reading: the optimum is to the goal state itself, so a
+run that stays within 3 cells before reaching it can score a PR below 1.
 
 Examples:
     >>> from kgnav.graph.grid import GridWorld, STAY
@@ -28,7 +29,7 @@ from numpy.typing import NDArray
 from kgnav.graph.grid import STAY, GridWorld
 from kgnav.metrics import GRID_SUCCESS_CELLS
 
-__all__ = ["AllPairs", "greedy_actions", "roll_all"]
+__all__ = ["AllPairs", "bound_rows", "exact_successor_features", "greedy_actions", "roll_all"]
 
 SUCCESS, STAYED_FAR, INVALID, TIMEOUT = 0, 1, 2, 3
 """Outcome codes of a run."""
@@ -112,3 +113,42 @@ def roll_all(
         row, start, state = row[go], start[go], nxt[go]
         moves[row, start] += 1
     return AllPairs(outcome, moves, goals)
+
+
+def exact_successor_features(world: GridWorld, phi: NDArray[np.float64], gamma: float) -> torch.Tensor:
+    """The exact ψ(s, a) under π̄ for features ``phi`` (:func:`kgnav.nn.successor.closed_form`).
+
+    Invalid actions get ψ = 0; :func:`bound_rows` masks them out of the greedy choice.
+    """
+    from kgnav.nn.successor import closed_form
+
+    psi = closed_form(world.transitions, phi, gamma)
+    psi = np.where(np.isnan(psi), 0.0, psi)
+    return torch.from_numpy(psi)
+
+
+def bound_rows(world: GridWorld, images: NDArray[np.uint8], gamma: float = 0.95,
+               max_steps: int = 100) -> dict[str, dict[str, float]]:  # fmt: skip
+    """Table I's floor and ceiling: exact successor features on raw pixels and on one-hot states.
+
+    One-hot φ makes every state distinct (the best any encoder can do for this policy); raw pixels are
+    what an encoder starts from. Both use the exact ψ, so the rows measure the features, not learning.
+    """
+    rows = {}
+    for name, phi in (("one-hot", np.eye(world.num_states)),
+                      ("raw pixels", images.reshape(len(images), -1).astype(np.float64) / 255.0)):  # fmt: skip
+        psi = exact_successor_features(world, phi, gamma).float()
+        actions = _greedy_valid(psi, torch.from_numpy(world.transitions >= 0))  # invalid: never chosen
+        rows[name] = roll_all(world, actions, max_steps=max_steps).summary(world)
+    return rows
+
+
+def _greedy_valid(psi: torch.Tensor, valid: torch.Tensor, chunk: int = 256) -> NDArray[np.int8]:
+    s, a, d = psi.shape
+    flat = psi.reshape(s * a, d)
+    out = np.empty((s, s), np.int8)
+    with torch.no_grad():
+        for k in range(0, s, chunk):
+            q = (flat @ psi[k : k + chunk, STAY].T).T.reshape(-1, s, a)
+            out[k : k + chunk] = q.masked_fill(~valid[None], float("-inf")).argmax(2).to(torch.int8).numpy()
+    return out

@@ -44,3 +44,15 @@ def test_all_pairs_agree_with_env_steps() -> None:
     summary = result.summary(world)
     assert 0.0 < summary["osr"] < 1.0 and summary["pairs"] == 40 * (world.num_states - 1)
     assert 0.0 <= summary["timeout"] + summary["invalid"] <= 1.0 - summary["osr"]
+
+
+def test_exact_one_hot_successor_features_navigate_almost_everywhere() -> None:
+    """Table I's ceiling: with one-hot φ the exact ψ guides the greedy policy to (nearly) every goal."""
+    from kgnav.eval.grid_pairs import bound_rows
+    from kgnav.graph.grid import GridWorld
+
+    world = GridWorld([12] * 10, name="square")
+    images = np.random.default_rng(0).integers(0, 255, size=(world.num_states, 4, 4, 3), dtype=np.uint8)
+    rows = bound_rows(world, images, gamma=0.95, max_steps=80)
+    assert rows["one-hot"]["osr"] > 0.99 and rows["one-hot"]["invalid"] == 0.0
+    assert rows["raw pixels"]["osr"] < rows["one-hot"]["osr"]  # noise features guide far worse
