@@ -64,13 +64,17 @@ class AllPairs:
                 "starts": float(s)}  # fmt: skip
 
 
-def greedy_actions(psi: torch.Tensor, goals: NDArray[np.int64] | None = None, chunk: int = 256) -> NDArray[np.int8]:
+def greedy_actions(
+    psi: torch.Tensor, goals: NDArray[np.int64] | None = None, chunk: int = 256, valid: torch.Tensor | None = None
+) -> NDArray[np.int8]:
     """``actions[g, s] = argmax_a ψ(s, a)ᵀ ψ(g, stay)`` for every goal (SF-ODNav eq. 10), in goal chunks.
 
     Args:
         psi: ``(S, A, D)`` successor features of every state and action.
         goals: Goal states (all states by default).
         chunk: Goals per matrix product (memory: ``chunk × S × A`` floats).
+        valid: ``(S, A)`` actions the policy may choose (all by default; a learned policy is evaluated as
+            it is, invalid moves included).
     """
     s, a, d = psi.shape
     goals = np.arange(s) if goals is None else np.asarray(goals, np.int64)
@@ -80,6 +84,8 @@ def greedy_actions(psi: torch.Tensor, goals: NDArray[np.int64] | None = None, ch
         for k in range(0, len(goals), chunk):
             g = torch.as_tensor(goals[k : k + chunk], device=psi.device)
             q = (flat @ psi[g, STAY].T).T.reshape(len(g), s, a)  # (G, S, A)
+            if valid is not None:
+                q = q.masked_fill(~valid[None], float("-inf"))
             out[k : k + chunk] = q.argmax(dim=2).to(torch.int8).cpu().numpy()
     return out
 
@@ -138,17 +144,6 @@ def bound_rows(world: GridWorld, images: NDArray[np.uint8], gamma: float = 0.95,
     for name, phi in (("one-hot", np.eye(world.num_states)),
                       ("raw pixels", images.reshape(len(images), -1).astype(np.float64) / 255.0)):  # fmt: skip
         psi = exact_successor_features(world, phi, gamma).float()
-        actions = _greedy_valid(psi, torch.from_numpy(world.transitions >= 0))  # invalid: never chosen
+        actions = greedy_actions(psi, valid=torch.from_numpy(world.transitions >= 0))  # invalid: never chosen
         rows[name] = roll_all(world, actions, max_steps=max_steps).summary(world)
     return rows
-
-
-def _greedy_valid(psi: torch.Tensor, valid: torch.Tensor, chunk: int = 256) -> NDArray[np.int8]:
-    s, a, d = psi.shape
-    flat = psi.reshape(s * a, d)
-    out = np.empty((s, s), np.int8)
-    with torch.no_grad():
-        for k in range(0, s, chunk):
-            q = (flat @ psi[k : k + chunk, STAY].T).T.reshape(-1, s, a)
-            out[k : k + chunk] = q.masked_fill(~valid[None], float("-inf")).argmax(2).to(torch.int8).numpy()
-    return out

@@ -27,7 +27,7 @@ Examples:
 from __future__ import annotations
 
 from collections.abc import Iterable, Iterator, Sequence
-from typing import TYPE_CHECKING, Any, Literal, NamedTuple
+from typing import TYPE_CHECKING, Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -275,9 +275,9 @@ class KnowledgeGraph:
 
     def neighbors(self, e: int, relation: int | None = None) -> NDArray[np.int32]:
         """Entity ids adjacent to entity id ``e`` in either direction (with repeats)."""
-        return self._expand(np.array([e]), relation)
+        return self.expand(np.array([e]), relation)
 
-    def _expand(self, frontier: NDArray[np.integer], relation: int | None) -> NDArray[np.int32]:
+    def expand(self, frontier: NDArray[np.integer], relation: int | None = None) -> NDArray[np.int32]:
         """Every entity adjacent (either direction) to some entity of ``frontier``, with repeats."""
         out_edges = _ranges(self.out_indptr[frontier], self.out_indptr[frontier + 1])
         in_edges = self.in_by_rel[_ranges(self.in_indptr[frontier], self.in_indptr[frontier + 1])]
@@ -302,10 +302,6 @@ class KnowledgeGraph:
         """Edge ids touching entity id ``u`` (out-edges, then in-edges)."""
         yield from range(int(self.out_indptr[u]), int(self.out_indptr[u + 1]))
         yield from self.in_by_rel[int(self.in_indptr[u]) : int(self.in_indptr[u + 1])].tolist()
-
-    def expand(self, frontier: NDArray[np.integer], relation: int | None = None) -> NDArray[np.int32]:
-        """Every entity adjacent (either direction) to some entity id of ``frontier``, with repeats."""
-        return self._expand(frontier, relation)
 
     def subgraph(self, concepts: Iterable[str], relations: Sequence[str] | None = None) -> KnowledgeGraph:
         """The graph induced by a set of concepts; :func:`kgnav.knowledge.algorithms.induced_subgraph`."""
@@ -365,12 +361,3 @@ def _indptr(index: NDArray[np.integer], n: int) -> NDArray[np.int64]:
     out = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(counts, out=out[1:])
     return out
-
-
-def __getattr__(name: str) -> Any:
-    """``GraphBuilder`` lives in :mod:`kgnav.knowledge.builder` (it builds this module's graphs)."""
-    if name == "GraphBuilder":
-        from .builder import GraphBuilder
-
-        return GraphBuilder
-    raise AttributeError(name)

@@ -128,9 +128,11 @@ class AZHPAgent:
             current[r] = int(np.searchsorted(nodes, node))
         dev = self.device
         dist = np.sqrt(((pos[:, :, None, :] - pos[:, None, :, :]) ** 2).sum(-1))  # (b, N, N) metres
-        return {"graphs": graphs, "feats": torch.from_numpy(feats).to(dev), "dist": torch.from_numpy(dist).to(dev),
-                "dist_np": dist, "n": n, "mask": torch.from_numpy(mask).to(dev), "mask_np": mask,
-                "current": torch.from_numpy(current).to(dev), "current_np": current}  # fmt: skip
+        explored = mask.copy()  # the nodes an action may name: G_t but the current node
+        explored[np.arange(b), current] = False
+        arrays = {"feats": feats, "dist": dist, "mask": mask, "current": current, "explored": explored}
+        tensors = {k: torch.from_numpy(v).to(dev) for k, v in arrays.items()}
+        return {"graphs": graphs, "n": n, "dist_np": dist, "current_np": current, "explored_np": explored, **tensors}
 
     def _instructions(self, slots: Sequence[int]) -> tuple[Tensor, Tensor, Tensor]:
         eps = [self.episodes[s] for s in slots]
@@ -181,21 +183,19 @@ class AZHPAgent:
         tokens, sentence, token_mask = self._instructions(slots)
         mask, current, n = batch["mask"], batch["current"], batch["n"]
         h = self.model.encode_nodes(batch["feats"], mask, tokens, token_mask)
-        rows = torch.arange(len(slots), device=self.device)
-        explored = mask.clone()
-        explored[rows, current] = False
         teacher = torch.full((len(slots),), IGNORE, dtype=torch.long)
         heuristic = torch.full((len(slots),), IGNORE, dtype=torch.long)
         if learn or mode == "teacher" or teacher_forcing > 0:
             for r, (ep, _, nodes) in enumerate(batch["graphs"]):
                 teacher[r] = self._teacher(ep, nodes, n)
                 heuristic[r] = self._heuristic_label(ep, nodes, int(current[r]), n)
-        step = AZHPStep(slots, h.new_zeros(0), h.new_zeros(0), teacher.clone(), teacher.to(self.device),
+        choices = torch.full((len(slots),), IGNORE, dtype=torch.long)  # filled below
+        step = AZHPStep(slots, h.new_zeros(0), h.new_zeros(0), choices, teacher.to(self.device),
                         heuristic.to(self.device), h.new_zeros(0))  # fmt: skip
         allowed, forced = self._zones(batch, h, sentence, step, learn, aux, mode, teacher)
         logits = self.model.navigator.logits(h, sentence, current, allowed)
         step.logits = logits
-        step.full = self.model.navigator.logits(h, sentence, current, explored) if learn else logits
+        step.full = self.model.navigator.logits(h, sentence, current, batch["explored"]) if learn else logits
         step.value = self.model.value(self.model.value_low, h, mask, sentence)
         choice = self._choose(logits, teacher, mode, teacher_forcing)
         actions = []
@@ -226,14 +226,12 @@ class AZHPAgent:
         teacher: Tensor,
     ) -> tuple[Tensor, list[int | None]]:  # fmt: skip
         """The allowed-node masks (zones), and per row a forced move to a new zone's centre (or None)."""
-        graphs, current = batch["graphs"], batch["current"]
+        graphs, current, explored = batch["graphs"], batch["current"], batch["explored_np"]
         b, n = len(graphs), batch["n"]
-        explored = batch["mask_np"].copy()
-        explored[np.arange(b), batch["current_np"]] = False
         forced: list[int | None] = [None] * b
         parts = self.cfg.parts
         if not parts["zones"]:
-            return torch.from_numpy(explored).to(self.device), forced
+            return batch["explored"], forced
         rows = torch.arange(b, device=self.device)
         switch_logit = self.model.ssm.logit(sentence, h[rows, current])
         switch_prob = torch.sigmoid(switch_logit).tolist()
