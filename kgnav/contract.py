@@ -63,6 +63,8 @@ class TaskSpec:
         episode_id: The episode's ``instr_id`` (what predictions are keyed by).
         max_degree: Neighbour slots of an observation (0 on grid worlds).
         max_objects: Label slots of an observation (0 on grid worlds).
+        scene: The world the episode runs in (a grid world's name, a scan or house id), for agents whose
+            learnt model is tied to one world (successor features encode its dynamics).
     """
 
     kind: str
@@ -77,6 +79,7 @@ class TaskSpec:
     episode_id: str = ""
     max_degree: int = 0
     max_objects: int = 0
+    scene: str = ""
 
     @property
     def graph(self) -> bool:

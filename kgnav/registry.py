@@ -138,6 +138,7 @@ BUILTINS: dict[str, dict[str, str]] = {
         "frontier": "kgnav.planners.frontier:FrontierPlanner",
         "knowledge": "kgnav.planners.knowledge:KnowledgePlanner",
         "azhp": "kgnav.planners.azhp:AZHPPlanner",
+        "sfodnav": "kgnav.planners.sfodnav:SFODNavPlanner",
     },
     # `kgnav run --env` (gymnasium.make("kgnav/House-v0") works too)
     "env": {

@@ -30,6 +30,7 @@ SMALL_ENVS: dict[str, dict[str, Any]] = {
     "reverie": {"split": "val_seen"},
 }
 GRAPH_ONLY = {"frontier", "knowledge", "azhp"}  # planners that read graph observations
+GRID_ONLY = {"sfodnav"}  # planners whose model is tied to an image grid world
 
 
 @pytest.fixture(scope="module")
@@ -44,19 +45,34 @@ def azhp_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> str:
     return str(path)
 
 
+@pytest.fixture(scope="module")
+def sfodnav_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> str:
+    from kgnav.nn.sf_encoder import SFConfig, StateEncoder
+    from kgnav.nn.successor import SuccessorFeatures
+    from kgnav.train.sfodnav import SFODNavConfig, SFODNavModel
+
+    torch.manual_seed(0)
+    cfg = SFODNavConfig(world="env1", sf=SFConfig(dim=16), channels=8, hidden=16)
+    model = SFODNavModel(cfg, StateEncoder(32, 96, 16, 8), SuccessorFeatures(16, 4, 16))
+    return str(model.save(tmp_path_factory.mktemp("sfodnav") / "model.pt"))
+
+
 def test_every_component_kind_is_registered() -> None:
     assert set(SMALL_ENVS) == set(names("env"))
-    assert {"random", "oracle", "frontier", "knowledge", "azhp"} <= set(names("planner"))
+    assert {"random", "oracle", "frontier", "knowledge", "azhp", "sfodnav"} <= set(names("planner"))
     assert {"teacher", "assistant"} <= set(names("wrapper"))
 
 
 @pytest.mark.parametrize("wrappers", WRAPPERS, ids=lambda w: "+".join(w) or "bare")
 @pytest.mark.parametrize("env", sorted(SMALL_ENVS))
 @pytest.mark.parametrize("planner", names("planner"))
-def test_every_planner_on_every_env(planner: str, env: str, wrappers: tuple[str, ...], azhp_checkpoint: str) -> None:
+def test_every_planner_on_every_env(
+    planner: str, env: str, wrappers: tuple[str, ...], azhp_checkpoint: str, sfodnav_checkpoint: str
+) -> None:
     if env in ("r2r", "reverie") and not (data_root() / "mp3d_connectivity").is_dir():
         pytest.skip(f"real scans not found under {data_root()}; set KGNAV_DATA")
-    kwargs = {"checkpoint": azhp_checkpoint} if planner == "azhp" else {}
+    checkpoints = {"azhp": azhp_checkpoint, "sfodnav": sfodnav_checkpoint}
+    kwargs = {"checkpoint": checkpoints[planner]} if planner in checkpoints else {}
     spec = RunSpec(env, planner, SMALL_ENVS[env], kwargs, seed=0, wrappers=wrappers)
     if env == "grid" and "assistant" in wrappers:
         with pytest.raises(ConfigError, match="graph navigation"):  # the assistant's rules read a graph
@@ -66,6 +82,10 @@ def test_every_planner_on_every_env(planner: str, env: str, wrappers: tuple[str,
         with pytest.raises(IncompatibleAgent, match="graph observations") as err:
             run(spec, episodes=2)
         assert err.value.agent == planner and err.value.missing
+        return
+    if env != "grid" and planner in GRID_ONLY:
+        with pytest.raises(IncompatibleAgent, match="kind grid"):
+            run(spec, episodes=2)
         return
     result = run(spec, episodes=2)
     assert len(result.records) == len(result.predictions) == 2

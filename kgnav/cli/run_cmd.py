@@ -26,6 +26,8 @@ def _env_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--objects", help="REVERIE objects-by-viewpoint file")
     p.add_argument("--split", default="val_seen", help="split when --annotations is omitted (default val_seen)")
     p.add_argument("--seed", type=int, default=0, help="seed of episodes, planners and houses (default 0)")
+    p.add_argument("--world", help="grid world or region (env grid; default env1)")
+    p.add_argument("--appearance-seed", type=int, help="appearance seed of the grid renders (env grid)")
     p.add_argument("--max-steps", type=int, help="step limit (default: 15 on real scans, 40 on houses, 25 ASKNAV)")
     p.add_argument("--miss-rate", type=float, default=0.0, help="detector noise: probability an object is missed")
     p.add_argument("--confusion-rate", type=float, default=0.0, help="detector noise: probability a label is wrong")
@@ -77,6 +79,12 @@ def _env_kwargs(args: argparse.Namespace, episodes: int | None = None) -> dict[s
         kw.update(split=args.split, connectivity=args.connectivity, annotations=args.annotations, objects=args.objects)
     elif args.env == "grid":
         kw.update(episode_seed=args.seed, episodes=episodes or 100)
+        if args.world is not None:
+            kw["world"] = args.world
+        if args.appearance_seed is not None:
+            from kgnav.envs.grid_images import ImageConfig
+
+            kw.update(appearance_seed=args.appearance_seed, images=ImageConfig(variants=4))
         if args.miss_rate or args.confusion_rate:
             from kgnav.errors import ConfigError
 
@@ -87,6 +95,11 @@ def _env_kwargs(args: argparse.Namespace, episodes: int | None = None) -> dict[s
         return kw
     else:
         kw.update(seed=args.seed, episodes=episodes or 100)
+    if args.env != "grid" and (args.world is not None or args.appearance_seed is not None):
+        from kgnav.errors import ConfigError
+
+        raise ConfigError("--world/--appearance-seed", args.world or args.appearance_seed,
+                          fix="these choose grid worlds and their renders: use them with --env grid")  # fmt: skip
     if args.max_steps is not None:
         kw["max_steps"] = args.max_steps
     if args.miss_rate or args.confusion_rate:
@@ -166,9 +179,7 @@ def render_command(args: argparse.Namespace) -> int:
     from kgnav.planners import make_planner
 
     if args.env == "grid":
-        from kgnav.errors import ConfigError
-
-        raise ConfigError("--env", "grid", fix="kgnav render draws graph environments (r2r, reverie, house, asknav)")
+        return _render_grid(args)
     planner_kwargs = {"checkpoint": args.checkpoint} if args.checkpoint else {}
     spec = RunSpec(args.env, args.planner, _env_kwargs(args, args.episode + 1), planner_kwargs, seed=args.seed,
                    wrappers=tuple(args.wrapper))  # fmt: skip
@@ -186,6 +197,49 @@ def render_command(args: argparse.Namespace) -> int:
                          title=s.task.episode.instruction)  # fmt: skip
         zones_png = Path(args.out).with_name(Path(args.out).stem + "_zones.png")
         print(f"wrote {save_png(fig, zones_png)} (zone partitions over time)")
+    return 0
+
+
+def _render_grid(args: argparse.Namespace) -> int:
+    """SF-ODNav's Fig. 1: successor-feature similarity to one goal, and the longest successful greedy path."""
+    import numpy as np
+
+    from kgnav.envs.render import plot_grid_values, save_png
+    from kgnav.errors import ConfigError
+    from kgnav.eval.grid_pairs import SUCCESS, greedy_actions, roll_all
+    from kgnav.eval.runner import RunSpec, environment
+    from kgnav.graph.grid import STAY
+    from kgnav.train.sfodnav import check_matches, load_sfodnav
+
+    if args.planner != "sfodnav" or not args.checkpoint:
+        fix = "on grid worlds kgnav render draws an SF-ODNav run: --planner sfodnav --checkpoint RUN"
+        raise ConfigError("--planner", args.planner, fix=fix)
+    env = environment(RunSpec("grid", "sfodnav", _env_kwargs(args, args.episode + 1), seed=args.seed)).unwrapped
+    model = load_sfodnav(args.checkpoint)
+    world = env.world  # type: ignore[attr-defined]
+    images = env.images.all(0)  # type: ignore[attr-defined]
+    check_matches(model, world.name, images.shape[1:3], args.checkpoint)
+    goal = int(env.episodes[args.episode][1])  # type: ignore[attr-defined]
+    psi = model.psi(images).float()
+    similarity = (psi[:, STAY] @ psi[goal, STAY]).numpy().reshape(-1, 4).mean(1)  # per cell, over headings
+    actions = greedy_actions(psi, goals=np.array([goal]))
+    result = roll_all(world, actions, goals=np.array([goal]), max_steps=env.max_steps)  # type: ignore[attr-defined]
+    won = np.flatnonzero(result.outcome[0] == SUCCESS)
+    path: list[tuple[int, int]] = []
+    if won.size:
+        state = int(won[np.argmax(result.moves[0, won])])
+        path.append(world.cell_of(state))
+        for _ in range(int(result.moves[0].max())):
+            a = int(actions[0, state])
+            if a == STAY:
+                break
+            state = int(world.transitions[state, a])
+            path.append(world.cell_of(state))
+    osr = float((result.outcome[0] == SUCCESS).mean())
+    title = (f"{world.name}: goal state {goal}; {100 * osr:.1f} % of starts succeed; "
+             f"longest successful path {len(path) - 1 if path else 0} actions")  # fmt: skip
+    fig = plot_grid_values(world.cells, similarity, path, world.cell_of(goal), title=title)
+    print(f"wrote {save_png(fig, args.out)}")
     return 0
 
 

@@ -1,4 +1,4 @@
-"""``kgnav train azhp``: train (or resume) an AZHP variant; ``--eval`` scores it on validation splits."""
+"""``kgnav train azhp`` / ``kgnav train sfodnav``: train (or resume) a learned planner; ``--eval`` scores it."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ __all__ = ["add_parser"]
 
 def add_parser(sub: Any) -> None:
     """Register ``train``."""
-    p = sub.add_parser("train", help="train a learned planner (azhp)")
+    p = sub.add_parser("train", help="train a learned planner (azhp, sfodnav)")
     models = p.add_subparsers(dest="model", metavar="MODEL", required=True)
     a = models.add_parser("azhp", help="AZHP: zone-aware hierarchical planner (CVPR 2023)",
                           description="Train AZHP with imitation, auxiliary zone losses and hierarchical RL; "
@@ -43,6 +43,66 @@ def add_parser(sub: Any) -> None:
     a.add_argument("--workers", type=int, default=2, help="processes for evaluation")
     a.add_argument("--quiet", action="store_true")
     a.set_defaults(handler=run_azhp)
+    _add_sfodnav(models)
+
+
+def _add_sfodnav(models: Any) -> None:
+    from kgnav.envs.grid_env import LAYOUTS, REGIONS
+
+    s = models.add_parser("sfodnav", help="SF-ODNav: successor-feature navigation in image grid worlds",
+                          description="Train SF-ODNav's encoder (reconstruction, siamese, contrastive losses), "
+                          "then its successor-feature layers; writes OUT/model.pt for `kgnav run --planner "
+                          "sfodnav --checkpoint OUT`. Stages resume from OUT/encoder and OUT/sf.")  # fmt: skip
+    from kgnav.train.sf_variants import VARIANTS
+
+    s.add_argument("--variant", default="sfodnav", choices=list(VARIANTS), help="Table I row (default sfodnav)")
+    s.add_argument("--world", default="env1", choices=[*LAYOUTS, *REGIONS], help="world or region (default env1)")
+    s.add_argument("--encoder-worlds", nargs="+", choices=[*LAYOUTS, *REGIONS],
+                   help="train the encoder on these worlds instead (Fig. 5)")  # fmt: skip
+    s.add_argument("--encoder-iterations", type=int, default=1500, help="encoder updates (default 1500)")
+    s.add_argument("--sf-iterations", type=int, default=3000, help="successor-feature updates (default 3000)")
+    s.add_argument("--encoder-from", help="reuse the encoder of this run (no encoder training)")
+    s.add_argument("--sf-from", help="start the SF layers from this run's (pre-trained SF layers, Fig. 4)")
+    s.add_argument("--variants", type=int, default=4, help="appearance variants per state (default 4)")
+    s.add_argument("--appearance-seed", type=int, default=0, help="appearance seed of the training renders")
+    s.add_argument("--sigma", type=float, help="eq. 8's noise std on unit-norm phi (default 0.02)")
+    s.add_argument("--gamma", type=float, help="discount (default 0.95)")
+    s.add_argument("--drop-near", type=int, help="drop 'unachievable' pairs within this many steps (checked rule)")
+    s.add_argument("--minutes", type=float, help="a wall-clock cap per stage (default: none)")
+    s.add_argument("--device", default="cpu", help="cpu or cuda (default cpu)")
+    s.add_argument("--threads", type=int, default=1, help="torch threads on CPU (default 1)")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--out", required=True, help="run folder")
+    s.add_argument("--eval", action="store_true",
+                   help="score every (start, goal) pair on a held-out appearance seed (OUT/eval.json)")  # fmt: skip
+    s.add_argument("--eval-appearance", type=int, default=1000, help="appearance seed of the evaluation renders")
+    s.add_argument("--quiet", action="store_true")
+    s.set_defaults(handler=run_sfodnav)
+
+
+def run_sfodnav(args: argparse.Namespace) -> int:
+    """Train SF-ODNav, then optionally score every (start, goal) pair."""
+    from dataclasses import replace
+
+    from kgnav.envs.grid_images import ImageConfig
+    from kgnav.train.sfodnav import SFODNavConfig, evaluate_sfodnav, load_sfodnav, train_sfodnav
+
+    cfg = SFODNavConfig(variant=args.variant, world=args.world, encoder_worlds=tuple(args.encoder_worlds or ()),
+                        image=ImageConfig(variants=args.variants), appearance_seed=args.appearance_seed,
+                        drop_near=args.drop_near)  # fmt: skip
+    sf = {k: v for k, v in {"sigma": args.sigma, "gamma": args.gamma}.items() if v is not None}
+    if sf:
+        cfg = replace(cfg, sf=replace(cfg.sf, **sf))
+    summary = train_sfodnav(cfg, args.out, encoder_iterations=args.encoder_iterations,
+                            sf_iterations=args.sf_iterations, seed=args.seed, device=args.device,
+                            threads=args.threads, minutes=args.minutes, encoder_from=args.encoder_from,
+                            sf_from=args.sf_from, quiet=args.quiet)  # fmt: skip
+    print(json.dumps({k: summary[k] for k in ("encoder", "sf", "model") if k in summary}))
+    if args.eval:
+        result = evaluate_sfodnav(load_sfodnav(args.out), args.world, cfg, appearance_seed=args.eval_appearance)
+        (Path(args.out) / "eval.json").write_text(json.dumps(result, indent=1))
+        print(json.dumps(result))
+    return 0
 
 
 def run_azhp(args: argparse.Namespace) -> int:

@@ -156,7 +156,8 @@ class GridNavEnv(gym.Env[dict[str, NDArray[np.uint8]], np.int64]):
         info = self._info(False, False)
         info["task"] = TaskSpec(kind="grid", num_actions=4, stop_action=STAY, node_actions=0, object_stop=False,
                                 success="cells", max_steps=self.max_steps,
-                                episode_id=f"{self.world.name}-{self.start}-{self.goal}")  # fmt: skip
+                                episode_id=f"{self.world.name}-{self.start}-{self.goal}",
+                                scene=self.world.name or "grid")  # fmt: skip
         return self._obs(), info
 
     def step(self, action: np.int64 | int) -> tuple[dict[str, Any], float, bool, bool, dict[str, Any]]:

@@ -234,7 +234,7 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
             node_actions=self.stop_action, object_stop=self.tasks.max_objects > 0,
             success="view" if self.by_object else "radius", max_steps=self.max_steps, vocabulary=self.vocabulary,
             instruction=task.episode.instruction, episode_id=task.episode.instr_id,
-            max_degree=self.tasks.max_degree, max_objects=self.tasks.max_objects,
+            max_degree=self.tasks.max_degree, max_objects=self.tasks.max_objects, scene=task.episode.scan,
         )  # fmt: skip
 
     def step(self, action: np.int64 | int) -> tuple[dict[str, Any], float, bool, bool, dict[str, Any]]:

@@ -141,6 +141,46 @@ def plot_zones(
     return fig
 
 
+def plot_grid_values(
+    cells: NDArray[np.int64],
+    values: NDArray[np.float64],
+    path: Sequence[tuple[int, int]] = (),
+    goal: tuple[int, int] | None = None,
+    title: str | None = None,
+    label: str = "successor-feature similarity",
+) -> Figure:
+    """A value per grid cell as a heatmap, with a path of cells drawn on it (SF-ODNav's Fig. 1).
+
+    Args:
+        cells: ``(C, 2)`` (row, column) of each cell.
+        values: ``(C,)`` one value per cell.
+        path: Cells of a path, start first (drawn as a line with its start marked).
+        goal: The goal cell (a star).
+        title: Figure title.
+        label: Colour-bar label.
+    """
+    rows, cols = int(cells[:, 0].max()) + 1, int(cells[:, 1].max()) + 1
+    grid = np.full((rows, cols), np.nan)
+    grid[cells[:, 0], cells[:, 1]] = values
+    fig = Figure(figsize=(max(4.0, cols * 0.28), max(4.0, rows * 0.28)), dpi=100)
+    ax = fig.subplots()
+    image = ax.imshow(grid, cmap="viridis", interpolation="nearest")
+    fig.colorbar(image, ax=ax, shrink=0.6, label=label)
+    if len(path):
+        r, c = np.array(path).T
+        ax.plot(c, r, color="white", lw=2, zorder=3)
+        ax.scatter([c[0]], [r[0]], color="white", edgecolor="black", s=60, zorder=4, label="start")
+    if goal is not None:
+        ax.scatter([goal[1]], [goal[0]], marker="*", color="red", edgecolor="black", s=160, zorder=5, label="goal")
+    ax.set_xlabel("column")
+    ax.set_ylabel("row")
+    if len(path) or goal is not None:
+        ax.legend(loc="lower right", fontsize=7, framealpha=0.8)
+    if title:
+        ax.set_title(title, fontsize=9)
+    return fig
+
+
 def _rect(x: float, y: float, w: float, h: float, colour: NDArray[np.float64]) -> Any:
     from matplotlib.patches import Rectangle
 
