@@ -33,7 +33,8 @@ def add_parser(sub: Any) -> None:
     a.add_argument("--dim", type=int, help="D_h (default 128)")
     a.add_argument("--batch", type=int, help="episodes per update (default 8)")
     a.add_argument("--lr", type=float, help="learning rate (default 3e-4)")
-    a.add_argument("--ssm-label", choices=["grown", "core"], help="SSM's switch label (default grown)")
+    a.add_argument("--move-to-centre", action="store_true",
+                   help="move to a selected zone's centre first (the paper's text; default: masking only)")  # fmt: skip
     a.add_argument("--episodes", type=int, default=2000, help="house episodes to train on (env house)")
     a.add_argument("--out", required=True, help="run folder (checkpoint.pt, log.csv, config.json)")
     a.add_argument(
@@ -47,7 +48,7 @@ def add_parser(sub: Any) -> None:
 
 
 def _add_sfodnav(models: Any) -> None:
-    from kgnav.envs.grid_env import LAYOUTS, REGIONS
+    from kgnav.graph.grid_layouts import LAYOUTS, REGIONS
 
     s = models.add_parser("sfodnav", help="SF-ODNav: successor-feature navigation in image grid worlds",
                           description="Train SF-ODNav's encoder (reconstruction, siamese, contrastive losses), "
@@ -111,8 +112,8 @@ def run_azhp(args: argparse.Namespace) -> int:
     from kgnav.train.azhp import TrainSpec, train
 
     overrides = {k: v for k, v in {"ratio": args.ratio, "thr_d": args.thr_d, "dim": args.dim, "batch": args.batch,
-                                   "lr": args.lr, "ssm_label": args.ssm_label}.items() if v is not None}  # fmt: skip
-    config = AZHPConfig(variant=args.variant, **overrides)
+                                   "lr": args.lr}.items() if v is not None}  # fmt: skip
+    config = AZHPConfig(variant=args.variant, move_to_centre=args.move_to_centre, **overrides)
     env_kwargs: dict[str, Any] = (
         {"split": args.split} if args.env != "house" else {"seed": args.seed, "episodes": args.episodes}
     )

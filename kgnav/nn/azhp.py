@@ -66,10 +66,13 @@ class AZHPConfig:
         aux_fraction: Share of the training budget with the auxiliary zone losses (curriculum, Sec. 3.5);
             hierarchical RL follows.
         rl_weight: Weight of the actor-critic losses in the second phase.
-        move_to_centre: After a zone is selected, move to its centre first (AZHP Sec. 3.3).
-        ssm_label: Our label for SSM (the paper states none): switch when the teacher's node lies outside
-            the current zone as it has ``"grown"`` (newly seen nodes included), or outside its ``"core"``
-            (the members when the zone was selected).
+        move_to_centre: After a zone is selected, first move to its centre, as AZHP Sec. 3.3's text reads
+            ("the agent navigates to the centre of the selected zone"). Off by default: the authors' code
+            makes no such move — the zone only masks the global action logits — and the move costs
+            decision steps (the agent then backtracks).
+        ssm_label: SSM's training label (the paper states none): ``"authors"``, the authors' code's
+            ``zone_judge_label`` — keep (0) when the zone selected on a fresh partition holds the teacher's
+            next node, switch (1) otherwise.
         max_steps: Environment step limit (15 as DUET).
     """
 
@@ -93,8 +96,8 @@ class AZHPConfig:
     teacher_forcing: float = 0.5
     aux_fraction: float = 0.5
     rl_weight: float = 0.2
-    move_to_centre: bool = True
-    ssm_label: str = "grown"
+    move_to_centre: bool = False
+    ssm_label: str = "authors"
     max_steps: int = 15
     extra: dict[str, Any] = field(default_factory=dict)
 
@@ -103,8 +106,9 @@ class AZHPConfig:
             raise ConfigError("variant", self.variant, fix=f"use one of {sorted(VARIANTS)}")
         if not 0.0 <= self.thr_s <= 1.0:
             raise ConfigError("thr_s", self.thr_s, fix="THR_S lies in [0, 1]")
-        if self.ssm_label not in ("grown", "core"):
-            raise ConfigError("ssm_label", self.ssm_label, fix="use 'grown' or 'core'")
+        if self.ssm_label != "authors":
+            raise ConfigError("ssm_label", self.ssm_label,
+                              fix="'authors' (the old 'grown' / 'core' labels never fired; retrain)")  # fmt: skip
         if self.dim % self.heads:
             raise ConfigError("dim", self.dim, fix=f"dim must be a multiple of heads ({self.heads})")
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import torch
 from torch import Tensor, nn
 
@@ -10,7 +12,10 @@ AZHP_DW = 128
 
 
 class GoalZoneSelection(nn.Module):
-    """zone_score_i = σ(Î W_I) · σ(z_i W_Z)ᵀ (AZHP eq. 8); σ = tanh.
+    """zone_score_i = σ(Î W_I) · σ(z_i W_Z)ᵀ / √D_w (AZHP eq. 8); σ = tanh.
+
+    The 1/√D_w scaling is the authors' code's (``chengaopro/AZHP``, ``zonemodel.py``; the paper omits it):
+    without it the scores of D_w = 128 saturated products range over ±128 and the softmax is one-hot.
 
     Returns raw scores; the softmax over zones is applied once, by the caller that needs it (the
     selection is the arg-max, the RL policy and L_zs take one softmax).
@@ -38,4 +43,4 @@ class GoalZoneSelection(nn.Module):
         """Eq. (8) for every zone."""
         q = torch.tanh(self.w_i(sentence))[:, None, :]
         k = torch.tanh(self.w_z(zones))
-        return (q * k).sum(-1).masked_fill(~valid, float("-inf"))
+        return ((q * k).sum(-1) / math.sqrt(q.shape[-1])).masked_fill(~valid, float("-inf"))

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import torch
 from torch import Tensor, nn
 
@@ -12,7 +14,7 @@ AZHP_THR_S = 0.5
 
 
 class StateSwitcher(nn.Module):
-    """state_score = sigmoid(σ(Î W_I′) · σ(h_c W_S)) (AZHP eq. 10); σ = tanh. Switch when ≥ THR_S.
+    """state_score = sigmoid(σ(Î W_I′) · σ(h_c W_S) / √D_w) (AZHP eq. 10); σ = tanh. Switch when ≥ THR_S.
 
     Args:
         dim: D_h.
@@ -34,7 +36,8 @@ class StateSwitcher(nn.Module):
 
     def logit(self, sentence: Tensor, current: Tensor) -> Tensor:
         """The pre-sigmoid score (for a numerically stable BCE)."""
-        return (torch.tanh(self.w_i(sentence)) * torch.tanh(self.w_s(current))).sum(-1)
+        q, k = torch.tanh(self.w_i(sentence)), torch.tanh(self.w_s(current))
+        return (q * k).sum(-1) / math.sqrt(q.shape[-1])  # 1/√D_w as the authors' code (see GoalZoneSelection)
 
     def forward(self, sentence: Tensor, current: Tensor) -> Tensor:
         """Eq. (10): the switch probability."""

@@ -19,6 +19,7 @@ eq. 15 and of the hierarchical TD actor-critic (eqs. 1-4) — which :mod:`kgnav.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
@@ -40,6 +41,34 @@ from .azhp_state import IGNORE, AZHPStep, EpisodeMemory
 from .base import Obs, Planner
 
 Mode = Literal["argmax", "sample", "teacher"]
+
+
+@dataclass
+class ZoneProposal:
+    """A partition of G_t for some rows of a batch, with its zone scores.
+
+    Attributes:
+        rows: The batch rows, one per partition.
+        centres: ``(s, K)`` zone centres (positions in G_t; −1 pads).
+        assign: ``(s, N)`` each node's zone.
+        scores: ``(s, K)`` zone scores (GZS or the heuristic; masked at invalid zones).
+        valid: ``(s, K)`` zones that may be selected (real, and leaving a node to visit where any does).
+        zp: Per row, log P of each node's eq. 11 zone (learned SZP; ``None`` otherwise).
+    """
+
+    rows: list[int]
+    centres: Tensor
+    assign: Tensor
+    scores: Tensor
+    valid: Tensor
+    zp: list[Tensor | None]
+
+    def subset(self, rows: list[int]) -> ZoneProposal:
+        """The proposal of some of its rows."""
+        at = [self.rows.index(r) for r in rows]
+        i = torch.tensor(at, device=self.centres.device)
+        return ZoneProposal(list(rows), self.centres[i], self.assign[i], self.scores[i], self.valid[i],
+                            [self.zp[k] for k in at])  # fmt: skip
 
 
 class AZHPAgent:
@@ -128,11 +157,11 @@ class AZHPAgent:
             current[r] = int(np.searchsorted(nodes, node))
         dev = self.device
         dist = np.sqrt(((pos[:, :, None, :] - pos[:, None, :, :]) ** 2).sum(-1))  # (b, N, N) metres
-        explored = mask.copy()  # the nodes an action may name: G_t but the current node
-        explored[np.arange(b), current] = False
-        arrays = {"feats": feats, "dist": dist, "mask": mask, "current": current, "explored": explored}
+        selectable = feats[:, :, self.cfg.text_dim + 1] > 0  # the nodes an action may name: unvisited ones (DUET)
+        arrays = {"feats": feats, "dist": dist, "mask": mask, "current": current, "selectable": selectable}
         tensors = {k: torch.from_numpy(v).to(dev) for k, v in arrays.items()}
-        return {"graphs": graphs, "n": n, "dist_np": dist, "current_np": current, "explored_np": explored, **tensors}
+        return {"graphs": graphs, "n": n, "dist_np": dist, "current_np": current, "selectable_np": selectable,
+                **tensors}  # fmt: skip
 
     def _instructions(self, slots: Sequence[int]) -> tuple[Tensor, Tensor, Tensor]:
         eps = [self.episodes[s] for s in slots]
@@ -186,22 +215,26 @@ class AZHPAgent:
         teacher = torch.full((len(slots),), IGNORE, dtype=torch.long)
         heuristic = torch.full((len(slots),), IGNORE, dtype=torch.long)
         if learn or mode == "teacher" or teacher_forcing > 0:
+            sel, dist_np, cur = batch["selectable_np"], batch["dist_np"], batch["current_np"]
             for r, (ep, _, nodes) in enumerate(batch["graphs"]):
-                teacher[r] = self._teacher(ep, nodes, n)
-                heuristic[r] = self._heuristic_label(ep, nodes, int(current[r]), n)
+                k = len(nodes)
+                teacher[r] = self._teacher(ep, nodes, sel[r, :k], dist_np[r, int(cur[r]), :k], n)
+                heuristic[r] = self._heuristic_label(ep, nodes, sel[r, :k], n)
         choices = torch.full((len(slots),), IGNORE, dtype=torch.long)  # filled below
         step = AZHPStep(slots, h.new_zeros(0), h.new_zeros(0), choices, teacher.to(self.device),
                         heuristic.to(self.device), h.new_zeros(0))  # fmt: skip
         allowed, forced = self._zones(batch, h, sentence, step, learn, aux, mode, teacher)
         logits = self.model.navigator.logits(h, sentence, current, allowed)
         step.logits = logits
-        step.full = self.model.navigator.logits(h, sentence, current, batch["explored"]) if learn else logits
+        step.full = self.model.navigator.logits(h, sentence, current, batch["selectable"]) if learn else logits
         step.value = self.model.value(self.model.value_low, h, mask, sentence)
         choice = self._choose(logits, teacher, mode, teacher_forcing)
         actions = []
         for r, (ep, _, nodes) in enumerate(batch["graphs"]):
             ep.zone_steps += 1
+            ep.stats["decisions"] += 1
             if forced[r] is not None:
+                ep.stats["centre_moves"] += 1
                 step.choice[r] = IGNORE
                 actions.append(int(nodes[forced[r]]))
                 continue
@@ -225,30 +258,51 @@ class AZHPAgent:
         self, batch: dict[str, Any], h: Tensor, sentence: Tensor, step: AZHPStep, learn: bool, aux: bool, mode: Mode,
         teacher: Tensor,
     ) -> tuple[Tensor, list[int | None]]:  # fmt: skip
-        """The allowed-node masks (zones), and per row a forced move to a new zone's centre (or None)."""
-        graphs, current, explored = batch["graphs"], batch["current"], batch["explored_np"]
+        """The allowed-node masks (zones), and per row a forced move to a new zone's centre (or None).
+
+        While learning, every step partitions G_t afresh for the auxiliary losses (eqs. 12-13 sum over t)
+        and the SSM's label; a row that switches uses that partition. While imitating (``learn`` and not
+        sampling), the zone chosen is the teacher's (authors' code: ``now_zone = zone_label``) and a row
+        re-partitions when the teacher's node already belongs to another zone of the last partition.
+        """
+        graphs, current, selectable = batch["graphs"], batch["current"], batch["selectable_np"]
         b, n = len(graphs), batch["n"]
         forced: list[int | None] = [None] * b
         parts = self.cfg.parts
         if not parts["zones"]:
-            return batch["explored"], forced
+            return batch["selectable"], forced
+        imitating = learn and mode != "sample"
         rows = torch.arange(b, device=self.device)
         switch_logit = self.model.ssm.logit(sentence, h[rows, current])
         switch_prob = torch.sigmoid(switch_logit).tolist()
         labels = teacher.tolist()
+        fresh = self._partition(batch, h, sentence, list(range(b))) if learn else None
+        if fresh is not None:
+            step.fresh = fresh
+            self._auxiliary_labels(batch, fresh, step, labels, switch_logit, aux)
         switching = []
         for r, (ep, _, nodes) in enumerate(graphs):
-            if ep.zone_mask is not None:
+            reason = None
+            if ep.zone_mask is None:
+                reason = "first"
+            else:
                 ep.zone_mask[nodes[~ep.known_mask[nodes]]] = True  # newly seen nodes join the current zone
-                if learn and parts["switch"] == "ssm" and labels[r] != IGNORE:
-                    members = ep.core_mask if self.cfg.ssm_label == "core" else ep.zone_mask
-                    t = labels[r]
-                    outside = float(t < len(nodes) and not members[nodes[t]])
-                    step.ssm.append((switch_logit[r], outside))
-            if self._switch(ep, switch_prob[r]):
+                t = labels[r]
+                if not (ep.zone_mask[nodes] & selectable[r, : len(nodes)]).any():
+                    reason = "exhausted_switches"  # nothing left to visit in the zone: switch now
+                elif imitating and t != IGNORE and t < len(nodes) and ep.assignment[nodes[t]] not in (-1, ep.zone_id):
+                    reason = "teacher_switches"
+                elif parts["switch"] == "ssm" and switch_prob[r] >= self.cfg.thr_s:
+                    reason = "ssm_switches"
+                elif ep.zone_steps >= (4 if parts["switch"] == "ssm" else 1) * self.cfg.switch_every:
+                    reason = "cap_switches"
+            if reason is not None:
+                if reason != "first":
+                    ep.stats[reason] += 1
                 switching.append(r)
         if switching:
-            centres = self._new_subgoals(batch, h, sentence, switching, step, learn, aux, mode, labels)
+            part = fresh.subset(switching) if fresh is not None else self._partition(batch, h, sentence, switching)
+            centres = self._select(batch, part, h, sentence, step, learn, mode, labels, force=imitating)
             for r, centre in zip(switching, centres, strict=True):
                 if self.cfg.move_to_centre and centre != int(batch["current_np"][r]):
                     forced[r] = centre
@@ -257,25 +311,14 @@ class AZHPAgent:
             assert ep.zone_mask is not None
             row = allowed[r]
             row[: len(nodes)] = ep.zone_mask[nodes]
-            row &= explored[r]
-            if not row.any():
-                row[:] = explored[r]
-                ep.zone_steps = self.cfg.switch_every  # the zone is exhausted: switch next time
+            row &= selectable[r]
+            if not row.any():  # the new zone has nothing left to visit either: the global action space
+                row[:] = selectable[r]
             ep.known_mask[nodes] = True
         return torch.from_numpy(allowed).to(self.device), forced
 
-    def _switch(self, ep: EpisodeMemory, switch_prob: float) -> bool:
-        if ep.zone_mask is None:
-            return True
-        if self.cfg.parts["switch"] == "ssm":
-            return switch_prob >= self.cfg.thr_s or ep.zone_steps >= 4 * self.cfg.switch_every
-        return ep.zone_steps >= self.cfg.switch_every
-
-    def _new_subgoals(
-        self, batch: dict[str, Any], h: Tensor, sentence: Tensor, rows: list[int], step: AZHPStep, learn: bool,
-        aux: bool, mode: Mode, labels: list[int],
-    ) -> list[int]:  # fmt: skip
-        """High-level actions for ``rows``, batched: partition G_t, select a zone; returns each selected centre."""
+    def _partition(self, batch: dict[str, Any], h: Tensor, sentence: Tensor, rows: list[int]) -> ZoneProposal:
+        """Partition G_t of ``rows`` into N_z zones (learned SZP or eq. 11) and score the zones (GZS or heuristic)."""
         graphs, dist, mask = batch["graphs"], batch["dist"], batch["mask"]
         dev, s, n = self.device, len(rows), batch["n"]
         index = torch.tensor(rows, device=dev)
@@ -295,55 +338,92 @@ class AZHPAgent:
             heur_labels[j, : len(lab)] = lab
         hc, hl = torch.from_numpy(heur_centres).to(dev), torch.from_numpy(heur_labels).to(dev)
         hs, ms = h[index], mask[index]
+        zp: list[Tensor | None] = [None] * s
         if self.cfg.parts["partition"] == "learned":
             part = self.model.szp(hs, dist[index], ms, torch.tensor(n_z, device=dev))
             centres, assign = part.centres, part.assign
-            zones = torch.gather(part.zones, 1, centres.clamp(min=0)[..., None].expand(-1, -1, hs.shape[-1]))
-            if learn and aux:  # L_zp (eq. 12) on the eq. 11 labels
-                probs, _ = centre_probs(part.scores, hc, dist[index])
-                logp = torch.log(probs.gather(2, hl[..., None]).squeeze(-1).clamp(min=1e-8))
-                step.zp_logp += [logp[j, : len(graphs[r][2])] for j, r in enumerate(rows)]
+            at = centres.clamp(min=0)
+            zones = torch.gather(part.zones, 1, at[..., None].expand(-1, -1, hs.shape[-1]))
+            # φ scales the centre features (the authors' ASAP-style pooling, x[perm] * fitness[perm]), so that
+            # W_1-W_3 of eq. 7 learn through L_zs and the high-level policy; top-k indices alone carry no gradient
+            zones = zones * torch.gather(part.phi, 1, at)[..., None]
+            probs, _ = centre_probs(part.scores, hc, dist[index])  # L_zp (eq. 12) on the eq. 11 labels
+            logp = torch.log(probs.gather(2, hl[..., None]).squeeze(-1).clamp(min=1e-8))
+            zp = [logp[j, : len(graphs[r][2])] for j, r in enumerate(rows)]
         else:
             centres, assign = hc, hl
             one_hot = F.one_hot(hl, width).float() * ms[..., None]  # (s, N, K): each node's eq. 11 zone
             zones = (one_hot.transpose(1, 2) @ hs) / one_hot.sum(1)[..., None].clamp(min=1)
         valid = centres >= 0
+        open_zone = torch.zeros_like(valid)  # zones holding a node left to visit
+        sel = batch["selectable"][index]
+        for z in range(centres.shape[1]):
+            open_zone[:, z] = ((assign == z) & sel).any(1)
+        usable = valid & open_zone
+        valid = torch.where(usable.any(1, keepdim=True), usable, valid)  # a zone must leave something to visit
         if self.cfg.parts["select"] == "learned":
             scores = self.model.gzs(sentence[index], zones, valid)
         else:  # heuristic: the zone whose mean feature is closest to the instruction's
             scores = F.cosine_similarity(zones, sentence[index][:, None, :], dim=-1).detach().masked_fill(~valid, -2.0)
-        return self._select(batch, rows, centres, assign, scores, h, sentence, step, learn, aux, mode, labels)
+        return ZoneProposal(rows, centres, assign, scores, valid, zp)
+
+    def _auxiliary_labels(self, batch: dict[str, Any], part: ZoneProposal, step: AZHPStep, labels: list[int],
+                          switch_logit: Tensor, aux: bool) -> None:  # fmt: skip
+        """L_zp, L_zs and the SSM's label on a fresh partition (rows with one zone carry no information)."""
+        assign_np, counts = part.assign.cpu().numpy(), part.valid.sum(1).tolist()
+        predicted = part.scores.argmax(1).tolist()
+        learned_select = self.cfg.parts["select"] == "learned"
+        for j, r in enumerate(part.rows):
+            k, t = len(batch["graphs"][r][2]), labels[r]
+            zp = part.zp[j]
+            if aux and zp is not None and int(part.centres[j].ge(0).sum()) > 1:
+                step.zp_logp.append(zp)
+            if t == IGNORE or t >= k:  # no teacher's node (the teacher stops)
+                continue
+            zone = int(assign_np[j, t])
+            if aux and learned_select and counts[j] > 1 and bool(part.valid[j, zone]):
+                step.zs.append((part.scores[j][part.valid[j]], int(part.valid[j, :zone].sum())))
+            if self.cfg.parts["switch"] == "ssm":
+                step.ssm.append((switch_logit[r], float(predicted[j] != zone)))  # keep ⇔ selected zone holds it
 
     def _select(
-        self, batch: dict[str, Any], rows: list[int], centres: Tensor, assign: Tensor, scores: Tensor, h: Tensor,
-        sentence: Tensor, step: AZHPStep, learn: bool, aux: bool, mode: Mode, labels: list[int],
+        self, batch: dict[str, Any], part: ZoneProposal, h: Tensor, sentence: Tensor, step: AZHPStep, learn: bool,
+        mode: Mode, labels: list[int], force: bool = False,
     ) -> list[int]:  # fmt: skip
-        """GZS (or the heuristic) picks one zone per row; it becomes the episode's zone. Returns the centres."""
+        """GZS (or the heuristic) picks one zone per row (the teacher's with ``force``); returns the centres."""
         learned = self.cfg.parts["select"] == "learned"
+        rows, scores = part.rows, part.scores
         if mode == "sample" and learned:
             picks = torch.distributions.Categorical(logits=scores).sample()  # type: ignore[no-untyped-call]
         else:
             picks = scores.argmax(dim=1)
+        picks_l, centres_np, assign_np = picks.tolist(), part.centres.cpu().numpy(), part.assign.cpu().numpy()
+        if force:
+            for j, r in enumerate(rows):
+                t = labels[r]
+                if t != IGNORE and t < len(batch["graphs"][r][2]):
+                    picks_l[j] = int(assign_np[j, t])
         index = torch.tensor(rows, device=self.device)
         value_high = self.model.value(self.model.value_high, h[index], batch["mask"][index], sentence[index])
-        logp_high = torch.log_softmax(scores, 1).gather(1, picks[:, None]).squeeze(1) if learned else None
-        picks_l, centres_np, assign_np = picks.tolist(), centres.cpu().numpy(), assign.cpu().numpy()
+        chosen = torch.tensor(picks_l, device=self.device)
+        logp_high = torch.log_softmax(scores, 1).gather(1, chosen[:, None]).squeeze(1) if learned else None
         out = []
         for j, r in enumerate(rows):
             ep, _, nodes = batch["graphs"][r]
-            k, pick, t = len(nodes), picks_l[j], labels[r]
+            k, pick = len(nodes), picks_l[j]
             step.high.append(r)
             step.value_high.append(value_high[j])
             if logp_high is not None:
                 step.logp_high.append(logp_high[j])
             zone_of = assign_np[j, :k]
-            count = int((centres_np[j] >= 0).sum())
-            if learn and aux and learned and t != IGNORE and t < k and int(zone_of[t]) < count:  # L_zs (eq. 13)
-                step.zs.append((scores[j, :count], int(zone_of[t])))
             ep.zone_mask = np.zeros(ep.task.node_actions, bool)
             ep.zone_mask[nodes[zone_of == pick]] = True
             ep.core_mask = ep.zone_mask.copy()
-            ep.zone_steps = 0
+            ep.assignment[:] = -1
+            ep.assignment[nodes] = zone_of
+            ep.zone_id, ep.zone_steps = pick, 0
+            ep.stats["partitions"] += 1
+            ep.stats["zones"] += int((centres_np[j] >= 0).sum())
             ep.zones_history.append(dict(zip(nodes.tolist(), zone_of.tolist(), strict=True)))
             ep.partition_steps.append(ep.hops + 1)
             out.append(int(centres_np[j, pick]))
@@ -371,23 +451,33 @@ class AZHPAgent:
 
     # ------------------------------------------------------------------ labels from the teacher
     @staticmethod
-    def _teacher(ep: EpisodeMemory, nodes: NDArray[np.int64], n: int) -> int:
-        """The R2R teacher's action as a position in G_t (``n`` = stop)."""
+    def _teacher(ep: EpisodeMemory, nodes: NDArray[np.int64], selectable: NDArray[np.bool_],
+                 from_here: NDArray[np.float32], n: int) -> int:  # fmt: skip
+        """The teacher's action as a position in G_t (``n`` = stop), over unvisited nodes only.
+
+        The R2R teacher's node when it is unvisited; otherwise, as DUET's global teacher, the unvisited node
+        minimising the way there plus its distance to the goal (the straight line from here is our cost of
+        the way there); stop when nothing is left to visit.
+        """
         assert ep.signal is not None
         a = ep.signal.action
         if a >= ep.task.stop_action:
             return n
-        hit = np.searchsorted(nodes, a)
-        return int(hit) if hit < len(nodes) and nodes[hit] == a else n
+        hit = int(np.searchsorted(nodes, a))
+        if hit < len(nodes) and nodes[hit] == a and selectable[hit]:
+            return hit
+        if not selectable.any():
+            return n
+        cost = np.where(selectable, from_here + ep.signal.goal_distance[nodes], np.inf)
+        return int(np.argmin(cost))
 
     @staticmethod
-    def _heuristic_label(ep: EpisodeMemory, nodes: NDArray[np.int64], current: int, n: int) -> int:
-        """ā^π (eq. 14): the explored node nearest the goal (stop when the agent is at a goal)."""
+    def _heuristic_label(ep: EpisodeMemory, nodes: NDArray[np.int64], selectable: NDArray[np.bool_], n: int) -> int:
+        """ā^π (eq. 14): the unvisited node of G_t nearest the goal (stop at a goal or with nothing to visit)."""
         assert ep.signal is not None
-        if ep.signal.at_goal:
+        if ep.signal.at_goal or not selectable.any():
             return n
-        d = ep.signal.goal_distance[nodes].copy()
-        d[current] = np.inf
+        d = np.where(selectable, ep.signal.goal_distance[nodes], np.inf)
         return int(np.argmin(d))
 
     @staticmethod

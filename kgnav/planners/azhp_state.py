@@ -7,6 +7,7 @@ current zone; :class:`AZHPStep` is what a decision hands the trainer (:mod:`kgna
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import torch
@@ -41,10 +42,14 @@ class AZHPStep:
         high: Rows that made a high-level decision (a new partition and zone).
         logp_high: ``(len(high),)`` log π^H of the selected zone (learned GZS only, else empty).
         value_high: ``(len(high),)`` v^H.
-        zp_logp: Per high row with a learned SZP: ``(N,)`` log P of each node's eq. 11 zone (L_zp, eq. 12).
-        zs: Per high row with a learned GZS: ``(K,)`` zone scores and the teacher node's zone (L_zs, eq. 13).
-        ssm: ``(logit, label)`` of the switch score per row that had a zone (SSM variants).
+        zp_logp: Per row with a learned SZP and at least two zones, on a fresh partition of G_t at every
+            learning step: ``(N,)`` log P of each node's eq. 11 zone (L_zp, eq. 12 sums over t).
+        zs: Per row with a learned GZS, at least two zones and a teacher's node, on the same fresh partition:
+            ``(K,)`` zone scores and the teacher node's zone (L_zs, eq. 13).
+        ssm: ``(logit, label)`` per row with a teacher's node (SSM variants): label 1 (switch) unless the zone
+            selected on the fresh partition holds the teacher's node (the authors' ``zone_judge_label``).
         og: ``(scores, slot)`` of the grounding head where the target is visible at a goal (L_og).
+        fresh: The fresh partition of every row while learning (a ``ZoneProposal``; ``None`` otherwise).
     """
 
     slots: list[int]
@@ -61,6 +66,7 @@ class AZHPStep:
     zs: list[tuple[Tensor, int]] = field(default_factory=list)
     ssm: list[tuple[Tensor, float]] = field(default_factory=list)
     og: list[tuple[Tensor, int]] = field(default_factory=list)
+    fresh: Any = None
     _log_probs: Tensor | None = None
 
     def log_probs(self) -> Tensor:
@@ -84,6 +90,8 @@ class EpisodeMemory:
         self.visit_order: list[int] = []
         self.order = np.zeros(n, np.float32)  # (position in the visit order + 1) / 15, 0 if unvisited
         self.zone_mask: NDArray[np.bool_] | None = None  # the current zone (None before the first partition)
+        self.zone_id = -1  # its index in the last partition
+        self.assignment = np.full(n, -1, np.int64)  # each node's zone in the last partition (-1: seen since)
         self.core_mask = np.zeros(n, bool)  # its members when it was selected
         self.known_mask = np.zeros(n, bool)  # the nodes of G_t at the last decision
         self.zone_steps = 0
@@ -92,6 +100,18 @@ class EpisodeMemory:
         self.labels = np.zeros(0, np.int64)
         self.signal: TeacherSignal | None = None
         self.hops = 0
+        self.stats = {"decisions": 0, "partitions": 0, "zones": 0, "ssm_switches": 0, "cap_switches": 0,
+                      "exhausted_switches": 0, "teacher_switches": 0, "centre_moves": 0}  # fmt: skip
+
+    def diagnostics(self) -> dict[str, float]:
+        """Per-episode zone diagnostics: partitions, zones per partition, why it switched, centre moves."""
+        s, parts = self.stats, max(self.stats["partitions"], 1)
+        decisions = max(s["decisions"], 1)
+        return {"partitions": float(s["partitions"]), "zones_per_partition": s["zones"] / parts,
+                "ssm_switch_rate": s["ssm_switches"] / decisions, "cap_switches": float(s["cap_switches"]),
+                "exhausted_switches": float(s["exhausted_switches"]),
+                "teacher_switches": float(s["teacher_switches"]),
+                "non_navigation_share": s["centre_moves"] / decisions}  # fmt: skip
 
     @property
     def zone(self) -> set[int] | None:

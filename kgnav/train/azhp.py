@@ -9,10 +9,13 @@ batched forward per step for every running episode; :func:`kgnav.train.loop.run_
 - L_nav (eq. 14): −log p(teacher action) − log p(ā^π) over the global action space (student forcing, with
   the first phase's teacher-forcing probability); L_og: −log p(target object) when stopping where it is
   visible. Every term is a mean over the batch's decisions.
-- L_zp (eq. 12) on the eq. 11 partition labels and L_zs (eq. 13) on the zone holding the teacher's node:
-  first phase only (``aux_fraction`` of the budget), as the paper's curriculum.
-- L_ssm: binary cross-entropy of the switch score against "the teacher's node is outside the current
-  zone" (the paper trains SSM with the high-level policy without stating a label; this is ours).
+- L_zp (eq. 12) on the eq. 11 partition labels and L_zs (eq. 13) on the zone holding the teacher's node, at
+  every step on a fresh partition of G_t (the equations sum over t), in pre-training and both phases of
+  fine-tuning.
+- L_ssm: binary cross-entropy of the switch score against the authors' code's label: keep (0) when the zone
+  selected on the fresh partition holds the teacher's node, switch (1) otherwise.
+- High-level teacher forcing while imitating (the authors' ``if is_train: now_zone = zone_label``): the zone
+  chosen is the teacher's, and the agent re-partitions when the teacher's node already lies in another zone.
 - Hierarchical TD actor-critic (eqs. 1-4), per episode: low level per step with the environment's AZHP
   reward; high level per sub-goal with r^H = Σ r^L over its interval; y = r + γ v(next) (0 after the last
   step), δ = v − y; actor δ·log π (δ detached), critic ½δ² (eq. 4 writes ln v; a squared TD error is the
@@ -46,7 +49,8 @@ from .loop import EpisodeTrace, LoopSpec, Update, run_episodes, train_loop
 
 PRETRAIN_BATCH = 64
 """AZHP Sec. 4.2: pre-training batches of 64 single-step samples."""
-COLUMNS = ("nav", "og", "zp", "zs", "ssm", "actor", "critic", "actor_high", "critic_high", "train_sr")
+COLUMNS = ("nav", "og", "zp", "zs", "ssm", "actor", "critic", "actor_high", "critic_high", "train_sr",
+           "zp_rate", "zs_rate", "ssm_rate", "ssm_switch_label", "high_rate")  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -116,6 +120,22 @@ def auxiliary_losses(steps: list[AZHPStep]) -> dict[str, Tensor]:
         labels = torch.tensor([label for _, label in ssm], device=logits.device)
         out["ssm"] = F.binary_cross_entropy_with_logits(logits, labels)
     return out
+
+
+def label_rates(steps: list[AZHPStep]) -> dict[str, float]:
+    """How often each auxiliary label occurs, per decision.
+
+    L_zp and L_zs rows (fresh partitions with two or more zones), SSM labels and the share of them that
+    say "switch", and high-level decisions.
+    """
+    decisions = sum(len(s.slots) for s in steps)
+    if not decisions:
+        return {}
+    ssm = [label for s in steps for _, label in s.ssm]
+    return {"zp_rate": sum(len(s.zp_logp) for s in steps) / decisions,
+            "zs_rate": sum(len(s.zs) for s in steps) / decisions, "ssm_rate": len(ssm) / decisions,
+            "ssm_switch_label": float(np.mean(ssm)) if ssm else float("nan"),
+            "high_rate": sum(len(s.high) for s in steps) / decisions}  # fmt: skip
 
 
 def td_losses(
@@ -249,9 +269,9 @@ class AZHPLearner:
         """One batch: single-step samples (``pretrain``) or whole episodes, and their losses."""
         if phase == "pretrain":
             return self._pretrain()
-        aux = phase == "aux+il"
-        mode: Mode = "argmax" if aux else "sample"
-        tf = self.cfg.teacher_forcing if aux else 0.0
+        imitate = phase == "aux+il"
+        mode: Mode = "argmax" if imitate else "sample"
+        tf = self.cfg.teacher_forcing if imitate else 0.0
         episodes = self._next(self.cfg.batch)
         agent = self.agent
 
@@ -259,7 +279,7 @@ class AZHPLearner:
             agent.reset(info["task"], obs, slot)
 
         def decide(slots: list[int], obs: list[Any], infos: list[dict[str, Any]]) -> tuple[list[int], AZHPStep]:
-            return agent.act(obs, infos, slots, mode=mode, teacher_forcing=tf, learn=True, aux=aux)
+            return agent.act(obs, infos, slots, mode=mode, teacher_forcing=tf, learn=True, aux=True)
 
         traces: list[EpisodeTrace] = []
         env_steps = 0
@@ -268,8 +288,9 @@ class AZHPLearner:
             traces += chunk
             env_steps += taken
         steps = list({id(s): s for t in traces for s, _ in t.decisions}.values())
-        parts = self._weighted(imitation_losses(steps) | (auxiliary_losses(steps) if aux else {}))
-        if not aux:
+        parts = self._weighted(imitation_losses(steps) | auxiliary_losses(steps))
+        rates = label_rates(steps)
+        if not imitate:
             rl: dict[str, list[Tensor]] = {}
             for t in traces:
                 for name, value in td_losses(episode_steps(t), t.rewards, self.cfg.gamma,
@@ -277,16 +298,17 @@ class AZHPLearner:
                     rl.setdefault(name, []).append(value)
             parts |= {name: torch.stack(v).mean() for name, v in rl.items()}
         sr = float(np.mean([episode_metrics(t.final["episode"])["sr"] for t in traces]))
-        return self._update(parts, env_steps, len(traces), sr)
+        return self._update(parts, env_steps, len(traces), sr, rates)
 
     def _weighted(self, parts: dict[str, Tensor]) -> dict[str, Tensor]:
         c = self.cfg
         weights = {"zp": c.lambda_zp, "zs": c.lambda_zs, "nav": c.lambda_nav, "og": 1.0, "ssm": 1.0}
         return {k: weights[k] * v for k, v in parts.items()}
 
-    def _update(self, parts: dict[str, Tensor], env_steps: int, episodes: int, sr: float) -> Update:
+    def _update(self, parts: dict[str, Tensor], env_steps: int, episodes: int, sr: float,
+                rates: dict[str, float]) -> Update:  # fmt: skip
         loss = torch.stack(list(parts.values())).sum() if parts else None
-        logs = {k: float(v.detach()) for k, v in parts.items()} | {"train_sr": sr}
+        logs = {k: float(v.detach()) for k, v in parts.items()} | {"train_sr": sr} | rates
         return Update(loss, logs, env_steps, episodes)
 
     # ------------------------------------------------------------------ single-step samples
@@ -317,7 +339,7 @@ class AZHPLearner:
                 env_steps += 1
         _, step = self.agent.act(obs, infos, list(range(len(episodes))), mode="teacher", learn=True, aux=True)
         parts = self._weighted(imitation_losses([step]) | auxiliary_losses([step]))
-        return self._update(parts, env_steps, len(episodes), float("nan"))
+        return self._update(parts, env_steps, len(episodes), float("nan"), label_rates([step]))
 
 
 def train(config: AZHPConfig, spec: TrainSpec, out: str | Path, quiet: bool = False) -> dict[str, Any]:
@@ -336,4 +358,5 @@ def train(config: AZHPConfig, spec: TrainSpec, out: str | Path, quiet: bool = Fa
     return train_loop(learner, loop, out, quiet=quiet, desc=f"azhp {config.variant}")
 
 
-__all__ = ["AZHPLearner", "TrainSpec", "auxiliary_losses", "imitation_losses", "load_model", "td_losses", "train"]
+__all__ = ["AZHPLearner", "TrainSpec", "auxiliary_losses", "imitation_losses", "label_rates", "load_model",
+           "td_losses", "train"]  # fmt: skip

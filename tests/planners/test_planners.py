@@ -16,7 +16,8 @@ HOUSES = {"seed": 3, "episodes": 60, "per_house": 6}
 
 @pytest.fixture(scope="module")
 def results() -> dict[str, dict[str, float]]:
-    return {p: run(RunSpec("house", p, HOUSES, seed=3)).summary for p in names("planner") if p != "azhp"}
+    learned = {"azhp", "sfodnav"}  # these need a checkpoint (tests/test_contract.py runs them)
+    return {p: run(RunSpec("house", p, HOUSES, seed=3)).summary for p in names("planner") if p not in learned}
 
 
 def test_every_planner_runs(results: dict[str, dict[str, float]]) -> None:

@@ -130,19 +130,6 @@ def test_learning_collects_every_loss() -> None:
     assert any(s.value_high for s in steps) and all(s.value.shape == (1,) for s in steps)
 
 
-def test_ssm_core_label_keeps_the_selected_members() -> None:
-    agent, env = _agent("ssm", thr_s=1.0, move_to_centre=False, ssm_label="core")
-    obs, info = env.reset(seed=0, options={"episode": 2})
-    agent.reset(info["task"], obs)
-    (action,), _ = agent.act([obs], [info], learn=True)
-    ep = agent.episode()
-    core = set(ep.zone_core)
-    assert core == ep.zone
-    obs, _, _, _, info = env.step(action)
-    _, step = agent.act([obs], [info], learn=True)
-    assert ep.zone_core == core and core <= (ep.zone or set()) and step.ssm
-
-
 def test_worker_processes_after_a_checkpoint_was_loaded_here(tmp_path: Path) -> None:
     """Loading a checkpoint starts torch's thread pool; children forked after that hang, so none are forked.
 
