@@ -151,7 +151,9 @@ def evaluate_run(out: str | Path, env: str, splits: list[str], episodes: int | N
             chosen = sorted({int(i) for i in np.linspace(0, total - 1, min(episodes, total))})
         result = run(spec, episodes=chosen, workers=workers, quiet=quiet)
         result.write_predictions(folder / f"predictions_{split}.json")
+        result.records.to_csv(folder / f"records_{split}.csv", index=False)
         summary = score(spec, result).summary
+        summary["diagnostics"] = {k[5:]: v for k, v in result.summary.items() if k.startswith("diag_")}
         (folder / f"eval_{split}.json").write_text(json.dumps(summary, indent=1))
         results[split] = summary
     return results

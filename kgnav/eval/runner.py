@@ -137,8 +137,10 @@ def run_episodes(spec: RunSpec, indices: Sequence[int], progress: Any = None) ->
     records, predictions = [], []
     for i in indices:
         record = rollout(env, planner, i, spec.seed)["episode"]
+        report = getattr(planner, "diagnostics", None)  # a planner may report per-episode diagnostics
+        extra = {f"diag_{k}": v for k, v in report().items()} if callable(report) else {}
         records.append({"episode": i, "instr_id": record.instr_id, "scan": record.scan, "target": record.target,
-                        **episode_metrics(record), "hops": len(record.nodes) - 1})  # fmt: skip
+                        **episode_metrics(record), "hops": len(record.nodes) - 1, **extra})  # fmt: skip
         predictions.append(record.prediction())
         if progress is not None:
             progress.update(1)

@@ -516,6 +516,10 @@ class AZHPPlanner(Planner):
         with torch.no_grad():
             self.agent.reset(task, observation)
 
+    def diagnostics(self) -> dict[str, float]:
+        """The episode's zone diagnostics (partitions, zones per partition, switches, centre moves)."""
+        return self.agent.episode().diagnostics()
+
     def act(self, observation: Obs, info: dict[str, Any]) -> int:
         """The arg-max action of both levels."""
         with torch.no_grad():
