@@ -2,9 +2,11 @@
 
 SF-ODNav observes 1280×480 camera frames (resized to 256×96) recorded per (cell, heading). With no
 camera here, each state gets a rendered view instead: the cells ahead drawn in perspective with
-their terrain textures, landmarks (hydrants, trees, benches) scaled by depth, a sky whose colour
-follows seeded lighting, and per-state colour jitter — enough structure for an encoder to learn
-that nearby states look alike, small enough (default 96×32) to train on CPU.
+their terrain textures, landmarks (hydrants, trees, benches) scaled by depth, a distant skyline
+(buildings and tree lines around the area, seen with parallax: where they stand in the view tells
+roughly where the camera is, as it does outdoors), a sky whose colour follows seeded lighting, and
+per-state colour jitter — enough structure for an encoder to learn that nearby states look alike,
+small enough (default 96×32) to train on CPU.
 """
 
 from __future__ import annotations
@@ -45,6 +47,7 @@ class ImageConfig:
             and mostly trees there).
         jitter: Std of per-state brightness noise.
         view_depth: Cells visible ahead.
+        skyline: Distant buildings and tree lines around the area (0: none).
         variants: Renders per state: variant 0 is the state's base view; the others change the lighting,
             the colour balance and the camera (a lateral offset and a yaw), drawn from the appearance seed.
         offset: Largest lateral camera offset of a variant, in cells.
@@ -58,11 +61,14 @@ class ImageConfig:
     jitter: float = 0.06
     view_depth: int = 8
     variants: int = 1
+    skyline: int = 14
     offset: float = 0.3
     yaw: float = 8.0
     light: float = 0.25
 
     def __post_init__(self) -> None:
+        if self.skyline < 0:
+            raise ConfigError("skyline", self.skyline, fix="0 or more distant buildings")
         for name in ("width", "height", "view_depth", "variants"):
             if getattr(self, name) < 1:
                 raise ConfigError(name, getattr(self, name), fix="a positive number")
@@ -103,6 +109,21 @@ class GridImages:
             self.forest[:, first_last[0] - 1 : first_last[1]] = True
             trees = self.forest[r, c] & (rng.random(len(r)) < 2 * self.cfg.landmark_rate)  # denser, and trees
             self.landmark[r[trees], c[trees]] = list(LANDMARKS).index("tree")
+        # the skyline: buildings and tree lines on a ring 1.2-2x the area's extent from its middle
+        middle, extent = np.array([rmax, cmax]) / 2.0, max(rmax, cmax) / 2.0
+        sky = np.random.default_rng([seed, 0x5C1])
+        k = self.cfg.skyline
+        angle = np.sort(sky.uniform(0, 2 * np.pi, k))
+        far = extent * sky.uniform(1.2, 2.0, k)
+        self.towers = np.column_stack(
+            [
+                middle[0] + far * np.sin(angle),
+                middle[1] + far * np.cos(angle),
+                sky.uniform(4.0, 14.0, k),
+                sky.uniform(2.0, 6.0, k),
+            ]
+        )  # row, col, height, width
+        self.tower_colour = sky.uniform(40, 200, (k, 3)).astype(np.float32)
         v, n = self.cfg.variants, world.num_states
         look = np.random.default_rng([appearance_seed, 0xA77])
         self.light = np.ones((v, n))
@@ -145,6 +166,7 @@ class GridImages:
         sun = self.sun[state] * self.light[variant, state]
         sky = np.linspace(1.0, 0.7, horizon)[:, None] * np.array([120, 170, 230], np.float32)
         img[:horizon] = sky[:, None, :] * sun
+        self._draw_skyline(img, row, col, fwd, right, horizon, offset, yaw)
         ys = np.arange(horizon, h)
         depth = (h - horizon) / np.maximum(ys - horizon + 0.5, 0.5) * 0.9  # cells ahead per pixel row
         xs = (np.arange(w) - w / 2) / (w / 2) + yaw  # -1 .. 1, turned by the camera's yaw
@@ -163,6 +185,22 @@ class GridImages:
         self._draw_landmarks(img, row, col, fwd, right, horizon, offset, yaw)
         img *= 1.0 + self.tint[state] + self.balance[variant, state]
         return np.clip(img, 0, 255).astype(np.uint8)
+
+    def _draw_skyline(self, img: NDArray[np.float32], row: int, col: int, fwd: NDArray[np.int64],
+                      right: NDArray[np.int64], horizon: int, offset: float, yaw: float) -> None:  # fmt: skip
+        """Distant buildings above the horizon, far ones first, placed by their bearing (parallax)."""
+        h, w = img.shape[:2]
+        rel = self.towers[:, :2] - np.array([row, col], np.float64)
+        ahead, lateral = rel @ fwd, rel @ right - offset
+        for t in np.argsort(-np.hypot(ahead, lateral)):
+            if ahead[t] <= 0.5:
+                continue
+            x = int(w / 2 + (lateral[t] / ahead[t] / 0.9 - yaw) * w / 2)
+            half = max(1, int(self.towers[t, 3] / ahead[t] * w / 4))
+            top = max(0, int(horizon - self.towers[t, 2] / ahead[t] * h))
+            if x + half < 0 or x - half >= w or top >= horizon:
+                continue
+            img[top:horizon, max(0, x - half) : min(w, x + half)] = self.tower_colour[t]
 
     def _draw_landmarks(self, img: NDArray[np.float32], row: int, col: int, fwd: NDArray[np.int64],
                         right: NDArray[np.int64], horizon: int, offset: float = 0.0,

@@ -63,6 +63,7 @@ __all__ = [
     "check_matches",
     "evaluate_sfodnav",
     "load_sfodnav",
+    "state_features",
     "train_sfodnav",
 ]
 
@@ -300,12 +301,12 @@ class SuccessorLearner:
         seed: Seeds the network, the samples and the noise.
         device: Where the network trains.
         init: Successor-feature weights to start from (Fig. 4's pre-trained SF layers).
-        evaluate: Called as ``evaluate(model)`` every ``eval_every`` updates; its ``osr`` is logged (the
-            learning curves of Fig. 4 / 5).
+        evaluate: Called as ``evaluate(model)`` every ``eval_every`` updates; its ``osr`` (and
+            ``osr_transfer``, another world's) is logged (the learning curves of Fig. 4 / 5).
         eval_every: Updates between those evaluations.
     """
 
-    columns = ("l_sf", "psi_norm", "osr")
+    columns = ("l_sf", "psi_norm", "osr", "osr_transfer")
 
     def __init__(self, cfg: SFODNavConfig, encoder: StateEncoder, seed: int = 0, device: str = "cpu",
                  init: dict[str, Tensor] | None = None, evaluate: Any = None,
@@ -382,7 +383,8 @@ class SuccessorLearner:
         loss = F.mse_loss(psi, target, reduction="none").sum(1).mean()
         logs = {"l_sf": float(loss.detach()), "psi_norm": float(psi.detach().norm(dim=1).mean())}
         if self.evaluate is not None and self.eval_every and (iteration + 1) % self.eval_every == 0:
-            logs["osr"] = float(self.evaluate(self._model)["osr"])
+            result = self.evaluate(self._model)
+            logs |= {k: float(result[k]) for k in ("osr", "osr_transfer") if k in result}
         return Update(loss, logs)
 
     def config(self) -> dict[str, Any]:
@@ -527,13 +529,14 @@ def check_matches(model: SFODNavModel, world: GridWorld | str, image_shape: Sequ
 def evaluate_sfodnav(
     model: SFODNavModel | SuccessorFeatures, world: str, cfg: SFODNavConfig, *, appearance_seed: int = 1000,
     view_seed: int = 0, max_steps: int = 100, encoder: StateEncoder | None = None,
+    goals: NDArray[np.int64] | None = None,
 ) -> dict[str, float]:  # fmt: skip
     """All-pairs OSR / PR / timeout / invalid of a model on ``world`` rendered with ``appearance_seed``.
 
     Every state is shown in one appearance variant drawn by ``view_seed`` (a state looks the same
     whenever it is visited in a run); ψ of every state and ψ(g, stay) are computed once and every start
-    rolls towards every goal at once (:func:`kgnav.eval.grid_pairs.roll_all`). The learned policy acts
-    as it is: an invalid move is a failure (SF-ODNav Sec. V-A).
+    rolls towards every goal (or those of ``goals``) at once (:func:`kgnav.eval.grid_pairs.roll_all`). The
+    learned policy acts as it is: an invalid move is a failure (SF-ODNav Sec. V-A).
     """
     from kgnav.eval.grid_pairs import greedy_actions, roll_all
 
@@ -544,13 +547,20 @@ def evaluate_sfodnav(
     if encoder is None:
         raise ConfigError("encoder", None, fix="give the encoder with bare successor features")
     grid = layout(world)
-    images = _images(world, cfg, appearance_seed)  # (V, S, H, W, 3)
-    pick = np.random.default_rng(view_seed).integers(images.shape[0], size=grid.num_states)
-    shown = images[pick, np.arange(grid.num_states)]
+    phi = state_features(encoder, world, cfg, appearance_seed, view_seed)
     was = sf.training
     sf.eval()
     dev = next(sf.parameters()).device
     with torch.no_grad():
-        psi = sf(embed(encoder, shown).to(dev)).float()
+        psi = sf(phi.to(dev)).float()
     sf.train(was)
-    return roll_all(grid, greedy_actions(psi), max_steps=max_steps).summary(grid)
+    return roll_all(grid, greedy_actions(psi, goals), goals, max_steps=max_steps).summary(grid)
+
+
+def state_features(encoder: StateEncoder, world: str, cfg: SFODNavConfig, appearance_seed: int,
+                   view_seed: int = 0) -> Tensor:  # fmt: skip
+    """φ of every state of ``world``, each in one appearance variant drawn by ``view_seed``."""
+    grid = layout(world)
+    images = _images(world, cfg, appearance_seed)
+    pick = np.random.default_rng(view_seed).integers(images.shape[0], size=grid.num_states)
+    return embed(encoder, images[pick, np.arange(grid.num_states)])

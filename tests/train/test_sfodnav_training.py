@@ -116,3 +116,17 @@ def test_cli_trains_evaluates_and_renders(tmp_path: Path, capsys: pytest.Capture
     assert png.stat().st_size > 1000
     assert main(["render", "--env", "grid", "--world", "X2", "--planner", "random", "--out", str(png)]) == 2
     assert "--planner sfodnav" in capsys.readouterr().err
+
+
+def test_the_per_goal_dqn_learns_a_small_world_from_one_hot_states() -> None:
+    from kgnav.eval.grid_pairs import roll_all
+    from kgnav.graph.grid import GridWorld
+    from kgnav.train.grid_dqn import DQNConfig, train_goal_dqn
+
+    world = GridWorld([9] * 9)  # 81 cells: most starts are more than 3 cells from a corner goal
+    goals = np.array([0, world.num_states - 1])
+    phi = torch.eye(world.num_states)
+    actions = train_goal_dqn(world, phi, goals, DQNConfig(iterations=600, gamma=0.9), seed=0)
+    learned = roll_all(world, actions, goals, max_steps=60).summary(world)
+    stay = roll_all(world, np.full_like(actions, 2), goals, max_steps=60).summary(world)
+    assert learned["osr"] > 0.9 > stay["osr"] + 0.5
