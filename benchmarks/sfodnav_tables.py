@@ -26,16 +26,10 @@ import torch
 
 from kgnav.envs.grid_env import layout
 from kgnav.eval.grid_pairs import bound_rows, roll_all
+from kgnav.eval.sfodnav import evaluate_sfodnav, state_features
+from kgnav.planners.sfodnav_model import VARIANTS, SFODNavConfig, load_sfodnav, world_images
 from kgnav.train.grid_dqn import DQNConfig, train_goal_dqn
-from kgnav.train.sf_variants import VARIANTS
-from kgnav.train.sfodnav import (
-    SFODNavConfig,
-    _images,
-    evaluate_sfodnav,
-    load_sfodnav,
-    state_features,
-    train_sfodnav,
-)
+from kgnav.train.sfodnav import train_sfodnav
 
 ROWS = ("dsfn", "dsfn-siamese", "sfodnav", "no-recon", "no-siamese", "no-contrastive", "no-multistep",
         "no-perturbation")  # fmt: skip
@@ -108,7 +102,7 @@ def table_one(a: argparse.Namespace, out: Path) -> list[str]:
             rows.setdefault("dqn", []).append(dqn(out / world / f"sfodnav-s{seed}", world, goals, a, seed))
         bounds_path = out / world / "bounds.json"
         if not bounds_path.is_file():
-            images = _images(world, SFODNavConfig(world=world), HELD_OUT)[0]
+            images = world_images(world, SFODNavConfig(world=world), HELD_OUT)[0]
             bounds_path.write_text(json.dumps(bound_rows(grid, images), indent=1))
         bounds = json.loads(bounds_path.read_text())
         lines += ["", f"**{world}** ({grid.num_states:,} states; {a.seeds} seed(s); held-out appearance seed "

@@ -49,7 +49,7 @@ def azhp_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> str:
 def sfodnav_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> str:
     from kgnav.nn.sf_encoder import SFConfig, StateEncoder
     from kgnav.nn.successor import SuccessorFeatures
-    from kgnav.train.sfodnav import SFODNavConfig, SFODNavModel
+    from kgnav.planners.sfodnav_model import SFODNavConfig, SFODNavModel
 
     torch.manual_seed(0)
     cfg = SFODNavConfig(world="env1", sf=SFConfig(dim=16), channels=8, hidden=16)

@@ -209,7 +209,7 @@ def _render_grid(args: argparse.Namespace) -> int:
     from kgnav.eval.grid_pairs import SUCCESS, greedy_actions, roll_all
     from kgnav.eval.runner import RunSpec, environment
     from kgnav.graph.grid import STAY
-    from kgnav.train.sfodnav import check_matches, load_sfodnav
+    from kgnav.planners.sfodnav_model import check_matches, load_sfodnav
 
     if args.planner != "sfodnav" or not args.checkpoint:
         fix = "on grid worlds kgnav render draws an SF-ODNav run: --planner sfodnav --checkpoint RUN"

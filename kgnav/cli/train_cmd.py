@@ -54,9 +54,9 @@ def _add_sfodnav(models: Any) -> None:
                           description="Train SF-ODNav's encoder (reconstruction, siamese, contrastive losses), "
                           "then its successor-feature layers; writes OUT/model.pt for `kgnav run --planner "
                           "sfodnav --checkpoint OUT`. Stages resume from OUT/encoder and OUT/sf.")  # fmt: skip
-    from kgnav.train.sf_variants import VARIANTS
-
-    s.add_argument("--variant", default="sfodnav", choices=list(VARIANTS), help="Table I row (default sfodnav)")
+    s.add_argument("--variant", default="sfodnav",
+                   help="Table I row: sfodnav, no-recon, no-siamese, no-contrastive, no-multistep, no-perturbation, "
+                   "dsfn, dsfn-siamese (default sfodnav)")  # fmt: skip
     s.add_argument("--world", default="env1", choices=[*LAYOUTS, *REGIONS], help="world or region (default env1)")
     s.add_argument("--encoder-worlds", nargs="+", choices=[*LAYOUTS, *REGIONS],
                    help="train the encoder on these worlds instead (Fig. 5)")  # fmt: skip
@@ -86,7 +86,9 @@ def run_sfodnav(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
     from kgnav.envs.grid_images import ImageConfig
-    from kgnav.train.sfodnav import SFODNavConfig, evaluate_sfodnav, load_sfodnav, train_sfodnav
+    from kgnav.eval.sfodnav import evaluate_sfodnav
+    from kgnav.planners.sfodnav_model import SFODNavConfig, load_sfodnav
+    from kgnav.train.sfodnav import train_sfodnav
 
     cfg = SFODNavConfig(variant=args.variant, world=args.world, encoder_worlds=tuple(args.encoder_worlds or ()),
                         image=ImageConfig(variants=args.variants), appearance_seed=args.appearance_seed,

@@ -33,7 +33,7 @@ class SFODNavPlanner(Planner):
     needs = Requirements(kinds=("grid",))
 
     def __init__(self, checkpoint: str | Path, device: str = "cpu") -> None:
-        from kgnav.train.sfodnav import load_sfodnav
+        from kgnav.planners.sfodnav_model import load_sfodnav
 
         self.where = str(checkpoint)
         self.model = load_sfodnav(checkpoint, device=device)
@@ -41,7 +41,7 @@ class SFODNavPlanner(Planner):
 
     def reset(self, task: TaskSpec, observation: Obs, info: dict[str, Any], *, seed: int | None = None) -> None:
         """Check the world and image size, then compute ψ(g, stay)."""
-        from kgnav.train.sfodnav import check_matches
+        from kgnav.planners.sfodnav_model import check_matches
 
         super().reset(task, observation, info, seed=seed)
         check_matches(self.model, task.scene, observation["image"].shape, self.where)

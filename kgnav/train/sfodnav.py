@@ -30,8 +30,6 @@ from __future__ import annotations
 
 import copy
 import json
-from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -42,161 +40,25 @@ from numpy.typing import NDArray
 from torch import Tensor, nn
 
 from kgnav.envs.grid_env import layout
-from kgnav.envs.grid_images import ImageConfig, images_for
-from kgnav.errors import ConfigError, UnknownComponent
-from kgnav.graph.grid import GridWorld
+from kgnav.errors import ConfigError
 from kgnav.graph.grid_walks import WALK_STEPS, random_walks, siamese_pairs
-from kgnav.nn.checkpoint import read_checkpoint, save_checkpoint
-from kgnav.nn.sf_encoder import Reconstruction, SFConfig, SiameseHead, StateEncoder, contrastive_loss
+from kgnav.nn.sf_encoder import StateEncoder, contrastive_loss
 from kgnav.nn.successor import SuccessorFeatures, policy_average, sf_targets
+from kgnav.planners.sfodnav_model import (
+    VARIANTS,
+    EncoderModel,
+    SFODNavConfig,
+    SFODNavModel,
+    augment,
+    embed,
+    load_sfodnav,
+    to_tensor,
+    world_images,
+)
 
 from .loop import LoopSpec, Update, train_loop
-from .sf_variants import VARIANTS, Recipe
 
-__all__ = [
-    "VARIANTS",
-    "EncoderLearner",
-    "SFODNavConfig",
-    "SFODNavModel",
-    "SuccessorLearner",
-    "augment",
-    "check_matches",
-    "evaluate_sfodnav",
-    "load_sfodnav",
-    "state_features",
-    "train_sfodnav",
-]
-
-
-@dataclass(frozen=True)
-class SFODNavConfig:
-    """One SF-ODNav run.
-
-    Attributes:
-        variant: A :data:`VARIANTS` name.
-        world: The world or region the successor features learn (``"env1"``, ``"X2"``, ``"E3"``, ...).
-        encoder_worlds: Worlds whose images train the encoder (default: ``world``; Fig. 5 uses others).
-        image: Image size and appearance variation of the training renders.
-        scene_seed: The layout seed of the renders (terrain, landmarks).
-        appearance_seed: The appearance seed of the training renders (evaluation uses others).
-        sf: γ, n, σ and the margins (``n_step`` is set by the variant).
-        pair_batch: Siamese pairs per encoder update.
-        sf_batch: (state, action) samples per successor-feature update.
-        target_every: Updates between copies of the target network (Sec. III-C: "fixed intervals").
-        augment_copies: Augmented renders per state and variant kept for eq. 8's perturbation.
-        drop_near: The checked pair rule (drop "unachievable" pairs within this many steps; ``None``: the
-            paper's rule).
-        channels: Width of the encoder's first convolution.
-        hidden: Width of the DSFN's hidden layers.
-    """
-
-    variant: str = "sfodnav"
-    world: str = "env1"
-    encoder_worlds: tuple[str, ...] = ()
-    image: ImageConfig = field(default_factory=lambda: ImageConfig(variants=4))
-    scene_seed: int = 0
-    appearance_seed: int = 0
-    sf: SFConfig = field(default_factory=lambda: SFConfig(sigma=0.02))
-    pair_batch: int = 64
-    sf_batch: int = 256
-    target_every: int = 100
-    augment_copies: int = 2
-    drop_near: int | None = None
-    channels: int = 32
-    hidden: int = 512
-
-    def __post_init__(self) -> None:
-        if self.variant not in VARIANTS:
-            raise UnknownComponent("SF-ODNav variant", self.variant, list(VARIANTS))
-        for name in ("pair_batch", "sf_batch", "target_every", "augment_copies"):
-            if getattr(self, name) < 1:
-                raise ConfigError(name, getattr(self, name), fix="1 or more")
-        for w in (self.world, *self.encoder_worlds):
-            layout(w)  # unknown names list the valid ones
-
-    @property
-    def recipe(self) -> Recipe:
-        """The variant's recipe."""
-        return VARIANTS[self.variant]
-
-    @property
-    def sf_config(self) -> SFConfig:
-        """γ, σ and the margins with the variant's n."""
-        return replace(self.sf, n_step=self.recipe.n_step)
-
-    @property
-    def encoder_on(self) -> tuple[str, ...]:
-        """The worlds the encoder trains on."""
-        return self.encoder_worlds or (self.world,)
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready."""
-        out = asdict(self)
-        out["encoder_worlds"] = list(self.encoder_worlds)
-        return out
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> SFODNavConfig:
-        """Inverse of :meth:`to_dict`."""
-        d = dict(d)
-        d["image"] = ImageConfig(**d["image"])
-        d["sf"] = SFConfig(**d["sf"])
-        d["encoder_worlds"] = tuple(d.get("encoder_worlds", ()))
-        return cls(**d)
-
-
-def augment(images: Tensor, generator: torch.Generator, strength: float = 1.0) -> Tensor:
-    """SF-ODNav's augmentation (Sec. III-B): HSV-like colour jitter, translation, scaling, rotation, cropping.
-
-    Colour: brightness × U(0.8, 1.2), saturation blended ± 20 %, a per-channel (hue-like) gain N(1, 0.03²).
-    Geometry: one affine warp per image — translation ± 5 % of the size, scale 0.95-1.05, rotation ± 3°
-    (its zoom crops the border; pixels from outside repeat the edge).
-
-    Args:
-        images: ``(B, 3, H, W)`` in [0, 1].
-        generator: The random source (seeded by the learner).
-        strength: Scales every range (0: the identity).
-    """
-    b, dev = images.shape[0], images.device
-
-    def u(*shape: int) -> Tensor:
-        return torch.rand(*shape, generator=generator).to(dev) * 2 - 1
-
-    gray = images.mean(1, keepdim=True)
-    sat = 1 + 0.2 * strength * u(b, 1, 1, 1)
-    out = gray + (images - gray) * sat
-    out = out * (1 + 0.2 * strength * u(b, 1, 1, 1)) * (1 + 0.03 * strength * u(b, 3, 1, 1))
-    angle = torch.deg2rad(torch.tensor(3.0)) * strength * u(b)
-    scale = 1 + 0.05 * strength * u(b)
-    shift = 0.05 * strength * u(b, 2) * 2  # affine_grid coordinates span 2
-    cos, sin = torch.cos(angle) / scale, torch.sin(angle) / scale
-    theta = torch.stack([torch.stack([cos, -sin, shift[:, 0]], 1), torch.stack([sin, cos, shift[:, 1]], 1)], 1)
-    grid = F.affine_grid(theta, list(out.shape), align_corners=False)
-    out = F.grid_sample(out, grid, padding_mode="border", align_corners=False)
-    return out.clamp(0, 1)
-
-
-class EncoderModel(nn.Module):
-    """φ and its training heads: the encoder, the reconstruction decoder and the siamese head."""
-
-    def __init__(self, cfg: SFODNavConfig) -> None:
-        super().__init__()
-        h, w, d = cfg.image.height, cfg.image.width, cfg.sf.dim
-        self.encoder = StateEncoder(h, w, d, cfg.channels)
-        self.decoder = Reconstruction(h, w, d, cfg.channels)
-        self.siamese = SiameseHead(d)
-
-
-def _images(world: str, cfg: SFODNavConfig, appearance_seed: int | None = None) -> NDArray[np.uint8]:
-    """``(variants, S, H, W, 3)`` renders of ``world``."""
-    grid = layout(world)
-    seed = cfg.appearance_seed if appearance_seed is None else appearance_seed
-    return images_for(grid, cfg.scene_seed, cfg.image, seed).every_variant()
-
-
-def _to_tensor(images: NDArray[np.uint8] | Tensor) -> Tensor:
-    t = torch.as_tensor(images)
-    return t.permute(0, 3, 1, 2).float() / 255.0
+__all__ = ["VARIANTS", "EncoderLearner", "SFODNavConfig", "SuccessorLearner", "train_sfodnav"]
 
 
 class EncoderLearner:
@@ -218,7 +80,7 @@ class EncoderLearner:
         pairs = []
         for k, name in enumerate(cfg.encoder_on):
             world = layout(name)
-            self.images.append(torch.from_numpy(_images(name, cfg)))
+            self.images.append(torch.from_numpy(world_images(name, cfg)))
             walks = random_walks(world, WALK_STEPS, stay=False, seed=seed * 1000 + k)
             dist = world.step_distances if cfg.drop_near is not None else None
             s1, s2, y = siamese_pairs(walks, drop_near=cfg.drop_near, distances=dist)
@@ -242,7 +104,7 @@ class EncoderLearner:
         for k in np.unique(worlds):
             rows = np.flatnonzero(worlds == k)
             out[rows] = self.images[k][v[rows], states[rows]]
-        return augment(_to_tensor(out).to(self.device), self.gen)
+        return augment(to_tensor(out).to(self.device), self.gen)
 
     def update(self, iteration: int, phase: str) -> Update:
         """One batch of pairs through the three losses."""
@@ -282,16 +144,6 @@ class EncoderLearner:
         self.gen.set_state(state["gen"])
 
 
-@torch.no_grad()
-def embed(encoder: StateEncoder, images: NDArray[np.uint8] | Tensor, batch: int = 512) -> Tensor:
-    """L2-normalised φ of ``(N, H, W, 3)`` uint8 images (the input of the successor features)."""
-    encoder.eval()
-    dev = next(encoder.parameters()).device
-    images = torch.as_tensor(images)
-    out = [F.normalize(encoder(_to_tensor(images[k : k + batch]).to(dev)), dim=1) for k in range(0, len(images), batch)]
-    return torch.cat(out)
-
-
 class SuccessorLearner:
     """The successor-feature layers on a frozen encoder (see the module docstring).
 
@@ -320,7 +172,7 @@ class SuccessorLearner:
         self.target = copy.deepcopy(self._model).requires_grad_(False)
         self.world = layout(cfg.world)
         encoder = encoder.to(self.device)
-        images = torch.from_numpy(_images(cfg.world, cfg))  # (V, S, H, W, 3)
+        images = torch.from_numpy(world_images(cfg.world, cfg))  # (V, S, H, W, 3)
         v, s = images.shape[:2]
         self.phi = embed(encoder, images.reshape(v * s, *images.shape[2:])).view(v, s, -1)  # observed
         self.phi_aug = self.phi
@@ -329,7 +181,7 @@ class SuccessorLearner:
             copies = []
             for _ in range(cfg.augment_copies):
                 flat = images.reshape(v * s, *images.shape[2:])
-                aug = [augment(_to_tensor(flat[k : k + 512]), gen) for k in range(0, len(flat), 512)]
+                aug = [augment(to_tensor(flat[k : k + 512]), gen) for k in range(0, len(flat), 512)]
                 with torch.no_grad():
                     enc = torch.cat([F.normalize(encoder(a.to(self.device)), dim=1) for a in aug])
                 copies.append(enc.view(v, s, -1))
@@ -401,53 +253,6 @@ class SuccessorLearner:
         self.target.load_state_dict(state["target"])
 
 
-@dataclass
-class SFODNavModel:
-    """A trained SF-ODNav: the frozen encoder and the successor features, with what they were trained on."""
-
-    config: SFODNavConfig
-    encoder: StateEncoder
-    sf: SuccessorFeatures
-
-    @torch.no_grad()
-    def psi(self, images: NDArray[np.uint8] | Tensor) -> Tensor:
-        """ψ(φ(s), ·) of ``(N, H, W, 3)`` images: ``(N, 4, D)``."""
-        self.sf.eval()
-        phi = embed(self.encoder, images)
-        out: Tensor = self.sf(phi.to(next(self.sf.parameters()).device))
-        return out
-
-    def save(self, path: str | Path) -> Path:
-        """Write ``model.pt`` (what the ``sfodnav`` planner and ``kgnav render`` load)."""
-        path = Path(path)
-        cfg = self.config
-        save_checkpoint(path, {"config": cfg.to_dict(), "encoder": self.encoder.state_dict(),
-                               "sf": self.sf.state_dict(), "trained_on": _trained_on(cfg)})  # fmt: skip
-        return path
-
-
-def _trained_on(cfg: SFODNavConfig) -> dict[str, Any]:
-    from kgnav.envs.grid_images import FOREST_COLUMNS
-
-    parent = getattr(layout(cfg.world), "parent", None)
-    root = parent.name if parent is not None else cfg.world
-    return {"world": cfg.world, "image": [cfg.image.height, cfg.image.width],
-            "palette": "forest+grassland" if root in FOREST_COLUMNS else "grassland"}  # fmt: skip
-
-
-def load_sfodnav(run: str | Path, device: str = "cpu") -> SFODNavModel:
-    """The model of a run folder (its ``model.pt``) or of a ``model.pt`` file."""
-    path = Path(run)
-    path = path / "model.pt" if path.is_dir() else path
-    state = read_checkpoint(path, what="SF-ODNav model", device=device)
-    cfg = SFODNavConfig.from_dict(state["config"])
-    encoder = StateEncoder(cfg.image.height, cfg.image.width, cfg.sf.dim, cfg.channels)
-    encoder.load_state_dict(state["encoder"])
-    sf = SuccessorFeatures(cfg.sf.dim, 4, cfg.hidden)
-    sf.load_state_dict(state["sf"])
-    return SFODNavModel(cfg, encoder.to(device).eval(), sf.to(device).eval())
-
-
 def train_sfodnav(
     cfg: SFODNavConfig, out: str | Path, *, encoder_iterations: int = 1500, sf_iterations: int = 3000,
     seed: int = 0, device: str = "cpu", threads: int | None = None, minutes: float | None = None,
@@ -506,61 +311,3 @@ def _check_image(source: SFODNavConfig, cfg: SFODNavConfig, where: str | Path) -
     if a != b:
         raise ConfigError("image size", f"{a[0]}x{a[1]} in {where}, {b[0]}x{b[1]} asked",
                           fix="train with the image size of the encoder you reuse")  # fmt: skip
-
-
-def check_matches(model: SFODNavModel, world: GridWorld | str, image_shape: Sequence[int], where: str) -> None:
-    """Refuse a world or image size a checkpoint was not trained on (``ConfigError`` naming both).
-
-    Regions of the world the successor features learnt (``X2`` of ``env1``) are a world change too: ψ
-    encodes the dynamics of the world it was trained on.
-    """
-    name = world if isinstance(world, str) else world.name
-    trained = _trained_on(model.config)
-    if name != trained["world"]:
-        raise ConfigError("world", f"{name} (the checkpoint {where} was trained on {trained['world']})",
-                          fix=f"run on --world {trained['world']}, or train SF layers on {name}")  # fmt: skip
-    h, w = int(image_shape[0]), int(image_shape[1])
-    if [h, w] != trained["image"]:
-        th, tw = trained["image"]
-        raise ConfigError("image size", f"{h}x{w} (the checkpoint {where} was trained on {th}x{tw})",
-                          fix=f"render {th}x{tw} images (ImageConfig(height={th}, width={tw}))")  # fmt: skip
-
-
-def evaluate_sfodnav(
-    model: SFODNavModel | SuccessorFeatures, world: str, cfg: SFODNavConfig, *, appearance_seed: int = 1000,
-    view_seed: int = 0, max_steps: int = 100, encoder: StateEncoder | None = None,
-    goals: NDArray[np.int64] | None = None,
-) -> dict[str, float]:  # fmt: skip
-    """All-pairs OSR / PR / timeout / invalid of a model on ``world`` rendered with ``appearance_seed``.
-
-    Every state is shown in one appearance variant drawn by ``view_seed`` (a state looks the same
-    whenever it is visited in a run); ψ of every state and ψ(g, stay) are computed once and every start
-    rolls towards every goal (or those of ``goals``) at once (:func:`kgnav.eval.grid_pairs.roll_all`). The
-    learned policy acts as it is: an invalid move is a failure (SF-ODNav Sec. V-A).
-    """
-    from kgnav.eval.grid_pairs import greedy_actions, roll_all
-
-    if isinstance(model, SFODNavModel):
-        encoder, sf = model.encoder, model.sf
-    else:
-        sf = model
-    if encoder is None:
-        raise ConfigError("encoder", None, fix="give the encoder with bare successor features")
-    grid = layout(world)
-    phi = state_features(encoder, world, cfg, appearance_seed, view_seed)
-    was = sf.training
-    sf.eval()
-    dev = next(sf.parameters()).device
-    with torch.no_grad():
-        psi = sf(phi.to(dev)).float()
-    sf.train(was)
-    return roll_all(grid, greedy_actions(psi, goals), goals, max_steps=max_steps).summary(grid)
-
-
-def state_features(encoder: StateEncoder, world: str, cfg: SFODNavConfig, appearance_seed: int,
-                   view_seed: int = 0) -> Tensor:  # fmt: skip
-    """φ of every state of ``world``, each in one appearance variant drawn by ``view_seed``."""
-    grid = layout(world)
-    images = _images(world, cfg, appearance_seed)
-    pick = np.random.default_rng(view_seed).integers(images.shape[0], size=grid.num_states)
-    return embed(encoder, images[pick, np.arange(grid.num_states)])

@@ -107,10 +107,11 @@ def test_gzs_and_ssm_follow_their_equations() -> None:
     torch.manual_seed(1)
     model = AZHPModel(AZHPConfig(dim=16, width=8, heads=2, text_dim=8))
     sentence, zones = torch.randn(1, 16), torch.randn(1, 3, 16)
-    expected = torch.tanh(model.gzs.w_i(sentence)) @ torch.tanh(model.gzs.w_z(zones[0])).T  # eq. 8
+    scale = 8**0.5  # 1/sqrt(D_w), as the authors' code
+    expected = torch.tanh(model.gzs.w_i(sentence)) @ torch.tanh(model.gzs.w_z(zones[0])).T / scale  # eq. 8
     assert torch.allclose(model.gzs(sentence, zones, torch.ones(1, 3, dtype=torch.bool)), expected)
     current = torch.randn(1, 16)
-    eq10 = torch.sigmoid((torch.tanh(model.ssm.w_i(sentence)) * torch.tanh(model.ssm.w_s(current))).sum(-1))
+    eq10 = torch.sigmoid((torch.tanh(model.ssm.w_i(sentence)) * torch.tanh(model.ssm.w_s(current))).sum(-1) / scale)
     assert torch.allclose(model.ssm(sentence, current), eq10)
 
 

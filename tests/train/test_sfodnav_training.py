@@ -14,17 +14,10 @@ from kgnav.envs.grid_env import layout
 from kgnav.envs.grid_images import ImageConfig
 from kgnav.errors import ConfigError, UnknownComponent
 from kgnav.eval.runner import RunSpec, run
+from kgnav.eval.sfodnav import evaluate_sfodnav
 from kgnav.nn.sf_encoder import SFConfig
-from kgnav.train.sfodnav import (
-    VARIANTS,
-    SFODNavConfig,
-    SuccessorLearner,
-    augment,
-    check_matches,
-    evaluate_sfodnav,
-    load_sfodnav,
-    train_sfodnav,
-)
+from kgnav.planners.sfodnav_model import VARIANTS, SFODNavConfig, augment, check_matches, load_sfodnav
+from kgnav.train.sfodnav import SuccessorLearner, train_sfodnav
 
 TINY = SFODNavConfig(world="X2", image=ImageConfig(variants=2), sf=SFConfig(dim=16, sigma=0.02), channels=8,
                      hidden=16, pair_batch=8, sf_batch=16, target_every=2, augment_copies=1)  # fmt: skip
