@@ -135,6 +135,48 @@ def table_one(a: argparse.Namespace, out: Path) -> list[str]:
     return lines
 
 
+def diagnostics(a: argparse.Namespace, out: Path) -> list[str]:
+    """Why the learned rows sit where they do.
+
+    φ's similarity against step distance, exact ψ on the learned φ, and exact ψ on smooth place features
+    (what the successor-feature policy does with place-like φ).
+    """
+    from kgnav.eval.grid_pairs import exact_successor_features, greedy_actions
+
+    lines = []
+    for world in a.worlds:
+        path = out / world / "diagnostics.json"
+        if not path.is_file():
+            grid = layout(world)
+            model = load_sfodnav(out / world / "sfodnav-s0")
+            phi = state_features(model.encoder, world, model.config, HELD_OUT).double().numpy()
+            cos, d = phi @ phi.T, grid.step_distances
+            bands = {f"{lo}-{hi}": float(cos[(d >= lo) & (d <= hi)].mean())
+                     for lo, hi in ((1, 2), (3, 5), (6, 10), (11, 20), (21, 40), (41, 10_000))}  # fmt: skip
+            rows = {}
+            for gamma in (0.95, 0.99):
+                psi = exact_successor_features(grid, phi, gamma).float()
+                rows[f"exact ψ on SF-ODNav's φ, γ {gamma}"] = roll_all(grid, greedy_actions(psi)).summary(grid)
+            cells = grid.cells.astype(np.float64)
+            here, heading = cells[np.arange(grid.num_states) // 4], np.arange(grid.num_states) % 4
+            for width in (1.0, 3.0):
+                k = np.exp(-((here[:, None, :] - cells[None, :, :]) ** 2).sum(-1) / (2 * width**2))
+                place = (k[:, :, None] * np.eye(4)[heading][:, None, :]).reshape(grid.num_states, -1)
+                place /= np.linalg.norm(place, axis=1, keepdims=True)
+                psi = exact_successor_features(grid, place, 0.95).float()
+                rows[f"exact ψ on place features (Gaussian, {width:g} cells), γ 0.95"] = roll_all(
+                    grid, greedy_actions(psi)).summary(grid)  # fmt: skip
+            stay = np.full((grid.num_states, grid.num_states), 2, np.int8)
+            rows["always stay"] = roll_all(grid, stay).summary(grid)
+            path.write_text(json.dumps({"cos_by_steps": bands, "rows": rows}, indent=1))
+        diag = json.loads(path.read_text())
+        lines += ["", f"Diagnostics on {world} (held-out renders): mean cosine of SF-ODNav's φ by step distance — "
+                  + ", ".join(f"{k} steps {v:.3f}" for k, v in diag["cos_by_steps"].items()), "",
+                  "| features | OSR % | PR |", "|---|---|---|"]  # fmt: skip
+        lines += [f"| {k} | {100 * r['osr']:.2f} | {r['pr']:.3f} |" for k, r in diag["rows"].items()]
+    return lines
+
+
 def dqn(sf_run: Path, world: str, goals: np.ndarray, a: argparse.Namespace, seed: int) -> dict[str, Any]:
     """The per-goal DQN on the frozen SF-ODNav encoder of the same seed, on the goal sample."""
     path = sf_run / "dqn.json"
@@ -243,7 +285,7 @@ def main() -> None:
     a = p.parse_args()
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    lines = table_one(a, out)
+    lines = table_one(a, out) + diagnostics(a, out)
     if not a.no_figures:
         lines += figures(a, out)
     text = "\n".join(lines)
