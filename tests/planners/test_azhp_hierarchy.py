@@ -122,3 +122,21 @@ def test_an_exhausted_zone_switches_at_once() -> None:
         before = ep.stats["partitions"]
         agent.act([obs], [info])
     assert ep.stats["partitions"] == before + 1 and ep.stats["exhausted_switches"] == 1
+
+
+def test_imitation_re_partitions_when_the_teachers_node_lies_in_another_zone() -> None:
+    agent, env, obs, info = _setup("ssm", thr_s=1.0)  # the SSM never asks to switch
+    (action,), _ = agent.act([obs], [info], learn=True, mode="teacher")
+    obs, _, _, _, info = env.step(action)
+    ep = agent.episode()
+    nodes = np.flatnonzero(obs["visited"] | obs["frontier"])
+    ep.zone_mask[nodes] = True  # the current zone still has nodes to visit ...
+    ep.assignment[nodes] = ep.zone_id + 1  # ... but the last partition put every node in another zone
+    before = ep.stats["partitions"]
+    _, step = agent.act([obs], [info], learn=True, mode="teacher")
+    assert int(step.teacher[0]) < len(nodes)  # the teacher moves (a node, not stop)
+    assert ep.stats["teacher_switches"] == 1 and ep.stats["partitions"] == before + 1
+    ep.zone_mask[nodes] = True
+    ep.assignment[nodes] = ep.zone_id + 1
+    agent.act([obs], [info], learn=True, mode="sample")  # not imitating (the RL phase): the agent's own choice
+    assert ep.stats["teacher_switches"] == 1
