@@ -355,10 +355,8 @@ class AZHPAgent:
             one_hot = F.one_hot(hl, width).float() * ms[..., None]  # (s, N, K): each node's eq. 11 zone
             zones = (one_hot.transpose(1, 2) @ hs) / one_hot.sum(1)[..., None].clamp(min=1)
         valid = centres >= 0
-        open_zone = torch.zeros_like(valid)  # zones holding a node left to visit
-        sel = batch["selectable"][index]
-        for z in range(centres.shape[1]):
-            open_zone[:, z] = ((assign == z) & sel).any(1)
+        members = F.one_hot(assign, centres.shape[1]).bool()  # (s, N, K)
+        open_zone = (members & batch["selectable"][index][..., None]).any(1)  # zones holding a node left to visit
         usable = valid & open_zone
         valid = torch.where(usable.any(1, keepdim=True), usable, valid)  # a zone must leave something to visit
         if self.cfg.parts["select"] == "learned":
@@ -418,7 +416,6 @@ class AZHPAgent:
             zone_of = assign_np[j, :k]
             ep.zone_mask = np.zeros(ep.task.node_actions, bool)
             ep.zone_mask[nodes[zone_of == pick]] = True
-            ep.core_mask = ep.zone_mask.copy()
             ep.assignment[:] = -1
             ep.assignment[nodes] = zone_of
             ep.zone_id, ep.zone_steps = pick, 0

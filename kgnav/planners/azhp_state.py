@@ -92,7 +92,6 @@ class EpisodeMemory:
         self.zone_mask: NDArray[np.bool_] | None = None  # the current zone (None before the first partition)
         self.zone_id = -1  # its index in the last partition
         self.assignment = np.full(n, -1, np.int64)  # each node's zone in the last partition (-1: seen since)
-        self.core_mask = np.zeros(n, bool)  # its members when it was selected
         self.known_mask = np.zeros(n, bool)  # the nodes of G_t at the last decision
         self.zone_steps = 0
         self.zones_history: list[dict[int, int]] = []  # node -> zone at each partition (for pictures)
@@ -117,8 +116,3 @@ class EpisodeMemory:
     def zone(self) -> set[int] | None:
         """The current zone's nodes (None before the first partition)."""
         return None if self.zone_mask is None else set(np.flatnonzero(self.zone_mask).tolist())
-
-    @property
-    def zone_core(self) -> set[int]:
-        """The current zone's members when it was selected."""
-        return set(np.flatnonzero(self.core_mask).tolist())

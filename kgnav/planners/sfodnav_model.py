@@ -11,7 +11,7 @@ Training is :mod:`kgnav.train.sfodnav`; the all-pairs evaluation :mod:`kgnav.eva
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -191,12 +191,19 @@ def to_tensor(images: NDArray[np.uint8] | Tensor) -> Tensor:
 
 
 @torch.no_grad()
-def embed(encoder: StateEncoder, images: NDArray[np.uint8] | Tensor, batch: int = 512) -> Tensor:
-    """L2-normalised φ of ``(N, H, W, 3)`` uint8 images (the input of the successor features)."""
+def embed(encoder: StateEncoder, images: NDArray[np.uint8] | Tensor, batch: int = 512,
+          transform: Callable[[Tensor], Tensor] | None = None) -> Tensor:  # fmt: skip
+    """L2-normalised φ of ``(N, H, W, 3)`` uint8 images (the input of the successor features).
+
+    ``transform`` is applied to each batch of ``(B, 3, H, W)`` floats first (eq. 8's augmented renders).
+    """
     encoder.eval()
     dev = next(encoder.parameters()).device
     images = torch.as_tensor(images)
-    out = [F.normalize(encoder(to_tensor(images[k : k + batch]).to(dev)), dim=1) for k in range(0, len(images), batch)]
+    out = []
+    for k in range(0, len(images), batch):
+        x = to_tensor(images[k : k + batch]).to(dev)
+        out.append(F.normalize(encoder(x if transform is None else transform(x)), dim=1))
     return torch.cat(out)
 
 

@@ -174,17 +174,13 @@ class SuccessorLearner:
         encoder = encoder.to(self.device)
         images = torch.from_numpy(world_images(cfg.world, cfg))  # (V, S, H, W, 3)
         v, s = images.shape[:2]
-        self.phi = embed(encoder, images.reshape(v * s, *images.shape[2:])).view(v, s, -1)  # observed
+        flat = images.reshape(v * s, *images.shape[2:])
+        self.phi = embed(encoder, flat).view(v, s, -1)  # observed
         self.phi_aug = self.phi
         if cfg.recipe.perturb:
             gen = torch.Generator().manual_seed(seed + 1)
-            copies = []
-            for _ in range(cfg.augment_copies):
-                flat = images.reshape(v * s, *images.shape[2:])
-                aug = [augment(to_tensor(flat[k : k + 512]), gen) for k in range(0, len(flat), 512)]
-                with torch.no_grad():
-                    enc = torch.cat([F.normalize(encoder(a.to(self.device)), dim=1) for a in aug])
-                copies.append(enc.view(v, s, -1))
+            copies = [embed(encoder, flat, transform=lambda x: augment(x, gen)).view(v, s, -1)
+                      for _ in range(cfg.augment_copies)]  # fmt: skip
             self.phi_aug = torch.cat(copies)
         self.table = torch.as_tensor(self.world.transitions, device=self.device)
         self.valid = self.table >= 0
@@ -278,20 +274,19 @@ def train_sfodnav(
     """
     folder = Path(out)
     folder.mkdir(parents=True, exist_ok=True)
-    encoder_model = EncoderModel(cfg)
     summary: dict[str, Any] = {"config": cfg.to_dict(), "seed": seed}
     if encoder_from is not None:
         source = load_sfodnav(encoder_from)
         _check_image(source.config, cfg, encoder_from)
-        encoder_model.encoder.load_state_dict(source.encoder.state_dict())
+        encoder = source.encoder
         summary["encoder_from"] = str(encoder_from)
     else:
         learner = EncoderLearner(cfg, seed, device)
         spec = LoopSpec(iterations=encoder_iterations, minutes=minutes, seed=seed, device=device, threads=threads,
                         clip=None, lr=1e-3, weight_decay=1e-4)  # fmt: skip
         summary["encoder"] = train_loop(learner, spec, folder / "encoder", quiet=quiet, desc="sfodnav encoder")
-        encoder_model = learner._model
-    encoder = encoder_model.encoder.requires_grad_(False).eval()
+        encoder = learner._model.encoder
+    encoder = encoder.requires_grad_(False).eval()
     init = None
     if sf_from is not None:
         init = load_sfodnav(sf_from).sf.state_dict()
