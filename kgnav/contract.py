@@ -65,6 +65,9 @@ class TaskSpec:
         max_objects: Label slots of an observation (0 on grid worlds).
         scene: The world the episode runs in (a grid world's name, a scan or house id), for agents whose
             learnt model is tied to one world (successor features encode its dynamics).
+        neighbour_actions: The local layout of a graph env (VNLA / AKCR-AH): actions ``a < neighbour_actions``
+            move to the neighbour in slot ``a`` of ``observation["neighbours"]``, ``neighbour_actions`` stays,
+            ``stop_action`` stops (0 in every other layout).
     """
 
     kind: str
@@ -80,6 +83,7 @@ class TaskSpec:
     max_degree: int = 0
     max_objects: int = 0
     scene: str = ""
+    neighbour_actions: int = 0
 
     @property
     def graph(self) -> bool:
@@ -187,7 +191,7 @@ class TeacherSignal:
         shortest: The next action along the shortest path to the nearest goal (the oracle's).
         stop: The stop action to take here (naming the target where one of this node's slots shows it).
         at_goal: Whether stopping here succeeds.
-        goal_distance: ``(node_actions,)`` distance from each node to the nearest goal (``inf`` past the scene's
+        goal_distance: ``(max_nodes,)`` distance from each node to the nearest goal (``inf`` past the scene's
             nodes); the source of heuristic labels such as AZHP eq. 14's ā^π. Empty on grid worlds.
         off_path: Distance from here to the closest node of the reference path.
     """

@@ -161,3 +161,14 @@ def test_cli_applies_repeated_wrappers(tmp_path: Path, capsys: pytest.CaptureFix
             "--wrapper", "assistant", "--out", str(out), "--quiet"]  # fmt: skip
     assert main(argv) == 0
     assert "3 episodes" in capsys.readouterr().out
+
+
+def test_runs_with_the_assistant_record_its_requests_per_rule() -> None:
+    """The runner hands the agent's distribution to the ask rules and records asks per episode and rule."""
+    spec = RunSpec("asknav", "random", {"seed": 0, "episodes": 4, "actions": "local"}, wrappers=("assistant",))
+    result = run(spec, episodes=4, quiet=True)
+    rows = result.records
+    assert {"asks", "ask_uncertain", "ask_deviate", "ask_unmoved", "ask_arrive", "ask_why_not"} <= set(rows.columns)
+    assert (rows["asks"] <= 10).all() and (rows["ask_uncertain"] > 0).all()  # a random agent is confused
+    parts = rows[[f"ask_{r}" for r in ("arrive", "deviate", "uncertain", "unmoved", "why_not")]].sum(axis=1)
+    assert (parts == rows["asks"]).all() and (rows["ask_why_not"] == 0).all()  # AKCR-AH's rules: no "why_not"

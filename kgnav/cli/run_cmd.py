@@ -24,7 +24,12 @@ def _env_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--connectivity", help="folder of <scan>_connectivity.json (r2r, reverie; default: $KGNAV_DATA)")
     p.add_argument("--annotations", help="R2R / REVERIE annotation file (default: the --split file under $KGNAV_DATA)")
     p.add_argument("--objects", help="REVERIE objects-by-viewpoint file")
-    p.add_argument("--split", default="val_seen", help="split when --annotations is omitted (default val_seen)")
+    p.add_argument("--split", default="val_seen",
+                   help="split: of the scans when --annotations is omitted; of asknav's houses (train, val_seen, "
+                        "val_unseen) (default val_seen)")  # fmt: skip
+    p.add_argument("--actions", choices=("global", "local"), default="global",
+                   help="action layout of graph envs: any explored node (global) or a neighbour / stay / stop "
+                        "(local, the ASKNAV agent's) (default global)")  # fmt: skip
     p.add_argument("--seed", type=int, default=0, help="seed of episodes, planners and houses (default 0)")
     p.add_argument("--world", help="grid world or region (env grid; default env1)")
     p.add_argument("--appearance-seed", type=int, help="appearance seed of the grid renders (env grid)")
@@ -95,6 +100,10 @@ def _env_kwargs(args: argparse.Namespace, episodes: int | None = None) -> dict[s
         return kw
     else:
         kw.update(seed=args.seed, episodes=episodes or 100)
+        if args.env == "asknav":
+            kw["split"] = args.split
+    if args.actions != "global":
+        kw["actions"] = args.actions
     if args.env != "grid" and (args.world is not None or args.appearance_seed is not None):
         from kgnav.errors import ConfigError
 

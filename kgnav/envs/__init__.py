@@ -26,7 +26,7 @@ from .house import HouseConfig, HouseGenerator, HousePriors
 from .nav_env import DUET_MAX_STEPS, DetectorNoise, GraphNavEnv, NavState
 from .rewards import AZHPHighLevelReward, HSPNavReward, azhp_high_level, azhp_low_level, hspnav_reward, sfodnav_reward
 from .scene import Room, Scene, SceneObject, scene_from_reverie
-from .tasks import AskNavTasks, HouseTasks, NavTask, ScanTasks, TaskSet
+from .tasks import ASKNAV_SPLITS, AskNavTasks, HouseTasks, NavTask, ScanTasks, TaskSet
 from .teacher import r2r_teacher_action, shortest_path_action
 from .wrappers import TeacherSignals, wrap
 
@@ -108,11 +108,28 @@ def make_house(seed: int = 0, episodes: int = 100, per_house: int = 10, max_step
     return GraphNavEnv(tasks, max_steps=max_steps, **kwargs)
 
 
-def make_asknav(seed: int = 0, episodes: int = 100, per_house: int = 10, max_steps: int = ASKNAV_MAX_STEPS,
-                labels_dir: str | Path | None = None, **kwargs: Any) -> GraphNavEnv:  # fmt: skip
-    """ASKNAV "Find [O] in [R]" on procedural houses (ASKNAV's vocabulary when its label files are present)."""
-    folder = Path(labels_dir) if labels_dir else data_root() / "knowledge" / "vnla_hanna_labels"
-    tasks = AskNavTasks(seed, episodes, per_house, folder if folder.is_dir() else None, max_hops=max_steps - 1)
+def make_asknav(seed: int = 0, episodes: int | None = 100, per_house: int | None = None,
+                max_steps: int = ASKNAV_MAX_STEPS, labels_dir: str | Path | None = None, split: str = "train",
+                conceptnet: str | Path | None = None, categories: str | Path | None = None,
+                **kwargs: Any) -> GraphNavEnv:  # fmt: skip
+    """ASKNAV "Find [O] in [R]" on procedural houses (ASKNAV's vocabulary when its label files are present).
+
+    ``split`` is ``train``, ``val_seen`` or ``val_unseen`` (:data:`~kgnav.envs.tasks.ASKNAV_SPLITS`: 600
+    houses × 20 training episodes, 1,000 per evaluation split); ``episodes=None`` takes the split's full
+    size, ``per_house=None`` its episodes per house. The vocabulary is ASKNAV's labels that the shipped
+    knowledge, ConceptNet's ``AtLocation`` dump and the Matterport3D category mapping place (shared data
+    found under ``$KGNAV_DATA``; the paths can be given). ``actions="local"`` gives the paper's action space.
+    """
+    knowledge = data_root() / "knowledge"
+    folder = Path(labels_dir) if labels_dir else knowledge / "vnla_hanna_labels"
+    cn = Path(conceptnet) if conceptnet else knowledge / "aloof_conceptnet56_household" / "AtLocation.csv"
+    cats = Path(categories) if categories else knowledge / "matterport3d_metadata" / "category_mapping.tsv"
+    houses, default_per_house = ASKNAV_SPLITS.get(split, (1, 1))
+    per = per_house if per_house is not None else default_per_house
+    count = episodes if episodes is not None else houses * per
+    tasks = AskNavTasks(seed, count, per, folder if folder.is_dir() else None, max_hops=max_steps - 1, split=split,
+                        conceptnet=cn if (conceptnet or cn.is_file()) else None,
+                        categories=cats if (categories or cats.is_file()) else None)  # fmt: skip
     return GraphNavEnv(tasks, max_steps=max_steps, **kwargs)
 
 

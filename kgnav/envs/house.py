@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 from kgnav.errors import ConfigError
 from kgnav.graph import NavGraph
 from kgnav.knowledge import KnowledgeGraph, default_knowledge
+from kgnav.knowledge.placement import Placement
 from kgnav.knowledge.priors import object_room_prior
 
 from .scene import Room, Scene, SceneObject
@@ -85,17 +86,27 @@ class HousePriors:
         kg: Knowledge graph (the shipped default when omitted).
         objects: Object vocabulary to place (every object the graph locates by default).
         rooms: Room types (the graph's ``IsA room`` entities by default).
+        placement: Room weights found for a vocabulary beyond ``kg``
+            (:func:`kgnav.knowledge.placement.place_labels`); its labels and weights replace ``objects``.
     """
 
     def __init__(
-        self, kg: KnowledgeGraph | None = None, objects: Sequence[str] | None = None, rooms: Sequence[str] | None = None
+        self,
+        kg: KnowledgeGraph | None = None,
+        objects: Sequence[str] | None = None,
+        rooms: Sequence[str] | None = None,
+        placement: Placement | None = None,
     ) -> None:
         kg = kg if kg is not None else default_knowledge()
-        prior = object_room_prior(kg, rooms=rooms, objects=objects, alpha=0.0)
-        keep = prior.counts.sum(axis=1) > 0
-        self.objects = [o for o, k in zip(prior.objects, keep, strict=True) if k]
-        self.rooms = prior.rooms
-        self.counts: F = prior.counts[keep]  # (O, R)
+        if placement is not None:
+            self.objects, self.rooms = list(placement.labels), list(placement.rooms)
+            self.counts: F = placement.counts
+        else:
+            prior = object_room_prior(kg, rooms=rooms, objects=objects, alpha=0.0)
+            keep = prior.counts.sum(axis=1) > 0
+            self.objects = [o for o, k in zip(prior.objects, keep, strict=True) if k]
+            self.rooms = prior.rooms
+            self.counts = prior.counts[keep]  # (O, R)
         mass = self.counts.sum(axis=0)
         self.room_weight: F = mass / mass.sum()
         self.adjacency: F = room_adjacency(kg, self.rooms)

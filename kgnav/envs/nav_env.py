@@ -7,6 +7,13 @@ the shortest path through visited nodes with every hop recorded; ``a == max_node
 (REVERIE grounding). An action that is not possible (an unexplored node, the current node, an empty
 slot) changes nothing, counts as a step and sets ``info["invalid"]``.
 
+The local layout (``actions="local"``, the action space of VNLA / AKCR-AH's agent, which moves between
+adjacent viewpoints): ``a < max_degree`` moves to the neighbour in slot ``a`` of
+``observation["neighbours"]``; ``a == max_degree`` stays at the viewpoint (VNLA's camera actions
+collapsed into one: the observation is already the panorama, so turning only spends a step);
+``a == max_degree + 1`` stops. :meth:`GraphNavEnv.move_action` gives the action that moves to a
+neighbour in either layout.
+
 Observation (``spaces.Dict``, padded to the task set's sizes; ``-1`` pads): current node index,
 position, heading, navigable neighbours with their positions (as MatterSim's navigable locations) and
 relative heading / elevation / distance, the visited and
@@ -47,6 +54,8 @@ DUET_MAX_STEPS = 15
 """DUET / AZHP: at most 15 global actions per episode (DUET's ``max_action_len``)."""
 ASKNAV_SUCCESS_RADIUS = 2.0
 """VNLA / ASKNAV ``success_radius`` (m)."""
+ACTION_LAYOUTS = ("global", "local")
+"""Action layouts of :class:`GraphNavEnv` (see the module docstring)."""
 TABLE_CACHE = 32
 """Scenes whose prepared tables are kept (about 1-2 MB each on Matterport3D scans)."""
 
@@ -108,6 +117,8 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         success_radius: Metres within which stopping succeeds (R2R 3.0, ASKNAV 2.0); REVERIE and houses
             succeed at viewpoints that see the target instead.
         render_mode: ``"rgb_array"`` for :meth:`render`.
+        actions: ``"global"`` (move to any explored node; DUET / AZHP) or ``"local"`` (a neighbour slot,
+            stay or stop; VNLA / AKCR-AH); see the module docstring.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 2}  # noqa: RUF012
@@ -120,7 +131,10 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         noise: DetectorNoise | None = None,
         success_radius: float | None = None,
         render_mode: str | None = None,
+        actions: str = "global",
     ) -> None:
+        if actions not in ACTION_LAYOUTS:
+            raise ConfigError("actions", actions, fix=f"one of {', '.join(ACTION_LAYOUTS)}")
         if max_steps < 1:
             raise ConfigError("max_steps", max_steps, fix="allow at least one step")
         self.tasks, self.max_steps, self.render_mode = tasks, max_steps, render_mode
@@ -134,8 +148,12 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         v = max(1, len(tasks.labels))
         self.room_index = {r: k for k, r in enumerate(tasks.rooms)}
         nr = max(1, len(tasks.rooms))
-        self.stop_action = n
-        self.action_space = spaces.Discrete(n + 1 + o)
+        self.local = actions == "local"
+        self.goal_stop = n  # the stop of the global layout (every layout is executed in it)
+        self.stay_action = d if self.local else -1
+        self.stop_action = d + 1 if self.local else n
+        num_actions = d + 2 if self.local else n + 1 + o
+        self.action_space = spaces.Discrete(num_actions)
         self.vocabulary = Vocabulary(tuple(tasks.labels), tuple(tasks.rooms))
         inf = np.float32(np.inf)
         self.observation_space = spaces.Dict({
@@ -156,7 +174,7 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
             "instruction": spaces.Text(tasks.max_instruction, min_length=0, charset=tasks.charset),
             "instruction_encoding": spaces.Box(-1.0, 1.0, (self.encoder.dim,), np.float32),
             "step": spaces.Discrete(max_steps + 1),
-            "action_mask": spaces.MultiBinary(n + 1 + o),
+            "action_mask": spaces.MultiBinary(num_actions),
         })  # fmt: skip
         self._tables: OrderedDict[str, SceneTables] = OrderedDict()  # least recently used first
         self.table_cache = TABLE_CACHE
@@ -184,8 +202,8 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         goal_distance = g.distances[:, goals].min(axis=1)
         goal_mask = self.tasks.goal_mask(goal_distance, goals, self.success_radius)
         labels = self._noisy_labels(tables)
-        explored = np.zeros(self.action_space.n, np.int8)  # type: ignore[attr-defined]
-        explored[self.stop_action] = 1
+        explored = np.zeros(n + 1 + self.tasks.max_objects, np.int8)
+        explored[self.goal_stop] = 1
         heading = float(task.episode.heading)
         self.state = s = NavState(
             scene=scene, task=task, goals=goals, goal_distance=goal_distance, goal_mask=goal_mask, node=start,
@@ -231,7 +249,9 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         """The :class:`~kgnav.contract.TaskSpec` of an episode (what agents read from ``info["task"]``)."""
         return TaskSpec(
             kind=self.tasks.kind, num_actions=int(self.action_space.n), stop_action=self.stop_action,  # type: ignore[attr-defined]
-            node_actions=self.stop_action, object_stop=self.tasks.max_objects > 0,
+            node_actions=0 if self.local else self.stop_action,
+            object_stop=self.tasks.max_objects > 0 and not self.local,
+            neighbour_actions=self.tasks.max_degree if self.local else 0,
             success="view" if self.by_object else "radius", max_steps=self.max_steps, vocabulary=self.vocabulary,
             instruction=task.episode.instruction, episode_id=task.episode.instr_id,
             max_degree=self.tasks.max_degree, max_objects=self.tasks.max_objects, scene=task.episode.scan,
@@ -247,12 +267,24 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         previous_node, previous = s.node, s.distance[s.node]
         invalid, stopped = False, False
         self._moved = 0.0
-        if a < self.stop_action:
+        if self.local:  # executed in the global layout: a neighbour's node, or stop
+            if not 0 <= a < self.stop_action + 1:
+                invalid, a = True, self.stay_action
+            if a == self.stay_action:
+                a = -1
+            elif a == self.stop_action:
+                a = self.goal_stop
+            else:
+                a = int(tables.neighbours[s.node, a])
+                invalid = a < 0
+        if a < 0:
+            invalid = invalid or not self.local  # the local layout's stay is a move in place; a negative node is not
+        elif a < self.goal_stop:
             invalid = not self._move(a, tables)
         else:
             stopped = True
-            if a > self.stop_action:
-                slot = a - self.stop_action - 1
+            if a > self.goal_stop:
+                slot = a - self.goal_stop - 1
                 obj = int(tables.slots[s.node, slot]) if slot < tables.slots.shape[1] else -1
                 if obj < 0 or s.labels[s.node, slot] < 0:
                     invalid = True
@@ -327,9 +359,6 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         if s.labels is not tables.labels:  # this episode's detector noise
             labels, seen_there = s.labels[node], s.labels[tables.neighbours_pad[node]]
         geometry, heading = s.view
-        mask = s.explored.copy()
-        mask[node] = 0
-        mask[self.stop_action + 1 :] = s.named[node]
         # every array is a copy: users keep observations, and no two may share memory (Gymnasium's check)
         return {
             "node": node,
@@ -349,8 +378,37 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
             "instruction": self._text,
             "instruction_encoding": self._encoding.copy(),
             "step": s.steps,
-            "action_mask": mask,
+            "action_mask": self.action_mask(),
         }
+
+    def action_mask(self) -> NDArray[np.int8]:
+        """1 for each action that is possible now (a fresh array)."""
+        s = self.state
+        assert s is not None
+        node = s.node
+        if self.local:
+            mask = np.ones(self.stop_action + 1, np.int8)
+            mask[: self.stay_action] = self._current.neighbours[node] >= 0
+            return mask
+        mask = s.explored.copy()
+        mask[node] = 0
+        mask[self.goal_stop + 1 :] = s.named[node]
+        return mask
+
+    def move_action(self, node: int) -> int:
+        """The action that moves to ``node``: the node itself (global layout) or its neighbour slot (local)."""
+        if not self.local:
+            return node
+        s = self.state
+        assert s is not None
+        slots = np.flatnonzero(self._current.neighbours[s.node] == node)
+        if slots.size == 0:
+            raise ConfigError("node", node, fix=f"the local layout moves to a neighbour of node {s.node} only")
+        return int(slots[0])
+
+    def is_stop(self, action: int) -> bool:
+        """Whether ``action`` ends the episode (stop, or stop naming an object)."""
+        return action == self.stop_action or (not self.local and action > self.stop_action)
 
     def at_goal(self, node: int) -> bool:
         """Whether stopping at ``node`` succeeds."""

@@ -27,7 +27,7 @@ def stop_action(env: GraphNavEnv) -> int:
     """Stop, naming the target object when one of the current viewpoint's label slots holds it."""
     s = _state(env)
     target = s.task.episode.obj_id
-    if target is not None and target in s.scene.object_index:
+    if target is not None and not env.local and target in s.scene.object_index:
         k = s.scene.object_index[target]
         slots = env._tables[s.scene.scan].slots[s.node]
         hit = np.flatnonzero(slots == k)
@@ -40,7 +40,9 @@ def shortest_path_action(env: GraphNavEnv) -> int:
     """The oracle: the next hop of the shortest path to the nearest goal, or stop there.
 
     The nearest goal is the nearest viewpoint from which the target is visible (REVERIE, houses), the
-    goal viewpoint (R2R) or the nearest goal of an ASKNAV task.
+    goal viewpoint (R2R) or the nearest goal of an ASKNAV task. One hop in either action layout (the
+    neighbour's node, or its slot in the local layout): the single-step direct intervention of AKCR-AH
+    Sec. 3.4 (k = 1 action per request, Sec. 6.1.2).
     """
     s = _state(env)
     if env.at_goal(s.node):
@@ -48,16 +50,18 @@ def shortest_path_action(env: GraphNavEnv) -> int:
     g = s.scene.graph
     nbrs = g.neighbor_indices(s.node)
     d = g.weights[g.indptr[s.node] : g.indptr[s.node + 1]] + s.goal_distance[nbrs]
-    return int(nbrs[int(np.argmin(d))])
+    return env.move_action(int(nbrs[int(np.argmin(d))]))
 
 
 def r2r_teacher_action(env: GraphNavEnv) -> int:
     """The R2R teacher for the global action space.
 
     The unvisited explored node v minimising d(current, v) + d(v, goal), or stop at the goal (DUET's
-    teacher rule).
+    teacher rule). In the local layout, which cannot jump to a frontier node, the shortest-path step.
     """
     s = _state(env)
+    if env.local:
+        return shortest_path_action(env)
     if env.at_goal(s.node):
         return stop_action(env)
     n = s.scene.graph.num_nodes

@@ -40,7 +40,7 @@ def teacher_signal(env: gym.Env[Any, Any]) -> TeacherSignal:
         s = base.state
         if s is None:
             raise ConfigError("teacher", "no episode", fix="reset the environment first")
-        distance = np.full(base.stop_action, np.inf)
+        distance = np.full(base.goal_stop, np.inf)
         distance[: s.goal_distance.size] = s.goal_distance
         return TeacherSignal(action=r2r_teacher_action(base), shortest=shortest_path_action(base),
                              stop=stop_action(base), at_goal=base.at_goal(s.node), goal_distance=distance,

@@ -119,12 +119,27 @@ def rollout(env: Any, planner: Any, episode: int, seed: int = 0) -> dict[str, An
     """
     obs, info = env.reset(seed=seed + episode, options={"episode": episode})
     planner.reset(info["task"], obs, info, seed=seed + episode)
+    helper = _assistant(env)
     done = False
     while not done:
-        obs, _, terminated, truncated, info = env.step(planner.act(obs, info))
+        action = planner.act(obs, info)
+        if helper is not None:  # the ask rules read the agent's distribution where it has one
+            helper.policy_probs = getattr(planner, "action_probs", None)
+        obs, _, terminated, truncated, info = env.step(action)
         done = terminated or truncated
     out: dict[str, Any] = info
     return out
+
+
+def _assistant(env: Any) -> Any:
+    """The :class:`~kgnav.envs.assistant.AskForHelp` wrapper around ``env``, if any."""
+    from kgnav.envs.assistant import AskForHelp
+
+    while env is not None:
+        if isinstance(env, AskForHelp):
+            return env
+        env = getattr(env, "env", None)
+    return None
 
 
 def run_episodes(spec: RunSpec, indices: Sequence[int], progress: Any = None) -> tuple[list[Record], list[Record]]:
@@ -136,9 +151,12 @@ def run_episodes(spec: RunSpec, indices: Sequence[int], progress: Any = None) ->
     planner = make_planner(spec.planner, **spec.planner_kwargs)
     records, predictions = [], []
     for i in indices:
-        record = rollout(env, planner, i, spec.seed)["episode"]
+        last = rollout(env, planner, i, spec.seed)
+        record = last["episode"]
         report = getattr(planner, "diagnostics", None)  # a planner may report per-episode diagnostics
         extra = {f"diag_{k}": v for k, v in report().items()} if callable(report) else {}
+        if "ask_counts" in last:  # the assistant's requests this episode, in total and per rule
+            extra |= {"asks": last["asks"], **{f"ask_{rule}": n for rule, n in last["ask_counts"].items()}}
         records.append({"episode": i, "instr_id": record.instr_id, "scan": record.scan, "target": record.target,
                         **episode_metrics(record), "hops": len(record.nodes) - 1, **extra})  # fmt: skip
         predictions.append(record.prediction())

@@ -1,6 +1,8 @@
 """The random planner: a uniformly random navigable neighbour, or stop (naming a random visible object).
 
-On tasks without node actions (grid worlds) it picks uniformly among all actions.
+In the local layout (ASKNAV's) it picks a neighbour slot or stop; on tasks without node actions (grid
+worlds) it picks uniformly among all actions. :attr:`RandomPlanner.action_probs` is the distribution it
+drew from (what the assistant's "uncertain" rule reads: a random agent is as confused as can be).
 """
 
 from __future__ import annotations
@@ -27,13 +29,22 @@ class RandomPlanner(Planner):
     def __init__(self, min_steps: int = 0) -> None:
         self.min_steps = min_steps
 
+    action_probs: np.ndarray | None = None
+
     def act(self, observation: Obs, info: dict[str, Any]) -> int:
         """A uniformly random neighbour or stop."""
-        if not self.task.graph:
+        if not self.task.graph and not self.task.neighbour_actions:
             return int(self.rng.integers(self.task.num_actions))
+        can_stop = int(observation["step"]) >= self.min_steps
+        if self.task.neighbour_actions:  # local layout: a neighbour slot, or stop
+            choices = np.flatnonzero(observation["neighbours"] >= 0)
+            if can_stop or choices.size == 0:
+                choices = np.append(choices, self.task.stop_action)
+            self.action_probs = np.zeros(self.task.num_actions)
+            self.action_probs[choices] = 1.0 / choices.size
+            return int(self.rng.choice(choices))
         nbrs = observation["neighbours"]
         nbrs = nbrs[nbrs >= 0]
-        can_stop = int(observation["step"]) >= self.min_steps
         k = int(self.rng.integers(nbrs.size + int(can_stop)))
         if k < nbrs.size:
             return int(nbrs[k])

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from kgnav.envs import AskForHelp, AskRules, Assistant, GraphNavEnv, make
-from kgnav.envs.assistant import entropy
+from kgnav.envs.assistant import PRESETS, entropy
 from kgnav.envs.teacher import r2r_teacher_action, shortest_path_action
 from kgnav.errors import ConfigError
 
@@ -40,6 +40,13 @@ def test_arrive_rule(house_env: GraphNavEnv) -> None:
     a = Assistant(_rules(arrive=True))
     assert a.reason(env, action=int(env.state.node)) == "arrive"  # type: ignore[union-attr]
     assert a.reason(env, action=env.stop_action) is None
+    n = int(env.action_space.n)
+    stop_most = np.full(n, 0.4 / (n - 1))
+    stop_most[env.stop_action] = 0.6
+    move_most = np.roll(stop_most, -1)  # the highest probability on another action
+    # with a distribution, the rule reads its argmax, not the action the agent happened to sample
+    assert a.reason(env, action=0, probs=stop_most) is None
+    assert a.reason(env, action=env.stop_action, probs=move_most) == "arrive"
 
 
 def test_deviate_rule(house_env: GraphNavEnv) -> None:
@@ -56,25 +63,86 @@ def test_deviate_rule(house_env: GraphNavEnv) -> None:
     assert a.reason(env, 0) == "deviate"
 
 
-def test_uncertain_rule(house_env: GraphNavEnv) -> None:
+def _spread(env: GraphNavEnv, weights: list[float]) -> np.ndarray:
+    """A distribution over the env's actions putting ``weights`` on its first valid actions, 0 elsewhere."""
+    p = np.zeros(int(env.action_space.n))
+    valid = np.flatnonzero(env.action_mask())
+    assert valid.size >= len(weights)
+    p[valid[: len(weights)]] = weights
+    return p / p.sum()
+
+
+def test_uncertain_rule_compares_over_the_valid_actions(house_env: GraphNavEnv) -> None:
     env = house_env
     env.reset(seed=0, options={"episode": 1})
     a = Assistant(_rules(uncertain=1.0))
-    assert a.reason(env, 0, probs=[0.25, 0.25, 0.25, 0.25]) == "uncertain"  # gap 0 < 1
-    assert a.reason(env, 0, probs=[0.97, 0.01, 0.01, 0.01]) is None  # gap ≈ 1.2 ≥ 1
-    assert np.log(4) - entropy([0.97, 0.01, 0.01, 0.01]) > 1.0
+    k = int(env.action_mask().sum())
+    assert 2 < k < 40  # a handful of moves out of hundreds of actions
+    uniform = _spread(env, [1.0] * k)
+    assert a.reason(env, 0, probs=uniform) == "uncertain"  # gap 0 < 1 (over the whole vector it would be ~4)
+    assert np.log(env.action_space.n) - entropy(uniform) > 1.0  # type: ignore[attr-defined]
+
+    # at the threshold: a two-level distribution whose gap log k - H crosses 1.0 between these two
+    def gap(top: float) -> float:
+        return float(np.log(k) - entropy([top] + [(1 - top) / (k - 1)] * (k - 1)))
+
+    tops = np.linspace(1.0 / k, 0.999, 4000)
+    crossing = tops[np.argmax([gap(t) >= 1.0 for t in tops])]
+    below, above = crossing - 1e-3, crossing + 1e-3
+    assert gap(below) < 1.0 <= gap(above)
+    assert a.reason(env, 0, probs=_spread(env, [below] + [(1 - below) / (k - 1)] * (k - 1))) == "uncertain"
+    assert a.reason(env, 0, probs=_spread(env, [above] + [(1 - above) / (k - 1)] * (k - 1))) is None
     assert a.reason(env, 0, probs=None) is None
 
 
-def test_unmoved_rule(house_env: GraphNavEnv) -> None:
+@pytest.mark.parametrize("bad", ["short", "negative", "sum"])
+def test_a_policy_that_is_not_a_distribution_over_the_actions_is_refused(house_env: GraphNavEnv, bad: str) -> None:
+    env = house_env
+    env.reset(seed=0, options={"episode": 1})
+    p = _spread(env, [0.5, 0.5])
+    if bad == "short":
+        p = p[:-1]
+    elif bad == "negative":
+        p[np.flatnonzero(p)[0]] = -0.5
+        p[np.flatnonzero(p > 0)[0]] = 1.5
+    else:
+        p = p * 0.9
+    with pytest.raises(ConfigError, match="policy_probs"):
+        Assistant(_rules(uncertain=1.0)).reason(env, 0, probs=p)
+
+
+def test_unmoved_rule_fires_after_exactly_mu_steps_in_place(house_env: GraphNavEnv) -> None:
     env = house_env
     obs, _ = env.reset(seed=0, options={"episode": 1})
     a = Assistant(_rules(unmoved=3))
     here = int(obs["node"])
-    env.step(here)  # invalid: stays
-    assert a.reason(env, 0) is None
+    for _ in range(2):
+        env.step(here)  # invalid: stays
+    assert a.reason(env, 0) is None  # two steps in place: just below μ = 3
     env.step(here)
     assert a.reason(env, 0) == "unmoved"
+
+
+def test_unmoved_fires_for_an_agent_that_stays_on_purpose() -> None:
+    env = make("asknav", seed=0, episodes=3, actions="local")
+    assert isinstance(env, GraphNavEnv)
+    env.reset(seed=0, options={"episode": 0})
+    a = Assistant(AskRules.preset("akcr", deviate=None, uncertain=None, arrive=False))
+    for k in range(9):
+        assert a.reason(env, env.stay_action) is None, k
+        _, _, _, _, info = env.step(env.stay_action)  # a valid action that stays at the viewpoint
+        assert not info["invalid"]
+    assert a.reason(env, env.stay_action) == "unmoved"  # μ = 9 steps
+
+
+def test_presets() -> None:
+    akcr, vnla = PRESETS["akcr"], PRESETS["vnla"]
+    assert (akcr.deviate, akcr.uncertain, akcr.unmoved, akcr.arrive, akcr.why_not, akcr.budget) == (
+        8.0, 1.0, 9, True, False, 10)  # fmt: skip
+    assert vnla.why_not and (vnla.deviate, vnla.uncertain, vnla.unmoved) == (8.0, 1.0, 9)
+    assert AskRules() == akcr and AskRules.preset("akcr", budget=0).budget == 0
+    with pytest.raises(ConfigError, match="akcr"):
+        AskRules.preset("hanna")
 
 
 def test_why_not_rule_and_budget(house_env: GraphNavEnv) -> None:
@@ -93,20 +161,28 @@ def test_why_not_rule_and_budget(house_env: GraphNavEnv) -> None:
         AskRules(budget=-1)
 
 
-def test_intervention_replaces_the_action_and_spends_budget() -> None:
-    env = AskForHelp(make("house", seed=0, episodes=3), _rules(uncertain=1.0, budget=2))
+@pytest.mark.parametrize("actions", ["global", "local"])
+def test_intervention_is_one_shortest_path_step_and_spends_budget(actions: str) -> None:
+    env = AskForHelp(make("house", seed=0, episodes=3, actions=actions), _rules(uncertain=1.0, budget=2))
     obs, info = env.reset(seed=0, options={"episode": 0})
-    assert info["budget"] == 2
+    assert info["budget"] == 2 and info["asks"] == 0
     base = env.unwrapped
     assert isinstance(base, GraphNavEnv)
     asked = []
     for _ in range(4):
-        env.policy_probs = [0.5, 0.5]  # a confused agent
-        expected = r2r_teacher_action(base)
-        obs, _, terminated, truncated, info = env.step(int(obs["node"]))  # the agent would stay put
+        env.policy_probs = _spread(base, [1.0] * int(base.action_mask().sum()))  # a confused agent: uniform
+        expected = shortest_path_action(base)
+        before = base.state.node  # type: ignore[union-attr]
+        d_before = base.state.distance[before]  # type: ignore[union-attr]
+        stay = int(obs["node"]) if actions == "global" else base.stay_action
+        obs, _, terminated, truncated, info = env.step(stay)  # the agent would stay put
         asked.append(info["asked"])
         if info["asked"]:
-            assert info["action"] == expected
+            s = base.state
+            assert s is not None and info["action"] == expected
+            assert s.node in s.scene.graph.neighbor_indices(before)  # one hop, never a multi-hop jump
+            assert s.distance[s.node] < d_before  # closer to the goal
         if terminated or truncated:
             break
     assert asked[:3] == ["uncertain", "uncertain", None] and info["budget"] == 0
+    assert info["asks"] == 2 and info["ask_counts"]["uncertain"] == 2 and sum(info["ask_counts"].values()) == 2
