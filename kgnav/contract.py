@@ -194,6 +194,7 @@ class TeacherSignal:
         goal_distance: ``(max_nodes,)`` distance from each node to the nearest goal (``inf`` past the scene's
             nodes); the source of heuristic labels such as AZHP eq. 14's ā^π. Empty on grid worlds.
         off_path: Distance from here to the closest node of the reference path.
+        goal_room: The goal's room type where the task names one (ASKNAV's [R]; a room-classification label).
     """
 
     action: int
@@ -202,6 +203,7 @@ class TeacherSignal:
     at_goal: bool
     goal_distance: NDArray[np.float64]
     off_path: float = 0.0
+    goal_room: str | None = None
 
 
 @runtime_checkable

@@ -139,6 +139,7 @@ BUILTINS: dict[str, dict[str, str]] = {
         "knowledge": "kgnav.planners.knowledge:KnowledgePlanner",
         "azhp": "kgnav.planners.azhp:AZHPPlanner",
         "sfodnav": "kgnav.planners.sfodnav:SFODNavPlanner",
+        "akcr": "kgnav.planners.akcr:AKCRPlanner",
     },
     # `kgnav run --env` (gymnasium.make("kgnav/House-v0") works too)
     "env": {

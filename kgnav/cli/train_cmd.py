@@ -1,4 +1,4 @@
-"""``kgnav train azhp`` / ``kgnav train sfodnav``: train (or resume) a learned planner; ``--eval`` scores it."""
+"""``kgnav train azhp`` / ``sfodnav`` / ``akcr``: train (or resume) a learned planner; ``--eval`` scores it."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ __all__ = ["add_parser"]
 
 def add_parser(sub: Any) -> None:
     """Register ``train``."""
-    p = sub.add_parser("train", help="train a learned planner (azhp, sfodnav)")
+    p = sub.add_parser("train", help="train a learned planner (azhp, sfodnav, akcr)")
     models = p.add_subparsers(dest="model", metavar="MODEL", required=True)
     a = models.add_parser("azhp", help="AZHP: zone-aware hierarchical planner (CVPR 2023)",
                           description="Train AZHP with imitation, auxiliary zone losses and hierarchical RL; "
@@ -45,6 +45,61 @@ def add_parser(sub: Any) -> None:
     a.add_argument("--quiet", action="store_true")
     a.set_defaults(handler=run_azhp)
     _add_sfodnav(models)
+    _add_akcr(models)
+
+
+def _add_akcr(models: Any) -> None:
+    k = models.add_parser("akcr", help="AKCR-AH: knowledge GCNs, room reasoning, memory transformer, assistant",
+                          description="Train AKCR-AH (or an ablation, or VNLA-Direct) on ASKNAV's training houses "
+                          "with student forcing and the assistant; resumes from OUT/checkpoint.pt; then "
+                          "`kgnav run --env asknav --planner akcr --checkpoint OUT`.")  # fmt: skip
+    k.add_argument(
+        "--variant",
+        default="AK",
+        choices=["AK", "NQ", "NK", "NQK", "vnla-direct"],
+        help="AK (full), NQ (never asks), NK (no knowledge), NQK (neither), vnla-direct (default AK)",
+    )
+    k.add_argument("--iterations", type=int, default=400, help="update budget (default 400)")
+    k.add_argument("--batch", type=int, default=32, help="episodes per update (the paper's 100; default 32)")
+    k.add_argument("--hidden", type=int, help="D_h (default 512, the paper's)")
+    k.add_argument("--episodes", type=int, help="training episodes (default: the split's 12,000)")
+    k.add_argument("--seed", type=int, default=0, help="seed of the model and the episode order")
+    k.add_argument("--house-seed", type=int, default=0, help="seed of the houses (the env's)")
+    k.add_argument("--knowledge", default="", help="shared knowledge folder (default: $KGNAV_DATA/knowledge)")
+    k.add_argument("--minutes", type=float, help="a wall-clock cap on training (default: none)")
+    k.add_argument("--device", default="cpu", help="cpu or cuda (default cpu)")
+    k.add_argument("--threads", type=int, default=1, help="torch threads on CPU (default 1)")
+    k.add_argument("--out", required=True, help="run folder (checkpoint.pt, log.csv, model.pt)")
+    k.add_argument("--eval", nargs="*", metavar="SPLIT", help="then score these splits (val_seen val_unseen)")
+    k.add_argument("--eval-episodes", type=int, help="at most this many episodes per split")
+    k.add_argument("--quiet", action="store_true")
+    k.set_defaults(handler=run_akcr)
+
+
+def run_akcr(args: argparse.Namespace) -> int:
+    """Train AKCR-AH, then optionally evaluate it."""
+    from dataclasses import replace
+
+    from kgnav.nn.akcr import AKCRConfig
+    from kgnav.train.akcr import AKCRRun, train_akcr
+
+    model = AKCRConfig(variant=args.variant)
+    if args.hidden:
+        model = replace(model, hidden=args.hidden)
+    run = AKCRRun(model=model, env={"split": "train", "episodes": args.episodes, "seed": args.house_seed},
+                  batch=args.batch, knowledge=args.knowledge)  # fmt: skip
+    summary = train_akcr(run, args.out, iterations=args.iterations, seed=args.seed, device=args.device,
+                         threads=args.threads, minutes=args.minutes, quiet=args.quiet)  # fmt: skip
+    print(json.dumps({k: summary[k] for k in ("iterations", "elapsed_s", "env_steps", "episodes")}))
+    for split in args.eval or ():
+        from kgnav.eval.akcr import evaluate_akcr
+
+        records = evaluate_akcr(args.out, split, args.eval_episodes, env={"seed": args.house_seed},
+                                device=args.device)  # fmt: skip
+        means = {k: sum(r[k] for r in records) / len(records) for k in ("sr", "rsr", "ne", "asks")}
+        (Path(args.out) / f"eval_{split}.json").write_text(json.dumps(means, indent=1))
+        print(split, json.dumps(means))
+    return 0
 
 
 def _add_sfodnav(models: Any) -> None:

@@ -44,7 +44,7 @@ def teacher_signal(env: gym.Env[Any, Any]) -> TeacherSignal:
         distance[: s.goal_distance.size] = s.goal_distance
         return TeacherSignal(action=r2r_teacher_action(base), shortest=shortest_path_action(base),
                              stop=stop_action(base), at_goal=base.at_goal(s.node), goal_distance=distance,
-                             off_path=off_path(s))  # fmt: skip
+                             off_path=off_path(s), goal_room=s.task.room)  # fmt: skip
     if isinstance(base, GridNavEnv):
         action = grid_teacher_action(base)
         return TeacherSignal(action=action, shortest=action, stop=STAY, at_goal=base.within(base.state),
