@@ -372,6 +372,27 @@ class AKCRModel(nn.Module):
         return self.h0.expand(batch, -1)
 
     # ------------------------------------------------------------------ one step
+    def knowledge(self, x: StepInputs, h: Tensor, i_obj: Tensor, i_room: Tensor,
+                  external: list[Tensor]) -> tuple[Tensor, Tensor, Tensor, Tensor, dict[str, Tensor]]:  # fmt: skip
+        """The knowledge step (Sec. 3.2.3-3.2.4): sub-graph gather, fusion, internal GCN, attentions, rooms.
+
+        Returns F^o ``(B, D_w)``, F^o per direction ``(B, J, D_w)``, c ``(B, J, 128)``, the enriched Î^o and
+        the room log-distributions and fusion weights.
+        """
+        j = x.valid.shape[1]
+        nodes, alpha = self.internal(x.classes, h, external)  # (B, M, D_w)
+        c_nodes = external[-1][: self.internal.a.shape[0]]  # (C, D_w)
+        weights = torch.softmax(self.w_f(i_obj) @ c_nodes.T / math.sqrt(c_nodes.shape[1]), dim=-1)
+        i_obj = weights @ c_nodes  # Î^o enriched by the external graph's class nodes
+        scores = _scores(nodes, self.w_obj(i_obj))  # (B, M)
+        f_o = _pool(nodes, scores, x.classes >= 0)
+        f_dir = _pool(nodes, scores[:, None].expand(-1, j, -1), x.member)  # the same attention, per direction
+        p_lang = torch.log_softmax(self.room_lang(i_room), dim=-1)  # P^R_I (Sec. 3.2.4)
+        p_dir = torch.log_softmax(self.room_vis(x.bag), dim=-1)  # P^R_j
+        s = torch.einsum("br,rq,bjq->bj", p_lang.exp(), self.a_r, p_dir.exp())  # s_t = P_I A_R P_j
+        conf = s[..., None].expand(-1, -1, self.config.confidence)
+        return f_o, f_dir, conf, i_obj, {"room_instruction": p_lang, "room_directions": p_dir, "alpha": alpha}
+
     def step(self, x: StepInputs, words: tuple[Tensor, Tensor], h: Tensor, memory: Memory,
              external: list[Tensor] | None) -> dict[str, Tensor]:  # fmt: skip
         """One decision: logits over the env's actions, the new hidden state, the room distributions.
@@ -391,18 +412,8 @@ class AKCRModel(nn.Module):
         out: dict[str, Tensor] = {}
         if cfg.knowledge:
             assert external is not None
-            nodes, alpha = self.internal(x.classes, h, external)  # (B, M, D_w)
-            c_nodes = external[-1][: self.internal.a.shape[0]]  # (C, D_w)
-            weights = torch.softmax(self.w_f(i_obj) @ c_nodes.T / math.sqrt(c_nodes.shape[1]), dim=-1)
-            i_obj = weights @ c_nodes  # Î^o enriched by the external graph's class nodes
-            scores = _scores(nodes, self.w_obj(i_obj))  # (B, M)
-            f_o = _pool(nodes, scores, x.classes >= 0)
-            f_dir = _pool(nodes, scores[:, None].expand(-1, j, -1), x.member)  # the same attention, per direction
-            p_lang = torch.log_softmax(self.room_lang(i_room), dim=-1)  # P^R_I (Sec. 3.2.4)
-            p_dir = torch.log_softmax(self.room_vis(x.bag), dim=-1)  # P^R_j
-            s = torch.einsum("br,rq,bjq->bj", p_lang.exp(), self.a_r, p_dir.exp())
-            conf = s[..., None].expand(-1, -1, cfg.confidence)
-            out |= {"room_instruction": p_lang, "room_directions": p_dir, "alpha": alpha}
+            f_o, f_dir, conf, i_obj, extras = self.knowledge(x, h, i_obj, i_room, external)
+            out |= extras
         else:  # NK / NQK / VNLA-Direct: object evidence from label embeddings only, no room reasoning
             keys = lab[x.seen.clamp(min=0)]  # (B, U, D_w)
             scores = _scores(keys, self.w_o(h))

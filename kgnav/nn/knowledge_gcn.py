@@ -84,7 +84,10 @@ class ExternalGCN(nn.Module):
 
     def forward(self) -> list[Tensor]:
         """Every layer's node features."""
-        h = self.project(self.features)
+        return self.propagate(self.project(self.features))
+
+    def propagate(self, h: Tensor) -> list[Tensor]:
+        """The K graph convolutions from H_E^(0) = ``h``: ``[h, H_E^(1), ..., H_E^(K)]``."""
         out = [h]
         for layer in self.layers:
             h = torch.relu(self.adjacency @ layer(h))  # Â (H W): the dense product first, N_E × D_w
@@ -129,11 +132,14 @@ class InternalKnowledge(nn.Module):
         q = self.query(h)[:, None, :] * self.scale  # (B, 1, D)
         x = self.h[idx]  # (B, M, D): H_I[X]
         alphas = []
+        flat = valid.flatten()
         for k, layer in enumerate(self.layers):
             e_feat = external[k][idx]  # H_v^E(k−1)
             scores = torch.stack([(x * q).sum(-1), (e_feat * q).sum(-1)], dim=-1)
             alpha = torch.softmax(scores, dim=-1)  # (B, M, 2)
             fused = alpha[..., :1] * x + alpha[..., 1:] * e_feat  # H̄(k−1)
-            x = torch.relu(adjacency @ layer(fused))
+            # W_I^(k) on the sampled nodes only (padding is most of a batch's (B, M) rows)
+            projected = fused.new_zeros(fused.shape).flatten(0, 1).index_put((flat,), layer(fused.flatten(0, 1)[flat]))
+            x = torch.relu(adjacency @ projected.view_as(fused))
             alphas.append(alpha)
         return x * valid[..., None], torch.stack(alphas, dim=2)
