@@ -1,0 +1,254 @@
+"""HSPNav's top-down semantic map (Sec. III-A): back-projection of depth + labels, Alg. 1 fusion, egocentric crops.
+
+The map keeps, per 0.05 m cell, the top-3 labels with their confidences and an observed mask (not K + 1
+dense channels); :meth:`SemanticMap.crop` gives the K + 1-channel egocentric crop (class confidences and
+an "unknown" channel) rotated to the heading, 128 × 128 as HSPNav's local map.
+
+One frame: every pixel's ray (depth is the distance along the ray, in metres; ``inf`` beyond range) meets
+the world at a point; the point's cell receives the pixel's top-3 (label, confidence). Of several pixels
+in one cell, the most confident top-1 wins. The frame's cells are then fused into the map with
+:func:`fuse_sets` — HSPNav's Alg. 1 vectorised over cells (the scalar version and the reading of the
+algorithm are :mod:`kgnav.graph.semantic_fusion`). numpy only.
+
+Conventions: world x east, y north, z up; a pose is ``(x, y, θ)`` with θ the heading counter-clockwise
+from +x; map cell ``(row, col)`` covers ``y ∈ [origin_y + row·res, …)``, ``x ∈ [origin_x + col·res, …)``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from kgnav.errors import ConfigError, DataFormatError
+
+from .semantic_fusion import HSPNAV_ALPHA, HSPNAV_CLASSES, SEMANTIC_TOP_K
+
+__all__ = ["MAP_RESOLUTION", "Camera", "SemanticMap", "fuse_sets"]
+
+MAP_RESOLUTION = 0.05
+"""Cell size (m) of kgnav's semantic maps (HSPNav's maps at 5 cm, as SSCNav's)."""
+LOCAL_MAP = 128
+"""HSPNav's local map: a 128 × 128 egocentric crop."""
+
+F32 = NDArray[np.float32]
+I16 = NDArray[np.int16]
+
+
+@dataclass(frozen=True)
+class Camera:
+    """A pinhole RGB-D + semantic camera (HSPNav's setup: HFOV 90°, 1.25 m high, 0.5-5.0 m; 160 × 120 on CPU).
+
+    Attributes:
+        width: Pixels across (HSPNav renders 640 × 480; 160 × 120 here for CPU).
+        height: Pixels down.
+        hfov: Horizontal field of view in degrees.
+        camera_height: Height of the optical centre above the floor (m).
+        range_min: Nearest measured depth (m).
+        range_max: Farthest measured depth (m); beyond it depth is ``inf``.
+    """
+
+    width: int = 160
+    height: int = 120
+    hfov: float = 90.0
+    camera_height: float = 1.25
+    range_min: float = 0.5
+    range_max: float = 5.0
+
+    def __post_init__(self) -> None:
+        if self.width <= 0 or self.height <= 0:
+            raise ConfigError("resolution", f"{self.width}x{self.height}", fix="a positive width and height")
+        if not 0.0 < self.hfov < 180.0:
+            raise ConfigError("hfov", self.hfov, fix="a field of view in (0, 180) degrees")
+        if not 0.0 <= self.range_min < self.range_max:
+            raise ConfigError("range_min", self.range_min, fix=f"0 <= range_min < range_max ({self.range_max})")
+
+    @property
+    def focal(self) -> float:
+        """Focal length in pixels: (W / 2) / tan(HFOV / 2)."""
+        return (self.width / 2) / math.tan(math.radians(self.hfov) / 2)
+
+    def rays(self) -> F32:
+        """``(H, W, 3)`` unit ray directions in the camera frame (x right, y down, z forward)."""
+        u = (np.arange(self.width) + 0.5 - self.width / 2) / self.focal
+        v = (np.arange(self.height) + 0.5 - self.height / 2) / self.focal
+        x, y = np.meshgrid(u, v)
+        r = np.stack([x, y, np.ones_like(x)], axis=-1)
+        out: F32 = (r / np.linalg.norm(r, axis=-1, keepdims=True)).astype(np.float32)
+        return out
+
+
+def _complete(labels: I16, conf: F32, rest: F32, other: I16, alpha: float, dense: F32) -> None:
+    """Alg. 1 lines 10-17 on every cell: each label only ``other`` names gets α × what is left, in order."""
+    n = np.arange(labels.shape[0])
+    for s in range(other.shape[1]):
+        lab = other[:, s]
+        missing = (lab >= 0) & ~(labels == lab[:, None]).any(axis=1)
+        give = np.where(missing, alpha * rest, 0.0).astype(np.float32)
+        dense[n[missing], lab[missing]] = give[missing]
+        rest -= give
+
+
+def fuse_sets(
+    l1: I16, c1: F32, l2: I16, c2: F32, classes: int = HSPNAV_CLASSES, alpha: float = HSPNAV_ALPHA,
+    k: int = SEMANTIC_TOP_K, renormalise: bool = True,
+) -> tuple[I16, F32]:  # fmt: skip
+    """HSPNav Alg. 1 over N cells at once: top-k ``(N, k)`` label ids (``-1`` empty) and confidences.
+
+    Same result as :func:`kgnav.graph.semantic_fusion.bayesian_fusion` cell by cell (tested), over label ids
+    ``0 .. classes − 1``.
+    """
+    n = l1.shape[0]
+    rows = np.arange(n)[:, None]
+    a, b = _dense(l1, c1, classes), _dense(l2, c2, classes)
+    rest_a = np.clip(1.0 - np.where(l1 >= 0, c1, 0).sum(1), 0, None).astype(np.float32)
+    rest_b = np.clip(1.0 - np.where(l2 >= 0, c2, 0).sum(1), 0, None).astype(np.float32)
+    _complete(l1, c1, rest_a, l2, alpha, a)
+    _complete(l2, c2, rest_b, l1, alpha, b)
+    # the candidates are the (at most 2k) labels either set names; a label of set 2 already in set 1 is masked
+    cand = np.concatenate([l1, l2], axis=1).astype(np.int64)
+    again = (l2[:, :, None] == l1[:, None, :]).any(axis=2) | (l2 < 0)
+    valid = np.concatenate([l1 >= 0, ~again], axis=1)
+    safe = np.where(valid, cand, 0)
+    p = a[rows, safe] * b[rows, safe]
+    if renormalise:
+        unnamed = classes - valid.sum(1)
+        other = np.where(unnamed > 0, rest_a * rest_b / np.maximum(unnamed, 1), 0.0)
+        total = (p * valid).sum(1) + other
+        dead = total <= 0
+        if dead.any():  # two certain, contradictory observations: their mean
+            mean = 0.5 * (_dense(l1[dead], c1[dead], classes) + _dense(l2[dead], c2[dead], classes))
+            p[dead] = mean[np.arange(int(dead.sum()))[:, None], safe[dead]]
+            total[dead] = 1.0
+        p = p / total[:, None]
+    p = np.where(valid, p, -1.0)
+    order = _rank(p, cand, k)
+    conf = np.take_along_axis(p, order, axis=1)
+    labels = np.where(conf > 0, np.take_along_axis(cand, order, axis=1), -1).astype(np.int16)
+    return labels, np.where(conf > 0, conf, 0).astype(np.float32)
+
+
+def _rank(p: NDArray[np.floating[Any]], labels: NDArray[np.int64], k: int) -> NDArray[np.int64]:
+    """Column order of the ``k`` largest ``p`` per row, ties by the smaller label (as the scalar version)."""
+    key = -p * 1e6 - 1e-3 * labels  # one stable sort key: confidence first, then label id
+    out: NDArray[np.int64] = np.argsort(key, axis=1, kind="stable")[:, :k]
+    return out
+
+
+def _dense(labels: I16, conf: F32, classes: int) -> F32:
+    """``(N, classes)`` confidences of top-k sets (a set names each label once)."""
+    out = np.zeros((labels.shape[0], classes), np.float32)
+    ok = labels >= 0
+    rows = np.broadcast_to(np.arange(labels.shape[0])[:, None], labels.shape)
+    out[rows[ok], labels[ok]] = conf[ok]
+    return out
+
+
+class SemanticMap:
+    """A global top-down map of top-3 (label, confidence) per cell; see the module docstring.
+
+    Args:
+        shape: ``(rows, cols)`` cells.
+        origin: World ``(x, y)`` of cell (0, 0)'s corner.
+        resolution: Metres per cell.
+        classes: K, the label ids ``0 .. K − 1`` (the crop adds HSPNav's "unknown" channel: K + 1).
+        camera: The camera frames come from.
+    """
+
+    def __init__(self, shape: tuple[int, int], origin: tuple[float, float] = (0.0, 0.0),
+                 resolution: float = MAP_RESOLUTION, classes: int = HSPNAV_CLASSES,
+                 camera: Camera | None = None) -> None:  # fmt: skip
+        if resolution <= 0 or min(shape) <= 0:
+            raise ConfigError("resolution", resolution, fix="a positive cell size and map shape")
+        self.shape, self.origin, self.resolution, self.classes = shape, origin, resolution, classes
+        self.camera = camera or Camera()
+        self.labels: I16 = np.full((*shape, SEMANTIC_TOP_K), -1, np.int16)
+        self.conf: F32 = np.zeros((*shape, SEMANTIC_TOP_K), np.float32)
+        self.observed = np.zeros(shape, bool)
+        self._rays = self.camera.rays()
+
+    def cells(self, depth: F32, pose: tuple[float, float, float]) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
+        """Flat cell index of each pixel's point, and which pixels land in range and on the map."""
+        cam = self.camera
+        if depth.shape != (cam.height, cam.width):
+            raise DataFormatError(f"depth of shape {depth.shape}", source="depth",
+                                  fix=f"a {cam.height} x {cam.width} frame")  # fmt: skip
+        if np.isnan(depth).any():
+            raise DataFormatError("NaN depth", source="depth", fix="inf beyond range, never NaN")
+        x0, y0, theta = pose
+        ray = self._rays
+        # camera frame -> world: forward (cos θ, sin θ, 0), right (sin θ, −cos θ, 0), down (0, 0, −1)
+        c, s = math.cos(theta), math.sin(theta)
+        ok = np.isfinite(depth) & (depth >= cam.range_min) & (depth <= cam.range_max)
+        d = np.where(ok, depth, 0.0)
+        px = x0 + d * (ray[..., 2] * c + ray[..., 0] * s)
+        py = y0 + d * (ray[..., 2] * s - ray[..., 0] * c)
+        col = np.floor((px - self.origin[0]) / self.resolution)
+        row = np.floor((py - self.origin[1]) / self.resolution)
+        ok &= (row >= 0) & (row < self.shape[0]) & (col >= 0) & (col < self.shape[1])
+        flat = np.where(ok, row * self.shape[1] + col, 0).astype(np.int64)
+        return flat, ok
+
+    def integrate(self, depth: F32, labels: I16, conf: F32, pose: tuple[float, float, float]) -> int:
+        """Project one frame (``labels``/``conf``: ``(H, W, 3)`` top-3 per pixel) and fuse it; returns cells touched.
+
+        Raises:
+            DataFormatError: NaN depth, a frame of another size, or confidences outside [0, 1] / summing above 1.
+        """
+        if not ((conf >= 0) & (conf <= 1)).all() or (conf.sum(-1) > 1 + 1e-5).any():  # NaN fails the first test
+            raise DataFormatError("confidences outside [0, 1] or summing above 1", source="frame",
+                                  fix="each pixel's top-3 confidences lie in [0, 1] and sum to at most 1")  # fmt: skip
+        flat, ok = self.cells(depth, pose)
+        idx = np.flatnonzero(ok.ravel())
+        if idx.size == 0:
+            return 0
+        cells = flat.ravel()[idx]
+        top1 = conf.reshape(-1, conf.shape[-1])[idx, 0].astype(np.float64)
+        order = np.argsort(cells + 0.5 * (1.0 - top1), kind="stable")  # per cell, the most confident pixel first
+        cells, idx = cells[order], idx[order]
+        first = np.ones(cells.size, bool)
+        first[1:] = cells[1:] != cells[:-1]
+        cells, idx = cells[first], idx[first]
+        new_l = labels.reshape(-1, labels.shape[-1])[idx].astype(np.int16)
+        new_c = conf.reshape(-1, conf.shape[-1])[idx].astype(np.float32)
+        map_l = self.labels.reshape(-1, SEMANTIC_TOP_K)
+        map_c = self.conf.reshape(-1, SEMANTIC_TOP_K)
+        seen = self.observed.ravel()[cells]
+        fused_l, fused_c = new_l.copy(), new_c.copy()
+        if seen.any():
+            fl, fc = fuse_sets(map_l[cells[seen]], map_c[cells[seen]], new_l[seen], new_c[seen], self.classes)
+            fused_l[seen], fused_c[seen] = fl, fc
+        map_l[cells], map_c[cells] = fused_l, fused_c
+        self.observed.ravel()[cells] = True
+        return int(cells.size)
+
+    def crop(self, pose: tuple[float, float, float], size: int = LOCAL_MAP) -> F32:
+        """The ``(K + 1, size, size)`` egocentric crop: class confidences, channel K = unknown (unobserved).
+
+        Row 0 is ahead of the robot, the centre column its position; nearest-cell sampling.
+        """
+        x0, y0, theta = pose
+        half = size / 2
+        ahead = (half - np.arange(size) - 0.5) * self.resolution  # rows: ahead positive at the top
+        side = (np.arange(size) + 0.5 - half) * self.resolution  # cols: to the right positive
+        f, r = np.meshgrid(ahead, side, indexing="ij")
+        c, s = math.cos(theta), math.sin(theta)
+        wx = x0 + f * c + r * s
+        wy = y0 + f * s - r * c
+        col = np.floor((wx - self.origin[0]) / self.resolution).astype(np.int64)
+        row = np.floor((wy - self.origin[1]) / self.resolution).astype(np.int64)
+        inside = (row >= 0) & (row < self.shape[0]) & (col >= 0) & (col < self.shape[1])
+        out = np.zeros((self.classes + 1, size, size), np.float32)
+        rr, cc = np.where(inside, row, 0), np.where(inside, col, 0)
+        seen = inside & self.observed[rr, cc]
+        labels, conf = self.labels[rr, cc], self.conf[rr, cc]
+        for slot in range(SEMANTIC_TOP_K):
+            lab = labels[..., slot]
+            ok = seen & (lab >= 0)
+            i, j = np.nonzero(ok)
+            out[lab[ok], i, j] = conf[..., slot][ok]
+        out[self.classes][~seen] = 1.0
+        return out
