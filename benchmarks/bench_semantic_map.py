@@ -1,8 +1,12 @@
-"""HSPNav's semantic mapping step against its target: projection + Alg. 1 fusion ≤ 3 ms per 160 × 120 frame.
+"""HSPNav's perception against its targets, per core.
 
-A synthetic room (walls 2-6 m away, a floor, random top-3 labels per pixel) seen from poses along a
-walk: the first frame fills empty cells, later frames fuse into cells seen before (the costly path).
-Medians of repeated frames; numpy only. Run: ``python benchmarks/bench_semantic_map.py``
+The ray-cast camera ≥ 150 frames/s, projection + Alg. 1 fusion ≤ 3 ms per 160 × 120 frame, the whole step
+(ray-cast, project, fuse, crop) ≥ 60 steps/s.
+
+Fusion: a synthetic room (walls 2-6 m away, a floor, random top-3 labels per pixel) seen from poses along
+a walk: the first frame fills empty cells, later frames fuse into cells seen before (the costly path).
+Camera and whole step: a 20 m × 20 m raster with walls, a door gap and boxes. Medians of repeated
+frames; numpy only, one thread. Run: ``python benchmarks/bench_semantic_map.py``
 """
 
 from __future__ import annotations
@@ -14,6 +18,7 @@ import time
 import numpy as np
 from _common import table
 
+from kgnav.envs.camera import Raster, Raycaster
 from kgnav.graph.semantic_map import Camera, SemanticMap
 
 
@@ -28,6 +33,19 @@ def frame(cam: Camera, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray
     raw = rng.random((cam.height, cam.width, 4)).astype(np.float32)
     conf = np.sort(raw[..., :3] / raw.sum(-1, keepdims=True), axis=-1)[..., ::-1].copy()
     return depth, labels, conf
+
+
+def world(rng: np.random.Generator) -> Raster:
+    """Four walls, an inner wall with a door gap, and 30 boxes, on 5 cm cells."""
+    n = 400
+    height = np.zeros((n, n), np.float32)
+    label = np.full((n, n), -1, np.int16)
+    for sl in (np.s_[:4, :], np.s_[-4:, :], np.s_[:, :4], np.s_[:, -4:], np.s_[196:200, :180], np.s_[196:200, 196:]):
+        height[sl], label[sl] = 2.5, 1
+    for k in range(30):
+        r, c = rng.integers(10, n - 30, 2)
+        height[r : r + 15, c : c + 15], label[r : r + 15, c : c + 15] = rng.uniform(0.4, 1.8), 2 + k % 38
+    return Raster(height, label, 0.05, (-10.0, -10.0), floor_label=0)
 
 
 def main() -> None:
@@ -47,11 +65,29 @@ def main() -> None:
         t0 = time.perf_counter()
         m.crop((0.0, 0.0, math.radians(5 * k)))
         crop.append(1e3 * (time.perf_counter() - t0))
+    raster = world(rng)
+    cast = Raycaster(cam)
+    poses = [(rng.uniform(-3, 3), rng.uniform(-3, 3), rng.uniform(-math.pi, math.pi)) for _ in range(40)]
+    ray_ms, step_ms = [], []
+    world_map = SemanticMap((400, 400), origin=(-10.0, -10.0), camera=cam)
+    for pose in poses:
+        t0 = time.perf_counter()
+        depth, lab = cast(raster, pose)
+        ray_ms.append(1e3 * (time.perf_counter() - t0))
+        top = np.stack([lab, np.full_like(lab, -1), np.full_like(lab, -1)], axis=-1)
+        conf = np.zeros((*lab.shape, 3), np.float32)
+        conf[..., 0] = np.where(lab >= 0, 0.9, 0.0)
+        world_map.integrate(depth, top, conf, pose)
+        world_map.crop(pose)
+        step_ms.append(1e3 * (time.perf_counter() - t0))
+    ray, whole = statistics.median(ray_ms), statistics.median(step_ms)
     med = statistics.median(later)
-    rows = [("project + fuse, frame into seen cells", med, 3.0, "yes" if med <= 3.0 else "NO"),
-            ("project, frame into an empty map", first[0], float("nan"), ""),
-            ("128 x 128 egocentric crop (41 channels)", statistics.median(crop), float("nan"), "")]  # fmt: skip
-    print(table(("what", "median ms", "target ms", "within"), rows))
+    rows = [("ray-cast camera: frames/s", 1e3 / ray, 150.0, "yes" if 1e3 / ray >= 150 else "NO"),
+            ("whole step (cast, project, fuse, crop): steps/s", 1e3 / whole, 60.0, "yes" if 1e3 / whole >= 60 else "NO"),
+            ("project + fuse, frame into seen cells: ms", med, 3.0, "yes" if med <= 3.0 else "NO"),
+            ("project, frame into an empty map: ms", first[0], float("nan"), ""),
+            ("128 x 128 egocentric crop (41 channels): ms", statistics.median(crop), float("nan"), "")]  # fmt: skip
+    print(table(("what", "median", "target", "within"), rows))
 
 
 if __name__ == "__main__":
