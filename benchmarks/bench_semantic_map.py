@@ -81,10 +81,28 @@ def main() -> None:
         world_map.crop(pose)
         step_ms.append(1e3 * (time.perf_counter() - t0))
     ray, whole = statistics.median(ray_ms), statistics.median(step_ms)
+    from kgnav.envs import make
+    from kgnav.envs.house_raster import geodesic, house_raster
+
+    houses = make("house", episodes=200, per_house=10).tasks  # type: ignore[attr-defined]
+    raster_ms, geo_ms = [], []
+    for h in range(20):
+        scene = houses.house(h)
+        t0 = time.perf_counter()
+        hr = house_raster(scene)
+        raster_ms.append(1e3 * (time.perf_counter() - t0))
+        goal = hr.raster.label == 2 + hr.classes.index(scene.objects[0].name)
+        t0 = time.perf_counter()
+        geodesic(hr.free, goal, hr.raster.resolution)
+        geo_ms.append(1e3 * (time.perf_counter() - t0))
     med = statistics.median(later)
     rows = [("ray-cast camera: frames/s", 1e3 / ray, 150.0, "yes" if 1e3 / ray >= 150 else "NO"),
             ("whole step (cast, project, fuse, crop): steps/s", 1e3 / whole, 60.0, "yes" if 1e3 / whole >= 60 else "NO"),
             ("project + fuse, frame into seen cells: ms", med, 3.0, "yes" if med <= 3.0 else "NO"),
+            ("house raster at 0.05 m: ms", statistics.median(raster_ms), 20.0,
+             "yes" if statistics.median(raster_ms) <= 20 else "NO"),
+            ("geodesic field per (house, goal): ms", statistics.median(geo_ms), 500.0,
+             "yes" if statistics.median(geo_ms) <= 500 else "NO"),
             ("project, frame into an empty map: ms", first[0], float("nan"), ""),
             ("128 x 128 egocentric crop (41 channels): ms", statistics.median(crop), float("nan"), "")]  # fmt: skip
     print(table(("what", "median", "target", "within"), rows))
