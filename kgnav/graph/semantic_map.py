@@ -81,17 +81,6 @@ class Camera:
         return out
 
 
-def _complete(labels: I16, conf: F32, rest: F32, other: I16, alpha: float, dense: F32) -> None:
-    """Alg. 1 lines 10-17 on every cell: each label only ``other`` names gets α × what is left, in order."""
-    n = np.arange(labels.shape[0])
-    for s in range(other.shape[1]):
-        lab = other[:, s]
-        missing = (lab >= 0) & ~(labels == lab[:, None]).any(axis=1)
-        give = np.where(missing, alpha * rest, 0.0).astype(np.float32)
-        dense[n[missing], lab[missing]] = give[missing]
-        rest -= give
-
-
 def fuse_sets(
     l1: I16, c1: F32, l2: I16, c2: F32, classes: int = HSPNAV_CLASSES, alpha: float = HSPNAV_ALPHA,
     k: int = SEMANTIC_TOP_K, renormalise: bool = True,
@@ -99,29 +88,34 @@ def fuse_sets(
     """HSPNav Alg. 1 over N cells at once: top-k ``(N, k)`` label ids (``-1`` empty) and confidences.
 
     Same result as :func:`kgnav.graph.semantic_fusion.bayesian_fusion` cell by cell (tested), over label ids
-    ``0 .. classes − 1``.
+    ``0 .. classes − 1``. Works on the (at most 2k) candidate labels of each cell, never on K dense channels:
+    the j-th label (in order) that set 2 names and set 1 lacks gets α (1 − α)^j × set 1's left-over mass
+    (Alg. 1 lines 10-13 unrolled), and the same the other way.
     """
-    n = l1.shape[0]
-    rows = np.arange(n)[:, None]
-    a, b = _dense(l1, c1, classes), _dense(l2, c2, classes)
-    rest_a = np.clip(1.0 - np.where(l1 >= 0, c1, 0).sum(1), 0, None).astype(np.float32)
-    rest_b = np.clip(1.0 - np.where(l2 >= 0, c2, 0).sum(1), 0, None).astype(np.float32)
-    _complete(l1, c1, rest_a, l2, alpha, a)
-    _complete(l2, c2, rest_b, l1, alpha, b)
-    # the candidates are the (at most 2k) labels either set names; a label of set 2 already in set 1 is masked
+    ok1, ok2 = l1 >= 0, l2 >= 0
+    c1 = np.where(ok1, c1, 0.0)
+    c2 = np.where(ok2, c2, 0.0)
+    rest1 = np.clip(1.0 - c1.sum(1), 0.0, None)
+    rest2 = np.clip(1.0 - c2.sum(1), 0.0, None)
+    same = (l1[:, :, None] == l2[:, None, :]) & ok1[:, :, None] & ok2[:, None, :]  # (N, k1, k2)
+    only2 = ok2 & ~same.any(axis=1)  # named by set 2 only: completed into set 1
+    only1 = ok1 & ~same.any(axis=2)
+    decay = 1.0 - alpha
+    fill1 = alpha * rest1[:, None] * decay ** (np.cumsum(only2, axis=1) - 1)  # set 1's values for them
+    fill2 = alpha * rest2[:, None] * decay ** (np.cumsum(only1, axis=1) - 1)
+    b_of_1 = np.where(only1, fill2, (same * c2[:, None, :]).sum(2))  # set 2's confidence of set 1's labels
+    p = np.concatenate([c1 * b_of_1, np.where(only2, fill1 * c2, 0.0)], axis=1)  # (N, k1 + k2)
     cand = np.concatenate([l1, l2], axis=1).astype(np.int64)
-    again = (l2[:, :, None] == l1[:, None, :]).any(axis=2) | (l2 < 0)
-    valid = np.concatenate([l1 >= 0, ~again], axis=1)
-    safe = np.where(valid, cand, 0)
-    p = a[rows, safe] * b[rows, safe]
+    valid = np.concatenate([ok1, only2], axis=1)
     if renormalise:
+        left1 = rest1 * decay ** only2.sum(1)  # what is left after the completion
+        left2 = rest2 * decay ** only1.sum(1)
         unnamed = classes - valid.sum(1)
-        other = np.where(unnamed > 0, rest_a * rest_b / np.maximum(unnamed, 1), 0.0)
-        total = (p * valid).sum(1) + other
+        total = (p * valid).sum(1) + np.where(unnamed > 0, left1 * left2 / np.maximum(unnamed, 1), 0.0)
         dead = total <= 0
         if dead.any():  # two certain, contradictory observations: their mean
-            mean = 0.5 * (_dense(l1[dead], c1[dead], classes) + _dense(l2[dead], c2[dead], classes))
-            p[dead] = mean[np.arange(int(dead.sum()))[:, None], safe[dead]]
+            mean = np.concatenate([c1 + (same * c2[:, None, :]).sum(2), np.where(only2, c2, 0.0)], axis=1)
+            p[dead] = 0.5 * mean[dead]
             total[dead] = 1.0
         p = p / total[:, None]
     p = np.where(valid, p, -1.0)
@@ -135,15 +129,6 @@ def _rank(p: NDArray[np.floating[Any]], labels: NDArray[np.int64], k: int) -> ND
     """Column order of the ``k`` largest ``p`` per row, ties by the smaller label (as the scalar version)."""
     key = -p * 1e6 - 1e-3 * labels  # one stable sort key: confidence first, then label id
     out: NDArray[np.int64] = np.argsort(key, axis=1, kind="stable")[:, :k]
-    return out
-
-
-def _dense(labels: I16, conf: F32, classes: int) -> F32:
-    """``(N, classes)`` confidences of top-k sets (a set names each label once)."""
-    out = np.zeros((labels.shape[0], classes), np.float32)
-    ok = labels >= 0
-    rows = np.broadcast_to(np.arange(labels.shape[0])[:, None], labels.shape)
-    out[rows[ok], labels[ok]] = conf[ok]
     return out
 
 
