@@ -148,6 +148,7 @@ BUILTINS: dict[str, dict[str, str]] = {
         "house": "kgnav.envs:make_house",
         "asknav": "kgnav.envs:make_asknav",
         "grid": "kgnav.envs:make_grid",
+        "objectnav": "kgnav.envs.objectnav:make_objectnav",
     },
     # `kgnav run --wrapper`
     "wrapper": {"teacher": "kgnav.envs.wrappers:TeacherSignals", "assistant": "kgnav.envs.assistant:AskForHelp"},

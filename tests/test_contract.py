@@ -28,9 +28,11 @@ SMALL_ENVS: dict[str, dict[str, Any]] = {
     "grid": {"episodes": 3, "max_steps": 200},
     "r2r": {"split": "val_seen"},
     "reverie": {"split": "val_seen"},
+    "objectnav": {"seed": 2, "episodes": 3, "per_house": 3, "max_steps": 60},
 }
 GRAPH_ONLY = {"frontier", "knowledge", "azhp"}  # planners that read graph observations
 GRID_ONLY = {"sfodnav"}  # planners whose model is tied to an image grid world
+ASKNAV_ONLY = {"akcr"}  # planners trained on ASKNAV's vocabulary
 
 
 @pytest.fixture(scope="module")
@@ -57,6 +59,23 @@ def sfodnav_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> str:
     return str(model.save(tmp_path_factory.mktemp("sfodnav") / "model.pt"))
 
 
+@pytest.fixture(scope="module")
+def akcr_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> str:
+    """An untrained tiny AKCR-AH model for the small asknav env ("" without the knowledge data it is built from)."""
+    if not (data_root() / "knowledge" / "vg1600_bottomup").is_dir():
+        return ""
+    from kgnav.nn.akcr import AKCRConfig, AKCRModel
+    from kgnav.planners.akcr_model import knowledge_inputs, save_akcr
+
+    torch.manual_seed(0)
+    vocabulary = make("asknav", **SMALL_ENVS["asknav"]).vocabulary  # type: ignore[attr-defined]
+    inputs, _ = knowledge_inputs(vocabulary.labels, vocabulary.rooms)
+    model = AKCRModel(AKCRConfig(width=16, hidden=16, confidence=4, heads=2), inputs)
+    path = tmp_path_factory.mktemp("akcr") / "model.pt"
+    save_akcr(path, model)
+    return str(path)
+
+
 def test_every_component_kind_is_registered() -> None:
     assert set(SMALL_ENVS) == set(names("env"))
     assert {"random", "oracle", "frontier", "knowledge", "azhp", "sfodnav"} <= set(names("planner"))
@@ -67,18 +86,29 @@ def test_every_component_kind_is_registered() -> None:
 @pytest.mark.parametrize("env", sorted(SMALL_ENVS))
 @pytest.mark.parametrize("planner", names("planner"))
 def test_every_planner_on_every_env(
-    planner: str, env: str, wrappers: tuple[str, ...], azhp_checkpoint: str, sfodnav_checkpoint: str
-) -> None:
+    planner: str, env: str, wrappers: tuple[str, ...], azhp_checkpoint: str, sfodnav_checkpoint: str,
+    akcr_checkpoint: str,
+) -> None:  # fmt: skip
     if env in ("r2r", "reverie") and not (data_root() / "mp3d_connectivity").is_dir():
         pytest.skip(f"real scans not found under {data_root()}; set KGNAV_DATA")
-    checkpoints = {"azhp": azhp_checkpoint, "sfodnav": sfodnav_checkpoint}
+    if planner == "akcr" and not akcr_checkpoint:
+        pytest.skip(f"the knowledge data an AKCR-AH model is built from is not under {data_root()}")
+    checkpoints = {"azhp": azhp_checkpoint, "sfodnav": sfodnav_checkpoint, "akcr": akcr_checkpoint}
     kwargs = {"checkpoint": checkpoints[planner]} if planner in checkpoints else {}
     spec = RunSpec(env, planner, SMALL_ENVS[env], kwargs, seed=0, wrappers=wrappers)
-    if env == "grid" and "assistant" in wrappers:
+    if env == "objectnav" and ("teacher" in wrappers or planner == "oracle"):
+        with pytest.raises(ConfigError, match="teacher"):  # no teacher on the continuous env yet
+            run(spec, episodes=2)
+        return
+    if env in ("grid", "objectnav") and "assistant" in wrappers:
         with pytest.raises(ConfigError, match="graph navigation"):  # the assistant's rules read a graph
             run(spec, episodes=2)
         return
-    if env == "grid" and planner in GRAPH_ONLY:
+    if env != "asknav" and planner in ASKNAV_ONLY:
+        with pytest.raises(IncompatibleAgent, match="kind asknav"):
+            run(spec, episodes=2)
+        return
+    if env in ("grid", "objectnav") and planner in GRAPH_ONLY:
         with pytest.raises(IncompatibleAgent, match="graph observations") as err:
             run(spec, episodes=2)
         assert err.value.agent == planner and err.value.missing

@@ -140,10 +140,12 @@ def make_grid(world: str = "env1", **kwargs: Any) -> GridNavEnv:
 
 ENVS = {"r2r": make_r2r, "reverie": make_reverie, "house": make_house, "asknav": make_asknav, "grid": make_grid}
 GYM_IDS = {"r2r": "kgnav/R2R-v0", "reverie": "kgnav/REVERIE-v0", "house": "kgnav/House-v0",
-           "asknav": "kgnav/AskNav-v0", "grid": "kgnav/Grid-v0"}  # fmt: skip
-for _name, _factory in ENVS.items():  # kgnav's names are registered in kgnav.registry
+           "asknav": "kgnav/AskNav-v0", "grid": "kgnav/Grid-v0", "objectnav": "kgnav/ObjectNav-v0"}  # fmt: skip
+for _name, _factory in ENVS.items():  # kgnav's names are registered in kgnav.registry (objectnav below)
     if GYM_IDS[_name] not in gym.registry:
         gym.register(GYM_IDS[_name], entry_point=f"kgnav.envs:{_factory.__name__}")
+if "kgnav/ObjectNav-v0" not in gym.registry:  # built on demand (it imports scipy's distance transforms)
+    gym.register("kgnav/ObjectNav-v0", entry_point="kgnav.envs.objectnav:make_objectnav")
 
 
 def make(name: str, **kwargs: Any) -> gym.Env[Any, Any]:

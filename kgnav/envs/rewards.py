@@ -64,7 +64,14 @@ class HSPNavRewardConfig:
 
 
 def hspnav_reward(
-    moved: float, previous_distance: float, distance: float, stopped: bool, cfg: HSPNavRewardConfig | None = None
+    moved: float,
+    previous_distance: float,
+    distance: float,
+    stopped: bool,
+    cfg: HSPNavRewardConfig | None = None,
+    *,
+    move: bool = True,
+    succeeded: bool | None = None,
 ) -> float:
     """HSPNav eq. (2): R_t = R_p + R_c + ΔD_t + R_succ.
 
@@ -74,6 +81,9 @@ def hspnav_reward(
         distance: The same after the step (ΔD_t = previous − current).
         stopped: Whether the robot executed stop (R_succ when within 1.0 m of the target).
         cfg: The constants (the paper's by default).
+        move: Whether the step tried to move (R_c punishes a move cut short; a turn in place is no collision).
+        succeeded: The env's own success rule for a stop (ObjectNav: within 1.0 m and visible); ``None``:
+            ``distance < success_distance``.
 
     Examples:
         >>> round(hspnav_reward(0.25, 3.0, 2.75, stopped=False), 3)
@@ -83,9 +93,10 @@ def hspnav_reward(
     """
     c = cfg or HSPNavRewardConfig()
     reward = c.time_penalty + (previous_distance - distance)
-    if moved < c.collision_step:
+    if move and moved < c.collision_step:
         reward += c.collision_penalty
-    if stopped and distance < c.success_distance:
+    success = distance < c.success_distance if succeeded is None else succeeded
+    if stopped and success:
         reward += c.success_reward
     return reward
 

@@ -57,7 +57,9 @@ class TeacherSignals(gym.Wrapper[Any, Any, Any, Any]):
 
     def __init__(self, env: gym.Env[Any, Any]) -> None:
         if not isinstance(env.unwrapped, GraphNavEnv | GridNavEnv):
-            raise ConfigError("env", type(env.unwrapped).__name__, fix="the teacher wrapper takes a kgnav env")
+            raise ConfigError(
+                "env", type(env.unwrapped).__name__, fix="the teacher wrapper takes a graph or grid navigation env"
+            )
         super().__init__(env)
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:

@@ -14,7 +14,12 @@ from kgnav.envs import GYM_IDS, make
 from kgnav.paths import data_root
 from kgnav.registry import names
 
-SMALL = {"house": {"episodes": 6, "per_house": 3}, "asknav": {"episodes": 6, "per_house": 3}, "grid": {}}
+SMALL = {
+    "house": {"episodes": 6, "per_house": 3},
+    "asknav": {"episodes": 6, "per_house": 3},
+    "grid": {},
+    "objectnav": {"episodes": 6, "per_house": 3, "max_steps": 40},
+}
 
 
 def _kwargs(name: str) -> dict[str, Any]:

@@ -1,0 +1,314 @@
+"""``objectnav``: HSPNav's visual semantic navigation on procedural houses with geometry, a continuous pose.
+
+An episode asks for one of the paper's 7 goal categories (bed, counter, shower, sink, sofa, table,
+toilet; :data:`GOAL_CLASSES` maps each onto the house classes that count) in a house drawn by the house
+generator and rasterised at 0.05 m (:mod:`kgnav.envs.house_raster`). The robot starts on a random free
+cell, facing a random way, from which the goal region is reachable and not yet reached.
+
+Actions (``Discrete(4)``, Habitat's, for baselines): 0 stop, 1 forward 0.25 m, 2 turn left 30°, 3 turn
+right 30°. A forward move stops at the last free point of its segment (real collisions: the robot's
+0.18 m radius). Observation: ``depth (H, W, 1)`` metres (``inf`` beyond range), ``semantic (H, W)``
+label ids (0 floor, 1 wall, 2 + k a class of ``info["task"].vocabulary.labels``), a flat-shaded ``rgb``,
+``pose (x, y, θ)``, the ``goal`` category and the step; :class:`~kgnav.graph.semantic_map.Camera`'s
+defaults (HFOV 90°, 1.25 m, 0.5-5 m, 160 × 120).
+
+Success (HSPNav Sec. III-A): stop within 1.0 m of an instance of the category (footprint distance) with
+one in view. Reward: HSPNav eq. 2 (−0.01 a step, −0.25 for a move shorter than 0.125 m, the decrease of
+the geodesic distance to the goal region, +10 on success). SPL uses the geodesic from the start. At most
+500 steps (Sec. IV-A). Houses without an instance of a category never get its episodes; the count of
+draws that found none is ``ObjectNavTasks.skipped``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+
+from kgnav.contract import EpisodeRecord, TaskSpec, Vocabulary
+from kgnav.errors import ConfigError, NodeNotFound
+from kgnav.graph.semantic_map import Camera
+
+from .camera import Raycaster
+from .house import HouseGenerator
+from .house_raster import HouseRaster, geodesic, house_raster
+from .rewards import HSPNavRewardConfig, hspnav_reward
+from .scene import Scene
+
+__all__ = ["GOALS", "GOAL_CLASSES", "OBJECTNAV_MAX_STEPS", "ObjectNavEnv", "ObjectNavTasks"]
+
+GOALS = ("bed", "counter", "shower", "sink", "sofa", "table", "toilet")
+"""HSPNav Sec. IV-A: the 7 goal categories."""
+GOAL_CLASSES = {
+    "bed": ("bed",), "counter": ("kitchen counter",), "shower": ("shower",), "sink": ("sink",),
+    "sofa": ("sofa",), "table": ("dining table", "coffee table", "side table", "patio table", "console table"),
+    "toilet": ("toilet",),
+}  # fmt: skip
+"""Which house classes count as each goal category."""
+OBJECTNAV_MAX_STEPS = 500
+"""HSPNav Sec. III-A: "the agent is allowed to explore up to 500 steps"."""
+FORWARD = 0.25
+"""Forward step (m)."""
+TURN = math.radians(30.0)
+"""Turn (rad)."""
+STOP, MOVE, LEFT, RIGHT = 0, 1, 2, 3
+
+
+@dataclass
+class ObjectNavEpisode:
+    """One episode: the house, the goal category, the start pose, the geodesic field to the goal region."""
+
+    house: int
+    goal: int
+    start: tuple[float, float, float]
+    field: NDArray[np.float32]
+    target: NDArray[np.bool_]  # cells of the goal's instances
+    shortest: float
+
+
+class ObjectNavTasks:
+    """ObjectNav episodes on procedural houses (deterministic for a seed).
+
+    Args:
+        seed: Seed of houses and episodes.
+        episodes: Episodes in the set.
+        per_house: Episodes per house.
+        generator: House generator (the shipped knowledge by default).
+    """
+
+    def __init__(self, seed: int = 0, episodes: int = 100, per_house: int = 10,
+                 generator: HouseGenerator | None = None) -> None:  # fmt: skip
+        if episodes < 1 or per_house < 1:
+            raise ConfigError("episodes", episodes, fix="at least one episode and one per house")
+        self.seed, self.n, self.per_house = seed, episodes, per_house
+        self.generator = generator or HouseGenerator()
+        self.classes = tuple(sorted(set(self.generator.priors.objects)))
+        self.skipped = 0
+        self._houses: OrderedDict[int, tuple[Scene, HouseRaster]] = OrderedDict()
+
+    def __len__(self) -> int:
+        return self.n
+
+    def house(self, h: int) -> tuple[Scene, HouseRaster]:
+        """House ``h`` and its raster (the last few cached)."""
+        if h not in self._houses:
+            scene = self.generator.generate(seed=self.seed * 1_000_003 + 700_000 + h, scan=f"objnav{self.seed}-{h}")
+            self._houses[h] = (scene, house_raster(scene, classes=self.classes))
+            if len(self._houses) > 8:
+                self._houses.popitem(last=False)
+        self._houses.move_to_end(h)
+        return self._houses[h]
+
+    def get(self, i: int) -> tuple[Scene, HouseRaster, ObjectNavEpisode]:
+        """Episode ``i``: a goal category the house holds, and a start from which it is reachable."""
+        if not 0 <= i < self.n:
+            raise ConfigError("episode", i, fix=f"an index in [0, {self.n})")
+        for attempt in range(20):  # a house without a reachable goal is skipped (counted) for a fresh one
+            h = i // self.per_house + 10_000 * attempt
+            scene, hr = self.house(h)
+            rng = np.random.default_rng([self.seed, h, i % self.per_house, 0x0B7])
+            present = [g for g in range(len(GOALS)) if self._target(hr, g).any()]
+            for _ in range(5 if present else 0):
+                g = int(rng.choice(present))
+                target = self._target(hr, g)
+                field = geodesic(hr.free, target, hr.raster.resolution)
+                rows, cols = np.nonzero(hr.free & np.isfinite(field) & (field > 1.0))
+                if rows.size:
+                    k = int(rng.integers(rows.size))
+                    r = hr.raster
+                    x = r.origin[0] + (cols[k] + 0.5) * r.resolution
+                    y = r.origin[1] + (rows[k] + 0.5) * r.resolution
+                    start = (float(x), float(y), float(rng.uniform(-math.pi, math.pi)))
+                    return scene, hr, ObjectNavEpisode(h, g, start, field, target, float(field[rows[k], cols[k]]))
+            self.skipped += 1
+        raise NodeNotFound(f"episode {i}", where="houses with a reachable goal category", fix="use another seed")
+
+    def _target(self, hr: HouseRaster, goal: int) -> NDArray[np.bool_]:
+        ids = [2 + hr.classes.index(c) for c in GOAL_CLASSES[GOALS[goal]] if c in hr.classes]
+        out: NDArray[np.bool_] = np.isin(hr.raster.label, ids)
+        return out
+
+
+def _palette(n: int) -> NDArray[np.uint8]:
+    rng = np.random.default_rng(7)
+    colours = rng.integers(40, 230, (n, 3)).astype(np.uint8)
+    colours[0], colours[1] = (150, 140, 120), (200, 200, 200)  # floor, wall
+    return colours
+
+
+class ObjectNavEnv(gym.Env[dict[str, Any], np.int64]):
+    """HSPNav's ObjectNav on procedural houses; see the module docstring.
+
+    Args:
+        tasks: Where episodes come from.
+        max_steps: Step limit (500).
+        camera: The camera (HSPNav's at 160 × 120).
+        reward: Eq. 2's constants.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 4}  # noqa: RUF012
+
+    def __init__(self, tasks: ObjectNavTasks, max_steps: int = OBJECTNAV_MAX_STEPS, camera: Camera | None = None,
+                 reward: HSPNavRewardConfig | None = None, render_mode: str | None = None) -> None:  # fmt: skip
+        if max_steps < 1:
+            raise ConfigError("max_steps", max_steps, fix="allow at least one step")
+        self.tasks, self.max_steps, self.render_mode = tasks, max_steps, render_mode
+        self.camera = camera or Camera()
+        self.reward_cfg = reward or HSPNavRewardConfig()
+        self.cast = Raycaster(self.camera)
+        h, w = self.camera.height, self.camera.width
+        labels = 2 + len(tasks.classes)
+        self.palette = _palette(labels)
+        self.vocabulary = Vocabulary(("floor", "wall", *tasks.classes), ())
+        self.action_space = spaces.Discrete(4)
+        inf = np.float32(np.inf)
+        self.observation_space = spaces.Dict({
+            "depth": spaces.Box(0.0, inf, (h, w, 1), np.float32),
+            "semantic": spaces.Box(-1, labels - 1, (h, w), np.int16),
+            "rgb": spaces.Box(0, 255, (h, w, 3), np.uint8),
+            "pose": spaces.Box(-inf, inf, (3,), np.float32),
+            "goal": spaces.Discrete(len(GOALS)),
+            "step": spaces.Discrete(max_steps + 1),
+        })  # fmt: skip
+        self.episode: ObjectNavEpisode | None = None
+        self.raster: HouseRaster | None = None
+
+    # ------------------------------------------------------------------ episode
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[dict[str, Any], dict[str, Any]]:  # fmt: skip
+        """Start an episode (``options={"episode": i}``, or one the seeded RNG picks)."""
+        super().reset(seed=seed)
+        index = (options or {}).get("episode")
+        if index is None:
+            index = int(self.np_random.integers(len(self.tasks)))
+        self.index = int(index)
+        self.scene, self.raster, self.episode = self.tasks.get(self.index)
+        self.pose = self.episode.start
+        self.steps, self.length, self.done = 0, 0.0, False
+        self.distances = [self._distance()]
+        self.positions = [self.pose]
+        obs = self._observation()
+        info = {"distance": self.distances[-1], "success": False,
+                "task": self._spec()}  # fmt: skip
+        return obs, info
+
+    def _spec(self) -> TaskSpec:
+        ep = self.episode
+        assert ep is not None
+        return TaskSpec(kind="objectnav", num_actions=4, stop_action=STOP, node_actions=0, object_stop=False,
+                        success="radius", max_steps=self.max_steps, vocabulary=self.vocabulary,
+                        instruction=f"Find a {GOALS[ep.goal]}.", episode_id=f"{self.scene.scan}-{self.index}",
+                        scene=self.scene.scan)  # fmt: skip
+
+    def _cell(self, x: float, y: float) -> tuple[int, int] | None:
+        assert self.raster is not None
+        r = self.raster.raster
+        row, col = int((y - r.origin[1]) // r.resolution), int((x - r.origin[0]) // r.resolution)
+        if 0 <= row < r.height.shape[0] and 0 <= col < r.height.shape[1]:
+            return row, col
+        return None
+
+    def _distance(self) -> float:
+        assert self.episode is not None
+        cell = self._cell(self.pose[0], self.pose[1])
+        return float(self.episode.field[cell]) if cell is not None else math.inf
+
+    def _free(self, x: float, y: float) -> bool:
+        assert self.raster is not None
+        cell = self._cell(x, y)
+        return cell is not None and bool(self.raster.free[cell])
+
+    def step(self, action: np.int64 | int) -> tuple[dict[str, Any], float, bool, bool, dict[str, Any]]:
+        """Act; see the module docstring."""
+        if self.episode is None or self.done:
+            raise ConfigError("step", "called before reset or after the episode ended", fix="call reset() first")
+        a = int(action)
+        if a not in (STOP, MOVE, LEFT, RIGHT):
+            raise ConfigError("action", a, fix="0 stop, 1 forward, 2 left, 3 right")
+        x, y, theta = self.pose
+        moved = 0.0
+        previous = self.distances[-1]
+        if a == MOVE:
+            res = self.raster.raster.resolution if self.raster is not None else 0.05
+            steps = max(1, math.ceil(FORWARD / (res / 2)))
+            for k in range(1, steps + 1):  # the last free point of the segment
+                nx, ny = x + math.cos(theta) * FORWARD * k / steps, y + math.sin(theta) * FORWARD * k / steps
+                if not self._free(nx, ny):
+                    break
+                moved = FORWARD * k / steps
+            x, y = x + math.cos(theta) * moved, y + math.sin(theta) * moved
+        elif a in (LEFT, RIGHT):
+            theta = (theta + (TURN if a == LEFT else -TURN) + math.pi) % (2 * math.pi) - math.pi
+        self.pose = (x, y, theta)
+        self.steps += 1
+        self.length += moved
+        distance = self._distance()
+        self.distances.append(distance)
+        self.positions.append(self.pose)
+        obs = self._observation()
+        stopped = a == STOP
+        success = stopped and self._succeeds(obs)
+        truncated = not stopped and self.steps >= self.max_steps
+        self.done = stopped or truncated
+        reward = hspnav_reward(moved, previous, distance, stopped, self.reward_cfg, move=a == MOVE, succeeded=success)
+        info: dict[str, Any] = {"distance": distance, "success": success, "moved": moved, "stopped": stopped}
+        if self.done:
+            info["episode"] = self._record(stopped, success)
+        return obs, reward, stopped, truncated, info
+
+    def _succeeds(self, obs: dict[str, Any]) -> bool:
+        """Within 1.0 m of an instance (in the goal region) with one in view."""
+        assert self.episode is not None and self.raster is not None
+        if self._distance() > 0.0:
+            return False
+        ids = [2 + self.raster.classes.index(c) for c in GOAL_CLASSES[GOALS[self.episode.goal]]
+               if c in self.raster.classes]  # fmt: skip
+        return bool(np.isin(obs["semantic"], ids).any())
+
+    def _record(self, stopped: bool, success: bool) -> EpisodeRecord:
+        ep = self.episode
+        assert ep is not None
+        n = len(self.positions)
+        hops = tuple(
+            math.hypot(b[0] - a[0], b[1] - a[1]) for a, b in zip(self.positions, self.positions[1:], strict=False)
+        )
+        at_goal = tuple([d == 0.0 for d in self.distances[:-1]] + [success])
+        return EpisodeRecord(
+            kind="objectnav", instr_id=f"{self.scene.scan}-{self.index}", scan=self.scene.scan,
+            target=GOALS[ep.goal], trajectory=tuple(str(k) for k in range(n)), nodes=tuple(range(n)),
+            hop_lengths=hops, goal_distances=tuple(self.distances), at_goal=at_goal, shortest=ep.shortest,
+            steps=self.steps, stopped=stopped, finished=True,
+        )  # fmt: skip
+
+    def _observation(self) -> dict[str, Any]:
+        assert self.raster is not None and self.episode is not None
+        depth, semantic = self.cast(self.raster.raster, self.pose)
+        shade = np.clip(1.0 - np.where(np.isfinite(depth), depth, self.camera.range_max) / 8.0, 0.3, 1.0)
+        rgb = (self.palette[np.clip(semantic, 0, None)] * shade[..., None]).astype(np.uint8)
+        rgb[semantic < 0] = 0
+        return {"depth": depth[..., None], "semantic": semantic, "rgb": rgb,
+                "pose": np.asarray(self.pose, np.float32), "goal": self.episode.goal, "step": self.steps}  # fmt: skip
+
+    @property
+    def num_episodes(self) -> int:
+        """How many episodes ``reset(options={"episode": i})`` can pick from."""
+        return len(self.tasks)
+
+    def render(self) -> NDArray[np.uint8] | None:  # type: ignore[override]
+        """The current first-person flat-shaded view (``render_mode="rgb_array"``)."""
+        if self.render_mode != "rgb_array" or self.episode is None:
+            return None
+        out: NDArray[np.uint8] = self._observation()["rgb"]
+        return out
+
+
+def make_objectnav(seed: int = 0, episodes: int = 100, per_house: int = 10, max_steps: int = OBJECTNAV_MAX_STEPS,
+                   **kwargs: Any) -> ObjectNavEnv:  # fmt: skip
+    """HSPNav-style ObjectNav on procedural houses with geometry."""
+    return ObjectNavEnv(ObjectNavTasks(seed, episodes, per_house), max_steps=max_steps, **kwargs)

@@ -1,0 +1,74 @@
+"""The continuous ObjectNav env: collisions, eq. 2's terms, success (within 1 m and in view), the record."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from kgnav.envs.objectnav import GOALS, LEFT, MOVE, STOP, make_objectnav
+from kgnav.errors import ConfigError
+from kgnav.metrics import episode_metrics
+
+
+@pytest.fixture
+def env():  # type: ignore[no-untyped-def]
+    e = make_objectnav(seed=1, episodes=6, per_house=3, max_steps=80)
+    e.reset(seed=0, options={"episode": 0})
+    return e
+
+
+def test_turns_cost_only_time_and_moves_follow_the_heading(env) -> None:  # type: ignore[no-untyped-def]
+    x, y, theta = env.pose
+    _, reward, _, _, info = env.step(LEFT)
+    assert env.pose[:2] == (x, y) and math.isclose((env.pose[2] - theta) % (2 * math.pi), math.radians(30))
+    assert math.isclose(reward, -0.01 + 0.0)  # R_p, no collision penalty for a turn, distance unchanged
+    x, y, theta = env.pose
+    before = env.distances[-1]
+    _, reward, _, _, info = env.step(MOVE)
+    moved = info["moved"]
+    assert math.isclose(math.hypot(env.pose[0] - x, env.pose[1] - y), moved, abs_tol=1e-9)
+    expected = -0.01 + (before - info["distance"]) + (-0.25 if moved < 0.125 else 0.0)
+    assert math.isclose(reward, expected, abs_tol=1e-6)
+
+
+def test_a_wall_stops_the_robot_with_the_collision_penalty(env) -> None:  # type: ignore[no-untyped-def]
+    hr = env.raster
+    label = hr.raster.label
+    ahead = np.zeros_like(hr.free)
+    ahead[:, :-8] = label[:, 8:] == 1  # a wall 0.4 m east of the cell
+    rows, cols = np.nonzero(hr.free & ahead)
+    res, origin = hr.raster.resolution, hr.raster.origin
+    x, y = origin[0] + (cols[0] + 0.5) * res, origin[1] + (rows[0] + 0.5) * res
+    env.pose = (x, y, 0.0)  # facing east, at the wall
+    env.distances[-1] = env._distance()
+    moved = []
+    for _ in range(6):
+        _, reward, _, _, info = env.step(MOVE)
+        moved.append(info["moved"])
+    assert moved[-1] == 0.0 and reward <= -0.25  # pressed against the wall: no move, R_c
+    assert env._free(env.pose[0], env.pose[1])
+
+
+def test_success_needs_the_goal_region_and_the_goal_in_view(env) -> None:  # type: ignore[no-untyped-def]
+    ep = env.episode
+    rows, cols = np.nonzero(env.raster.free & (ep.field == 0))
+    res, origin = env.raster.raster.resolution, env.raster.raster.origin
+    r, c = rows[0], cols[0]
+    tr, tc = np.argwhere(ep.target)[np.argmin(np.hypot(*(np.argwhere(ep.target) - [r, c]).T))]
+    x, y = origin[0] + (c + 0.5) * res, origin[1] + (r + 0.5) * res
+    env.pose = (x, y, math.atan2(tr - r, tc - c) + math.pi)  # in the region, facing away
+    obs = env._observation()
+    facing_away = env._succeeds(obs)
+    env.pose = (x, y, math.atan2(tr - r, tc - c))  # facing the goal
+    _, reward, terminated, _, info = env.step(STOP)
+    assert terminated and info["success"] and reward > 9.0
+    assert not facing_away or env.raster.raster.height.max() == 0  # facing away: not in view
+    m = episode_metrics(info["episode"])
+    assert m["sr"] == 1.0 and 0.0 <= m["spl"] <= 1.0 and info["episode"].target in GOALS
+
+
+def test_bad_actions(env) -> None:  # type: ignore[no-untyped-def]
+    with pytest.raises(ConfigError, match="action"):
+        env.step(7)
