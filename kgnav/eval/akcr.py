@@ -17,6 +17,7 @@ import torch
 
 from kgnav.envs.assistant import RULES
 from kgnav.envs.vector import NavVectorEnv
+from kgnav.nn.akcr import AKCR_VARIANTS
 from kgnav.planners.akcr_model import AKCRPolicy, load_akcr
 
 __all__ = ["EVAL_SPLITS", "evaluate_akcr", "planner_records", "results_table"]
@@ -106,25 +107,31 @@ def _summary(records: list[dict[str, float]]) -> dict[str, float]:
 
 
 def results_table(out: str | Path, variants: list[str], seeds: int, episodes: int) -> dict[str, Any]:
-    """Per agent and split, each metric's values over seeds (planners: one value, deterministic)."""
+    """Per agent and split, each metric's values over seeds (planners: one value, deterministic).
+
+    Variants that ask are also evaluated without the assistant (their policy's own success: autonomy).
+    """
     import json
 
     folder = Path(out)
     rows: dict[str, Any] = {}
     for variant in variants:
-        rows[variant] = {}
-        for split in EVAL_SPLITS:
-            per_seed = []
-            for s in range(seeds):
-                run = folder / f"{variant}-s{s}"
-                cache = run / f"eval_{split}.json"
-                if cache.is_file():
-                    summary = json.loads(cache.read_text())
-                else:
-                    summary = _summary(evaluate_akcr(run, split, episodes))
-                    cache.write_text(json.dumps(summary))
-                per_seed.append(summary)
-            rows[variant][split] = {k: [p[k] for p in per_seed] for k in per_seed[0]}
+        asks = AKCR_VARIANTS[variant]["ask"]
+        for help_at_eval in (True, False) if asks else (False,):
+            name = variant if help_at_eval == asks else f"{variant}, no help at evaluation"
+            rows[name] = {}
+            for split in EVAL_SPLITS:
+                per_seed = []
+                for s in range(seeds):
+                    run = folder / f"{variant}-s{s}"
+                    cache = run / f"eval_{split}{'' if help_at_eval == asks else '_nohelp'}.json"
+                    if cache.is_file():
+                        summary = json.loads(cache.read_text())
+                    else:
+                        summary = _summary(evaluate_akcr(run, split, episodes, ask=help_at_eval))
+                        cache.write_text(json.dumps(summary))
+                    per_seed.append(summary)
+                rows[name][split] = {k: [p[k] for p in per_seed] for k in per_seed[0]}
     for planner in ("frontier", "knowledge"):
         for assistant in (False, True):
             name = f"{planner}{' + assistant' if assistant else ''}"
