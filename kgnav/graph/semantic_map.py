@@ -186,6 +186,9 @@ class SemanticMap:
         if not ((conf >= 0) & (conf <= 1)).all() or (conf.sum(-1) > 1 + 1e-5).any():  # NaN fails the first test
             raise DataFormatError("confidences outside [0, 1] or summing above 1", source="frame",
                                   fix="each pixel's top-3 confidences lie in [0, 1] and sum to at most 1")  # fmt: skip
+        if labels.size and int(labels.max()) >= self.classes:
+            raise DataFormatError(f"label id {int(labels.max())}", source="frame",
+                                  fix=f"ids below the map's {self.classes} classes (SemanticMap(classes=...))")  # fmt: skip
         flat, ok = self.cells(depth, pose)
         idx = np.flatnonzero(ok.ravel())
         if idx.size == 0:
