@@ -188,7 +188,7 @@ class SemanticMap:
                                   fix="each pixel's top-3 confidences lie in [0, 1] and sum to at most 1")  # fmt: skip
         if labels.size and int(labels.max()) >= self.classes:
             raise DataFormatError(f"label id {int(labels.max())}", source="frame",
-                                  fix=f"ids below the map's {self.classes} classes (SemanticMap(classes=...))")  # fmt: skip
+                                  fix=f"ids below the map's {self.classes} classes (its classes=)")  # fmt: skip
         flat, ok = self.cells(depth, pose)
         idx = np.flatnonzero(ok.ravel())
         if idx.size == 0:
