@@ -96,10 +96,6 @@ def test_every_planner_on_every_env(
     checkpoints = {"azhp": azhp_checkpoint, "sfodnav": sfodnav_checkpoint, "akcr": akcr_checkpoint}
     kwargs = {"checkpoint": checkpoints[planner]} if planner in checkpoints else {}
     spec = RunSpec(env, planner, SMALL_ENVS[env], kwargs, seed=0, wrappers=wrappers)
-    if env == "objectnav" and ("teacher" in wrappers or planner == "oracle"):
-        with pytest.raises(ConfigError, match="teacher"):  # no teacher on the continuous env yet
-            run(spec, episodes=2)
-        return
     if env in ("grid", "objectnav") and "assistant" in wrappers:
         with pytest.raises(ConfigError, match="graph navigation"):  # the assistant's rules read a graph
             run(spec, episodes=2)
@@ -120,7 +116,7 @@ def test_every_planner_on_every_env(
     result = run(spec, episodes=2)
     assert len(result.records) == len(result.predictions) == 2
     assert 0.0 <= result.summary["sr"] <= 1.0 and result.summary["steps"] >= 1
-    if planner == "oracle":
+    if planner == "oracle" and env != "objectnav":  # the continuous env's geodesic teacher: ~92 %, tested apart
         assert result.summary["sr"] == 1.0
 
 

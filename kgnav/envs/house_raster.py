@@ -170,14 +170,18 @@ def house_raster(scene: Scene, resolution: float = 0.05, sizes: Mapping[str, tup
 
 
 def geodesic(free: NDArray[np.bool_], goal: NDArray[np.bool_], resolution: float = 0.05,
-             within: float = SUCCESS_DISTANCE) -> NDArray[np.float32]:  # fmt: skip
+             within: float = SUCCESS_DISTANCE, walls: NDArray[np.bool_] | None = None) -> NDArray[np.float32]:  # fmt: skip
     """Shortest free-space distance (m) from each free cell to the goal region (8-connected; ``inf`` unreachable).
 
     The goal region is the free cells within ``within`` metres (straight line) of a ``goal`` cell (an
-    object's footprint, which the robot cannot stand on): ObjectNav's success region.
+    object's footprint, which the robot cannot stand on) and on its side of any wall (``walls``: no cell of
+    the region is reached through one): ObjectNav's success region.
     """
     n_rows, n_cols = free.shape
     near = ndi.distance_transform_edt(~goal) * resolution <= within
+    if walls is not None:  # only what 8-connected steps around walls reach within the same distance
+        steps = max(1, math.ceil(within / resolution))
+        near &= ndi.binary_dilation(goal, structure=np.ones((3, 3), bool), iterations=steps, mask=~walls)
     goal = near & free
     passable = free
     ids = np.full(free.shape, -1, np.int64)

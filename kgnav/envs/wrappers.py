@@ -45,18 +45,26 @@ def teacher_signal(env: gym.Env[Any, Any]) -> TeacherSignal:
         return TeacherSignal(action=r2r_teacher_action(base), shortest=shortest_path_action(base),
                              stop=stop_action(base), at_goal=base.at_goal(s.node), goal_distance=distance,
                              off_path=off_path(s), goal_room=s.task.room)  # fmt: skip
+    from .objectnav import ObjectNavEnv, objectnav_teacher_action
+
+    if isinstance(base, ObjectNavEnv):
+        action = objectnav_teacher_action(base)
+        return TeacherSignal(action=action, shortest=action, stop=0, at_goal=base._distance() == 0.0,
+                             goal_distance=np.zeros(0))  # fmt: skip
     if isinstance(base, GridNavEnv):
         action = grid_teacher_action(base)
         return TeacherSignal(action=action, shortest=action, stop=STAY, at_goal=base.within(base.state),
                              goal_distance=np.zeros(0))  # fmt: skip
-    raise ConfigError("env", type(base).__name__, fix="the teacher wrapper takes a graph or grid navigation env")
+    raise ConfigError("env", type(base).__name__, fix="the teacher wrapper takes a graph, grid or objectnav env")
 
 
 class TeacherSignals(gym.Wrapper[Any, Any, Any, Any]):
     """Adds ``info["teacher"]`` (a :class:`~kgnav.contract.TeacherSignal`) while the episode runs."""
 
     def __init__(self, env: gym.Env[Any, Any]) -> None:
-        if not isinstance(env.unwrapped, GraphNavEnv | GridNavEnv):
+        from .objectnav import ObjectNavEnv
+
+        if not isinstance(env.unwrapped, GraphNavEnv | GridNavEnv | ObjectNavEnv):
             raise ConfigError(
                 "env", type(env.unwrapped).__name__, fix="the teacher wrapper takes a graph or grid navigation env"
             )

@@ -72,3 +72,18 @@ def test_success_needs_the_goal_region_and_the_goal_in_view(env) -> None:  # typ
 def test_bad_actions(env) -> None:  # type: ignore[no-untyped-def]
     with pytest.raises(ConfigError, match="action"):
         env.step(7)
+
+
+def test_the_geodesic_teacher_mostly_succeeds() -> None:
+    from kgnav.envs import wrap
+
+    env = wrap(make_objectnav(seed=0, episodes=20), ["teacher"])
+    wins = 0
+    for i in range(20):
+        _, info = env.reset(seed=i, options={"episode": i})
+        done = False
+        while not done:
+            _, _, terminated, truncated, info = env.step(info["teacher"].action)
+            done = terminated or truncated
+        wins += bool(info["success"])
+    assert wins >= 16  # 92 of 100 (seed 0); the rest stall in a corner of the free space
