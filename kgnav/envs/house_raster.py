@@ -169,8 +169,13 @@ def house_raster(scene: Scene, resolution: float = 0.05, sizes: Mapping[str, tup
     return HouseRaster(raster, free, doors, names, sorted(unsized), np.array(drawn).reshape(-1, 5))
 
 
-def geodesic(free: NDArray[np.bool_], goal: NDArray[np.bool_], resolution: float = 0.05,
-             within: float = SUCCESS_DISTANCE, walls: NDArray[np.bool_] | None = None) -> NDArray[np.float32]:  # fmt: skip
+def geodesic(
+    free: NDArray[np.bool_],
+    goal: NDArray[np.bool_],
+    resolution: float = 0.05,
+    within: float = SUCCESS_DISTANCE,
+    walls: NDArray[np.bool_] | None = None,
+) -> NDArray[np.float32]:
     """Shortest free-space distance (m) from each free cell to the goal region (8-connected; ``inf`` unreachable).
 
     The goal region is the free cells within ``within`` metres (straight line) of a ``goal`` cell (an

@@ -18,8 +18,8 @@ defaults (HFOV 90°, 1.25 m, 0.5-5 m, 160 × 120).
 Success (HSPNav Sec. III-A): stop within 1.0 m of an instance of the category (footprint distance) with
 one in view: shown by a pixel, or — where the instance is too close or too low for the camera's vertical
 field of view and 0.5 m minimum range, as a bed beside the robot is — within the horizontal field of view
-with no wall between (our reading of "visible"). Reward: HSPNav eq. 2 (−0.01 a step, −0.25 for a move shorter than 0.125 m, the decrease of
-the geodesic distance to the goal region, +10 on success). SPL uses the geodesic from the start. At most
+with no wall between (our reading of "visible"). Reward: HSPNav eq. 2 (−0.01 a step, −0.25 for a move
+shorter than 0.125 m, the decrease of the geodesic distance to the goal region, +10 on success). SPL uses the geodesic from the start. At most
 500 steps (Sec. IV-A). Houses without an instance of a category never get its episodes; the count of
 draws that found none is ``ObjectNavTasks.skipped``.
 """
@@ -277,9 +277,11 @@ class ObjectNavEnv(gym.Env[dict[str, Any], np.int64]):
         return self._distance() == 0.0 and self.in_view(obs)
 
     def in_view(self, obs: dict[str, Any]) -> bool:
-        """An instance of the goal is in view: some pixel shows it, or (too close or too low for the camera's
-        vertical field of view and range) its nearest cell lies within the horizontal field of view with no
-        wall on the way."""
+        """Whether an instance of the goal is in view.
+
+        Some pixel shows it, or (too close or too low for the camera's vertical field of view and range) its
+        nearest cell lies within the horizontal field of view with no wall on the way.
+        """
         assert self.episode is not None and self.raster is not None
         ids = [2 + self.raster.classes.index(c) for c in GOAL_CLASSES[GOALS[self.episode.goal]]
                if c in self.raster.classes]  # fmt: skip
