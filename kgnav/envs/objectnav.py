@@ -19,9 +19,9 @@ Success (HSPNav Sec. III-A): stop within 1.0 m of an instance of the category (f
 one in view: shown by a pixel, or — where the instance is too close or too low for the camera's vertical
 field of view and 0.5 m minimum range, as a bed beside the robot is — within the horizontal field of view
 with no wall between (our reading of "visible"). Reward: HSPNav eq. 2 (−0.01 a step, −0.25 for a move
-shorter than 0.125 m, the decrease of the geodesic distance to the goal region, +10 on success). SPL uses the geodesic from the start. At most
-500 steps (Sec. IV-A). Houses without an instance of a category never get its episodes; the count of
-draws that found none is ``ObjectNavTasks.skipped``.
+shorter than 0.125 m, the decrease of the geodesic distance to the goal region, +10 on success). SPL
+uses the geodesic from the start. At most 500 steps (Sec. IV-A). Houses without an instance of a category
+never get its episodes; the count of draws that found none is ``ObjectNavTasks.skipped``.
 """
 
 from __future__ import annotations
