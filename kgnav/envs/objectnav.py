@@ -12,7 +12,9 @@ Actions (``Discrete(4)``, Habitat's, for baselines): 0 stop, 1 forward 0.25 m, 2
 right 30°. A forward move stops at the last free point of its segment (real collisions: the robot's
 0.18 m radius). Observation: ``depth (H, W, 1)`` metres (``inf`` beyond range), ``semantic (H, W)``
 label ids (0 floor, 1 wall, 2 + k a class of ``info["task"].vocabulary.labels``), a flat-shaded ``rgb``,
-``pose (x, y, θ)``, the ``goal`` category and the step; :class:`~kgnav.graph.semantic_map.Camera`'s
+``semantic_top3`` / ``semantic_conf`` what a segmenter reports (:mod:`kgnav.envs.segmentation`;
+``noise=None``: the true label at confidence 1, HSPNav's "+GT"), ``pose (x, y, θ)``, the ``goal``
+category and the step; :class:`~kgnav.graph.semantic_map.Camera`'s
 defaults (HFOV 90°, 1.25 m, 0.5-5 m, 160 × 120).
 
 Success (HSPNav Sec. III-A): stop within 1.0 m of an instance of the category (footprint distance) with
@@ -45,6 +47,7 @@ from .house import HouseGenerator
 from .house_raster import HouseRaster, geodesic, house_raster
 from .rewards import HSPNavRewardConfig, hspnav_reward
 from .scene import Scene
+from .segmentation import SegmentationNoise, segment
 
 __all__ = ["GOALS", "GOAL_CLASSES", "OBJECTNAV_MAX_STEPS", "ObjectNavEnv", "ObjectNavTasks"]
 
@@ -160,10 +163,11 @@ class ObjectNavEnv(gym.Env[dict[str, Any], np.int64]):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}  # noqa: RUF012
 
     def __init__(self, tasks: ObjectNavTasks, max_steps: int = OBJECTNAV_MAX_STEPS, camera: Camera | None = None,
-                 reward: HSPNavRewardConfig | None = None, render_mode: str | None = None) -> None:  # fmt: skip
+                 reward: HSPNavRewardConfig | None = None, render_mode: str | None = None,
+                 noise: SegmentationNoise | None = None) -> None:  # fmt: skip
         if max_steps < 1:
             raise ConfigError("max_steps", max_steps, fix="allow at least one step")
-        self.tasks, self.max_steps, self.render_mode = tasks, max_steps, render_mode
+        self.tasks, self.max_steps, self.render_mode, self.noise = tasks, max_steps, render_mode, noise
         self.camera = camera or Camera()
         self.reward_cfg = reward or HSPNavRewardConfig()
         self.cast = Raycaster(self.camera)
@@ -176,6 +180,8 @@ class ObjectNavEnv(gym.Env[dict[str, Any], np.int64]):
         self.observation_space = spaces.Dict({
             "depth": spaces.Box(0.0, inf, (h, w, 1), np.float32),
             "semantic": spaces.Box(-1, labels - 1, (h, w), np.int16),
+            "semantic_top3": spaces.Box(-1, labels - 1, (h, w, 3), np.int16),
+            "semantic_conf": spaces.Box(0.0, 1.0, (h, w, 3), np.float32),
             "rgb": spaces.Box(0, 255, (h, w, 3), np.uint8),
             "pose": spaces.Box(-inf, inf, (3,), np.float32),
             "goal": spaces.Discrete(len(GOALS)),
@@ -325,8 +331,11 @@ class ObjectNavEnv(gym.Env[dict[str, Any], np.int64]):
         shade = np.clip(1.0 - np.where(np.isfinite(depth), depth, self.camera.range_max) / 8.0, 0.3, 1.0)
         rgb = (self.palette[np.clip(semantic, 0, None)] * shade[..., None]).astype(np.uint8)
         rgb[semantic < 0] = 0
-        return {"depth": depth[..., None], "semantic": semantic, "rgb": rgb,
-                "pose": np.asarray(self.pose, np.float32), "goal": self.episode.goal, "step": self.steps}  # fmt: skip
+        seed = int(self.tasks.seed * 1_000_003 + self.index)
+        top3, conf = segment(semantic, len(self.vocabulary.labels), self.noise, seed, self.steps)
+        return {"depth": depth[..., None], "semantic": semantic, "semantic_top3": top3, "semantic_conf": conf,
+                "rgb": rgb, "pose": np.asarray(self.pose, np.float32), "goal": self.episode.goal,
+                "step": self.steps}  # fmt: skip
 
     @property
     def num_episodes(self) -> int:
