@@ -189,6 +189,8 @@ def render_command(args: argparse.Namespace) -> int:
 
     if args.env == "grid":
         return _render_grid(args)
+    if args.env == "objectnav":
+        return _render_objectnav(args)
     planner_kwargs = {"checkpoint": args.checkpoint} if args.checkpoint else {}
     spec = RunSpec(args.env, args.planner, _env_kwargs(args, args.episode + 1), planner_kwargs, seed=args.seed,
                    wrappers=tuple(args.wrapper))  # fmt: skip
@@ -206,6 +208,42 @@ def render_command(args: argparse.Namespace) -> int:
                          title=s.task.episode.instruction)  # fmt: skip
         zones_png = Path(args.out).with_name(Path(args.out).stem + "_zones.png")
         print(f"wrote {save_png(fig, zones_png)} (zone partitions over time)")
+    return 0
+
+
+def _render_objectnav(args: argparse.Namespace) -> int:
+    """One objectnav episode with the top-down semantic map built from its frames (HSPNav Sec. III-A)."""
+    from kgnav.envs.render import plot_semantic_map, save_png
+    from kgnav.eval.runner import RunSpec, environment
+    from kgnav.graph.semantic_map import SemanticMap
+    from kgnav.planners import make_planner
+
+    planner_kwargs = {"checkpoint": args.checkpoint} if args.checkpoint else {}
+    spec = RunSpec("objectnav", args.planner, _env_kwargs(args, args.episode + 1), planner_kwargs, seed=args.seed,
+                   wrappers=tuple(args.wrapper))  # fmt: skip
+    env = environment(spec)
+    base = env.unwrapped
+    planner = make_planner(args.planner, **planner_kwargs)
+    obs, info = env.reset(seed=args.seed + args.episode, options={"episode": args.episode})
+    planner.reset(info["task"], obs, info, seed=args.seed + args.episode)
+    hr = base.raster
+    m = SemanticMap(hr.raster.height.shape, hr.raster.origin, hr.raster.resolution,
+                    classes=len(base.vocabulary.labels), camera=base.camera)  # fmt: skip
+    poses: list[tuple[float, float, float]] = [(float(obs["pose"][0]), float(obs["pose"][1]), float(obs["pose"][2]))]
+    done = False
+    while not done:
+        m.integrate(obs["depth"][..., 0], obs["semantic_top3"], obs["semantic_conf"], poses[-1])
+        obs, _, terminated, truncated, info = env.step(planner.act(obs, info))
+        poses.append((float(obs["pose"][0]), float(obs["pose"][1]), float(obs["pose"][2])))
+        done = terminated or truncated
+    record = info["episode"]
+    title = (
+        f"{info['task'].instruction if 'task' in info else record.target}: {args.planner}, "
+        f"{'success' if info['success'] else 'failure'} in {record.steps} steps"
+    )
+    fig = plot_semantic_map(m.labels[..., 0], m.observed, hr.raster.origin, hr.raster.resolution, poses,
+                            goal=base.episode.target, names=base.vocabulary.labels, title=title)  # fmt: skip
+    print(f"wrote {save_png(fig, args.out)}")
     return 0
 
 

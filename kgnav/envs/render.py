@@ -206,3 +206,43 @@ def scene_image(
     canvas = FigureCanvasAgg(fig)
     canvas.draw()  # type: ignore[no-untyped-call]
     return np.asarray(canvas.buffer_rgba())[..., :3].copy()  # type: ignore[no-untyped-call]
+
+
+def plot_semantic_map(labels: NDArray[np.int16], observed: NDArray[np.bool_], origin: tuple[float, float],
+                      resolution: float, poses: Sequence[tuple[float, float, float]],
+                      goal: NDArray[np.bool_] | None = None, names: Sequence[str] = (),
+                      title: str = "") -> Figure:  # fmt: skip
+    """A top-down semantic map being built.
+
+    Each observed cell in its top label's colour, the robot's path and final heading, the goal's cells outlined.
+    """
+    n = int(labels.max()) + 1 if labels.size and labels.max() >= 0 else 1
+    colours = _palette(max(n, 2))[:, :3].copy()
+    colours[0], colours[1] = (0.93, 0.91, 0.86), (0.35, 0.35, 0.35)  # floor, wall (objectnav's ids 0 and 1)
+    image = np.ones((*labels.shape, 3))
+    image[observed] = 0.85
+    seen = observed & (labels >= 0)
+    image[seen] = colours[labels[seen]]
+    if goal is not None:
+        image[goal & ~seen] = (1.0, 0.85, 0.85)
+    fig = Figure(figsize=(7, 7 * labels.shape[0] / max(1, labels.shape[1])))
+    ax = fig.subplots()
+    extent = (origin[0], origin[0] + labels.shape[1] * resolution, origin[1], origin[1] + labels.shape[0] * resolution)
+    ax.imshow(image, origin="lower", extent=extent, interpolation="nearest")
+    if goal is not None and goal.any():
+        ax.contour(goal.astype(float), levels=[0.5], colors="red", linewidths=1.0, origin="lower", extent=extent)
+    if poses:
+        xy = np.array([p[:2] for p in poses])
+        ax.plot(xy[:, 0], xy[:, 1], "-", color="black", linewidth=1.2)
+        x, y, theta = poses[-1]
+        ax.annotate("", xy=(x + 0.6 * np.cos(theta), y + 0.6 * np.sin(theta)), xytext=(x, y),
+                    arrowprops={"arrowstyle": "->", "color": "black"})  # fmt: skip
+    present = sorted({int(v) for v in np.unique(labels[seen])})[:12]
+    for k in present:
+        ax.plot([], [], "s", color=colours[k], label=names[k] if k < len(names) else str(k))
+    if present:
+        ax.legend(loc="upper right", fontsize=6, framealpha=0.8)
+    ax.set_title(title, fontsize=9)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    return fig

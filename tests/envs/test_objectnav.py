@@ -87,3 +87,13 @@ def test_the_geodesic_teacher_mostly_succeeds() -> None:
             done = terminated or truncated
         wins += bool(info["success"])
     assert wins >= 16  # 92 of 100 (seed 0); the rest stall in a corner of the free space
+
+
+def test_cli_renders_the_semantic_map(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from kgnav.cli import main
+
+    out = tmp_path / "map.png"
+    assert main(["run", "--env", "objectnav", "--planner", "random", "--episodes", "3", "--quiet",
+                 "--out", str(tmp_path / "p.json")]) == 0  # fmt: skip
+    assert main(["render", "--env", "objectnav", "--planner", "oracle", "--episode", "1", "--out", str(out)]) == 0
+    assert out.is_file() and out.stat().st_size > 10_000
