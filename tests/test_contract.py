@@ -104,7 +104,7 @@ def test_every_planner_on_every_env(
         with pytest.raises(IncompatibleAgent, match="kind asknav"):
             run(spec, episodes=2)
         return
-    if env in ("grid", "objectnav") and planner in GRAPH_ONLY:
+    if (env == "grid" and planner in GRAPH_ONLY) or (env == "objectnav" and planner in GRAPH_ONLY - {"frontier"}):
         with pytest.raises(IncompatibleAgent, match="graph observations") as err:
             run(spec, episodes=2)
         assert err.value.agent == planner and err.value.missing

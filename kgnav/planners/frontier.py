@@ -1,7 +1,8 @@
 """Greedy frontier exploration: an unvisited neighbour if there is one, else the nearest frontier node.
 
 It stops as soon as the instruction's target label is visible (naming that object) and steps
-towards a neighbour from which it is visible.
+towards a neighbour from which it is visible. On the continuous ``objectnav`` env it is the map-building
+explorer of :mod:`kgnav.planners.continuous_frontier`.
 """
 
 from __future__ import annotations
@@ -32,11 +33,13 @@ class FrontierPlanner(Planner):
     """Greedy exploration; see the module docstring."""
 
     name = "frontier"
+    continuous = True  # also explores the continuous objectnav env (subclasses reading graphs turn it off)
     remembers_labels = False  # greedy exploration reads only the current observation's labels
     remembers_rooms = False
 
     def __init__(self) -> None:
         self._parsers: dict[Vocabulary, InstructionParser] = {}
+        self.explorer: Any = None
 
     def parser(self, vocabulary: Vocabulary) -> InstructionParser:
         """The instruction parser for a vocabulary (built once per environment's vocabulary)."""
@@ -50,6 +53,14 @@ class FrontierPlanner(Planner):
 
     def reset(self, task: TaskSpec, observation: Obs, info: dict[str, Any], *, seed: int | None = None) -> None:
         """Forget the last episode; read the instruction's target and room."""
+        self.explorer = None
+        if task.kind == "objectnav" and self.continuous:
+            from .continuous_frontier import ContinuousFrontier
+
+            self.task, self.rng = task, np.random.default_rng(seed)
+            self.explorer = ContinuousFrontier(task)
+            self.explorer.begin(observation)
+            return
         super().reset(task, observation, info, seed=seed)
         self.map = ExploredMap(task.node_actions, len(task.vocabulary.labels), labels=self.remembers_labels,
                                rooms=self.remembers_rooms)  # fmt: skip
@@ -58,6 +69,8 @@ class FrontierPlanner(Planner):
 
     def act(self, observation: Obs, info: dict[str, Any]) -> int:
         """Approach or stop at a visible target, else explore."""
+        if self.explorer is not None:
+            return int(self.explorer.act(observation))
         if self.map.update(observation):
             self.read(observation)
         closer = self._closer(observation)

@@ -62,6 +62,7 @@ class KnowledgePlanner(FrontierPlanner):
     """
 
     name = "knowledge"
+    continuous = False  # reads graph observations only
     remembers_labels = False  # what it needs of the labels is kept in label_score
     remembers_rooms = True
 
