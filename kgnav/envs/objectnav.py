@@ -193,14 +193,31 @@ class ObjectNavEnv(gym.Env[dict[str, Any], np.int64]):
     # ------------------------------------------------------------------ episode
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[dict[str, Any], dict[str, Any]]:  # fmt: skip
-        """Start an episode (``options={"episode": i}``, or one the seeded RNG picks)."""
+        """Start an episode: ``options={"episode": i}`` (or one the seeded RNG picks).
+
+        ``"goal"`` (a category of :data:`GOALS`) and ``"pose"`` ``(x, y, θ)`` in ``options`` replace the
+        episode's.
+
+        Raises:
+            NodeNotFound: An unknown goal category (the valid ones listed) or one this house lacks.
+            ConfigError: A pose outside the free space.
+        """
         super().reset(seed=seed)
-        index = (options or {}).get("episode")
+        options = options or {}
+        index = options.get("episode")
         if index is None:
             index = int(self.np_random.integers(len(self.tasks)))
         self.index = int(index)
         self.scene, self.raster, self.episode = self.tasks.get(self.index)
+        if "goal" in options:
+            self.episode = self._with_goal(str(options["goal"]))
         self.pose = self.episode.start
+        if "pose" in options:
+            x, y, theta = (float(v) for v in options["pose"])
+            if not self._free(x, y):
+                raise ConfigError("pose", (x, y), fix="a start in the house's free space (env.raster.free)")
+            self.pose = (x, y, theta)
+            self.episode.shortest = self._distance()
         self.steps, self.length, self.done = 0, 0.0, False
         self.distances = [self._distance()]
         self.positions = [self.pose]
@@ -208,6 +225,20 @@ class ObjectNavEnv(gym.Env[dict[str, Any], np.int64]):
         info = {"distance": self.distances[-1], "success": False,
                 "task": self._spec()}  # fmt: skip
         return obs, info
+
+    def _with_goal(self, name: str) -> ObjectNavEpisode:
+        assert self.raster is not None and self.episode is not None
+        if name not in GOALS:
+            raise NodeNotFound(name, where="objectnav's goal categories", fix=f"one of {', '.join(GOALS)}")
+        g = GOALS.index(name)
+        target = self.tasks._target(self.raster, g)
+        if not target.any():
+            raise NodeNotFound(name, where=f"house {self.episode.house}", fix="pick a category this house holds")
+        field = geodesic(self.raster.free, target, self.raster.raster.resolution, walls=self.raster.raster.label == 1)
+        ep = ObjectNavEpisode(self.episode.house, g, self.episode.start, field, target, 0.0)
+        self.episode, self.pose = ep, ep.start
+        ep.shortest = self._distance()
+        return ep
 
     def _spec(self) -> TaskSpec:
         ep = self.episode

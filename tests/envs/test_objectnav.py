@@ -97,3 +97,17 @@ def test_cli_renders_the_semantic_map(tmp_path) -> None:  # type: ignore[no-unty
                  "--out", str(tmp_path / "p.json")]) == 0  # fmt: skip
     assert main(["render", "--env", "objectnav", "--planner", "oracle", "--episode", "1", "--out", str(out)]) == 0
     assert out.is_file() and out.stat().st_size > 10_000
+
+
+def test_options_pick_the_goal_and_the_pose_and_bad_ones_are_refused() -> None:
+    from kgnav.errors import NodeNotFound
+
+    env = make_objectnav(seed=1, episodes=6, per_house=3)
+    _, info = env.reset(seed=0, options={"episode": 0})
+    held = [g for g in GOALS if env.tasks._target(env.raster, GOALS.index(g)).any()]
+    obs, info = env.reset(seed=0, options={"episode": 0, "goal": held[0]})
+    assert GOALS[int(obs["goal"])] == held[0] and info["task"].instruction == f"Find a {held[0]}."
+    with pytest.raises(NodeNotFound, match="bed, counter, shower"):
+        env.reset(seed=0, options={"episode": 0, "goal": "piano"})
+    with pytest.raises(ConfigError, match="free space"):
+        env.reset(seed=0, options={"episode": 0, "pose": (-100.0, -100.0, 0.0)})
