@@ -1,0 +1,193 @@
+"""HSPNav's global scene prior graph (GSP, Sec. III-C) from a top-down semantic map. numpy / scipy only.
+
+Nodes are the connected components (8-connected) of each class on the map's top labels, at least
+``min_cells`` cells (50), the largest first, at most ``max_nodes`` (125). A node keeps its class, its centre
+— the mode that mean shift reaches from the component's centroid (flat kernel, ``bandwidth`` 0.5 m; one
+seed, so one mode: our reading of the paper's "MeanShift" centre) — and ``contour_points`` (20) points of
+its boundary, ordered by angle around the centre and resampled evenly along that order.
+
+Two nodes are joined when Visual Genome relates their classes more than 3 times (HSPNav: count > 3; the
+shared ``matterport3D_rels.json``, ``{subject: {object: {predicate: count}}}``, in either direction) **and**
+their centres are less than ``d_max`` apart: 1.0 m as the paper says, 5.0 m as the authors' code uses
+(:data:`GSP_D_MAX_PAPER`, :data:`GSP_D_MAX_CODE`). Distances use the map's true cell size. An edge's
+feature is [distance (m), relation count (the strongest predicate's), the embedding of that predicate];
+embeddings come from the caller (``embed``), so this layer needs no text encoder.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.ndimage as ndi
+from numpy.typing import NDArray
+
+from kgnav.errors import ConfigError
+
+__all__ = ["GSP_D_MAX_CODE", "GSP_D_MAX_PAPER", "GSP_MIN_COUNT", "SceneGraph", "build_scene_graph"]
+
+GSP_MIN_COUNT = 3
+"""HSPNav Sec. III-C: objects are related when a Visual Genome relation count is greater than 3."""
+GSP_D_MAX_PAPER = 1.0
+"""HSPNav Sec. III-C: related objects closer than 1.0 m are joined."""
+GSP_D_MAX_CODE = 5.0
+"""The authors' code (kangjiaxu639/HSPNav) joins related objects closer than 5.0 m."""
+EIGHT = np.ones((3, 3), bool)
+
+Relations = Mapping[str, Mapping[str, Mapping[str, float]]]
+
+
+@dataclass
+class SceneGraph:
+    """A GSP: node classes, centres (m), contours (m), edges with features.
+
+    Attributes:
+        classes: ``(N,)`` class id of each node.
+        centres: ``(N, 2)`` world ``(x, y)``.
+        contours: ``(N, P, 2)`` boundary points.
+        cells: ``(N,)`` component sizes in cells.
+        edges: ``(2, E)`` node pairs (both directions).
+        edge_attr: ``(E, 2 + D)`` [distance, count, predicate embedding].
+        predicates: The strongest predicate of each edge.
+    """
+
+    classes: NDArray[np.int64]
+    centres: NDArray[np.float64]
+    contours: NDArray[np.float64]
+    cells: NDArray[np.int64]
+    edges: NDArray[np.int64]
+    edge_attr: NDArray[np.float32]
+    predicates: list[str] = field(default_factory=list)
+
+    @property
+    def num_nodes(self) -> int:
+        """Node count."""
+        return int(self.classes.size)
+
+
+def _mode(points: NDArray[np.float64], start: NDArray[np.float64], bandwidth: float) -> NDArray[np.float64]:
+    centre = start
+    limit = bandwidth * bandwidth
+    for _ in range(20):
+        d = points - centre
+        near = points[(d * d).sum(axis=1) <= limit]
+        if near.size == 0:
+            break
+        moved: NDArray[np.float64] = near.mean(axis=0)
+        if float(np.hypot(*(moved - centre))) < 1e-4:
+            return moved
+        centre = moved
+    return centre
+
+
+def _contour(
+    mask: NDArray[np.bool_], offset: tuple[int, int], centre_rc: NDArray[np.float64], n: int
+) -> NDArray[np.float64]:
+    edge = mask & ~ndi.binary_erosion(np.pad(mask, 1), EIGHT)[1:-1, 1:-1]
+    r, c = np.nonzero(edge)
+    rows, cols = r + offset[0] + 0.5, c + offset[1] + 0.5
+    order = np.argsort(np.arctan2(rows - centre_rc[0], cols - centre_rc[1]))
+    pts = np.stack([rows[order], cols[order]], axis=1)
+    steps = np.hypot(*np.diff(pts, axis=0, append=pts[:1]).T)
+    along = np.concatenate([[0.0], np.cumsum(steps)[:-1]])
+    at = np.linspace(0.0, along[-1] + steps[-1], n, endpoint=False)
+    idx = np.clip(np.searchsorted(along, at, side="right") - 1, 0, len(pts) - 1)
+    out: NDArray[np.float64] = pts[idx]
+    return out
+
+
+def build_scene_graph(
+    labels: NDArray[np.integer], names: Sequence[str], relations: Relations, *, resolution: float = 0.05,
+    origin: tuple[float, float] = (0.0, 0.0), d_max: float = GSP_D_MAX_PAPER, min_count: float = GSP_MIN_COUNT,
+    min_cells: int = 50, max_nodes: int = 125, contour_points: int = 20, bandwidth: float = 0.5,
+    ignore: Sequence[int] = (), aliases: Mapping[str, str] | None = None,
+    embed: Callable[[str], NDArray[np.floating]] | None = None,
+) -> SceneGraph:  # fmt: skip
+    """The GSP of a top-label map ``labels (H, W)`` (``-1`` unknown); see the module docstring.
+
+    Args:
+        labels: Class id per cell.
+        names: Class name of each id (looked up in ``relations`` through ``aliases``).
+        relations: Visual Genome counts ``{subject: {object: {predicate: count}}}``.
+        resolution: Metres per cell.
+        origin: World ``(x, y)`` of cell (0, 0)'s corner.
+        d_max: Largest centre distance of an edge (m).
+        min_count: A relation joins two classes when its count exceeds this.
+        min_cells: Smallest component kept.
+        max_nodes: Most nodes (the largest components).
+        contour_points: Boundary points per node.
+        bandwidth: Mean-shift radius (m).
+        ignore: Class ids that make no node (floor, wall).
+        aliases: Class name → the name ``relations`` uses ("dining table" → "table").
+        embed: Predicate → embedding (edges carry zeros of width 0 without it).
+    """
+    if resolution <= 0 or d_max <= 0:
+        raise ConfigError("resolution", resolution, fix="a positive cell size and d_max")
+    aliases = aliases or {}
+    boxes = ndi.find_objects(np.where(labels >= 0, labels + 1, 0))
+    found: list[tuple[int, int, NDArray[np.bool_], tuple[int, int]]] = []  # (cells, class, mask, offset)
+    skip = set(ignore)
+    for k, box in enumerate(boxes):
+        if box is None or k in skip:
+            continue
+        comp, count = ndi.label(labels[box] == k, structure=EIGHT)
+        if count == 0:
+            continue
+        sizes = np.bincount(comp.ravel())[1:]
+        parts = ndi.find_objects(comp)
+        for j in np.flatnonzero(sizes >= min_cells):
+            part = parts[j]
+            assert part is not None
+            offset = (box[0].start + part[0].start, box[1].start + part[1].start)
+            found.append((int(sizes[j]), k, comp[part] == j + 1, offset))
+    found.sort(key=lambda f: -f[0])
+    found = found[:max_nodes]
+    n = len(found)
+    centres = np.zeros((n, 2))
+    contours = np.zeros((n, contour_points, 2))
+    for i, (_, _, mask, off) in enumerate(found):
+        rows, cols = np.nonzero(mask)
+        pts = np.stack([rows + off[0] + 0.5, cols + off[1] + 0.5], axis=1) * resolution
+        mode_rc = _mode(pts, pts.mean(axis=0), bandwidth) / resolution
+        centres[i] = (origin[0] + mode_rc[1] * resolution, origin[1] + mode_rc[0] * resolution)
+        ring = _contour(mask, off, mode_rc, contour_points)
+        contours[i] = np.stack([origin[0] + ring[:, 1] * resolution, origin[1] + ring[:, 0] * resolution], axis=1)
+    classes = np.array([f[1] for f in found], np.int64)
+    cells = np.array([f[0] for f in found], np.int64)
+    present = sorted(set(classes.tolist()))
+    strongest: dict[tuple[int, int], tuple[str, float]] = {}
+    for ca in present:  # the strongest predicate of each pair of classes on the map, either direction
+        na = aliases.get(names[ca], names[ca])
+        for cb in present:
+            nb = aliases.get(names[cb], names[cb])
+            counts = {**relations.get(na, {}).get(nb, {})}
+            for p, c in relations.get(nb, {}).get(na, {}).items():
+                counts[p] = max(counts.get(p, 0.0), c)
+            if counts:
+                pred, count = max(counts.items(), key=lambda kv: kv[1])
+                if count > min_count:
+                    strongest[(ca, cb)] = (pred, float(count))
+    dist = np.hypot(*(centres[:, None, :] - centres[None, :, :]).transpose(2, 0, 1)) if n else np.zeros((0, 0))
+    close = np.triu(dist < d_max, k=1)
+    src, dst, attrs, preds = [], [], [], []
+    width = 0
+    vectors: dict[str, NDArray[np.float32]] = {}
+    for a, b in zip(*np.nonzero(close), strict=True):
+        hit = strongest.get((int(classes[a]), int(classes[b])))
+        if hit is None:
+            continue
+        pred, count = hit
+        if pred not in vectors:
+            vectors[pred] = np.asarray(embed(pred), np.float32) if embed is not None else np.zeros(0, np.float32)
+        vec = vectors[pred]
+        width = vec.size
+        row = np.concatenate([[dist[a, b], count], vec]).astype(np.float32)
+        for u, v in ((a, b), (b, a)):
+            src.append(int(u))
+            dst.append(int(v))
+            attrs.append(row)
+            preds.append(pred)
+    edges = np.array([src, dst], np.int64).reshape(2, -1)
+    edge_attr = np.array(attrs, np.float32).reshape(len(attrs), 2 + width)
+    return SceneGraph(classes, centres, contours, cells, edges, edge_attr, preds)

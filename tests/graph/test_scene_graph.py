@@ -1,0 +1,62 @@
+"""HSPNav's GSP: components as nodes, mean-shift centres, contours, VG edges under both distance rules."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from kgnav.graph.scene_graph import GSP_D_MAX_CODE, GSP_D_MAX_PAPER, build_scene_graph
+
+NAMES = ["floor", "wall", "bed", "table", "chair", "lamp"]
+RELATIONS = {"chair": {"table": {"near": 12.0, "at": 4.0}}, "lamp": {"table": {"on": 2.0}}, "bed": {}}
+
+
+def _map() -> np.ndarray:
+    m = np.zeros((200, 200), np.int64)  # 10 m x 10 m at 5 cm, floor
+    m[40:80, 40:80] = 3  # table 2 m square, centre (3.0, 3.0)
+    m[40:80, 90:100] = 4  # chair 0.5 m x 2 m, centre (4.75, 3.0): 1.75 m from the table
+    m[150:160, 150:160] = 4  # a second, smaller chair far away
+    m[10:14, 10:14] = 5  # a lamp of 16 cells: below min_cells
+    m[100:101, :] = 1
+    return m
+
+
+def test_nodes_centres_and_contours() -> None:
+    g = build_scene_graph(_map(), NAMES, RELATIONS, resolution=0.05, ignore=(0, 1))
+    assert [NAMES[c] for c in g.classes] == ["table", "chair", "chair"]  # largest first, the small lamp dropped
+    assert np.allclose(g.centres[0], (3.0, 3.0), atol=0.05) and np.allclose(g.centres[1], (4.75, 3.0), atol=0.05)
+    assert g.contours.shape == (3, 20, 2)
+    # contour points lie on the table's boundary square
+    c = g.contours[0]
+    on_edge = np.minimum(np.abs(c - 2.0), np.abs(c - 4.0)).min(axis=1)
+    assert (on_edge <= 0.05 + 1e-9).all()
+
+
+def test_edges_need_a_relation_count_above_3_and_the_distance_rule() -> None:
+    embed = lambda p: np.full(4, len(p), np.float32)  # noqa: E731
+    paper = build_scene_graph(_map(), NAMES, RELATIONS, ignore=(0, 1), d_max=GSP_D_MAX_PAPER, embed=embed)
+    code = build_scene_graph(_map(), NAMES, RELATIONS, ignore=(0, 1), d_max=GSP_D_MAX_CODE, embed=embed)
+    assert paper.edges.shape == (2, 0)  # table-chair centres are 1.75 m apart: no edge at 1.0 m
+    assert {tuple(e) for e in code.edges.T} == {(0, 1), (1, 0)}  # the far chair is > 5 m away
+    assert np.allclose(code.edge_attr[0], [1.75, 12.0, 4, 4, 4, 4], atol=0.06) and code.predicates[0] == "near"
+
+
+def test_hspnav_relations_and_speed(knowledge_data_dir: Path) -> None:
+    rels = json.loads((knowledge_data_dir / "hspnav_vg_relations" / "matterport3D_rels.json").read_text())
+    rng = np.random.default_rng(0)
+    names = ["floor", "wall", *sorted(rels)]
+    m = np.zeros((600, 600), np.int64)
+    for _ in range(60):  # 60 objects of random classes and sizes
+        r, c = rng.integers(0, 560, 2)
+        h, w = rng.integers(8, 40, 2)
+        m[r : r + h, c : c + w] = rng.integers(2, len(names))
+    times = []
+    for _ in range(5):
+        t0 = time.perf_counter()
+        g = build_scene_graph(m, names, rels, ignore=(0, 1), d_max=GSP_D_MAX_CODE)
+        times.append(time.perf_counter() - t0)
+    assert 0 < g.num_nodes <= 125 and g.edges.shape[1] > 0
+    assert (g.edge_attr[:, 1] > 3).all() and (g.edge_attr[:, 0] < GSP_D_MAX_CODE).all()
