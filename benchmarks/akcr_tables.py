@@ -101,7 +101,9 @@ def format_table(rows: dict[str, Any]) -> str:
                     return f"{statistics.mean(vals):.{digits}f} ± {statistics.stdev(vals):.{digits}f}"
                 return f"{vals[0]:.{digits}f}"
 
-            rules = " / ".join(cell(f"ask_{k}", 1.0, 2) for k in ("arrive", "deviate", "uncertain", "unmoved"))
+            rules = " / ".join(
+                f"{statistics.mean(r[f'ask_{k}']):.2f}" for k in ("arrive", "deviate", "uncertain", "unmoved")
+            )
             lines.append(f"| {name} | {split} | {cell('sr')} | {cell('rsr')} | {cell('ne', 1.0, 2)} | "
                          f"{cell('asks', 1.0, 2)} | {rules} |")  # fmt: skip
     return "\n".join(lines)
