@@ -7,7 +7,8 @@ val_unseen (never used for tuning) with the assistant where the variant asks. Th
 planners run on the same episodes (global layout, with and without the assistant). Finished runs are
 reused, so the command resumes.
 
-Run: ``python benchmarks/akcr_tables.py --out runs/akcr [--seeds 2] [--iterations 400] [--jobs 2]``
+Run: ``python benchmarks/akcr_tables.py --out runs/akcr [--seeds 2] [--iterations 400] [--jobs 2]``;
+``--timing 25`` instead times each variant alone (25 updates, 2 threads) and extrapolates to the budget.
 """
 
 from __future__ import annotations
@@ -59,9 +60,21 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--variants", nargs="*", default=list(AKCR_VARIANTS))
     p.add_argument("--train-one", nargs=2, metavar=("VARIANT", "SEED"), help=argparse.SUPPRESS)
     p.add_argument("--stage", choices=("all", "train", "eval"), default="all")
+    p.add_argument("--timing", type=int, metavar="UPDATES", help="time each variant alone for UPDATES updates")
     args = p.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    if args.timing:
+        import tempfile
+
+        from kgnav.train.akcr import train_akcr
+
+        for v in args.variants:
+            with tempfile.TemporaryDirectory() as tmp:
+                s = train_akcr(protocol_run(v), Path(tmp) / v, iterations=args.timing, seed=5, threads=2, quiet=True)
+            per = s["elapsed_s"] / args.timing
+            print(f"{v}: {per:.2f} s per update -> {per * args.iterations / 60:.1f} min for {args.iterations} updates")
+        return 0
     if args.train_one:
         train_one(args.train_one[0], int(args.train_one[1]), out, args.iterations)
         return 0
