@@ -189,6 +189,7 @@ class ObjectNavEnv(gym.Env[dict[str, Any], np.int64]):
         })  # fmt: skip
         self.episode: ObjectNavEpisode | None = None
         self.raster: HouseRaster | None = None
+        self.last_semantic = np.full((h, w), -1, np.int16)
 
     # ------------------------------------------------------------------ episode
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -359,6 +360,7 @@ class ObjectNavEnv(gym.Env[dict[str, Any], np.int64]):
     def _observation(self) -> dict[str, Any]:
         assert self.raster is not None and self.episode is not None
         depth, semantic = self.cast(self.raster.raster, self.pose)
+        self.last_semantic = semantic.copy()  # what the teacher checks "in view" against (users keep theirs)
         shade = np.clip(1.0 - np.where(np.isfinite(depth), depth, self.camera.range_max) / 8.0, 0.3, 1.0)
         rgb = (self.palette[np.clip(semantic, 0, None)] * shade[..., None]).astype(np.uint8)
         rgb[semantic < 0] = 0
@@ -400,7 +402,7 @@ def objectnav_teacher_action(env: ObjectNavEnv, lookahead: int = 8) -> int:
         raise ConfigError("teacher", "no episode", fix="reset the environment first")
     x, y, theta = env.pose
     if env._distance() == 0.0:
-        return STOP if env._succeeds(env._observation()) else LEFT
+        return STOP if env._succeeds({"semantic": env.last_semantic}) else LEFT  # the last frame, not a re-render
     field = env.episode.field
     best, best_k = env._distance(), -1
     for k in range(12):

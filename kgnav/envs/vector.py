@@ -182,6 +182,17 @@ class NavVectorEnv(VectorEnv[Any, Any, Any]):
         self._obs[slot], self.infos[slot] = self._start(slot, seed, episode)
         return self._obs[slot], self.infos[slot]
 
+    def set_policy_probs(self, slots: Sequence[int], probs: NDArray[np.floating]) -> None:
+        """Give the agent's distribution over actions to the sub-environments that read one (the ask rules).
+
+        ``probs`` is ``(len(slots), A)``; each row is renormalised to sum to 1 in float64.
+        """
+        for row, slot in enumerate(slots):
+            env = self.envs[slot]
+            if hasattr(env, "policy_probs"):
+                p = np.asarray(probs[row], dtype=np.float64)
+                env.policy_probs = p / p.sum()
+
     def advance(
         self, slots: Sequence[int], actions: Sequence[int]
     ) -> list[tuple[Any, float, bool, bool, dict[str, Any]]]:

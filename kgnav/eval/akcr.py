@@ -69,11 +69,7 @@ def evaluate_akcr(checkpoint: str | Path, split: str = "val_seen", episodes: int
                     policy.begin(texts, external)
                     begun[0] = True
                 logits = policy.step(slots, observations)["logits"]
-                probs = torch.softmax(logits, dim=-1).cpu().numpy().astype(np.float64)
-                for row, slot in enumerate(slots):
-                    wrapper = venv.envs[slot]
-                    if hasattr(wrapper, "policy_probs"):
-                        wrapper.policy_probs = probs[row] / probs[row].sum()
+                venv.set_policy_probs(slots, torch.softmax(logits, dim=-1).cpu().numpy())
                 return logits.argmax(-1).tolist(), None
 
             traces, _ = run_episodes(venv, chunk, start, decide)

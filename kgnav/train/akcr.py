@@ -142,11 +142,7 @@ class AKCRLearner:
             agree[1] += len(slots)
             if "room_directions" in out:
                 room_terms.append(self._room_loss(out, observations, infos))
-            p = probs.cpu().numpy().astype(np.float64)
-            for row, slot in enumerate(slots):
-                env = self.venv.envs[slot]
-                if hasattr(env, "policy_probs"):
-                    env.policy_probs = p[row] / p[row].sum()  # what the ask rules read
+            self.venv.set_policy_probs(slots, probs.cpu().numpy())  # what the ask rules read
             return actions.tolist(), None
 
         traces, steps = run_episodes(self.venv, episodes, start, decide)
