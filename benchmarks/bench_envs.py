@@ -57,6 +57,27 @@ def houses_vs_scans(n: int) -> None:
     print(table(["graphs", "n", "nodes mean", "median", "range", "degree", "edge m mean", "median"], rows))
     print(f"\nhouse generation: median {1000 * statistics.median(times):.1f} ms, "
           f"p95 {1000 * np.percentile(times, 95):.1f} ms over {n} houses (target < 50 ms)\n")  # fmt: skip
+    object_geometry(houses)
+
+
+def object_geometry(houses: list[Any]) -> None:
+    """How many of the knowledge's spatial relations the sized layout realises within 1.0 m."""
+    from kgnav.envs.house_layout import Placed, relation_distances
+
+    gaps, kinds = [], []
+    for h in houses:
+        boxes = {o.obj_id: Placed(*o.position, *o.size) for o in h.objects}
+        rels = [(r, o.obj_id, t) for o in h.objects for r, t in o.relations]
+        gaps.append(relation_distances(boxes, rels))
+        kinds += [r for r, _, _ in rels]
+    d, k = np.vstack(gaps), np.array(kinds)
+    rows = [[r, int((k == r).sum()), f"{100 * (d[k == r, 0] <= 1).mean():.1f}", f"{100 * (d[k == r, 1] < 1).mean():.1f}"]
+            for r in sorted(set(kinds))]  # fmt: skip
+    rows.append(["all", len(d), f"{100 * (d[:, 0] <= 1).mean():.1f}", f"{100 * (d[:, 1] < 1).mean():.1f}"])
+    drawn = sum(len(h.objects) + h.dropped for h in houses)
+    print(f"## Object layout: relations realised within 1.0 m over {len(houses)} houses (target >= 60 %)\n")
+    print(table(["relation", "n", "footprint gap <= 1 m %", "centre distance < 1 m %"], rows))
+    print(f"\nobjects left out for want of room: {sum(h.dropped for h in houses)} of {drawn}\n")
 
 
 def throughput(env_name: str, env_kwargs: dict[str, Any], episodes: int, passes: int) -> list[list[object]]:

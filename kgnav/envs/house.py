@@ -4,7 +4,8 @@ A seeded generator (:class:`HouseGenerator`) lays a floor plan out by binary spa
 rooms types drawn from the knowledge priors (how much a room type holds, ``AtLocation`` mass) so that
 adjacent rooms agree with the room-to-room prior (``ConnectedTo`` facts), joins rooms by doors along a
 spanning tree of that prior (plus extra doors), puts viewpoints on a 1.5-2.5 m lattice inside each room
-and one in each doorway, and places objects (with colours and on/near relations) by P(object | room).
+and one in each doorway, and draws objects (with colours and on/near relations) by P(object | room), which
+:func:`~kgnav.envs.house_layout.layout_room` stands in the room with their sizes, realising the relations.
 The same seed always gives the same house.
 
 Examples:
@@ -29,6 +30,7 @@ from kgnav.knowledge import KnowledgeGraph, default_knowledge
 from kgnav.knowledge.placement import Placement
 from kgnav.knowledge.priors import object_room_prior
 
+from .house_layout import DEFAULT_SIZE, layout_room, read_object_sizes
 from .scene import Room, Scene, SceneObject
 
 F = NDArray[np.float64]
@@ -88,6 +90,8 @@ class HousePriors:
         rooms: Room types (the graph's ``IsA room`` entities by default).
         placement: Room weights found for a vocabulary beyond ``kg``
             (:func:`kgnav.knowledge.placement.place_labels`); its labels and weights replace ``objects``.
+        sizes: ``class → (width, depth, height)`` (the shipped ``knowledge/object_sizes.csv`` by default); a
+            class without one gets :data:`~kgnav.envs.house_layout.DEFAULT_SIZE` and is listed in ``unsized``.
     """
 
     def __init__(
@@ -96,6 +100,7 @@ class HousePriors:
         objects: Sequence[str] | None = None,
         rooms: Sequence[str] | None = None,
         placement: Placement | None = None,
+        sizes: Mapping[str, tuple[float, float, float]] | None = None,
     ) -> None:
         kg = kg if kg is not None else default_knowledge()
         if placement is not None:
@@ -112,6 +117,9 @@ class HousePriors:
         self.adjacency: F = room_adjacency(kg, self.rooms)
         self.colours = {o: _tails(kg, o, "HasColor") for o in self.objects}
         self.relations = {o: [(r, t) for r in SPATIAL_RELATIONS for t, _ in _tails(kg, o, r)] for o in self.objects}
+        table = read_object_sizes() if sizes is None else sizes
+        self.sizes = {o: table.get(o, DEFAULT_SIZE) for o in self.objects}
+        self.unsized = sorted(o for o in self.objects if o not in table)
 
 
 def _tails(kg: KnowledgeGraph, term: str, relation: str) -> list[tuple[str, float]]:
@@ -159,10 +167,10 @@ class HouseGenerator:
             attrs={"room": np.array(node_rooms), "door": door_nodes},
             name=scan or f"house{seed}",
         )
-        objects, visible = self._objects(rng, boxes, kinds, pos, room_of, door_nodes, doors)
+        objects, visible, dropped = self._objects(rng, boxes, kinds, pos, room_of, door_nodes, doors)
         rooms = tuple(Room(k, b) for k, b in zip(kinds, boxes, strict=True))
         door_list = tuple((x, y, a, b) for (a, b), (x, y) in doors.items())
-        return Scene(graph.name, graph, objects, visible, node_rooms, rooms, door_list)
+        return Scene(graph.name, graph, objects, visible, node_rooms, rooms, door_list, dropped)
 
     def _room_types(
         self, rng: np.random.Generator, boxes: list[Box], walls: Mapping[tuple[int, int], Wall]
@@ -233,16 +241,10 @@ class HouseGenerator:
         room_of: NDArray[np.int64],
         door_nodes: NDArray[np.bool_],
         doors: Doors,
-    ) -> tuple[tuple[SceneObject, ...], tuple[NDArray[np.int64], ...]]:
+    ) -> tuple[tuple[SceneObject, ...], tuple[NDArray[np.int64], ...], int]:
         p, cfg = self.priors, self.config
         index = {r: i for i, r in enumerate(p.rooms)}
-        objects: list[SceneObject] = []
-        seen: list[list[int]] = [[] for _ in range(len(pos))]
-        door_rooms: dict[int, set[int]] = {i: set() for i in np.flatnonzero(door_nodes).tolist()}
-        for (a, b), _ in doors.items():
-            for i in door_rooms:
-                if room_of[i] in (a, b):
-                    door_rooms[i].update((a, b))
+        drawn: list[tuple[int, list[str], F, list[str | None]]] = []
         for r, (kind, box) in enumerate(zip(kinds, boxes, strict=True)):
             weights = p.counts[:, index[kind]] if kind in index else np.zeros(len(p.objects))
             if weights.sum() == 0:
@@ -250,24 +252,47 @@ class HouseGenerator:
             lo, hi = cfg.objects_per_room
             k = min(int(rng.integers(lo, hi + 1)), int((weights > 0).sum()))
             names = [p.objects[i] for i in rng.choice(len(p.objects), size=k, replace=False, p=weights / weights.sum())]
+            anchors, colours = np.zeros((k, 2)), []
+            for j, name in enumerate(names):
+                anchors[j] = rng.uniform(box[0] + 0.3, box[2] - 0.3), rng.uniform(box[1] + 0.3, box[3] - 0.3)
+                options = p.colours.get(name, [])
+                colours.append(
+                    options[int(rng.choice(len(options), p=_norm([w for _, w in options])))][0] if options else None
+                )
+            drawn.append((r, names, anchors, colours))
+        door_rooms: dict[int, set[int]] = {i: set() for i in np.flatnonzero(door_nodes).tolist()}
+        for (a, b), _ in doors.items():
+            for i in door_rooms:
+                if room_of[i] in (a, b):
+                    door_rooms[i].update((a, b))
+        objects: list[SceneObject] = []
+        seen: list[list[int]] = [[] for _ in range(len(pos))]
+        dropped = 0
+        for r, names, anchors, colours in drawn:
+            box, kind = boxes[r], kinds[r]
+            related = _relate(names, p.relations)
+            room_doors = np.array([xy for (a, b), xy in doors.items() if r in (a, b)], np.float64).reshape(-1, 2)
+            sizes = [p.sizes[name] for name in names]
+            boxes_ = layout_room(rng, box, names, sizes, related, anchors, room_doors)
             mine = np.flatnonzero((room_of == r) & ~door_nodes)
             viewers = np.array(sorted(set(mine.tolist()) | {i for i, rs in door_rooms.items() if r in rs}))
-            placed: list[SceneObject] = []
-            for name in names:
-                xy = np.array([rng.uniform(box[0] + 0.3, box[2] - 0.3), rng.uniform(box[1] + 0.3, box[3] - 0.3)])
+            ids: dict[int, str] = {}
+            for j, placed in enumerate(boxes_):
+                if placed is not None:
+                    ids[j] = str(len(objects) + len(ids))
+            dropped += len(names) - len(ids)
+            for j, placed in enumerate(boxes_):
+                if placed is None:
+                    continue
+                xy = np.array([placed.x, placed.y])
                 near = mine[int(np.argmin(np.linalg.norm(pos[mine, :2] - xy, axis=1)))]
-                colours = p.colours.get(name, [])
-                colour = (
-                    colours[int(rng.choice(len(colours), p=_norm([w for _, w in colours])))][0] if colours else None
-                )
-                obj = SceneObject(str(len(objects) + len(placed)), name, int(near), kind, colour,
-                                  (float(xy[0]), float(xy[1]), 0.5))  # fmt: skip
-                placed.append(obj)
+                rel = tuple((name, ids[t]) for name, t in related[j] if t in ids)
+                centre, size = (placed.x, placed.y, placed.z), (placed.w, placed.d, placed.h)
+                objects.append(SceneObject(ids[j], names[j], int(near), kind, colours[j], centre, rel, size))
                 close = viewers[np.linalg.norm(pos[viewers, :2] - xy, axis=1) <= cfg.visibility]
                 for v in {int(near), *close.tolist()}:
-                    seen[v].append(len(objects) + len(placed) - 1)
-            objects.extend(_relate(placed, p.relations))
-        return tuple(objects), tuple(np.array(sorted(v), dtype=np.int64) for v in seen)
+                    seen[v].append(len(objects) - 1)
+        return tuple(objects), tuple(np.array(sorted(v), dtype=np.int64) for v in seen), dropped
 
 
 Box = tuple[float, float, float, float]
@@ -281,16 +306,13 @@ def _norm(w: Sequence[float]) -> F:
     return out
 
 
-def _relate(placed: list[SceneObject], relations: Mapping[str, list[tuple[str, str]]]) -> list[SceneObject]:
-    """Record the knowledge graph's spatial relations between objects placed in the same room."""
-    by_name: dict[str, str] = {}
-    for o in placed:
-        by_name.setdefault(o.name, o.obj_id)
-    out = []
-    for o in placed:
-        rel = tuple((r, by_name[t]) for r, t in relations.get(o.name, []) if t in by_name and by_name[t] != o.obj_id)
-        out.append(SceneObject(o.obj_id, o.name, o.node, o.room, o.colour, o.position, rel) if rel else o)
-    return out
+def _relate(names: Sequence[str], relations: Mapping[str, list[tuple[str, str]]]) -> list[list[tuple[str, int]]]:
+    """The knowledge graph's spatial relations between one room's objects: per object ``(relation, other index)``."""
+    first: dict[str, int] = {}
+    for k, name in enumerate(names):
+        first.setdefault(name, k)
+    return [[(r, first[t]) for r, t in relations.get(name, []) if t in first and first[t] != k]
+            for k, name in enumerate(names)]  # fmt: skip
 
 
 def _floor_plan(rng: np.random.Generator, cfg: HouseConfig) -> list[Box]:

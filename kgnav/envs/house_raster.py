@@ -2,11 +2,12 @@
 
 :func:`house_raster` draws a :class:`~kgnav.envs.scene.Scene` of the house generator at 0.05 m: every
 room's outline is a wall (``WALL_HEIGHT`` high, ``WALL_THICKNESS`` thick) with a ``DOOR_WIDTH`` gap
-at each door; outside the rooms is void (not free); every object is an axis-aligned box of its class's
-size from the shipped ``knowledge/object_sizes.csv`` (a class missing from it gets
-:data:`DEFAULT_SIZE`, counted in ``HouseRaster.unsized``). Free space is floor farther than the robot's
-radius (0.18 m) from any obstacle or void. The generator still places objects as points, so a box may
-stand in a doorway or cross a wall (wall cells stay walls); realising sizes in placement is to come.
+at each door; outside the rooms is void (not free); every object is an axis-aligned box: the
+box as the house generator stood it (:mod:`kgnav.envs.house_layout`: its footprint, its top at its
+centre's height plus half its own; an object on another one is a column to its top, the 2.5-D reading);
+an object without a size (a scene from elsewhere) gets its class's size from the shipped
+``knowledge/object_sizes.csv`` (or :data:`DEFAULT_SIZE`, counted in ``HouseRaster.unsized``) standing on
+the floor. Free space is floor farther than the robot's radius (0.18 m) from any obstacle or void.
 Label ids: 0 floor, 1 wall, 2 + k the k-th class of ``HouseRaster.classes``; a cell shows the tallest
 thing on it.
 
@@ -16,12 +17,9 @@ grid, diagonal steps √2 cells; ``inf`` where unreachable), what ObjectNav's SP
 
 from __future__ import annotations
 
-import csv
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from functools import lru_cache
-from pathlib import Path
 
 import numpy as np
 import scipy.ndimage as ndi
@@ -29,10 +27,8 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 from scipy.sparse.csgraph import dijkstra
 
-from kgnav.errors import DataFormatError, DataNotFound
-from kgnav.paths import knowledge_root
-
 from .camera import Raster
+from .house_layout import DEFAULT_SIZE, read_object_sizes
 from .scene import Scene
 
 __all__ = ["DEFAULT_SIZE", "DOOR_WIDTH", "ROBOT_RADIUS", "HouseRaster", "geodesic", "house_raster",
@@ -48,35 +44,7 @@ ROBOT_RADIUS = 0.18
 """The robot's radius for free space (m; Habitat's ObjectNav agent, which HSPNav's setup follows)."""
 SUCCESS_DISTANCE = 1.0
 """HSPNav Sec. III-A: success is stopping within 1.0 m of the goal (the success region of :func:`geodesic`)."""
-DEFAULT_SIZE = (0.4, 0.4, 0.5)
-"""Width, depth, height (m) of an object whose class has no size."""
 FLOOR, WALL = 0, 1
-
-
-@lru_cache(maxsize=4)
-def read_object_sizes(path: str | None = None) -> dict[str, tuple[float, float, float]]:
-    """``class → (width, depth, height)`` from ``object_sizes.csv`` (the shipped one by default).
-
-    Raises:
-        DataNotFound: No such file.
-        DataFormatError: A row without three positive sizes (naming file and line).
-    """
-    file = Path(path) if path else knowledge_root() / "object_sizes.csv"
-    if not file.is_file():
-        raise DataNotFound(file, what="object size table", fix="reinstall kgnav or point at object_sizes.csv")
-    out: dict[str, tuple[float, float, float]] = {}
-    with file.open(encoding="utf-8", newline="") as fh:
-        for number, row in enumerate(csv.DictReader(fh), 2):
-            try:
-                size = (float(row["width"]), float(row["depth"]), float(row["height"]))
-            except (KeyError, TypeError, ValueError):
-                raise DataFormatError(f"row {row}", source=str(file), line=number,
-                                      fix="columns class,width,depth,height in metres") from None  # fmt: skip
-            if min(size) <= 0 or not all(math.isfinite(v) for v in size):
-                raise DataFormatError(f"size {size} of {row['class']!r}", source=str(file), line=number,
-                                      fix="positive sizes in metres")  # fmt: skip
-            out[row["class"].strip()] = size
-    return out
 
 
 @dataclass
@@ -152,9 +120,13 @@ def house_raster(scene: Scene, resolution: float = 0.05, sizes: Mapping[str, tup
     for obj in scene.objects:
         if obj.position is None or obj.name not in index:
             continue
-        if obj.name not in sizes:
-            unsized.add(obj.name)
-        bw, bd, bh = sizes.get(obj.name, DEFAULT_SIZE)
+        if obj.size is not None:  # the generator's box: centre and size
+            bw, bd, h = obj.size
+            bh = obj.position[2] + h / 2
+        else:
+            if obj.name not in sizes:
+                unsized.add(obj.name)
+            bw, bd, bh = sizes.get(obj.name, DEFAULT_SIZE)
         x, y = obj.position[0], obj.position[1]
         rows, cols = span(y - bd / 2, y + bd / 2, lo[1], shape[0]), span(x - bw / 2, x + bw / 2, lo[0], shape[1])
         region = height[rows, cols]

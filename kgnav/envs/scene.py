@@ -32,6 +32,7 @@ class SceneObject:
         colour: Its colour, when known.
         position: ``(x, y, z)`` in metres, when known.
         relations: ``(relation, other obj_id)`` pairs, e.g. ``("on", "12")``.
+        size: ``(width along x, depth along y, height)`` in metres, when known (``position`` is the centre).
     """
 
     obj_id: str
@@ -41,6 +42,7 @@ class SceneObject:
     colour: str | None = None
     position: tuple[float, float, float] | None = None
     relations: tuple[tuple[str, str], ...] = ()
+    size: tuple[float, float, float] | None = None
 
 
 @dataclass(frozen=True)
@@ -63,6 +65,7 @@ class Scene:
         node_rooms: Room type of each node, when known.
         rooms: Floor-plan rooms (procedural houses).
         doors: Door positions ``(x, y)`` with the two room indices they join.
+        dropped: Objects the house generator drew but found no place for.
     """
 
     scan: str
@@ -72,6 +75,7 @@ class Scene:
     node_rooms: tuple[str, ...] | None = None
     rooms: tuple[Room, ...] = ()
     doors: tuple[tuple[float, float, int, int], ...] = field(default=())
+    dropped: int = 0
 
     def __post_init__(self) -> None:
         if not self.visible:

@@ -126,3 +126,56 @@ def test_bad_config() -> None:
         HouseConfig(spacing=(2.5, 1.5))
     with pytest.raises(ConfigError, match="rooms"):
         HouseConfig(rooms=(2, 3))
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**31))
+def test_objects_have_boxes_that_meet_no_wall_door_or_other_object(generator: HouseGenerator, seed: int) -> None:
+    from kgnav.envs.house_layout import DOOR_CLEARANCE, GAP, WALL_CLEARANCE
+
+    house = generator.generate(seed)
+    by_id = {o.obj_id: o for o in house.objects}
+    floor = []
+    for obj in house.objects:
+        assert obj.size is not None and obj.position is not None
+        w, d, h = obj.size
+        x, y, z = obj.position
+        box = (x - w / 2, y - d / 2, x + w / 2, y + d / 2)
+        if abs(z - h / 2) < 1e-9:  # stands on the floor: inside one room, clear of its doors
+            room = next(r for r in house.rooms if r.box[0] <= x <= r.box[2] and r.box[1] <= y <= r.box[3])
+            assert box[0] >= room.box[0] + WALL_CLEARANCE - 1e-9 and box[2] <= room.box[2] - WALL_CLEARANCE + 1e-9
+            assert box[1] >= room.box[1] + WALL_CLEARANCE - 1e-9 and box[3] <= room.box[3] - WALL_CLEARANCE + 1e-9
+            for dx, dy, _, _ in house.doors:
+                gap = np.hypot(max(0.0, box[0] - dx, dx - box[2]), max(0.0, box[1] - dy, dy - box[3]))
+                assert gap >= DOOR_CLEARANCE - 1e-9
+            floor.append(box)
+        else:  # stands on (or in) the object it relates to, inside that one's footprint
+            support = [by_id[t] for r, t in obj.relations if r in ("on", "in")]
+            assert any(
+                abs(s.position[0] - x) <= (s.size[0] - w) / 2 + 1e-9
+                and abs(s.position[1] - y) <= (s.size[1] - d) / 2 + 1e-9
+                for s in support  # type: ignore[index]
+            )
+    b = np.array(floor)
+    for k in range(len(b)):  # no two floor footprints come within GAP
+        o = b[k + 1 :]
+        close = (b[k, 0] < o[:, 2] + GAP - 1e-9) & (o[:, 0] < b[k, 2] + GAP - 1e-9)
+        close &= (b[k, 1] < o[:, 3] + GAP - 1e-9) & (o[:, 1] < b[k, 3] + GAP - 1e-9)
+        assert not close.any()
+
+
+def test_most_knowledge_relations_are_realised_within_a_metre(generator: HouseGenerator) -> None:
+    from kgnav.envs.house_layout import Placed, relation_distances
+
+    gaps, drawn, dropped = [], 0, 0
+    for seed in range(40):
+        house = generator.generate(seed)
+        boxes = {o.obj_id: Placed(*o.position, *o.size) for o in house.objects}  # type: ignore[misc]
+        gaps.append(relation_distances(boxes, [(r, o.obj_id, t) for o in house.objects for r, t in o.relations]))
+        drawn += len(house.objects) + house.dropped
+        dropped += house.dropped
+    d = np.vstack(gaps)
+    assert len(d) > 40 * 4  # several relations per house
+    assert (d[:, 0] <= 1.0).mean() >= 0.6  # footprint distance (the floor)
+    assert (d[:, 1] < 1.0).mean() >= 0.6  # centre distance (the object graph's d_max rule)
+    assert dropped / drawn < 0.02
