@@ -92,33 +92,35 @@ def fuse_sets(
     the j-th label (in order) that set 2 names and set 1 lacks gets α (1 − α)^j × set 1's left-over mass
     (Alg. 1 lines 10-13 unrolled), and the same the other way.
     """
+    l1, l2 = np.ascontiguousarray(l1.T), np.ascontiguousarray(l2.T)  # (k, N): numpy reduces leading axes fast
     ok1, ok2 = l1 >= 0, l2 >= 0
-    c1 = np.where(ok1, c1, 0.0)
-    c2 = np.where(ok2, c2, 0.0)
-    rest1 = np.clip(1.0 - c1.sum(1), 0.0, None)
-    rest2 = np.clip(1.0 - c2.sum(1), 0.0, None)
-    same = (l1[:, :, None] == l2[:, None, :]) & ok1[:, :, None] & ok2[:, None, :]  # (N, k1, k2)
-    only2 = ok2 & ~same.any(axis=1)  # named by set 2 only: completed into set 1
-    only1 = ok1 & ~same.any(axis=2)
+    c1 = np.where(ok1, c1.T, 0.0)
+    c2 = np.where(ok2, c2.T, 0.0)
+    rest1 = np.clip(1.0 - c1.sum(0), 0.0, None)
+    rest2 = np.clip(1.0 - c2.sum(0), 0.0, None)
+    same = (l1[:, None] == l2[None, :]) & ok1[:, None] & ok2[None, :]  # (k1, k2, N)
+    only2 = ok2 & ~same.any(axis=0)
+    only1 = ok1 & ~same.any(axis=1)
     decay = 1.0 - alpha
-    fill1 = alpha * rest1[:, None] * decay ** (np.cumsum(only2, axis=1) - 1)  # set 1's values for them
-    fill2 = alpha * rest2[:, None] * decay ** (np.cumsum(only1, axis=1) - 1)
-    b_of_1 = np.where(only1, fill2, (same * c2[:, None, :]).sum(2))  # set 2's confidence of set 1's labels
-    p = np.concatenate([c1 * b_of_1, np.where(only2, fill1 * c2, 0.0)], axis=1)  # (N, k1 + k2)
-    cand = np.concatenate([l1, l2], axis=1).astype(np.int64)
-    valid = np.concatenate([ok1, only2], axis=1)
+    fill1 = alpha * rest1 * decay ** (np.cumsum(only2, axis=0) - 1)
+    fill2 = alpha * rest2 * decay ** (np.cumsum(only1, axis=0) - 1)
+    b_of_1 = np.where(only1, fill2, (same * c2[None, :]).sum(1))
+    p = np.concatenate([c1 * b_of_1, np.where(only2, fill1 * c2, 0.0)], axis=0)  # (k1 + k2, N)
+    cand = np.concatenate([l1, l2], axis=0).astype(np.int64)
+    valid = np.concatenate([ok1, only2], axis=0)
     if renormalise:
-        left1 = rest1 * decay ** only2.sum(1)  # what is left after the completion
-        left2 = rest2 * decay ** only1.sum(1)
-        unnamed = classes - valid.sum(1)
-        total = (p * valid).sum(1) + np.where(unnamed > 0, left1 * left2 / np.maximum(unnamed, 1), 0.0)
+        left1 = rest1 * decay ** only2.sum(0)
+        left2 = rest2 * decay ** only1.sum(0)
+        unnamed = classes - valid.sum(0)
+        total = (p * valid).sum(0) + np.where(unnamed > 0, left1 * left2 / np.maximum(unnamed, 1), 0.0)
         dead = total <= 0
-        if dead.any():  # two certain, contradictory observations: their mean
-            mean = np.concatenate([c1 + (same * c2[:, None, :]).sum(2), np.where(only2, c2, 0.0)], axis=1)
-            p[dead] = 0.5 * mean[dead]
+        if dead.any():
+            mean = np.concatenate([c1 + (same * c2[None, :]).sum(1), np.where(only2, c2, 0.0)], axis=0)
+            p[:, dead] = 0.5 * mean[:, dead]
             total[dead] = 1.0
-        p = p / total[:, None]
-    p = np.where(valid, p, -1.0)
+        p = p / total
+    p = np.where(valid, p, -1.0).T
+    cand = cand.T
     order = _rank(p, cand, k)
     conf = np.take_along_axis(p, order, axis=1)
     labels = np.where(conf > 0, np.take_along_axis(cand, order, axis=1), -1).astype(np.int16)
@@ -154,6 +156,8 @@ class SemanticMap:
         self.conf: F32 = np.zeros((*shape, SEMANTIC_TOP_K), np.float32)
         self.observed = np.zeros(shape, bool)
         self._rays = self.camera.rays()
+        n = shape[0] * shape[1]
+        self._scratch = (np.zeros(n, np.float32), np.zeros(n, np.int64))
 
     def cells(self, depth: F32, pose: tuple[float, float, float]) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
         """Flat cell index of each pixel's point, and which pixels land in range and on the map."""
@@ -183,7 +187,8 @@ class SemanticMap:
         Raises:
             DataFormatError: NaN depth, a frame of another size, or confidences outside [0, 1] / summing above 1.
         """
-        if not ((conf >= 0) & (conf <= 1)).all() or (conf.sum(-1) > 1 + 1e-5).any():  # NaN fails the first test
+        total = conf[..., 0] + conf[..., 1] + conf[..., 2] if conf.shape[-1] == SEMANTIC_TOP_K else conf.sum(-1)
+        if not (conf.min() >= 0 and conf.max() <= 1 and total.max() <= 1 + 1e-5):  # NaN fails them too
             raise DataFormatError("confidences outside [0, 1] or summing above 1", source="frame",
                                   fix="each pixel's top-3 confidences lie in [0, 1] and sum to at most 1")  # fmt: skip
         if labels.size and int(labels.max()) >= self.classes:
@@ -194,11 +199,16 @@ class SemanticMap:
         if idx.size == 0:
             return 0
         cells = flat.ravel()[idx]
-        top1 = conf.reshape(-1, conf.shape[-1])[idx, 0].astype(np.float64)
-        order = np.argsort(cells + 0.5 * (1.0 - top1), kind="stable")  # per cell, the most confident pixel first
-        cells, idx = cells[order], idx[order]
-        first = np.ones(cells.size, bool)
-        first[1:] = cells[1:] != cells[:-1]
+        top1 = conf.reshape(-1, conf.shape[-1])[idx, 0].astype(np.float32)
+        # per cell, its most confident pixel (the earliest of equals): scatter-max, then a last-write-wins
+        # scatter in reverse pixel order, on map-sized scratch buffers (no sort over the frame's pixels)
+        best, win = self._scratch
+        best[cells] = -1.0
+        np.maximum.at(best, cells, top1)
+        top = top1 == best[cells]
+        cells, idx = cells[top], idx[top]
+        win[cells[::-1]] = idx[::-1]
+        first = win[cells] == idx
         cells, idx = cells[first], idx[first]
         new_l = labels.reshape(-1, labels.shape[-1])[idx].astype(np.int16)
         new_c = conf.reshape(-1, conf.shape[-1])[idx].astype(np.float32)

@@ -63,6 +63,29 @@ def test_a_wall_ahead_lands_at_its_distance() -> None:
     assert ahead > 0.9 and crop[40, 64, 64] == 1.0  # under the robot: unobserved
 
 
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_of_the_pixels_landing_in_one_cell_the_most_confident_one_counts(dtype: type) -> None:
+    cam = Camera()
+    rays = cam.rays()
+    depth = (3.0 / rays[..., 2]).astype(np.float32)  # a wall 3 m ahead: many pixels per cell
+    depth[depth > cam.range_max] = np.inf
+    rng = np.random.default_rng(1)
+    labels = np.stack([rng.integers(0, 40, depth.shape), np.full(depth.shape, -1), np.full(depth.shape, -1)], -1)
+    conf = np.zeros((*depth.shape, 3), dtype)
+    conf[..., 0] = rng.uniform(0.1, 0.9, depth.shape)
+    m = SemanticMap((200, 200), origin=(-5.0, -5.0), camera=cam)
+    m.integrate(depth, labels.astype(np.int16), conf, (0.0, 0.0, math.pi / 2))
+    flat, ok = m.cells(depth, (0.0, 0.0, math.pi / 2))
+    cells, top = flat[ok], conf[..., 0][ok]
+    for cell in np.unique(cells)[::7]:
+        here = cells == cell
+        best = int(np.argmax(top[here]))  # the first of equals
+        r, c = divmod(int(cell), 200)
+        assert m.labels[r, c, 0] == labels[..., 0][ok][here][best]
+        assert math.isclose(float(m.conf[r, c, 0]), float(top[here][best]), rel_tol=1e-6)
+    assert m.observed.sum() == np.unique(cells).size
+
+
 def test_bad_frames_and_cameras() -> None:
     m = SemanticMap((10, 10))
     cam = m.camera
