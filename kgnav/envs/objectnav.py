@@ -8,9 +8,13 @@ cell, facing a random way, from which the goal region is reachable and not yet r
 The ``teacher`` wrapper gives :func:`objectnav_teacher_action` (geodesic descent; it succeeds in 92 of
 the first 100 episodes of seed 0, stalling in a corner of the free space in the rest).
 
-Actions (``Discrete(4)``, Habitat's, for baselines): 0 stop, 1 forward 0.25 m, 2 turn left 30°, 3 turn
-right 30°. A forward move stops at the last free point of its segment (real collisions: the robot's
-0.18 m radius). Observation: ``depth (H, W, 1)`` metres (``inf`` beyond range), ``semantic (H, W)``
+Actions (``actions="discrete"``, ``Discrete(4)``, Habitat's, for baselines): 0 stop, 1 forward 0.25 m,
+2 turn left 30°, 3 turn right 30°. A forward move stops at the last free point of its segment (real
+collisions: the robot's 0.18 m radius). ``actions="subgoal"`` (HSPNav's, ``Discrete(M²)``): a cell
+``row · M + col`` of the M × M egocentric local map (:meth:`SemanticMap.crop`'s frame: row 0 ahead, the
+robot at the centre), which :meth:`ObjectNavEnv.subgoal` turns into a world sub-goal by HSPNav eqs. 5-6 —
+the robot turns to face it and moves ``r = 0.25 m`` towards it; the centre cell (the robot's own) is stop.
+Observation: ``depth (H, W, 1)`` metres (``inf`` beyond range), ``semantic (H, W)``
 label ids (0 floor, 1 wall, 2 + k a class of ``info["task"].vocabulary.labels``), a flat-shaded ``rgb``,
 ``semantic_top3`` / ``semantic_conf`` what a segmenter reports (:mod:`kgnav.envs.segmentation`;
 ``noise=None``: the true label at confidence 1, HSPNav's "+GT"), ``pose (x, y, θ)``, the ``goal``
@@ -40,7 +44,7 @@ from numpy.typing import NDArray
 
 from kgnav.contract import EpisodeRecord, TaskSpec, Vocabulary
 from kgnav.errors import ConfigError, NodeNotFound
-from kgnav.graph.semantic_map import Camera
+from kgnav.graph.semantic_map import LOCAL_MAP, Camera
 
 from .camera import Raycaster
 from .house import HouseGenerator
@@ -66,6 +70,8 @@ FORWARD = 0.25
 TURN = math.radians(30.0)
 """Turn (rad)."""
 STOP, MOVE, LEFT, RIGHT = 0, 1, 2, 3
+SUBGOAL_STEP = 0.25
+"""HSPNav eq. 6: "r = 0.25 m is the navigation step size" towards a sub-goal."""
 
 
 @dataclass
@@ -158,15 +164,23 @@ class ObjectNavEnv(gym.Env[dict[str, Any], np.int64]):
         max_steps: Step limit (500).
         camera: The camera (HSPNav's at 160 × 120).
         reward: Eq. 2's constants.
+        actions: ``"discrete"`` (stop, forward, left, right) or ``"subgoal"`` (a cell of the local map).
+        local_map: M, the local map's side in cells (HSPNav's 128) for ``"subgoal"``.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}  # noqa: RUF012
 
     def __init__(self, tasks: ObjectNavTasks, max_steps: int = OBJECTNAV_MAX_STEPS, camera: Camera | None = None,
                  reward: HSPNavRewardConfig | None = None, render_mode: str | None = None,
-                 noise: SegmentationNoise | None = None) -> None:  # fmt: skip
+                 noise: SegmentationNoise | None = None, actions: str = "discrete",
+                 local_map: int = LOCAL_MAP) -> None:  # fmt: skip
         if max_steps < 1:
             raise ConfigError("max_steps", max_steps, fix="allow at least one step")
+        if actions not in ("discrete", "subgoal"):
+            raise ConfigError("actions", actions, fix="'discrete' (stop, forward, left, right) or 'subgoal'")
+        if local_map < 3 or local_map % 2:
+            raise ConfigError("local_map", local_map, fix="an even side of at least 4 cells (HSPNav's 128)")
+        self.actions, self.local_map = actions, local_map
         self.tasks, self.max_steps, self.render_mode, self.noise = tasks, max_steps, render_mode, noise
         self.camera = camera or Camera()
         self.reward_cfg = reward or HSPNavRewardConfig()
@@ -175,7 +189,9 @@ class ObjectNavEnv(gym.Env[dict[str, Any], np.int64]):
         labels = 2 + len(tasks.classes)
         self.palette = _palette(labels)
         self.vocabulary = Vocabulary(("floor", "wall", *tasks.classes), ())
-        self.action_space = spaces.Discrete(4)
+        self.num_actions = 4 if actions == "discrete" else local_map * local_map
+        self.action_space = spaces.Discrete(self.num_actions)
+        self.stop_action = STOP if actions == "discrete" else (local_map // 2) * local_map + local_map // 2
         inf = np.float32(np.inf)
         self.observation_space = spaces.Dict({
             "depth": spaces.Box(0.0, inf, (h, w, 1), np.float32),
@@ -244,7 +260,8 @@ class ObjectNavEnv(gym.Env[dict[str, Any], np.int64]):
     def _spec(self) -> TaskSpec:
         ep = self.episode
         assert ep is not None
-        return TaskSpec(kind="objectnav", num_actions=4, stop_action=STOP, node_actions=0, object_stop=False,
+        return TaskSpec(kind="objectnav", num_actions=self.num_actions, stop_action=self.stop_action,
+                        node_actions=0, object_stop=False,
                         success="radius", max_steps=self.max_steps, vocabulary=self.vocabulary,
                         instruction=f"Find a {GOALS[ep.goal]}.", episode_id=f"{self.scene.scan}-{self.index}",
                         scene=self.scene.scan)  # fmt: skip
@@ -272,12 +289,23 @@ class ObjectNavEnv(gym.Env[dict[str, Any], np.int64]):
         if self.episode is None or self.done:
             raise ConfigError("step", "called before reset or after the episode ended", fix="call reset() first")
         a = int(action)
-        if a not in (STOP, MOVE, LEFT, RIGHT):
-            raise ConfigError("action", a, fix="0 stop, 1 forward, 2 left, 3 right")
+        if not 0 <= a < self.num_actions:
+            fix = (
+                "0 stop, 1 forward, 2 left, 3 right"
+                if self.actions == "discrete"
+                else (f"a local-map cell row * {self.local_map} + col in [0, {self.local_map**2})")
+            )
+            raise ConfigError("action", a, fix=fix)
         x, y, theta = self.pose
         moved = 0.0
         previous = self.distances[-1]
-        if a == MOVE:
+        stopped = a == self.stop_action
+        if self.actions == "subgoal" and not stopped:
+            gx, gy = self.subgoal(a)
+            theta = math.atan2(gy - y, gx - x)
+            moved = self.advance(x, y, theta, SUBGOAL_STEP)
+            x, y = x + math.cos(theta) * moved, y + math.sin(theta) * moved
+        elif a == MOVE:
             moved = self.advance(x, y, theta)
             x, y = x + math.cos(theta) * moved, y + math.sin(theta) * moved
         elif a in (LEFT, RIGHT):
@@ -289,26 +317,42 @@ class ObjectNavEnv(gym.Env[dict[str, Any], np.int64]):
         self.distances.append(distance)
         self.positions.append(self.pose)
         obs = self._observation()
-        stopped = a == STOP
         success = stopped and self._succeeds(obs)
         truncated = not stopped and self.steps >= self.max_steps
         self.done = stopped or truncated
-        reward = hspnav_reward(moved, previous, distance, stopped, self.reward_cfg, move=a == MOVE, succeeded=success)
+        move = a == MOVE if self.actions == "discrete" else not stopped
+        reward = hspnav_reward(moved, previous, distance, stopped, self.reward_cfg, move=move, succeeded=success)
         info: dict[str, Any] = {"distance": distance, "success": success, "moved": moved, "stopped": stopped}
         if self.done:
             info["episode"] = self._record(stopped, success)
         return obs, reward, stopped, truncated, info
 
-    def advance(self, x: float, y: float, theta: float) -> float:
-        """How far a forward move from ``(x, y)`` along ``theta`` gets: to the last free point of its segment."""
+    def advance(self, x: float, y: float, theta: float, length: float = FORWARD) -> float:
+        """How far a move of ``length`` from ``(x, y)`` along ``theta`` gets: to the last free point of its segment."""
         res = self.raster.raster.resolution if self.raster is not None else 0.05
-        steps = max(1, math.ceil(FORWARD / (res / 2)))
+        steps = max(1, math.ceil(length / (res / 2)))
         moved = 0.0
         for k in range(1, steps + 1):
-            if not self._free(x + math.cos(theta) * FORWARD * k / steps, y + math.sin(theta) * FORWARD * k / steps):
+            if not self._free(x + math.cos(theta) * length * k / steps, y + math.sin(theta) * length * k / steps):
                 break
-            moved = FORWARD * k / steps
+            moved = length * k / steps
         return moved
+
+    def subgoal(self, action: int, step: float = SUBGOAL_STEP) -> tuple[float, float]:
+        """HSPNav eqs. 5-6: the world sub-goal of local-map cell ``action`` (``row · M + col``).
+
+        β is the direction from the map's centre (the robot) to the cell's centre in the world, and the
+        sub-goal is ``step`` metres along it. Eq. 5 writes β = arctan(|Δy| / |Δx|), which folds every
+        direction into the first quadrant; we read it as ``atan2(Δy, Δx)`` (what eq. 6 needs to point back
+        or left). The local map is :meth:`~kgnav.graph.semantic_map.SemanticMap.crop`'s: row 0 ahead.
+        """
+        m = self.local_map
+        row, col = divmod(int(action), m)
+        ahead, right = m / 2 - row - 0.5, col + 0.5 - m / 2  # cells; the robot is at the centre
+        x, y, theta = self.pose
+        c, s = math.cos(theta), math.sin(theta)
+        beta = math.atan2(ahead * s - right * c, ahead * c + right * s)
+        return x + step * math.cos(beta), y + step * math.sin(beta)
 
     def _succeeds(self, obs: dict[str, Any]) -> bool:
         """Within 1.0 m of an instance (in the goal region) with one in view (:meth:`in_view`)."""

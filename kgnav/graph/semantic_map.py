@@ -27,7 +27,7 @@ from kgnav.errors import ConfigError, DataFormatError
 
 from .semantic_fusion import HSPNAV_ALPHA, HSPNAV_CLASSES, SEMANTIC_TOP_K
 
-__all__ = ["MAP_RESOLUTION", "Camera", "SemanticMap", "fuse_sets"]
+__all__ = ["LOCAL_MAP", "MAP_RESOLUTION", "Camera", "SemanticMap", "fuse_sets"]
 
 MAP_RESOLUTION = 0.05
 """Cell size (m) of kgnav's semantic maps (HSPNav's maps at 5 cm, as SSCNav's)."""

@@ -111,3 +111,40 @@ def test_options_pick_the_goal_and_the_pose_and_bad_ones_are_refused() -> None:
         env.reset(seed=0, options={"episode": 0, "goal": "piano"})
     with pytest.raises(ConfigError, match="free space"):
         env.reset(seed=0, options={"episode": 0, "pose": (-100.0, -100.0, 0.0)})
+
+
+def test_a_subgoal_is_a_local_map_cell_turned_into_a_world_step_by_eqs_5_and_6() -> None:
+    from gymnasium.utils.env_checker import check_env
+
+    from kgnav.graph.semantic_map import SemanticMap
+
+    env = make_objectnav(seed=1, episodes=6, per_house=3, max_steps=20, actions="subgoal", local_map=64)
+    env.reset(seed=0, options={"episode": 0})
+    assert env.action_space.n == 64 * 64 and env.stop_action == 32 * 64 + 32
+    x, y, theta = env.pose
+    m = SemanticMap((400, 400), origin=(x - 10.0, y - 10.0), classes=2)
+    for angle in (0.3, 2.0, -2.6, math.pi):  # ahead-left, behind-left, behind-right, straight back
+        px, py = x + 1.2 * math.cos(theta + angle), y + 1.2 * math.sin(theta + angle)
+        m.observed[:] = False
+        row, col = int((py - m.origin[1]) // 0.05), int((px - m.origin[0]) // 0.05)
+        m.observed[row, col] = True
+        m.labels[row, col, 0], m.conf[row, col, 0] = 1, 1.0
+        cell = np.argwhere(m.crop(env.pose, size=64)[1] == 1.0)[0]  # where the point shows in the local map
+        gx, gy = env.subgoal(int(cell[0]) * 64 + int(cell[1]))
+        assert math.isclose(math.hypot(gx - x, gy - y), 0.25)
+        beta = math.atan2(gy - y, gx - x)
+        assert abs((beta - math.atan2(py - y, px - x) + math.pi) % (2 * math.pi) - math.pi) < 0.06
+    _, reward, term, _, info = env.step(env.stop_action)  # the robot's own cell: stop
+    assert term and info["stopped"] and env.pose == (x, y, theta)
+    env.reset(seed=0, options={"episode": 0})
+    ahead = 10 * 64 + 32  # 21.5 cells ahead, half a cell to the right (M even: no centre column)
+    heading = theta - math.atan2(0.5, 21.5)
+    reach = env.advance(x, y, heading, 0.25)
+    _, reward, *_, info = env.step(ahead)
+    assert math.isclose(info["moved"], reach) and math.isclose(math.cos(env.pose[2] - heading), 1.0)
+    penalty = -0.25 if reach < 0.125 else 0.0
+    assert math.isclose(reward, -0.01 + (env.distances[-2] - env.distances[-1]) + penalty, abs_tol=1e-6)
+    with pytest.raises(ConfigError, match="local-map cell"):
+        env.step(64 * 64)
+    check_env(make_objectnav(seed=1, episodes=2, per_house=2, max_steps=5, actions="subgoal", local_map=16),
+              skip_render_check=True)  # fmt: skip
