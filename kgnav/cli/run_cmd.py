@@ -27,9 +27,10 @@ def _env_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--split", default="val_seen",
                    help="split: of the scans when --annotations is omitted; of asknav's houses (train, val_seen, "
                         "val_unseen) (default val_seen)")  # fmt: skip
-    p.add_argument("--actions", choices=("global", "local"), default="global",
-                   help="action layout of graph envs: any explored node (global) or a neighbour / stay / stop "
-                        "(local, the ASKNAV agent's) (default global)")  # fmt: skip
+    p.add_argument("--actions", choices=("global", "local", "subgoal"), default="global",
+                   help="action layout: of graph envs any explored node (global) or a neighbour / stay / stop "
+                        "(local, the ASKNAV agent's); of objectnav a cell of the local map (subgoal, HSPNav's) "
+                        "(default global; objectnav's is stop / forward / turns)")  # fmt: skip
     p.add_argument("--seed", type=int, default=0, help="seed of episodes, planners and houses (default 0)")
     p.add_argument("--world", help="grid world or region (env grid; default env1)")
     p.add_argument("--appearance-seed", type=int, help="appearance seed of the grid renders (env grid)")
@@ -102,6 +103,10 @@ def _env_kwargs(args: argparse.Namespace, episodes: int | None = None) -> dict[s
         kw.update(seed=args.seed, episodes=episodes or 100)
         if args.env == "asknav":
             kw["split"] = args.split
+    if args.actions == "subgoal" and args.env != "objectnav":
+        from kgnav.errors import ConfigError
+
+        raise ConfigError("--actions", "subgoal", fix="subgoal is objectnav's layout; graph envs take global or local")
     if args.actions != "global":
         kw["actions"] = args.actions
     if args.env != "grid" and (args.world is not None or args.appearance_seed is not None):
