@@ -48,6 +48,7 @@ __all__ = [
     "MetricSpec",
     "all_pairs_success_rate",
     "cls",
+    "confusion",
     "dtw",
     "episode_metrics",
     "grid_success",
@@ -61,6 +62,7 @@ __all__ = [
     "rgs",
     "room_success",
     "sdtw",
+    "segmentation_scores",
     "soft_spl",
     "spl",
     "spl_duet",
@@ -280,3 +282,43 @@ def episode_metrics(record: EpisodeRecord) -> dict[str, float]:
     if record.kind == "asknav" and record.final_room is not None:
         out["rsr"] = room_success(record.final_room, record.target_room)
     return out
+
+
+def confusion(pred: NDArray[np.integer], target: NDArray[np.integer], classes: int,
+              mask: NDArray[np.bool_] | None = None) -> NDArray[np.int64]:  # fmt: skip
+    """``(classes, classes)`` counts of (true, predicted) label pairs over the cells ``mask`` keeps.
+
+    Cells whose target lies outside ``0 .. classes − 1`` (an ignore value) are left out.
+    """
+    t, p = np.asarray(target).ravel(), np.asarray(pred).ravel()
+    keep = t < classes
+    if mask is not None:
+        keep &= np.asarray(mask).ravel()
+    out: NDArray[np.int64] = np.bincount(
+        t[keep].astype(np.int64) * classes + np.clip(p[keep], 0, classes - 1).astype(np.int64),
+        minlength=classes * classes,
+    ).reshape(classes, classes)
+    return out
+
+
+def segmentation_scores(counts: NDArray[np.int64]) -> dict[str, float | list[float]]:
+    """Pixel accuracy, mean IoU over the classes present (in truth or prediction) and per-class IoU.
+
+    IoU_c = TP_c / (TP_c + FP_c + FN_c) from a dataset-wide :func:`confusion` (the semantic-segmentation
+    convention, as SSCNav reports completion); a class neither true nor predicted anywhere is ``nan``
+    and left out of the mean.
+
+    Examples:
+        >>> import numpy as np
+        >>> s = segmentation_scores(confusion(np.array([0, 0, 1, 1]), np.array([0, 1, 1, 1]), 3))
+        >>> s["accuracy"], round(s["miou"], 3)
+        (0.75, 0.583)
+    """
+    tp = np.diag(counts).astype(np.float64)
+    union = counts.sum(0) + counts.sum(1) - tp
+    with np.errstate(invalid="ignore", divide="ignore"):
+        iou = np.where(union > 0, tp / union, np.nan)
+    total = counts.sum()
+    return {"accuracy": float(tp.sum() / total) if total else float("nan"),
+            "miou": float(np.nanmean(iou)) if np.isfinite(iou).any() else float("nan"),
+            "iou": [float(v) for v in iou]}  # fmt: skip

@@ -58,6 +58,7 @@ class HouseRaster:
         classes: Object classes of label ids 2, 3, ...
         unsized: Classes drawn with :data:`DEFAULT_SIZE`.
         boxes: Per object (x0, y0, x1, y1, height) in metres.
+        void: Cells outside every room, wall and door (nothing there to see or complete).
     """
 
     raster: Raster
@@ -66,6 +67,7 @@ class HouseRaster:
     classes: list[str]
     unsized: list[str] = field(default_factory=list)
     boxes: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 5)))
+    void: NDArray[np.bool_] = field(default_factory=lambda: np.zeros((0, 0), bool))
 
     def cell(self, x: float, y: float) -> tuple[int, int]:
         """The (row, col) of a world point."""
@@ -138,7 +140,7 @@ def house_raster(scene: Scene, resolution: float = 0.05, sizes: Mapping[str, tup
     clearance = ndi.distance_transform_edt(~blocked) * resolution
     free = clearance > ROBOT_RADIUS
     raster = Raster(height, label, resolution, (float(lo[0]), float(lo[1])), floor_label=FLOOR)
-    return HouseRaster(raster, free, doors, names, sorted(unsized), np.array(drawn).reshape(-1, 5))
+    return HouseRaster(raster, free, doors, names, sorted(unsized), np.array(drawn).reshape(-1, 5), void)
 
 
 def geodesic(

@@ -27,7 +27,7 @@ from kgnav.errors import ConfigError, DataFormatError
 
 from .semantic_fusion import HSPNAV_ALPHA, HSPNAV_CLASSES, SEMANTIC_TOP_K
 
-__all__ = ["LOCAL_MAP", "MAP_RESOLUTION", "Camera", "SemanticMap", "fuse_sets"]
+__all__ = ["LOCAL_MAP", "MAP_RESOLUTION", "Camera", "SemanticMap", "egocentric_cells", "fuse_sets"]
 
 MAP_RESOLUTION = 0.05
 """Cell size (m) of kgnav's semantic maps (HSPNav's maps at 5 cm, as SSCNav's)."""
@@ -134,6 +134,26 @@ def _rank(p: NDArray[np.floating[Any]], labels: NDArray[np.int64], k: int) -> ND
     return out
 
 
+def egocentric_cells(
+    pose: tuple[float, float, float], size: int, origin: tuple[float, float], resolution: float,
+    shape: tuple[int, int],
+) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.bool_]]:  # fmt: skip
+    """The map cell under each cell of a ``size × size`` egocentric crop: rows, cols (0 outside) and inside.
+
+    Row 0 is ahead of the robot, the centre column its position, one crop cell per map cell (nearest).
+    """
+    x0, y0, theta = pose
+    half = size / 2
+    ahead = (half - np.arange(size) - 0.5) * resolution  # rows: ahead positive at the top
+    side = (np.arange(size) + 0.5 - half) * resolution  # cols: to the right positive
+    f, r = np.meshgrid(ahead, side, indexing="ij")
+    c, s = math.cos(theta), math.sin(theta)
+    col = np.floor((x0 + f * c + r * s - origin[0]) / resolution).astype(np.int64)
+    row = np.floor((y0 + f * s - r * c - origin[1]) / resolution).astype(np.int64)
+    inside = (row >= 0) & (row < shape[0]) & (col >= 0) & (col < shape[1])
+    return np.where(inside, row, 0), np.where(inside, col, 0), inside
+
+
 class SemanticMap:
     """A global top-down map of top-3 (label, confidence) per cell; see the module docstring.
 
@@ -228,19 +248,8 @@ class SemanticMap:
 
         Row 0 is ahead of the robot, the centre column its position; nearest-cell sampling.
         """
-        x0, y0, theta = pose
-        half = size / 2
-        ahead = (half - np.arange(size) - 0.5) * self.resolution  # rows: ahead positive at the top
-        side = (np.arange(size) + 0.5 - half) * self.resolution  # cols: to the right positive
-        f, r = np.meshgrid(ahead, side, indexing="ij")
-        c, s = math.cos(theta), math.sin(theta)
-        wx = x0 + f * c + r * s
-        wy = y0 + f * s - r * c
-        col = np.floor((wx - self.origin[0]) / self.resolution).astype(np.int64)
-        row = np.floor((wy - self.origin[1]) / self.resolution).astype(np.int64)
-        inside = (row >= 0) & (row < self.shape[0]) & (col >= 0) & (col < self.shape[1])
+        rr, cc, inside = egocentric_cells(pose, size, self.origin, self.resolution, self.shape)
         out = np.zeros((self.classes + 1, size, size), np.float32)
-        rr, cc = np.where(inside, row, 0), np.where(inside, col, 0)
         seen = inside & self.observed[rr, cc]
         labels, conf = self.labels[rr, cc], self.conf[rr, cc]
         for slot in range(SEMANTIC_TOP_K):

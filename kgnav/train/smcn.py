@@ -1,0 +1,212 @@
+"""Training HSPNav's semantic map completion network (Sec. III-B) on the shared loop, and its table.
+
+Data (:mod:`kgnav.envs.completion`): ``train_houses`` objectnav houses of seed ``data_seed`` give
+houses × walks × (steps − 4) samples (500 × 5 × 20 = 50,000 by default); the test houses are those of
+another seed (``test_seed``), never seen in training and never used to choose anything. The loss is
+SSCNav's: cross-entropy over every cell whose truth is known (``IGNORE`` outside the house), Adam with
+SSCNav's polynomial decay ``lr · (1 − i / I)^0.9``. Batches are drawn without replacement from a seeded
+permutation of the samples, epoch after epoch.
+
+:func:`completion_table` scores a trained network against the two baselines on the test houses:
+accuracy and mean IoU (over the K categories, dataset-wide confusion) on the cells the input did not
+observe, and on all cells of the crop.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from kgnav.envs.completion import IGNORE, CompletionCategories, completion_samples, fill_unknown
+from kgnav.envs.objectnav import ObjectNavTasks
+from kgnav.errors import ConfigError
+from kgnav.metrics import confusion, segmentation_scores
+from kgnav.nn.checkpoint import read_checkpoint
+from kgnav.nn.smcn import SMCN, SMCNConfig, one_hot_map
+
+from .loop import LoopSpec, Update, train_loop
+
+__all__ = ["SMCNLearner", "SMCNRun", "completion_table", "load_smcn", "train_smcn"]
+
+POLY_POWER = 0.9
+"""SSCNav ``train_cmplt.py``: the learning rate decays as (1 − i / I)^0.9."""
+
+
+@dataclass(frozen=True)
+class SMCNRun:
+    """A completion training run.
+
+    Attributes:
+        model: The network (``classes`` is set from the categories).
+        train_houses: Training houses (objectnav houses 0 .. n − 1 of ``data_seed``).
+        walks: Random walks per house; ``steps`` frames each (a sample per frame from the 5th on).
+        batch: Samples per update.
+        lr: Adam's initial learning rate.
+        data_seed: Seed of the training houses and walks.
+        test_seed: Seed of the test houses (held out).
+        category_houses: Training houses whose object counts pick the categories.
+    """
+
+    model: SMCNConfig = field(default_factory=SMCNConfig)
+    train_houses: int = 500
+    walks: int = 5
+    steps: int = 24
+    batch: int = 32
+    lr: float = 1e-3
+    data_seed: int = 0
+    test_seed: int = 1
+    category_houses: int = 100
+
+
+class SMCNLearner:
+    """The completion network on the shared loop (one supervised batch per update)."""
+
+    columns = ("lr", "unobserved_acc")
+
+    def __init__(self, run: SMCNRun, inputs: np.ndarray, targets: np.ndarray, categories: CompletionCategories,
+                 device: str, budget: int, seed: int) -> None:  # fmt: skip
+        self.run, self.inputs, self.targets, self.categories = run, inputs, targets, categories
+        self.device, self.budget = device, budget
+        self.net = SMCN(run.model)
+        if device == "cpu":
+            self.net = self.net.to(memory_format=torch.channels_last)  # type: ignore[call-overload]  # mkldnn's layout
+        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=run.lr)
+        self.rng = np.random.default_rng([seed, 0x534D434E])
+        self.order = self.rng.permutation(len(inputs))
+        self.cursor = 0
+
+    @property
+    def model(self) -> nn.Module:
+        """The network."""
+        return self.net
+
+    def phase(self, iteration: int, budget: int) -> str:
+        """One phase: supervised completion."""
+        return "completion"
+
+    def update(self, iteration: int, phase: str) -> Update:
+        """One batch's cross-entropy, at the decayed learning rate."""
+        lr = self.run.lr * (1.0 - iteration / max(1, self.budget)) ** POLY_POWER
+        for group in self.optimizer.param_groups:
+            group["lr"] = lr
+        if self.cursor + self.run.batch > len(self.order):
+            self.order, self.cursor = self.rng.permutation(len(self.inputs)), 0
+        idx = np.sort(self.order[self.cursor : self.cursor + self.run.batch])
+        self.cursor += self.run.batch
+        x = torch.from_numpy(self.inputs[idx]).to(self.device)
+        y = torch.from_numpy(self.targets[idx]).to(self.device).long()
+        one_hot = one_hot_map(x, self.categories.unknown)
+        if self.device == "cpu":
+            one_hot = one_hot.contiguous(memory_format=torch.channels_last)
+        logits = self.net(one_hot)
+        loss = F.cross_entropy(logits, y, ignore_index=IGNORE)
+        with torch.no_grad():
+            missing = (x == self.categories.unknown) & (y != IGNORE)
+            acc = (logits.argmax(1)[missing] == y[missing]).float().mean() if missing.any() else torch.tensor(0.0)
+        return Update(loss, {"lr": lr, "unobserved_acc": float(acc)}, episodes=self.run.batch)
+
+    def config(self) -> dict[str, Any]:
+        """The network, the data and the categories."""
+        return {"model": asdict(self.run.model), "run": {k: v for k, v in asdict(self.run).items() if k != "model"},
+                "categories": list(self.categories.names)}  # fmt: skip
+
+    def state_dict(self) -> dict[str, Any]:
+        """The data order and cursor."""
+        return {"order": self.order, "cursor": self.cursor, "rng": self.rng.bit_generator.state}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`state_dict`."""
+        self.order, self.cursor = np.asarray(state["order"]), int(state["cursor"])
+        self.rng.bit_generator.state = state["rng"]
+
+
+def _categories(run: SMCNRun) -> CompletionCategories:
+    tasks = ObjectNavTasks(seed=run.data_seed)
+    return CompletionCategories.from_houses(tasks, range(min(run.category_houses, run.train_houses)),
+                                            k=run.model.classes)  # fmt: skip
+
+
+def train_smcn(run: SMCNRun, out: str | Path, iterations: int = 1500, seed: int = 0, device: str = "cpu",
+               minutes: float | None = None, quiet: bool = False,
+               threads: int | None = None) -> dict[str, Any]:  # fmt: skip
+    """Generate the training samples, train for ``iterations`` updates into ``out``; returns the summary.
+
+    ``out`` gets the loop's files (``log.csv``, ``checkpoint.pt``, ``config.json``) and ``data.json``
+    (sample counts and how long generating them took).
+    """
+    import time
+
+    folder = Path(out)
+    folder.mkdir(parents=True, exist_ok=True)
+    categories = _categories(run)
+    t0 = time.perf_counter()
+    tasks = ObjectNavTasks(seed=run.data_seed)
+    inputs, targets = completion_samples(tasks, range(run.train_houses), categories, walks=run.walks,
+                                         steps=run.steps, seed=run.data_seed, quiet=quiet)  # fmt: skip
+    generated = time.perf_counter() - t0
+    (folder / "data.json").write_text(json.dumps({"samples": len(inputs), "houses": run.train_houses,
+                                                  "seconds": round(generated, 1),
+                                                  "observed_fraction": float((inputs != categories.unknown).mean())},
+                                                 indent=2))  # fmt: skip
+    torch.manual_seed(seed)
+    learner = SMCNLearner(run, inputs, targets, categories, device, iterations, seed)
+    spec = LoopSpec(iterations=iterations, minutes=minutes, seed=seed, device=device, lr=run.lr, clip=None,
+                    threads=threads, checkpoint_every=100)  # fmt: skip
+    summary = train_loop(learner, spec, folder, optimizer=learner.optimizer, quiet=quiet, desc="smcn")
+    summary["data_seconds"] = generated
+    return summary
+
+
+def load_smcn(out: str | Path, device: str = "cpu") -> tuple[SMCN, CompletionCategories, SMCNRun]:
+    """The trained network of a run folder, its categories and its run."""
+    saved = read_checkpoint(out, what="completion checkpoint", device=device)
+    learner = saved["run"]["learner"]
+    if "categories" not in learner:
+        raise ConfigError("checkpoint", str(out), fix="a run folder of `kgnav train smcn`")
+    run_fields = dict(learner["run"])
+    run = SMCNRun(model=SMCNConfig(**learner["model"]), **run_fields)
+    net = SMCN(run.model).to(device)
+    net.load_state_dict(saved["model"])
+    net.eval()
+    categories = _categories(run)
+    if list(categories.names) != learner["categories"]:
+        raise ConfigError("categories", "differ from the checkpoint's", fix="the same kgnav version as training")
+    return net, categories, run
+
+
+def completion_table(out: str | Path, test_houses: int = 40, device: str = "cpu", batch: int = 32,
+                     quiet: bool = True) -> dict[str, Any]:  # fmt: skip
+    """SMCN against the "floor" and "nearest" fills on held-out houses; written to ``out/table.json``."""
+    net, categories, run = load_smcn(out, device)
+    tasks = ObjectNavTasks(seed=run.test_seed)
+    inputs, targets = completion_samples(tasks, range(test_houses), categories, walks=run.walks, steps=run.steps,
+                                         seed=run.test_seed, quiet=quiet)  # fmt: skip
+    k, unknown = run.model.classes, categories.unknown
+    preds = {"observed + floor": fill_unknown(inputs, unknown, "floor"),
+             "nearest-label fill": fill_unknown(inputs, unknown, "nearest")}  # fmt: skip
+    out_pred = np.empty_like(inputs)
+    with torch.no_grad():
+        for s in range(0, len(inputs), batch):
+            x = one_hot_map(torch.from_numpy(inputs[s : s + batch]).to(device), unknown)
+            out_pred[s : s + batch] = net(x).argmax(1).cpu().numpy().astype(np.uint8)
+    observed = inputs != unknown
+    out_pred[observed] = inputs[observed]  # the network completes; what was seen stays
+    preds = {f"SMCN (width {run.model.width})": out_pred, **preds}
+    rows = []
+    for name, pred in preds.items():
+        hidden = segmentation_scores(confusion(pred, targets, k, mask=~observed))
+        every = segmentation_scores(confusion(pred, targets, k))
+        rows.append({"method": name, "unobserved_acc": hidden["accuracy"], "unobserved_miou": hidden["miou"],
+                     "all_acc": every["accuracy"], "all_miou": every["miou"], "iou": hidden["iou"]})  # fmt: skip
+    table = {"test_houses": test_houses, "test_seed": run.test_seed, "samples": len(inputs),
+             "observed_fraction": float(observed.mean()), "categories": list(categories.names),
+             "rows": rows}  # fmt: skip
+    Path(out, "table.json").write_text(json.dumps(table, indent=2))
+    return table
