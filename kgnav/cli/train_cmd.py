@@ -1,4 +1,4 @@
-"""``kgnav train azhp`` / ``sfodnav`` / ``akcr``: train (or resume) a learned planner; ``--eval`` scores it."""
+"""``kgnav train azhp`` / ``sfodnav`` / ``akcr`` / ``smcn``: train (or resume) a learned system; ``--eval`` scores."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ __all__ = ["add_parser"]
 
 def add_parser(sub: Any) -> None:
     """Register ``train``."""
-    p = sub.add_parser("train", help="train a learned planner (azhp, sfodnav, akcr)")
+    p = sub.add_parser("train", help="train a learned planner (azhp, sfodnav, akcr) or HSPNav's map completion (smcn)")
     models = p.add_subparsers(dest="model", metavar="MODEL", required=True)
     a = models.add_parser("azhp", help="AZHP: zone-aware hierarchical planner (CVPR 2023)",
                           description="Train AZHP with imitation, auxiliary zone losses and hierarchical RL; "
@@ -46,6 +46,53 @@ def add_parser(sub: Any) -> None:
     a.set_defaults(handler=run_azhp)
     _add_sfodnav(models)
     _add_akcr(models)
+    _add_smcn(models)
+
+
+def _add_smcn(models: Any) -> None:
+    m = models.add_parser("smcn", help="HSPNav's semantic map completion network on objectnav houses",
+                          description="Generate completion samples (random walks in objectnav's training houses, "
+                          "the last 5 frames observed), train the SMCN on them, then score it against the "
+                          "floor and nearest-label fills on held-out houses (OUT/table.json).")  # fmt: skip
+    m.add_argument("--iterations", type=int, default=1100, help="update budget (default 1100)")
+    m.add_argument("--batch", type=int, default=32, help="samples per update (default 32)")
+    m.add_argument("--width", type=int, default=16, help="channels of the first stage (SSCNav: 64; default 16)")
+    m.add_argument("--blocks", type=int, default=1, help="residual blocks per stage (default 1)")
+    m.add_argument("--train-houses", type=int, default=500, help="training houses (x 100 samples; default 500)")
+    m.add_argument("--test-houses", type=int, default=40, help="held-out houses scored (default 40)")
+    m.add_argument("--class-weight", default="sqrt", choices=["sqrt", "none"],
+                   help="cross-entropy weights: f_c^-1/2 or none (default sqrt)")  # fmt: skip
+    m.add_argument("--seed", type=int, default=0, help="seed of the network and the batch order")
+    m.add_argument("--minutes", type=float, help="a wall-clock cap on training (default: none)")
+    m.add_argument("--device", default="cpu", help="cpu or cuda (default cpu)")
+    m.add_argument("--threads", type=int, help="torch threads on CPU (default: torch's)")
+    m.add_argument("--out", required=True, help="run folder (checkpoint.pt, log.csv, data.json, table.json)")
+    m.add_argument("--no-eval", action="store_true", help="skip the held-out table")
+    m.add_argument("--quiet", action="store_true")
+    m.set_defaults(handler=run_smcn)
+
+
+def run_smcn(args: argparse.Namespace) -> int:
+    """Train the completion network, then score it on held-out houses."""
+    from kgnav.nn.smcn import SMCNConfig
+    from kgnav.train.smcn import SMCNRun, completion_table, train_smcn
+
+    run = SMCNRun(model=SMCNConfig(width=args.width, blocks=args.blocks), train_houses=args.train_houses,
+                  batch=args.batch, class_weight=args.class_weight,
+                  category_houses=min(100, args.train_houses))  # fmt: skip
+    summary = train_smcn(run, args.out, iterations=args.iterations, seed=args.seed, device=args.device,
+                         minutes=args.minutes, quiet=args.quiet, threads=args.threads)  # fmt: skip
+    print(json.dumps({k: round(summary[k], 1) if isinstance(summary[k], float) else summary[k]
+                      for k in ("iterations", "elapsed_s", "data_seconds")}))  # fmt: skip
+    if not args.no_eval:
+        table = completion_table(args.out, test_houses=args.test_houses, device=args.device)
+        print(f"held-out houses: {table['test_houses']} ({table['samples']} samples, "
+              f"{100 * table['observed_fraction']:.1f} % of cells observed)")  # fmt: skip
+        print(f"{'method':>22}  unobserved acc  unobserved mIoU  all acc  all mIoU")
+        for r in table["rows"]:
+            print(f"{r['method']:>22}  {100 * r['unobserved_acc']:14.1f}  {100 * r['unobserved_miou']:15.1f}"
+                  f"  {100 * r['all_acc']:7.1f}  {100 * r['all_miou']:8.1f}")  # fmt: skip
+    return 0
 
 
 def _add_akcr(models: Any) -> None:

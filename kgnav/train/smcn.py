@@ -33,7 +33,7 @@ from kgnav.nn.smcn import SMCN, SMCNConfig, one_hot_map
 
 from .loop import LoopSpec, Update, train_loop
 
-__all__ = ["SMCNLearner", "SMCNRun", "completion_table", "load_smcn", "train_smcn"]
+__all__ = ["SMCNLearner", "SMCNRun", "class_weights", "completion_table", "load_smcn", "train_smcn"]
 
 POLY_POWER = 0.9
 """SSCNav ``train_cmplt.py``: the learning rate decays as (1 − i / I)^0.9."""
@@ -52,6 +52,9 @@ class SMCNRun:
         data_seed: Seed of the training houses and walks.
         test_seed: Seed of the test houses (held out).
         category_houses: Training houses whose object counts pick the categories.
+        class_weight: ``"sqrt"``: the cross-entropy weighs category c by f_c^-1/2 (f_c its share of the
+            training cells, scaled so that a cell weighs 1 on average), as SSCNav weighs its classes
+            (its config lists per-class weights; floor is 91 % of the cells here); ``"none"``: unweighted.
     """
 
     model: SMCNConfig = field(default_factory=SMCNConfig)
@@ -63,6 +66,11 @@ class SMCNRun:
     data_seed: int = 0
     test_seed: int = 1
     category_houses: int = 100
+    class_weight: str = "sqrt"
+
+    def __post_init__(self) -> None:
+        if self.class_weight not in ("sqrt", "none"):
+            raise ConfigError("class_weight", self.class_weight, fix="'sqrt' or 'none'")
 
 
 class SMCNLearner:
@@ -81,6 +89,7 @@ class SMCNLearner:
         self.rng = np.random.default_rng([seed, 0x534D434E])
         self.order = self.rng.permutation(len(inputs))
         self.cursor = 0
+        self.weight = class_weights(targets, run.model.classes, run.class_weight).to(device)
 
     @property
     def model(self) -> nn.Module:
@@ -106,7 +115,7 @@ class SMCNLearner:
         if self.device == "cpu":
             one_hot = one_hot.contiguous(memory_format=torch.channels_last)
         logits = self.net(one_hot)
-        loss = F.cross_entropy(logits, y, ignore_index=IGNORE)
+        loss = F.cross_entropy(logits, y, weight=self.weight, ignore_index=IGNORE)
         with torch.no_grad():
             missing = (x == self.categories.unknown) & (y != IGNORE)
             acc = (logits.argmax(1)[missing] == y[missing]).float().mean() if missing.any() else torch.tensor(0.0)
@@ -125,6 +134,17 @@ class SMCNLearner:
         """Restore :meth:`state_dict`."""
         self.order, self.cursor = np.asarray(state["order"]), int(state["cursor"])
         self.rng.bit_generator.state = state["rng"]
+
+
+def class_weights(targets: np.ndarray, classes: int, how: str = "sqrt") -> torch.Tensor:
+    """Per-category loss weights: f_c^-1/2 scaled to a mean of 1 per cell (``"sqrt"``), or ones."""
+    if how == "none":
+        return torch.ones(classes)
+    counts = np.bincount(targets[targets != IGNORE].ravel(), minlength=classes)[:classes].astype(np.float64)
+    share = counts / max(1.0, counts.sum())
+    w = np.where(share > 0, 1.0 / np.sqrt(np.maximum(share, 1e-12)), 1.0)
+    w /= max(1e-12, float((share * w).sum()))
+    return torch.tensor(w, dtype=torch.float32)
 
 
 def _categories(run: SMCNRun) -> CompletionCategories:
