@@ -142,8 +142,9 @@ def class_weights(targets: np.ndarray, classes: int, how: str = "sqrt") -> torch
         return torch.ones(classes)
     counts = np.bincount(targets[targets != IGNORE].ravel(), minlength=classes)[:classes].astype(np.float64)
     share = counts / max(1.0, counts.sum())
-    w = np.where(share > 0, 1.0 / np.sqrt(np.maximum(share, 1e-12)), 1.0)
+    w = np.where(share > 0, 1.0 / np.sqrt(np.maximum(share, 1e-12)), 0.0)
     w /= max(1e-12, float((share * w).sum()))
+    w[share == 0] = 1.0  # a category no training cell has (its weight never counts)
     return torch.tensor(w, dtype=torch.float32)
 
 

@@ -1,0 +1,46 @@
+"""Training the completion network on the shared loop, its weights, and the held-out table."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from kgnav.errors import ConfigError
+from kgnav.metrics import confusion, segmentation_scores
+from kgnav.nn.smcn import SMCNConfig
+from kgnav.train.smcn import SMCNRun, class_weights, completion_table, load_smcn, train_smcn
+
+
+def test_class_weights_favour_rare_categories_and_average_one_per_cell() -> None:
+    targets = np.array([[0] * 90 + [1] * 9 + [2] + [255] * 5], np.uint8)
+    w = class_weights(targets, 4).numpy()
+    share = np.array([0.9, 0.09, 0.01, 0.0])
+    assert w[2] > w[1] > w[0] and np.isclose((share * w).sum(), 1.0) and w[3] == 1.0
+    assert (class_weights(targets, 4, "none").numpy() == 1).all()
+    with pytest.raises(ConfigError):
+        SMCNRun(class_weight="log")
+
+
+def test_metrics_ignore_the_ignore_value() -> None:
+    c = confusion(np.array([0, 1, 1, 0]), np.array([0, 1, 255, 1]), 2)
+    assert c.sum() == 3
+    s = segmentation_scores(c)
+    assert np.isclose(s["accuracy"], 2 / 3) and np.isclose(s["miou"], 0.5)
+
+
+def test_train_then_table(tmp_path: Path) -> None:
+    run = SMCNRun(model=SMCNConfig(width=4), train_houses=2, walks=1, steps=6, batch=4, category_houses=2)
+    summary = train_smcn(run, tmp_path, iterations=3, quiet=True)
+    assert summary["iterations"] == 3 and (tmp_path / "log.csv").is_file()
+    assert json.loads((tmp_path / "data.json").read_text())["samples"] == 2 * 1 * 2
+    net, categories, loaded = load_smcn(tmp_path)
+    assert loaded == run and len(categories.names) == 40 and net.config.width == 4
+    table = completion_table(tmp_path, test_houses=1)
+    names = [r["method"] for r in table["rows"]]
+    assert names == ["SMCN (width 4)", "observed + floor", "nearest-label fill"]
+    floor = table["rows"][1]
+    assert 0.5 < floor["unobserved_acc"] <= 1.0  # the house is mostly floor
+    assert json.loads((tmp_path / "table.json").read_text())["samples"] == 2
