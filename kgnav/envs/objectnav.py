@@ -44,7 +44,7 @@ from numpy.typing import NDArray
 
 from kgnav.contract import EpisodeRecord, TaskSpec, Vocabulary
 from kgnav.errors import ConfigError, NodeNotFound
-from kgnav.graph.semantic_map import LOCAL_MAP, Camera
+from kgnav.graph.semantic_map import LOCAL_MAP, Camera, subgoal_point
 
 from .camera import Raycaster
 from .house import HouseGenerator
@@ -339,20 +339,13 @@ class ObjectNavEnv(gym.Env[dict[str, Any], np.int64]):
         return moved
 
     def subgoal(self, action: int, step: float = SUBGOAL_STEP) -> tuple[float, float]:
-        """HSPNav eqs. 5-6: the world sub-goal of local-map cell ``action`` (``row · M + col``).
+        """The world sub-goal of local-map cell ``action`` (``row · M + col``): HSPNav eqs. 5-6.
 
-        β is the direction from the map's centre (the robot) to the cell's centre in the world, and the
-        sub-goal is ``step`` metres along it. Eq. 5 writes β = arctan(|Δy| / |Δx|), which folds every
-        direction into the first quadrant; we read it as ``atan2(Δy, Δx)`` (what eq. 6 needs to point back
-        or left). The local map is :meth:`~kgnav.graph.semantic_map.SemanticMap.crop`'s: row 0 ahead.
+        :func:`~kgnav.graph.semantic_map.subgoal_point` (atan2 for the printed arctan of absolute values).
         """
-        m = self.local_map
-        row, col = divmod(int(action), m)
-        ahead, right = m / 2 - row - 0.5, col + 0.5 - m / 2  # cells; the robot is at the centre
-        x, y, theta = self.pose
-        c, s = math.cos(theta), math.sin(theta)
-        beta = math.atan2(ahead * s - right * c, ahead * c + right * s)
-        return x + step * math.cos(beta), y + step * math.sin(beta)
+        row, col = divmod(int(action), self.local_map)
+        x, y, _ = subgoal_point(self.pose, row, col, self.local_map, step)
+        return x, y
 
     def _succeeds(self, obs: dict[str, Any]) -> bool:
         """Within 1.0 m of an instance (in the goal region) with one in view (:meth:`in_view`)."""

@@ -27,7 +27,7 @@ from kgnav.errors import ConfigError, DataFormatError
 
 from .semantic_fusion import HSPNAV_ALPHA, HSPNAV_CLASSES, SEMANTIC_TOP_K
 
-__all__ = ["LOCAL_MAP", "MAP_RESOLUTION", "Camera", "SemanticMap", "egocentric_cells", "fuse_sets"]
+__all__ = ["LOCAL_MAP", "MAP_RESOLUTION", "Camera", "SemanticMap", "egocentric_cells", "fuse_sets", "subgoal_point"]
 
 MAP_RESOLUTION = 0.05
 """Cell size (m) of kgnav's semantic maps (HSPNav's maps at 5 cm, as SSCNav's)."""
@@ -152,6 +152,22 @@ def egocentric_cells(
     row = np.floor((y0 + f * s - r * c - origin[1]) / resolution).astype(np.int64)
     inside = (row >= 0) & (row < shape[0]) & (col >= 0) & (col < shape[1])
     return np.where(inside, row, 0), np.where(inside, col, 0), inside
+
+
+def subgoal_point(pose: tuple[float, float, float], row: int, col: int, size: int,
+                  step: float) -> tuple[float, float, float]:  # fmt: skip
+    """HSPNav eqs. 5-6: the world sub-goal ``(x, y, β)`` of pixel ``(row, col)`` of a ``size``-cell local map.
+
+    β is the world direction from the map's centre (the robot) to the pixel's centre, and the sub-goal is
+    ``step`` metres along it. Eq. 5 writes β = arctan(|Δy| / |Δx|), which folds every direction into the
+    first quadrant; we read it as ``atan2(Δy, Δx)`` (what eq. 6 needs to point back or left). The local map
+    is :meth:`SemanticMap.crop`'s: row 0 ahead of the robot, columns to its right.
+    """
+    ahead, right = size / 2 - row - 0.5, col + 0.5 - size / 2
+    x, y, theta = pose
+    c, s = math.cos(theta), math.sin(theta)
+    beta = math.atan2(ahead * s - right * c, ahead * c + right * s)
+    return x + step * math.cos(beta), y + step * math.sin(beta), beta
 
 
 class SemanticMap:
