@@ -28,6 +28,7 @@ __all__ = [
     "NoPathError",
     "NodeNotFound",
     "PredictionError",
+    "ServiceError",
     "UnknownComponent",
 ]
 
@@ -172,3 +173,12 @@ class EmptyRun(KgnavError, ValueError):
     def __init__(self, env: str, *, fix: str) -> None:
         self.env = env
         super().__init__(f"the run on {env!r} produced no episode; {fix}")
+
+
+class ServiceError(KgnavError, RuntimeError):
+    """The sub-goal service refused a request (its HTTP status and its message, which names the field)."""
+
+    def __init__(self, status: int, detail: str) -> None:
+        self.status = status
+        self.detail = detail
+        super().__init__(f"service answered {status}: {detail}")

@@ -1,0 +1,137 @@
+"""Load test of the sub-goal service on loopback: requests/s, p50 / p99 latency, errors (target >= 200/s for 60 s).
+
+Starts ``kgnav serve`` in its own process, then ``--clients`` threads in this one post 128 × 128 label maps
+(HSPNav's local map, base64 uint8, ~22 KB a request) to ``/v1/subgoal`` over keep-alive connections for
+``--seconds``; a second phase mixes in malformed bodies (one in four) and checks that every valid request
+still succeeds. The policy behind it is the trivial target-or-frontier one (the floor; the trained
+HSPNav network is issue "HSPNav, part 2"'s). Run: ``python benchmarks/bench_serve.py [--seconds 60]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import socket
+import statistics
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+
+from kgnav.errors import ServiceError
+from kgnav.serve import Client, encode_map
+from kgnav.serve.app import DEFAULT_CATEGORIES
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def local_maps(n: int, rng: np.random.Generator) -> list[np.ndarray]:
+    """Plausible local maps: unknown around, a seen floor patch, a wall and a few objects."""
+    unknown = len(DEFAULT_CATEGORIES)
+    out = []
+    for _ in range(n):
+        m = np.full((128, 128), unknown, np.uint8)
+        r0, c0 = rng.integers(20, 50, 2)
+        m[r0 : r0 + 60, c0 : c0 + 60] = 0
+        m[r0, c0 : c0 + 60] = 1
+        for _ in range(4):
+            r, c = rng.integers(r0, r0 + 55, 2)
+            m[r : r + 4, c : c + 4] = rng.integers(2, unknown)
+        out.append(m)
+    return out
+
+
+def hammer(url: str, seconds: float, clients: int, bad_share: float, seed: int) -> dict[str, float]:
+    """``clients`` threads posting for ``seconds``; malformed bodies at ``bad_share``."""
+    rng = np.random.default_rng(seed)
+    maps = local_maps(16, rng)
+    bodies = [json.dumps({"local_map": encode_map(m), "target": "table",
+                          "pose": {"x": 1.0, "y": 2.0, "theta": 0.3}, "resolution": 0.05}).encode()
+              for m in maps]  # fmt: skip
+    bad = [b"{not json", json.dumps({"local_map": {"data": "AA==", "shape": [3, 3], "dtype": "uint8"}}).encode(),
+           json.dumps({"local_map": encode_map(maps[0]), "target": "piano", "pose": {}, "resolution": 0}).encode()]  # fmt: skip
+    latencies: list[list[float]] = [[] for _ in range(clients)]
+    errors = [0] * clients
+    refused = [0] * clients
+    stop = time.perf_counter() + seconds
+
+    def work(k: int) -> None:
+        c = Client(url)
+        r = np.random.default_rng([seed, k])
+        i = 0
+        while time.perf_counter() < stop:
+            malformed = r.random() < bad_share
+            body = bad[i % len(bad)] if malformed else bodies[i % len(bodies)]
+            i += 1
+            t0 = time.perf_counter()
+            try:
+                c.request("POST", "/v1/subgoal", body)
+                if malformed:
+                    errors[k] += 1  # a malformed body accepted
+                else:
+                    latencies[k].append(time.perf_counter() - t0)
+            except ServiceError as err:
+                if malformed and err.status == 422:
+                    refused[k] += 1
+                else:
+                    errors[k] += 1
+            except OSError:
+                errors[k] += 1
+
+    t0 = time.perf_counter()
+    threads = [threading.Thread(target=work, args=(k,)) for k in range(clients)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    wall = time.perf_counter() - t0
+    lat = sorted(x for per in latencies for x in per)
+    return {"valid": len(lat), "refused": sum(refused), "errors": sum(errors), "seconds": wall,
+            "rps": (len(lat) + sum(refused)) / wall, "valid_rps": len(lat) / wall,
+            "p50_ms": 1e3 * statistics.median(lat) if lat else float("nan"),
+            "p99_ms": 1e3 * lat[int(0.99 * (len(lat) - 1))] if lat else float("nan")}  # fmt: skip
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--seconds", type=float, default=60.0)
+    parser.add_argument("--clients", type=int, default=4)
+    args = parser.parse_args()
+    port = free_port()
+    server = subprocess.Popen([sys.executable, "-m", "kgnav.cli", "serve", "--port", str(port)],
+                              env={**os.environ, "OMP_NUM_THREADS": "1"})  # fmt: skip
+    url = f"http://127.0.0.1:{port}"
+    try:
+        client = Client(url)
+        for _ in range(200):
+            try:
+                client.health()
+                break
+            except OSError:
+                time.sleep(0.1)
+        print(
+            f"service {client.version()['model']} at {url}; {args.clients} client threads, {args.seconds:.0f} s a phase"
+        )
+        rows = [("valid only", hammer(url, args.seconds, args.clients, 0.0, 0)),
+                ("1 in 4 malformed", hammer(url, args.seconds, args.clients, 0.25, 1))]  # fmt: skip
+        print(f"{'phase':>18}  {'req/s':>7}  {'valid/s':>7}  {'p50 ms':>6}  {'p99 ms':>6}  {'refused':>7}  errors")
+        for name, r in rows:
+            print(f"{name:>18}  {r['rps']:7.0f}  {r['valid_rps']:7.0f}  {r['p50_ms']:6.2f}  {r['p99_ms']:6.2f}  "
+                  f"{r['refused']:7d}  {r['errors']}")  # fmt: skip
+        ok = all(r["errors"] == 0 and r["rps"] >= 200 for _, r in rows) and client.health()["status"] == "ok"
+        print(f"target >= 200 requests/s with 0 errors: {'yes' if ok else 'NO'}; server alive after: "
+              f"{client.health()['status']}")  # fmt: skip
+    finally:
+        server.terminate()
+        server.wait(timeout=10)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,190 @@
+"""The sub-goal service: HSPNav's client-server deployment (Sec. III-C, Fig. 2 (b)) over HTTP, without ROS.
+
+HSPNav's robot-side client sends the completed local map, the global map and the target; the server
+answers the next sub-goal as a pixel of the local map, which the client turns into a world point by
+eqs. 5-6 for its own navigation stack. Here the server does that conversion too (with atan2, see
+:func:`~kgnav.graph.semantic_map.subgoal_point`) and answers both:
+
+- ``POST /v1/subgoal`` ``{local_map, global_map?, target, pose: {x, y, theta}, resolution, step?}`` →
+  ``{pixel: [row, col], x, y, beta, q, reason, model, version}``;
+- ``POST /v1/next_viewpoint`` ``{positions, edges, current, goal?, visited?}`` → the next node towards
+  ``goal`` on the shortest path, or towards the nearest unvisited node (exploration) without one;
+- ``GET /v1/health``, ``GET /v1/version`` (the categories the maps' ids mean, the model, the limits).
+
+Every malformed request gets **422** with a message naming the field (``local_map.shape: ...``), a body
+above the limit (8 MiB) **413**, and an unexpected failure **500**: the server keeps serving. A ROS node
+is a thin adapter: it calls :class:`kgnav.serve.Client` with the maps it builds and hands ``x, y`` to
+``move_base``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from importlib.metadata import PackageNotFoundError
+from importlib.metadata import version as _version
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+from fastapi import FastAPI, Request
+from fastapi.responses import JSONResponse
+from scipy.sparse.csgraph import dijkstra
+
+from kgnav.envs.objectnav import GOALS, SUBGOAL_STEP
+from kgnav.graph.semantic_map import subgoal_point
+from kgnav.planners.subgoal import SubgoalPolicy, TargetOrFrontier
+
+from .maps import MapError, decode_map
+
+__all__ = ["BODY_LIMIT", "DEFAULT_CATEGORIES", "VERSION", "create_app"]
+
+BODY_LIMIT = 8 * 1024 * 1024
+"""Largest request body (bytes); a larger one is answered 413."""
+DEFAULT_CATEGORIES = ("floor", "wall", *GOALS, "other object")
+"""Category ids of the trivial policy's maps: floor, wall, HSPNav's 7 goal categories, everything else."""
+MAX_NODES = 20_000
+try:
+    VERSION = _version("kgnav")
+except PackageNotFoundError:  # a source tree on PYTHONPATH
+    VERSION = "0+unknown"
+
+
+class _Refused(Exception):
+    def __init__(self, status: int, detail: str) -> None:
+        self.status, self.detail = status, detail
+
+
+def _number(body: dict[str, Any], field: str, *, positive: bool = False, default: float | None = None) -> float:
+    value = body.get(field.split(".")[-1], default)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise _Refused(422, f"{field}: {value!r}; a finite number")
+    if positive and value <= 0:
+        raise _Refused(422, f"{field}: {value!r}; a positive number")
+    return float(value)
+
+
+def _index(value: object, field: str, n: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value < n:
+        raise _Refused(422, f"{field}: {value!r}; a node index in [0, {n})")
+    return value
+
+
+def create_app(policy: SubgoalPolicy | None = None, categories: Sequence[str] = DEFAULT_CATEGORIES,
+               body_limit: int = BODY_LIMIT) -> FastAPI:  # fmt: skip
+    """The service; ``policy`` picks sub-goals (:class:`~kgnav.planners.subgoal.TargetOrFrontier` by default)."""
+    chooser: SubgoalPolicy = policy or TargetOrFrontier(floor=list(categories).index("floor"))
+    names = list(categories)
+    index = {name: k for k, name in enumerate(names)}
+    unknown = len(names)
+    app = FastAPI(title="kgnav sub-goal service", version=VERSION)
+
+    async def body_of(request: Request) -> dict[str, Any]:
+        length = request.headers.get("content-length")
+        if length is not None and length.isdigit() and int(length) > body_limit:
+            raise _Refused(413, f"body of {length} bytes; at most {body_limit}")
+        chunks, size = [], 0
+        async for chunk in request.stream():
+            size += len(chunk)
+            if size > body_limit:
+                raise _Refused(413, f"body above {body_limit} bytes")
+            chunks.append(chunk)
+        try:
+            body = json.loads(b"".join(chunks))
+        except (ValueError, UnicodeDecodeError):
+            raise _Refused(422, "body: not JSON; send an application/json object") from None
+        if not isinstance(body, dict):
+            raise _Refused(422, "body: expected a JSON object")
+        return body
+
+    @app.exception_handler(_Refused)
+    async def refused(_: Request, err: _Refused) -> JSONResponse:
+        return JSONResponse({"detail": err.detail}, status_code=err.status)
+
+    @app.exception_handler(Exception)
+    async def failed(_: Request, err: Exception) -> JSONResponse:  # the server keeps serving
+        return JSONResponse({"detail": f"internal error: {type(err).__name__}"}, status_code=500)
+
+    @app.get("/v1/health")
+    async def health() -> dict[str, Any]:
+        return {"status": "ok"}
+
+    @app.get("/v1/version")
+    async def version() -> dict[str, Any]:
+        return {"version": VERSION, "model": chooser.name, "categories": names, "unknown": unknown,
+                "body_limit": body_limit, "step": SUBGOAL_STEP}  # fmt: skip
+
+    @app.post("/v1/subgoal")
+    async def subgoal(request: Request) -> dict[str, Any]:
+        body = await body_of(request)
+        try:
+            labels = decode_map(body.get("local_map"), "local_map", unknown)
+            if body.get("global_map") is not None:
+                decode_map(body["global_map"], "global_map", unknown, square=False)
+        except MapError as err:
+            raise _Refused(422, str(err)) from None
+        target = body.get("target")
+        if not isinstance(target, str) or target not in index:
+            raise _Refused(422, f"target: {target!r}; one of {', '.join(names)}")
+        pose = body.get("pose")
+        if not isinstance(pose, dict):
+            raise _Refused(422, "pose: expected {x, y, theta}")
+        x, y, theta = (_number(pose, f"pose.{k}") for k in ("x", "y", "theta"))
+        resolution = _number(body, "resolution", positive=True)
+        step = _number(body, "step", positive=True, default=SUBGOAL_STEP)
+        choice = chooser.choose(labels, index[target], unknown, resolution)
+        m = labels.shape[0]
+        if (choice.row, choice.col) == (m // 2, m // 2):  # the centre pixel: no move
+            gx, gy, beta = x, y, theta
+        else:
+            gx, gy, beta = subgoal_point((x, y, theta), choice.row, choice.col, m, step)
+        return {"pixel": [choice.row, choice.col], "x": gx, "y": gy, "beta": beta, "q": choice.q,
+                "reason": choice.reason, "model": chooser.name, "version": VERSION}  # fmt: skip
+
+    @app.post("/v1/next_viewpoint")
+    async def next_viewpoint(request: Request) -> dict[str, Any]:
+        body = await body_of(request)
+        positions = body.get("positions")
+        try:
+            pos = np.asarray(positions, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise _Refused(422, "positions: expected [[x, y] or [x, y, z], ...] numbers") from None
+        if pos.ndim != 2 or pos.shape[1] not in (2, 3) or not 1 <= len(pos) <= MAX_NODES:
+            raise _Refused(422, f"positions: shape {list(pos.shape)}; [n, 2] or [n, 3] with 1 <= n <= {MAX_NODES}")
+        if not np.isfinite(pos).all():
+            raise _Refused(422, "positions: NaN or infinite coordinates")
+        n = len(pos)
+        try:
+            edges = np.asarray(body.get("edges", []), dtype=np.int64).reshape(-1, 2)
+        except (TypeError, ValueError):
+            raise _Refused(422, "edges: expected [[i, j], ...] node indices") from None
+        if edges.size and (edges.min() < 0 or edges.max() >= n):
+            raise _Refused(422, f"edges: an index outside [0, {n})")
+        current = _index(body.get("current"), "current", n)
+        goal = body.get("goal")
+        goal_index = None if goal is None else _index(goal, "goal", n)
+        visited = body.get("visited", [])
+        if not isinstance(visited, list):
+            raise _Refused(422, "visited: expected a list of node indices")
+        seen = {_index(v, "visited[]", n) for v in visited} | {current}
+        length = np.linalg.norm(pos[edges[:, 0]] - pos[edges[:, 1]], axis=1) if edges.size else np.zeros(0)
+        graph = sp.coo_matrix((np.maximum(length, 1e-9), (edges[:, 0], edges[:, 1])), shape=(n, n)).tocsr()
+        dist, pred = dijkstra(graph, directed=False, indices=current, return_predecessors=True)
+        if goal_index is None:
+            options = [k for k in np.argsort(dist).tolist() if k not in seen and math.isfinite(dist[k])]
+            if not options:
+                return {"next": current, "path": [current], "distance": 0.0, "reason": "explored"}
+            goal_index, reason = options[0], "nearest unvisited"
+        else:
+            reason = "shortest path"
+        if not math.isfinite(dist[goal_index]):
+            raise _Refused(422, f"goal: node {goal_index} is not reachable from {current}")
+        path = [goal_index]
+        while path[-1] != current:
+            path.append(int(pred[path[-1]]))
+        path.reverse()
+        return {"next": path[1] if len(path) > 1 else current, "path": path, "distance": float(dist[goal_index]),
+                "reason": reason}  # fmt: skip
+
+    return app

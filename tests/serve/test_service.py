@@ -1,0 +1,168 @@
+"""The sub-goal service on a real loopback server: answers, 422 naming the field, 413, fuzzing, graphs."""
+
+from __future__ import annotations
+
+import json
+import math
+import socket
+import threading
+import time
+from collections.abc import Iterator
+
+import numpy as np
+import pytest
+
+pytest.importorskip("fastapi", reason="the service needs FastAPI: pip install 'kgnav[serve]'")
+uvicorn = pytest.importorskip("uvicorn", reason="the service needs uvicorn: pip install 'kgnav[serve]'")
+
+from kgnav.errors import ServiceError  # noqa: E402
+from kgnav.graph.semantic_map import subgoal_point  # noqa: E402
+from kgnav.serve import Client, encode_map  # noqa: E402
+from kgnav.serve.app import DEFAULT_CATEGORIES, create_app  # noqa: E402
+
+UNKNOWN = len(DEFAULT_CATEGORIES)
+TABLE = DEFAULT_CATEGORIES.index("table")
+
+
+@pytest.fixture(scope="module")
+def client() -> Iterator[Client]:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    server = uvicorn.Server(uvicorn.Config(create_app(body_limit=256 * 1024), host="127.0.0.1", port=port,
+                                           log_level="error"))  # fmt: skip
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    for _ in range(200):
+        if server.started:
+            break
+        time.sleep(0.02)
+    yield Client(f"http://127.0.0.1:{port}")
+    server.should_exit = True
+    thread.join(timeout=5)
+
+
+def _room() -> np.ndarray:
+    m = np.full((64, 64), UNKNOWN, np.uint8)
+    m[20:44, 20:44] = 0  # seen floor around the robot
+    return m
+
+
+def test_health_version_and_a_target_in_view(client: Client) -> None:
+    assert client.health() == {"status": "ok"}
+    v = client.version()
+    assert v["categories"] == list(DEFAULT_CATEGORIES) and v["unknown"] == UNKNOWN
+    m = _room()
+    m[25, 40] = TABLE
+    pose = (1.0, -2.0, 0.7)
+    a = client.subgoal(m, "table", pose, 0.05)
+    assert a["pixel"] == [25, 40] and a["reason"] == "target"
+    x, y, beta = subgoal_point(pose, 25, 40, 64, 0.25)
+    assert math.isclose(a["x"], x) and math.isclose(a["y"], y) and math.isclose(a["beta"], beta)
+    assert math.isclose(math.hypot(a["x"] - 1.0, a["y"] + 2.0), 0.25)
+    far = client.subgoal(m, "table", pose, 0.05, step=0.5)  # the authors' simulator's step
+    assert math.isclose(math.hypot(far["x"] - 1.0, far["y"] + 2.0), 0.5)
+
+
+def test_frontier_when_the_target_is_unseen_and_channels_work(client: Client) -> None:
+    m = _room()
+    a = client.subgoal(m, "sofa", (0.0, 0.0, 0.0), 0.05)
+    row, col = a["pixel"]
+    assert a["reason"] == "frontier" and m[row, col] == UNKNOWN
+    channels = np.zeros((UNKNOWN + 1, 64, 64), np.float32)
+    channels[m.astype(np.int64), np.arange(64)[:, None], np.arange(64)[None, :]] = 1.0
+    b = client.subgoal(channels, "sofa", (0.0, 0.0, 0.0), 0.05)
+    assert b["pixel"] == a["pixel"]
+
+
+@pytest.mark.parametrize(
+    ("change", "field"),
+    [
+        (lambda b: b["local_map"].update(shape=[64, 32]), "local_map.shape"),
+        (lambda b: b["local_map"].update(dtype="float64"), "local_map.dtype"),
+        (lambda b: b["local_map"].update(data="***"), "local_map.data"),
+        (lambda b: b["local_map"].update(data=encode_map(np.full((64, 64), 99, np.uint8))["data"]), "local_map.data"),
+        (lambda b: b.update(local_map=encode_map(np.full((UNKNOWN + 1, 64, 64), np.nan, np.float32))),
+         "local_map.data"),
+        (lambda b: b.update(target="piano"), "target"),
+        (lambda b: b.update(resolution=0), "resolution"),
+        (lambda b: b.update(resolution="fine"), "resolution"),
+        (lambda b: b["pose"].pop("theta"), "pose.theta"),
+        (lambda b: b.update(pose=[0, 0, 0]), "pose"),
+        (lambda b: b.update(global_map={"data": "", "shape": [2], "dtype": "uint8"}), "global_map.shape"),
+    ],
+)  # fmt: skip
+def test_a_malformed_request_gets_422_naming_the_field(client: Client, change, field) -> None:  # type: ignore[no-untyped-def]
+    body = {"local_map": encode_map(_room()), "target": "table", "pose": {"x": 0, "y": 0, "theta": 0},
+            "resolution": 0.05}  # fmt: skip
+    change(body)
+    with pytest.raises(ServiceError) as err:
+        client.request("POST", "/v1/subgoal", json.dumps(body).encode())
+    assert err.value.status == 422 and err.value.detail.startswith(field)
+
+
+def test_not_json_and_too_large(client: Client) -> None:
+    with pytest.raises(ServiceError, match="422: body: not JSON"):
+        client.request("POST", "/v1/subgoal", b"{nope")
+    big = encode_map(np.zeros((512, 512), np.uint8))  # 350 KB of base64 over the test server's 256 KiB
+    with pytest.raises(ServiceError) as err:
+        client.request("POST", "/v1/subgoal", json.dumps({"local_map": big}).encode())
+    assert err.value.status == 413
+
+
+def test_fuzzed_bodies_never_stop_valid_requests(client: Client) -> None:
+    rng = np.random.default_rng(0)
+    valid = {"local_map": encode_map(_room()), "target": "bed", "pose": {"x": 0, "y": 0, "theta": 0},
+             "resolution": 0.05}  # fmt: skip
+    text = json.dumps(valid)
+    statuses: list[int] = []
+    good: list[bool] = []
+
+    def fuzz() -> None:
+        c = Client(f"http://{client.host}:{client.port}")
+        for _ in range(60):
+            kind = rng.integers(3)
+            if kind == 0:
+                body = rng.bytes(int(rng.integers(1, 400)))
+            elif kind == 1:  # a valid body with bytes flipped
+                raw = bytearray(text.encode())
+                for i in rng.integers(0, len(raw), 5):
+                    raw[i] = int(rng.integers(32, 127))
+                body = bytes(raw)
+            else:  # valid JSON, wrong types in random fields
+                b = json.loads(text)
+                key = ["local_map", "target", "pose", "resolution"][int(rng.integers(4))]
+                b[key] = [None, 3.5, "x", {"a": 1}, [1, 2]][int(rng.integers(5))]
+                body = json.dumps(b).encode()
+            try:
+                c.request("POST", "/v1/subgoal", body)
+                statuses.append(200)
+            except ServiceError as err:
+                statuses.append(err.status)
+
+    def steady() -> None:
+        c = Client(f"http://{client.host}:{client.port}")
+        for _ in range(60):
+            good.append(c.subgoal(_room(), "bed", (0, 0, 0), 0.05)["reason"] == "frontier")
+
+    threads = [threading.Thread(target=fuzz), threading.Thread(target=fuzz), threading.Thread(target=steady)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert len(good) == 60 and all(good)
+    assert set(statuses) <= {200, 422} and statuses.count(422) > 60  # refused, never a 500
+    assert client.health() == {"status": "ok"}
+
+
+def test_next_viewpoint_follows_the_shortest_path_or_explores(client: Client) -> None:
+    pos = [[0, 0], [1, 0], [2, 0], [1, 1], [5, 5]]
+    edges = [[0, 1], [1, 2], [0, 3], [3, 2]]
+    a = client.next_viewpoint(pos, edges, current=0, goal=2)
+    assert a["path"] == [0, 1, 2] and a["next"] == 1 and math.isclose(a["distance"], 2.0)
+    b = client.next_viewpoint(pos, edges, current=0, visited=[1])
+    assert b["reason"] == "nearest unvisited" and b["next"] == 3
+    with pytest.raises(ServiceError, match="422: goal: node 4 is not reachable"):
+        client.next_viewpoint(pos, edges, current=0, goal=4)
+    with pytest.raises(ServiceError, match="422: current"):
+        client.next_viewpoint(pos, edges, current=9)
