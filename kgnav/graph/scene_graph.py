@@ -12,6 +12,11 @@ their centres are less than ``d_max`` apart: 1.0 m as the paper says, 5.0 m as t
 (:data:`GSP_D_MAX_PAPER`, :data:`GSP_D_MAX_CODE`). Distances use the map's true cell size. An edge's
 feature is [distance (m), relation count (the strongest predicate's), the embedding of that predicate];
 embeddings come from the caller (``embed``), so this layer needs no text encoder.
+
+:func:`node_features` gives each node HSPNav's features: the 300-d embedding of its class
+(:class:`kgnav.knowledge.hspnav.CategoryEmbedding`), a one-hot class, its centre and its contour — the
+centre relative to a reference point (the robot) and the contour relative to the centre, in metres (our
+reading: absolute world coordinates mean nothing across houses).
 """
 
 from __future__ import annotations
@@ -25,7 +30,7 @@ from numpy.typing import NDArray
 
 from kgnav.errors import ConfigError
 
-__all__ = ["GSP_D_MAX_CODE", "GSP_D_MAX_PAPER", "GSP_MIN_COUNT", "SceneGraph", "build_scene_graph"]
+__all__ = ["GSP_D_MAX_CODE", "GSP_D_MAX_PAPER", "GSP_MIN_COUNT", "SceneGraph", "build_scene_graph", "node_features"]
 
 GSP_MIN_COUNT = 3
 """HSPNav Sec. III-C: objects are related when a Visual Genome relation count is greater than 3."""
@@ -125,11 +130,13 @@ def build_scene_graph(
     if resolution <= 0 or d_max <= 0:
         raise ConfigError("resolution", resolution, fix="a positive cell size and d_max")
     aliases = aliases or {}
-    boxes = ndi.find_objects(np.where(labels >= 0, labels + 1, 0))
+    shifted = np.where(labels >= 0, labels + 1, 0)
+    boxes = ndi.find_objects(shifted)
+    total = np.bincount(shifted.ravel(), minlength=len(boxes) + 1)[1:]  # cells per class
     found: list[tuple[int, int, NDArray[np.bool_], tuple[int, int]]] = []  # (cells, class, mask, offset)
     skip = set(ignore)
     for k, box in enumerate(boxes):
-        if box is None or k in skip:
+        if box is None or k in skip or total[k] < min_cells:  # no component of it can be large enough
             continue
         comp, count = ndi.label(labels[box] == k, structure=EIGHT)
         if count == 0:
@@ -191,3 +198,21 @@ def build_scene_graph(
     edges = np.array([src, dst], np.int64).reshape(2, -1)
     edge_attr = np.array(attrs, np.float32).reshape(len(attrs), 2 + width)
     return SceneGraph(classes, centres, contours, cells, edges, edge_attr, preds)
+
+
+def node_features(
+    graph: SceneGraph, names: Sequence[str], embed: Callable[[str], NDArray[np.floating]],
+    relative_to: tuple[float, float] = (0.0, 0.0),
+) -> NDArray[np.float32]:  # fmt: skip
+    """``(N, D + C + 2 + 2P)``: class embedding, one-hot class (C = ``len(names)``), centre, contour."""
+    n, c = graph.num_nodes, len(names)
+    if n == 0:
+        width = len(np.asarray(embed(names[0]))) if names else 0
+        return np.zeros((0, width + c + 2 + 2 * graph.contours.shape[1]), np.float32)
+    vectors = {k: np.asarray(embed(names[k]), np.float32) for k in set(graph.classes.tolist())}
+    emb = np.stack([vectors[k] for k in graph.classes.tolist()])
+    one_hot = np.zeros((n, c), np.float32)
+    one_hot[np.arange(n), graph.classes] = 1.0
+    centre = graph.centres - np.asarray(relative_to, np.float64)
+    contour = (graph.contours - graph.centres[:, None, :]).reshape(n, -1)
+    return np.concatenate([emb, one_hot, centre, contour], axis=1).astype(np.float32)

@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import json
-import time
 from pathlib import Path
 
 import numpy as np
 
-from kgnav.graph.scene_graph import GSP_D_MAX_CODE, GSP_D_MAX_PAPER, build_scene_graph
+from kgnav.graph.scene_graph import GSP_D_MAX_CODE, GSP_D_MAX_PAPER, build_scene_graph, node_features
 
 NAMES = ["floor", "wall", "bed", "table", "chair", "lamp"]
 RELATIONS = {"chair": {"table": {"near": 12.0, "at": 4.0}}, "lamp": {"table": {"on": 2.0}}, "bed": {}}
@@ -44,7 +43,7 @@ def test_edges_need_a_relation_count_above_3_and_the_distance_rule() -> None:
     assert np.allclose(code.edge_attr[0], [1.75, 12.0, 4, 4, 4, 4], atol=0.06) and code.predicates[0] == "near"
 
 
-def test_hspnav_relations_and_speed(knowledge_data_dir: Path) -> None:
+def test_hspnav_relations_on_a_large_map(knowledge_data_dir: Path) -> None:
     rels = json.loads((knowledge_data_dir / "hspnav_vg_relations" / "matterport3D_rels.json").read_text())
     rng = np.random.default_rng(0)
     names = ["floor", "wall", *sorted(rels)]
@@ -53,10 +52,53 @@ def test_hspnav_relations_and_speed(knowledge_data_dir: Path) -> None:
         r, c = rng.integers(0, 560, 2)
         h, w = rng.integers(8, 40, 2)
         m[r : r + h, c : c + w] = rng.integers(2, len(names))
-    times = []
-    for _ in range(5):
-        t0 = time.perf_counter()
-        g = build_scene_graph(m, names, rels, ignore=(0, 1), d_max=GSP_D_MAX_CODE)
-        times.append(time.perf_counter() - t0)
+    g = build_scene_graph(m, names, rels, ignore=(0, 1), d_max=GSP_D_MAX_CODE)  # speed: bench_semantic_map.py
     assert 0 < g.num_nodes <= 125 and g.edges.shape[1] > 0
     assert (g.edge_attr[:, 1] > 3).all() and (g.edge_attr[:, 0] < GSP_D_MAX_CODE).all()
+
+
+def test_node_features_embed_the_class_and_place_the_node_relative_to_the_robot() -> None:
+    from kgnav.knowledge.hspnav import CategoryEmbedding, hashed_embedding
+
+    g = build_scene_graph(_map(), NAMES, RELATIONS, ignore=(0, 1))
+    embed = CategoryEmbedding(encoding={"table": np.ones(300, np.float32)}, categories={"lamp": "lighting"})
+    x = node_features(g, NAMES, embed, relative_to=(1.0, 1.0))
+    assert x.shape == (3, 300 + len(NAMES) + 2 + 40)
+    assert (x[0, :300] == 1).all()  # the table's own vector
+    assert np.allclose(x[1, :300], hashed_embedding("chair")) and embed.hashed == {"chair"}  # hashed, counted
+    assert x[0, 300 + NAMES.index("table")] == 1 and x[0, 300 : 300 + len(NAMES)].sum() == 1
+    assert np.allclose(x[0, 306:308], (2.0, 2.0), atol=0.05)  # centre (3, 3) from the robot at (1, 1)
+    ring = x[0, 308:].reshape(20, 2)
+    assert np.allclose(np.abs(ring).max(axis=1), 1.0, atol=0.06)  # the 2 m table's boundary, about its centre
+
+
+def test_hspnav_files_read_through_our_categories(knowledge_data_dir: Path) -> None:
+    from kgnav.knowledge.hspnav import (
+        HSPNAV_CATEGORIES,
+        CategoryEmbedding,
+        read_categories,
+        read_object_encoding,
+        read_relations,
+    )
+
+    root = str(knowledge_data_dir / "hspnav_vg_relations")
+    enc, rels = read_object_encoding(root), read_relations(root)
+    assert set(enc) == set(HSPNAV_CATEGORIES) and all(v.shape == (300,) for v in enc.values())
+    embed = CategoryEmbedding(enc)
+    classes = read_categories()
+    assert {"floor", "wall", "dining table", "microwave"} <= set(classes)
+    assert (embed("dining table") == enc["table"]).all() and not embed.hashed
+    for name in ("microwave", "television"):  # the two names the files spell differently
+        assert embed.relation_name(name) in rels
+
+
+def test_a_bad_category_table(tmp_path: Path) -> None:
+    import pytest
+
+    from kgnav.errors import DataFormatError
+    from kgnav.knowledge.hspnav import read_categories
+
+    bad = tmp_path / "cats.csv"
+    bad.write_text("class,category\nsofa,sofa\nlamp,lamps\n")
+    with pytest.raises(DataFormatError, match=r"cats.csv.*line 3|line 3.*cats.csv|'lamps'"):
+        read_categories(str(bad))
