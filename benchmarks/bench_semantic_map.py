@@ -1,11 +1,13 @@
 """HSPNav's perception against its targets, per core.
 
 The ray-cast camera ≥ 150 frames/s, projection + Alg. 1 fusion ≤ 3 ms per 160 × 120 frame, the whole step
-(ray-cast, project, fuse, crop) ≥ 60 steps/s.
+(ray-cast, project, fuse, crop) ≥ 60 steps/s, the GSP (HSPNav's object graph) ≤ 10 ms on a 600 × 600 map.
 
 Fusion: a synthetic room (walls 2-6 m away, a floor, random top-3 labels per pixel) seen from poses along
 a walk: the first frame fills empty cells, later frames fuse into cells seen before (the costly path).
-Camera and whole step: a 20 m × 20 m raster with walls, a door gap and boxes. Medians of repeated
+Camera and whole step: a 20 m × 20 m raster with walls, a door gap and boxes. GSP: 600 × 600 windows of
+20 procedural houses' label maps (180 classes), Visual Genome relations through our categories, the
+authors' 5 m rule (the most edges). Medians of repeated
 frames; numpy only, one thread. Run: ``python benchmarks/bench_semantic_map.py``
 """
 
@@ -46,6 +48,35 @@ def world(rng: np.random.Generator) -> Raster:
         r, c = rng.integers(10, n - 30, 2)
         height[r : r + 15, c : c + 15], label[r : r + 15, c : c + 15] = rng.uniform(0.4, 1.8), 2 + k % 38
     return Raster(height, label, 0.05, (-10.0, -10.0), floor_label=0)
+
+
+def scene_graph_speed(houses: object) -> tuple[float, int, int]:
+    """Median ms of HSPNav's GSP over 600 x 600 windows of 20 house label maps (VG relations when present)."""
+    from kgnav.envs.house_raster import house_raster
+    from kgnav.errors import DataNotFound
+    from kgnav.graph.scene_graph import GSP_D_MAX_CODE, build_scene_graph
+    from kgnav.knowledge.hspnav import CategoryEmbedding, read_relations
+
+    try:
+        relations = read_relations()
+    except DataNotFound:
+        relations = {}
+    embed = CategoryEmbedding()
+    times, nodes, edges = [], [], []
+    for h in range(20):
+        scene = houses.house(h)  # type: ignore[attr-defined]
+        hr = house_raster(scene)
+        names = ["floor", "wall", *hr.classes]
+        aliases = {n: embed.relation_name(n) for n in names}
+        labels = np.full((600, 600), -1, np.int64)
+        window = hr.raster.label[:600, :600]
+        labels[: window.shape[0], : window.shape[1]] = window
+        t0 = time.perf_counter()
+        g = build_scene_graph(labels, names, relations, ignore=(0, 1), aliases=aliases, d_max=GSP_D_MAX_CODE)
+        times.append(1e3 * (time.perf_counter() - t0))
+        nodes.append(g.num_nodes)
+        edges.append(g.edges.shape[1] // 2)
+    return statistics.median(times), int(np.median(nodes)), int(np.median(edges))
 
 
 def main() -> None:
@@ -95,6 +126,7 @@ def main() -> None:
         t0 = time.perf_counter()
         geodesic(hr.free, goal, hr.raster.resolution)
         geo_ms.append(1e3 * (time.perf_counter() - t0))
+    gsp_ms, nodes, edges = scene_graph_speed(houses)
     med = statistics.median(later)
     rows = [("ray-cast camera: frames/s", 1e3 / ray, 150.0, "yes" if 1e3 / ray >= 150 else "NO"),
             ("whole step (cast, project, fuse, crop): steps/s", 1e3 / whole, 60.0, "yes" if 1e3 / whole >= 60 else "NO"),
@@ -103,6 +135,8 @@ def main() -> None:
              "yes" if statistics.median(raster_ms) <= 20 else "NO"),
             ("geodesic field per (house, goal): ms", statistics.median(geo_ms), 500.0,
              "yes" if statistics.median(geo_ms) <= 500 else "NO"),
+            (f"GSP build, 600 x 600 house map ({nodes} nodes, {edges} edges): ms", gsp_ms, 10.0,
+             "yes" if gsp_ms <= 10 else "NO"),
             ("project, frame into an empty map: ms", first[0], float("nan"), ""),
             ("128 x 128 egocentric crop (41 channels): ms", statistics.median(crop), float("nan"), "")]  # fmt: skip
     print(table(("what", "median", "target", "within"), rows))

@@ -1,0 +1,134 @@
+"""HSPNav's decision network (Sec. III-C-D): map encoder, graph transformer over the GSP, cross-attention, Q-map.
+
+- **Map encoder** f^enc: the K + 1-channel local map (the completed one, m̂_t) through three stride-2
+  convolutions to an (M/8) × (M/8) grid of d-dimensional tokens; the goal category's embedding is added to
+  every token (the paper conditions on the target; where is left open — our reading).
+- **Graph transformer** GT: node features (:func:`kgnav.graph.scene_graph.node_features`) projected to d,
+  then ``graph_blocks`` (2) blocks of PyG's ``TransformerConv`` (4 heads, edge features [distance,
+  relation weight, predicate embedding]) each with a residual and LayerNorm.
+- **Cross-attention** (eqs. 3-4): map tokens are the queries, graph nodes the keys and values. Eq. 4 as
+  printed applies the softmax after concatenating the heads' Q K^T / √d V; we read it as standard
+  multi-head attention (softmax over the keys inside each head, then concatenation), which is what makes
+  the heads attention. A learned "no object" key is appended to every graph, so an empty GSP (nothing
+  seen yet) attends to it. H_t is added to the tokens (residual) and normalised.
+- **Decoder**: three stride-2 transposed convolutions back to M × M and one Q-value per pixel (a
+  sub-goal, :data:`kgnav.envs.objectnav` 's ``"subgoal"`` layout; the centre pixel stops).
+
+``gsp=False`` removes the graph branch and the cross-attention: HSPNav's "−GSP" row (the SSCNav-like
+baseline). The paper's local map is 128 × 128 at 0.05 m; ``map_size`` 64 (at 0.1 m) is the CPU
+configuration the issue allows, recorded in every checkpoint.
+
+Examples:
+    >>> import torch
+    >>> net = HSPNavNet(HSPNavConfig(classes=5, map_size=16, dim=16, node_dim=10, edge_dim=3))
+    >>> q = net(torch.zeros(2, 6, 16, 16), torch.tensor([0, 3]), torch.zeros(3, 10),
+    ...         torch.tensor([[0, 1], [1, 0]]), torch.zeros(2, 3), torch.tensor([0, 0, 1]))
+    >>> q.shape
+    torch.Size([2, 256])
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor, nn
+from torch_geometric.nn import TransformerConv
+from torch_geometric.utils import to_dense_batch
+
+from kgnav.errors import ConfigError
+
+__all__ = ["HSPNavConfig", "HSPNavNet"]
+
+
+@dataclass(frozen=True)
+class HSPNavConfig:
+    """The network's sizes.
+
+    Attributes:
+        classes: K (the local map has K + 1 channels).
+        map_size: M, the local map's side (the paper's 128; 64 on CPU); a multiple of 8.
+        dim: d, token and node width.
+        heads: Attention heads of the graph transformer and the cross-attention (4).
+        graph_blocks: TransformerConv blocks (2).
+        node_dim: Width of the input node features.
+        edge_dim: Width of the edge features.
+        goals: Goal categories (HSPNav's 7).
+        gsp: With the graph branch (False: "−GSP").
+    """
+
+    classes: int = 40
+    map_size: int = 64
+    dim: int = 64
+    heads: int = 4
+    graph_blocks: int = 2
+    node_dim: int = 300 + 40 + 2 + 40
+    edge_dim: int = 2 + 300
+    goals: int = 7
+    gsp: bool = True
+
+    def __post_init__(self) -> None:
+        if self.map_size % 8 or self.map_size < 8:
+            raise ConfigError("map_size", self.map_size, fix="a multiple of 8 (the encoder halves it three times)")
+        if self.dim % self.heads:
+            raise ConfigError("dim", self.dim, fix=f"a multiple of the {self.heads} heads")
+
+
+class HSPNavNet(nn.Module):
+    """Q-values of every local-map pixel; see the module docstring."""
+
+    def __init__(self, config: HSPNavConfig | None = None) -> None:
+        super().__init__()
+        self.config = c = config or HSPNavConfig()
+        d = c.dim
+        self.encoder = nn.Sequential(
+            nn.Conv2d(c.classes + 1, d // 2, 3, stride=2, padding=1), nn.ReLU(),
+            nn.Conv2d(d // 2, d, 3, stride=2, padding=1), nn.ReLU(),
+            nn.Conv2d(d, d, 3, stride=2, padding=1), nn.ReLU(),
+        )  # fmt: skip
+        side = c.map_size // 8
+        self.position = nn.Parameter(torch.zeros(1, side * side, d))
+        self.goal = nn.Embedding(c.goals, d)
+        if c.gsp:
+            self.node_in = nn.Linear(c.node_dim, d)
+            self.blocks = nn.ModuleList(
+                TransformerConv(d, d // c.heads, heads=c.heads, edge_dim=c.edge_dim) for _ in range(c.graph_blocks)
+            )
+            self.norms = nn.ModuleList(nn.LayerNorm(d) for _ in range(c.graph_blocks))
+            self.null = nn.Parameter(torch.zeros(1, 1, d))
+            self.cross = nn.MultiheadAttention(d, c.heads, batch_first=True)
+            self.cross_norm = nn.LayerNorm(d)
+        self.decoder = nn.Sequential(
+            nn.ConvTranspose2d(d, d, 4, stride=2, padding=1), nn.ReLU(),
+            nn.ConvTranspose2d(d, d // 2, 4, stride=2, padding=1), nn.ReLU(),
+            nn.ConvTranspose2d(d // 2, 1, 4, stride=2, padding=1),
+        )  # fmt: skip
+
+    def forward(self, local: Tensor, goal: Tensor, x: Tensor | None = None, edge_index: Tensor | None = None,
+                edge_attr: Tensor | None = None, batch: Tensor | None = None) -> Tensor:  # fmt: skip
+        """``(B, M · M)`` Q-values of a ``(B, K + 1, M, M)`` local map, the goals and the batched GSPs.
+
+        ``x`` (nodes × node_dim), ``edge_index`` (2 × E), ``edge_attr`` (E × edge_dim) and ``batch`` (the
+        sample of each node) are the GSPs of the batch in PyG's form; ignored when ``gsp`` is off.
+        """
+        c = self.config
+        b = local.shape[0]
+        feat = self.encoder(local)  # (B, d, M/8, M/8)
+        side = feat.shape[-1]
+        tokens = feat.flatten(2).transpose(1, 2) + self.position + self.goal(goal)[:, None, :]
+        if c.gsp:
+            keys = self.null.expand(b, 1, -1)
+            mask = torch.zeros(b, 1, dtype=torch.bool, device=local.device)
+            if x is not None and x.shape[0] > 0:
+                assert edge_index is not None and edge_attr is not None and batch is not None
+                h = self.node_in(x)
+                for conv, norm in zip(self.blocks, self.norms, strict=True):
+                    h = norm(h + conv(h, edge_index, edge_attr))
+                dense, present = to_dense_batch(h, batch, batch_size=b)
+                keys = torch.cat([keys, dense], dim=1)
+                mask = torch.cat([mask, ~present], dim=1)
+            attended, _ = self.cross(tokens, keys, keys, key_padding_mask=mask, need_weights=False)
+            tokens = self.cross_norm(tokens + attended)
+        grid = tokens.transpose(1, 2).reshape(b, c.dim, side, side)
+        q: Tensor = self.decoder(grid).flatten(1)
+        return q
