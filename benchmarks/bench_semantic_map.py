@@ -68,7 +68,7 @@ def scene_graph_speed(houses: object) -> tuple[float, int, int]:
         hr = house_raster(scene)
         names = ["floor", "wall", *hr.classes]
         aliases = {n: embed.relation_name(n) for n in names}
-        labels = np.full((600, 600), -1, np.int64)
+        labels = np.full((600, 600), -1, np.int16)  # the semantic map's label type
         window = hr.raster.label[:600, :600]
         labels[: window.shape[0], : window.shape[1]] = window
         t0 = time.perf_counter()
@@ -137,7 +137,7 @@ def main() -> None:
              "yes" if statistics.median(geo_ms) <= 500 else "NO"),
             (f"GSP build, 600 x 600 house map ({nodes} nodes, {edges} edges): ms", gsp_ms, 10.0,
              "yes" if gsp_ms <= 10 else "NO"),
-            ("project, frame into an empty map: ms", first[0], float("nan"), ""),
+            ("project, the first frame into an empty map (cold): ms", first[0], float("nan"), ""),
             ("128 x 128 egocentric crop (41 channels): ms", statistics.median(crop), float("nan"), "")]  # fmt: skip
     print(table(("what", "median", "target", "within"), rows))
 

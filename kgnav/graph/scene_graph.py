@@ -74,23 +74,39 @@ class SceneGraph:
 def _mode(points: NDArray[np.float64], start: NDArray[np.float64], bandwidth: float) -> NDArray[np.float64]:
     centre = start
     limit = bandwidth * bandwidth
+    x, y = points[:, 0], points[:, 1]
     for _ in range(20):
-        d = points - centre
-        near = points[(d * d).sum(axis=1) <= limit]
-        if near.size == 0:
+        d2 = (x - centre[0]) ** 2 + (y - centre[1]) ** 2
+        near = d2 <= limit
+        if near.all():  # every point within the window: its mean is where the shift rests
+            return np.array([x.mean(), y.mean()])
+        if not near.any():
             break
-        moved: NDArray[np.float64] = near.mean(axis=0)
-        if float(np.hypot(*(moved - centre))) < 1e-4:
+        moved = np.array([x[near].mean(), y[near].mean()])
+        if abs(moved[0] - centre[0]) + abs(moved[1] - centre[1]) < 1e-4:
             return moved
         centre = moved
     return centre
 
 
+def _boundary(mask: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """The cells of ``mask`` with an 8-neighbour outside it (its outer ring)."""
+    p = np.zeros((mask.shape[0] + 2, mask.shape[1] + 2), bool)
+    p[1:-1, 1:-1] = mask
+    inner = mask.copy()
+    h, w = mask.shape
+    for dr in (0, 1, 2):
+        for dc in (0, 1, 2):
+            if dr != 1 or dc != 1:
+                inner &= p[dr : dr + h, dc : dc + w]
+    out: NDArray[np.bool_] = mask & ~inner
+    return out
+
+
 def _contour(
     mask: NDArray[np.bool_], offset: tuple[int, int], centre_rc: NDArray[np.float64], n: int
 ) -> NDArray[np.float64]:
-    edge = mask & ~ndi.binary_erosion(np.pad(mask, 1), EIGHT)[1:-1, 1:-1]
-    r, c = np.nonzero(edge)
+    r, c = np.nonzero(_boundary(mask))
     rows, cols = r + offset[0] + 0.5, c + offset[1] + 0.5
     order = np.argsort(np.arctan2(rows - centre_rc[0], cols - centre_rc[1]))
     pts = np.stack([rows[order], cols[order]], axis=1)
@@ -130,7 +146,8 @@ def build_scene_graph(
     if resolution <= 0 or d_max <= 0:
         raise ConfigError("resolution", resolution, fix="a positive cell size and d_max")
     aliases = aliases or {}
-    shifted = np.where(labels >= 0, labels + 1, 0)
+    shifted = labels + 1  # 0 = unknown (-1); the map's own integer type
+    shifted[labels < 0] = 0
     boxes = ndi.find_objects(shifted)
     total = np.bincount(shifted.ravel(), minlength=len(boxes) + 1)[1:]  # cells per class
     found: list[tuple[int, int, NDArray[np.bool_], tuple[int, int]]] = []  # (cells, class, mask, offset)
@@ -162,26 +179,26 @@ def build_scene_graph(
         contours[i] = np.stack([origin[0] + ring[:, 1] * resolution, origin[1] + ring[:, 0] * resolution], axis=1)
     classes = np.array([f[1] for f in found], np.int64)
     cells = np.array([f[0] for f in found], np.int64)
-    present = sorted(set(classes.tolist()))
-    strongest: dict[tuple[int, int], tuple[str, float]] = {}
-    for ca in present:  # the strongest predicate of each pair of classes on the map, either direction
-        na = aliases.get(names[ca], names[ca])
-        for cb in present:
-            nb = aliases.get(names[cb], names[cb])
+    dist = np.hypot(*(centres[:, None, :] - centres[None, :, :]).transpose(2, 0, 1)) if n else np.zeros((0, 0))
+    close = np.triu(dist < d_max, k=1)
+    strongest: dict[tuple[int, int], tuple[str, float] | None] = {}
+
+    def relation(ca: int, cb: int) -> tuple[str, float] | None:
+        """The strongest predicate between two classes in either direction, if its count exceeds min_count."""
+        if (ca, cb) not in strongest:
+            na, nb = aliases.get(names[ca], names[ca]), aliases.get(names[cb], names[cb])
             counts = {**relations.get(na, {}).get(nb, {})}
             for p, c in relations.get(nb, {}).get(na, {}).items():
                 counts[p] = max(counts.get(p, 0.0), c)
-            if counts:
-                pred, count = max(counts.items(), key=lambda kv: kv[1])
-                if count > min_count:
-                    strongest[(ca, cb)] = (pred, float(count))
-    dist = np.hypot(*(centres[:, None, :] - centres[None, :, :]).transpose(2, 0, 1)) if n else np.zeros((0, 0))
-    close = np.triu(dist < d_max, k=1)
+            hit = max(counts.items(), key=lambda kv: kv[1]) if counts else None
+            strongest[(ca, cb)] = strongest[(cb, ca)] = (hit[0], float(hit[1])) if hit and hit[1] > min_count else None
+        return strongest[(ca, cb)]
+
     src, dst, attrs, preds = [], [], [], []
     width = 0
     vectors: dict[str, NDArray[np.float32]] = {}
-    for a, b in zip(*np.nonzero(close), strict=True):
-        hit = strongest.get((int(classes[a]), int(classes[b])))
+    for a, b in zip(*np.nonzero(close), strict=True):  # only pairs close enough are looked up
+        hit = relation(int(classes[a]), int(classes[b]))
         if hit is None:
             continue
         pred, count = hit
