@@ -22,7 +22,8 @@ LAYERS: list[set[str]] = [
     {"planners"},
     {"train"},
     {"eval"},
-    {"cli", "serve"},
+    {"serve"},
+    {"cli"},
 ]
 LEVEL = {package: k for k, layer in enumerate(LAYERS) for package in layer}
 ROOT = REPO_ROOT / "kgnav"
