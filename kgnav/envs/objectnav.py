@@ -105,6 +105,7 @@ class ObjectNavTasks:
         self.classes = tuple(sorted(set(self.generator.priors.objects)))
         self.skipped = 0
         self._houses: OrderedDict[int, tuple[Scene, HouseRaster]] = OrderedDict()
+        self._fields: OrderedDict[tuple[int, int], NDArray[np.float32]] = OrderedDict()
 
     def __len__(self) -> int:
         return self.n
@@ -131,7 +132,7 @@ class ObjectNavTasks:
             for _ in range(5 if present else 0):
                 g = int(rng.choice(present))
                 target = self._target(hr, g)
-                field = geodesic(hr.free, target, hr.raster.resolution, walls=hr.raster.label == 1)
+                field = self.field(h, g)
                 rows, cols = np.nonzero(hr.free & np.isfinite(field) & (field > 1.0))
                 if rows.size:
                     k = int(rng.integers(rows.size))
@@ -142,6 +143,21 @@ class ObjectNavTasks:
                     return scene, hr, ObjectNavEpisode(h, g, start, field, target, float(field[rows[k], cols[k]]))
             self.skipped += 1
         raise NodeNotFound(f"episode {i}", where="houses with a reachable goal category", fix="use another seed")
+
+    def field(self, h: int, goal: int) -> NDArray[np.float32]:
+        """The geodesic distance field of house ``h`` to goal category ``goal``'s success region (the last 32 cached).
+
+        Episodes of one house share it, so a field is computed once per (house, category), not per episode.
+        """
+        key = (h, goal)
+        if key not in self._fields:
+            _, hr = self.house(h)
+            self._fields[key] = geodesic(hr.free, self._target(hr, goal), hr.raster.resolution,
+                                         walls=hr.raster.label == 1)  # fmt: skip
+            if len(self._fields) > 32:
+                self._fields.popitem(last=False)
+        self._fields.move_to_end(key)
+        return self._fields[key]
 
     def _target(self, hr: HouseRaster, goal: int) -> NDArray[np.bool_]:
         ids = [2 + hr.classes.index(c) for c in GOAL_CLASSES[GOALS[goal]] if c in hr.classes]
@@ -251,7 +267,7 @@ class ObjectNavEnv(gym.Env[dict[str, Any], np.int64]):
         target = self.tasks._target(self.raster, g)
         if not target.any():
             raise NodeNotFound(name, where=f"house {self.episode.house}", fix="pick a category this house holds")
-        field = geodesic(self.raster.free, target, self.raster.raster.resolution, walls=self.raster.raster.label == 1)
+        field = self.tasks.field(self.episode.house, g)
         ep = ObjectNavEpisode(self.episode.house, g, self.episode.start, field, target, 0.0)
         self.episode, self.pose = ep, ep.start
         ep.shortest = self._distance()

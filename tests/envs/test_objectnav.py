@@ -148,3 +148,15 @@ def test_a_subgoal_is_a_local_map_cell_turned_into_a_world_step_by_eqs_5_and_6()
         env.step(64 * 64)
     check_env(make_objectnav(seed=1, episodes=2, per_house=2, max_steps=5, actions="subgoal", local_map=16),
               skip_render_check=True)  # fmt: skip
+
+
+def test_geodesic_fields_are_cached_per_house_and_category() -> None:
+    from kgnav.envs.house_raster import geodesic
+    from kgnav.envs.objectnav import ObjectNavTasks
+
+    tasks = ObjectNavTasks(seed=1, episodes=6, per_house=3)
+    _, hr, ep = tasks.get(0)
+    again = tasks.field(ep.house, ep.goal)
+    assert again is ep.field  # one field per (house, category), shared by its episodes
+    fresh = geodesic(hr.free, tasks._target(hr, ep.goal), hr.raster.resolution, walls=hr.raster.label == 1)
+    assert np.array_equal(fresh, again)
