@@ -1,0 +1,156 @@
+"""What the HSPNav agent sees at each step: the local map (LSP) and the object graph (GSP), from one frame.
+
+:class:`HSPNavPerception` keeps an episode's global semantic map over the 40 completion categories
+(:class:`~kgnav.envs.completion.CompletionCategories`; each pixel's top-1 label is mapped to its category
+with its confidence — our reading where several top-3 labels fall in one category), and after each frame
+gives an :class:`HSPNavState`:
+
+- ``local``: the egocentric crop (128 × 128 at 0.05 m, SMCN's input), completed by a trained SMCN where one
+  is given (its prediction on unobserved cells, the observation elsewhere), then pooled 2 × 2 to the
+  Q-map's M × M at 0.1 m (the CPU configuration), as category ids with K = unknown;
+- the GSP of the global map's top labels (:func:`~kgnav.graph.scene_graph.build_scene_graph`: Visual Genome
+  relations through our categories when the shared files are there, none otherwise) with HSPNav's node
+  features, centres and contours turned into the robot's frame (ahead, left), and edge features whose
+  predicate embedding is a hashed 300-d vector (the paper's BERT embeddings of predicates are not shipped);
+- ``goal_seen``: the goal category within ``stop_distance`` (1 m) in this frame — the authors' agent stops
+  by such a check (``HPNav_agent.py``'s stop checker) rather than by a learned action.
+
+The map spans ``extent`` metres around the start (40 m), so no env internals are needed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from kgnav.envs.completion import CompletionCategories
+from kgnav.envs.objectnav import GOAL_CLASSES, GOALS
+from kgnav.graph.scene_graph import GSP_D_MAX_CODE, build_scene_graph, node_features
+from kgnav.graph.semantic_map import Camera, SemanticMap
+from kgnav.knowledge.hspnav import EMBEDDING_DIM, CategoryEmbedding, hashed_embedding
+
+__all__ = ["HSPNavPerception", "HSPNavState"]
+
+STOP_DISTANCE = 1.0
+"""HSPNav Sec. III-A: success within 1.0 m of the goal; the stop check uses the same distance."""
+
+
+@dataclass
+class HSPNavState:
+    """One step's input to the network: local category map, goal, GSP arrays; and the stop check."""
+
+    local: NDArray[np.uint8]
+    goal: int
+    x: NDArray[np.float32]
+    edge_index: NDArray[np.int64]
+    edge_attr: NDArray[np.float32]
+    goal_seen: bool = False
+    nodes: int = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.nodes = int(self.x.shape[0])
+
+
+class HSPNavPerception:
+    """See the module docstring.
+
+    Args:
+        categories: The 40 map categories.
+        vocabulary: The env's label names (``info["task"].vocabulary.labels``: floor, wall, classes).
+        map_size: M, the Q-map's side (64: 0.1 m cells over 6.4 m).
+        completion: A trained SMCN (``None``: the observed map as it is).
+        relations: Visual Genome counts (``{}``: a GSP without edges).
+        encoding: HSPNav's category embeddings (``None``: hashed vectors).
+        d_max: Largest centre distance of a GSP edge (the authors' 5.0 m by default).
+        camera: The env's camera.
+        extent: Side of the global map (m).
+    """
+
+    def __init__(self, categories: CompletionCategories, vocabulary: tuple[str, ...], map_size: int = 64,
+                 completion: Any = None, relations: dict[str, Any] | None = None,
+                 encoding: dict[str, NDArray[np.float32]] | None = None, d_max: float = GSP_D_MAX_CODE,
+                 camera: Camera | None = None, extent: float = 40.0) -> None:  # fmt: skip
+        self.categories, self.map_size, self.completion = categories, map_size, completion
+        self.lookup = categories.lookup(vocabulary[2:]).astype(np.int16)
+        self.relations = relations or {}
+        self.embed = CategoryEmbedding(encoding)
+        self.aliases = {n: self.embed.relation_name(n) for n in categories.names}
+        self.d_max, self.camera, self.extent = d_max, camera or Camera(), extent
+        self.k = len(categories.names)
+        self.goal_ids: dict[int, set[int]] = {}
+        for g, name in enumerate(GOALS):
+            members = set(GOAL_CLASSES[name])
+            self.goal_ids[g] = {k for k, c in enumerate(categories.names) if c == name or c in members}
+        self.map: SemanticMap | None = None
+        self.goal = 0
+
+    def reset(self, pose: tuple[float, float, float], goal: int) -> None:
+        """A new episode starting at ``pose`` towards goal category ``goal``."""
+        cells = math.ceil(self.extent / 0.05)
+        origin = (pose[0] - self.extent / 2, pose[1] - self.extent / 2)
+        self.map = SemanticMap((cells, cells), origin, 0.05, classes=self.k, camera=self.camera)
+        self.goal = int(goal)
+
+    def observe(self, obs: dict[str, Any]) -> HSPNavState:
+        """Fuse one frame and build the step's state."""
+        if self.map is None:
+            self.reset(tuple(float(v) for v in obs["pose"]), int(obs["goal"]))  # type: ignore[arg-type]
+        m = self.map
+        assert m is not None
+        pose = (float(obs["pose"][0]), float(obs["pose"][1]), float(obs["pose"][2]))
+        top = obs["semantic_top3"][..., 0]
+        labels = np.full((*top.shape, 3), -1, np.int16)
+        conf = np.zeros((*top.shape, 3), np.float32)
+        seen = top >= 0
+        labels[..., 0] = np.where(seen, self.lookup[np.clip(top, 0, None)], -1)
+        conf[..., 0] = np.where(seen, obs["semantic_conf"][..., 0], 0.0)
+        depth = obs["depth"][..., 0]
+        m.integrate(depth, labels, conf, pose)
+        local = self._local(m.crop(pose, 2 * self.map_size))
+        goal_cells = self.goal_ids[self.goal]
+        near = np.isfinite(depth) & (depth <= STOP_DISTANCE + self.camera.range_min)
+        goal_seen = bool(np.isin(labels[..., 0][near & seen], list(goal_cells)).any())
+        x, edge_index, edge_attr = self._graph(m, pose)
+        return HSPNavState(local, self.goal, x, edge_index, edge_attr, goal_seen)
+
+    def _local(self, crop: NDArray[np.float32]) -> NDArray[np.uint8]:
+        """``(K + 1, 2M, 2M)`` crop → completed (if a network is given) → ``(M, M)`` category ids, K unknown."""
+        k = self.k
+        observed = crop[k] < 0.5
+        if self.completion is not None:
+            import torch
+
+            with torch.no_grad():
+                ids = np.where(observed, crop[:k].argmax(0), k)
+                x = torch.nn.functional.one_hot(torch.from_numpy(ids).long(), k + 1).permute(2, 0, 1)[None].float()
+                probs = torch.softmax(self.completion(x), dim=1)[0].numpy()
+            full = np.concatenate([np.where(observed, crop[:k], probs), np.zeros_like(crop[k:])], axis=0)
+        else:
+            full = crop
+        m = self.map_size
+        pooled = full.reshape(k + 1, m, 2, m, 2).mean(axis=(2, 4))
+        out: NDArray[np.uint8] = pooled.argmax(0).astype(np.uint8)
+        return out
+
+    def _graph(
+        self, m: SemanticMap, pose: tuple[float, float, float]
+    ) -> tuple[NDArray[np.float32], NDArray[np.int64], NDArray[np.float32]]:
+        top = np.where(m.observed, m.labels[..., 0], -1).astype(np.int16)
+        g = build_scene_graph(top, self.categories.names, self.relations, resolution=m.resolution, origin=m.origin,
+                              d_max=self.d_max, ignore=(0, 1), aliases=self.aliases,
+                              embed=lambda p: hashed_embedding("predicate " + p, EMBEDDING_DIM))  # fmt: skip
+        if g.num_nodes == 0:
+            width = EMBEDDING_DIM + self.k + 2 + 2 * g.contours.shape[1]
+            none = np.zeros((0, 2 + EMBEDDING_DIM), np.float32)
+            return np.zeros((0, width), np.float32), np.zeros((2, 0), np.int64), none
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        turn = np.array([[c, -s], [s, c]])  # a world offset @ turn = (ahead, left) of the robot
+        g.centres = (g.centres - np.array(pose[:2])) @ turn + np.array(pose[:2])
+        g.contours = (g.contours - np.array(pose[:2])) @ turn + np.array(pose[:2])
+        x = node_features(g, self.categories.names, self.embed, relative_to=(pose[0], pose[1]))
+        attr = g.edge_attr if g.edges.shape[1] else np.zeros((0, 2 + EMBEDDING_DIM), np.float32)
+        return x, g.edges, attr

@@ -1,0 +1,264 @@
+"""Double DQN for HSPNav's sub-goal policy (HSPNav eq. 1) on the shared loop.
+
+Each update steps ``envs`` objectnav episodes (the ``"subgoal"`` layout, an M × M local map) once with an
+ε-greedy policy over the Q-map, pushes the transitions into a replay buffer, and — once ``warmup``
+transitions are in — takes one gradient step on a sampled batch:
+
+    y = r + γ (1 − done) Q_target(s', argmax_a Q(s', a)),   loss = Huber(Q(s, a), y)   (eq. 1, Double DQN)
+
+with γ = 0.99 (Sec. IV-A), the target network copied every ``target_every`` updates, Adam 1e-4 and the
+gradient clipped to norm 1 (the authors' ``HPNav_agent.py``). ε decays linearly from ``eps_start`` to
+``eps_end`` over ``eps_fraction`` of the budget. The reward is the env's, HSPNav's eq. 2.
+
+Stopping is not one of the 4,096 actions the network learns: the agent stops when its stop check fires
+(the goal category within 1 m in the current frame, :class:`~kgnav.planners.hspnav_perception.HSPNavPerception`),
+as the authors' agent does; the centre pixel (no move) is masked out of the Q-map's choices.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from kgnav.envs.completion import CompletionCategories
+from kgnav.envs.objectnav import ObjectNavEnv, ObjectNavTasks
+from kgnav.envs.segmentation import SegmentationNoise
+from kgnav.errors import ConfigError, DataNotFound
+from kgnav.nn.hspnav import HSPNavConfig, HSPNavNet
+from kgnav.planners.hspnav_perception import HSPNavPerception, HSPNavState
+
+from .loop import LoopSpec, Update, train_loop
+
+__all__ = ["HSPNavLearner", "HSPNavRun", "batch_states", "double_dqn_loss", "train_hspnav"]
+
+GAMMA = 0.99
+"""HSPNav Sec. IV-A: the discount factor γ = 0.99."""
+
+
+@dataclass(frozen=True)
+class HSPNavRun:
+    """A Double DQN run.
+
+    Attributes:
+        model: The network (``gsp=False``: "−GSP").
+        envs: Episodes stepped per update.
+        episodes: Training episodes (objectnav seed ``seed``).
+        seed: Seed of the training houses.
+        gt_semantics: True labels at confidence 1 ("+GT") instead of the segmentation noise model.
+        replay: Replay capacity (transitions).
+        batch: Transitions per gradient step.
+        warmup: Transitions collected before learning.
+        target_every: Updates between target-network copies.
+        eps_start, eps_end, eps_fraction: The ε-greedy schedule.
+        lr: Adam's learning rate.
+        max_steps: Steps per training episode.
+        category_houses: Training houses whose object counts pick the 40 categories.
+    """
+
+    model: HSPNavConfig = field(default_factory=HSPNavConfig)
+    envs: int = 4
+    episodes: int = 2000
+    seed: int = 0
+    gt_semantics: bool = False
+    replay: int = 5000
+    batch: int = 16
+    warmup: int = 200
+    target_every: int = 100
+    eps_start: float = 1.0
+    eps_end: float = 0.1
+    eps_fraction: float = 0.5
+    lr: float = 1e-4
+    max_steps: int = 500
+    category_houses: int = 100
+
+    def __post_init__(self) -> None:
+        if self.batch < 1 or self.envs < 1 or self.replay < self.batch:
+            raise ConfigError("batch", self.batch, fix="envs >= 1 and 1 <= batch <= replay")
+
+
+def batch_states(states: list[HSPNavState], classes: int, device: str) -> dict[str, Tensor]:
+    """The network's inputs for a list of states: one-hot local maps, goals, PyG-style batched graphs."""
+    local = torch.from_numpy(np.stack([s.local for s in states])).to(device).long()
+    one_hot = F.one_hot(local, classes + 1).permute(0, 3, 1, 2).float()
+    goal = torch.tensor([s.goal for s in states], device=device)
+    xs, edges, attrs, owner, offset = [], [], [], [], 0
+    for k, s in enumerate(states):
+        xs.append(s.x)
+        edges.append(s.edge_index + offset)
+        attrs.append(s.edge_attr)
+        owner.append(np.full(s.nodes, k, np.int64))
+        offset += s.nodes
+    return {"local": one_hot, "goal": goal, "x": torch.from_numpy(np.concatenate(xs)).to(device),
+            "edge_index": torch.from_numpy(np.concatenate(edges, axis=1)).to(device),
+            "edge_attr": torch.from_numpy(np.concatenate(attrs)).to(device),
+            "batch": torch.from_numpy(np.concatenate(owner)).to(device)}  # fmt: skip
+
+
+def _masked(q: Tensor, m: int) -> Tensor:
+    """Q with the centre pixel (no move) excluded from argmax."""
+    out = q.clone()
+    out[:, (m // 2) * m + m // 2] = -torch.inf
+    return out
+
+
+def double_dqn_loss(online: nn.Module, target: nn.Module, s: dict[str, Tensor], a: Tensor, r: Tensor,
+                    s2: dict[str, Tensor], done: Tensor, gamma: float, m: int) -> tuple[Tensor, Tensor]:  # fmt: skip
+    """HSPNav eq. 1 (Double DQN): Huber(Q(s, a), r + γ (1 − done) Q_target(s', argmax_a' Q(s', a'))); and y."""
+    q = online(**s).gather(1, a[:, None])[:, 0]
+    with torch.no_grad():
+        best = _masked(online(**s2), m).argmax(1, keepdim=True)
+        y = r + gamma * (1.0 - done) * target(**s2).gather(1, best)[:, 0]
+    return F.smooth_l1_loss(q, y), y
+
+
+class HSPNavLearner:
+    """Double DQN on the shared loop; see the module docstring."""
+
+    columns = ("epsilon", "q", "return", "success", "replay")
+
+    def __init__(self, run: HSPNavRun, device: str, budget: int, seed: int, quiet: bool = True) -> None:
+        self.run, self.device, self.budget = run, device, budget
+        c = run.model
+        tasks = ObjectNavTasks(seed=run.seed, episodes=run.episodes, per_house=10)
+        self.categories = CompletionCategories.from_houses(ObjectNavTasks(seed=run.seed),
+                                                           range(run.category_houses), k=c.classes)  # fmt: skip
+        noise = None if run.gt_semantics else SegmentationNoise()
+        self.envs = [ObjectNavEnv(tasks, max_steps=run.max_steps, noise=noise, actions="subgoal",
+                                  local_map=c.map_size) for _ in range(run.envs)]  # fmt: skip
+        relations, encoding = _knowledge()
+        vocabulary = self.envs[0].vocabulary.labels
+        self.perception = [HSPNavPerception(self.categories, vocabulary, c.map_size, relations=relations,
+                                            encoding=encoding, camera=e.camera) for e in self.envs]  # fmt: skip
+        self.net = HSPNavNet(c)
+        self.target = copy.deepcopy(self.net)
+        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=run.lr)
+        self.rng = np.random.default_rng([seed, 0x44514E])
+        self.buffer: list[tuple[HSPNavState, int, float, HSPNavState, float]] = []
+        self.cursor = 0
+        self.states: list[HSPNavState | None] = [None] * run.envs
+        self.returns = [0.0] * run.envs
+        self.finished: list[tuple[float, float]] = []
+
+    @property
+    def model(self) -> nn.Module:
+        """The online Q-network."""
+        return self.net
+
+    def phase(self, iteration: int, budget: int) -> str:
+        """Collecting only, then collecting and learning."""
+        return "collect" if len(self.buffer) < self.run.warmup else "ddqn"
+
+    def epsilon(self, iteration: int) -> float:
+        """The linear ε schedule."""
+        r = self.run
+        span = max(1.0, r.eps_fraction * self.budget)
+        return float(r.eps_end + (r.eps_start - r.eps_end) * max(0.0, 1.0 - iteration / span))
+
+    def _reset(self, k: int) -> HSPNavState:
+        env = self.envs[k]
+        obs, _ = env.reset(
+            seed=int(self.rng.integers(2**31)), options={"episode": int(self.rng.integers(len(env.tasks)))}
+        )
+        self.perception[k].reset(tuple(float(v) for v in obs["pose"]), int(obs["goal"]))  # type: ignore[arg-type]
+        self.returns[k] = 0.0
+        return self.perception[k].observe(obs)
+
+    def update(self, iteration: int, phase: str) -> Update:
+        """Step every env once, store the transitions, learn from one replayed batch."""
+        r, m = self.run, self.run.model.map_size
+        eps = self.epsilon(iteration)
+        states = [s if s is not None else self._reset(k) for k, s in enumerate(self.states)]
+        self.net.eval()
+        with torch.no_grad():
+            q = _masked(self.net(**batch_states(states, r.model.classes, self.device)), m)
+        self.net.train()
+        greedy = q.argmax(1).cpu().numpy()
+        steps, ended = 0, 0
+        for k, (env, state) in enumerate(zip(self.envs, states, strict=True)):
+            if state.goal_seen:
+                action = env.stop_action
+            elif self.rng.random() < eps:
+                action = int(self.rng.integers(m * m - 1))
+                action += int(action >= env.stop_action)  # every pixel but the centre
+            else:
+                action = int(greedy[k])
+            obs, reward, term, trunc, info = env.step(action)
+            steps += 1
+            self.returns[k] += reward
+            nxt = self.perception[k].observe(obs)
+            done = term or trunc
+            if action != env.stop_action:
+                self._push((state, action, float(reward), nxt, float(term)))
+            if done:
+                ended += 1
+                self.finished.append((self.returns[k], float(info["success"])))
+                self.states[k] = None
+            else:
+                self.states[k] = nxt
+        logs = {"epsilon": eps, "replay": float(len(self.buffer))}
+        if self.finished:
+            logs["return"], logs["success"] = (float(v) for v in np.mean(self.finished[-20:], axis=0))
+        if iteration % r.target_every == 0:
+            self.target.load_state_dict(self.net.state_dict())
+        if len(self.buffer) < max(r.warmup, r.batch):
+            return Update(None, logs, env_steps=steps, episodes=ended)
+        picks = self.rng.choice(len(self.buffer), r.batch, replace=False)
+        batch = [self.buffer[i] for i in picks]
+        s = batch_states([b[0] for b in batch], r.model.classes, self.device)
+        s2 = batch_states([b[3] for b in batch], r.model.classes, self.device)
+        a = torch.tensor([b[1] for b in batch], device=self.device)
+        rew = torch.tensor([b[2] for b in batch], device=self.device, dtype=torch.float32)
+        done_t = torch.tensor([b[4] for b in batch], device=self.device, dtype=torch.float32)
+        loss, y = double_dqn_loss(self.net, self.target, s, a, rew, s2, done_t, GAMMA, m)
+        logs["q"] = float(y.mean())
+        return Update(loss, logs, env_steps=steps, episodes=ended)
+
+    def _push(self, item: tuple[HSPNavState, int, float, HSPNavState, float]) -> None:
+        if len(self.buffer) < self.run.replay:
+            self.buffer.append(item)
+        else:
+            self.buffer[self.cursor] = item
+            self.cursor = (self.cursor + 1) % self.run.replay
+
+    def config(self) -> dict[str, Any]:
+        """The network, the run and the categories."""
+        return {"model": asdict(self.run.model), "run": {k: v for k, v in asdict(self.run).items() if k != "model"},
+                "categories": list(self.categories.names)}  # fmt: skip
+
+    def state_dict(self) -> dict[str, Any]:
+        """The target network and the RNG (the replay is not kept: a resumed run refills it)."""
+        return {"target": self.target.state_dict(), "rng": self.rng.bit_generator.state}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`state_dict`."""
+        self.target.load_state_dict(state["target"])
+        self.rng.bit_generator.state = state["rng"]
+
+
+def _knowledge() -> tuple[dict[str, Any], dict[str, Any] | None]:
+    """HSPNav's relation counts and embeddings when the shared files are there (else none: recorded)."""
+    from kgnav.knowledge.hspnav import read_object_encoding, read_relations
+
+    try:
+        return read_relations(), read_object_encoding()
+    except DataNotFound:
+        return {}, None
+
+
+def train_hspnav(run: HSPNavRun, out: str | Path, iterations: int = 2000, seed: int = 0, device: str = "cpu",
+                 minutes: float | None = None, quiet: bool = False,
+                 threads: int | None = None) -> dict[str, Any]:  # fmt: skip
+    """Train (or resume) into ``out``; returns the loop's summary."""
+    torch.manual_seed(seed)
+    learner = HSPNavLearner(run, device, iterations, seed)
+    spec = LoopSpec(iterations=iterations, minutes=minutes, seed=seed, device=device, lr=run.lr, clip=1.0,
+                    threads=threads, checkpoint_every=100)  # fmt: skip
+    learner.target.to(device)
+    return train_loop(learner, spec, out, optimizer=learner.optimizer, quiet=quiet, desc="hspnav")

@@ -1,0 +1,78 @@
+"""HSPNav's Double DQN: eq. 1's target, graph batching, and a tiny run on the shared loop."""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+from kgnav.errors import ConfigError
+from kgnav.nn.hspnav import HSPNavConfig
+from kgnav.planners.hspnav_perception import HSPNavState
+from kgnav.train.hspnav import GAMMA, HSPNavRun, batch_states, double_dqn_loss, train_hspnav
+
+
+class _Fixed(nn.Module):
+    """Returns a fixed Q table (a row per sample) whatever the input."""
+
+    def __init__(self, table: torch.Tensor) -> None:
+        super().__init__()
+        self.table = table
+
+    def forward(self, **_: torch.Tensor) -> torch.Tensor:
+        return self.table
+
+
+def test_the_double_dqn_target_takes_the_online_argmax_valued_by_the_target_net() -> None:
+    m = 4  # 16 actions, the centre pixel (2 * 4 + 2 = 10) excluded from argmax
+    online_next = torch.zeros(2, 16)
+    online_next[0, 10] = 9.0  # the centre: never chosen
+    online_next[0, 3] = 5.0
+    online_next[1, 7] = 1.0
+    target_next = torch.arange(32, dtype=torch.float32).reshape(2, 16)
+
+    class Online(nn.Module):
+        calls = 0
+
+        def forward(self, **_: torch.Tensor) -> torch.Tensor:
+            Online.calls += 1
+            return torch.ones(2, 16, requires_grad=True) if Online.calls == 1 else online_next
+
+    loss, y = double_dqn_loss(Online(), _Fixed(target_next), {}, torch.tensor([0, 1]), torch.tensor([1.0, -0.5]),
+                              {}, torch.tensor([0.0, 1.0]), GAMMA, m)  # fmt: skip
+    assert math.isclose(
+        float(y[0]), 1.0 + GAMMA * 3.0, rel_tol=1e-6
+    )  # a* = 3 (not the centre), valued by the target: 3
+    assert math.isclose(float(y[1]), -0.5)  # done: no bootstrap
+    huber = lambda d: 0.5 * d * d if abs(d) < 1 else abs(d) - 0.5  # noqa: E731
+    assert math.isclose(float(loss.detach()), (huber(1.0 - float(y[0])) + huber(1.0 - float(y[1]))) / 2, rel_tol=1e-6)
+
+
+def test_graphs_are_batched_with_offsets() -> None:
+    def state(nodes: int, goal: int) -> HSPNavState:
+        edges = np.array([[0, 1], [1, 0]]) if nodes > 1 else np.zeros((2, 0), np.int64)
+        return HSPNavState(np.zeros((8, 8), np.uint8), goal, np.ones((nodes, 5), np.float32), edges,
+                           np.ones((edges.shape[1], 3), np.float32))  # fmt: skip
+
+    b = batch_states([state(2, 1), state(0, 2), state(3, 0)], classes=4, device="cpu")
+    assert b["local"].shape == (3, 5, 8, 8) and b["goal"].tolist() == [1, 2, 0]
+    assert b["x"].shape == (5, 5) and b["batch"].tolist() == [0, 0, 2, 2, 2]
+    assert b["edge_index"].tolist() == [[0, 1, 2, 3], [1, 0, 3, 2]]
+
+
+def test_a_tiny_run_learns_on_the_shared_loop(tmp_path: Path) -> None:
+    run = HSPNavRun(model=HSPNavConfig(map_size=32, dim=16), envs=2, episodes=6, warmup=8, batch=4, replay=40,
+                    max_steps=12, category_houses=4, gt_semantics=True)  # fmt: skip
+    summary = train_hspnav(run, tmp_path, iterations=14, quiet=True)
+    assert summary["iterations"] == 14 and summary["env_steps"] == 28 and summary["episodes"] >= 2
+    rows = list(csv.DictReader((tmp_path / "log.csv").open()))
+    assert rows[0]["phase"] == "collect" and rows[-1]["phase"] == "ddqn"
+    assert all(np.isfinite(float(r["loss"])) for r in rows if r["phase"] == "ddqn" and r["loss"] != "nan")
+    assert float(rows[0]["epsilon"]) == 1.0 and float(rows[-1]["epsilon"]) < 0.5
+    with pytest.raises(ConfigError):
+        HSPNavRun(batch=0)
