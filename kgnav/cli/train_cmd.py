@@ -1,4 +1,4 @@
-"""``kgnav train azhp`` / ``sfodnav`` / ``akcr`` / ``smcn``: train (or resume) a learned system; ``--eval`` scores."""
+"""``kgnav train azhp`` / ``sfodnav`` / ``akcr`` / ``hspnav`` / ``smcn``: train (or resume) a learned system."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ __all__ = ["add_parser"]
 
 def add_parser(sub: Any) -> None:
     """Register ``train``."""
-    p = sub.add_parser("train", help="train a learned planner (azhp, sfodnav, akcr) or HSPNav's map completion (smcn)")
+    p = sub.add_parser("train", help="train a learned planner (azhp, sfodnav, akcr, hspnav) or map completion (smcn)")
     models = p.add_subparsers(dest="model", metavar="MODEL", required=True)
     a = models.add_parser("azhp", help="AZHP: zone-aware hierarchical planner (CVPR 2023)",
                           description="Train AZHP with imitation, auxiliary zone losses and hierarchical RL; "
@@ -47,6 +47,41 @@ def add_parser(sub: Any) -> None:
     _add_sfodnav(models)
     _add_akcr(models)
     _add_smcn(models)
+    _add_hspnav(models)
+
+
+def _add_hspnav(models: Any) -> None:
+    h = models.add_parser("hspnav", help="HSPNav: Double DQN over local-map sub-goals with the object graph",
+                          description="Train HSPNav's sub-goal Q-network (eq. 1, Double DQN) on objectnav's "
+                          "training houses in the subgoal layout; resumes from OUT/checkpoint.pt.")  # fmt: skip
+    h.add_argument("--variant", default="full", choices=["full", "no-gsp"], help="with or without the GSP branch")
+    h.add_argument("--gt-semantics", action="store_true", help="true labels (the paper's +GT) instead of noise")
+    h.add_argument("--iterations", type=int, default=2000, help="update budget (default 2000)")
+    h.add_argument("--envs", type=int, default=4, help="episodes stepped per update (default 4)")
+    h.add_argument("--map-size", type=int, default=64, help="Q-map side M at 0.1 m (the paper's 128 at 0.05 m; 64)")
+    h.add_argument("--dim", type=int, default=64, help="token / node width d (default 64)")
+    h.add_argument("--episodes", type=int, default=2000, help="training episodes (default 2000)")
+    h.add_argument("--seed", type=int, default=0, help="seed of the network, the episodes and the schedule")
+    h.add_argument("--minutes", type=float, help="a wall-clock cap on training (default: none)")
+    h.add_argument("--device", default="cpu", help="cpu or cuda (default cpu)")
+    h.add_argument("--threads", type=int, help="torch threads on CPU (default: torch's)")
+    h.add_argument("--out", required=True, help="run folder (checkpoint.pt, log.csv, config.json)")
+    h.add_argument("--quiet", action="store_true")
+    h.set_defaults(handler=run_hspnav)
+
+
+def run_hspnav(args: argparse.Namespace) -> int:
+    """Train HSPNav's Q-network."""
+    from kgnav.nn.hspnav import HSPNavConfig
+    from kgnav.train.hspnav import HSPNavRun, train_hspnav
+
+    model = HSPNavConfig(map_size=args.map_size, dim=args.dim, gsp=args.variant == "full")
+    run = HSPNavRun(model=model, envs=args.envs, episodes=args.episodes, seed=args.seed,
+                    gt_semantics=args.gt_semantics)  # fmt: skip
+    summary = train_hspnav(run, args.out, iterations=args.iterations, seed=args.seed, device=args.device,
+                           minutes=args.minutes, quiet=args.quiet, threads=args.threads)  # fmt: skip
+    print(json.dumps({k: summary[k] for k in ("iterations", "elapsed_s", "env_steps", "episodes")}))
+    return 0
 
 
 def _add_smcn(models: Any) -> None:

@@ -12,8 +12,10 @@ gives an :class:`HSPNavState`:
   relations through our categories when the shared files are there, none otherwise) with HSPNav's node
   features, centres and contours turned into the robot's frame (ahead, left), and edge features whose
   predicate embedding is a hashed 300-d vector (the paper's BERT embeddings of predicates are not shipped);
-- ``goal_seen``: the goal category within ``stop_distance`` (1 m) in this frame — the authors' agent stops
-  by such a check (``HPNav_agent.py``'s stop checker) rather than by a learned action.
+- ``goal_seen``: at least :data:`STOP_PIXELS` pixels of the goal category in this frame with a depth
+  within 1 m beyond the camera's 0.5 m minimum range (our reading of "within 1 m of it": the depth is
+  along the ray from the camera, not from the footprint) — the authors' agent stops by such a check
+  (``HPNav_agent.py``'s stop checker) rather than by a learned action.
 
 The map spans ``extent`` metres around the start (40 m), so no env internals are needed.
 """
@@ -37,6 +39,9 @@ __all__ = ["HSPNavPerception", "HSPNavState"]
 
 STOP_DISTANCE = 1.0
 """HSPNav Sec. III-A: success within 1.0 m of the goal; the stop check uses the same distance."""
+STOP_PIXELS = 40
+"""Goal pixels in range that fire the stop check (0.2 % of a 160 × 120 frame): stray mislabelled pixels
+of the segmentation noise must not stop an episode."""
 
 
 @dataclass
@@ -113,7 +118,7 @@ class HSPNavPerception:
         local = self._local(m.crop(pose, 2 * self.map_size))
         goal_cells = self.goal_ids[self.goal]
         near = np.isfinite(depth) & (depth <= STOP_DISTANCE + self.camera.range_min)
-        goal_seen = bool(np.isin(labels[..., 0][near & seen], list(goal_cells)).any())
+        goal_seen = int(np.isin(labels[..., 0][near & seen], list(goal_cells)).sum()) >= STOP_PIXELS
         x, edge_index, edge_attr = self._graph(m, pose)
         return HSPNavState(local, self.goal, x, edge_index, edge_attr, goal_seen)
 

@@ -1,0 +1,57 @@
+"""The HSPNav agent's per-step state: the local map in the robot's frame, the GSP, the stop check."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from kgnav.envs.completion import CompletionCategories
+from kgnav.envs.objectnav import GOALS, ObjectNavTasks
+from kgnav.graph.semantic_map import Camera
+from kgnav.planners.hspnav_perception import STOP_PIXELS, HSPNavPerception
+
+
+@pytest.fixture(scope="module")
+def setup() -> tuple[CompletionCategories, tuple[str, ...]]:
+    tasks = ObjectNavTasks(seed=0)
+    return CompletionCategories.from_houses(tasks, range(3)), ("floor", "wall", *tasks.classes)
+
+
+def _obs(vocab: tuple[str, ...], label: str, depth: float, pixels: int | None = None) -> dict[str, object]:
+    cam = Camera()
+    d = np.full((cam.height, cam.width, 1), depth, np.float32)
+    top = np.full((cam.height, cam.width, 3), -1, np.int16)
+    conf = np.zeros((cam.height, cam.width, 3), np.float32)
+    top[..., 0], conf[..., 0] = vocab.index("floor"), 1.0
+    mark = np.zeros((cam.height, cam.width), bool)
+    mark.ravel()[: pixels if pixels is not None else mark.size] = True
+    top[..., 0][mark] = vocab.index(label)
+    return {"depth": d, "semantic_top3": top, "semantic_conf": conf, "pose": np.array([0.0, 0.0, math.pi / 2]),
+            "goal": GOALS.index("bed")}  # fmt: skip
+
+
+def test_the_stop_check_needs_enough_goal_pixels_within_reach(setup) -> None:  # type: ignore[no-untyped-def]
+    cats, vocab = setup
+    p = HSPNavPerception(cats, vocab, map_size=32)
+    p.reset((0.0, 0.0, math.pi / 2), GOALS.index("bed"))
+    assert p.observe(_obs(vocab, "bed", 1.2)).goal_seen
+    assert not p.observe(_obs(vocab, "bed", 3.0)).goal_seen  # too far
+    assert not p.observe(_obs(vocab, "bed", 1.2, pixels=STOP_PIXELS - 1)).goal_seen  # stray pixels
+    assert not p.observe(_obs(vocab, "sofa", 1.2)).goal_seen  # another category
+
+
+def test_a_wall_ahead_lands_ahead_in_the_local_map_and_makes_a_node(setup) -> None:  # type: ignore[no-untyped-def]
+    cats, vocab = setup
+    p = HSPNavPerception(cats, vocab, map_size=32)
+    p.reset((0.0, 0.0, math.pi / 2), GOALS.index("bed"))
+    state = p.observe(_obs(vocab, "bed", 2.0))  # a frame of bed 2 m along the rays, facing +y
+    k = len(cats.names)
+    bed = cats.names.index("bed")
+    rows, _ = np.nonzero(state.local == bed)
+    assert rows.size and (rows < 16).all()  # ahead of the robot (row 0 is ahead)
+    assert (state.local[16:] == k).mean() > 0.9  # behind: unknown
+    assert state.nodes >= 1 and state.x.shape[1] == 300 + k + 2 + 40
+    ahead = state.x[0, 300 + k]  # the node's centre, ahead of the robot in its own frame
+    assert ahead > 0.5
