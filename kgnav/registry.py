@@ -140,6 +140,7 @@ BUILTINS: dict[str, dict[str, str]] = {
         "azhp": "kgnav.planners.azhp:AZHPPlanner",
         "sfodnav": "kgnav.planners.sfodnav:SFODNavPlanner",
         "akcr": "kgnav.planners.akcr:AKCRPlanner",
+        "hspnav": "kgnav.planners.hspnav:HSPNavPlanner",
     },
     # `kgnav run --env` (gymnasium.make("kgnav/House-v0") works too)
     "env": {

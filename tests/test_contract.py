@@ -33,6 +33,7 @@ SMALL_ENVS: dict[str, dict[str, Any]] = {
 GRAPH_ONLY = {"frontier", "knowledge", "azhp"}  # planners that read graph observations
 GRID_ONLY = {"sfodnav"}  # planners whose model is tied to an image grid world
 ASKNAV_ONLY = {"akcr"}  # planners trained on ASKNAV's vocabulary
+SUBGOAL_ONLY = {"hspnav"}  # planners that choose local-map pixels (objectnav's subgoal layout)
 
 
 @pytest.fixture(scope="module")
@@ -82,22 +83,39 @@ def test_every_component_kind_is_registered() -> None:
     assert {"teacher", "assistant"} <= set(names("wrapper"))
 
 
+@pytest.fixture(scope="module")
+def hspnav_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> str:
+    from kgnav.nn.hspnav import HSPNavConfig
+    from kgnav.train.hspnav import HSPNavRun, train_hspnav
+
+    out = tmp_path_factory.mktemp("hspnav")
+    run = HSPNavRun(model=HSPNavConfig(map_size=32, dim=16), envs=1, episodes=2, warmup=2, batch=2, replay=10,
+                    max_steps=4, category_houses=2, gt_semantics=True)  # fmt: skip
+    train_hspnav(run, out, iterations=3, quiet=True)
+    return str(out)
+
+
 @pytest.mark.parametrize("wrappers", WRAPPERS, ids=lambda w: "+".join(w) or "bare")
 @pytest.mark.parametrize("env", sorted(SMALL_ENVS))
 @pytest.mark.parametrize("planner", names("planner"))
 def test_every_planner_on_every_env(
     planner: str, env: str, wrappers: tuple[str, ...], azhp_checkpoint: str, sfodnav_checkpoint: str,
-    akcr_checkpoint: str,
+    akcr_checkpoint: str, hspnav_checkpoint: str,
 ) -> None:  # fmt: skip
     if env in ("r2r", "reverie") and not (data_root() / "mp3d_connectivity").is_dir():
         pytest.skip(f"real scans not found under {data_root()}; set KGNAV_DATA")
     if planner == "akcr" and not akcr_checkpoint:
         pytest.skip(f"the knowledge data an AKCR-AH model is built from is not under {data_root()}")
-    checkpoints = {"azhp": azhp_checkpoint, "sfodnav": sfodnav_checkpoint, "akcr": akcr_checkpoint}
+    checkpoints = {"azhp": azhp_checkpoint, "sfodnav": sfodnav_checkpoint, "akcr": akcr_checkpoint,
+                   "hspnav": hspnav_checkpoint}  # fmt: skip
     kwargs = {"checkpoint": checkpoints[planner]} if planner in checkpoints else {}
     spec = RunSpec(env, planner, SMALL_ENVS[env], kwargs, seed=0, wrappers=wrappers)
     if env in ("grid", "objectnav") and "assistant" in wrappers:
         with pytest.raises(ConfigError, match="graph navigation"):  # the assistant's rules read a graph
+            run(spec, episodes=2)
+        return
+    if planner in SUBGOAL_ONLY:  # objectnav here is the discrete layout; other envs are other kinds
+        with pytest.raises(IncompatibleAgent, match="subgoal layout" if env == "objectnav" else "kind objectnav"):
             run(spec, episodes=2)
         return
     if env != "asknav" and planner in ASKNAV_ONLY:
@@ -118,6 +136,12 @@ def test_every_planner_on_every_env(
     assert 0.0 <= result.summary["sr"] <= 1.0 and result.summary["steps"] >= 1
     if planner == "oracle" and env != "objectnav":  # the continuous env's geodesic teacher: ~92 %, tested apart
         assert result.summary["sr"] == 1.0
+
+
+def test_hspnav_runs_in_the_subgoal_layout(hspnav_checkpoint: str) -> None:
+    env = {**SMALL_ENVS["objectnav"], "actions": "subgoal", "local_map": 32, "max_steps": 8}
+    result = run(RunSpec("objectnav", "hspnav", env, {"checkpoint": hspnav_checkpoint}, seed=0), episodes=2)
+    assert len(result.records) == 2 and result.summary["steps"] >= 1
 
 
 @pytest.mark.parametrize("env", ["house", "asknav", "grid"])

@@ -27,15 +27,19 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+import torch
+import torch.nn.functional as F
 from numpy.typing import NDArray
+from torch import Tensor
 
 from kgnav.envs.completion import CompletionCategories
 from kgnav.envs.objectnav import GOAL_CLASSES, GOALS
+from kgnav.errors import DataNotFound
 from kgnav.graph.scene_graph import GSP_D_MAX_CODE, build_scene_graph, node_features
 from kgnav.graph.semantic_map import Camera, SemanticMap
 from kgnav.knowledge.hspnav import EMBEDDING_DIM, CategoryEmbedding, hashed_embedding
 
-__all__ = ["HSPNavPerception", "HSPNavState"]
+__all__ = ["HSPNavPerception", "HSPNavState", "batch_states", "hspnav_knowledge", "masked_q"]
 
 STOP_DISTANCE = 1.0
 """HSPNav Sec. III-A: success within 1.0 m of the goal; the stop check uses the same distance."""
@@ -127,11 +131,9 @@ class HSPNavPerception:
         k = self.k
         observed = crop[k] < 0.5
         if self.completion is not None:
-            import torch
-
             with torch.no_grad():
                 ids = np.where(observed, crop[:k].argmax(0), k)
-                x = torch.nn.functional.one_hot(torch.from_numpy(ids).long(), k + 1).permute(2, 0, 1)[None].float()
+                x = F.one_hot(torch.from_numpy(ids).long(), k + 1).permute(2, 0, 1)[None].float()
                 probs = torch.softmax(self.completion(x), dim=1)[0].numpy()
             full = np.concatenate([np.where(observed, crop[:k], probs), np.zeros_like(crop[k:])], axis=0)
         else:
@@ -159,3 +161,38 @@ class HSPNavPerception:
         x = node_features(g, self.categories.names, self.embed, relative_to=(pose[0], pose[1]))
         attr = g.edge_attr if g.edges.shape[1] else np.zeros((0, 2 + EMBEDDING_DIM), np.float32)
         return x, g.edges, attr
+
+
+def batch_states(states: list[HSPNavState], classes: int, device: str) -> dict[str, Tensor]:
+    """The network's inputs for a list of states: one-hot local maps, goals, PyG-style batched graphs."""
+    local = torch.from_numpy(np.stack([s.local for s in states])).to(device).long()
+    one_hot = F.one_hot(local, classes + 1).permute(0, 3, 1, 2).float()
+    goal = torch.tensor([s.goal for s in states], device=device)
+    xs, edges, attrs, owner, offset = [], [], [], [], 0
+    for k, s in enumerate(states):
+        xs.append(s.x)
+        edges.append(s.edge_index + offset)
+        attrs.append(s.edge_attr)
+        owner.append(np.full(s.nodes, k, np.int64))
+        offset += s.nodes
+    return {"local": one_hot, "goal": goal, "x": torch.from_numpy(np.concatenate(xs)).to(device),
+            "edge_index": torch.from_numpy(np.concatenate(edges, axis=1)).to(device),
+            "edge_attr": torch.from_numpy(np.concatenate(attrs)).to(device),
+            "batch": torch.from_numpy(np.concatenate(owner)).to(device)}  # fmt: skip
+
+
+def masked_q(q: Tensor, m: int) -> Tensor:
+    """Q with the centre pixel (no move) excluded from argmax."""
+    out = q.clone()
+    out[:, (m // 2) * m + m // 2] = -torch.inf
+    return out
+
+
+def hspnav_knowledge() -> tuple[dict[str, Any], dict[str, Any] | None]:
+    """HSPNav's relation counts and embeddings when the shared files are there (else none: recorded)."""
+    from kgnav.knowledge.hspnav import read_object_encoding, read_relations
+
+    try:
+        return read_relations(), read_object_encoding()
+    except DataNotFound:
+        return {}, None

@@ -30,13 +30,19 @@ from torch import Tensor, nn
 from kgnav.envs.completion import CompletionCategories
 from kgnav.envs.objectnav import ObjectNavEnv, ObjectNavTasks
 from kgnav.envs.segmentation import SegmentationNoise
-from kgnav.errors import ConfigError, DataNotFound
+from kgnav.errors import ConfigError
 from kgnav.nn.hspnav import HSPNavConfig, HSPNavNet
-from kgnav.planners.hspnav_perception import HSPNavPerception, HSPNavState
+from kgnav.planners.hspnav_perception import (
+    HSPNavPerception,
+    HSPNavState,
+    batch_states,
+    hspnav_knowledge,
+    masked_q,
+)
 
 from .loop import LoopSpec, Update, train_loop
 
-__all__ = ["HSPNavLearner", "HSPNavRun", "batch_states", "double_dqn_loss", "train_hspnav"]
+__all__ = ["HSPNavLearner", "HSPNavRun", "double_dqn_loss", "train_hspnav"]
 
 GAMMA = 0.99
 """HSPNav Sec. IV-A: the discount factor γ = 0.99."""
@@ -83,37 +89,12 @@ class HSPNavRun:
             raise ConfigError("batch", self.batch, fix="envs >= 1 and 1 <= batch <= replay")
 
 
-def batch_states(states: list[HSPNavState], classes: int, device: str) -> dict[str, Tensor]:
-    """The network's inputs for a list of states: one-hot local maps, goals, PyG-style batched graphs."""
-    local = torch.from_numpy(np.stack([s.local for s in states])).to(device).long()
-    one_hot = F.one_hot(local, classes + 1).permute(0, 3, 1, 2).float()
-    goal = torch.tensor([s.goal for s in states], device=device)
-    xs, edges, attrs, owner, offset = [], [], [], [], 0
-    for k, s in enumerate(states):
-        xs.append(s.x)
-        edges.append(s.edge_index + offset)
-        attrs.append(s.edge_attr)
-        owner.append(np.full(s.nodes, k, np.int64))
-        offset += s.nodes
-    return {"local": one_hot, "goal": goal, "x": torch.from_numpy(np.concatenate(xs)).to(device),
-            "edge_index": torch.from_numpy(np.concatenate(edges, axis=1)).to(device),
-            "edge_attr": torch.from_numpy(np.concatenate(attrs)).to(device),
-            "batch": torch.from_numpy(np.concatenate(owner)).to(device)}  # fmt: skip
-
-
-def _masked(q: Tensor, m: int) -> Tensor:
-    """Q with the centre pixel (no move) excluded from argmax."""
-    out = q.clone()
-    out[:, (m // 2) * m + m // 2] = -torch.inf
-    return out
-
-
 def double_dqn_loss(online: nn.Module, target: nn.Module, s: dict[str, Tensor], a: Tensor, r: Tensor,
                     s2: dict[str, Tensor], done: Tensor, gamma: float, m: int) -> tuple[Tensor, Tensor]:  # fmt: skip
     """HSPNav eq. 1 (Double DQN): Huber(Q(s, a), r + γ (1 − done) Q_target(s', argmax_a' Q(s', a'))); and y."""
     q = online(**s).gather(1, a[:, None])[:, 0]
     with torch.no_grad():
-        best = _masked(online(**s2), m).argmax(1, keepdim=True)
+        best = masked_q(online(**s2), m).argmax(1, keepdim=True)
         y = r + gamma * (1.0 - done) * target(**s2).gather(1, best)[:, 0]
     return F.smooth_l1_loss(q, y), y
 
@@ -132,7 +113,7 @@ class HSPNavLearner:
         noise = None if run.gt_semantics else SegmentationNoise()
         self.envs = [ObjectNavEnv(tasks, max_steps=run.max_steps, noise=noise, actions="subgoal",
                                   local_map=c.map_size) for _ in range(run.envs)]  # fmt: skip
-        relations, encoding = _knowledge()
+        relations, encoding = hspnav_knowledge()
         vocabulary = self.envs[0].vocabulary.labels
         self.perception = [HSPNavPerception(self.categories, vocabulary, c.map_size, relations=relations,
                                             encoding=encoding, camera=e.camera) for e in self.envs]  # fmt: skip
@@ -177,7 +158,7 @@ class HSPNavLearner:
         states = [s if s is not None else self._reset(k) for k, s in enumerate(self.states)]
         self.net.eval()
         with torch.no_grad():
-            q = _masked(self.net(**batch_states(states, r.model.classes, self.device)), m)
+            q = masked_q(self.net(**batch_states(states, r.model.classes, self.device)), m)
         self.net.train()
         greedy = q.argmax(1).cpu().numpy()
         steps, ended = 0, 0
@@ -240,16 +221,6 @@ class HSPNavLearner:
         """Restore :meth:`state_dict`."""
         self.target.load_state_dict(state["target"])
         self.rng.bit_generator.state = state["rng"]
-
-
-def _knowledge() -> tuple[dict[str, Any], dict[str, Any] | None]:
-    """HSPNav's relation counts and embeddings when the shared files are there (else none: recorded)."""
-    from kgnav.knowledge.hspnav import read_object_encoding, read_relations
-
-    try:
-        return read_relations(), read_object_encoding()
-    except DataNotFound:
-        return {}, None
 
 
 def train_hspnav(run: HSPNavRun, out: str | Path, iterations: int = 2000, seed: int = 0, device: str = "cpu",

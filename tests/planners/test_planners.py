@@ -16,7 +16,7 @@ HOUSES = {"seed": 3, "episodes": 60, "per_house": 6}
 
 @pytest.fixture(scope="module")
 def results() -> dict[str, dict[str, float]]:
-    learned = {"azhp", "sfodnav", "akcr"}  # these need a checkpoint (tests/test_contract.py runs them)
+    learned = {"azhp", "sfodnav", "akcr", "hspnav"}  # these need a checkpoint (tests/test_contract.py runs them)
     return {p: run(RunSpec("house", p, HOUSES, seed=3)).summary for p in names("planner") if p not in learned}
 
 

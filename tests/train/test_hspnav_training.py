@@ -13,8 +13,8 @@ from torch import nn
 
 from kgnav.errors import ConfigError
 from kgnav.nn.hspnav import HSPNavConfig
-from kgnav.planners.hspnav_perception import HSPNavState
-from kgnav.train.hspnav import GAMMA, HSPNavRun, batch_states, double_dqn_loss, train_hspnav
+from kgnav.planners.hspnav_perception import HSPNavState, batch_states
+from kgnav.train.hspnav import GAMMA, HSPNavRun, double_dqn_loss, train_hspnav
 
 
 class _Fixed(nn.Module):
