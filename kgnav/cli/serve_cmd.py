@@ -17,6 +17,8 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--port", type=int, default=8000, help="port (default 8000)")
     p.add_argument("--body-limit", type=int, default=8 * 1024 * 1024, help="largest request body in bytes (8 MiB)")
     p.add_argument("--log-level", default="warning", help="uvicorn's log level (default warning)")
+    p.add_argument("--checkpoint", help="a `kgnav train hspnav` run to serve (default: the target-or-frontier policy)")
+    p.add_argument("--device", default="cpu", help="the model's device (default cpu)")
     p.set_defaults(handler=run_serve)
 
 
@@ -32,5 +34,12 @@ def run_serve(args: argparse.Namespace) -> int:
         raise ConfigError("serve", f"{err.name} is not installed", fix="pip install 'kgnav[serve]'") from None
     if args.body_limit < 1024:
         raise ConfigError("--body-limit", args.body_limit, fix="at least 1024 bytes")
-    uvicorn.run(create_app(body_limit=args.body_limit), host=args.host, port=args.port, log_level=args.log_level)
+    if args.checkpoint:
+        from kgnav.planners.hspnav import HSPNavSubgoalPolicy
+
+        policy = HSPNavSubgoalPolicy(args.checkpoint, device=args.device)
+        app = create_app(policy, categories=policy.categories.names, body_limit=args.body_limit)
+    else:
+        app = create_app(body_limit=args.body_limit)
+    uvicorn.run(app, host=args.host, port=args.port, log_level=args.log_level)
     return 0

@@ -21,7 +21,30 @@ from kgnav.errors import ConfigError, IncompatibleAgent
 
 from .base import Obs, Planner
 
-__all__ = ["HSPNavPlanner"]
+__all__ = ["HSPNavPlanner", "HSPNavSubgoalPolicy", "load_hspnav"]
+
+
+def load_hspnav(checkpoint: str | Path, device: str = "cpu") -> tuple[Any, Any, dict[str, Any], Any]:
+    """The trained network of a ``kgnav train hspnav`` run, its config, its run and its 40 categories."""
+    from kgnav.envs.completion import CompletionCategories
+    from kgnav.envs.objectnav import ObjectNavTasks
+    from kgnav.nn.checkpoint import read_checkpoint
+    from kgnav.nn.hspnav import HSPNavConfig, HSPNavNet
+
+    saved = read_checkpoint(checkpoint, what="HSPNav checkpoint", device=device)
+    learner = saved.get("run", {}).get("learner", {})
+    if "categories" not in learner or "map_size" not in learner.get("model", {}):
+        raise ConfigError("checkpoint", str(checkpoint), fix="a run folder of `kgnav train hspnav`")
+    config = HSPNavConfig(**learner["model"])
+    run = learner["run"]
+    net = HSPNavNet(config).to(device)
+    net.load_state_dict(saved["model"])
+    net.eval()
+    tasks = ObjectNavTasks(seed=int(run["seed"]))
+    categories = CompletionCategories.from_houses(tasks, range(int(run["category_houses"])), k=config.classes)
+    if list(categories.names) != learner["categories"]:
+        raise ConfigError("categories", "differ from the checkpoint's", fix="the kgnav version it was trained with")
+    return net, config, run, categories
 
 
 class HSPNavPlanner(Planner):
@@ -36,26 +59,8 @@ class HSPNavPlanner(Planner):
     needs = Requirements(kinds=("objectnav",))
 
     def __init__(self, checkpoint: str | Path, device: str = "cpu") -> None:
-        from kgnav.envs.completion import CompletionCategories
-        from kgnav.envs.objectnav import ObjectNavTasks
-        from kgnav.nn.checkpoint import read_checkpoint
-        from kgnav.nn.hspnav import HSPNavConfig, HSPNavNet
-
-        saved = read_checkpoint(checkpoint, what="HSPNav checkpoint", device=device)
-        learner = saved.get("run", {}).get("learner", {})
-        if "categories" not in learner or "map_size" not in learner.get("model", {}):
-            raise ConfigError("checkpoint", str(checkpoint), fix="a run folder of `kgnav train hspnav`")
-        self.config = HSPNavConfig(**learner["model"])
-        self.run = learner["run"]
-        self.net = HSPNavNet(self.config).to(device)
-        self.net.load_state_dict(saved["model"])
-        self.net.eval()
+        self.net, self.config, self.run, self.categories = load_hspnav(checkpoint, device)
         self.device = device
-        tasks = ObjectNavTasks(seed=int(self.run["seed"]))
-        self.categories = CompletionCategories.from_houses(tasks, range(int(self.run["category_houses"])),
-                                                           k=self.config.classes)  # fmt: skip
-        if list(self.categories.names) != learner["categories"]:
-            raise ConfigError("categories", "differ from the checkpoint's", fix="the kgnav version it was trained with")
 
     def reset(self, task: TaskSpec, observation: Obs, info: dict[str, Any], *, seed: int | None = None) -> None:
         """Check the layout, start the episode's map."""
@@ -83,3 +88,54 @@ class HSPNavPlanner(Planner):
             q = masked_q(self.net(**batch_states([state], self.config.classes, self.device)), self.config.map_size)
         self.q = q[0].cpu().numpy().astype(np.float32)
         return int(self.q.argmax())
+
+
+class HSPNavSubgoalPolicy:
+    """The trained network as the sub-goal service's policy (``kgnav serve --checkpoint RUN``).
+
+    The posted local map is the network's M × M in its 40 categories (``GET /v1/version`` lists them); a
+    posted global map (with ``global_origin``) gives the GSP, none an empty one. The target must be one of
+    HSPNav's 7 goal categories.
+    """
+
+    name = "hspnav"
+
+    def __init__(self, checkpoint: str | Path, device: str = "cpu") -> None:
+        from .hspnav_perception import hspnav_knowledge
+
+        self.net, self.config, self.run, self.categories = load_hspnav(checkpoint, device)
+        self.device = device
+        self.relations, encoding = hspnav_knowledge()
+        from kgnav.knowledge.hspnav import CategoryEmbedding
+
+        self.embed = CategoryEmbedding(encoding)
+        self.aliases = {n: self.embed.relation_name(n) for n in self.categories.names}
+        self.map_size = self.config.map_size
+
+    def choose(self, labels: np.ndarray, target: int, unknown: int, resolution: float, *,
+               global_map: np.ndarray | None = None, pose: tuple[float, float, float] = (0.0, 0.0, 0.0),
+               origin: tuple[float, float] = (0.0, 0.0)) -> Any:  # fmt: skip
+        """The pixel of the highest Q (the centre excluded)."""
+        from kgnav.envs.objectnav import GOALS
+        from kgnav.planners.subgoal import SubgoalChoice
+
+        from .hspnav_perception import HSPNavState, batch_states, gsp_arrays, masked_q
+
+        name = self.categories.names[target]
+        if name not in GOALS:
+            raise ValueError(f"target: {name!r}; the model was trained for {', '.join(GOALS)}")
+        m = self.map_size
+        if labels.shape != (m, m):
+            raise ValueError(f"local_map.shape: {list(labels.shape)}; the model's local map is [{m}, {m}]")
+        if global_map is not None:
+            top = np.where(global_map >= unknown, -1, global_map).astype(np.int16)
+            x, ei, ea = gsp_arrays(top, self.categories.names, self.relations, self.aliases, self.embed, resolution,
+                                   origin, pose)  # fmt: skip
+        else:
+            x, ei, ea = gsp_arrays(np.full((1, 1), -1, np.int16), self.categories.names, {}, {}, self.embed,
+                                   resolution, origin, pose)  # fmt: skip
+        state = HSPNavState(labels.astype(np.uint8), GOALS.index(name), x, ei, ea)
+        with torch.no_grad():
+            q = masked_q(self.net(**batch_states([state], self.config.classes, self.device)), m)[0]
+        k = int(q.argmax())
+        return SubgoalChoice(k // m, k % m, float(q[k]), "q-map")

@@ -23,6 +23,7 @@ The map spans ``extent`` metres around the start (40 m), so no env internals are
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -39,7 +40,7 @@ from kgnav.graph.scene_graph import GSP_D_MAX_CODE, build_scene_graph, node_feat
 from kgnav.graph.semantic_map import Camera, SemanticMap
 from kgnav.knowledge.hspnav import EMBEDDING_DIM, CategoryEmbedding, hashed_embedding
 
-__all__ = ["HSPNavPerception", "HSPNavState", "batch_states", "hspnav_knowledge", "masked_q"]
+__all__ = ["HSPNavPerception", "HSPNavState", "batch_states", "gsp_arrays", "hspnav_knowledge", "masked_q"]
 
 STOP_DISTANCE = 1.0
 """HSPNav Sec. III-A: success within 1.0 m of the goal; the stop check uses the same distance."""
@@ -147,20 +148,33 @@ class HSPNavPerception:
         self, m: SemanticMap, pose: tuple[float, float, float]
     ) -> tuple[NDArray[np.float32], NDArray[np.int64], NDArray[np.float32]]:
         top = np.where(m.observed, m.labels[..., 0], -1).astype(np.int16)
-        g = build_scene_graph(top, self.categories.names, self.relations, resolution=m.resolution, origin=m.origin,
-                              d_max=self.d_max, ignore=(0, 1), aliases=self.aliases,
-                              embed=lambda p: hashed_embedding("predicate " + p, EMBEDDING_DIM))  # fmt: skip
-        if g.num_nodes == 0:
-            width = EMBEDDING_DIM + self.k + 2 + 2 * g.contours.shape[1]
-            none = np.zeros((0, 2 + EMBEDDING_DIM), np.float32)
-            return np.zeros((0, width), np.float32), np.zeros((2, 0), np.int64), none
-        c, s = math.cos(pose[2]), math.sin(pose[2])
-        turn = np.array([[c, -s], [s, c]])  # a world offset @ turn = (ahead, left) of the robot
-        g.centres = (g.centres - np.array(pose[:2])) @ turn + np.array(pose[:2])
-        g.contours = (g.contours - np.array(pose[:2])) @ turn + np.array(pose[:2])
-        x = node_features(g, self.categories.names, self.embed, relative_to=(pose[0], pose[1]))
-        attr = g.edge_attr if g.edges.shape[1] else np.zeros((0, 2 + EMBEDDING_DIM), np.float32)
-        return x, g.edges, attr
+        return gsp_arrays(top, self.categories.names, self.relations, self.aliases, self.embed, m.resolution,
+                          m.origin, pose, self.d_max)  # fmt: skip
+
+
+def gsp_arrays(
+    top: NDArray[np.integer], names: Sequence[str], relations: dict[str, Any], aliases: dict[str, str],
+    embed: CategoryEmbedding, resolution: float, origin: tuple[float, float], pose: tuple[float, float, float],
+    d_max: float = GSP_D_MAX_CODE,
+) -> tuple[NDArray[np.float32], NDArray[np.int64], NDArray[np.float32]]:  # fmt: skip
+    """The GSP of a top-label map (``-1`` unknown) as network inputs.
+
+    Node features in the robot's frame (ahead, left), edges, edge features (hashed predicate embeddings).
+    """
+    g = build_scene_graph(top, names, relations, resolution=resolution, origin=origin, d_max=d_max,
+                          ignore=(0, 1), aliases=aliases,
+                          embed=lambda p: hashed_embedding("predicate " + p, EMBEDDING_DIM))  # fmt: skip
+    if g.num_nodes == 0:
+        width = EMBEDDING_DIM + len(names) + 2 + 2 * g.contours.shape[1]
+        none = np.zeros((0, 2 + EMBEDDING_DIM), np.float32)
+        return np.zeros((0, width), np.float32), np.zeros((2, 0), np.int64), none
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    turn = np.array([[c, -s], [s, c]])  # a world offset @ turn = (ahead, left) of the robot
+    g.centres = (g.centres - np.array(pose[:2])) @ turn + np.array(pose[:2])
+    g.contours = (g.contours - np.array(pose[:2])) @ turn + np.array(pose[:2])
+    x = node_features(g, names, embed, relative_to=(pose[0], pose[1]))
+    attr = g.edge_attr if g.edges.shape[1] else np.zeros((0, 2 + EMBEDDING_DIM), np.float32)
+    return x, g.edges, attr
 
 
 def batch_states(states: list[HSPNavState], classes: int, device: str) -> dict[str, Tensor]:

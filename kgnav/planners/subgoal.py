@@ -39,8 +39,14 @@ class SubgoalPolicy(Protocol):
 
     name: str
 
-    def choose(self, labels: NDArray[np.integer], target: int, unknown: int, resolution: float) -> SubgoalChoice:
-        """The sub-goal of an ``(M, M)`` category map (``unknown`` where unseen) for category ``target``."""
+    def choose(self, labels: NDArray[np.integer], target: int, unknown: int, resolution: float, *,
+               global_map: NDArray[np.integer] | None = None, pose: tuple[float, float, float] = (0.0, 0.0, 0.0),
+               origin: tuple[float, float] = (0.0, 0.0)) -> SubgoalChoice:  # fmt: skip
+        """The sub-goal of an ``(M, M)`` category map (``unknown`` where unseen) for category ``target``.
+
+        ``global_map`` (category ids, ``origin`` its corner in the world) and the robot's ``pose`` are what a
+        policy with an object graph reads; a ``ValueError`` whose message starts with the field is a 422.
+        """
 
 
 def labels_of_channels(channels: NDArray[np.floating]) -> NDArray[np.int64]:
@@ -67,8 +73,10 @@ class TargetOrFrontier:
     floor: int = 0
     name: str = "target-or-frontier"
 
-    def choose(self, labels: NDArray[np.integer], target: int, unknown: int, resolution: float) -> SubgoalChoice:
-        """See the module docstring."""
+    def choose(self, labels: NDArray[np.integer], target: int, unknown: int, resolution: float, *,
+               global_map: NDArray[np.integer] | None = None, pose: tuple[float, float, float] = (0.0, 0.0, 0.0),
+               origin: tuple[float, float] = (0.0, 0.0)) -> SubgoalChoice:  # fmt: skip
+        """See the module docstring (the global map, pose and origin are not read)."""
         m = labels.shape[0]
         radius = _radius(m)
         hit = labels == target

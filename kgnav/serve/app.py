@@ -5,7 +5,8 @@ answers the next sub-goal as a pixel of the local map, which the client turns in
 eqs. 5-6 for its own navigation stack. Here the server does that conversion too (with atan2, see
 :func:`~kgnav.graph.semantic_map.subgoal_point`) and answers both:
 
-- ``POST /v1/subgoal`` ``{local_map, global_map?, target, pose: {x, y, theta}, resolution, step?}`` →
+- ``POST /v1/subgoal`` ``{local_map, global_map?, global_origin?, target, pose: {x, y, theta}, resolution,
+  step?}`` →
   ``{pixel: [row, col], x, y, beta, q, reason, model, version}``;
 - ``POST /v1/next_viewpoint`` ``{positions, edges, current, goal?, visited?}`` → the next node towards
   ``goal`` on the shortest path, or towards the nearest unvisited node (exploration) without one;
@@ -118,12 +119,19 @@ def create_app(policy: SubgoalPolicy | None = None, categories: Sequence[str] = 
     @app.post("/v1/subgoal")
     async def subgoal(request: Request) -> dict[str, Any]:
         body = await body_of(request)
+        global_map = None
         try:
             labels = decode_map(body.get("local_map"), "local_map", unknown)
             if body.get("global_map") is not None:
-                decode_map(body["global_map"], "global_map", unknown, square=False)
+                global_map = decode_map(body["global_map"], "global_map", unknown, square=False)
         except MapError as err:
             raise _Refused(422, str(err)) from None
+        origin = (0.0, 0.0)
+        if body.get("global_origin") is not None:
+            place = body["global_origin"]
+            if not isinstance(place, dict):
+                raise _Refused(422, "global_origin: expected {x, y}")
+            origin = (_number(place, "global_origin.x"), _number(place, "global_origin.y"))
         target = body.get("target")
         if not isinstance(target, str) or target not in index:
             raise _Refused(422, f"target: {target!r}; one of {', '.join(names)}")
@@ -133,7 +141,11 @@ def create_app(policy: SubgoalPolicy | None = None, categories: Sequence[str] = 
         x, y, theta = (_number(pose, f"pose.{k}") for k in ("x", "y", "theta"))
         resolution = _number(body, "resolution", positive=True)
         step = _number(body, "step", positive=True, default=SUBGOAL_STEP)
-        choice = chooser.choose(labels, index[target], unknown, resolution)
+        try:
+            choice = chooser.choose(labels, index[target], unknown, resolution, global_map=global_map,
+                                    pose=(x, y, theta), origin=origin)  # fmt: skip
+        except ValueError as err:  # the policy refuses this input (e.g. a map of another size)
+            raise _Refused(422, str(err)) from None
         m = labels.shape[0]
         if (choice.row, choice.col) == (m // 2, m // 2):  # the centre pixel: no move
             gx, gy, beta = x, y, theta

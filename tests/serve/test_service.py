@@ -166,3 +166,50 @@ def test_next_viewpoint_follows_the_shortest_path_or_explores(client: Client) ->
         client.next_viewpoint(pos, edges, current=0, goal=4)
     with pytest.raises(ServiceError, match="422: current"):
         client.next_viewpoint(pos, edges, current=9)
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Client, list[str]]]:
+    from kgnav.nn.hspnav import HSPNavConfig
+    from kgnav.planners.hspnav import HSPNavSubgoalPolicy
+    from kgnav.train.hspnav import HSPNavRun, train_hspnav
+
+    out = tmp_path_factory.mktemp("hspnav")
+    run = HSPNavRun(model=HSPNavConfig(map_size=32, dim=16), envs=1, episodes=2, warmup=2, batch=2, replay=10,
+                    max_steps=4, category_houses=2, gt_semantics=True)  # fmt: skip
+    train_hspnav(run, out, iterations=3, quiet=True)
+    policy = HSPNavSubgoalPolicy(str(out))
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    app = create_app(policy, categories=policy.categories.names)
+    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="error"))
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    for _ in range(200):
+        if server.started:
+            break
+        time.sleep(0.02)
+    yield Client(f"http://127.0.0.1:{port}"), list(policy.categories.names)
+    server.should_exit = True
+    thread.join(timeout=5)
+
+
+def test_the_trained_model_behind_the_service(trained) -> None:  # type: ignore[no-untyped-def]
+    client, names = trained
+    v = client.version()
+    assert v["model"] == "hspnav" and v["categories"] == names
+    k = len(names)
+    local = np.full((32, 32), k, np.uint8)
+    local[10:22, 10:22] = 0
+    world = np.full((80, 80), k, np.uint8)
+    world[20:40, 20:40] = names.index("bed")
+    body = {"local_map": encode_map(local), "global_map": encode_map(world), "global_origin": {"x": -2.0, "y": -2.0},
+            "target": "bed", "pose": {"x": 0.0, "y": 0.0, "theta": 0.0}, "resolution": 0.05}  # fmt: skip
+    a = client.request("POST", "/v1/subgoal", json.dumps(body).encode())
+    assert a["reason"] == "q-map" and a["pixel"] != [16, 16] and math.isfinite(a["q"])
+    assert math.isclose(math.hypot(a["x"], a["y"]), 0.25)
+    with pytest.raises(ServiceError, match="422: local_map.shape"):
+        client.subgoal(np.full((64, 64), k, np.uint8), "bed", (0, 0, 0), 0.05)
+    with pytest.raises(ServiceError, match="422: target: 'wall'"):
+        client.subgoal(local, "wall", (0, 0, 0), 0.05)
