@@ -3,8 +3,10 @@
 Starts ``kgnav serve`` in its own process, then ``--clients`` threads in this one post 128 × 128 label maps
 (HSPNav's local map, base64 uint8, ~22 KB a request) to ``/v1/subgoal`` over keep-alive connections for
 ``--seconds``; a second phase mixes in malformed bodies (one in four) and checks that every valid request
-still succeeds. The policy behind it is the trivial target-or-frontier one (the floor; the trained
-HSPNav network is issue "HSPNav, part 2"'s). Run: ``python benchmarks/bench_serve.py [--seconds 60]``
+still succeeds. The policy behind it is the trivial target-or-frontier one (the floor), or with
+``--checkpoint RUN`` a trained HSPNav Q-network (``kgnav train hspnav``), then each request also carries a
+200 × 200 global map for the object graph and the local map is the network's M × M.
+Run: ``python benchmarks/bench_serve.py [--seconds 60] [--checkpoint RUN]``
 """
 
 from __future__ import annotations
@@ -23,7 +25,6 @@ import numpy as np
 
 from kgnav.errors import ServiceError
 from kgnav.serve import Client, encode_map
-from kgnav.serve.app import DEFAULT_CATEGORIES
 
 
 def free_port() -> int:
@@ -32,29 +33,35 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def local_maps(n: int, rng: np.random.Generator) -> list[np.ndarray]:
-    """Plausible local maps: unknown around, a seen floor patch, a wall and a few objects."""
-    unknown = len(DEFAULT_CATEGORIES)
+def local_maps(n: int, rng: np.random.Generator, unknown: int, side: int = 128) -> list[np.ndarray]:
+    """Plausible maps: unknown around, a seen floor patch, a wall and a few objects."""
     out = []
     for _ in range(n):
-        m = np.full((128, 128), unknown, np.uint8)
-        r0, c0 = rng.integers(20, 50, 2)
-        m[r0 : r0 + 60, c0 : c0 + 60] = 0
-        m[r0, c0 : c0 + 60] = 1
+        m = np.full((side, side), unknown, np.uint8)
+        r0, c0 = rng.integers(side // 6, side // 2.5, 2)
+        w = side // 2
+        m[r0 : r0 + w, c0 : c0 + w] = 0
+        m[r0, c0 : c0 + w] = 1
         for _ in range(4):
-            r, c = rng.integers(r0, r0 + 55, 2)
+            r, c = rng.integers(r0, r0 + w - 5, 2)
             m[r : r + 4, c : c + 4] = rng.integers(2, unknown)
         out.append(m)
     return out
 
 
-def hammer(url: str, seconds: float, clients: int, bad_share: float, seed: int) -> dict[str, float]:
+def hammer(url: str, seconds: float, clients: int, bad_share: float, seed: int, unknown: int, side: int,
+           with_global: bool) -> dict[str, float]:  # fmt: skip
     """``clients`` threads posting for ``seconds``; malformed bodies at ``bad_share``."""
     rng = np.random.default_rng(seed)
-    maps = local_maps(16, rng)
-    bodies = [json.dumps({"local_map": encode_map(m), "target": "table",
-                          "pose": {"x": 1.0, "y": 2.0, "theta": 0.3}, "resolution": 0.05}).encode()
-              for m in maps]  # fmt: skip
+    maps = local_maps(16, rng, unknown, side)
+    worlds = local_maps(16, rng, unknown, 200)
+    bodies = []
+    for m, w in zip(maps, worlds, strict=True):
+        body = {"local_map": encode_map(m), "target": "table", "pose": {"x": 1.0, "y": 2.0, "theta": 0.3},
+                "resolution": 0.05}  # fmt: skip
+        if with_global:
+            body.update(global_map=encode_map(w), global_origin={"x": -4.0, "y": -3.0})
+        bodies.append(json.dumps(body).encode())
     bad = [b"{not json", json.dumps({"local_map": {"data": "AA==", "shape": [3, 3], "dtype": "uint8"}}).encode(),
            json.dumps({"local_map": encode_map(maps[0]), "target": "piano", "pose": {}, "resolution": 0}).encode()]  # fmt: skip
     latencies: list[list[float]] = [[] for _ in range(clients)]
@@ -103,24 +110,28 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--seconds", type=float, default=60.0)
     parser.add_argument("--clients", type=int, default=4)
+    parser.add_argument("--checkpoint", help="a `kgnav train hspnav` run to serve")
     args = parser.parse_args()
     port = free_port()
-    server = subprocess.Popen([sys.executable, "-m", "kgnav.cli", "serve", "--port", str(port)],
+    extra = ["--checkpoint", args.checkpoint] if args.checkpoint else []
+    server = subprocess.Popen([sys.executable, "-m", "kgnav.cli", "serve", "--port", str(port), *extra],
                               env={**os.environ, "OMP_NUM_THREADS": "1"})  # fmt: skip
     url = f"http://127.0.0.1:{port}"
     try:
         client = Client(url)
-        for _ in range(200):
+        for _ in range(600):  # a checkpoint takes a few seconds to load
             try:
                 client.health()
                 break
             except OSError:
                 time.sleep(0.1)
-        print(
-            f"service {client.version()['model']} at {url}; {args.clients} client threads, {args.seconds:.0f} s a phase"
-        )
-        rows = [("valid only", hammer(url, args.seconds, args.clients, 0.0, 0)),
-                ("1 in 4 malformed", hammer(url, args.seconds, args.clients, 0.25, 1))]  # fmt: skip
+        version = client.version()
+        unknown, glob = version["unknown"], bool(args.checkpoint)
+        side = int(version["map_size"] or 128)
+        print(f"service {version['model']} at {url}; {args.clients} client threads, {args.seconds:.0f} s a phase; "
+              f"{side} x {side} local maps{' and 200 x 200 global maps' if glob else ''}")  # fmt: skip
+        rows = [("valid only", hammer(url, args.seconds, args.clients, 0.0, 0, unknown, side, glob)),
+                ("1 in 4 malformed", hammer(url, args.seconds, args.clients, 0.25, 1, unknown, side, glob))]  # fmt: skip
         print(f"{'phase':>18}  {'req/s':>7}  {'valid/s':>7}  {'p50 ms':>6}  {'p99 ms':>6}  {'refused':>7}  errors")
         for name, r in rows:
             print(f"{name:>18}  {r['rps']:7.0f}  {r['valid_rps']:7.0f}  {r['p50_ms']:6.2f}  {r['p99_ms']:6.2f}  "

@@ -114,7 +114,8 @@ def create_app(policy: SubgoalPolicy | None = None, categories: Sequence[str] = 
     @app.get("/v1/version")
     async def version() -> dict[str, Any]:
         return {"version": VERSION, "model": chooser.name, "categories": names, "unknown": unknown,
-                "body_limit": body_limit, "step": SUBGOAL_STEP}  # fmt: skip
+                "body_limit": body_limit, "step": SUBGOAL_STEP,
+                "map_size": getattr(chooser, "map_size", None)}  # fmt: skip
 
     @app.post("/v1/subgoal")
     async def subgoal(request: Request) -> dict[str, Any]:
