@@ -97,3 +97,13 @@ def test_cli_start_up_imports_no_environment_or_torch() -> None:
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
     assert done.returncode == 0, done.stderr
+
+
+def test_the_subgoal_layout_from_the_command_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "p.json"
+    args = ["run", "--env", "objectnav", "--planner", "random", "--episodes", "1", "--out", str(out), "--quiet"]
+    assert main([*args, "--actions", "subgoal", "--local-map", "32"]) == 0 and out.is_file()
+    assert main([*args, "--local-map", "32"]) == 2  # the size of a layout it does not use
+    assert "--local-map goes with --actions subgoal" in capsys.readouterr().err
+    assert main(["run", "--env", "house", "--planner", "random", "--actions", "subgoal", "--out", str(out)]) == 2
+    assert "subgoal is objectnav's layout" in capsys.readouterr().err

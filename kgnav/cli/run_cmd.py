@@ -31,6 +31,12 @@ def _env_options(p: argparse.ArgumentParser) -> None:
                    help="action layout: of graph envs any explored node (global) or a neighbour / stay / stop "
                         "(local, the ASKNAV agent's); of objectnav a cell of the local map (subgoal, HSPNav's) "
                         "(default global; objectnav's is stop / forward / turns)")  # fmt: skip
+    p.add_argument(
+        "--local-map",
+        type=int,
+        help="objectnav's subgoal layout: the local map's side M (default 128; "
+        "a `kgnav train hspnav` model's own M, 64 by default)",
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of episodes, planners and houses (default 0)")
     p.add_argument("--world", help="grid world or region (env grid; default env1)")
     p.add_argument("--appearance-seed", type=int, help="appearance seed of the grid renders (env grid)")
@@ -109,6 +115,12 @@ def _env_kwargs(args: argparse.Namespace, episodes: int | None = None) -> dict[s
         raise ConfigError("--actions", "subgoal", fix="subgoal is objectnav's layout; graph envs take global or local")
     if args.actions != "global":
         kw["actions"] = args.actions
+    if getattr(args, "local_map", None) is not None:
+        if args.actions != "subgoal":
+            from kgnav.errors import ConfigError
+
+            raise ConfigError("--local-map", args.local_map, fix="--local-map goes with --actions subgoal")
+        kw["local_map"] = args.local_map
     if args.env != "grid" and (args.world is not None or args.appearance_seed is not None):
         from kgnav.errors import ConfigError
 
