@@ -5,7 +5,7 @@ toilet; :data:`GOAL_CLASSES` maps each onto the house classes that count) in a h
 generator and rasterised at 0.05 m (:mod:`kgnav.envs.house_raster`). The robot starts on a random free
 cell, facing a random way, from which the goal region is reachable and not yet reached.
 
-The ``teacher`` wrapper gives :func:`objectnav_teacher_action` (geodesic descent; it succeeds in 92 of
+The ``teacher`` wrapper gives :func:`objectnav_teacher_action` (geodesic descent; it succeeds in 91 of
 the first 100 episodes of seed 0, stalling in a corner of the free space in the rest).
 
 Actions (``actions="discrete"``, ``Discrete(4)``, Habitat's, for baselines): 0 stop, 1 forward 0.25 m,

@@ -86,7 +86,7 @@ def test_the_geodesic_teacher_mostly_succeeds() -> None:
             _, _, terminated, truncated, info = env.step(info["teacher"].action)
             done = terminated or truncated
         wins += bool(info["success"])
-    assert wins >= 16  # 92 of 100 (seed 0); the rest stall in a corner of the free space
+    assert wins >= 16  # 91 of 100 (seed 0, sized houses); the rest stall in a corner of the free space
 
 
 def test_cli_renders_the_semantic_map(tmp_path) -> None:  # type: ignore[no-untyped-def]
