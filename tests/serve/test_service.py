@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import socket
@@ -26,20 +27,28 @@ TABLE = DEFAULT_CATEGORIES.index("table")
 
 @pytest.fixture(scope="module")
 def client() -> Iterator[Client]:
+    with _serving(create_app(body_limit=256 * 1024)) as c:
+        yield c
+
+
+@contextlib.contextmanager
+def _serving(app: object) -> Iterator[Client]:
+    """``app`` on a free loopback port in a thread, and a client of it."""
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    server = uvicorn.Server(uvicorn.Config(create_app(body_limit=256 * 1024), host="127.0.0.1", port=port,
-                                           log_level="error"))  # fmt: skip
+    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="error"))
     thread = threading.Thread(target=server.run, daemon=True)
     thread.start()
     for _ in range(200):
         if server.started:
             break
         time.sleep(0.02)
-    yield Client(f"http://127.0.0.1:{port}")
-    server.should_exit = True
-    thread.join(timeout=5)
+    try:
+        yield Client(f"http://127.0.0.1:{port}")
+    finally:
+        server.should_exit = True
+        thread.join(timeout=5)
 
 
 def _room() -> np.ndarray:
@@ -179,20 +188,8 @@ def trained(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Client, 
                     max_steps=4, category_houses=2, gt_semantics=True)  # fmt: skip
     train_hspnav(run, out, iterations=3, quiet=True)
     policy = HSPNavSubgoalPolicy(str(out))
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    app = create_app(policy, categories=policy.categories.names)
-    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="error"))
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    for _ in range(200):
-        if server.started:
-            break
-        time.sleep(0.02)
-    yield Client(f"http://127.0.0.1:{port}"), list(policy.categories.names)
-    server.should_exit = True
-    thread.join(timeout=5)
+    with _serving(create_app(policy, categories=policy.categories.names)) as c:
+        yield c, list(policy.categories.names)
 
 
 def test_the_trained_model_behind_the_service(trained) -> None:  # type: ignore[no-untyped-def]
