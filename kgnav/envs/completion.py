@@ -76,10 +76,21 @@ class CompletionCategories:
         if room < 0:
             raise ConfigError("k", k, fix=f"at least {3 + len(GOALS)} categories (floor, wall, goals, other)")
         frequent = [name for name, _ in sorted(counts.items(), key=lambda kv: (-kv[1], kv[0]))[:room]]
-        rest = tuple(sorted(c for c in tasks.classes if c not in goal_members and c not in frequent))
-        names = ("floor", "wall", *GOALS, *frequent, "other object")
-        members = ((), (), *(GOAL_CLASSES[g] for g in GOALS), *((f,) for f in frequent), rest)
-        return cls(names, members)
+        return cls.from_names(("floor", "wall", *GOALS, *frequent, "other object"), tasks.classes)
+
+    @classmethod
+    def from_names(cls, names: Sequence[str], classes: Sequence[str]) -> CompletionCategories:
+        """The categories of saved ``names`` over a house vocabulary ``classes`` (what a checkpoint keeps).
+
+        Floor and wall hold no class, a goal category its :data:`~kgnav.envs.objectnav.GOAL_CLASSES`, the last
+        ("other object") every class no other category holds, any other name itself.
+        """
+        if len(names) < 3 or tuple(names[:2]) != ("floor", "wall") or names[-1] != "other object":
+            raise ConfigError("categories", list(names)[:3], fix="floor, wall, ..., other object (a saved list)")
+        inner = [GOAL_CLASSES.get(n, (n,)) for n in names[2:-1]]
+        taken = {c for members in inner for c in members}
+        rest = tuple(sorted(c for c in classes if c not in taken))
+        return cls(tuple(names), ((), (), *inner, rest))
 
     def lookup(self, classes: Sequence[str]) -> U8:
         """Raster label id → category id (``0`` floor, ``1`` wall, ``2 + i`` the i-th of ``classes``)."""

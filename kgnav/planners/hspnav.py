@@ -40,11 +40,8 @@ def load_hspnav(checkpoint: str | Path, device: str = "cpu") -> tuple[Any, Any, 
     net = HSPNavNet(config).to(device)
     net.load_state_dict(saved["model"])
     net.eval()
-    tasks = ObjectNavTasks(seed=int(run["seed"]))
-    categories = CompletionCategories.from_houses(tasks, range(int(run["category_houses"])), k=config.classes)
-    if list(categories.names) != learner["categories"]:
-        raise ConfigError("categories", "differ from the checkpoint's", fix="the kgnav version it was trained with")
-    return net, config, run, categories
+    classes = ObjectNavTasks(seed=int(run["seed"])).classes  # the house vocabulary; no house is drawn
+    return net, config, run, CompletionCategories.from_names(learner["categories"], classes)
 
 
 class HSPNavPlanner(Planner):

@@ -196,10 +196,8 @@ def load_smcn(out: str | Path, device: str = "cpu") -> tuple[SMCN, CompletionCat
     net = SMCN(run.model).to(device)
     net.load_state_dict(saved["model"])
     net.eval()
-    categories = _categories(run)
-    if list(categories.names) != learner["categories"]:
-        raise ConfigError("categories", "differ from the checkpoint's", fix="the same kgnav version as training")
-    return net, categories, run
+    classes = ObjectNavTasks(seed=run.data_seed).classes  # the house vocabulary; no house is drawn
+    return net, CompletionCategories.from_names(learner["categories"], classes), run
 
 
 def completion_table(out: str | Path, test_houses: int = 40, device: str = "cpu", batch: int = 32,

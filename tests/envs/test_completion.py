@@ -59,3 +59,10 @@ def test_fills(categories) -> None:  # type: ignore[no-untyped-def]
     assert (fill_unknown(np.full((1, 3, 3), u, np.uint8), u) == 0).all()  # nothing seen: floor
     with pytest.raises(ConfigError):
         fill_unknown(x, u, "mean")
+
+
+def test_saved_names_rebuild_the_same_categories(tasks, categories) -> None:  # type: ignore[no-untyped-def]
+    again = CompletionCategories.from_names(categories.names, tasks.classes)
+    assert again == categories  # what a checkpoint keeps is enough: no house is drawn to load one
+    with pytest.raises(ConfigError, match="other object"):
+        CompletionCategories.from_names(("floor", "wall", "bed"), tasks.classes)
