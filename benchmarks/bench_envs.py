@@ -62,14 +62,13 @@ def houses_vs_scans(n: int) -> None:
 
 def object_geometry(houses: list[Any]) -> None:
     """How many of the knowledge's spatial relations the sized layout realises within 1.0 m."""
-    from kgnav.envs.house_layout import Placed, relation_distances
+    from kgnav.envs.house_layout import relation_distances
 
     gaps, kinds = [], []
     for h in houses:
-        boxes = {o.obj_id: Placed(*o.position, *o.size) for o in h.objects}
-        rels = [(r, o.obj_id, t) for o in h.objects for r, t in o.relations]
-        gaps.append(relation_distances(boxes, rels))
-        kinds += [r for r, _, _ in rels]
+        names, d = relation_distances(h)
+        gaps.append(d)
+        kinds += names
     d, k = np.vstack(gaps), np.array(kinds)
     rows = [[r, int((k == r).sum()), f"{100 * (d[k == r, 0] <= 1).mean():.1f}", f"{100 * (d[k == r, 1] < 1).mean():.1f}"]
             for r in sorted(set(kinds))]  # fmt: skip

@@ -273,7 +273,7 @@ class HouseGenerator:
             related = _relate(names, p.relations)
             room_doors = np.array([xy for (a, b), xy in doors.items() if r in (a, b)], np.float64).reshape(-1, 2)
             sizes = [p.sizes[name] for name in names]
-            boxes_ = layout_room(rng, box, names, sizes, related, anchors, room_doors)
+            boxes_ = layout_room(rng, box, sizes, related, anchors, room_doors)
             mine = np.flatnonzero((room_of == r) & ~door_nodes)
             viewers = np.array(sorted(set(mine.tolist()) | {i for i, rs in door_rooms.items() if r in rs}))
             ids: dict[int, str] = {}

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import csv
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -35,6 +35,8 @@ from numpy.typing import NDArray
 
 from kgnav.errors import DataFormatError, DataNotFound
 from kgnav.paths import knowledge_root
+
+from .scene import Scene
 
 __all__ = ["DEFAULT_SIZE", "DOOR_CLEARANCE", "GAP", "MAX_COVER", "Placed", "layout_room", "read_object_sizes",
            "relation_distances"]  # fmt: skip
@@ -126,7 +128,6 @@ def _overlap(a: NDArray[np.float64], b: NDArray[np.float64], gap: float) -> bool
 def layout_room(
     rng: np.random.Generator,
     box: tuple[float, float, float, float],
-    names: Sequence[str],
     sizes: Sequence[tuple[float, float, float]],
     relations: Sequence[Sequence[tuple[str, int]]],
     anchors: NDArray[np.float64],
@@ -137,13 +138,12 @@ def layout_room(
     Args:
         rng: Source of the draws.
         box: The room ``(x0, y0, x1, y1)``.
-        names: Object classes (only their count matters here; kept for messages and callers).
         sizes: Per object ``(width, depth, height)``.
         relations: Per object ``(relation, index of the other object)``.
         anchors: ``(n, 2)`` first points to try for a floor object.
         doors: ``(m, 2)`` door centres on this room's outline.
     """
-    n = len(names)
+    n = len(sizes)
     x0, y0, x1, y1 = box
     cover_left = MAX_COVER * (x1 - x0) * (y1 - y0)
     placed: list[Placed | None] = [None] * n
@@ -258,15 +258,18 @@ def layout_room(
     return placed
 
 
-def relation_distances(
-    positions: Mapping[str, Placed], relations: Sequence[tuple[str, str, str]]
-) -> NDArray[np.float64]:
-    """Per ``(relation, subject id, object id)`` the (footprint gap, centre distance) in metres, ``(n, 2)``."""
+def relation_distances(scene: Scene) -> tuple[list[str], NDArray[np.float64]]:
+    """A house's recorded spatial relations and, per relation, (footprint gap, centre distance) in metres.
+
+    Objects without a size or position (a scene from elsewhere) give ``inf``.
+    """
+    boxes = {o.obj_id: Placed(*o.position, *o.size) for o in scene.objects if o.position and o.size}
+    relations = [(r, o.obj_id, t) for o in scene.objects for r, t in o.relations]
     out = np.full((len(relations), 2), np.inf)
     for k, (_, a, b) in enumerate(relations):
-        pa, pb = positions.get(a), positions.get(b)
+        pa, pb = boxes.get(a), boxes.get(b)
         if pa is None or pb is None:
             continue
         out[k, 0] = float(_gap(np.array(pa.box), np.array([pb.box]))[0])
         out[k, 1] = float(np.hypot(pa.x - pb.x, pa.y - pb.y))
-    return out
+    return [r for r, _, _ in relations], out

@@ -165,13 +165,12 @@ def test_objects_have_boxes_that_meet_no_wall_door_or_other_object(generator: Ho
 
 
 def test_most_knowledge_relations_are_realised_within_a_metre(generator: HouseGenerator) -> None:
-    from kgnav.envs.house_layout import Placed, relation_distances
+    from kgnav.envs.house_layout import relation_distances
 
     gaps, drawn, dropped = [], 0, 0
     for seed in range(40):
         house = generator.generate(seed)
-        boxes = {o.obj_id: Placed(*o.position, *o.size) for o in house.objects}  # type: ignore[misc]
-        gaps.append(relation_distances(boxes, [(r, o.obj_id, t) for o in house.objects for r, t in o.relations]))
+        gaps.append(relation_distances(house)[1])
         drawn += len(house.objects) + house.dropped
         dropped += house.dropped
     d = np.vstack(gaps)
