@@ -34,7 +34,7 @@ from numpy.typing import NDArray
 from torch import Tensor
 
 from kgnav.envs.completion import CompletionCategories
-from kgnav.envs.objectnav import GOAL_CLASSES, GOALS
+from kgnav.envs.objectnav import GOALS
 from kgnav.errors import DataNotFound
 from kgnav.graph.scene_graph import GSP_D_MAX_CODE, build_scene_graph, node_features
 from kgnav.graph.semantic_map import Camera, SemanticMap
@@ -91,10 +91,7 @@ class HSPNavPerception:
         self.aliases = {n: self.embed.relation_name(n) for n in categories.names}
         self.d_max, self.camera, self.extent = d_max, camera or Camera(), extent
         self.k = len(categories.names)
-        self.goal_ids: dict[int, set[int]] = {}
-        for g, name in enumerate(GOALS):
-            members = set(GOAL_CLASSES[name])
-            self.goal_ids[g] = {k for k, c in enumerate(categories.names) if c == name or c in members}
+        self.goal_ids = [categories.names.index(name) for name in GOALS]  # each goal is a category
         self.map: SemanticMap | None = None
         self.goal = 0
 
@@ -121,9 +118,8 @@ class HSPNavPerception:
         depth = obs["depth"][..., 0]
         m.integrate(depth, labels, conf, pose)
         local = self._local(m.crop(pose, 2 * self.map_size))
-        goal_cells = self.goal_ids[self.goal]
         near = np.isfinite(depth) & (depth <= STOP_DISTANCE + self.camera.range_min)
-        goal_seen = int(np.isin(labels[..., 0][near & seen], list(goal_cells)).sum()) >= STOP_PIXELS
+        goal_seen = int((labels[..., 0][near & seen] == self.goal_ids[self.goal]).sum()) >= STOP_PIXELS
         x, edge_index, edge_attr = self._graph(m, pose)
         return HSPNavState(local, self.goal, x, edge_index, edge_attr, goal_seen)
 

@@ -18,6 +18,7 @@ as the authors' agent does; the centre pixel (no move) is masked out of the Q-ma
 from __future__ import annotations
 
 import copy
+from collections import deque
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -104,12 +105,11 @@ class HSPNavLearner:
 
     columns = ("epsilon", "q", "return", "success", "replay")
 
-    def __init__(self, run: HSPNavRun, device: str, budget: int, seed: int, quiet: bool = True) -> None:
+    def __init__(self, run: HSPNavRun, device: str, budget: int, seed: int) -> None:
         self.run, self.device, self.budget = run, device, budget
         c = run.model
         tasks = ObjectNavTasks(seed=run.seed, episodes=run.episodes, per_house=10)
-        self.categories = CompletionCategories.from_houses(ObjectNavTasks(seed=run.seed),
-                                                           range(run.category_houses), k=c.classes)  # fmt: skip
+        self.categories = CompletionCategories.from_houses(tasks, range(run.category_houses), k=c.classes)
         noise = None if run.gt_semantics else SegmentationNoise()
         self.envs = [ObjectNavEnv(tasks, max_steps=run.max_steps, noise=noise, actions="subgoal",
                                   local_map=c.map_size) for _ in range(run.envs)]  # fmt: skip
@@ -125,7 +125,7 @@ class HSPNavLearner:
         self.cursor = 0
         self.states: list[HSPNavState | None] = [None] * run.envs
         self.returns = [0.0] * run.envs
-        self.finished: list[tuple[float, float]] = []
+        self.finished: deque[tuple[float, float]] = deque(maxlen=20)  # the last episodes' (return, success)
 
     @property
     def model(self) -> nn.Module:
@@ -185,7 +185,7 @@ class HSPNavLearner:
                 self.states[k] = nxt
         logs = {"epsilon": eps, "replay": float(len(self.buffer))}
         if self.finished:
-            logs["return"], logs["success"] = (float(v) for v in np.mean(self.finished[-20:], axis=0))
+            logs["return"], logs["success"] = (float(v) for v in np.mean(self.finished, axis=0))
         if iteration % r.target_every == 0:
             self.target.load_state_dict(self.net.state_dict())
         if len(self.buffer) < max(r.warmup, r.batch):
