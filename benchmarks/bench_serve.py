@@ -38,7 +38,7 @@ def local_maps(n: int, rng: np.random.Generator, unknown: int, side: int = 128) 
     out = []
     for _ in range(n):
         m = np.full((side, side), unknown, np.uint8)
-        r0, c0 = rng.integers(side // 6, side // 2.5, 2)
+        r0, c0 = rng.integers(side // 6, (2 * side) // 5, 2)
         w = side // 2
         m[r0 : r0 + w, c0 : c0 + w] = 0
         m[r0, c0 : c0 + w] = 1

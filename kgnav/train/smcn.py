@@ -148,12 +148,6 @@ def class_weights(targets: np.ndarray, classes: int, how: str = "sqrt") -> torch
     return torch.tensor(w, dtype=torch.float32)
 
 
-def _categories(run: SMCNRun) -> CompletionCategories:
-    tasks = ObjectNavTasks(seed=run.data_seed)
-    return CompletionCategories.from_houses(tasks, range(min(run.category_houses, run.train_houses)),
-                                            k=run.model.classes)  # fmt: skip
-
-
 def train_smcn(run: SMCNRun, out: str | Path, iterations: int = 1500, seed: int = 0, device: str = "cpu",
                minutes: float | None = None, quiet: bool = False,
                threads: int | None = None) -> dict[str, Any]:  # fmt: skip
@@ -166,9 +160,10 @@ def train_smcn(run: SMCNRun, out: str | Path, iterations: int = 1500, seed: int 
 
     folder = Path(out)
     folder.mkdir(parents=True, exist_ok=True)
-    categories = _categories(run)
-    t0 = time.perf_counter()
     tasks = ObjectNavTasks(seed=run.data_seed)
+    categories = CompletionCategories.from_houses(tasks, range(min(run.category_houses, run.train_houses)),
+                                                  k=run.model.classes)  # fmt: skip
+    t0 = time.perf_counter()
     inputs, targets = completion_samples(tasks, range(run.train_houses), categories, walks=run.walks,
                                          steps=run.steps, seed=run.data_seed, quiet=quiet)  # fmt: skip
     generated = time.perf_counter() - t0
