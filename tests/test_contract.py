@@ -31,6 +31,7 @@ SMALL_ENVS: dict[str, dict[str, Any]] = {
     "objectnav": {"seed": 2, "episodes": 3, "per_house": 3, "max_steps": 60},
 }
 GRAPH_ONLY = {"frontier", "knowledge", "azhp"}  # planners that read graph observations
+MAPS_OBJECTNAV = {"frontier", "knowledge"}  # ... and on objectnav build their own map
 GRID_ONLY = {"sfodnav"}  # planners whose model is tied to an image grid world
 ASKNAV_ONLY = {"akcr"}  # planners trained on ASKNAV's vocabulary
 SUBGOAL_ONLY = {"hspnav"}  # planners that choose local-map pixels (objectnav's subgoal layout)
@@ -122,7 +123,7 @@ def test_every_planner_on_every_env(
         with pytest.raises(IncompatibleAgent, match="kind asknav"):
             run(spec, episodes=2)
         return
-    if (env == "grid" and planner in GRAPH_ONLY) or (env == "objectnav" and planner in GRAPH_ONLY - {"frontier"}):
+    if (env == "grid" and planner in GRAPH_ONLY) or (env == "objectnav" and planner in GRAPH_ONLY - MAPS_OBJECTNAV):
         with pytest.raises(IncompatibleAgent, match="graph observations") as err:
             run(spec, episodes=2)
         assert err.value.agent == planner and err.value.missing

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import math
 from collections import OrderedDict
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -53,7 +54,15 @@ from .rewards import HSPNavRewardConfig, hspnav_reward
 from .scene import Scene
 from .segmentation import SegmentationNoise, segment
 
-__all__ = ["GOALS", "GOAL_CLASSES", "OBJECTNAV_MAX_STEPS", "ObjectNavEnv", "ObjectNavTasks"]
+__all__ = [
+    "GOALS",
+    "GOAL_CLASSES",
+    "OBJECTNAV_MAX_STEPS",
+    "PAPER_GOAL_COUNTS",
+    "ObjectNavEnv",
+    "ObjectNavTasks",
+    "goal_mix",
+]
 
 GOALS = ("bed", "counter", "shower", "sink", "sofa", "table", "toilet")
 """HSPNav Sec. IV-A: the 7 goal categories."""
@@ -63,6 +72,9 @@ GOAL_CLASSES = {
     "toilet": ("toilet",),
 }  # fmt: skip
 """Which house classes count as each goal category."""
+PAPER_GOAL_COUNTS = {"bed": 48, "counter": 66, "shower": 70, "sink": 82, "sofa": 53, "table": 340, "toilet": 28}
+"""HSPNav Sec. IV-A's 687 test episodes by goal category, counted in the authors' ``data/val.json`` (shared as
+``hspnav_vg_relations/objectnav_val_episodes.json``; a test recounts it there)."""
 OBJECTNAV_MAX_STEPS = 500
 """HSPNav Sec. III-A: "the agent is allowed to explore up to 500 steps"."""
 FORWARD = 0.25
@@ -94,12 +106,21 @@ class ObjectNavTasks:
         episodes: Episodes in the set.
         per_house: Episodes per house.
         generator: House generator (the shipped knowledge by default).
+        goals: The goal category of each episode (e.g. :func:`goal_mix`); a house that lacks an episode's
+            category gives way to a fresh one (counted in ``skipped``). ``None``: a category the house holds,
+            drawn uniformly.
     """
 
     def __init__(self, seed: int = 0, episodes: int = 100, per_house: int = 10,
-                 generator: HouseGenerator | None = None) -> None:  # fmt: skip
+                 generator: HouseGenerator | None = None, goals: Sequence[str] | None = None) -> None:  # fmt: skip
         if episodes < 1 or per_house < 1:
             raise ConfigError("episodes", episodes, fix="at least one episode and one per house")
+        if goals is not None:
+            unknown = sorted(set(goals) - set(GOALS))
+            if unknown or len(goals) != episodes:
+                raise ConfigError("goals", unknown or len(goals),
+                                  fix=f"one of {', '.join(GOALS)} per episode ({episodes})")  # fmt: skip
+        self.goals = None if goals is None else tuple(GOALS.index(g) for g in goals)
         self.seed, self.n, self.per_house = seed, episodes, per_house
         self.generator = generator or HouseGenerator()
         self.classes = tuple(sorted(set(self.generator.priors.objects)))
@@ -129,6 +150,8 @@ class ObjectNavTasks:
             scene, hr = self.house(h)
             rng = np.random.default_rng([self.seed, h, i % self.per_house, 0x0B7])
             present = [g for g in range(len(GOALS)) if self._target(hr, g).any()]
+            if self.goals is not None:
+                present = [g for g in present if g == self.goals[i]]
             for _ in range(5 if present else 0):
                 g = int(rng.choice(present))
                 target = self._target(hr, g)
@@ -163,6 +186,26 @@ class ObjectNavTasks:
         ids = [2 + hr.classes.index(c) for c in GOAL_CLASSES[GOALS[goal]] if c in hr.classes]
         out: NDArray[np.bool_] = np.isin(hr.raster.label, ids)
         return out
+
+
+def goal_mix(episodes: int, counts: dict[str, int] | None = None, seed: int = 0) -> list[str]:
+    """``episodes`` goal categories in the proportions of ``counts`` (default :data:`PAPER_GOAL_COUNTS`), shuffled.
+
+    Each category gets its share rounded down, and the largest remainders one more, so 687 episodes give the
+    paper's counts exactly; the order is a seeded shuffle (any prefix keeps roughly the mix).
+    """
+    counts = counts or PAPER_GOAL_COUNTS
+    if episodes < 1 or not counts or min(counts.values()) < 0 or sum(counts.values()) < 1:
+        raise ConfigError("goal counts", counts, fix="at least one episode and non-negative counts")
+    total = sum(counts.values())
+    names = sorted(counts)
+    share = np.array([counts[n] * episodes / total for n in names])
+    take = np.floor(share).astype(int)
+    for k in np.argsort(-(share - take), kind="stable")[: episodes - int(take.sum())]:
+        take[k] += 1
+    out = [n for n, t in zip(names, take, strict=True) for _ in range(int(t))]
+    order = np.random.default_rng([seed, 0x6D6978]).permutation(len(out))
+    return [out[k] for k in order]
 
 
 def _palette(n: int) -> NDArray[np.uint8]:
@@ -437,9 +480,16 @@ class ObjectNavEnv(gym.Env[dict[str, Any], np.int64]):
 
 
 def make_objectnav(seed: int = 0, episodes: int = 100, per_house: int = 10, max_steps: int = OBJECTNAV_MAX_STEPS,
-                   **kwargs: Any) -> ObjectNavEnv:  # fmt: skip
-    """HSPNav-style ObjectNav on procedural houses with geometry."""
-    return ObjectNavEnv(ObjectNavTasks(seed, episodes, per_house), max_steps=max_steps, **kwargs)
+                   goals: str | Sequence[str] | None = None, **kwargs: Any) -> ObjectNavEnv:  # fmt: skip
+    """HSPNav-style ObjectNav on procedural houses with geometry.
+
+    ``goals="paper"``: the test set's category mix (:func:`goal_mix`), or one category per episode.
+    """
+    if isinstance(goals, str):
+        if goals != "paper":
+            raise ConfigError("goals", goals, fix="'paper' (HSPNav's test mix) or one category per episode")
+        goals = goal_mix(episodes, seed=seed)
+    return ObjectNavEnv(ObjectNavTasks(seed, episodes, per_house, goals=goals), max_steps=max_steps, **kwargs)
 
 
 def objectnav_teacher_action(env: ObjectNavEnv, lookahead: int = 8) -> int:

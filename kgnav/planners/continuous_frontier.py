@@ -10,6 +10,10 @@ A move that gets nowhere marks the cell ahead as blocked. The camera never sees 
 (its vertical field of view from 1.25 m), so unknown space within 2 m of the path is treated as free
 and never as a frontier.
 
+With ``relatedness`` (one score in [0, 1] per label and goal category, e.g. the knowledge planner's room
+prior), exploration is knowledge-guided: frontier cells within ``reach`` m of an observed object whose label
+scores at least ``lead`` for the goal are preferred (the nearest of them), the nearest frontier otherwise.
+
 A first baseline, not a tuned one: on the first 10 episodes of seed 0 it succeeds once and covers about
 8 m in 500 steps (much of its time goes to turning towards waypoints); random succeeds in none.
 """
@@ -40,13 +44,18 @@ class ContinuousFrontier:
         resolution: Map cell (m).
         size: Map side (m), centred on the start.
         replan: Steps between replanning.
+        relatedness: ``(goal categories, labels)`` scores of each label for each goal (``None``: plain frontiers).
+        lead: Score from which an object leads the search.
+        reach: Distance (m) from a leading object within which frontier cells are preferred.
     """
 
     def __init__(self, task: TaskSpec, camera: Camera | None = None, resolution: float = 0.1, size: float = 40.0,
-                 replan: int = 4) -> None:  # fmt: skip
+                 replan: int = 4, relatedness: NDArray[np.float64] | None = None, lead: float = 0.5,
+                 reach: float = 2.0) -> None:  # fmt: skip
         from kgnav.envs.objectnav import GOAL_CLASSES, GOALS
 
         self.task, self.camera, self.resolution, self.replan = task, camera or Camera(), resolution, replan
+        self.relatedness, self.lead, self.reach = relatedness, lead, reach
         self.cells = int(size / resolution)
         labels = list(task.vocabulary.labels)
         self.goal_ids = {
@@ -117,12 +126,26 @@ class ContinuousFrontier:
                 target = ndi.binary_dilation(goal, iterations=int(0.8 / self.resolution)) & free
             else:
                 target = known_free & free & ndi.binary_dilation(unknown & ~blind, iterations=1)
+                target = self._led(target, seen, top, int(observation["goal"]))
             self.field = self._distances(free, target)
             self.since, self.target_kind = 0, kind
         self.since += 1
         action = self._steer(pose, here)
         self.last = pose
         return action
+
+    def _led(self, frontier: NDArray[np.bool_], seen: NDArray[np.bool_], top: NDArray[np.integer],
+             goal: int) -> NDArray[np.bool_]:  # fmt: skip
+        """The frontier cells near an object that leads to the goal, where there are any; else all of them."""
+        if self.relatedness is None or not frontier.any():
+            return frontier
+        score = self.relatedness[goal]
+        leading = seen & (top >= 2) & (score[np.clip(top, 0, len(score) - 1)] >= self.lead)
+        if not leading.any():
+            return frontier
+        near = ndi.distance_transform_edt(~leading) * self.resolution <= self.reach
+        led = frontier & near
+        return led if led.any() else frontier
 
     def _moved_nowhere(self, pose: tuple[float, float, float]) -> bool:
         assert self.last is not None

@@ -58,7 +58,7 @@ class FrontierPlanner(Planner):
             from .continuous_frontier import ContinuousFrontier
 
             self.task, self.rng = task, np.random.default_rng(seed)
-            self.explorer = ContinuousFrontier(task)
+            self.explorer = ContinuousFrontier(task, relatedness=self.goal_relatedness(task))
             self.explorer.begin(observation)
             return
         super().reset(task, observation, info, seed=seed)
@@ -66,6 +66,10 @@ class FrontierPlanner(Planner):
                                rooms=self.remembers_rooms)  # fmt: skip
         self.targets, self.room_cues = self.parser(task.vocabulary).parse(observation["instruction"])
         self.targets = self.targets[:1]
+
+    def goal_relatedness(self, task: TaskSpec) -> NDArray[np.float64] | None:
+        """Hook: on ``objectnav``, each label's score for each goal category (``None``: plain frontiers)."""
+        return None
 
     def act(self, observation: Obs, info: dict[str, Any]) -> int:
         """Approach or stop at a visible target, else explore."""

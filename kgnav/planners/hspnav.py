@@ -50,14 +50,18 @@ class HSPNavPlanner(Planner):
     Args:
         checkpoint: A ``kgnav train hspnav`` run folder or its ``checkpoint.pt``.
         device: ``"cpu"`` or ``"cuda"``.
+        policy: ``"greedy"`` (the highest Q), or ``"random"``: a uniformly random pixel (the centre excluded)
+            with the same perception and stop check — Table I's random baseline, the ε = 1 policy.
     """
 
     name = "hspnav"
     needs = Requirements(kinds=("objectnav",))
 
-    def __init__(self, checkpoint: str | Path, device: str = "cpu") -> None:
+    def __init__(self, checkpoint: str | Path, device: str = "cpu", policy: str = "greedy") -> None:
+        if policy not in ("greedy", "random"):
+            raise ConfigError("policy", policy, fix="'greedy' or 'random'")
         self.net, self.config, self.run, self.categories = load_hspnav(checkpoint, device)
-        self.device = device
+        self.device, self.policy = device, policy
 
     def reset(self, task: TaskSpec, observation: Obs, info: dict[str, Any], *, seed: int | None = None) -> None:
         """Check the layout, start the episode's map."""
@@ -69,8 +73,14 @@ class HSPNavPlanner(Planner):
             raise IncompatibleAgent(self.name, task.kind, [f"the subgoal layout with a {m} x {m} local map "
                                                            f"(--actions subgoal, local_map={m})"])  # fmt: skip
         relations, encoding = hspnav_knowledge()
-        self.perception = HSPNavPerception(self.categories, task.vocabulary.labels, m, relations=relations,
-                                           encoding=encoding)  # fmt: skip
+        self.perception = HSPNavPerception(
+            self.categories,
+            task.vocabulary.labels,
+            m,
+            relations=relations,
+            encoding=encoding,
+            gsp=self.config.gsp and self.policy == "greedy",
+        )
         pose = (float(observation["pose"][0]), float(observation["pose"][1]), float(observation["pose"][2]))
         self.perception.reset(pose, int(observation["goal"]))
 
@@ -81,6 +91,10 @@ class HSPNavPlanner(Planner):
         state = self.perception.observe(observation)
         if state.goal_seen:
             return int(self.task.stop_action)
+        if self.policy == "random":
+            m = self.config.map_size
+            action = int(self.rng.integers(m * m - 1))
+            return action + int(action >= self.task.stop_action)  # every pixel but the centre
         with torch.no_grad():
             q = masked_q(self.net(**batch_states([state], self.config.classes, self.device)), self.config.map_size)
         self.q = q[0].cpu().numpy().astype(np.float32)

@@ -78,13 +78,14 @@ class HSPNavPerception:
         d_max: Largest centre distance of a GSP edge (the authors' 5.0 m by default).
         camera: The env's camera.
         extent: Side of the global map (m).
+        gsp: Build the GSP each step (``False`` for a "−GSP" network, which never reads it: an empty graph).
     """
 
     def __init__(self, categories: CompletionCategories, vocabulary: tuple[str, ...], map_size: int = 64,
                  completion: Any = None, relations: dict[str, Any] | None = None,
                  encoding: dict[str, NDArray[np.float32]] | None = None, d_max: float = GSP_D_MAX_CODE,
-                 camera: Camera | None = None, extent: float = 40.0) -> None:  # fmt: skip
-        self.categories, self.map_size, self.completion = categories, map_size, completion
+                 camera: Camera | None = None, extent: float = 40.0, gsp: bool = True) -> None:  # fmt: skip
+        self.categories, self.map_size, self.completion, self.gsp = categories, map_size, completion, gsp
         self.lookup = categories.lookup(vocabulary[2:]).astype(np.int16)
         self.relations = relations or {}
         self.embed = CategoryEmbedding(encoding)
@@ -120,7 +121,7 @@ class HSPNavPerception:
         local = self._local(m.crop(pose, 2 * self.map_size))
         near = np.isfinite(depth) & (depth <= STOP_DISTANCE + self.camera.range_min)
         goal_seen = int((labels[..., 0][near & seen] == self.goal_ids[self.goal]).sum()) >= STOP_PIXELS
-        x, edge_index, edge_attr = self._graph(m, pose)
+        x, edge_index, edge_attr = self._graph(m, pose) if self.gsp else self._graph(None, pose)
         return HSPNavState(local, self.goal, x, edge_index, edge_attr, goal_seen)
 
     def _local(self, crop: NDArray[np.float32]) -> NDArray[np.uint8]:
@@ -141,8 +142,12 @@ class HSPNavPerception:
         return out
 
     def _graph(
-        self, m: SemanticMap, pose: tuple[float, float, float]
+        self, m: SemanticMap | None, pose: tuple[float, float, float]
     ) -> tuple[NDArray[np.float32], NDArray[np.int64], NDArray[np.float32]]:
+        """The GSP of the map so far (``m=None``: the empty graph)."""
+        if m is None:
+            return gsp_arrays(np.full((1, 1), -1, np.int16), self.categories.names, {}, {}, self.embed, 0.05,
+                              (0.0, 0.0), pose)  # fmt: skip
         top = np.where(m.observed, m.labels[..., 0], -1).astype(np.int16)
         return gsp_arrays(top, self.categories.names, self.relations, self.aliases, self.embed, m.resolution,
                           m.origin, pose, self.d_max)  # fmt: skip

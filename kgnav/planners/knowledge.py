@@ -11,6 +11,11 @@ room-to-room prior from its ``ConnectedTo`` facts, d(f) the straight-line distan
 metres and c a travel cost. The room term applies where viewpoints carry room labels (houses). Labels
 the store does not know are looked up by their last word ("kitchen counter" -> "counter"); unknown
 labels carry no evidence.
+
+On the continuous ``objectnav`` env it is the map-building frontier explorer
+(:class:`~kgnav.planners.continuous_frontier.ContinuousFrontier`) led by the same evidence: a label l scores
+Σ_r P(r | l) P(r | g) / max_r P(r | g) for goal category g (the mean of P(r | c) over the classes c that
+count as g), and frontier cells within 2 m of an observed object scoring at least 0.5 are explored first.
 """
 
 from __future__ import annotations
@@ -62,7 +67,6 @@ class KnowledgePlanner(FrontierPlanner):
     """
 
     name = "knowledge"
-    continuous = False  # reads graph observations only
     remembers_labels = False  # what it needs of the labels is kept in label_score
     remembers_rooms = True
 
@@ -85,9 +89,25 @@ class KnowledgePlanner(FrontierPlanner):
         """The knowledge store's room types."""
         return list(self.prior(vocabulary).rooms)
 
+    def goal_relatedness(self, task: TaskSpec) -> NDArray[np.float64]:
+        """On ``objectnav``: each label's room-prior score for each goal category (see the module docstring)."""
+        from kgnav.envs.objectnav import GOAL_CLASSES, GOALS
+
+        prior = self.prior(task.vocabulary)
+        labels = list(task.vocabulary.labels)
+        out = np.zeros((len(GOALS), len(prior.table)))
+        for g, name in enumerate(GOALS):
+            rows = [labels.index(c) for c in GOAL_CLASSES[name] if c in labels and prior.known[labels.index(c)]]
+            if rows:
+                t = prior.table[rows].mean(axis=0)
+                out[g] = prior.table @ t / max(float(t.max()), 1e-12)
+        return out
+
     def reset(self, task: TaskSpec, observation: Obs, info: dict[str, Any], *, seed: int | None = None) -> None:
         """Read the instruction and precompute each label's and room's score for its target."""
         super().reset(task, observation, info, seed=seed)
+        if self.explorer is not None:  # objectnav: the explorer holds the evidence
+            return
         prior = self.prior(task.vocabulary)
         table = prior.table
         t = table[self.targets[0]] if self.targets and prior.known[self.targets[0]] else np.zeros(len(prior.rooms))

@@ -116,7 +116,8 @@ class HSPNavLearner:
         relations, encoding = hspnav_knowledge()
         vocabulary = self.envs[0].vocabulary.labels
         self.perception = [HSPNavPerception(self.categories, vocabulary, c.map_size, relations=relations,
-                                            encoding=encoding, camera=e.camera) for e in self.envs]  # fmt: skip
+                                            encoding=encoding, camera=e.camera, gsp=c.gsp)
+                           for e in self.envs]  # fmt: skip
         self.net = HSPNavNet(c)
         self.target = copy.deepcopy(self.net)
         self.optimizer = torch.optim.Adam(self.net.parameters(), lr=run.lr)

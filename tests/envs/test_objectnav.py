@@ -2,12 +2,23 @@
 
 from __future__ import annotations
 
+import json
 import math
+from collections import Counter
 
 import numpy as np
 import pytest
 
-from kgnav.envs.objectnav import GOALS, LEFT, MOVE, STOP, make_objectnav
+from kgnav.envs.objectnav import (
+    GOALS,
+    LEFT,
+    MOVE,
+    PAPER_GOAL_COUNTS,
+    STOP,
+    ObjectNavTasks,
+    goal_mix,
+    make_objectnav,
+)
 from kgnav.errors import ConfigError
 from kgnav.metrics import episode_metrics
 
@@ -152,7 +163,6 @@ def test_a_subgoal_is_a_local_map_cell_turned_into_a_world_step_by_eqs_5_and_6()
 
 def test_geodesic_fields_are_cached_per_house_and_category() -> None:
     from kgnav.envs.house_raster import geodesic
-    from kgnav.envs.objectnav import ObjectNavTasks
 
     tasks = ObjectNavTasks(seed=1, episodes=6, per_house=3)
     _, hr, ep = tasks.get(0)
@@ -160,3 +170,29 @@ def test_geodesic_fields_are_cached_per_house_and_category() -> None:
     assert again is ep.field  # one field per (house, category), shared by its episodes
     fresh = geodesic(hr.free, tasks._target(hr, ep.goal), hr.raster.resolution, walls=hr.raster.label == 1)
     assert np.array_equal(fresh, again)
+
+
+def test_the_goal_mix_gives_the_papers_counts_and_episodes_ask_for_them() -> None:
+    assert Counter(goal_mix(687)) == Counter(PAPER_GOAL_COUNTS)
+    small = goal_mix(40, seed=3)
+    assert len(small) == 40 and Counter(small)["table"] == round(40 * 340 / 687)
+    assert goal_mix(40, seed=3) == small and goal_mix(40, seed=4) != small  # a seeded shuffle
+    tasks = ObjectNavTasks(seed=5, episodes=12, goals=goal_mix(12, seed=5))
+    assert [GOALS[tasks.get(i)[2].goal] for i in range(12)] == goal_mix(12, seed=5)
+    env = make_objectnav(seed=5, episodes=12, goals="paper")
+    _, info = env.reset(options={"episode": 3})
+    assert info["task"].instruction == f"Find a {goal_mix(12, seed=5)[3]}."
+    with pytest.raises(ConfigError, match="goals"):
+        ObjectNavTasks(episodes=2, goals=["table", "piano"])
+    with pytest.raises(ConfigError, match="goals"):
+        ObjectNavTasks(episodes=3, goals=["table"])
+    with pytest.raises(ConfigError, match="goals"):
+        make_objectnav(episodes=3, goals="val")
+
+
+def test_the_paper_goal_counts_are_those_of_the_authors_episodes(knowledge_data_dir) -> None:  # type: ignore[no-untyped-def]
+    path = knowledge_data_dir / "hspnav_vg_relations" / "objectnav_val_episodes.json"
+    if not path.is_file():
+        pytest.skip(f"HSPNav's episodes not found at {path}")
+    episodes = json.loads(path.read_text())
+    assert Counter(e["target"] for e in episodes.values()) == Counter(PAPER_GOAL_COUNTS)

@@ -1,0 +1,125 @@
+"""HSPNav's Tables I-II analogue on unseen procedural houses, from scratch, on CPU.
+
+Per seed, HSPNav and HSPNav−GSP are trained with the same budget (``--iterations`` Double DQN updates of
+4 episodes stepped once each; noisy segmentation) on that seed's training houses; then every method of
+Table I runs on the same test set (:mod:`kgnav.eval.hspnav`: ``--episodes`` episodes, 687 by default, in
+houses no training seed reaches, with the paper's goal mix): random sub-goals, the frontier explorer, the
+knowledge-led frontier explorer, −GSP and HSPNav, with noisy semantics; Table II adds −GSP and HSPNav
+evaluated on true labels (+GT). The baselines run with the first ``--baseline-seeds`` seeds (reset seeds
+of the episodes; the random baseline reads seed s's run for its 40 map categories). Finished runs and
+results are reused, so the command resumes.
+
+Run: ``python benchmarks/hspnav_tables.py --out runs/hspnav_tables [--seeds 3] [--iterations 3000]
+[--episodes 687] [--baseline-seeds 3] [--jobs 2]``; ``--stage table`` prints the tables of what is there.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ITERATIONS = 3000
+"""Updates per training run (the same for both variants and every seed)."""
+VARIANTS = ("no-gsp", "full")
+
+
+def run_folder(out: Path, variant: str, seed: int) -> Path:
+    """The training run of ``variant`` at ``seed``."""
+    return out / f"{variant}_noisy_s{seed}"
+
+
+def trained(folder: Path, iterations: int) -> bool:
+    """Whether ``folder`` holds a run that reached ``iterations`` updates."""
+    log = folder / "log.csv"
+    if not (folder / "checkpoint.pt").is_file() or not log.is_file():
+        return False
+    last = log.read_text().strip().splitlines()[-1].split(",")[0]
+    return last.isdigit() and int(last) >= iterations
+
+
+def result_file(out: Path, method: str, gt: bool, seed: int) -> Path:
+    """Where one evaluation's records go."""
+    return out / "results" / f"{method}{'_gt' if gt else ''}_s{seed}.json"
+
+
+def evaluate_one(out: Path, method: str, gt: bool, seed: int, episodes: int) -> None:
+    """Evaluate one method (in this process) unless its result exists."""
+    from kgnav.eval.hspnav import evaluate_method, write_records
+
+    target = result_file(out, method, gt, seed)
+    if target.is_file():
+        return
+    run = run_folder(out, "full" if method == "random" else method, seed)
+    checkpoint = run if method in ("random", *VARIANTS) else None
+    t0 = time.perf_counter()
+    records = evaluate_method(method, episodes, gt=gt, checkpoint=checkpoint, seed=seed, quiet=True)
+    write_records(target, method, records, gt=gt, seed=seed, checkpoint=None if checkpoint is None else str(run),
+                  seconds=round(time.perf_counter() - t0, 1))  # fmt: skip
+    print(f"evaluated {target.name} in {time.perf_counter() - t0:.0f} s", flush=True)
+
+
+def _queue(jobs: list[tuple[str, list[str]]], parallel: int, out: Path) -> None:
+    """Run ``(name, argv)`` jobs, ``parallel`` at once, each one's output in ``out/logs/<name>.log``."""
+    running: list[subprocess.Popen[bytes]] = []
+    while jobs or running:
+        running = [r for r in running if r.poll() is None]
+        while jobs and len(running) < parallel:
+            name, cmd = jobs.pop(0)
+            log = (out / "logs" / f"{name}.log").open("w")
+            running.append(subprocess.Popen([sys.executable, *cmd], stdout=log, stderr=subprocess.STDOUT))
+        time.sleep(5)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--out", default="runs/hspnav_tables")
+    p.add_argument("--seeds", type=int, default=3)
+    p.add_argument("--iterations", type=int, default=ITERATIONS)
+    p.add_argument("--episodes", type=int, default=687, help="test episodes per method (the paper's 687)")
+    p.add_argument("--baseline-seeds", type=int, help="seeds the baselines run with (default: --seeds)")
+    p.add_argument("--jobs", type=int, default=2, help="processes at once (each one torch thread)")
+    p.add_argument("--minutes", type=float, default=60.0, help="wall-clock cap per training run")
+    p.add_argument("--stage", choices=("all", "train", "eval", "table"), default="all")
+    p.add_argument("--eval-one", nargs=3, metavar=("METHOD", "GT", "SEED"), help=argparse.SUPPRESS)
+    args = p.parse_args(argv)
+    out = Path(args.out)
+    (out / "logs").mkdir(parents=True, exist_ok=True)
+    if args.eval_one:
+        import torch
+
+        torch.set_num_threads(1)
+        method, gt, seed = args.eval_one
+        evaluate_one(out, method, gt == "gt", int(seed), args.episodes)
+        return 0
+    if args.stage in ("all", "train"):
+        train = [(f"train-{v}-s{s}", ["-m", "kgnav.cli", "train", "hspnav", "--variant", v, "--iterations",
+                                      str(args.iterations), "--minutes", str(args.minutes), "--seed", str(s),
+                                      "--threads", "1", "--quiet", "--out", str(run_folder(out, v, s))])
+                 for s in range(args.seeds) for v in VARIANTS
+                 if not trained(run_folder(out, v, s), args.iterations)]  # fmt: skip
+        _queue(train, args.jobs, out)
+    if args.stage in ("all", "eval"):
+        me = [__file__, "--out", str(out), "--episodes", str(args.episodes), "--eval-one"]
+        pairs = [
+            *((m, "noisy") for m in ("random", "frontier", "knowledge", *VARIANTS)),
+            *((v, "gt") for v in VARIANTS),
+        ]
+        evals = [(f"eval-{m}-{g}-s{s}", [*me, m, g, str(s)]) for s in range(args.seeds) for m, g in pairs
+                 if not result_file(out, m, g == "gt", s).is_file()]  # fmt: skip
+        _queue(evals, args.jobs, out)
+    from kgnav.eval.hspnav import results_tables
+
+    text = results_tables(out)
+    (out / "tables.txt").write_text(text + "\n")
+    print(text)
+    counts = {f.stem: len(json.loads(f.read_text())["records"]) for f in sorted((out / "results").glob("*.json"))}
+    print(f"\nepisodes per result: {counts}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

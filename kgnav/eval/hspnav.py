@@ -1,0 +1,156 @@
+"""HSPNav's Tables I-II on unseen houses: the test set, one method's records, and the tables of a results folder.
+
+The test set (:func:`heldout_spec`) is ``episodes`` objectnav episodes (687 by default: the size of HSPNav's
+test set, Sec. IV-A) in houses of seed :data:`TEST_SEED`, which no training seed reaches, with goal
+categories in the paper's proportions (:func:`~kgnav.envs.objectnav.goal_mix`: 340 of the 687 ask for a
+table). Episode ``i`` runs with reset seed ``seed + i`` through :func:`kgnav.eval.runner.run`, so every
+method meets the same starts, goals and segmentation noise.
+
+Methods (:data:`METHODS`): ``random`` (uniform sub-goals with HSPNav's perception and stop check: the ε = 1
+policy), ``frontier`` and ``knowledge`` (the map-building frontier explorer, plain and led by the knowledge
+store's room priors, in Habitat's discrete actions), ``no-gsp`` and ``full`` (a ``kgnav train hspnav``
+run, greedy). ``gt=True`` gives every method the true labels at confidence 1 — HSPNav's "+GT", which
+"replace[s] ACNet's predictions using ground-truth semantic segmentation" at test time (Table II's
+caption; our reading: the same trained network, evaluated on true labels).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from kgnav.envs.objectnav import OBJECTNAV_MAX_STEPS
+from kgnav.errors import ConfigError
+
+from .runner import RunSpec, run
+
+__all__ = [
+    "METHODS",
+    "TEST_EPISODES",
+    "TEST_SEED",
+    "evaluate_method",
+    "heldout_spec",
+    "results_tables",
+    "summarise",
+    "write_records",
+]
+
+TEST_SEED = 1000
+"""Seed of the test houses (training runs use their own seed's houses: 0, 1, 2, ...)."""
+TEST_EPISODES = 687
+"""HSPNav Sec. IV-A: "687 test VSN episodes"."""
+METHODS = ("random", "frontier", "knowledge", "no-gsp", "full")
+"""Table I's rows, in order."""
+
+
+def heldout_spec(method: str, episodes: int = TEST_EPISODES, *, gt: bool = False, checkpoint: str | Path | None = None,
+                 map_size: int = 64, seed: int = 0, device: str = "cpu",
+                 max_steps: int = OBJECTNAV_MAX_STEPS) -> RunSpec:  # fmt: skip
+    """The run of ``method`` on the test set.
+
+    ``checkpoint`` is the trained run: the learned methods' network, and the random baseline's perception
+    (which needs the run's 40 map categories).
+    """
+    from kgnav.envs.segmentation import SegmentationNoise
+
+    if method not in METHODS:
+        raise ConfigError("method", method, fix=f"one of {', '.join(METHODS)}")
+    env: dict[str, Any] = {"seed": TEST_SEED, "episodes": episodes, "goals": "paper", "max_steps": max_steps,
+                           "noise": None if gt else SegmentationNoise()}  # fmt: skip
+    if method in ("frontier", "knowledge"):
+        return RunSpec("objectnav", method, env_kwargs=env, seed=seed)
+    if checkpoint is None:
+        raise ConfigError("checkpoint", None, fix=f"a `kgnav train hspnav` run folder for {method!r}")
+    env.update(actions="subgoal", local_map=map_size)
+    kwargs = {"checkpoint": str(checkpoint), "device": device, "policy": "random" if method == "random" else "greedy"}
+    return RunSpec("objectnav", "hspnav", env_kwargs=env, planner_kwargs=kwargs, seed=seed)
+
+
+def evaluate_method(method: str, episodes: int = TEST_EPISODES, *, gt: bool = False,
+                    checkpoint: str | Path | None = None, map_size: int = 64, seed: int = 0, workers: int = 1,
+                    device: str = "cpu", quiet: bool = False,
+                    max_steps: int = OBJECTNAV_MAX_STEPS) -> list[dict[str, Any]]:  # fmt: skip
+    """One record per test episode: its goal category, SR, SPL, steps, path length, final distance."""
+    from kgnav.envs.objectnav import goal_mix
+
+    spec = heldout_spec(
+        method, episodes, gt=gt, checkpoint=checkpoint, map_size=map_size, seed=seed, device=device, max_steps=max_steps
+    )
+    result = run(spec, episodes=episodes, workers=workers, quiet=quiet)
+    goals = goal_mix(episodes, seed=TEST_SEED)
+    out = []
+    for i, rec in enumerate(result.records.to_dict("records")):
+        row = {k: float(v) for k, v in rec.items() if isinstance(v, int | float) and not isinstance(v, bool)}
+        out.append({**row, "episode": i, "goal": goals[i], "instr_id": str(rec.get("instr_id", ""))})
+    return out
+
+
+def summarise(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """SR (%) and SPL over the records, and per goal category."""
+
+    def block(rows: Sequence[dict[str, Any]]) -> dict[str, float]:
+        return {"sr": 100 * float(np.mean([r["sr"] for r in rows])), "spl": float(np.mean([r["spl"] for r in rows])),
+                "episodes": float(len(rows))}  # fmt: skip
+
+    if not records:
+        raise ConfigError("records", 0, fix="evaluate at least one episode")
+    goals = sorted({str(r["goal"]) for r in records})
+    return {"all": block(records), **{g: block([r for r in records if r["goal"] == g]) for g in goals}}
+
+
+def _mean_std(values: list[float]) -> str:
+    if len(values) == 1:
+        return f"{values[0]:.1f}"
+    return f"{np.mean(values):.1f} ± {np.std(values, ddof=1):.1f}"
+
+
+def results_tables(folder: str | Path) -> str:
+    """Tables I and II from ``folder/results/<method>[_gt]_s<seed>.json`` (``benchmarks/hspnav_tables.py``).
+
+    Mean ± standard deviation over the seeds found; SR in %, SPL x 100.
+    """
+    from kgnav.envs.objectnav import GOALS
+
+    files = sorted(Path(folder, "results").glob("*.json"))
+    if not files:
+        raise ConfigError("results", str(Path(folder, "results")), fix="run benchmarks/hspnav_tables.py first")
+    runs: dict[str, list[dict[str, Any]]] = {}
+    for f in files:
+        name = f.stem.rsplit("_s", 1)[0]
+        runs.setdefault(name, []).append(summarise(json.loads(f.read_text())["records"]))
+    episodes = {int(s["all"]["episodes"]) for rows in runs.values() for s in rows}
+    lines = [f"Table I (unseen houses, {'/'.join(map(str, sorted(episodes)))} episodes, noisy semantics; "
+             "mean ± sd over seeds)", f"{'method':<12}{'seeds':>6}{'SR %':>14}{'SPL':>16}"]  # fmt: skip
+    for m in METHODS:
+        rows = runs.get(m, [])
+        if rows:
+            sr = _mean_std([r["all"]["sr"] for r in rows])
+            spl = _mean_std([100 * r["all"]["spl"] for r in rows])
+            lines.append(f"{m:<12}{len(rows):>6}{sr:>14}{spl:>16}  (SPL x 100)")
+    lines += ["", "Table II (SR % / SPL x 100 per goal category; mean over seeds)",
+              f"{'variant':<14}" + "".join(f"{g:>14}" for g in (*GOALS, "all"))]  # fmt: skip
+    for m in ("no-gsp", "full", "no-gsp_gt", "full_gt"):
+        rows = runs.get(m, [])
+        if not rows:
+            continue
+        cells = []
+        for g in (*GOALS, "all"):
+            got = [r[g] for r in rows if g in r]
+            cells.append(f"{np.mean([c['sr'] for c in got]):.1f}/{100 * np.mean([c['spl'] for c in got]):.1f}"
+                         if got else "-")  # fmt: skip
+        lines.append(f"{m.replace('_gt', ' +GT'):<14}" + "".join(f"{c:>14}" for c in cells))
+    return "\n".join(lines)
+
+
+def write_records(path: str | Path, method: str, records: list[dict[str, Any]], **meta: Any) -> Path:
+    """``{"method", "records", **meta}`` as JSON (NaN distances as null)."""
+    clean = [{k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in r.items()} for r in records]
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    p.write_text(json.dumps({"method": method, **meta, "records": clean}, indent=1))
+    return p

@@ -1,0 +1,89 @@
+"""HSPNav's Tables I-II: the held-out test set, the baselines on it, the random sub-goal policy, the tables."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from kgnav.envs.objectnav import GOALS, goal_mix, make_objectnav
+from kgnav.errors import ConfigError
+from kgnav.eval.hspnav import (
+    TEST_SEED,
+    evaluate_method,
+    heldout_spec,
+    results_tables,
+    summarise,
+    write_records,
+)
+from kgnav.nn.hspnav import HSPNavConfig
+from kgnav.planners import make_planner
+from kgnav.train.hspnav import HSPNavRun, train_hspnav
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("hspnav") / "run"
+    run = HSPNavRun(model=HSPNavConfig(map_size=32, dim=16), envs=2, episodes=4, warmup=4, batch=4, replay=20,
+                    max_steps=6, category_houses=3, gt_semantics=True)  # fmt: skip
+    train_hspnav(run, out, iterations=4, quiet=True)
+    return out
+
+
+def test_every_method_meets_the_same_held_out_episodes_with_the_papers_goal_mix(tiny_run: Path) -> None:
+    frontier = evaluate_method("frontier", 3, max_steps=15, quiet=True)
+    random = evaluate_method("random", 3, checkpoint=tiny_run, map_size=32, max_steps=15, quiet=True)
+    assert [r["goal"] for r in frontier] == [r["goal"] for r in random] == goal_mix(3, seed=TEST_SEED)
+    assert [r["instr_id"] for r in frontier] == [r["instr_id"] for r in random]
+    assert all(r["instr_id"].startswith(f"objnav{TEST_SEED}-") for r in frontier)  # houses no training seed draws
+    assert all(0.0 <= r["spl"] <= r["sr"] <= 1.0 and r["steps"] <= 15 for r in frontier + random)
+    assert heldout_spec("full", 5, gt=True, checkpoint=tiny_run).env_kwargs["noise"] is None
+    assert heldout_spec("frontier", 5).env_kwargs["noise"] is not None  # Table I: the segmentation noise
+    with pytest.raises(ConfigError, match="method"):
+        heldout_spec("sscnav", 5)
+    with pytest.raises(ConfigError, match="checkpoint"):
+        heldout_spec("full", 5)
+
+
+def test_random_subgoals_never_pick_the_centre_and_stop_on_the_stop_check(tiny_run: Path) -> None:
+    env = make_objectnav(seed=2, episodes=2, actions="subgoal", local_map=32, max_steps=40)
+    obs, info = env.reset(seed=0, options={"episode": 0})
+    planner = make_planner("hspnav", checkpoint=str(tiny_run), policy="random")
+    planner.reset(info["task"], obs, info, seed=3)
+    assert not planner.perception.gsp  # the random policy reads no graph
+    actions = [planner.act(obs, info) for _ in range(300)]
+    assert env.stop_action not in actions and len(set(actions)) > 200
+    near = dict(obs)
+    near["depth"] = np.full_like(obs["depth"], 1.0)
+    goal = planner.categories.names.index(GOALS[int(obs["goal"])])
+    vocab = info["task"].vocabulary.labels
+    label = next(i for i in range(2, len(vocab)) if planner.perception.lookup[i] == goal)
+    near["semantic_top3"] = np.full_like(obs["semantic_top3"], label)
+    near["semantic_conf"] = np.ones_like(obs["semantic_conf"])
+    assert planner.act(near, info) == env.stop_action
+    with pytest.raises(ConfigError, match="policy"):
+        make_planner("hspnav", checkpoint=str(tiny_run), policy="softmax")
+
+
+def test_the_tables_average_seeds_and_split_by_category(tmp_path: Path) -> None:
+    def records(srs: list[float], goals: list[str]) -> list[dict[str, object]]:
+        return [{"goal": g, "sr": s, "spl": 0.5 * s} for s, g in zip(srs, goals, strict=True)]
+
+    goals = ["table", "table", "sink", "bed"]
+    write_records(tmp_path / "results" / "full_s0.json", "full", records([1, 0, 1, 0], goals))
+    write_records(tmp_path / "results" / "full_s1.json", "full", records([1, 1, 1, 1], goals))
+    write_records(tmp_path / "results" / "frontier_s0.json", "frontier", records([0, 0, 1, 0], goals))
+    write_records(tmp_path / "results" / "full_gt_s0.json", "full", records([1, 1, 0, 0], goals))
+    s = summarise(records([1, 0, 1, 0], goals))
+    assert s["all"]["sr"] == 50.0 and s["table"]["sr"] == 50.0 and s["sink"]["spl"] == 0.5 and "toilet" not in s
+    text = results_tables(tmp_path)
+    full = next(line for line in text.splitlines() if line.startswith("full "))
+    assert "75.0 ± 35.4" in full and full.split()[1] == "2"  # two seeds: mean ± sample sd
+    assert any(line.startswith("frontier") and "25.0" in line for line in text.splitlines())
+    gt = next(line for line in text.splitlines() if line.startswith("full +GT"))
+    assert "100.0/50.0" in gt and gt.split()[-1] == "50.0/25.0"  # table column, then all
+    assert json.loads((tmp_path / "results" / "full_s0.json").read_text())["method"] == "full"
+    with pytest.raises(ConfigError, match="results"):
+        results_tables(tmp_path / "empty")
