@@ -55,3 +55,13 @@ def test_a_wall_ahead_lands_ahead_in_the_local_map_and_makes_a_node(setup) -> No
     assert state.nodes >= 1 and state.x.shape[1] == 300 + k + 2 + 40
     ahead = state.x[0, 300 + k]  # the node's centre, ahead of the robot in its own frame
     assert ahead > 0.5
+
+
+def test_a_perception_without_the_gsp_builds_an_empty_graph(setup) -> None:  # type: ignore[no-untyped-def]
+    cats, vocab = setup
+    with_gsp, without = (HSPNavPerception(cats, vocab, map_size=32, gsp=g) for g in (True, False))
+    for p in (with_gsp, without):
+        p.reset((0.0, 0.0, math.pi / 2), GOALS.index("bed"))
+    a, b = with_gsp.observe(_obs(vocab, "bed", 2.0)), without.observe(_obs(vocab, "bed", 2.0))
+    assert a.nodes >= 1 and b.nodes == 0 and b.x.shape[1] == a.x.shape[1] and b.edge_attr.shape[1] == 302
+    assert (a.local == b.local).all() and a.goal_seen == b.goal_seen
