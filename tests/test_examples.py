@@ -57,3 +57,11 @@ def test_train_azhp_tiny(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
     assert isinstance(scores, dict) and set(scores) == {"azhp", "random"}
     assert (tmp_path / "run" / "zones.png").is_file() and (tmp_path / "run" / "checkpoint.pt").is_file()
     assert "trained 3 updates" in capsys.readouterr().out
+
+
+def test_subgoal_client(capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("fastapi", reason="the service needs FastAPI: pip install 'kgnav[serve]'")
+    pytest.importorskip("uvicorn", reason="the service needs uvicorn: pip install 'kgnav[serve]'")
+    result = run_example("subgoal_client.py", "--steps", "12")
+    assert isinstance(result, dict) and sum(result["reasons"].values()) == result["steps"] <= 12
+    assert "the service's reasons" in capsys.readouterr().out

@@ -6,7 +6,8 @@ and a target category, and picks one pixel — a sub-goal — with a score. The 
 one such policy; :class:`TargetOrFrontier` is the trivial one every deployment can fall back on:
 
 - the target in view: its nearest cell;
-- otherwise the nearest frontier cell (unknown, next to a seen floor cell);
+- otherwise the nearest frontier cell (unknown, next to a seen floor cell), never the robot's own (the
+  centre pixel means "no move");
 - otherwise (nothing left to explore in the crop) the farthest seen floor cell.
 
 Its score is minus the pixel's distance (m) from the robot.
@@ -90,6 +91,7 @@ class TargetOrFrontier:
             near_floor[:, 1:] |= floor[:, :-1]
             near_floor[:, :-1] |= floor[:, 1:]
             hit, reason = unseen & near_floor, "frontier"
+            hit[m // 2, m // 2] = False  # the robot's own cell is "no move": an explorer must move
             if not hit.any():
                 if floor.any():
                     k = int(np.argmax(np.where(floor, radius, -1.0)))

@@ -57,3 +57,18 @@ def test_the_knowledge_planner_explores_objectnav() -> None:
         obs, _, term, trunc, info = env.step(planner.act(obs, info))
         done, steps = term or trunc, steps + 1
     assert steps >= 1 and planner.explorer.relatedness is not None and info["episode"].steps == steps
+
+
+def test_the_trivial_subgoal_policy_never_answers_its_own_cell_for_a_frontier() -> None:
+    from kgnav.planners.subgoal import TargetOrFrontier
+
+    unknown, m = 10, 32
+    labels = np.zeros((m, m), np.int16)  # seen floor everywhere ...
+    labels[m // 2, m // 2] = unknown  # ... but under the robot (the camera's blind spot)
+    choice = TargetOrFrontier().choose(labels, target=5, unknown=unknown, resolution=0.05)
+    assert (choice.row, choice.col) != (m // 2, m // 2) and choice.reason == "farthest floor"
+    labels[:, :3] = unknown  # a real frontier on the left
+    choice = TargetOrFrontier().choose(labels, target=5, unknown=unknown, resolution=0.05)
+    assert choice.reason == "frontier" and choice.col == 2
+    labels[m // 2, m // 2] = 5  # the target under the robot: stop (the centre)
+    assert (TargetOrFrontier().choose(labels, 5, unknown, 0.05).row, choice.reason) == (m // 2, "frontier")
