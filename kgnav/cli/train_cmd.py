@@ -60,6 +60,12 @@ def _add_hspnav(models: Any) -> None:
     h.add_argument("--envs", type=int, default=4, help="episodes stepped per update (default 4)")
     h.add_argument("--map-size", type=int, default=64, help="Q-map side M at 0.1 m (the paper's 128 at 0.05 m; 64)")
     h.add_argument("--dim", type=int, default=64, help="token / node width d (default 64)")
+    h.add_argument(
+        "--map-blocks",
+        type=int,
+        default=1,
+        help="self-attention layers over the map tokens (default 1; 0: the encoder's 1.5 m view only)",
+    )
     h.add_argument("--episodes", type=int, default=2000, help="training episodes (default 2000)")
     h.add_argument("--seed", type=int, default=0, help="seed of the network, the episodes and the schedule")
     h.add_argument("--minutes", type=float, help="a wall-clock cap on training (default: none)")
@@ -75,7 +81,7 @@ def run_hspnav(args: argparse.Namespace) -> int:
     from kgnav.nn.hspnav import HSPNavConfig
     from kgnav.train.hspnav import HSPNavRun, train_hspnav
 
-    model = HSPNavConfig(map_size=args.map_size, dim=args.dim, gsp=args.variant == "full")
+    model = HSPNavConfig(map_size=args.map_size, dim=args.dim, gsp=args.variant == "full", map_blocks=args.map_blocks)
     run = HSPNavRun(model=model, envs=args.envs, episodes=args.episodes, seed=args.seed,
                     gt_semantics=args.gt_semantics)  # fmt: skip
     summary = train_hspnav(run, args.out, iterations=args.iterations, seed=args.seed, device=args.device,

@@ -2,7 +2,13 @@
 
 - **Map encoder** f^enc: the K + 1-channel local map (the completed one, m̂_t) through three stride-2
   convolutions to an (M/8) × (M/8) grid of d-dimensional tokens; the goal category's embedding is added to
-  every token (the paper conditions on the target; where is left open — our reading).
+  every token (the paper conditions on the target; where is left open — our reading). Then ``map_blocks``
+  (1) Transformer encoder layers over the tokens (4 heads, LayerNorm, residual): the paper's f^enc is
+  SSCNav's CNN, whose bottleneck sees the whole map; three 3 × 3 stride-2 convolutions see 15 pixels
+  (1.5 m at 0.1 m) per token, so without a global layer the Q of a pixel farther than that cannot see
+  whether the robot's first 0.25 m towards it is blocked (measured: a −GSP policy trained so for 3,000
+  updates moved 0.085 m a step, against random sub-goals' 0.22). ``map_blocks=0`` is that network
+  (the checkpoints written before the option load as such).
 - **Graph transformer** GT: node features (:func:`kgnav.graph.scene_graph.node_features`) projected to d,
   then ``graph_blocks`` (2) blocks of PyG's ``TransformerConv`` (4 heads, edge features [distance,
   relation weight, predicate embedding]) each with a residual and LayerNorm.
@@ -55,6 +61,7 @@ class HSPNavConfig:
         edge_dim: Width of the edge features.
         goals: Goal categories (HSPNav's 7).
         gsp: With the graph branch (False: "−GSP").
+        map_blocks: Self-attention layers over the map tokens (global context; 0: none).
     """
 
     classes: int = 40
@@ -66,6 +73,7 @@ class HSPNavConfig:
     edge_dim: int = 2 + 300
     goals: int = 7
     gsp: bool = True
+    map_blocks: int = 1
 
     def __post_init__(self) -> None:
         if self.map_size % 8 or self.map_size < 8:
@@ -88,7 +96,13 @@ class HSPNavNet(nn.Module):
         )  # fmt: skip
         side = c.map_size // 8
         self.position = nn.Parameter(torch.zeros(1, side * side, d))
+        if c.map_blocks:
+            nn.init.normal_(self.position, std=0.02)  # self-attention needs to tell the tokens apart
         self.goal = nn.Embedding(c.goals, d)
+        self.context = nn.ModuleList(
+            nn.TransformerEncoderLayer(d, c.heads, dim_feedforward=2 * d, dropout=0.0, batch_first=True)
+            for _ in range(c.map_blocks)
+        )
         if c.gsp:
             self.node_in = nn.Linear(c.node_dim, d)
             self.blocks = nn.ModuleList(
@@ -116,6 +130,8 @@ class HSPNavNet(nn.Module):
         feat = self.encoder(local)  # (B, d, M/8, M/8)
         side = feat.shape[-1]
         tokens = feat.flatten(2).transpose(1, 2) + self.position + self.goal(goal)[:, None, :]
+        for layer in self.context:
+            tokens = layer(tokens)
         if c.gsp:
             keys = self.null.expand(b, 1, -1)
             mask = torch.zeros(b, 1, dtype=torch.bool, device=local.device)

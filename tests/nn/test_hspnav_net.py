@@ -55,3 +55,14 @@ def test_bad_sizes() -> None:
         HSPNavConfig(map_size=20)
     with pytest.raises(ConfigError, match="heads"):
         HSPNavConfig(dim=18)
+
+
+def test_the_map_self_attention_lets_a_far_pixel_see_the_robots_surroundings() -> None:
+    torch.manual_seed(0)
+    for blocks, sees in ((0, False), (1, True)):
+        net = HSPNavNet(HSPNavConfig(classes=5, map_size=32, dim=16, gsp=False, map_blocks=blocks))
+        local = torch.zeros(1, 6, 32, 32, requires_grad=True)
+        q = net(local, torch.tensor([2]))
+        q[0, 0].backward()  # the top-left corner pixel, 2.2 m from the robot at 0.1 m
+        centre = local.grad[0, :, 12:20, 12:20].abs().sum().item()  # type: ignore[union-attr]
+        assert (centre > 0) == sees
