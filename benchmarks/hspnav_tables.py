@@ -95,22 +95,20 @@ def main(argv: list[str] | None = None) -> int:
         method, gt, seed = args.eval_one
         evaluate_one(out, method, gt == "gt", int(seed), args.episodes)
         return 0
-    if args.stage in ("all", "train"):
-        train = [(f"train-{v}-s{s}", ["-m", "kgnav.cli", "train", "hspnav", "--variant", v, "--iterations",
-                                      str(args.iterations), "--minutes", str(args.minutes), "--seed", str(s),
-                                      "--threads", "1", "--quiet", "--out", str(run_folder(out, v, s))])
-                 for s in range(args.seeds) for v in VARIANTS
-                 if not trained(run_folder(out, v, s), args.iterations)]  # fmt: skip
-        _queue(train, args.jobs, out)
-    if args.stage in ("all", "eval"):
-        me = [__file__, "--out", str(out), "--episodes", str(args.episodes), "--eval-one"]
-        pairs = [
-            *((m, "noisy") for m in ("random", "frontier", "knowledge", *VARIANTS)),
-            *((v, "gt") for v in VARIANTS),
-        ]
-        evals = [(f"eval-{m}-{g}-s{s}", [*me, m, g, str(s)]) for s in range(args.seeds) for m, g in pairs
-                 if not result_file(out, m, g == "gt", s).is_file()]  # fmt: skip
-        _queue(evals, args.jobs, out)
+    base = args.seeds if args.baseline_seeds is None else args.baseline_seeds
+    me = [__file__, "--out", str(out), "--episodes", str(args.episodes), "--eval-one"]
+    pairs = [*((m, "noisy") for m in ("random", "frontier", "knowledge", *VARIANTS)), *((v, "gt") for v in VARIANTS)]
+    for s in range(args.seeds):  # seed by seed, so that an interrupted command leaves whole seeds
+        if args.stage in ("all", "train"):
+            train = [(f"train-{v}-s{s}", ["-m", "kgnav.cli", "train", "hspnav", "--variant", v, "--iterations",
+                                          str(args.iterations), "--minutes", str(args.minutes), "--seed", str(s),
+                                          "--threads", "1", "--quiet", "--out", str(run_folder(out, v, s))])
+                     for v in VARIANTS if not trained(run_folder(out, v, s), args.iterations)]  # fmt: skip
+            _queue(train, args.jobs, out)
+        if args.stage in ("all", "eval"):
+            evals = [(f"eval-{m}-{g}-s{s}", [*me, m, g, str(s)]) for m, g in pairs
+                     if (m in VARIANTS or s < base) and not result_file(out, m, g == "gt", s).is_file()]  # fmt: skip
+            _queue(evals, args.jobs, out)
     from kgnav.eval.hspnav import results_tables
 
     text = results_tables(out)
