@@ -12,10 +12,12 @@ gives an :class:`HSPNavState`:
   relations through our categories when the shared files are there, none otherwise) with HSPNav's node
   features, centres and contours turned into the robot's frame (ahead, left), and edge features whose
   predicate embedding is a hashed 300-d vector (the paper's BERT embeddings of predicates are not shipped);
-- ``goal_seen``: at least :data:`STOP_PIXELS` pixels of the goal category in this frame with a depth
-  within 1 m beyond the camera's 0.5 m minimum range (our reading of "within 1 m of it": the depth is
-  along the ray from the camera, not from the footprint) — the authors' agent stops by such a check
-  (``HPNav_agent.py``'s stop checker) rather than by a learned action.
+- ``goal_seen``: the goal category in view (at least :data:`STOP_PIXELS` of this frame's pixels) and on
+  the map within :data:`STOP_REACH` of the robot — the success rule (within 1.0 m, in view) read from
+  what the agent has seen. The authors' agent stops by such a check (``HPNav_agent.py``'s stop checker)
+  rather than by a learned action. An earlier reading, goal pixels at a ray depth within 1 m beyond the
+  camera's 0.5 m minimum range, fired 1.1-1.5 m from the objects: none of its stops succeeded, even on
+  true labels.
 
 The map spans ``extent`` metres around the start (40 m), so no env internals are needed.
 """
@@ -44,6 +46,9 @@ __all__ = ["HSPNavPerception", "HSPNavState", "batch_states", "gsp_arrays", "hsp
 
 STOP_DISTANCE = 1.0
 """HSPNav Sec. III-A: success within 1.0 m of the goal; the stop check uses the same distance."""
+STOP_REACH = STOP_DISTANCE - 0.05
+"""A goal cell of the map this close (one 0.05 m cell inside the success radius) puts the goal's footprint
+within 1.0 m."""
 STOP_PIXELS = 40
 """Goal pixels in range that fire the stop check (0.2 % of a 160 × 120 frame): stray mislabelled pixels
 of the segmentation noise must not stop an episode."""
@@ -119,10 +124,26 @@ class HSPNavPerception:
         depth = obs["depth"][..., 0]
         m.integrate(depth, labels, conf, pose)
         local = self._local(m.crop(pose, 2 * self.map_size))
-        near = np.isfinite(depth) & (depth <= STOP_DISTANCE + self.camera.range_min)
-        goal_seen = int((labels[..., 0][near & seen] == self.goal_ids[self.goal]).sum()) >= STOP_PIXELS
+        goal_seen = int((labels[..., 0][seen] == self.goal_ids[self.goal]).sum()) >= STOP_PIXELS and self._near(pose)
         x, edge_index, edge_attr = self._graph(m, pose) if self.gsp else self._graph(None, pose)
         return HSPNavState(local, self.goal, x, edge_index, edge_attr, goal_seen)
+
+    def _near(self, pose: tuple[float, float, float]) -> bool:
+        """Whether a goal cell of the map lies within :data:`STOP_REACH` of the robot."""
+        m = self.map
+        assert m is not None
+        reach = math.ceil(STOP_REACH / m.resolution)
+        row = int((pose[1] - m.origin[1]) // m.resolution)
+        col = int((pose[0] - m.origin[0]) // m.resolution)
+        r0, c0 = max(0, row - reach), max(0, col - reach)
+        window = (slice(r0, row + reach + 1), slice(c0, col + reach + 1))
+        goal = m.observed[window] & (m.labels[window][..., 0] == self.goal_ids[self.goal])
+        if not goal.any():
+            return False
+        rows, cols = np.nonzero(goal)
+        dx = m.origin[0] + (c0 + cols + 0.5) * m.resolution - pose[0]
+        dy = m.origin[1] + (r0 + rows + 0.5) * m.resolution - pose[1]
+        return bool((np.hypot(dx, dy) <= STOP_REACH).any())
 
     def _local(self, crop: NDArray[np.float32]) -> NDArray[np.uint8]:
         """``(K + 1, 2M, 2M)`` crop → completed (if a network is given) → ``(M, M)`` category ids, K unknown."""

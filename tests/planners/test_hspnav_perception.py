@@ -32,14 +32,22 @@ def _obs(vocab: tuple[str, ...], label: str, depth: float, pixels: int | None = 
             "goal": GOALS.index("bed")}  # fmt: skip
 
 
-def test_the_stop_check_needs_enough_goal_pixels_within_reach(setup) -> None:  # type: ignore[no-untyped-def]
+def test_the_stop_check_needs_the_goal_in_view_and_on_the_map_within_reach(setup) -> None:  # type: ignore[no-untyped-def]
     cats, vocab = setup
-    p = HSPNavPerception(cats, vocab, map_size=32)
-    p.reset((0.0, 0.0, math.pi / 2), GOALS.index("bed"))
-    assert p.observe(_obs(vocab, "bed", 1.2)).goal_seen
-    assert not p.observe(_obs(vocab, "bed", 3.0)).goal_seen  # too far
-    assert not p.observe(_obs(vocab, "bed", 1.2, pixels=STOP_PIXELS - 1)).goal_seen  # stray pixels
-    assert not p.observe(_obs(vocab, "sofa", 1.2)).goal_seen  # another category
+
+    def fresh() -> HSPNavPerception:
+        p = HSPNavPerception(cats, vocab, map_size=32)
+        p.reset((0.0, 0.0, math.pi / 2), GOALS.index("bed"))
+        return p
+
+    assert fresh().observe(_obs(vocab, "bed", 0.8)).goal_seen
+    assert not fresh().observe(_obs(vocab, "bed", 3.0)).goal_seen  # too far
+    assert not fresh().observe(_obs(vocab, "bed", 0.8, pixels=STOP_PIXELS - 1)).goal_seen  # stray pixels
+    assert not fresh().observe(_obs(vocab, "sofa", 0.8)).goal_seen  # another category
+    p = fresh()
+    assert p.observe(_obs(vocab, "bed", 0.8)).goal_seen
+    assert not p.observe(_obs(vocab, "bed", 0.8, pixels=0)).goal_seen  # on the map beside it, but out of view
+    assert p.observe(_obs(vocab, "bed", 3.0)).goal_seen  # in view again (far pixels), the near cells remembered
 
 
 def test_a_wall_ahead_lands_ahead_in_the_local_map_and_makes_a_node(setup) -> None:  # type: ignore[no-untyped-def]
