@@ -76,17 +76,14 @@ def evaluate_method(method: str, episodes: int = TEST_EPISODES, *, gt: bool = Fa
                     device: str = "cpu", quiet: bool = False,
                     max_steps: int = OBJECTNAV_MAX_STEPS) -> list[dict[str, Any]]:  # fmt: skip
     """One record per test episode: its goal category, SR, SPL, steps, path length, final distance."""
-    from kgnav.envs.objectnav import goal_mix
-
     spec = heldout_spec(
         method, episodes, gt=gt, checkpoint=checkpoint, map_size=map_size, seed=seed, device=device, max_steps=max_steps
     )
     result = run(spec, episodes=episodes, workers=workers, quiet=quiet)
-    goals = goal_mix(episodes, seed=TEST_SEED)
     out = []
     for i, rec in enumerate(result.records.to_dict("records")):
         row = {k: float(v) for k, v in rec.items() if isinstance(v, int | float) and not isinstance(v, bool)}
-        out.append({**row, "episode": i, "goal": goals[i], "instr_id": str(rec.get("instr_id", ""))})
+        out.append({**row, "episode": i, "goal": str(rec["target"]), "instr_id": str(rec["instr_id"])})
     return out
 
 

@@ -86,15 +86,13 @@ class HSPNavPlanner(Planner):
 
     def act(self, observation: Obs, info: dict[str, Any]) -> int:
         """Stop when the stop check fires, else the best pixel."""
-        from .hspnav_perception import batch_states, masked_q
+        from .hspnav_perception import batch_states, masked_q, random_subgoal
 
         state = self.perception.observe(observation)
         if state.goal_seen:
             return int(self.task.stop_action)
         if self.policy == "random":
-            m = self.config.map_size
-            action = int(self.rng.integers(m * m - 1))
-            return action + int(action >= self.task.stop_action)  # every pixel but the centre
+            return random_subgoal(self.rng, self.config.map_size)
         with torch.no_grad():
             q = masked_q(self.net(**batch_states([state], self.config.classes, self.device)), self.config.map_size)
         self.q = q[0].cpu().numpy().astype(np.float32)

@@ -42,7 +42,16 @@ from kgnav.graph.scene_graph import GSP_D_MAX_CODE, build_scene_graph, node_feat
 from kgnav.graph.semantic_map import Camera, SemanticMap
 from kgnav.knowledge.hspnav import EMBEDDING_DIM, CategoryEmbedding, hashed_embedding
 
-__all__ = ["HSPNavPerception", "HSPNavState", "batch_states", "gsp_arrays", "hspnav_knowledge", "masked_q"]
+__all__ = [
+    "HSPNavPerception",
+    "HSPNavState",
+    "batch_states",
+    "centre_pixel",
+    "gsp_arrays",
+    "hspnav_knowledge",
+    "masked_q",
+    "random_subgoal",
+]
 
 STOP_DISTANCE = 1.0
 """HSPNav Sec. III-A: success within 1.0 m of the goal; the stop check uses the same distance."""
@@ -217,11 +226,22 @@ def batch_states(states: list[HSPNavState], classes: int, device: str) -> dict[s
             "batch": torch.from_numpy(np.concatenate(owner)).to(device)}  # fmt: skip
 
 
+def centre_pixel(m: int) -> int:
+    """The robot's own pixel of an M × M local map (row-major): "no move", the subgoal layout's stop."""
+    return (m // 2) * m + m // 2
+
+
 def masked_q(q: Tensor, m: int) -> Tensor:
     """Q with the centre pixel (no move) excluded from argmax."""
     out = q.clone()
-    out[:, (m // 2) * m + m // 2] = -torch.inf
+    out[:, centre_pixel(m)] = -torch.inf
     return out
+
+
+def random_subgoal(rng: np.random.Generator, m: int) -> int:
+    """A uniformly random pixel of the M × M local map other than the centre (the ε-greedy draw)."""
+    action = int(rng.integers(m * m - 1))
+    return action + int(action >= centre_pixel(m))
 
 
 def hspnav_knowledge() -> tuple[dict[str, Any], dict[str, Any] | None]:

@@ -39,6 +39,7 @@ from kgnav.planners.hspnav_perception import (
     batch_states,
     hspnav_knowledge,
     masked_q,
+    random_subgoal,
 )
 
 from .loop import LoopSpec, Update, train_loop
@@ -167,8 +168,7 @@ class HSPNavLearner:
             if state.goal_seen:
                 action = env.stop_action
             elif self.rng.random() < eps:
-                action = int(self.rng.integers(m * m - 1))
-                action += int(action >= env.stop_action)  # every pixel but the centre
+                action = random_subgoal(self.rng, m)
             else:
                 action = int(greedy[k])
             obs, reward, term, trunc, info = env.step(action)
