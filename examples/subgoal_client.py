@@ -15,10 +15,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import socket
-import threading
-import time
-from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -27,28 +23,6 @@ from kgnav.envs.objectnav import GOAL_CLASSES, make_objectnav
 from kgnav.graph.semantic_map import SemanticMap
 
 M, RESOLUTION = 128, 0.05  # the local map the robot posts: HSPNav's 128 x 128 cells of 5 cm around it
-
-
-@contextlib.contextmanager
-def local_server() -> Iterator[str]:
-    """``kgnav serve``'s app (the trivial target-or-frontier policy) on a free loopback port."""
-    import uvicorn
-
-    from kgnav.serve.app import create_app
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    server = uvicorn.Server(uvicorn.Config(create_app(), host="127.0.0.1", port=port, log_level="error"))
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    while not server.started:
-        time.sleep(0.02)
-    try:
-        yield f"http://127.0.0.1:{port}"
-    finally:
-        server.should_exit = True
-        thread.join(timeout=5)
 
 
 def drive(url: str, steps: int) -> dict[str, Any]:
@@ -89,7 +63,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     p.add_argument("--steps", type=int, default=60, help="step limit of the episode")
     p.add_argument("--url", help="a running `kgnav serve` (default: one started here)")
     args = p.parse_args(argv)
-    with contextlib.nullcontext(args.url) if args.url else local_server() as url:
+    from kgnav.serve.app import create_app
+    from kgnav.serve.local import serving
+
+    with contextlib.nullcontext(args.url) if args.url else serving(create_app()) as url:
         result = drive(url, args.steps)
     print(f"target {result['target']}: {'reached' if result['success'] else 'not reached'} in {result['steps']} "
           f"steps; the service's reasons: {result['reasons']}")  # fmt: skip

@@ -5,21 +5,20 @@ from __future__ import annotations
 import contextlib
 import json
 import math
-import socket
 import threading
-import time
 from collections.abc import Iterator
 
 import numpy as np
 import pytest
 
 pytest.importorskip("fastapi", reason="the service needs FastAPI: pip install 'kgnav[serve]'")
-uvicorn = pytest.importorskip("uvicorn", reason="the service needs uvicorn: pip install 'kgnav[serve]'")
+pytest.importorskip("uvicorn", reason="the service needs uvicorn: pip install 'kgnav[serve]'")
 
-from kgnav.errors import ServiceError  # noqa: E402
-from kgnav.graph.semantic_map import subgoal_point  # noqa: E402
-from kgnav.serve import Client, encode_map  # noqa: E402
-from kgnav.serve.app import DEFAULT_CATEGORIES, create_app  # noqa: E402
+from kgnav.errors import ServiceError
+from kgnav.graph.semantic_map import subgoal_point
+from kgnav.serve import Client, encode_map
+from kgnav.serve.app import DEFAULT_CATEGORIES, create_app
+from kgnav.serve.local import serving
 
 UNKNOWN = len(DEFAULT_CATEGORIES)
 TABLE = DEFAULT_CATEGORIES.index("table")
@@ -34,21 +33,8 @@ def client() -> Iterator[Client]:
 @contextlib.contextmanager
 def _serving(app: object) -> Iterator[Client]:
     """``app`` on a free loopback port in a thread, and a client of it."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="error"))
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    for _ in range(200):
-        if server.started:
-            break
-        time.sleep(0.02)
-    try:
-        yield Client(f"http://127.0.0.1:{port}")
-    finally:
-        server.should_exit = True
-        thread.join(timeout=5)
+    with serving(app) as url:
+        yield Client(url)
 
 
 def _room() -> np.ndarray:
