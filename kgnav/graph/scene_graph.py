@@ -4,7 +4,8 @@ Nodes are the connected components (8-connected) of each class on the map's top 
 ``min_cells`` cells (50), the largest first, at most ``max_nodes`` (125). A node keeps its class, its centre
 — the mode that mean shift reaches from the component's centroid (flat kernel, ``bandwidth`` 0.5 m; one
 seed, so one mode: our reading of the paper's "MeanShift" centre) — and ``contour_points`` (20) points of
-its boundary, ordered by angle around the centre and resampled evenly along that order.
+its boundary, ordered by angle around the centre (ties in row-major order) and resampled evenly along that
+order. All nodes' centres and contours are computed together (one pass per class, not per node).
 
 Two nodes are joined when Visual Genome relates their classes more than 3 times (HSPNav: count > 3; the
 shared ``matterport3D_rels.json``, ``{subject: {object: {predicate: count}}}``, in either direction) **and**
@@ -72,6 +73,7 @@ class SceneGraph:
 
 
 def _mode(points: NDArray[np.float64], start: NDArray[np.float64], bandwidth: float) -> NDArray[np.float64]:
+    """Flat-kernel mean shift of ``points`` from ``start`` (at most 20 shifts)."""
     centre = start
     limit = bandwidth * bandwidth
     x, y = points[:, 0], points[:, 1]
@@ -89,32 +91,41 @@ def _mode(points: NDArray[np.float64], start: NDArray[np.float64], bandwidth: fl
     return centre
 
 
-def _boundary(mask: NDArray[np.bool_]) -> NDArray[np.bool_]:
-    """The cells of ``mask`` with an 8-neighbour outside it (its outer ring)."""
-    p = np.zeros((mask.shape[0] + 2, mask.shape[1] + 2), bool)
-    p[1:-1, 1:-1] = mask
-    inner = mask.copy()
-    h, w = mask.shape
-    for dr in (0, 1, 2):
-        for dc in (0, 1, 2):
-            if dr != 1 or dc != 1:
-                inner &= p[dr : dr + h, dc : dc + w]
-    out: NDArray[np.bool_] = mask & ~inner
-    return out
+def _contours(
+    rows: NDArray[np.floating], cols: NDArray[np.floating], node: NDArray[np.int64], centres_rc: NDArray[np.float64],
+    n: int,
+) -> NDArray[np.float64]:  # fmt: skip
+    """``(N, n, 2)`` contour points (row, col) of every node at once.
 
-
-def _contour(
-    mask: NDArray[np.bool_], offset: tuple[int, int], centre_rc: NDArray[np.float64], n: int
-) -> NDArray[np.float64]:
-    r, c = np.nonzero(_boundary(mask))
-    rows, cols = r + offset[0] + 0.5, c + offset[1] + 0.5
-    order = np.argsort(np.arctan2(rows - centre_rc[0], cols - centre_rc[1]))
+    ``rows``, ``cols`` are the boundary cells' centres and ``node`` their node; every node has one at least.
+    A node's points are ordered by angle around its centre (ties in their row-major order) and walked as a
+    closed polyline; the contour is ``n`` points evenly spaced along it, each the last boundary point at or
+    before its arc length.
+    """
+    # Rounded so that points at one angle tie exactly whatever the centre's last bits (a non-convex node has
+    # points at one angle at several radii; their order must not hang on float noise).
+    angle = np.round(np.arctan2(rows - centres_rc[node, 0], cols - centres_rc[node, 1]), 9)
+    order = np.lexsort((angle, node))
     pts = np.stack([rows[order], cols[order]], axis=1)
-    steps = np.hypot(*np.diff(pts, axis=0, append=pts[:1]).T)
-    along = np.concatenate([[0.0], np.cumsum(steps)[:-1]])
-    at = np.linspace(0.0, along[-1] + steps[-1], n, endpoint=False)
-    idx = np.clip(np.searchsorted(along, at, side="right") - 1, 0, len(pts) - 1)
-    out: NDArray[np.float64] = pts[idx]
+    node = node[order]
+    counts = np.bincount(node, minlength=len(centres_rc))
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    nxt = np.arange(1, len(pts) + 1)
+    nxt[starts + counts - 1] = starts  # the last point of a node closes its loop
+    steps = np.hypot(*(pts[nxt] - pts).T)
+    # Arc length before each point, node by node from zero (a padded row per node: the same sums as one
+    # np.cumsum per node, so ties between a point and a resampling position resolve alike).
+    slot = np.arange(len(pts)) - starts[node]
+    padded = np.zeros((len(counts), int(counts.max())))
+    padded[node, slot] = steps
+    run = np.cumsum(padded, axis=1)
+    along = np.concatenate([np.zeros((len(counts), 1)), run[:, :-1]], axis=1)[node, slot]
+    total = run[np.arange(len(counts)), counts - 1]
+    at = np.arange(n) * (total / n)[:, None]  # np.linspace(0, total, n, endpoint=False), every node
+    out = np.empty((len(centres_rc), n, 2))
+    for i, (s, c) in enumerate(zip(starts.tolist(), counts.tolist(), strict=True)):
+        idx = np.clip(np.searchsorted(along[s : s + c], at[i], side="right") - 1, 0, c - 1)
+        out[i] = pts[s + idx]
     return out
 
 
@@ -148,35 +159,62 @@ def build_scene_graph(
     aliases = aliases or {}
     shifted = labels + 1  # 0 = unknown (-1); the map's own integer type
     shifted[labels < 0] = 0
-    boxes = ndi.find_objects(shifted)
-    total = np.bincount(shifted.ravel(), minlength=len(boxes) + 1)[1:]  # cells per class
-    found: list[tuple[int, int, NDArray[np.bool_], tuple[int, int]]] = []  # (cells, class, mask, offset)
     skip = set(ignore)
-    for k, box in enumerate(boxes):
-        if box is None or k in skip or total[k] < min_cells:  # no component of it can be large enough
+    # Components of each class inside its bounding box: (cells, class, component id, class index).
+    found: list[tuple[int, int, int, int]] = []
+    per_class: list[tuple[tuple[slice, slice], NDArray[np.bool_], NDArray[np.int64], NDArray[np.int64],
+                          NDArray[np.int32]]] = []  # fmt: skip
+    for k, box in enumerate(ndi.find_objects(shifted)):
+        if box is None or k in skip:
             continue
-        comp, count = ndi.label(labels[box] == k, structure=EIGHT)
-        if count == 0:
+        mask = labels[box] == k
+        if np.count_nonzero(mask) < min_cells:  # no component of it can be large enough
             continue
-        sizes = np.bincount(comp.ravel())[1:]
-        parts = ndi.find_objects(comp)
-        for j in np.flatnonzero(sizes >= min_cells):
-            part = parts[j]
-            assert part is not None
-            offset = (box[0].start + part[0].start, box[1].start + part[1].start)
-            found.append((int(sizes[j]), k, comp[part] == j + 1, offset))
-    found.sort(key=lambda f: -f[0])
+        r, q = np.nonzero(mask)
+        comp, _ = ndi.label(mask, structure=EIGHT)
+        ids = comp[r, q]
+        sizes = np.bincount(ids)[1:]
+        big = np.flatnonzero(sizes >= min_cells)
+        if big.size:
+            found += [(int(sizes[j]), k, int(j) + 1, len(per_class)) for j in big]
+            per_class.append((box, mask, r, q, ids))
+    found.sort(key=lambda f: -f[0])  # stable: ties keep class then component order
     found = found[:max_nodes]
     n = len(found)
+    # Every kept node's cells and boundary cells, one class at a time, tagged with the node's index.
+    lookups: dict[int, NDArray[np.int64]] = {}  # class index -> node of each component id (-1: dropped)
+    for i, (_, _, j, c) in enumerate(found):
+        if c not in lookups:
+            lookups[c] = np.full(int(per_class[c][4].max()) + 1, -1, np.int64)
+        lookups[c][j] = i
+    cells_rc: list[tuple[NDArray[np.int64], ...]] = []
+    ring_rc: list[tuple[NDArray[np.int64], ...]] = []
+    for c, lookup in lookups.items():
+        box, mask, r, q, ids = per_class[c]
+        node = lookup[ids]
+        keep = node >= 0
+        cells_rc.append((node[keep], r[keep] + box[0].start, q[keep] + box[1].start))
+        edge = keep & ~ndi.binary_erosion(mask, EIGHT, border_value=0)[r, q]  # an 8-neighbour outside
+        ring_rc.append((node[edge], r[edge] + box[0].start, q[edge] + box[1].start))
     centres = np.zeros((n, 2))
     contours = np.zeros((n, contour_points, 2))
-    for i, (_, _, mask, off) in enumerate(found):
-        rows, cols = np.nonzero(mask)
-        pts = np.stack([rows + off[0] + 0.5, cols + off[1] + 0.5], axis=1) * resolution
-        mode_rc = _mode(pts, pts.mean(axis=0), bandwidth) / resolution
-        centres[i] = (origin[0] + mode_rc[1] * resolution, origin[1] + mode_rc[0] * resolution)
-        ring = _contour(mask, off, mode_rc, contour_points)
-        contours[i] = np.stack([origin[0] + ring[:, 1] * resolution, origin[1] + ring[:, 0] * resolution], axis=1)
+    if n:
+        node, r, q = (np.concatenate(a) for a in zip(*cells_rc, strict=True))
+        order = np.argsort(node, kind="stable")  # group by node, row-major inside a node
+        node, ys, xs = node[order], (r[order] + 0.5) * resolution, (q[order] + 0.5) * resolution
+        counts = np.bincount(node, minlength=n)
+        starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        mean = np.stack([np.bincount(node, ys, n), np.bincount(node, xs, n)], axis=1) / counts[:, None]
+        far = np.maximum.reduceat((ys - mean[node, 0]) ** 2 + (xs - mean[node, 1]) ** 2, starts)
+        modes = mean.copy()
+        for big_node in np.flatnonzero(far > bandwidth * bandwidth):  # only these can leave their centroid
+            cut = slice(starts[big_node], starts[big_node] + counts[big_node])
+            modes[big_node] = _mode(np.stack([ys[cut], xs[cut]], axis=1), mean[big_node], bandwidth)
+        mode_rc = modes / resolution
+        centres = np.stack([origin[0] + modes[:, 1], origin[1] + modes[:, 0]], axis=1)
+        node, r, q = (np.concatenate(a) for a in zip(*ring_rc, strict=True))
+        ring = _contours(r + 0.5, q + 0.5, node, mode_rc, contour_points)
+        contours = np.stack([origin[0] + ring[..., 1] * resolution, origin[1] + ring[..., 0] * resolution], axis=-1)
     classes = np.array([f[1] for f in found], np.int64)
     cells = np.array([f[0] for f in found], np.int64)
     dist = np.hypot(*(centres[:, None, :] - centres[None, :, :]).transpose(2, 0, 1)) if n else np.zeros((0, 0))
