@@ -57,6 +57,62 @@ def test_hspnav_relations_on_a_large_map(knowledge_data_dir: Path) -> None:
     assert (g.edge_attr[:, 1] > 3).all() and (g.edge_attr[:, 0] < GSP_D_MAX_CODE).all()
 
 
+def _reference_graph(labels: np.ndarray, min_cells: int, max_nodes: int, res: float, origin: tuple[float, float],
+                     n: int = 20) -> tuple[list[int], np.ndarray, np.ndarray]:  # fmt: skip
+    """The GSP's nodes written plainly, component by component over the whole map (what the build vectorises)."""
+    import scipy.ndimage as ndi
+
+    comps = []
+    for k in range(2, int(labels.max()) + 1):
+        comp, count = ndi.label(labels == k, structure=np.ones((3, 3), bool))
+        comps += [(int((comp == j).sum()), k, comp == j) for j in range(1, count + 1) if (comp == j).sum() >= min_cells]
+    comps = sorted(comps, key=lambda c: -c[0])[:max_nodes]
+    centres, contours = [], []
+    for _, _, mask in comps:
+        rows, cols = np.nonzero(mask)
+        pts = np.stack([rows + 0.5, cols + 0.5], axis=1) * res
+        centre = pts.mean(axis=0)
+        for _ in range(20):  # flat-kernel mean shift, 0.5 m
+            near = ((pts - centre) ** 2).sum(axis=1) <= 0.25
+            if near.all() or not near.any():
+                centre = pts[near].mean(axis=0) if near.all() else centre
+                break
+            moved = pts[near].mean(axis=0)
+            done = np.abs(moved - centre).sum() < 1e-4
+            centre = moved
+            if done:
+                break
+        ring = mask & ~ndi.binary_erosion(mask, np.ones((3, 3), bool), border_value=0)
+        r, c = np.nonzero(ring)
+        r, c = r + 0.5, c + 0.5
+        rc = centre / res
+        order = np.argsort(np.round(np.arctan2(r - rc[0], c - rc[1]), 9), kind="stable")
+        p = np.stack([r[order], c[order]], axis=1)
+        steps = np.hypot(*np.diff(p, axis=0, append=p[:1]).T)
+        along = np.concatenate([[0.0], np.cumsum(steps)[:-1]])
+        at = np.linspace(0.0, along[-1] + steps[-1], n, endpoint=False)
+        picked = p[np.clip(np.searchsorted(along, at, side="right") - 1, 0, len(p) - 1)] * res
+        centres.append((origin[0] + centre[1], origin[1] + centre[0]))
+        contours.append(np.stack([origin[0] + picked[:, 1], origin[1] + picked[:, 0]], axis=1))
+    return [c[1] for c in comps], np.array(centres), np.array(contours)
+
+
+def test_the_build_matches_a_plain_component_by_component_reference() -> None:
+    """Blobs that touch diagonally, wrap around each other and overflow ``max_nodes``; unknown cells."""
+    rng = np.random.default_rng(3)
+    m = np.full((240, 240), -1, np.int64)
+    for _ in range(90):
+        r, c = rng.integers(0, 220, 2)
+        h, w = rng.integers(6, 30, 2)
+        m[r : r + h, c : c + w] = rng.integers(0, len(NAMES))
+    m[50:120, 150:160] = m[50:60, 150:220] = m[110:120, 150:220] = 4  # a C-shaped chair: points at one angle
+    m[rng.random(m.shape) < 0.03] = -1
+    g = build_scene_graph(m, NAMES, RELATIONS, resolution=0.05, origin=(-2.0, 1.0), ignore=(0, 1), max_nodes=25)
+    classes, centres, contours = _reference_graph(m, 50, 25, 0.05, (-2.0, 1.0))
+    assert g.num_nodes == 25 and g.classes.tolist() == classes
+    assert np.allclose(g.centres, centres, atol=1e-9) and np.allclose(g.contours, contours, atol=1e-9)
+
+
 def test_node_features_embed_the_class_and_place_the_node_relative_to_the_robot() -> None:
     from kgnav.knowledge.hspnav import CategoryEmbedding, hashed_embedding
 
