@@ -6,8 +6,8 @@ Table I runs on the same test set (:mod:`kgnav.eval.hspnav`: ``--episodes`` epis
 houses no training seed reaches, with the paper's goal mix): random sub-goals, the frontier explorer, the
 knowledge-led frontier explorer, −GSP and HSPNav, with noisy semantics; Table II adds −GSP and HSPNav
 evaluated on true labels (+GT). The baselines run with the first ``--baseline-seeds`` seeds (reset seeds
-of the episodes; the random baseline reads seed s's run for its 40 map categories). Finished runs and
-results are reused, so the command resumes.
+of the episodes; the random baseline reads seed s's run for its 40 map categories). Finished runs,
+results and parts of results (``--chunk`` episodes each) are reused, so the command resumes.
 
 Run: ``python benchmarks/hspnav_tables.py --out runs/hspnav_tables [--seeds 3] [--iterations 3000]
 [--episodes 687] [--baseline-seeds 3] [--jobs 2]``; ``--stage table`` prints the tables of what is there.
@@ -46,8 +46,12 @@ def result_file(out: Path, method: str, gt: bool, seed: int) -> Path:
     return out / "results" / f"{method}{'_gt' if gt else ''}_s{seed}.json"
 
 
-def evaluate_one(out: Path, method: str, gt: bool, seed: int, episodes: int) -> None:
-    """Evaluate one method (in this process) unless its result exists."""
+def evaluate_one(out: Path, method: str, gt: bool, seed: int, episodes: int, chunk: int = 50) -> None:
+    """Evaluate one method (in this process) unless its result exists.
+
+    The test set runs ``chunk`` episodes at a time, each chunk's records kept in ``results/parts/`` as it
+    finishes, so an interrupted evaluation resumes at its first missing chunk.
+    """
     from kgnav.eval.hspnav import evaluate_method, write_records
 
     target = result_file(out, method, gt, seed)
@@ -55,11 +59,23 @@ def evaluate_one(out: Path, method: str, gt: bool, seed: int, episodes: int) -> 
         return
     run = run_folder(out, "full" if method == "random" else method, seed)
     checkpoint = run if method in ("random", *VARIANTS) else None
-    t0 = time.perf_counter()
-    records = evaluate_method(method, episodes, gt=gt, checkpoint=checkpoint, seed=seed, quiet=True)
+    records: list[dict[str, object]] = []
+    seconds = 0.0
+    for start in range(0, episodes, chunk):
+        stop = min(start + chunk, episodes)
+        part = out / "results" / "parts" / target.stem / f"{start:04d}-{stop:04d}.json"
+        if not part.is_file():
+            t0 = time.perf_counter()
+            recs = evaluate_method(method, episodes, gt=gt, checkpoint=checkpoint, seed=seed, quiet=True,
+                                   indices=range(start, stop))  # fmt: skip
+            write_records(part, method, recs, seconds=round(time.perf_counter() - t0, 1))
+            print(f"{target.stem}: episodes {start}-{stop - 1} in {time.perf_counter() - t0:.0f} s", flush=True)
+        done = json.loads(part.read_text())
+        records += done["records"]
+        seconds += float(done["seconds"])
     write_records(target, method, records, gt=gt, seed=seed, checkpoint=None if checkpoint is None else str(run),
-                  seconds=round(time.perf_counter() - t0, 1))  # fmt: skip
-    print(f"evaluated {target.name} in {time.perf_counter() - t0:.0f} s", flush=True)
+                  seconds=round(seconds, 1))  # fmt: skip
+    print(f"evaluated {target.name} in {seconds:.0f} s", flush=True)
 
 
 def _queue(jobs: list[tuple[str, list[str]]], parallel: int, out: Path) -> None:
@@ -82,6 +98,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--episodes", type=int, default=687, help="test episodes per method (the paper's 687)")
     p.add_argument("--baseline-seeds", type=int, help="seeds the baselines run with (default: --seeds)")
     p.add_argument("--jobs", type=int, default=2, help="processes at once (each one torch thread)")
+    p.add_argument("--chunk", type=int, default=50, help="test episodes per saved part of an evaluation")
     p.add_argument("--minutes", type=float, default=60.0, help="wall-clock cap per training run")
     p.add_argument("--stage", choices=("all", "train", "eval", "table"), default="all")
     p.add_argument("--eval-one", nargs=3, metavar=("METHOD", "GT", "SEED"), help=argparse.SUPPRESS)
@@ -93,10 +110,10 @@ def main(argv: list[str] | None = None) -> int:
 
         torch.set_num_threads(1)
         method, gt, seed = args.eval_one
-        evaluate_one(out, method, gt == "gt", int(seed), args.episodes)
+        evaluate_one(out, method, gt == "gt", int(seed), args.episodes, args.chunk)
         return 0
     base = args.seeds if args.baseline_seeds is None else args.baseline_seeds
-    me = [__file__, "--out", str(out), "--episodes", str(args.episodes), "--eval-one"]
+    me = [__file__, "--out", str(out), "--episodes", str(args.episodes), "--chunk", str(args.chunk), "--eval-one"]
     pairs = [*((m, "noisy") for m in ("random", "frontier", "knowledge", *VARIANTS)), *((v, "gt") for v in VARIANTS)]
     for s in range(args.seeds):  # seed by seed, so that an interrupted command leaves whole seeds
         if args.stage in ("all", "train"):

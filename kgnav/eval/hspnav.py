@@ -73,17 +73,27 @@ def heldout_spec(method: str, episodes: int = TEST_EPISODES, *, gt: bool = False
 
 def evaluate_method(method: str, episodes: int = TEST_EPISODES, *, gt: bool = False,
                     checkpoint: str | Path | None = None, map_size: int = 64, seed: int = 0, workers: int = 1,
-                    device: str = "cpu", quiet: bool = False,
-                    max_steps: int = OBJECTNAV_MAX_STEPS) -> list[dict[str, Any]]:  # fmt: skip
-    """One record per test episode: its goal category, SR, SPL, steps, path length, final distance."""
+                    device: str = "cpu", quiet: bool = False, max_steps: int = OBJECTNAV_MAX_STEPS,
+                    indices: Sequence[int] | None = None) -> list[dict[str, Any]]:  # fmt: skip
+    """One record per test episode: its goal category, SR, SPL, steps, path length, final distance.
+
+    ``episodes`` is the size of the test set; ``indices`` runs only those of its episodes (each exactly as
+    in a whole run: episode ``i`` always has reset seed ``seed + i``), so a long evaluation can be split.
+    """
     spec = heldout_spec(
         method, episodes, gt=gt, checkpoint=checkpoint, map_size=map_size, seed=seed, device=device, max_steps=max_steps
     )
-    result = run(spec, episodes=episodes, workers=workers, quiet=quiet)
+    chosen = list(range(episodes)) if indices is None else [int(i) for i in indices]
+    outside = [i for i in chosen if not 0 <= i < episodes]
+    if outside:
+        raise ConfigError("indices", outside[:3], fix=f"episode indices in 0 .. {episodes - 1} (`episodes` is the set)")
+    result = run(spec, episodes=chosen, workers=workers, quiet=quiet)
     out = []
-    for i, rec in enumerate(result.records.to_dict("records")):
+    for rec in result.records.to_dict("records"):
         row = {k: float(v) for k, v in rec.items() if isinstance(v, int | float) and not isinstance(v, bool)}
-        out.append({**row, "episode": i, "goal": str(rec["target"]), "instr_id": str(rec["instr_id"])})
+        out.append(
+            {**row, "episode": int(rec["episode"]), "goal": str(rec["target"]), "instr_id": str(rec["instr_id"])}
+        )
     return out
 
 

@@ -47,6 +47,16 @@ def test_every_method_meets_the_same_held_out_episodes_with_the_papers_goal_mix(
         heldout_spec("full", 5)
 
 
+def test_a_test_set_split_into_parts_gives_the_records_of_a_whole_run(tiny_run: Path) -> None:
+    whole = evaluate_method("random", 4, checkpoint=tiny_run, map_size=32, max_steps=12, quiet=True)
+    parts = [r for part in ([2, 3], [0, 1]) for r in evaluate_method(
+        "random", 4, checkpoint=tiny_run, map_size=32, max_steps=12, quiet=True, indices=part)]  # fmt: skip
+    assert [r["episode"] for r in parts] == [2, 3, 0, 1]
+    assert sorted(parts, key=lambda r: r["episode"]) == whole  # same starts, goals, noise and draws
+    with pytest.raises(ConfigError, match="indices.*0 .. 3"):
+        evaluate_method("frontier", 4, max_steps=12, quiet=True, indices=[3, 4])
+
+
 def test_random_subgoals_never_pick_the_centre_and_stop_on_the_stop_check(tiny_run: Path) -> None:
     env = make_objectnav(seed=2, episodes=2, actions="subgoal", local_map=32, max_steps=40)
     obs, info = env.reset(seed=0, options={"episode": 0})
