@@ -4,9 +4,10 @@ Workload: 5 random walks per R2R train instruction (about 70k trajectories on th
 Each walk starts at the instruction's start and takes len(path) - 1 + U{-2..4} random steps to
 neighbours. Both scorers compute NE, SR, OSR, TL, SPL, nDTW, SDTW and CLS (and must agree).
 
-In-process: median seconds to score the loaded trajectories (graph building and all-pairs distances
-included for both), and peak traced memory. Whole-process: ``kgnav eval --json`` vs
-``python benchmarks/_nx_scorer.py`` on the same files (wall time, peak RSS of the child).
+In-process: median seconds (``--repeats``, both scorers) to score the loaded trajectories (graph building
+and all-pairs distances included for both), and peak traced memory. Whole-process: ``kgnav eval --json``
+vs ``python benchmarks/_nx_scorer.py`` on the same files, run alternately ``--repeats`` times (median wall
+time, peak RSS of the child).
 
 Run: ``python benchmarks/bench_scoring.py [--walks 5] [--repeats 3]``
 """
@@ -16,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import re
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -107,7 +109,7 @@ def main() -> None:
             fresh = {s: NavGraph(g.ids, g.pos, g.indptr, g.indices, g.weights, name=s) for s, g in loaded.items()}
             return summarize(Scorer(fresh).score(eps, trajs), "r2r")  # fresh graphs: no cached distances
 
-        nx_t, nx_mem, nx_res = measure(lambda: _nx_scorer.score(nx_graphs, items), 1)
+        nx_t, nx_mem, nx_res = measure(lambda: _nx_scorer.score(nx_graphs, items), args.repeats)
         kg_t, kg_mem, kg_res = measure(lambda: run_kgnav(graphs), args.repeats)
         nx_load, _, _ = measure(lambda: _nx_scorer.load_graphs(conn, scan_ids), 1)
         kg_load, _, _ = measure(kgnav_graphs, args.repeats)
@@ -123,9 +125,14 @@ def main() -> None:
         kg_cmd = ["kgnav.cli", "eval", "--connectivity", str(conn),
                   "--annotations", str(ann_path), "--predictions", str(pred_path), "--json"]  # fmt: skip
         nx_cmd = [str(Path(__file__).with_name("_nx_scorer.py")), str(conn), str(ann_path), str(pred_path)]
-        nx_wall, nx_rss, _ = child_run(nx_cmd)
-        kg_wall, kg_rss, out = child_run(kg_cmd)
-        print("\nWhole process (parse JSON, load graphs, score, print):")
+        runs: dict[str, list[tuple[float, float, str]]] = {"nx": [], "kg": []}
+        for _ in range(args.repeats):  # alternating, so a slow spell of the machine meets both
+            runs["nx"].append(child_run(nx_cmd))
+            runs["kg"].append(child_run(kg_cmd))
+        nx_wall, kg_wall = (statistics.median(r[0] for r in runs[k]) for k in ("nx", "kg"))
+        nx_rss, kg_rss = (max(r[1] for r in runs[k]) for k in ("nx", "kg"))
+        out = runs["kg"][-1][2]
+        print(f"\nWhole process (parse JSON, load graphs, score, print; median of {args.repeats}, alternating):")
         rows = [
             ["python _nx_scorer.py", nx_wall, 1.0, nx_rss],
             ["kgnav eval --json", kg_wall, nx_wall / kg_wall, kg_rss],
