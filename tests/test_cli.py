@@ -81,6 +81,27 @@ def test_help_and_eval_do_not_import_torch(toy_dir: Path) -> None:
     assert proc.returncode == 0, proc.stderr
 
 
+def test_the_parser_imports_neither_numpy_nor_scipy() -> None:
+    """``kgnav eval`` forks its predictions reader right after parsing: before numpy / scipy cost their 0.3 s."""
+    code = (
+        "import sys\n"
+        "from kgnav.cli import build_parser\n"
+        "build_parser()\n"
+        "heavy = sorted(m for m in ('numpy', 'scipy', 'torch', 'pandas') if m in sys.modules)\n"
+        "assert not heavy, heavy\n"
+        "import kgnav.graph\n"
+        "assert kgnav.graph.NavGraph.__name__ == 'NavGraph' and 'numpy' in sys.modules  # loaded on first use\n"
+        "try:\n"
+        "    kgnav.graph.NoSuchThing\n"
+        "except AttributeError as err:\n"
+        "    assert 'NoSuchThing' in str(err)\n"
+        "else:\n"
+        "    raise AssertionError('no AttributeError')\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
+    assert proc.returncode == 0, proc.stderr
+
+
 def test_real_reverie_eval(scans: object, vln_dir: Path, mp3d_dir: Path, tmp_path: Path) -> None:
     records = json.loads((vln_dir / "REVERIE_v2_val_seen.json").read_text())[:20]
     preds = [{"instr_id": f"{r['id']}_0", "trajectory": r["path"], "pred_objid": r["objId"]} for r in records]
