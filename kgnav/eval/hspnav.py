@@ -97,12 +97,25 @@ def evaluate_method(method: str, episodes: int = TEST_EPISODES, *, gt: bool = Fa
     return out
 
 
-def summarise(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """SR (%) and SPL over the records, and per goal category."""
+def summarise(records: Sequence[dict[str, Any]], max_steps: int = OBJECTNAV_MAX_STEPS) -> dict[str, Any]:
+    """SR (%) and SPL over the records, and per goal category.
+
+    Where the records carry them, also the mean final distance ``ne`` (m, finite ones), path length ``tl``
+    (m), OSR (%) and ``ended``: the % of episodes that stopped before ``max_steps``.
+    """
 
     def block(rows: Sequence[dict[str, Any]]) -> dict[str, float]:
-        return {"sr": 100 * float(np.mean([r["sr"] for r in rows])), "spl": float(np.mean([r["spl"] for r in rows])),
-                "episodes": float(len(rows))}  # fmt: skip
+        out = {"sr": 100 * float(np.mean([r["sr"] for r in rows])), "spl": float(np.mean([r["spl"] for r in rows])),
+               "episodes": float(len(rows))}  # fmt: skip
+        for key in ("ne", "tl"):
+            values = [float(r[key]) for r in rows if r.get(key) is not None and math.isfinite(float(r[key]))]
+            if values:
+                out[key] = float(np.mean(values))
+        if all("osr" in r for r in rows):
+            out["osr"] = 100 * float(np.mean([r["osr"] for r in rows]))
+        if all("steps" in r for r in rows):
+            out["ended"] = 100 * float(np.mean([r["steps"] < max_steps for r in rows]))
+        return out
 
     if not records:
         raise ConfigError("records", 0, fix="evaluate at least one episode")
@@ -132,13 +145,17 @@ def results_tables(folder: str | Path) -> str:
         runs.setdefault(name, []).append(summarise(json.loads(f.read_text())["records"]))
     episodes = {int(s["all"]["episodes"]) for rows in runs.values() for s in rows}
     lines = [f"Table I (unseen houses, {'/'.join(map(str, sorted(episodes)))} episodes, noisy semantics; "
-             "mean ± sd over seeds)", f"{'method':<12}{'seeds':>6}{'SR %':>14}{'SPL':>16}"]  # fmt: skip
+             "mean ± sd over seeds; SPL x 100; NE, TL in m; ended: % stopped before the step limit)",
+             f"{'method':<12}{'seeds':>6}{'SR %':>14}{'SPL':>14}" + "".join(
+                 f"{h:>9}" for h in ("NE", "TL", "OSR %", "ended %"))]  # fmt: skip
     for m in METHODS:
         rows = runs.get(m, [])
         if rows:
             sr = _mean_std([r["all"]["sr"] for r in rows])
             spl = _mean_std([100 * r["all"]["spl"] for r in rows])
-            lines.append(f"{m:<12}{len(rows):>6}{sr:>14}{spl:>16}  (SPL x 100)")
+            extra = [f"{np.mean(got):.1f}" if (got := [r["all"][k] for r in rows if k in r["all"]]) else "-"
+                     for k in ("ne", "tl", "osr", "ended")]  # fmt: skip
+            lines.append(f"{m:<12}{len(rows):>6}{sr:>14}{spl:>14}" + "".join(f"{x:>9}" for x in extra))
     lines += ["", "Table II (SR % / SPL x 100 per goal category; mean over seeds)",
               f"{'variant':<14}" + "".join(f"{g:>14}" for g in (*GOALS, "all"))]  # fmt: skip
     for m in ("no-gsp", "full", "no-gsp_gt", "full_gt"):

@@ -92,6 +92,12 @@ def test_the_tables_average_seeds_and_split_by_category(tmp_path: Path) -> None:
     full = next(line for line in text.splitlines() if line.startswith("full "))
     assert "75.0 ± 35.4" in full and full.split()[1] == "2"  # two seeds: mean ± sample sd
     assert any(line.startswith("frontier") and "25.0" in line for line in text.splitlines())
+    assert next(line for line in text.splitlines() if line.startswith("full ")).split()[-4:] == ["-"] * 4
+    diag = [{"goal": "sink", "sr": 1.0, "spl": 0.5, "ne": 0.5, "tl": 4.0, "osr": 1.0, "steps": 12.0},
+            {"goal": "bed", "sr": 0.0, "spl": 0.0, "ne": None, "tl": 8.0, "osr": 1.0, "steps": 500.0}]  # fmt: skip
+    write_records(tmp_path / "results" / "knowledge_s0.json", "knowledge", diag)
+    knowledge = next(line for line in results_tables(tmp_path).splitlines() if line.startswith("knowledge"))
+    assert knowledge.split()[-4:] == ["0.5", "6.0", "100.0", "50.0"]  # NE of the finite ones, TL, OSR, ended
     gt = next(line for line in text.splitlines() if line.startswith("full +GT"))
     assert "100.0/50.0" in gt and gt.split()[-1] == "50.0/25.0"  # table column, then all
     assert json.loads((tmp_path / "results" / "full_s0.json").read_text())["method"] == "full"
