@@ -6,8 +6,9 @@ neighbours. Both scorers compute NE, SR, OSR, TL, SPL, nDTW, SDTW and CLS (and m
 
 In-process: median seconds (``--repeats``, both scorers) to score the loaded trajectories (graph building
 and all-pairs distances included for both), and peak traced memory. Whole-process: ``kgnav eval --json``
-vs ``python benchmarks/_nx_scorer.py`` on the same files, run alternately ``--repeats`` times (median wall
-time, peak RSS of the child).
+vs ``python benchmarks/_nx_scorer.py`` on the same files, and the same ``kgnav eval`` called through
+``kgnav.cli.main`` with the interpreter's clean-up kept (what leaving at once saves), run alternately
+``--repeats`` times (median wall time, peak RSS of the child).
 
 Run: ``python benchmarks/bench_scoring.py [--walks 5] [--repeats 3]``
 """
@@ -57,19 +58,28 @@ def make_workload(conn: Path, ann_path: Path, walks: int, seed: int, out: Path) 
 
 
 PEAK = (
-    "import atexit, re, runpy, sys\n"
+    "import atexit, os, re, runpy, sys\n"
     "def peak():\n"
     "    text = open('/proc/self/status').read()\n"
     "    sys.stderr.write('VmHWM ' + re.search(r'VmHWM:\\s+(\\d+)', text).group(1) + '\\n')\n"
     "atexit.register(peak)\n"
+    "_exit = os._exit\n"
+    "def leave(code):\n"  # kgnav eval leaves without the interpreter's clean-up (kgnav.cli.finish)
+    "    peak()\n"
+    "    _exit(code)\n"
+    "os._exit = leave\n"
     "sys.argv = sys.argv[1:]\n"
+    "if sys.argv[0] == 'kgnav.cli:main':\n"
+    "    from kgnav.cli import main\n"
+    "    sys.exit(main(sys.argv[1:]))\n"
     "runpy.run_path(sys.argv[0], run_name='__main__') if sys.argv[0].endswith('.py') "
     "else runpy.run_module(sys.argv[0], run_name='__main__')\n"
 )
+"""Runs ``python -c PEAK target args...``: a script, a module, or ``kgnav.cli:main`` (called as a function)."""
 
 
 def child_run(cmd: list[str]) -> tuple[float, float, str]:
-    """Wall seconds, the child's own peak RSS (MiB, VmHWM read at its exit), and its stdout."""
+    """Wall seconds, the child's own peak RSS (MiB, VmHWM read as it exits), and its stdout."""
     t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, "-c", PEAK, *cmd], capture_output=True, text=True, check=False)
     wall = time.perf_counter() - t0
@@ -125,18 +135,23 @@ def main() -> None:
         kg_cmd = ["kgnav.cli", "eval", "--connectivity", str(conn),
                   "--annotations", str(ann_path), "--predictions", str(pred_path), "--json"]  # fmt: skip
         nx_cmd = [str(Path(__file__).with_name("_nx_scorer.py")), str(conn), str(ann_path), str(pred_path)]
-        runs: dict[str, list[tuple[float, float, str]]] = {"nx": [], "kg": []}
-        for _ in range(args.repeats):  # alternating, so a slow spell of the machine meets both
-            runs["nx"].append(child_run(nx_cmd))
-            runs["kg"].append(child_run(kg_cmd))
-        nx_wall, kg_wall = (statistics.median(r[0] for r in runs[k]) for k in ("nx", "kg"))
-        nx_rss, kg_rss = (max(r[1] for r in runs[k]) for k in ("nx", "kg"))
+        kept = ["kgnav.cli:main", *kg_cmd[1:]]
+        commands = {"nx": nx_cmd, "kg": kg_cmd, "kept": kept}
+        runs: dict[str, list[tuple[float, float, str]]] = {k: [] for k in commands}
+        for _ in range(args.repeats):  # alternating, so a slow spell of the machine meets all three
+            for key, cmd in commands.items():
+                runs[key].append(child_run(cmd))
+        wall = {k: statistics.median(r[0] for r in v) for k, v in runs.items()}
+        rss = {k: max(r[1] for r in v) for k, v in runs.items()}
         out = runs["kg"][-1][2]
+        assert runs["kept"][-1][2] == out
         print(f"\nWhole process (parse JSON, load graphs, score, print; median of {args.repeats}, alternating):")
         rows = [
-            ["python _nx_scorer.py", nx_wall, 1.0, nx_rss],
-            ["kgnav eval --json", kg_wall, nx_wall / kg_wall, kg_rss],
-        ]
+            ["python _nx_scorer.py", wall["nx"], 1.0, rss["nx"]],
+            ["kgnav eval --json", wall["kg"], wall["nx"] / wall["kg"], rss["kg"]],
+            ["  the same through main(), interpreter clean-up kept", wall["kept"], wall["nx"] / wall["kept"],
+             rss["kept"]],
+        ]  # fmt: skip
         print(table(["command", "wall s", "speed-up", "peak RSS MiB"], rows))
         print(f"\nkgnav eval: {out}")
 

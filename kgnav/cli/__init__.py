@@ -7,12 +7,13 @@ never import torch. Every :class:`kgnav.errors.KgnavError` becomes one line on s
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Callable, Sequence
 
 from kgnav.errors import KgnavError
 
-__all__ = ["main"]
+__all__ = ["entry", "finish", "main"]
 
 Handler = Callable[[argparse.Namespace], int]
 
@@ -28,6 +29,9 @@ def build_parser() -> argparse.ArgumentParser:
     for module in (eval_cmd, kg_cmd, run_cmd, serve_cmd, train_cmd):
         module.add_parser(sub)
     return parser
+
+
+_console = False  # True in the ``kgnav`` console script (entry()), False for callers of main()
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -47,5 +51,30 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
 
 
-if __name__ == "__main__":  # pragma: no cover
+def entry() -> None:
+    """The ``kgnav`` console script (and ``python -m kgnav.cli``): :func:`main`, then exit with its code."""
+    global _console
+    _console = True
     raise SystemExit(main())
+
+
+def finish(code: int = 0) -> int:
+    """End a command whose work is done and printed.
+
+    In the console script this flushes stdout and stderr and leaves the process at once, before the
+    interpreter frees, one by one, the millions of objects the command built (``kgnav eval`` of 70k
+    trajectories: 1.47M viewpoint strings, 0.2 s of its 1.4 s); called through :func:`main`, it returns
+    ``code``. Only for commands with no file or worker left open.
+    """
+    if _console:
+        try:
+            sys.stdout.flush()
+            sys.stderr.flush()
+        except BrokenPipeError:  # e.g. piped into `head`
+            pass
+        os._exit(code)
+    return code
+
+
+if __name__ == "__main__":  # pragma: no cover
+    entry()

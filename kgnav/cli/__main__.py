@@ -1,5 +1,5 @@
 """``python -m kgnav.cli``."""
 
-from kgnav.cli import main
+from kgnav.cli import entry
 
-raise SystemExit(main())
+entry()

@@ -66,4 +66,6 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(result.summary))
     else:
         print(format_table(result.summary))
-    return 0
+    from kgnav.cli import finish
+
+    return finish(0)  # the console script leaves here, without freeing what it read
