@@ -135,6 +135,39 @@ def table_one(a: argparse.Namespace, out: Path) -> list[str]:
     return lines
 
 
+def encoder_probe(run: Path, label: str) -> tuple[dict[str, float], dict[str, dict[str, float]]]:
+    """What a trained run's encoder allows, on the held-out renders of its world.
+
+    The mean cosine of φ by step distance, and the all-pairs results of the exact successor features on
+    φ (γ 0.95, 0.99): the ceiling the encoder sets for any SF layers.
+    """
+    from kgnav.eval.grid_pairs import exact_successor_features, greedy_actions
+
+    model = load_sfodnav(run)
+    world = model.config.world
+    grid = layout(world)
+    phi = state_features(model.encoder, world, model.config, HELD_OUT).double().numpy()
+    cos, d = phi @ phi.T, grid.step_distances
+    bands = {f"{lo}-{hi}": float(cos[(d >= lo) & (d <= hi)].mean())
+             for lo, hi in ((1, 2), (3, 5), (6, 10), (11, 20), (21, 40), (41, 10_000))}  # fmt: skip
+    rows = {}
+    for gamma in (0.95, 0.99):
+        psi = exact_successor_features(grid, phi, gamma).float()
+        rows[f"exact ψ on {label}, γ {gamma}"] = roll_all(grid, greedy_actions(psi)).summary(grid)
+    return bands, rows
+
+
+def probe(runs: list[str]) -> list[str]:
+    """``--probe``: :func:`encoder_probe` of other runs (e.g. a ``kgnav train sfodnav --drop-near 10`` one)."""
+    lines = ["", "| run | cosine by steps: 1-2, 3-5, 6-10, 11-20, 21-40, 41+ | exact ψ OSR % (γ 0.95 / 0.99) |",
+             "|---|---|---|"]  # fmt: skip
+    for run in runs:
+        bands, rows = encoder_probe(Path(run), "φ")
+        osr = " / ".join(f"{100 * r['osr']:.2f}" for r in rows.values())
+        lines.append(f"| {run} | {', '.join(f'{v:.3f}' for v in bands.values())} | {osr} |")
+    return lines
+
+
 def diagnostics(a: argparse.Namespace, out: Path) -> list[str]:
     """Why the learned rows sit where they do.
 
@@ -148,15 +181,7 @@ def diagnostics(a: argparse.Namespace, out: Path) -> list[str]:
         path = out / world / "diagnostics.json"
         if not path.is_file():
             grid = layout(world)
-            model = load_sfodnav(out / world / "sfodnav-s0")
-            phi = state_features(model.encoder, world, model.config, HELD_OUT).double().numpy()
-            cos, d = phi @ phi.T, grid.step_distances
-            bands = {f"{lo}-{hi}": float(cos[(d >= lo) & (d <= hi)].mean())
-                     for lo, hi in ((1, 2), (3, 5), (6, 10), (11, 20), (21, 40), (41, 10_000))}  # fmt: skip
-            rows = {}
-            for gamma in (0.95, 0.99):
-                psi = exact_successor_features(grid, phi, gamma).float()
-                rows[f"exact ψ on SF-ODNav's φ, γ {gamma}"] = roll_all(grid, greedy_actions(psi)).summary(grid)
+            bands, rows = encoder_probe(out / world / "sfodnav-s0", "SF-ODNav's φ")
             cells = grid.cells.astype(np.float64)
             here, heading = cells[np.arange(grid.num_states) // 4], np.arange(grid.num_states) % 4
             for width in (1.0, 3.0):
@@ -282,7 +307,11 @@ def main() -> None:
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--no-figures", action="store_true")
     p.add_argument("--quiet", action="store_true")
+    p.add_argument("--probe", nargs="+", metavar="RUN", help="only print the encoder probe of these trained runs")
     a = p.parse_args()
+    if a.probe:
+        print("\n".join(probe(a.probe)))
+        return
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     lines = table_one(a, out) + diagnostics(a, out)
