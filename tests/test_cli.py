@@ -115,3 +115,12 @@ def test_real_reverie_eval(scans: object, vln_dir: Path, mp3d_dir: Path, tmp_pat
     out = json.loads(proc.stdout)
     assert out["sr"] == 1.0 and out["rgs"] == 1.0 and out["n"] == 20
     assert out["missing"] == sum(len(r["instructions"]) for r in records) - 20
+
+
+def test_finish_returns_in_process_and_the_console_script_still_prints(toy_dir: Path) -> None:
+    from kgnav.cli import finish
+
+    assert finish(3) == 3  # called through main(): no early exit
+    proc = kgnav(*toy_args(toy_dir))  # python -m kgnav.cli: leaves through os._exit after flushing
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.splitlines()[0].split()[:2] == ["SR", "OSR"] and "scored" in proc.stdout
