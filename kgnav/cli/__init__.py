@@ -63,7 +63,7 @@ def finish(code: int = 0) -> int:
 
     In the console script this flushes stdout and stderr and leaves the process at once, before the
     interpreter frees, one by one, the millions of objects the command built (``kgnav eval`` of 70k
-    trajectories: 1.47M viewpoint strings, 0.2 s of its 1.4 s); called through :func:`main`, it returns
+    trajectories: 1.47M viewpoint strings, about 0.1 s of its 1.4-1.5 s); called through :func:`main`, it returns
     ``code``. Only for commands with no file or worker left open.
     """
     if _console:
