@@ -66,6 +66,9 @@ def _add_hspnav(models: Any) -> None:
         default=1,
         help="self-attention layers over the map tokens (default 1; 0: the encoder's 1.5 m view only)",
     )
+    h.add_argument("--goal-input", default="mask", choices=["mask", "tiled", "token"],
+                   help="how the goal enters the map encoder: its one-hot tiled over the map and a channel of "
+                   "its cells (mask, default), the one-hot only (tiled: the authors'), or the tokens only")  # fmt: skip
     h.add_argument("--episodes", type=int, default=2000, help="training episodes (default 2000)")
     h.add_argument("--seed", type=int, default=0, help="seed of the network, the episodes and the schedule")
     h.add_argument("--minutes", type=float, help="a wall-clock cap on training (default: none)")
@@ -81,7 +84,8 @@ def run_hspnav(args: argparse.Namespace) -> int:
     from kgnav.nn.hspnav import HSPNavConfig
     from kgnav.train.hspnav import HSPNavRun, train_hspnav
 
-    model = HSPNavConfig(map_size=args.map_size, dim=args.dim, gsp=args.variant == "full", map_blocks=args.map_blocks)
+    model = HSPNavConfig(map_size=args.map_size, dim=args.dim, gsp=args.variant == "full", map_blocks=args.map_blocks,
+                         goal_input=args.goal_input)  # fmt: skip
     run = HSPNavRun(model=model, envs=args.envs, episodes=args.episodes, seed=args.seed,
                     gt_semantics=args.gt_semantics)  # fmt: skip
     summary = train_hspnav(run, args.out, iterations=args.iterations, seed=args.seed, device=args.device,

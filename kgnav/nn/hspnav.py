@@ -2,7 +2,13 @@
 
 - **Map encoder** f^enc: the K + 1-channel local map (the completed one, m̂_t) through three stride-2
   convolutions to an (M/8) × (M/8) grid of d-dimensional tokens; the goal category's embedding is added to
-  every token (the paper conditions on the target; where is left open — our reading). Then ``map_blocks``
+  every token. ``goal_input`` says what else the encoder's first layer sees of the goal: ``"tiled"``, the
+  authors' layout, the goal's one-hot tiled over the map as extra input channels (``HPNav_agent.py``'s
+  ``embedding`` of the target, concatenated to the map before ``QNet``'s first convolution); ``"mask"``
+  (the default), those channels and one more marking the local map's cells of the goal's own category, so
+  the first convolution sees where the goal is before it mixes the 41 categories into d / 2 channels (our
+  addition; the paper does not say where the target enters); ``"token"``, only the token embedding (the
+  runs written before the option load as such). Then ``map_blocks``
   (1) Transformer encoder layers over the tokens (4 heads, LayerNorm, residual): the paper's f^enc is
   SSCNav's CNN, whose bottleneck sees the whole map; three 3 × 3 stride-2 convolutions see 15 pixels
   (1.5 m at 0.1 m) per token, so without a global layer the Q of a pixel farther than that cannot see
@@ -26,8 +32,9 @@ configuration the issue allows, recorded in every checkpoint.
 
 Examples:
     >>> import torch
-    >>> net = HSPNavNet(HSPNavConfig(classes=5, map_size=16, dim=16, node_dim=10, edge_dim=3))
-    >>> q = net(torch.zeros(2, 6, 16, 16), torch.tensor([0, 3]), torch.zeros(3, 10),
+    >>> config = HSPNavConfig(classes=5, map_size=16, dim=16, node_dim=10, edge_dim=3, goals=2, goal_categories=(1, 4))
+    >>> net = HSPNavNet(config)
+    >>> q = net(torch.zeros(2, 6, 16, 16), torch.tensor([0, 1]), torch.zeros(3, 10),
     ...         torch.tensor([[0, 1], [1, 0]]), torch.zeros(2, 3), torch.tensor([0, 0, 1]))
     >>> q.shape
     torch.Size([2, 256])
@@ -44,7 +51,10 @@ from torch_geometric.utils import to_dense_batch
 
 from kgnav.errors import ConfigError
 
-__all__ = ["HSPNavConfig", "HSPNavNet"]
+__all__ = ["GOAL_INPUTS", "HSPNavConfig", "HSPNavNet"]
+
+GOAL_INPUTS = ("mask", "tiled", "token")
+"""How the goal enters the map encoder: tiled one-hot and the goal's cells, tiled one-hot, the tokens only."""
 
 
 @dataclass(frozen=True)
@@ -62,6 +72,9 @@ class HSPNavConfig:
         goals: Goal categories (HSPNav's 7).
         gsp: With the graph branch (False: "−GSP").
         map_blocks: Self-attention layers over the map tokens (global context; 0: none).
+        goal_input: ``"mask"``, ``"tiled"`` or ``"token"``: how the goal enters the encoder (module docstring).
+        goal_categories: Each goal's channel among the K map categories (needed by ``"mask"``; the trainer
+            fills it from the run's categories).
     """
 
     classes: int = 40
@@ -74,8 +87,17 @@ class HSPNavConfig:
     goals: int = 7
     gsp: bool = True
     map_blocks: int = 1
+    goal_input: str = "mask"
+    goal_categories: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "goal_categories", tuple(int(g) for g in self.goal_categories))  # JSON: a list
+        if self.goal_input not in GOAL_INPUTS:
+            raise ConfigError("goal_input", self.goal_input, fix=f"one of {', '.join(GOAL_INPUTS)}")
+        if self.goal_categories and len(self.goal_categories) != self.goals:
+            raise ConfigError("goal_categories", list(self.goal_categories), fix=f"one channel per goal ({self.goals})")
+        if any(not 0 <= g < self.classes for g in self.goal_categories):
+            raise ConfigError("goal_categories", list(self.goal_categories), fix=f"channels in [0, {self.classes})")
         if self.map_size % 8 or self.map_size < 8:
             raise ConfigError("map_size", self.map_size, fix="a multiple of 8 (the encoder halves it three times)")
         if self.dim % self.heads:
@@ -89,8 +111,12 @@ class HSPNavNet(nn.Module):
         super().__init__()
         self.config = c = config or HSPNavConfig()
         d = c.dim
+        if c.goal_input == "mask" and not c.goal_categories:
+            raise ConfigError("goal_categories", [], fix="each goal's map channel, or goal_input 'tiled' / 'token'")
+        extra = {"token": 0, "tiled": c.goals, "mask": c.goals + 1}[c.goal_input]
+        self.register_buffer("goal_channel", torch.tensor(c.goal_categories or (0,) * c.goals), persistent=False)
         self.encoder = nn.Sequential(
-            nn.Conv2d(c.classes + 1, d // 2, 3, stride=2, padding=1), nn.ReLU(),
+            nn.Conv2d(c.classes + 1 + extra, d // 2, 3, stride=2, padding=1), nn.ReLU(),
             nn.Conv2d(d // 2, d, 3, stride=2, padding=1), nn.ReLU(),
             nn.Conv2d(d, d, 3, stride=2, padding=1), nn.ReLU(),
         )  # fmt: skip
@@ -127,7 +153,7 @@ class HSPNavNet(nn.Module):
         """
         c = self.config
         b = local.shape[0]
-        feat = self.encoder(local)  # (B, d, M/8, M/8)
+        feat = self.encoder(self._with_goal(local, goal))  # (B, d, M/8, M/8)
         side = feat.shape[-1]
         tokens = feat.flatten(2).transpose(1, 2) + self.position + self.goal(goal)[:, None, :]
         for layer in self.context:
@@ -148,3 +174,16 @@ class HSPNavNet(nn.Module):
         grid = tokens.transpose(1, 2).reshape(b, c.dim, side, side)
         q: Tensor = self.decoder(grid).flatten(1)
         return q
+
+    def _with_goal(self, local: Tensor, goal: Tensor) -> Tensor:
+        """The encoder's input: the map, and the goal channels of ``goal_input``."""
+        c = self.config
+        if c.goal_input == "token":
+            return local
+        b, _, m, _ = local.shape
+        tiled = nn.functional.one_hot(goal, c.goals).to(local.dtype)[:, :, None, None].expand(b, c.goals, m, m)
+        parts = [local, tiled]
+        if c.goal_input == "mask":
+            index = self.goal_channel[goal][:, None, None, None].expand(b, 1, m, m)
+            parts.append(local.gather(1, index))  # the goal category's channel: 1 on its cells
+        return torch.cat(parts, dim=1)

@@ -35,7 +35,7 @@ def load_hspnav(checkpoint: str | Path, device: str = "cpu") -> tuple[Any, Any, 
     learner = saved.get("run", {}).get("learner", {})
     if "categories" not in learner or "map_size" not in learner.get("model", {}):
         raise ConfigError("checkpoint", str(checkpoint), fix="a run folder of `kgnav train hspnav`")
-    config = HSPNavConfig(**{"map_blocks": 0, **learner["model"]})  # runs from before the option had none
+    config = HSPNavConfig(**{"map_blocks": 0, "goal_input": "token", **learner["model"]})  # older runs lack them
     run = learner["run"]
     net = HSPNavNet(config).to(device)
     net.load_state_dict(saved["model"])

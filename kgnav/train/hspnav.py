@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import copy
 from collections import deque
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -29,7 +29,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from kgnav.envs.completion import CompletionCategories
-from kgnav.envs.objectnav import ObjectNavEnv, ObjectNavTasks
+from kgnav.envs.objectnav import GOALS, ObjectNavEnv, ObjectNavTasks
 from kgnav.envs.segmentation import SegmentationNoise
 from kgnav.errors import ConfigError
 from kgnav.nn.hspnav import HSPNavConfig, HSPNavNet
@@ -108,9 +108,10 @@ class HSPNavLearner:
 
     def __init__(self, run: HSPNavRun, device: str, budget: int, seed: int) -> None:
         self.run, self.device, self.budget = run, device, budget
-        c = run.model
         tasks = ObjectNavTasks(seed=run.seed, episodes=run.episodes, per_house=10)
-        self.categories = CompletionCategories.from_houses(tasks, range(run.category_houses), k=c.classes)
+        self.categories = CompletionCategories.from_houses(tasks, range(run.category_houses), k=run.model.classes)
+        channels = tuple(self.categories.names.index(name) for name in GOALS)  # each goal is a category
+        self.config_model = c = replace(run.model, goal_categories=run.model.goal_categories or channels)
         noise = None if run.gt_semantics else SegmentationNoise()
         self.envs = [ObjectNavEnv(tasks, max_steps=run.max_steps, noise=noise, actions="subgoal",
                                   local_map=c.map_size) for _ in range(run.envs)]  # fmt: skip
@@ -211,7 +212,7 @@ class HSPNavLearner:
 
     def config(self) -> dict[str, Any]:
         """The network, the run and the categories."""
-        return {"model": asdict(self.run.model), "run": {k: v for k, v in asdict(self.run).items() if k != "model"},
+        return {"model": asdict(self.config_model), "run": {k: v for k, v in asdict(self.run).items() if k != "model"},
                 "categories": list(self.categories.names)}  # fmt: skip
 
     def state_dict(self) -> dict[str, Any]:

@@ -8,7 +8,7 @@ import torch
 from kgnav.errors import ConfigError
 from kgnav.nn.hspnav import HSPNavConfig, HSPNavNet
 
-CFG = HSPNavConfig(classes=5, map_size=16, dim=16, node_dim=7, edge_dim=3)
+CFG = HSPNavConfig(classes=5, map_size=16, dim=16, node_dim=7, edge_dim=3, goal_categories=(0, 1, 2, 3, 4, 0, 1))
 
 
 def _graphs() -> tuple[torch.Tensor, ...]:
@@ -60,9 +60,30 @@ def test_bad_sizes() -> None:
 def test_the_map_self_attention_lets_a_far_pixel_see_the_robots_surroundings() -> None:
     torch.manual_seed(0)
     for blocks, sees in ((0, False), (1, True)):
-        net = HSPNavNet(HSPNavConfig(classes=5, map_size=32, dim=16, gsp=False, map_blocks=blocks))
+        net = HSPNavNet(HSPNavConfig(classes=5, map_size=32, dim=16, gsp=False, map_blocks=blocks, goal_input="tiled"))
         local = torch.zeros(1, 6, 32, 32, requires_grad=True)
         q = net(local, torch.tensor([2]))
         q[0, 0].backward()  # the top-left corner pixel, 2.2 m from the robot at 0.1 m
         centre = local.grad[0, :, 12:20, 12:20].abs().sum().item()  # type: ignore[union-attr]
         assert (centre > 0) == sees
+
+
+def test_the_goal_enters_the_first_layer_as_the_authors_tiled_one_hot_and_as_its_cells() -> None:
+    local = torch.zeros(2, 6, 16, 16)
+    local[:, 5] = 1.0  # all unknown ...
+    local[0, 5, 2, 3], local[0, 3, 2, 3] = 0.0, 1.0  # ... but one cell of category 3 in sample 0
+    goal = torch.tensor([3, 6])  # goal 3 is category 3; goal 6 is category 1
+    for mode, extra in (("token", 0), ("tiled", 7), ("mask", 8)):
+        net = HSPNavNet(HSPNavConfig(**{**CFG.__dict__, "goal_input": mode}))
+        x = net._with_goal(local, goal)
+        assert x.shape == (2, 6 + extra, 16, 16) and torch.equal(x[:, :6], local)
+        if extra:
+            assert torch.equal(x[:, 6:13, 0, 0], torch.eye(7)[goal]) and torch.equal(
+                x[:, 6:13].amax((2, 3)), x[:, 6:13, 0, 0]
+            )
+        if mode == "mask":
+            assert x[0, 13].sum() == 1 and x[0, 13, 2, 3] == 1 and x[1, 13].sum() == 0
+    with pytest.raises(ConfigError, match="goal_categories"):
+        HSPNavNet(HSPNavConfig(classes=5, map_size=16, dim=16))
+    with pytest.raises(ConfigError, match="goal_input"):
+        HSPNavConfig(goal_input="late")
