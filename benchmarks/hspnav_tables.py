@@ -25,6 +25,8 @@ from pathlib import Path
 ITERATIONS = 3000
 """Updates per training run (the same for both variants and every seed)."""
 VARIANTS = ("no-gsp", "full")
+RESULTS = {"test": "results", "val": "results_val"}
+"""Each split's results folder under ``--out``."""
 
 
 def run_folder(out: Path, variant: str, seed: int) -> Path:
@@ -41,12 +43,13 @@ def trained(folder: Path, iterations: int) -> bool:
     return last.isdigit() and int(last) >= iterations
 
 
-def result_file(out: Path, method: str, gt: bool, seed: int) -> Path:
-    """Where one evaluation's records go."""
-    return out / "results" / f"{method}{'_gt' if gt else ''}_s{seed}.json"
+def result_file(out: Path, method: str, gt: bool, seed: int, split: str = "test") -> Path:
+    """Where one evaluation's records go (``results/``; the validation split's in ``results_val/``)."""
+    return out / RESULTS[split] / f"{method}{'_gt' if gt else ''}_s{seed}.json"
 
 
-def evaluate_one(out: Path, method: str, gt: bool, seed: int, episodes: int, chunk: int = 50) -> None:
+def evaluate_one(out: Path, method: str, gt: bool, seed: int, episodes: int, chunk: int = 50,
+                 split: str = "test") -> None:  # fmt: skip
     """Evaluate one method (in this process) unless its result exists.
 
     The test set runs ``chunk`` episodes at a time, each chunk's records kept in ``results/parts/`` as it
@@ -54,7 +57,7 @@ def evaluate_one(out: Path, method: str, gt: bool, seed: int, episodes: int, chu
     """
     from kgnav.eval.hspnav import evaluate_method, write_records
 
-    target = result_file(out, method, gt, seed)
+    target = result_file(out, method, gt, seed, split)
     if target.is_file():
         return
     run = run_folder(out, "full" if method == "random" else method, seed)
@@ -63,11 +66,11 @@ def evaluate_one(out: Path, method: str, gt: bool, seed: int, episodes: int, chu
     seconds = 0.0
     for start in range(0, episodes, chunk):
         stop = min(start + chunk, episodes)
-        part = out / "results" / "parts" / target.stem / f"{start:04d}-{stop:04d}.json"
+        part = target.parent / "parts" / target.stem / f"{start:04d}-{stop:04d}.json"
         if not part.is_file():
             t0 = time.perf_counter()
             recs = evaluate_method(method, episodes, gt=gt, checkpoint=checkpoint, seed=seed, quiet=True,
-                                   indices=range(start, stop))  # fmt: skip
+                                   indices=range(start, stop), split=split)  # fmt: skip
             write_records(part, method, recs, seconds=round(time.perf_counter() - t0, 1))
             print(f"{target.stem}: episodes {start}-{stop - 1} in {time.perf_counter() - t0:.0f} s", flush=True)
         done = json.loads(part.read_text())
@@ -101,6 +104,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--chunk", type=int, default=50, help="test episodes per saved part of an evaluation")
     p.add_argument("--minutes", type=float, default=60.0, help="wall-clock cap per training run")
     p.add_argument("--stage", choices=("all", "train", "eval", "table"), default="all")
+    p.add_argument("--split", choices=tuple(RESULTS), default="test",
+                   help="the test houses, or the validation houses (for choosing a setup; results_val/)")  # fmt: skip
     p.add_argument("--eval-one", nargs=3, metavar=("METHOD", "GT", "SEED"), help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     out = Path(args.out)
@@ -110,10 +115,11 @@ def main(argv: list[str] | None = None) -> int:
 
         torch.set_num_threads(1)
         method, gt, seed = args.eval_one
-        evaluate_one(out, method, gt == "gt", int(seed), args.episodes, args.chunk)
+        evaluate_one(out, method, gt == "gt", int(seed), args.episodes, args.chunk, args.split)
         return 0
     base = args.seeds if args.baseline_seeds is None else args.baseline_seeds
-    me = [__file__, "--out", str(out), "--episodes", str(args.episodes), "--chunk", str(args.chunk), "--eval-one"]
+    me = [__file__, "--out", str(out), "--episodes", str(args.episodes), "--chunk", str(args.chunk), "--split",
+          args.split, "--eval-one"]  # fmt: skip
     pairs = [*((m, "noisy") for m in ("random", "frontier", "knowledge", *VARIANTS)), *((v, "gt") for v in VARIANTS)]
     for s in range(args.seeds):  # seed by seed, so that an interrupted command leaves whole seeds
         if args.stage in ("all", "train"):
@@ -124,14 +130,15 @@ def main(argv: list[str] | None = None) -> int:
             _queue(train, args.jobs, out)
         if args.stage in ("all", "eval"):
             evals = [(f"eval-{m}-{g}-s{s}", [*me, m, g, str(s)]) for m, g in pairs
-                     if (m in VARIANTS or s < base) and not result_file(out, m, g == "gt", s).is_file()]  # fmt: skip
+                     if (m in VARIANTS or s < base) and not result_file(out, m, g == "gt", s, args.split).is_file()]  # fmt: skip
             _queue(evals, args.jobs, out)
     from kgnav.eval.hspnav import results_tables
 
-    text = results_tables(out)
-    (out / "tables.txt").write_text(text + "\n")
+    text = results_tables(out, RESULTS[args.split])
+    (out / f"{'tables' if args.split == 'test' else 'tables_val'}.txt").write_text(text + "\n")
     print(text)
-    counts = {f.stem: len(json.loads(f.read_text())["records"]) for f in sorted((out / "results").glob("*.json"))}
+    counts = {f.stem: len(json.loads(f.read_text())["records"])
+              for f in sorted((out / RESULTS[args.split]).glob("*.json"))}  # fmt: skip
     print(f"\nepisodes per result: {counts}")
     return 0
 

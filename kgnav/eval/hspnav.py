@@ -4,7 +4,8 @@ The test set (:func:`heldout_spec`) is ``episodes`` objectnav episodes (687 by d
 test set, Sec. IV-A) in houses of seed :data:`TEST_SEED`, which no training seed reaches, with goal
 categories in the paper's proportions (:func:`~kgnav.envs.objectnav.goal_mix`: 340 of the 687 ask for a
 table). Episode ``i`` runs with reset seed ``seed + i`` through :func:`kgnav.eval.runner.run`, so every
-method meets the same starts, goals and segmentation noise.
+method meets the same starts, goals and segmentation noise. ``split="val"`` runs the same way in the houses
+of :data:`VALIDATION_SEED`, for choosing a training setup without looking at the test houses.
 
 Methods (:data:`METHODS`): ``random`` (uniform sub-goals with HSPNav's perception and stop check: the ε = 1
 policy), ``frontier`` and ``knowledge`` (the map-building frontier explorer, plain and led by the knowledge
@@ -31,8 +32,10 @@ from .runner import RunSpec, run
 
 __all__ = [
     "METHODS",
+    "SPLITS",
     "TEST_EPISODES",
     "TEST_SEED",
+    "VALIDATION_SEED",
     "evaluate_method",
     "heldout_spec",
     "results_tables",
@@ -42,6 +45,10 @@ __all__ = [
 
 TEST_SEED = 1000
 """Seed of the test houses (training runs use their own seed's houses: 0, 1, 2, ...)."""
+VALIDATION_SEED = 900
+"""Seed of the validation houses: for choosing a training setup, so that the test houses never are."""
+SPLITS = {"test": TEST_SEED, "val": VALIDATION_SEED}
+"""The held-out splits by name."""
 TEST_EPISODES = 687
 """HSPNav Sec. IV-A: "687 test VSN episodes"."""
 METHODS = ("random", "frontier", "knowledge", "no-gsp", "full")
@@ -50,8 +57,8 @@ METHODS = ("random", "frontier", "knowledge", "no-gsp", "full")
 
 def heldout_spec(method: str, episodes: int = TEST_EPISODES, *, gt: bool = False, checkpoint: str | Path | None = None,
                  map_size: int = 64, seed: int = 0, device: str = "cpu",
-                 max_steps: int = OBJECTNAV_MAX_STEPS) -> RunSpec:  # fmt: skip
-    """The run of ``method`` on the test set.
+                 max_steps: int = OBJECTNAV_MAX_STEPS, split: str = "test") -> RunSpec:  # fmt: skip
+    """The run of ``method`` on the test set (``split="val"``: the validation houses, same goal mix).
 
     ``checkpoint`` is the trained run: the learned methods' network, and the random baseline's perception
     (which needs the run's 40 map categories).
@@ -60,7 +67,9 @@ def heldout_spec(method: str, episodes: int = TEST_EPISODES, *, gt: bool = False
 
     if method not in METHODS:
         raise ConfigError("method", method, fix=f"one of {', '.join(METHODS)}")
-    env: dict[str, Any] = {"seed": TEST_SEED, "episodes": episodes, "goals": "paper", "max_steps": max_steps,
+    if split not in SPLITS:
+        raise ConfigError("split", split, fix=f"one of {', '.join(SPLITS)}")
+    env: dict[str, Any] = {"seed": SPLITS[split], "episodes": episodes, "goals": "paper", "max_steps": max_steps,
                            "noise": None if gt else SegmentationNoise()}  # fmt: skip
     if method in ("frontier", "knowledge"):
         return RunSpec("objectnav", method, env_kwargs=env, seed=seed)
@@ -74,14 +83,22 @@ def heldout_spec(method: str, episodes: int = TEST_EPISODES, *, gt: bool = False
 def evaluate_method(method: str, episodes: int = TEST_EPISODES, *, gt: bool = False,
                     checkpoint: str | Path | None = None, map_size: int = 64, seed: int = 0, workers: int = 1,
                     device: str = "cpu", quiet: bool = False, max_steps: int = OBJECTNAV_MAX_STEPS,
-                    indices: Sequence[int] | None = None) -> list[dict[str, Any]]:  # fmt: skip
+                    indices: Sequence[int] | None = None, split: str = "test") -> list[dict[str, Any]]:  # fmt: skip
     """One record per test episode: its goal category, SR, SPL, steps, path length, final distance.
 
     ``episodes`` is the size of the test set; ``indices`` runs only those of its episodes (each exactly as
     in a whole run: episode ``i`` always has reset seed ``seed + i``), so a long evaluation can be split.
     """
     spec = heldout_spec(
-        method, episodes, gt=gt, checkpoint=checkpoint, map_size=map_size, seed=seed, device=device, max_steps=max_steps
+        method,
+        episodes,
+        gt=gt,
+        checkpoint=checkpoint,
+        map_size=map_size,
+        seed=seed,
+        device=device,
+        max_steps=max_steps,
+        split=split,
     )
     chosen = list(range(episodes)) if indices is None else [int(i) for i in indices]
     outside = [i for i in chosen if not 0 <= i < episodes]
@@ -129,16 +146,16 @@ def _mean_std(values: list[float]) -> str:
     return f"{np.mean(values):.1f} ± {np.std(values, ddof=1):.1f}"
 
 
-def results_tables(folder: str | Path) -> str:
-    """Tables I and II from ``folder/results/<method>[_gt]_s<seed>.json`` (``benchmarks/hspnav_tables.py``).
+def results_tables(folder: str | Path, results: str = "results") -> str:
+    """Tables I and II from ``folder/<results>/<method>[_gt]_s<seed>.json`` (``benchmarks/hspnav_tables.py``).
 
     Mean ± standard deviation over the seeds found; SR in %, SPL x 100.
     """
     from kgnav.envs.objectnav import GOALS
 
-    files = sorted(Path(folder, "results").glob("*.json"))
+    files = sorted(Path(folder, results).glob("*.json"))
     if not files:
-        raise ConfigError("results", str(Path(folder, "results")), fix="run benchmarks/hspnav_tables.py first")
+        raise ConfigError("results", str(Path(folder, results)), fix="run benchmarks/hspnav_tables.py first")
     runs: dict[str, list[dict[str, Any]]] = {}
     for f in files:
         name = f.stem.rsplit("_s", 1)[0]

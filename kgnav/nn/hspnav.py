@@ -114,6 +114,7 @@ class HSPNavNet(nn.Module):
         if c.goal_input == "mask" and not c.goal_categories:
             raise ConfigError("goal_categories", [], fix="each goal's map channel, or goal_input 'tiled' / 'token'")
         extra = {"token": 0, "tiled": c.goals, "mask": c.goals + 1}[c.goal_input]
+        self.goal_channel: Tensor
         self.register_buffer("goal_channel", torch.tensor(c.goal_categories or (0,) * c.goals), persistent=False)
         self.encoder = nn.Sequential(
             nn.Conv2d(c.classes + 1 + extra, d // 2, 3, stride=2, padding=1), nn.ReLU(),

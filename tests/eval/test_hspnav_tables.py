@@ -12,6 +12,7 @@ from kgnav.envs.objectnav import GOALS, goal_mix, make_objectnav
 from kgnav.errors import ConfigError
 from kgnav.eval.hspnav import (
     TEST_SEED,
+    VALIDATION_SEED,
     evaluate_method,
     heldout_spec,
     results_tables,
@@ -41,6 +42,11 @@ def test_every_method_meets_the_same_held_out_episodes_with_the_papers_goal_mix(
     assert all(0.0 <= r["spl"] <= r["sr"] <= 1.0 and r["steps"] <= 15 for r in frontier + random)
     assert heldout_spec("full", 5, gt=True, checkpoint=tiny_run).env_kwargs["noise"] is None
     assert heldout_spec("frontier", 5).env_kwargs["noise"] is not None  # Table I: the segmentation noise
+    val = evaluate_method("frontier", 3, max_steps=15, quiet=True, split="val")
+    assert all(r["instr_id"].startswith(f"objnav{VALIDATION_SEED}-") for r in val)  # neither test nor training
+    assert len({TEST_SEED, VALIDATION_SEED, 0, 1, 2}) == 5
+    with pytest.raises(ConfigError, match="split"):
+        heldout_spec("frontier", 5, split="dev")
     with pytest.raises(ConfigError, match="method"):
         heldout_spec("sscnav", 5)
     with pytest.raises(ConfigError, match="checkpoint"):
