@@ -76,3 +76,24 @@ def test_a_tiny_run_learns_on_the_shared_loop(tmp_path: Path) -> None:
     assert float(rows[0]["epsilon"]) == 1.0 and float(rows[-1]["epsilon"]) < 0.5
     with pytest.raises(ConfigError):
         HSPNavRun(batch=0)
+
+
+def test_a_run_records_each_goals_map_channel_and_an_older_run_loads_with_the_token_goal(tmp_path: Path) -> None:
+    from kgnav.envs.objectnav import GOALS
+    from kgnav.planners.hspnav import load_hspnav
+
+    run = HSPNavRun(model=HSPNavConfig(map_size=32, dim=16), envs=1, episodes=2, warmup=2, batch=2, replay=10,
+                    max_steps=4, category_houses=3, gt_semantics=True)  # fmt: skip
+    train_hspnav(run, tmp_path / "new", iterations=3, quiet=True)
+    _, config, _, categories = load_hspnav(tmp_path / "new")
+    assert config.goal_input == "mask" and [categories.names[g] for g in config.goal_categories] == list(GOALS)
+    saved = torch.load(tmp_path / "new" / "checkpoint.pt", weights_only=False)
+    model = saved["run"]["learner"]["model"]
+    del model["goal_input"], model["goal_categories"]  # as a run written before the option
+    token = dict(saved["model"])
+    token["encoder.0.weight"] = token["encoder.0.weight"][:, : config.classes + 1]  # the map channels only
+    saved["model"] = token
+    (tmp_path / "old").mkdir()
+    torch.save(saved, tmp_path / "old" / "checkpoint.pt")
+    _, old, _, _ = load_hspnav(tmp_path / "old")
+    assert old.goal_input == "token" and old.goal_categories == ()
