@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import subprocess
 import sys
 import time
@@ -49,7 +50,7 @@ def result_file(out: Path, method: str, gt: bool, seed: int, split: str = "test"
 
 
 def evaluate_one(out: Path, method: str, gt: bool, seed: int, episodes: int, chunk: int = 50,
-                 split: str = "test") -> None:  # fmt: skip
+                 split: str = "test", recover: bool = False) -> None:  # fmt: skip
     """Evaluate one method (in this process) unless its result exists.
 
     The test set runs ``chunk`` episodes at a time, each chunk's records kept in ``results/parts/`` as it
@@ -70,7 +71,7 @@ def evaluate_one(out: Path, method: str, gt: bool, seed: int, episodes: int, chu
         if not part.is_file():
             t0 = time.perf_counter()
             recs = evaluate_method(method, episodes, gt=gt, checkpoint=checkpoint, seed=seed, quiet=True,
-                                   indices=range(start, stop), split=split)  # fmt: skip
+                                   indices=range(start, stop), split=split, recover=recover)  # fmt: skip
             write_records(part, method, recs, seconds=round(time.perf_counter() - t0, 1))
             print(f"{target.stem}: episodes {start}-{stop - 1} in {time.perf_counter() - t0:.0f} s", flush=True)
         done = json.loads(part.read_text())
@@ -79,6 +80,64 @@ def evaluate_one(out: Path, method: str, gt: bool, seed: int, episodes: int, chu
     write_records(target, method, records, gt=gt, seed=seed, checkpoint=None if checkpoint is None else str(run),
                   seconds=round(seconds, 1))  # fmt: skip
     print(f"evaluated {target.name} in {seconds:.0f} s", flush=True)
+
+
+def probe(folder: Path, episodes: int = 20, max_steps: int = 500) -> dict[str, float]:
+    """Whether a trained policy heads for the goal it can see: greedy steps on the validation split.
+
+    Over ``episodes`` validation episodes (never the test houses), at every step whose local map shows a
+    cell of the goal's category, the angle between the chosen sub-goal pixel and the nearest such cell (both
+    from the robot's centre pixel): ``toward`` is the share within 45° (uniform pixels: about 25 %), with the
+    share of those steps that shortened the geodesic distance to the goal region (``closer``; over all
+    steps: ``closer_all``) and that moved less than 0.125 m (``blocked``, the env's collision rule).
+    ``steps``: all greedy steps; ``visible``: the share of them with the goal on the local map.
+    """
+    import numpy as np
+    import torch
+
+    from kgnav.envs.objectnav import make_objectnav
+    from kgnav.envs.segmentation import SegmentationNoise
+    from kgnav.eval.hspnav import VALIDATION_SEED
+    from kgnav.planners.hspnav import load_hspnav
+    from kgnav.planners.hspnav_perception import HSPNavPerception, batch_states, hspnav_knowledge, masked_q
+
+    net, config, _, categories = load_hspnav(folder)
+    m = config.map_size
+    env = make_objectnav(seed=VALIDATION_SEED, episodes=episodes, goals="paper", max_steps=max_steps,
+                         noise=SegmentationNoise(), actions="subgoal", local_map=m)  # fmt: skip
+    relations, encoding = hspnav_knowledge()
+    seen = HSPNavPerception(categories, env.vocabulary.labels, m, relations=relations, encoding=encoding,
+                            camera=env.camera, gsp=config.gsp)  # fmt: skip
+    centre = np.array([m / 2 - 0.5, m / 2 - 0.5])
+    steps = visible = toward = closer = closer_all = blocked = 0
+    for i in range(episodes):
+        obs, info = env.reset(seed=i, options={"episode": i})
+        seen.reset(tuple(float(v) for v in obs["pose"]), int(obs["goal"]))  # type: ignore[arg-type]
+        state, distance = seen.observe(obs), float(info["distance"])
+        for _ in range(max_steps):
+            if state.goal_seen:
+                break
+            with torch.no_grad():
+                action = int(masked_q(net(**batch_states([state], config.classes, "cpu")), m)[0].argmax())
+            cells = np.argwhere(state.local == seen.goal_ids[seen.goal])
+            obs, _, term, trunc, info = env.step(action)
+            steps += 1
+            if len(cells):
+                visible += 1
+                goal = cells[np.argmin(np.hypot(*(cells - centre).T))] - centre
+                move = np.array(divmod(action, m)) - centre
+                cos = float(goal @ move) / max(1e-9, float(np.hypot(*goal) * np.hypot(*move)))
+                toward += cos > math.cos(math.pi / 4)
+                closer += float(info["distance"]) < distance
+                blocked += float(info["moved"]) < 0.125
+            closer_all += float(info["distance"]) < distance
+            distance = float(info["distance"])
+            state = seen.observe(obs)
+            if term or trunc:
+                break
+    return {"episodes": episodes, "steps": steps, "visible": 100 * visible / max(1, steps),
+            "toward": 100 * toward / max(1, visible), "closer": 100 * closer / max(1, visible),
+            "blocked": 100 * blocked / max(1, visible), "closer_all": 100 * closer_all / max(1, steps)}  # fmt: skip
 
 
 def _queue(jobs: list[tuple[str, list[str]]], parallel: int, out: Path) -> None:
@@ -106,20 +165,28 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--stage", choices=("all", "train", "eval", "table"), default="all")
     p.add_argument("--split", choices=tuple(RESULTS), default="test",
                    help="the test houses, or the validation houses (for choosing a setup; results_val/)")  # fmt: skip
+    p.add_argument("--recover", action="store_true",
+                   help="learned policies skip directions that just got nowhere (BlockedDirections)")  # fmt: skip
+    p.add_argument("--probe", nargs="+", metavar="RUN", help="print probe() of these trained runs, then exit")
+    p.add_argument("--probe-episodes", type=int, default=20, help="validation episodes per --probe run")
     p.add_argument("--eval-one", nargs=3, metavar=("METHOD", "GT", "SEED"), help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     out = Path(args.out)
     (out / "logs").mkdir(parents=True, exist_ok=True)
+    if args.probe:
+        for folder in args.probe:
+            print(json.dumps({"run": folder, **probe(Path(folder), args.probe_episodes)}), flush=True)
+        return 0
     if args.eval_one:
         import torch
 
         torch.set_num_threads(1)
         method, gt, seed = args.eval_one
-        evaluate_one(out, method, gt == "gt", int(seed), args.episodes, args.chunk, args.split)
+        evaluate_one(out, method, gt == "gt", int(seed), args.episodes, args.chunk, args.split, args.recover)
         return 0
     base = args.seeds if args.baseline_seeds is None else args.baseline_seeds
     me = [__file__, "--out", str(out), "--episodes", str(args.episodes), "--chunk", str(args.chunk), "--split",
-          args.split, "--eval-one"]  # fmt: skip
+          args.split, *(["--recover"] if args.recover else []), "--eval-one"]  # fmt: skip
     pairs = [*((m, "noisy") for m in ("random", "frontier", "knowledge", *VARIANTS)), *((v, "gt") for v in VARIANTS)]
     for s in range(args.seeds):  # seed by seed, so that an interrupted command leaves whole seeds
         if args.stage in ("all", "train"):

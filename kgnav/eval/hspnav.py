@@ -56,9 +56,12 @@ METHODS = ("random", "frontier", "knowledge", "no-gsp", "full")
 
 
 def heldout_spec(method: str, episodes: int = TEST_EPISODES, *, gt: bool = False, checkpoint: str | Path | None = None,
-                 map_size: int = 64, seed: int = 0, device: str = "cpu",
-                 max_steps: int = OBJECTNAV_MAX_STEPS, split: str = "test") -> RunSpec:  # fmt: skip
+                 map_size: int = 64, seed: int = 0, device: str = "cpu", max_steps: int = OBJECTNAV_MAX_STEPS,
+                 split: str = "test", recover: bool = False) -> RunSpec:  # fmt: skip
     """The run of ``method`` on the test set (``split="val"``: the validation houses, same goal mix).
+
+    ``recover``: the learned methods skip directions that just got nowhere
+    (:class:`~kgnav.planners.hspnav_perception.BlockedDirections`).
 
     ``checkpoint`` is the trained run: the learned methods' network, and the random baseline's perception
     (which needs the run's 40 map categories).
@@ -76,14 +79,18 @@ def heldout_spec(method: str, episodes: int = TEST_EPISODES, *, gt: bool = False
     if checkpoint is None:
         raise ConfigError("checkpoint", None, fix=f"a `kgnav train hspnav` run folder for {method!r}")
     env.update(actions="subgoal", local_map=map_size)
-    kwargs = {"checkpoint": str(checkpoint), "device": device, "policy": "random" if method == "random" else "greedy"}
+    kwargs: dict[str, Any] = {"checkpoint": str(checkpoint), "device": device,
+                              "policy": "random" if method == "random" else "greedy"}  # fmt: skip
+    if recover and method != "random":
+        kwargs["recover"] = True
     return RunSpec("objectnav", "hspnav", env_kwargs=env, planner_kwargs=kwargs, seed=seed)
 
 
 def evaluate_method(method: str, episodes: int = TEST_EPISODES, *, gt: bool = False,
                     checkpoint: str | Path | None = None, map_size: int = 64, seed: int = 0, workers: int = 1,
                     device: str = "cpu", quiet: bool = False, max_steps: int = OBJECTNAV_MAX_STEPS,
-                    indices: Sequence[int] | None = None, split: str = "test") -> list[dict[str, Any]]:  # fmt: skip
+                    indices: Sequence[int] | None = None, split: str = "test",
+                    recover: bool = False) -> list[dict[str, Any]]:  # fmt: skip
     """One record per test episode: its goal category, SR, SPL, steps, path length, final distance.
 
     ``episodes`` is the size of the test set; ``indices`` runs only those of its episodes (each exactly as

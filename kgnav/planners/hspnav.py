@@ -3,7 +3,9 @@
 ``kgnav run --env objectnav --actions subgoal --planner hspnav --checkpoint RUN``. Each step the frame is
 fused into the episode's map, the local map and the GSP are built
 (:class:`~kgnav.planners.hspnav_perception.HSPNavPerception`), and the agent stops when the stop check
-fires, else moves towards the pixel of the highest Q (the centre pixel excluded). The env's local map must
+fires, else moves towards the pixel of the highest Q (the centre pixel excluded; with ``recover``, also the
+directions that just got nowhere: :class:`~kgnav.planners.hspnav_perception.BlockedDirections`). The env's
+local map must
 be the network's M × M (the subgoal layout); anything else is refused at reset with
 :class:`~kgnav.errors.IncompatibleAgent` saying what it needs.
 """
@@ -52,16 +54,22 @@ class HSPNavPlanner(Planner):
         device: ``"cpu"`` or ``"cuda"``.
         policy: ``"greedy"`` (the highest Q), or ``"random"``: a uniformly random pixel (the centre excluded)
             with the same perception and stop check — Table I's random baseline, the ε = 1 policy.
+        recover: Skip directions that got nowhere until the robot moves (greedy only; default off: the
+            policy as trained).
     """
 
     name = "hspnav"
     needs = Requirements(kinds=("objectnav",))
 
-    def __init__(self, checkpoint: str | Path, device: str = "cpu", policy: str = "greedy") -> None:
+    def __init__(self, checkpoint: str | Path, device: str = "cpu", policy: str = "greedy",
+                 recover: bool = False) -> None:  # fmt: skip
+        from .hspnav_perception import BlockedDirections
+
         if policy not in ("greedy", "random"):
             raise ConfigError("policy", policy, fix="'greedy' or 'random'")
         self.net, self.config, self.run, self.categories = load_hspnav(checkpoint, device)
         self.device, self.policy = device, policy
+        self.blocked = BlockedDirections(self.config.map_size) if recover else None
 
     def reset(self, task: TaskSpec, observation: Obs, info: dict[str, Any], *, seed: int | None = None) -> None:
         """Check the layout, start the episode's map."""
@@ -83,6 +91,8 @@ class HSPNavPlanner(Planner):
         )
         pose = (float(observation["pose"][0]), float(observation["pose"][1]), float(observation["pose"][2]))
         self.perception.reset(pose, int(observation["goal"]))
+        if self.blocked is not None:
+            self.blocked.reset()
 
     def act(self, observation: Obs, info: dict[str, Any]) -> int:
         """Stop when the stop check fires, else the best pixel."""
@@ -96,6 +106,9 @@ class HSPNavPlanner(Planner):
         with torch.no_grad():
             q = masked_q(self.net(**batch_states([state], self.config.classes, self.device)), self.config.map_size)
         self.q = q[0].cpu().numpy().astype(np.float32)
+        if self.blocked is not None:
+            pose = (float(observation["pose"][0]), float(observation["pose"][1]), float(observation["pose"][2]))
+            return self.blocked.choose(q[0], pose)
         return int(self.q.argmax())
 
 

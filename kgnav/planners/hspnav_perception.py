@@ -43,6 +43,7 @@ from kgnav.graph.semantic_map import Camera, SemanticMap
 from kgnav.knowledge.hspnav import EMBEDDING_DIM, CategoryEmbedding, hashed_embedding
 
 __all__ = [
+    "BlockedDirections",
     "HSPNavPerception",
     "HSPNavState",
     "batch_states",
@@ -245,6 +246,64 @@ def random_subgoal(rng: np.random.Generator, m: int) -> int:
     """A uniformly random pixel of the M × M local map other than the centre (the ε-greedy draw)."""
     action = int(rng.integers(m * m - 1))
     return action + int(action >= centre_pixel(m))
+
+
+BLOCKED_STEP = 0.125
+"""A move shorter than this got nowhere: the env's collision rule (HSPNav eq. 2's collision penalty)."""
+BLOCKED_HALF_ANGLE = math.pi / 8
+"""Sub-goal pixels within this angle of a blocked direction are skipped (our choice: 45° in all)."""
+
+
+class BlockedDirections:
+    """Sub-goal directions that got nowhere from where the robot stands, skipped until it moves again.
+
+    A greedy policy is a function of its state, and a move into an obstacle leaves the state as it was (the
+    robot faces the same way, on the same map), so the same pixel wins again: measured on validation
+    episodes, a trained −GSP policy stood still for the last 450 of its 500 steps. :meth:`choose` therefore
+    skips the pixels within :data:`BLOCKED_HALF_ANGLE` of every direction that moved the robot less than
+    :data:`BLOCKED_STEP` since its last real move — the sub-goal counterpart of the frontier explorer's
+    marking the cell ahead blocked when a move gets nowhere. Only the choice changes; the Q-map does not.
+
+    Args:
+        m: The local map's side M.
+    """
+
+    def __init__(self, m: int) -> None:
+        rows, cols = np.divmod(np.arange(m * m), m)
+        ahead, right = m / 2 - rows - 0.5, cols + 0.5 - m / 2
+        self.angle = np.arctan2(-right, ahead)  # each pixel's direction from the heading (left positive)
+        self.blocked: list[float] = []
+        self._last: tuple[tuple[float, float, float], int] | None = None
+
+    def reset(self) -> None:
+        """A new episode."""
+        self.blocked, self._last = [], None
+
+    def choose(self, q: Tensor, pose: tuple[float, float, float]) -> int:
+        """The best pixel of a ``(M · M,)`` masked Q-map (:func:`masked_q`) not in a blocked direction."""
+        self._see(pose)
+        if self.blocked:
+            world = pose[2] + self.angle
+            off = np.zeros(world.shape, bool)
+            for b in self.blocked:
+                off |= np.abs((world - b + np.pi) % (2 * np.pi) - np.pi) < BLOCKED_HALF_ANGLE
+            if not off.all():
+                q = q.clone()
+                q[torch.from_numpy(off).to(q.device)] = -torch.inf
+        action = int(q.argmax())
+        self._last = (pose, action)
+        return action
+
+    def _see(self, pose: tuple[float, float, float]) -> None:
+        """Record whether the last chosen move got anywhere."""
+        if self._last is None:
+            return
+        (x, y, theta), action = self._last
+        if math.hypot(pose[0] - x, pose[1] - y) >= BLOCKED_STEP:
+            self.blocked = []
+        else:
+            self.blocked.append(float(theta + self.angle[action]))
+        self._last = None
 
 
 def hspnav_knowledge() -> tuple[dict[str, Any], dict[str, Any] | None]:
