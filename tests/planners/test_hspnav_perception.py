@@ -10,7 +10,7 @@ import pytest
 from kgnav.envs.completion import CompletionCategories
 from kgnav.envs.objectnav import GOALS, ObjectNavTasks
 from kgnav.graph.semantic_map import Camera
-from kgnav.planners.hspnav_perception import STOP_PIXELS, HSPNavPerception
+from kgnav.planners.hspnav_perception import STOP_PIXELS, BlockedDirections, HSPNavPerception, masked_q
 
 
 @pytest.fixture(scope="module")
@@ -73,3 +73,29 @@ def test_a_perception_without_the_gsp_builds_an_empty_graph(setup) -> None:  # t
     a, b = with_gsp.observe(_obs(vocab, "bed", 2.0)), without.observe(_obs(vocab, "bed", 2.0))
     assert a.nodes >= 1 and b.nodes == 0 and b.x.shape[1] == a.x.shape[1] and b.edge_attr.shape[1] == 302
     assert (a.local == b.local).all() and a.goal_seen == b.goal_seen
+
+
+def test_a_direction_that_got_nowhere_is_skipped_until_the_robot_moves() -> None:
+    import torch
+
+    m = 16
+    q = torch.zeros(m * m)
+    ahead, left = 2 * m + m // 2, (m // 2) * m + 1  # a pixel straight ahead (top row), one to the left
+    q[ahead], q[ahead + 1], q[left] = 3.0, 2.5, 2.0  # ahead + 1 is 4 degrees right of ahead
+    q = masked_q(q[None], m)[0]
+    blocked = BlockedDirections(m)
+    pose = (1.0, 2.0, 0.3)
+    assert blocked.choose(q, pose) == ahead
+    assert blocked.choose(q, pose) == left  # it got nowhere: ahead and its neighbour are skipped
+    turned = (1.0, 2.0, 0.3 + math.pi / 2)  # the env turned the robot to face its sub-goal, left, in vain
+    assert blocked.choose(q, turned) == left  # "ahead" now points where "left" did; "left" points back: free
+    assert len(blocked.blocked) == 2
+    assert blocked.choose(q, turned) not in (ahead, ahead + 1, left)  # that got nowhere too: a third direction
+    moved = (1.3, 2.0, 0.3)
+    assert blocked.choose(q, moved) == ahead and blocked.blocked == []  # a real move clears them
+    blocked.reset()
+    assert blocked.choose(q, pose) == ahead
+    everything = BlockedDirections(m)
+    everything.blocked = [k * math.pi / 8 for k in range(16)]
+    everything._last = None
+    assert everything.choose(q, pose) == ahead  # every direction blocked: the plain argmax, never no choice
