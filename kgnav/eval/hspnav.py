@@ -106,6 +106,7 @@ def evaluate_method(method: str, episodes: int = TEST_EPISODES, *, gt: bool = Fa
         device=device,
         max_steps=max_steps,
         split=split,
+        recover=recover,
     )
     chosen = list(range(episodes)) if indices is None else [int(i) for i in indices]
     outside = [i for i in chosen if not 0 <= i < episodes]

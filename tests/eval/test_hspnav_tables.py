@@ -45,6 +45,8 @@ def test_every_method_meets_the_same_held_out_episodes_with_the_papers_goal_mix(
     val = evaluate_method("frontier", 3, max_steps=15, quiet=True, split="val")
     assert all(r["instr_id"].startswith(f"objnav{VALIDATION_SEED}-") for r in val)  # neither test nor training
     assert len({TEST_SEED, VALIDATION_SEED, 0, 1, 2}) == 5
+    assert heldout_spec("full", 5, checkpoint=tiny_run, recover=True).planner_kwargs["recover"] is True
+    assert "recover" not in heldout_spec("random", 5, checkpoint=tiny_run, recover=True).planner_kwargs
     with pytest.raises(ConfigError, match="split"):
         heldout_spec("frontier", 5, split="dev")
     with pytest.raises(ConfigError, match="method"):
@@ -109,3 +111,20 @@ def test_the_tables_average_seeds_and_split_by_category(tmp_path: Path) -> None:
     assert json.loads((tmp_path / "results" / "full_s0.json").read_text())["method"] == "full"
     with pytest.raises(ConfigError, match="results"):
         results_tables(tmp_path / "empty")
+
+
+def test_the_evaluator_hands_recover_to_the_agent(tiny_run: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from kgnav.planners.hspnav import HSPNavPlanner
+
+    seen: list[bool] = []
+    act = HSPNavPlanner.act
+
+    def spy(self: HSPNavPlanner, obs: dict[str, object], info: dict[str, object]) -> int:
+        seen.append(self.blocked is not None)
+        return act(self, obs, info)
+
+    monkeypatch.setattr(HSPNavPlanner, "act", spy)
+    for recover in (False, True):
+        seen.clear()
+        evaluate_method("full", 2, checkpoint=tiny_run, map_size=32, max_steps=4, quiet=True, recover=recover)
+        assert seen and set(seen) == {recover}
