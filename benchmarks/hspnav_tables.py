@@ -82,7 +82,7 @@ def evaluate_one(out: Path, method: str, gt: bool, seed: int, episodes: int, chu
     print(f"evaluated {target.name} in {seconds:.0f} s", flush=True)
 
 
-def probe(folder: Path, episodes: int = 20, max_steps: int = 500) -> dict[str, float]:
+def probe(folder: Path, episodes: int = 20, max_steps: int = 500, recover: bool = False) -> dict[str, float]:
     """Whether a trained policy heads for the goal it can see: greedy steps on the validation split.
 
     Over ``episodes`` validation episodes (never the test houses), at every step whose local map shows a
@@ -91,6 +91,7 @@ def probe(folder: Path, episodes: int = 20, max_steps: int = 500) -> dict[str, f
     share of those steps that shortened the geodesic distance to the goal region (``closer``; over all
     steps: ``closer_all``) and that moved less than 0.125 m (``blocked``, the env's collision rule).
     ``steps``: all greedy steps; ``visible``: the share of them with the goal on the local map.
+    ``recover``: choose as the agent with ``recover=True`` does (:class:`BlockedDirections`).
     """
     import numpy as np
     import torch
@@ -99,7 +100,13 @@ def probe(folder: Path, episodes: int = 20, max_steps: int = 500) -> dict[str, f
     from kgnav.envs.segmentation import SegmentationNoise
     from kgnav.eval.hspnav import VALIDATION_SEED
     from kgnav.planners.hspnav import load_hspnav
-    from kgnav.planners.hspnav_perception import HSPNavPerception, batch_states, hspnav_knowledge, masked_q
+    from kgnav.planners.hspnav_perception import (
+        BlockedDirections,
+        HSPNavPerception,
+        batch_states,
+        hspnav_knowledge,
+        masked_q,
+    )
 
     net, config, _, categories = load_hspnav(folder)
     m = config.map_size
@@ -110,15 +117,19 @@ def probe(folder: Path, episodes: int = 20, max_steps: int = 500) -> dict[str, f
                             camera=env.camera, gsp=config.gsp)  # fmt: skip
     centre = np.array([m / 2 - 0.5, m / 2 - 0.5])
     steps = visible = toward = closer = closer_all = blocked = 0
+    skip = BlockedDirections(m)
     for i in range(episodes):
         obs, info = env.reset(seed=i, options={"episode": i})
         seen.reset(tuple(float(v) for v in obs["pose"]), int(obs["goal"]))  # type: ignore[arg-type]
         state, distance = seen.observe(obs), float(info["distance"])
+        skip.reset()
         for _ in range(max_steps):
             if state.goal_seen:
                 break
             with torch.no_grad():
-                action = int(masked_q(net(**batch_states([state], config.classes, "cpu")), m)[0].argmax())
+                q = masked_q(net(**batch_states([state], config.classes, "cpu")), m)[0]
+            pose = (float(obs["pose"][0]), float(obs["pose"][1]), float(obs["pose"][2]))
+            action = skip.choose(q, pose) if recover else int(q.argmax())
             cells = np.argwhere(state.local == seen.goal_ids[seen.goal])
             obs, _, term, trunc, info = env.step(action)
             steps += 1
@@ -175,7 +186,8 @@ def main(argv: list[str] | None = None) -> int:
     (out / "logs").mkdir(parents=True, exist_ok=True)
     if args.probe:
         for folder in args.probe:
-            print(json.dumps({"run": folder, **probe(Path(folder), args.probe_episodes)}), flush=True)
+            result = probe(Path(folder), args.probe_episodes, recover=args.recover)
+            print(json.dumps({"run": folder, "recover": args.recover, **result}), flush=True)
         return 0
     if args.eval_one:
         import torch
