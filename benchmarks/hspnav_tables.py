@@ -11,6 +11,9 @@ results and parts of results (``--chunk`` episodes each) are reused, so the comm
 
 Run: ``python benchmarks/hspnav_tables.py --out runs/hspnav_tables [--seeds 3] [--iterations 3000]
 [--episodes 687] [--baseline-seeds 3] [--jobs 2]``; ``--stage table`` prints the tables of what is there.
+``--split val`` evaluates on the validation houses instead (for choosing a setup; ``results_val/``),
+``--recover`` lets the learned agents skip directions that got nowhere, and ``--probe RUN...`` prints
+whether trained policies head for a goal they see (:func:`probe`).
 """
 
 from __future__ import annotations
