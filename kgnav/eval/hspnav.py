@@ -96,18 +96,8 @@ def evaluate_method(method: str, episodes: int = TEST_EPISODES, *, gt: bool = Fa
     ``episodes`` is the size of the test set; ``indices`` runs only those of its episodes (each exactly as
     in a whole run: episode ``i`` always has reset seed ``seed + i``), so a long evaluation can be split.
     """
-    spec = heldout_spec(
-        method,
-        episodes,
-        gt=gt,
-        checkpoint=checkpoint,
-        map_size=map_size,
-        seed=seed,
-        device=device,
-        max_steps=max_steps,
-        split=split,
-        recover=recover,
-    )
+    spec = heldout_spec(method, episodes, gt=gt, checkpoint=checkpoint, map_size=map_size, seed=seed, device=device,
+                        max_steps=max_steps, split=split, recover=recover)  # fmt: skip
     chosen = list(range(episodes)) if indices is None else [int(i) for i in indices]
     outside = [i for i in chosen if not 0 <= i < episodes]
     if outside:
