@@ -85,7 +85,8 @@ def evaluate_one(out: Path, method: str, gt: bool, seed: int, episodes: int, chu
     print(f"evaluated {target.name} in {seconds:.0f} s", flush=True)
 
 
-def probe(folder: Path, episodes: int = 20, max_steps: int = 500, recover: bool = False) -> dict[str, float]:
+def probe(folder: Path, episodes: int = 20, max_steps: int = 500, recover: bool = False,
+          random: bool = False) -> dict[str, float]:  # fmt: skip
     """Whether a trained policy heads for the goal it can see: greedy steps on the validation split.
 
     Over ``episodes`` validation episodes (never the test houses), at every step whose local map shows a
@@ -94,7 +95,8 @@ def probe(folder: Path, episodes: int = 20, max_steps: int = 500, recover: bool 
     share of those steps that shortened the geodesic distance to the goal region (``closer``; over all
     steps: ``closer_all``) and that moved less than 0.125 m (``blocked``, the env's collision rule).
     ``steps``: all greedy steps; ``visible``: the share of them with the goal on the local map.
-    ``recover``: choose as the agent with ``recover=True`` does (:class:`BlockedDirections`).
+    ``recover``: choose as the agent with ``recover=True`` does (:class:`BlockedDirections`); ``random``:
+    uniform pixels instead (the run gives only the categories), the reference for every share.
     """
     import numpy as np
     import torch
@@ -109,6 +111,7 @@ def probe(folder: Path, episodes: int = 20, max_steps: int = 500, recover: bool 
         batch_states,
         hspnav_knowledge,
         masked_q,
+        random_subgoal,
     )
 
     net, config, _, categories = load_hspnav(folder)
@@ -121,6 +124,7 @@ def probe(folder: Path, episodes: int = 20, max_steps: int = 500, recover: bool 
     centre = np.array([m / 2 - 0.5, m / 2 - 0.5])
     steps = visible = toward = closer = closer_all = blocked = 0
     skip = BlockedDirections(m)
+    rng = np.random.default_rng(0)
     for i in range(episodes):
         obs, info = env.reset(seed=i, options={"episode": i})
         seen.reset(tuple(float(v) for v in obs["pose"]), int(obs["goal"]))  # type: ignore[arg-type]
@@ -133,6 +137,8 @@ def probe(folder: Path, episodes: int = 20, max_steps: int = 500, recover: bool 
                 q = masked_q(net(**batch_states([state], config.classes, "cpu")), m)[0]
             pose = (float(obs["pose"][0]), float(obs["pose"][1]), float(obs["pose"][2]))
             action = skip.choose(q, pose) if recover else int(q.argmax())
+            if random:
+                action = random_subgoal(rng, m)
             cells = np.argwhere(state.local == seen.goal_ids[seen.goal])
             obs, _, term, trunc, info = env.step(action)
             steps += 1
@@ -183,14 +189,16 @@ def main(argv: list[str] | None = None) -> int:
                    help="learned policies skip directions that just got nowhere (BlockedDirections)")  # fmt: skip
     p.add_argument("--probe", nargs="+", metavar="RUN", help="print probe() of these trained runs, then exit")
     p.add_argument("--probe-episodes", type=int, default=20, help="validation episodes per --probe run")
+    p.add_argument("--probe-random", action="store_true", help="probe uniform sub-goals (the runs' categories)")
     p.add_argument("--eval-one", nargs=3, metavar=("METHOD", "GT", "SEED"), help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     out = Path(args.out)
     (out / "logs").mkdir(parents=True, exist_ok=True)
     if args.probe:
         for folder in args.probe:
-            result = probe(Path(folder), args.probe_episodes, recover=args.recover)
-            print(json.dumps({"run": folder, "recover": args.recover, **result}), flush=True)
+            result = probe(Path(folder), args.probe_episodes, recover=args.recover, random=args.probe_random)
+            print(json.dumps({"run": folder, "recover": args.recover, "random": args.probe_random, **result}),
+                  flush=True)  # fmt: skip
         return 0
     if args.eval_one:
         import torch
