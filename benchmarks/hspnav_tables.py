@@ -104,8 +104,10 @@ def probe(folder: Path, episodes: int = 20, max_steps: int = 500, recover: bool 
     from kgnav.envs.objectnav import make_objectnav
     from kgnav.envs.segmentation import SegmentationNoise
     from kgnav.eval.hspnav import VALIDATION_SEED
+    from kgnav.graph.semantic_map import pixel_offset
     from kgnav.planners.hspnav import load_hspnav
     from kgnav.planners.hspnav_perception import (
+        BLOCKED_STEP,
         BlockedDirections,
         HSPNavPerception,
         batch_states,
@@ -121,7 +123,7 @@ def probe(folder: Path, episodes: int = 20, max_steps: int = 500, recover: bool 
     relations, encoding = hspnav_knowledge()
     seen = HSPNavPerception(categories, env.vocabulary.labels, m, relations=relations, encoding=encoding,
                             camera=env.camera, gsp=config.gsp)  # fmt: skip
-    centre = np.array([m / 2 - 0.5, m / 2 - 0.5])
+    offsets = np.stack(pixel_offset(*np.divmod(np.arange(m * m), m), m), axis=1)  # (ahead, right) per pixel
     steps = visible = toward = closer = closer_all = blocked = 0
     skip = BlockedDirections(m)
     rng = np.random.default_rng(0)
@@ -133,23 +135,23 @@ def probe(folder: Path, episodes: int = 20, max_steps: int = 500, recover: bool 
         for _ in range(max_steps):
             if state.goal_seen:
                 break
-            with torch.no_grad():
-                q = masked_q(net(**batch_states([state], config.classes, "cpu")), m)[0]
-            pose = (float(obs["pose"][0]), float(obs["pose"][1]), float(obs["pose"][2]))
-            action = skip.choose(q, pose) if recover else int(q.argmax())
             if random:
                 action = random_subgoal(rng, m)
-            cells = np.argwhere(state.local == seen.goal_ids[seen.goal])
+            else:
+                with torch.no_grad():
+                    q = masked_q(net(**batch_states([state], config.classes, "cpu")), m)[0]
+                pose = (float(obs["pose"][0]), float(obs["pose"][1]), float(obs["pose"][2]))
+                action = skip.choose(q, pose) if recover else int(q.argmax())
+            cells = offsets[np.flatnonzero(state.local.ravel() == seen.goal_ids[seen.goal])]
             obs, _, term, trunc, info = env.step(action)
             steps += 1
             if len(cells):
                 visible += 1
-                goal = cells[np.argmin(np.hypot(*(cells - centre).T))] - centre
-                move = np.array(divmod(action, m)) - centre
+                goal, move = cells[np.argmin(np.hypot(*cells.T))], offsets[action]
                 cos = float(goal @ move) / max(1e-9, float(np.hypot(*goal) * np.hypot(*move)))
                 toward += cos > math.cos(math.pi / 4)
                 closer += float(info["distance"]) < distance
-                blocked += float(info["moved"]) < 0.125
+                blocked += float(info["moved"]) < BLOCKED_STEP
             closer_all += float(info["distance"]) < distance
             distance = float(info["distance"])
             state = seen.observe(obs)

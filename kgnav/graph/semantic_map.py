@@ -27,7 +27,16 @@ from kgnav.errors import ConfigError, DataFormatError
 
 from .semantic_fusion import HSPNAV_ALPHA, HSPNAV_CLASSES, SEMANTIC_TOP_K
 
-__all__ = ["LOCAL_MAP", "MAP_RESOLUTION", "Camera", "SemanticMap", "egocentric_cells", "fuse_sets", "subgoal_point"]
+__all__ = [
+    "LOCAL_MAP",
+    "MAP_RESOLUTION",
+    "Camera",
+    "SemanticMap",
+    "egocentric_cells",
+    "fuse_sets",
+    "pixel_offset",
+    "subgoal_point",
+]
 
 MAP_RESOLUTION = 0.05
 """Cell size (m) of kgnav's semantic maps (HSPNav's maps at 5 cm, as SSCNav's)."""
@@ -154,6 +163,14 @@ def egocentric_cells(
     return np.where(inside, row, 0), np.where(inside, col, 0), inside
 
 
+def pixel_offset(row: Any, col: Any, size: int) -> tuple[Any, Any]:
+    """``(ahead, right)`` of local-map pixel ``(row, col)`` from the robot at the centre, in cells.
+
+    :meth:`SemanticMap.crop`'s layout: row 0 ahead of the robot, columns to its right. Scalars or arrays.
+    """
+    return size / 2 - row - 0.5, col + 0.5 - size / 2
+
+
 def subgoal_point(pose: tuple[float, float, float], row: int, col: int, size: int,
                   step: float) -> tuple[float, float, float]:  # fmt: skip
     """HSPNav eqs. 5-6: the world sub-goal ``(x, y, β)`` of pixel ``(row, col)`` of a ``size``-cell local map.
@@ -163,7 +180,7 @@ def subgoal_point(pose: tuple[float, float, float], row: int, col: int, size: in
     first quadrant; we read it as ``atan2(Δy, Δx)`` (what eq. 6 needs to point back or left). The local map
     is :meth:`SemanticMap.crop`'s: row 0 ahead of the robot, columns to its right.
     """
-    ahead, right = size / 2 - row - 0.5, col + 0.5 - size / 2
+    ahead, right = pixel_offset(row, col, size)
     x, y, theta = pose
     c, s = math.cos(theta), math.sin(theta)
     beta = math.atan2(ahead * s - right * c, ahead * c + right * s)

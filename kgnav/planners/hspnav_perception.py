@@ -39,7 +39,7 @@ from kgnav.envs.completion import CompletionCategories
 from kgnav.envs.objectnav import GOALS
 from kgnav.errors import DataNotFound
 from kgnav.graph.scene_graph import GSP_D_MAX_CODE, build_scene_graph, node_features
-from kgnav.graph.semantic_map import Camera, SemanticMap
+from kgnav.graph.semantic_map import Camera, SemanticMap, pixel_offset
 from kgnav.knowledge.hspnav import EMBEDDING_DIM, CategoryEmbedding, hashed_embedding
 
 __all__ = [
@@ -269,8 +269,7 @@ class BlockedDirections:
     """
 
     def __init__(self, m: int) -> None:
-        rows, cols = np.divmod(np.arange(m * m), m)
-        ahead, right = m / 2 - rows - 0.5, cols + 0.5 - m / 2
+        ahead, right = pixel_offset(*np.divmod(np.arange(m * m), m), m)
         self.angle = np.arctan2(-right, ahead)  # each pixel's direction from the heading (left positive)
         self.blocked: list[float] = []
         self._last: tuple[tuple[float, float, float], int] | None = None
