@@ -195,6 +195,9 @@ class TeacherSignal:
             nodes); the source of heuristic labels such as AZHP eq. 14's ā^π. Empty on grid worlds.
         off_path: Distance from here to the closest node of the reference path.
         goal_room: The goal's room type where the task names one (ASKNAV's [R]; a room-classification label).
+        values: The oracle's value of every action where the env defines one (objectnav's subgoal layout:
+            :func:`~kgnav.envs.objectnav_teacher.subgoal_values`, ``(M · M,)``); the target of a Q-map
+            regressed on a teacher. ``None`` elsewhere.
     """
 
     action: int
@@ -204,6 +207,7 @@ class TeacherSignal:
     goal_distance: NDArray[np.float64]
     off_path: float = 0.0
     goal_room: str | None = None
+    values: NDArray[np.float32] | None = None
 
 
 @runtime_checkable

@@ -70,6 +70,14 @@ def _add_hspnav(models: Any) -> None:
                    help="how the goal enters the map encoder: its one-hot tiled over the map and a channel of "
                    "its cells (mask, default), the one-hot only (tiled: the authors'), or the tokens only")  # fmt: skip
     h.add_argument("--episodes", type=int, default=2000, help="training episodes (default 2000)")
+    h.add_argument("--teacher", type=int, default=0, metavar="N",
+                   help="regress the Q-map on the privileged teacher's values for the first N updates "
+                   "(DAgger), then Double DQN (default 0: Double DQN from scratch)")  # fmt: skip
+    h.add_argument("--teacher-target", default="advantage", choices=["advantage", "values"],
+                   help="regress each state's mean value and each pixel's offset from it (advantage, default) "
+                   "or the values themselves")  # fmt: skip
+    h.add_argument("--eps-start", type=float, default=1.0,
+                   help="ε where Double DQN starts (default 1.0; lower after --teacher)")  # fmt: skip
     h.add_argument("--seed", type=int, default=0, help="seed of the network, the episodes and the schedule")
     h.add_argument("--minutes", type=float, help="a wall-clock cap on training (default: none)")
     h.add_argument("--device", default="cpu", help="cpu or cuda (default cpu)")
@@ -87,7 +95,8 @@ def run_hspnav(args: argparse.Namespace) -> int:
     model = HSPNavConfig(map_size=args.map_size, dim=args.dim, gsp=args.variant == "full", map_blocks=args.map_blocks,
                          goal_input=args.goal_input)  # fmt: skip
     run = HSPNavRun(model=model, envs=args.envs, episodes=args.episodes, seed=args.seed,
-                    gt_semantics=args.gt_semantics)  # fmt: skip
+                    gt_semantics=args.gt_semantics, teacher=args.teacher,
+                    teacher_target=args.teacher_target, eps_start=args.eps_start)  # fmt: skip
     summary = train_hspnav(run, args.out, iterations=args.iterations, seed=args.seed, device=args.device,
                            minutes=args.minutes, quiet=args.quiet, threads=args.threads)  # fmt: skip
     print(json.dumps({k: summary[k] for k in ("iterations", "elapsed_s", "env_steps", "episodes")}))

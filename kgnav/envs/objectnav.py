@@ -5,8 +5,9 @@ toilet; :data:`GOAL_CLASSES` maps each onto the house classes that count) in a h
 generator and rasterised at 0.05 m (:mod:`kgnav.envs.house_raster`). The robot starts on a random free
 cell, facing a random way, from which the goal region is reachable and not yet reached.
 
-The ``teacher`` wrapper gives :func:`objectnav_teacher_action` (geodesic descent; it succeeds in 91 of
-the first 100 episodes of seed 0, stalling in a corner of the free space in the rest).
+The ``teacher`` wrapper gives :mod:`~kgnav.envs.objectnav_teacher`'s geodesic teacher (in the discrete
+layout it succeeds in 91 of the first 100 episodes of seed 0, stalling in a corner of the free space in the
+rest) and, in the subgoal layout, the oracle's value of every sub-goal.
 
 Actions (``actions="discrete"``, ``Discrete(4)``, Habitat's, for baselines): 0 stop, 1 forward 0.25 m,
 2 turn left 30°, 3 turn right 30°. A forward move stops at the last free point of its segment (real
@@ -490,51 +491,3 @@ def make_objectnav(seed: int = 0, episodes: int = 100, per_house: int = 10, max_
             raise ConfigError("goals", goals, fix="'paper' (HSPNav's test mix) or one category per episode")
         goals = goal_mix(episodes, seed=seed)
     return ObjectNavEnv(ObjectNavTasks(seed, episodes, per_house, goals=goals), max_steps=max_steps, **kwargs)
-
-
-def objectnav_teacher_action(env: ObjectNavEnv, lookahead: int = 8) -> int:
-    """The geodesic teacher: stop where stopping succeeds; otherwise descend the geodesic distance.
-
-    In the goal region it turns until an instance is in view, then stops. Elsewhere it tries the 12
-    headings 30° apart and takes the one whose forward move (as far as it gets, at least half a step)
-    ends nearest the goal: forward when that is the current heading, else a 30° turn towards it. Where no
-    move gets nearer (a corner of the free space), it turns towards a waypoint ``lookahead`` cells down
-    the distance field's steepest descent.
-    """
-    if env.episode is None or env.raster is None:
-        raise ConfigError("teacher", "no episode", fix="reset the environment first")
-    x, y, theta = env.pose
-    if env._distance() == 0.0:
-        return STOP if env._succeeds({"semantic": env.last_semantic}) else LEFT  # the last frame, not a re-render
-    field = env.episode.field
-    best, best_k = env._distance(), -1
-    for k in range(12):
-        phi = theta + k * TURN
-        reach = env.advance(x, y, phi)
-        if reach < FORWARD / 2:
-            continue
-        cell = env._cell(x + math.cos(phi) * reach, y + math.sin(phi) * reach)
-        d = float(field[cell]) if cell is not None else math.inf
-        if d < best - 1e-6:
-            best, best_k = d, k
-    if best_k == 0:
-        return MOVE
-    if best_k > 0:
-        return LEFT if best_k <= 6 else RIGHT
-    cell = env._cell(x, y)
-    if cell is None:
-        return LEFT
-    row, col = cell
-    for _ in range(lookahead):
-        window = field[max(0, row - 1) : row + 2, max(0, col - 1) : col + 2]
-        i, j = np.unravel_index(int(np.argmin(window)), window.shape)
-        nr, nc = max(0, row - 1) + int(i), max(0, col - 1) + int(j)
-        if field[nr, nc] >= field[row, col]:
-            break
-        row, col = nr, nc
-    r = env.raster.raster
-    wx, wy = r.origin[0] + (col + 0.5) * r.resolution, r.origin[1] + (row + 0.5) * r.resolution
-    off = (math.atan2(wy - y, wx - x) - theta + math.pi) % (2 * math.pi) - math.pi
-    if abs(off) <= TURN / 2 and env.advance(x, y, theta) >= FORWARD / 2:
-        return MOVE  # facing the waypoint: step even if this one step gains nothing
-    return LEFT if off >= 0 else RIGHT

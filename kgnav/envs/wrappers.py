@@ -45,12 +45,16 @@ def teacher_signal(env: gym.Env[Any, Any]) -> TeacherSignal:
         return TeacherSignal(action=r2r_teacher_action(base), shortest=shortest_path_action(base),
                              stop=stop_action(base), at_goal=base.at_goal(s.node), goal_distance=distance,
                              off_path=off_path(s), goal_room=s.task.room)  # fmt: skip
-    from .objectnav import ObjectNavEnv, objectnav_teacher_action
+    from .objectnav import ObjectNavEnv
+    from .objectnav_teacher import objectnav_teacher_action, subgoal_teacher_action, subgoal_values
 
     if isinstance(base, ObjectNavEnv):
-        action = objectnav_teacher_action(base)
-        return TeacherSignal(action=action, shortest=action, stop=0, at_goal=base._distance() == 0.0,
-                             goal_distance=np.zeros(0))  # fmt: skip
+        if base.episode is None:
+            raise ConfigError("teacher", "no episode", fix="reset the environment first")
+        values = subgoal_values(base) if base.actions == "subgoal" else None
+        action = objectnav_teacher_action(base) if values is None else subgoal_teacher_action(base, values)
+        return TeacherSignal(action=action, shortest=action, stop=base.stop_action, at_goal=base._distance() == 0.0,
+                             goal_distance=np.zeros(0), values=values)  # fmt: skip
     if isinstance(base, GridNavEnv):
         action = grid_teacher_action(base)
         return TeacherSignal(action=action, shortest=action, stop=STAY, at_goal=base.within(base.state),

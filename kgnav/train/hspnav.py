@@ -10,6 +10,23 @@ with γ = 0.99 (Sec. IV-A), the target network copied every ``target_every`` upd
 gradient clipped to norm 1 (the authors' ``HPNav_agent.py``). ε decays linearly from ``eps_start`` to
 ``eps_end`` over ``eps_fraction`` of the budget. The reward is the env's, HSPNav's eq. 2.
 
+With ``teacher = N`` the first N updates regress the whole Q-map on a privileged teacher's values instead
+(:func:`~kgnav.envs.objectnav_teacher.subgoal_values`, from the ``teacher`` wrapper's ``info["teacher"]``):
+
+    loss = Huber(Q̄(s), Q̄_oracle(s)) + mean_a Huber(Q(s, a) − Q̄(s), Q_oracle(s, a) − Q̄_oracle(s))
+
+over the M² − 1 movable pixels a (Q̄: their mean; :func:`teacher_q_loss`, which also has the plain
+Huber(Q, Q_oracle)) on replayed states. It acts DAgger-style: the teacher's sub-goal with probability β,
+falling linearly from 1 to 0 over the N updates, else the network's own greedy one, so the states come
+more and more from the network's own visits. Double DQN then fine-tunes for the rest of the budget, its ε
+schedule starting after the N updates.
+
+This is our reading of the authors' ``train_agent.py``, whose ``--Q_pretrained`` fine-tunes an already
+trained Q-network for 3,000 transitions; the paper does not say how that network was trained. One
+regression step supervises all 4,095 actions of a state, against one for a TD step. And the oracle's
+values carry the action gap a TD target must otherwise find under its own noise: on training states the
+best pixel beats the median one by 0.1-0.2 (logged as ``gap``), on values of 10-20.
+
 Stopping is not one of the 4,096 actions the network learns: the agent stops when its stop check fires
 (the goal category within 1 m in the current frame, :class:`~kgnav.planners.hspnav_perception.HSPNavPerception`),
 as the authors' agent does; the centre pixel (no move) is masked out of the Q-map's choices.
@@ -26,17 +43,22 @@ from typing import Any
 import numpy as np
 import torch
 import torch.nn.functional as F
+from numpy.typing import NDArray
 from torch import Tensor, nn
 
+from kgnav.contract import TeacherSignal
 from kgnav.envs.completion import CompletionCategories
 from kgnav.envs.objectnav import GOALS, ObjectNavEnv, ObjectNavTasks
+from kgnav.envs.objectnav_teacher import ORACLE_GAMMA
 from kgnav.envs.segmentation import SegmentationNoise
+from kgnav.envs.wrappers import TeacherSignals
 from kgnav.errors import ConfigError
 from kgnav.nn.hspnav import HSPNavConfig, HSPNavNet
 from kgnav.planners.hspnav_perception import (
     HSPNavPerception,
     HSPNavState,
     batch_states,
+    centre_pixel,
     hspnav_knowledge,
     masked_q,
     random_subgoal,
@@ -44,10 +66,13 @@ from kgnav.planners.hspnav_perception import (
 
 from .loop import LoopSpec, Update, train_loop
 
-__all__ = ["HSPNavLearner", "HSPNavRun", "double_dqn_loss", "train_hspnav"]
+__all__ = ["HSPNavLearner", "HSPNavRun", "double_dqn_loss", "teacher_q_loss", "train_hspnav"]
 
-GAMMA = 0.99
-"""HSPNav Sec. IV-A: the discount factor γ = 0.99."""
+GAMMA = ORACLE_GAMMA
+"""HSPNav Sec. IV-A: the discount factor γ = 0.99 (the teacher's values use the same)."""
+
+Transition = tuple[HSPNavState, int, float, HSPNavState, float, "NDArray[np.float32] | None"]
+"""(s, a, r, s', terminated, the teacher's values at s or ``None``) in the replay."""
 
 
 @dataclass(frozen=True)
@@ -68,6 +93,9 @@ class HSPNavRun:
         lr: Adam's learning rate.
         max_steps: Steps per training episode.
         category_houses: Training houses whose object counts pick the 40 categories.
+        teacher: Updates at the start that regress the Q-map on the teacher's values (DAgger; see the module
+            docstring; 0: Double DQN from scratch, as the paper's eq. 1 alone).
+        teacher_target: ``"advantage"`` or ``"values"``: :func:`teacher_q_loss`'s form.
     """
 
     model: HSPNavConfig = field(default_factory=HSPNavConfig)
@@ -85,10 +113,18 @@ class HSPNavRun:
     lr: float = 1e-4
     max_steps: int = 500
     category_houses: int = 100
+    teacher: int = 0
+    teacher_target: str = "advantage"
 
     def __post_init__(self) -> None:
         if self.batch < 1 or self.envs < 1 or self.replay < self.batch:
             raise ConfigError("batch", self.batch, fix="envs >= 1 and 1 <= batch <= replay")
+        if self.teacher < 0:
+            raise ConfigError("teacher", self.teacher, fix="0 (no teacher) or a number of updates")
+        if self.teacher_target not in ("advantage", "values"):
+            raise ConfigError("teacher_target", self.teacher_target, fix="'advantage' or 'values'")
+        if not 0.0 <= self.eps_end <= self.eps_start <= 1.0:
+            raise ConfigError("eps_start", self.eps_start, fix=f"0 <= eps_end ({self.eps_end}) <= eps_start <= 1")
 
 
 def double_dqn_loss(online: nn.Module, target: nn.Module, s: dict[str, Tensor], a: Tensor, r: Tensor,
@@ -101,10 +137,34 @@ def double_dqn_loss(online: nn.Module, target: nn.Module, s: dict[str, Tensor], 
     return F.smooth_l1_loss(q, y), y
 
 
+def teacher_q_loss(online: nn.Module, s: dict[str, Tensor], values: Tensor, m: int, target: str = "values") -> Tensor:
+    """The Q-map's regression on the teacher's values, over the movable pixels (the centre, stop, excluded).
+
+    ``"values"``: Huber(Q(s, a), Q_oracle(s, a)) averaged over the pixels. ``"advantage"``: the same split
+    into a state's mean and each pixel's offset from it (the dueling network's V + A), one Huber term each:
+
+        Huber(Q̄(s), Q̄_oracle(s)) + mean_a Huber(Q(s, a) − Q̄(s), Q_oracle(s, a) − Q̄_oracle(s)).
+
+    Why the split (our choice): the mean depends on how far the unseen goal is, which the local map cannot
+    show, so its error stays above 1 — where a Huber term's gradient is its sign, the same for every pixel
+    of the state, and the plain loss carries nothing about which pixel is better. The offsets, which decide
+    the argmax, then get a gradient of their own.
+    """
+    keep = torch.ones(m * m, dtype=torch.bool, device=values.device)
+    keep[centre_pixel(m)] = False
+    q, v = online(**s)[:, keep], values[:, keep]
+    if target == "values":
+        return F.smooth_l1_loss(q, v)
+    if target != "advantage":
+        raise ConfigError("teacher_target", target, fix="'values' or 'advantage'")
+    q_mean, v_mean = q.mean(1, keepdim=True), v.mean(1, keepdim=True)
+    return F.smooth_l1_loss(q_mean, v_mean) + F.smooth_l1_loss(q - q_mean, v - v_mean)
+
+
 class HSPNavLearner:
     """Double DQN on the shared loop; see the module docstring."""
 
-    columns = ("epsilon", "q", "return", "success", "replay")
+    columns = ("epsilon", "q", "return", "success", "replay", "beta", "gap")
 
     def __init__(self, run: HSPNavRun, device: str, budget: int, seed: int) -> None:
         self.run, self.device, self.budget = run, device, budget
@@ -113,18 +173,21 @@ class HSPNavLearner:
         channels = tuple(self.categories.names.index(name) for name in GOALS)  # each goal is a category
         self.config_model = c = replace(run.model, goal_categories=run.model.goal_categories or channels)
         noise = None if run.gt_semantics else SegmentationNoise()
-        self.envs = [ObjectNavEnv(tasks, max_steps=run.max_steps, noise=noise, actions="subgoal",
-                                  local_map=c.map_size) for _ in range(run.envs)]  # fmt: skip
+        self.envs: list[Any] = [ObjectNavEnv(tasks, max_steps=run.max_steps, noise=noise, actions="subgoal",
+                                             local_map=c.map_size) for _ in range(run.envs)]  # fmt: skip
+        if run.teacher:
+            self.envs = [TeacherSignals(e) for e in self.envs]
         relations, encoding = hspnav_knowledge()
-        vocabulary = self.envs[0].vocabulary.labels
+        vocabulary = self.envs[0].unwrapped.vocabulary.labels
         self.perception = [HSPNavPerception(self.categories, vocabulary, c.map_size, relations=relations,
-                                            encoding=encoding, camera=e.camera, gsp=c.gsp)
+                                            encoding=encoding, camera=e.unwrapped.camera, gsp=c.gsp)
                            for e in self.envs]  # fmt: skip
         self.net = HSPNavNet(c)
         self.target = copy.deepcopy(self.net)
         self.optimizer = torch.optim.Adam(self.net.parameters(), lr=run.lr)
         self.rng = np.random.default_rng([seed, 0x44514E])
-        self.buffer: list[tuple[HSPNavState, int, float, HSPNavState, float]] = []
+        self.buffer: list[Transition] = []
+        self.signals: list[TeacherSignal | None] = [None] * run.envs  # the teacher's, for the next step
         self.cursor = 0
         self.states: list[HSPNavState | None] = [None] * run.envs
         self.returns = [0.0] * run.envs
@@ -136,20 +199,27 @@ class HSPNavLearner:
         return self.net
 
     def phase(self, iteration: int, budget: int) -> str:
-        """Collecting only, then collecting and learning."""
-        return "collect" if len(self.buffer) < self.run.warmup else "ddqn"
+        """Collecting only, then regressing on the teacher (``teacher`` updates), then Double DQN."""
+        if len(self.buffer) < self.run.warmup:
+            return "collect"
+        return "teacher" if iteration < self.run.teacher else "ddqn"
 
     def epsilon(self, iteration: int) -> float:
-        """The linear ε schedule."""
+        """The linear ε schedule, over the updates after the teacher's."""
         r = self.run
-        span = max(1.0, r.eps_fraction * self.budget)
-        return float(r.eps_end + (r.eps_start - r.eps_end) * max(0.0, 1.0 - iteration / span))
+        span = max(1.0, r.eps_fraction * (self.budget - r.teacher))
+        return float(r.eps_end + (r.eps_start - r.eps_end) * max(0.0, 1.0 - (iteration - r.teacher) / span))
+
+    def beta(self, iteration: int) -> float:
+        """DAgger's β: the probability of the teacher's action, 1 → 0 over the teacher's updates."""
+        return max(0.0, 1.0 - iteration / self.run.teacher) if iteration < self.run.teacher else 0.0
 
     def _reset(self, k: int) -> HSPNavState:
         env = self.envs[k]
-        obs, _ = env.reset(
-            seed=int(self.rng.integers(2**31)), options={"episode": int(self.rng.integers(len(env.tasks)))}
+        obs, info = env.reset(
+            seed=int(self.rng.integers(2**31)), options={"episode": int(self.rng.integers(len(env.unwrapped.tasks)))}
         )
+        self.signals[k] = info.get("teacher")
         self.perception[k].reset(tuple(float(v) for v in obs["pose"]), int(obs["goal"]))  # type: ignore[arg-type]
         self.returns[k] = 0.0
         return self.perception[k].observe(obs)
@@ -157,7 +227,8 @@ class HSPNavLearner:
     def update(self, iteration: int, phase: str) -> Update:
         """Step every env once, store the transitions, learn from one replayed batch."""
         r, m = self.run, self.run.model.map_size
-        eps = self.epsilon(iteration)
+        teaching = iteration < r.teacher
+        eps, beta = (0.0, self.beta(iteration)) if teaching else (self.epsilon(iteration), 0.0)
         states = [s if s is not None else self._reset(k) for k, s in enumerate(self.states)]
         self.net.eval()
         with torch.no_grad():
@@ -166,8 +237,14 @@ class HSPNavLearner:
         greedy = q.argmax(1).cpu().numpy()
         steps, ended = 0, 0
         for k, (env, state) in enumerate(zip(self.envs, states, strict=True)):
+            signal = self.signals[k]
+            values = signal.values if signal is not None else None
             if state.goal_seen:
-                action = env.stop_action
+                action = env.unwrapped.stop_action
+            elif teaching and signal is not None and values is not None and self.rng.random() < beta:
+                action = signal.action  # the stop check decides stopping: a teacher's stop is its best move
+                if action == env.unwrapped.stop_action:
+                    action = int(np.where(np.arange(m * m) == centre_pixel(m), -np.inf, values).argmax())
             elif self.rng.random() < eps:
                 action = random_subgoal(self.rng, m)
             else:
@@ -177,8 +254,9 @@ class HSPNavLearner:
             self.returns[k] += reward
             nxt = self.perception[k].observe(obs)
             done = term or trunc
-            if action != env.stop_action:
-                self._push((state, action, float(reward), nxt, float(term)))
+            if action != env.unwrapped.stop_action:
+                self._push((state, action, float(reward), nxt, float(term), values if teaching else None))
+            self.signals[k] = info.get("teacher")
             if done:
                 ended += 1
                 self.finished.append((self.returns[k], float(info["success"])))
@@ -186,6 +264,8 @@ class HSPNavLearner:
             else:
                 self.states[k] = nxt
         logs = {"epsilon": eps, "replay": float(len(self.buffer))}
+        if teaching:
+            logs["beta"] = beta
         if self.finished:
             logs["return"], logs["success"] = (float(v) for v in np.mean(self.finished, axis=0))
         if iteration % r.target_every == 0:
@@ -194,6 +274,17 @@ class HSPNavLearner:
             return Update(None, logs, env_steps=steps, episodes=ended)
         picks = self.rng.choice(len(self.buffer), r.batch, replace=False)
         batch = [self.buffer[i] for i in picks]
+        if teaching:
+            taught = [b for b in batch if b[5] is not None]
+            if not taught:
+                return Update(None, logs, env_steps=steps, episodes=ended)
+            v = np.stack([b[5] for b in taught if b[5] is not None])
+            s = batch_states([b[0] for b in taught], r.model.classes, self.device)
+            movable = np.delete(v, centre_pixel(m), axis=1)
+            logs["q"] = float(movable.mean())
+            logs["gap"] = float((movable.max(1) - np.median(movable, axis=1)).mean())
+            return Update(teacher_q_loss(self.net, s, torch.from_numpy(v).to(self.device), m, r.teacher_target), logs,
+                          env_steps=steps, episodes=ended)  # fmt: skip
         s = batch_states([b[0] for b in batch], r.model.classes, self.device)
         s2 = batch_states([b[3] for b in batch], r.model.classes, self.device)
         a = torch.tensor([b[1] for b in batch], device=self.device)
@@ -203,7 +294,7 @@ class HSPNavLearner:
         logs["q"] = float(y.mean())
         return Update(loss, logs, env_steps=steps, episodes=ended)
 
-    def _push(self, item: tuple[HSPNavState, int, float, HSPNavState, float]) -> None:
+    def _push(self, item: Transition) -> None:
         if len(self.buffer) < self.run.replay:
             self.buffer.append(item)
         else:

@@ -97,3 +97,53 @@ def test_a_run_records_each_goals_map_channel_and_an_older_run_loads_with_the_to
     torch.save(saved, tmp_path / "old" / "checkpoint.pt")
     _, old, _, _ = load_hspnav(tmp_path / "old")
     assert old.goal_input == "token" and old.goal_categories == ()
+
+
+def test_a_teacher_phase_regresses_the_whole_q_map_then_double_dqn_takes_over(tmp_path: Path) -> None:
+    run = HSPNavRun(model=HSPNavConfig(map_size=16, dim=16, gsp=False), envs=2, episodes=6, warmup=4, batch=4,
+                    replay=40, max_steps=12, category_houses=4, gt_semantics=True, teacher=10,
+                    eps_start=0.2)  # fmt: skip
+    train_hspnav(run, tmp_path, iterations=16, quiet=True)
+    rows = list(csv.DictReader((tmp_path / "log.csv").open()))
+    phases = [r["phase"] for r in rows]
+    assert phases[0] == "collect" and phases[-1] == "ddqn" and "teacher" in phases
+    assert phases.index("ddqn") == 10 and "teacher" not in phases[10:]
+    taught = [r for r in rows if r["phase"] == "teacher"]
+    assert float(rows[0]["beta"]) == 1.0 and all(0.0 < float(r["beta"]) < 1.0 for r in taught)
+    assert all(float(r["gap"]) > 0.0 and float(r["q"]) > 1.0 for r in taught)  # the oracle's values
+    assert float(rows[10]["epsilon"]) == pytest.approx(0.2) and rows[10]["beta"] == "nan"
+    with pytest.raises(ConfigError, match="eps_start"):
+        HSPNavRun(eps_start=0.05)
+    with pytest.raises(ConfigError, match="teacher"):
+        HSPNavRun(teacher=-1)
+
+
+def test_the_teacher_loss_is_the_huber_loss_over_the_movable_pixels() -> None:
+    from kgnav.train.hspnav import teacher_q_loss
+
+    q = torch.zeros(2, 16)
+    values = torch.ones(2, 16)
+    values[:, 10] = 100.0  # the centre (stop) of a 4 x 4 map: not regressed
+    values[1, 0] = 3.0
+    loss = teacher_q_loss(_Fixed(q), {}, values, 4)
+    assert math.isclose(float(loss), (29 * 0.5 + 2.5) / 30, rel_tol=1e-6)
+
+
+def test_the_advantage_form_splits_each_states_mean_from_the_pixels_offsets() -> None:
+    from kgnav.train.hspnav import teacher_q_loss
+
+    def huber(d: np.ndarray) -> float:
+        a = np.abs(d)
+        return float(np.where(a < 1, 0.5 * d * d, a - 0.5).mean())
+
+    values = torch.ones(2, 16)
+    values[1, 0] = 3.0
+    values[:, 10] = 100.0  # the centre: not regressed
+    q = torch.zeros(2, 16)
+    q[0] = 7.0  # right offsets, the wrong mean: only the mean term
+    v = np.delete(values.numpy(), 10, axis=1)
+    mean = v.mean(1, keepdims=True)
+    expected = huber(np.array([7.0, 0.0]) - mean[:, 0]) + huber(np.zeros_like(v) - (v - mean))
+    assert math.isclose(float(teacher_q_loss(_Fixed(q), {}, values, 4, "advantage")), expected, rel_tol=1e-6)
+    with pytest.raises(ConfigError, match="teacher_target"):
+        teacher_q_loss(_Fixed(q), {}, values, 4, "logits")
