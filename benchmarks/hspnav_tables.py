@@ -11,6 +11,8 @@ results and parts of results (``--chunk`` episodes each) are reused, so the comm
 
 Run: ``python benchmarks/hspnav_tables.py --out runs/hspnav_tables [--seeds 3] [--iterations 3000]
 [--episodes 687] [--baseline-seeds 3] [--jobs 2]``; ``--stage table`` prints the tables of what is there.
+``--teacher N`` trains each network with ``kgnav train hspnav --teacher N`` (its Q-map regressed on
+the privileged teacher's values for the first N updates, then Double DQN).
 ``--split val`` evaluates on the validation houses instead (for choosing a setup; ``results_val/``),
 ``--recover`` lets the learned agents skip directions that got nowhere, and ``--probe RUN...`` prints
 whether trained policies head for a goal they see (:func:`probe`).
@@ -25,6 +27,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 ITERATIONS = 3000
 """Updates per training run (the same for both variants and every seed)."""
@@ -94,7 +97,9 @@ def probe(folder: Path, episodes: int = 20, max_steps: int = 500, recover: bool 
     from the robot's centre pixel): ``toward`` is the share within 45° (uniform pixels: about 25 %), with the
     share of those steps that shortened the geodesic distance to the goal region (``closer``; over all
     steps: ``closer_all``) and that moved less than 0.125 m (``blocked``, the env's collision rule).
-    ``steps``: all greedy steps; ``visible``: the share of them with the goal on the local map.
+    ``steps``: all greedy steps; ``visible``: the share of them with the goal on the local map;
+    ``teacher``: the share of all steps whose pixel lies within 45° of the privileged teacher's best one
+    (:func:`~kgnav.envs.objectnav_teacher.subgoal_teacher_action`; uniform pixels: about 25 %).
     ``recover``: choose as the agent with ``recover=True`` does (:class:`BlockedDirections`); ``random``:
     uniform pixels instead (the run gives only the categories), the reference for every share.
     """
@@ -102,6 +107,7 @@ def probe(folder: Path, episodes: int = 20, max_steps: int = 500, recover: bool 
     import torch
 
     from kgnav.envs.objectnav import make_objectnav
+    from kgnav.envs.objectnav_teacher import subgoal_teacher_action
     from kgnav.envs.segmentation import SegmentationNoise
     from kgnav.eval.hspnav import VALIDATION_SEED
     from kgnav.graph.semantic_map import pixel_offset
@@ -124,7 +130,7 @@ def probe(folder: Path, episodes: int = 20, max_steps: int = 500, recover: bool 
     seen = HSPNavPerception(categories, env.vocabulary.labels, m, relations=relations, encoding=encoding,
                             camera=env.camera, gsp=config.gsp)  # fmt: skip
     offsets = np.stack(pixel_offset(*np.divmod(np.arange(m * m), m), m), axis=1)  # (ahead, right) per pixel
-    steps = visible = toward = closer = closer_all = blocked = 0
+    steps = visible = toward = closer = closer_all = blocked = agree = 0
     skip = BlockedDirections(m)
     rng = np.random.default_rng(0)
     for i in range(episodes):
@@ -143,13 +149,14 @@ def probe(folder: Path, episodes: int = 20, max_steps: int = 500, recover: bool 
                 pose = (float(obs["pose"][0]), float(obs["pose"][1]), float(obs["pose"][2]))
                 action = skip.choose(q, pose) if recover else int(q.argmax())
             cells = offsets[np.flatnonzero(state.local.ravel() == seen.goal_ids[seen.goal])]
+            best = offsets[subgoal_teacher_action(env)]
             obs, _, term, trunc, info = env.step(action)
             steps += 1
+            move = offsets[action]
+            agree += _cosine(best, move) > math.cos(math.pi / 4)
             if len(cells):
                 visible += 1
-                goal, move = cells[np.argmin(np.hypot(*cells.T))], offsets[action]
-                cos = float(goal @ move) / max(1e-9, float(np.hypot(*goal) * np.hypot(*move)))
-                toward += cos > math.cos(math.pi / 4)
+                toward += _cosine(cells[np.argmin(np.hypot(*cells.T))], move) > math.cos(math.pi / 4)
                 closer += float(info["distance"]) < distance
                 blocked += float(info["moved"]) < BLOCKED_STEP
             closer_all += float(info["distance"]) < distance
@@ -159,7 +166,13 @@ def probe(folder: Path, episodes: int = 20, max_steps: int = 500, recover: bool 
                 break
     return {"episodes": episodes, "steps": steps, "visible": 100 * visible / max(1, steps),
             "toward": 100 * toward / max(1, visible), "closer": 100 * closer / max(1, visible),
-            "blocked": 100 * blocked / max(1, visible), "closer_all": 100 * closer_all / max(1, steps)}  # fmt: skip
+            "blocked": 100 * blocked / max(1, visible), "closer_all": 100 * closer_all / max(1, steps),
+            "teacher": 100 * agree / max(1, steps)}  # fmt: skip
+
+
+def _cosine(a: Any, b: Any) -> float:
+    """The cosine of the angle between two (ahead, right) offsets."""
+    return float(a @ b) / max(1e-9, float(math.hypot(*a) * math.hypot(*b)))
 
 
 def _queue(jobs: list[tuple[str, list[str]]], parallel: int, out: Path) -> None:
@@ -184,6 +197,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--jobs", type=int, default=2, help="processes at once (each one torch thread)")
     p.add_argument("--chunk", type=int, default=50, help="test episodes per saved part of an evaluation")
     p.add_argument("--minutes", type=float, default=60.0, help="wall-clock cap per training run")
+    p.add_argument(
+        "--teacher",
+        type=int,
+        default=0,
+        metavar="N",
+        help="train with `kgnav train hspnav --teacher N` (the Q-map regressed on the teacher first)",
+    )
+    p.add_argument("--eps-start", type=float, default=1.0, help="Double DQN's first ε (kgnav train hspnav's)")
     p.add_argument("--stage", choices=("all", "train", "eval", "table"), default="all")
     p.add_argument("--split", choices=tuple(RESULTS), default="test",
                    help="the test houses, or the validation houses (for choosing a setup; results_val/)")  # fmt: skip
@@ -217,7 +238,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.stage in ("all", "train"):
             train = [(f"train-{v}-s{s}", ["-m", "kgnav.cli", "train", "hspnav", "--variant", v, "--iterations",
                                           str(args.iterations), "--minutes", str(args.minutes), "--seed", str(s),
-                                          "--threads", "1", "--quiet", "--out", str(run_folder(out, v, s))])
+                                          "--threads", "1", "--quiet", "--teacher", str(args.teacher),
+                                          "--eps-start", str(args.eps_start), "--out", str(run_folder(out, v, s))])
                      for v in VARIANTS if not trained(run_folder(out, v, s), args.iterations)]  # fmt: skip
             _queue(train, args.jobs, out)
         if args.stage in ("all", "eval"):

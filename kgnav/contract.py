@@ -187,7 +187,8 @@ class TeacherSignal:
 
     Attributes:
         action: The teacher's next action (DUET's R2R teacher on graph tasks: the unvisited explored node
-            minimising d(here, v) + d(v, goal), or stop at a goal; the next A* action on grid worlds).
+            minimising d(here, v) + d(v, goal), or stop at a goal; the next A* action on grid worlds; on
+            objectnav the geodesic descent, in the subgoal layout the pixel of the highest ``values``).
         shortest: The next action along the shortest path to the nearest goal (the oracle's).
         stop: The stop action to take here (naming the target where one of this node's slots shows it).
         at_goal: Whether stopping here succeeds.
