@@ -147,3 +147,17 @@ def test_the_advantage_form_splits_each_states_mean_from_the_pixels_offsets() ->
     assert math.isclose(float(teacher_q_loss(_Fixed(q), {}, values, 4, "advantage")), expected, rel_tol=1e-6)
     with pytest.raises(ConfigError, match="teacher_target"):
         teacher_q_loss(_Fixed(q), {}, values, 4, "logits")
+
+
+def test_the_cli_hands_the_teacher_options_to_the_run(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    from kgnav.cli import main
+
+    args = ["train", "hspnav", "--variant", "no-gsp", "--iterations", "2", "--map-size", "16", "--dim", "16",
+            "--episodes", "4", "--envs", "1", "--teacher", "2", "--teacher-target", "values", "--eps-start", "0.3",
+            "--threads", "1", "--quiet", "--out", str(tmp_path)]  # fmt: skip
+    assert main(args) == 0
+    run = json.loads((tmp_path / "config.json").read_text())["learner"]["run"]
+    assert (run["teacher"], run["teacher_target"], run["eps_start"]) == (2, "values", 0.3)
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["iterations"] == 2
