@@ -20,6 +20,7 @@ Examples:
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -102,6 +103,17 @@ def oracle_return(distance: NDArray[np.float64], env: ObjectNavEnv, gamma: float
     return np.where(d > 0.0, walk + gamma**k * stop, stop)
 
 
+def _at(grid: NDArray[Any], r: Any, x: NDArray[np.float64], y: NDArray[np.float64], outside: Any) -> NDArray[Any]:
+    """``grid`` at world points ``(x, y)`` of raster ``r`` (:meth:`ObjectNavEnv._cell`'s cells), else ``outside``."""
+    rows = np.floor((y - r.origin[1]) / r.resolution).astype(np.int64)
+    cols = np.floor((x - r.origin[0]) / r.resolution).astype(np.int64)
+    inside = (rows >= 0) & (rows < grid.shape[0]) & (cols >= 0) & (cols < grid.shape[1])
+    out: NDArray[Any] = np.where(
+        inside, grid[np.clip(rows, 0, grid.shape[0] - 1), np.clip(cols, 0, grid.shape[1] - 1)], outside
+    )
+    return out
+
+
 def _pixel_moves(env: ObjectNavEnv) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Every sub-goal pixel's world direction β (eq. 5), how far its move gets, and the distance after it.
 
@@ -117,21 +129,9 @@ def _pixel_moves(env: ObjectNavEnv) -> tuple[NDArray[np.float64], NDArray[np.flo
     r = env.raster.raster
     steps = max(1, math.ceil(SUBGOAL_STEP / (r.resolution / 2)))
     frac = SUBGOAL_STEP * np.arange(1, steps + 1) / steps
-    px = x + np.cos(beta)[:, None] * frac[None, :]
-    py = y + np.sin(beta)[:, None] * frac[None, :]
-    rows = np.floor((py - r.origin[1]) / r.resolution).astype(np.int64)
-    cols = np.floor((px - r.origin[0]) / r.resolution).astype(np.int64)
-    free_map = env.raster.free
-    inside = (rows >= 0) & (rows < free_map.shape[0]) & (cols >= 0) & (cols < free_map.shape[1])
-    free = inside & free_map[np.clip(rows, 0, free_map.shape[0] - 1), np.clip(cols, 0, free_map.shape[1] - 1)]
-    reach = np.cumprod(free, axis=1).sum(axis=1)  # samples before the first occupied one
-    moved = SUBGOAL_STEP * reach / steps
-    ex, ey = x + np.cos(beta) * moved, y + np.sin(beta) * moved
-    er = np.floor((ey - r.origin[1]) / r.resolution).astype(np.int64)
-    ec = np.floor((ex - r.origin[0]) / r.resolution).astype(np.int64)
-    field = env.episode.field
-    ok = (er >= 0) & (er < field.shape[0]) & (ec >= 0) & (ec < field.shape[1])
-    after = np.where(ok, field[np.clip(er, 0, field.shape[0] - 1), np.clip(ec, 0, field.shape[1] - 1)], np.inf)
+    free = _at(env.raster.free, r, x + np.cos(beta)[:, None] * frac, y + np.sin(beta)[:, None] * frac, False)
+    moved = SUBGOAL_STEP * np.cumprod(free, axis=1).sum(axis=1) / steps  # samples before the first occupied one
+    after = _at(env.episode.field, r, x + np.cos(beta) * moved, y + np.sin(beta) * moved, np.inf)
     return beta, moved, after.astype(np.float64)
 
 
@@ -151,10 +151,10 @@ def subgoal_values(env: ObjectNavEnv, gamma: float = ORACLE_GAMMA) -> NDArray[np
     c = env.reward_cfg
     here = env._distance()
     _, moved, after = _pixel_moves(env)
-    reward = c.time_penalty + (here - np.where(np.isfinite(after), after, here))
+    finite = np.isfinite(after)
+    reward = c.time_penalty + (here - np.where(finite, after, here))
     reward = reward + np.where(moved < c.collision_step, c.collision_penalty, 0.0)
-    values = reward + gamma * np.where(np.isfinite(after), oracle_return(np.where(np.isfinite(after), after, 0.0),
-                                                                         env, gamma), 0.0)  # fmt: skip
+    values = reward + gamma * np.where(finite, oracle_return(np.where(finite, after, 0.0), env, gamma), 0.0)
     succeeds = here == 0.0 and env._succeeds({"semantic": env.last_semantic})
     values[env.stop_action] = c.time_penalty + (c.success_reward if succeeds else 0.0)
     return values.astype(np.float32)
