@@ -20,9 +20,11 @@ Examples:
 from __future__ import annotations
 
 from collections import defaultdict
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Literal
+from itertools import chain
+from operator import attrgetter, itemgetter
+from typing import TYPE_CHECKING, Literal, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -99,11 +101,12 @@ class Scorer:
         for i, ep in enumerate(episodes):
             groups[ep.scan].append(i)
         for scan, rows in groups.items():
+            take = _take(rows)
             values = self._score_scan(
                 self._scan(scan),
-                [episodes[i] for i in rows],
-                [trajectories[i] for i in rows],
-                [pred_objids[i] for i in rows] if pred_objids is not None else [None] * len(rows),
+                take(episodes),
+                take(trajectories),
+                take(pred_objids) if pred_objids is not None else [None] * len(rows),
             )
             for key, column in values.items():
                 if key in out:
@@ -120,7 +123,7 @@ class Scorer:
     ) -> Columns:
         dist, graph = tables.dist, tables.graph
         pred, pred_len = self._pad(graph, trajectories, episodes, is_reference=False)
-        ref, ref_len = self._pad(graph, [e.path for e in episodes], episodes, is_reference=True)
+        ref, ref_len = self._pad(graph, list(map(_PATH, episodes)), episodes, is_reference=True)
         self._check_moves(tables, pred, pred_len, episodes, ref[:, 0])
         rows = np.arange(len(episodes))
         final = pred[rows, pred_len - 1]
@@ -140,7 +143,7 @@ class Scorer:
             sr = (ne < self.margin).astype(np.float64)
             osr = (dist[pred, goal[:, None]].min(axis=1) < self.margin).astype(np.float64)
         weight = self._spl_weight(dist[ref[:, 0], goal], gt_len, tl)
-        cost = dist[pred[:, :, None], ref[:, None, :]]  # (B, Lp, Lr)
+        cost = dist[pred.T[:, None, :], ref.T[None, :, :]]  # (Lp, Lr, B): each cell's batch contiguous
         ndtw = np.exp(-_batched_dtw(cost, pred_len, ref_len) / (self.margin * ref_len))
         cls = _batched_cls(cost, ref_len, gt_len, tl, self.margin)
         values: Columns = {
@@ -170,7 +173,7 @@ class Scorer:
         is_reference: bool,
     ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
         lengths = np.fromiter(map(len, paths), dtype=np.int64, count=len(paths))
-        flat = [v for path in paths for v in path]
+        flat = list(chain.from_iterable(paths))
         try:
             idx = np.fromiter(map(graph.index_of.__getitem__, flat), dtype=np.int64, count=len(flat))
         except KeyError:
@@ -226,19 +229,37 @@ class Scorer:
             )
 
 
+_PATH = attrgetter("path")
+T = TypeVar("T")
+
+
+def _take(rows: list[int]) -> Callable[[Sequence[T]], list[T]]:
+    """``lambda seq: [seq[i] for i in rows]``, gathered in C (``operator.itemgetter``)."""
+    if len(rows) == 1:
+        return lambda seq: [seq[rows[0]]]
+    get = itemgetter(*rows)
+    return lambda seq: list(get(seq))
+
+
 def _batched_dtw(
     cost: NDArray[np.float64], pred_len: NDArray[np.int64], ref_len: NDArray[np.int64]
 ) -> NDArray[np.float64]:
-    """DTW (Ilharco et al. 2019, eq. 2) for a batch of padded cost tables, read at each true length."""
-    batch, lp, lr = cost.shape
-    table = np.full((batch, lp + 1, lr + 1), np.inf)
-    table[:, 0, 0] = 0.0
+    """DTW (Ilharco et al. 2019, eq. 2) for a batch of padded cost tables ``(Lp, Lr, B)``.
+
+    Read at each true length: DTW[i][j] = cost[i-1][j-1] + min(DTW[i-1][j], DTW[i-1][j-1], DTW[i][j-1]), each cell one
+    operation over the batch's contiguous column.
+    """
+    lp, lr, batch = cost.shape
+    table = np.full((lp + 1, lr + 1, batch), np.inf)
+    table[0, 0] = 0.0
+    best = np.empty(batch)
     for i in range(1, lp + 1):
-        prev, row = table[:, i - 1], table[:, i]
-        diag_up = np.minimum(prev[:, 1:], prev[:, :-1])  # min(DTW[i-1][j], DTW[i-1][j-1]) for j >= 1
+        prev, row, here = table[i - 1], table[i], cost[i - 1]
         for j in range(1, lr + 1):
-            row[:, j] = cost[:, i - 1, j - 1] + np.minimum(diag_up[:, j - 1], row[:, j - 1])
-    out: NDArray[np.float64] = table[np.arange(batch), pred_len, ref_len]
+            np.minimum(prev[j], prev[j - 1], out=best)
+            np.minimum(best, row[j - 1], out=best)
+            np.add(here[j - 1], best, out=row[j])
+    out: NDArray[np.float64] = table[pred_len, ref_len, np.arange(batch)]
     return out
 
 
@@ -249,9 +270,12 @@ def _batched_cls(
     pred_length: NDArray[np.float64],
     margin: float,
 ) -> NDArray[np.float64]:
-    """CLS (Jain et al. 2019, eq. 2-4), batched; padded reference columns are masked out."""
-    mask = np.arange(cost.shape[2])[None, :] < ref_len[:, None]
-    near = np.exp(-cost.min(axis=1) / margin)
+    """CLS (Jain et al. 2019, eq. 2-4), batched over cost tables ``(Lp, Lr, B)``.
+
+    Padded reference columns are masked out.
+    """
+    mask = np.arange(cost.shape[1])[None, :] < ref_len[:, None]
+    near = np.exp(-np.ascontiguousarray(cost.min(axis=0).T) / margin)
     coverage = (near * mask).sum(axis=1) / ref_len
     expected = coverage * ref_length
     denominator = expected + np.abs(expected - pred_length)
