@@ -10,6 +10,7 @@ action with the eq. 11 partition, heuristic selection and fixed-step switching),
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -152,9 +153,13 @@ class AZHPModel(nn.Module):
         sentence = (t * token_mask[..., None]).sum(1) / token_mask.sum(1, keepdim=True).clamp(min=1)
         return t, sentence
 
-    def encode_nodes(self, nodes: Tensor, node_mask: Tensor, tokens: Tensor, token_mask: Tensor) -> Tensor:
-        """Node features H of G_t after the cross-modal layers, ``(B, N, D)``."""
-        return self.navigator.encode(self.node_in(nodes), node_mask, tokens, token_mask)
+    def encode_nodes(self, nodes: Tensor, node_mask: Tensor, tokens: Tensor, token_mask: Tensor,
+                     memory: Sequence[tuple[Tensor, Tensor]] | None = None) -> Tensor:  # fmt: skip
+        """Node features H of G_t after the cross-modal layers, ``(B, N, D)``.
+
+        ``memory``: see :meth:`ZoneNavigator.encode`.
+        """
+        return self.navigator.encode(self.node_in(nodes), node_mask, tokens, token_mask, memory)
 
     def value(self, head: nn.Module, h: Tensor, node_mask: Tensor, sentence: Tensor) -> Tensor:
         """A critic on the mean node feature and the sentence, ``(B,)``."""

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
@@ -42,18 +44,31 @@ class ZoneNavigator(nn.Module):
         self.score = nn.Sequential(nn.Linear(dim, dim), nn.ReLU(), nn.Linear(dim, 1))
         self.stop = nn.Sequential(nn.Linear(2 * dim, dim), nn.ReLU(), nn.Linear(dim, 1))
 
-    def encode(self, nodes: Tensor, node_mask: Tensor, tokens: Tensor, token_mask: Tensor) -> Tensor:
+    def encode(self, nodes: Tensor, node_mask: Tensor, tokens: Tensor, token_mask: Tensor,
+               memory: Sequence[tuple[Tensor, Tensor]] | None = None) -> Tensor:  # fmt: skip
         """Nodes after the cross-attention layers (the features SZP, GZS and SSM read).
 
         The layers' projections and feed-forward blocks run on the real nodes only (:func:`packed_layer`);
-        padded positions come out as zeros.
+        padded positions come out as zeros. ``memory``: each layer's instruction keys and values
+        (:meth:`memory`), where the caller keeps them per episode; computed from ``tokens`` otherwise.
         """
         index = node_mask.nonzero(as_tuple=True)
         h = nodes[index]
-        for layer in self.layers:
-            h = packed_layer(layer, h, index, node_mask, tokens, token_mask)  # type: ignore[arg-type]
+        for j, layer in enumerate(self.layers):
+            kv = None if memory is None else memory[j]
+            h = packed_layer(layer, h, index, node_mask, tokens, token_mask, kv)  # type: ignore[arg-type]
         out = nodes.new_zeros(nodes.shape)
         out[index] = h
+        return out
+
+    def memory(self, tokens: Tensor) -> list[tuple[Tensor, Tensor]]:
+        """Each layer's cross-attention keys and values of the instruction tokens ``(B, L, D)``."""
+        out = []
+        for layer in self.layers:
+            ca: nn.MultiheadAttention = layer.multihead_attn  # type: ignore[assignment]
+            d, w, bias = tokens.shape[-1], ca.in_proj_weight, ca.in_proj_bias
+            bk, bv = (None, None) if bias is None else (bias[d : 2 * d], bias[2 * d :])
+            out.append((F.linear(tokens, w[d : 2 * d], bk), F.linear(tokens, w[2 * d :], bv)))
         return out
 
     def logits(self, h: Tensor, sentence: Tensor, current: Tensor, allowed: Tensor) -> Tensor:
@@ -79,7 +94,7 @@ def _heads(x: Tensor, heads: int) -> Tensor:
 
 def packed_layer(
     layer: nn.TransformerDecoderLayer, x: Tensor, index: tuple[Tensor, Tensor], mask: Tensor, memory: Tensor,
-    memory_mask: Tensor,
+    memory_mask: Tensor, memory_kv: tuple[Tensor, Tensor] | None = None,
 ) -> Tensor:  # fmt: skip
     """One post-norm ``nn.TransformerDecoderLayer`` (ReLU, no dropout) on packed nodes, with its own weights.
 
@@ -90,7 +105,8 @@ def packed_layer(
 
     Shapes:
         x: ``(T, D)`` real nodes, ``index`` their (row, position) in the ``(B, N)`` ``mask``;
-        memory: ``(B, L, D)``; memory_mask: ``(B, L)``; output: ``(T, D)``
+        memory: ``(B, L, D)``; memory_mask: ``(B, L)``; memory_kv: its keys and values, ``(B, L, D)`` each,
+        when already projected (:meth:`ZoneNavigator.memory`); output: ``(T, D)``
     """
     sa, ca = layer.self_attn, layer.multihead_attn
     heads, (b, n), d = sa.num_heads, mask.shape, x.shape[-1]
@@ -106,7 +122,7 @@ def packed_layer(
     bq, bk, bv = (None, None, None) if bias is None else (bias[:d], bias[d : 2 * d], bias[2 * d :])
     queries = x.new_zeros(b, n, d)
     queries[index] = F.linear(x, wq, bq)
-    keys, values = F.linear(memory, wk, bk), F.linear(memory, wv, bv)
+    keys, values = (F.linear(memory, wk, bk), F.linear(memory, wv, bv)) if memory_kv is None else memory_kv
     attn = F.scaled_dot_product_attention(_heads(queries, heads), _heads(keys, heads), _heads(values, heads),
                                           attn_mask=memory_mask[:, None, None, :])  # fmt: skip
     x = layer.norm2(x + ca.out_proj(attn.transpose(1, 2).reshape(b, n, d)[index]))

@@ -28,6 +28,7 @@ import torch
 import torch.nn.functional as F
 from numpy.typing import NDArray
 from torch import Tensor
+from torch.nn.utils.rnn import pad_sequence
 
 from kgnav.contract import Requirements, TaskSpec, Vocabulary
 from kgnav.errors import IncompatibleAgent
@@ -89,6 +90,14 @@ class AZHPAgent:
         self.label_table = np.asarray(table, np.float32)
         self.labels = torch.tensor(self.label_table, device=self.device)
         self.episodes: dict[int, EpisodeMemory] = {}
+        # without gradients, per slot: the instruction's tokens with each navigator layer's keys and values,
+        # (L, D + 4 D) padded, its sentence feature and length, and the weight versions that made them
+        self._params = list(model.parameters())
+        self._encoded: dict[int, tuple[int, ...]] = {}
+        width = self.cfg.dim * (1 + 2 * self.cfg.layers)
+        self._memory = torch.zeros(0, 0, width, device=self.device)
+        self._sentence = torch.zeros(0, self.cfg.dim, device=self.device)
+        self._lengths = torch.zeros(0, dtype=torch.long, device=self.device)
 
     # ------------------------------------------------------------------ episode state
     def reset(self, task: TaskSpec, obs: Obs, slot: int = 0) -> None:
@@ -99,6 +108,7 @@ class AZHPAgent:
         tokens = torch.tensor(vectors, dtype=torch.float32, device=self.device)
         match = (self.labels @ tokens.T).max(dim=1).values.clamp(min=0)  # max cosine to any token (unit vectors)
         self.episodes[slot] = EpisodeMemory(task, tokens, match.cpu().numpy(), self.cfg.text_dim)
+        self._encoded.pop(slot, None)
 
     def episode(self, slot: int = 0) -> EpisodeMemory:
         """The memory of the episode in ``slot`` (zones over time, for pictures and tests)."""
@@ -112,6 +122,7 @@ class AZHPAgent:
         if ep.order[node] == 0:  # first visit
             ep.visit_order.append(node)
             ep.order[node] = len(ep.visit_order) / 15.0
+            ep.feat[node, self.cfg.text_dim + 7] = ep.order[node]
         if ep.map.update(obs):
             self._read_labels(ep)
         ep.labels = np.asarray(obs["labels"])
@@ -125,54 +136,122 @@ class AZHPAgent:
         np.add.at(ep.count, rows, 1.0)
         np.add.at(ep.match, rows, ep.label_match[labs])
         np.maximum.at(ep.best, rows, ep.label_match[labs])
+        nodes = np.unique(rows)
+        count = np.maximum(ep.count[nodes], 1)
+        td, feat = self.cfg.text_dim, ep.feat
+        feat[nodes, :td] = ep.emb[nodes] / count[:, None]
+        feat[nodes, td + 8] = ep.count[nodes] / 10.0
+        feat[nodes, td + 9] = ep.best[nodes]
+        feat[nodes, td + 10] = ep.match[nodes] / count
 
     # ------------------------------------------------------------------ the batch
     def _batch(self, slots: Sequence[int], obs: Sequence[Obs]) -> dict[str, Any]:
-        """Pad the slots' G_t into ``(b, N, F)`` node features, positions, masks and current positions."""
-        graphs = []
-        for s, o in zip(slots, obs, strict=True):
+        """Pad the slots' G_t into ``(b, N, F)`` node features, positions, masks and current positions.
+
+        Per slot only the gathers of its nodes' rows (:attr:`EpisodeMemory.feat`, positions, flags); the
+        columns that depend on where the agent stands are computed for the whole batch at once.
+        """
+        graphs, rows, where, visited, frontier, here = [], [], [], [], [], []
+        current = np.zeros(len(slots), np.int64)
+        for r, (s, o) in enumerate(zip(slots, obs, strict=True)):
             ep = self.episodes[s]
-            nodes = np.flatnonzero(o["visited"] | o["frontier"])
+            vis, fro = o["visited"], o["frontier"]
+            nodes = np.flatnonzero(vis | fro)
+            node = int(o["node"])
             graphs.append((ep, o, nodes))
-        b, n = len(slots), max(len(g[2]) for g in graphs)
-        width = self.cfg.text_dim + NODE_EXTRA
-        feats = np.zeros((b, n, width), np.float32)
-        pos = np.zeros((b, n, 3), np.float32)
-        mask = np.zeros((b, n), bool)
-        current = np.zeros(b, np.int64)
-        for r, (ep, o, nodes) in enumerate(graphs):
-            k, node = len(nodes), int(o["node"])
-            count = ep.count[nodes]
-            rel = (ep.map.pos[nodes] - ep.map.pos[node]) / 10.0
-            row = feats[r, :k]
-            row[:, : self.cfg.text_dim] = ep.emb[nodes] / np.maximum(count, 1)[:, None]
-            extra = row[:, self.cfg.text_dim :]
-            extra[:, 0], extra[:, 1], extra[:, 2] = o["visited"][nodes], o["frontier"][nodes], nodes == node
-            extra[:, 3:6] = rel
-            extra[:, 6] = np.linalg.norm(rel, axis=1)
-            extra[:, 7], extra[:, 8] = ep.order[nodes], count / 10.0
-            extra[:, 9], extra[:, 10] = ep.best[nodes], ep.match[nodes] / np.maximum(count, 1)
-            pos[r, :k] = ep.map.pos[nodes]
-            mask[r, :k] = True
+            rows.append(ep.feat[nodes])
+            where.append(ep.map.pos[nodes])
+            visited.append(vis[nodes])
+            frontier.append(fro[nodes])
+            here.append(ep.map.pos[node])
             current[r] = int(np.searchsorted(nodes, node))
+        ks = np.fromiter((len(g[2]) for g in graphs), np.int64, len(graphs))
+        b, n, td = len(slots), int(ks.max()), self.cfg.text_dim
+        flat = np.concatenate(rows)
+        at = np.concatenate(where)
+        rel = (at - np.repeat(np.stack(here), ks, axis=0)) / 10.0
+        start = np.cumsum(ks) - ks
+        flat[:, td] = np.concatenate(visited)
+        flat[:, td + 1] = np.concatenate(frontier)
+        flat[start + current, td + 2] = 1.0
+        flat[:, td + 3 : td + 6] = rel
+        flat[:, td + 6] = np.linalg.norm(rel, axis=1)
+        mask = np.arange(n) < ks[:, None]
+        feats = np.zeros((b, n, td + NODE_EXTRA), np.float32)
+        feats[mask] = flat
+        pos = np.zeros((b, n, 3), np.float32)
+        pos[mask] = at
         dev = self.device
         dist = np.sqrt(((pos[:, :, None, :] - pos[:, None, :, :]) ** 2).sum(-1))  # (b, N, N) metres
-        selectable = feats[:, :, self.cfg.text_dim + 1] > 0  # the nodes an action may name: unvisited ones (DUET)
+        selectable = feats[:, :, td + 1] > 0  # the nodes an action may name: unvisited ones (DUET)
         arrays = {"feats": feats, "dist": dist, "mask": mask, "current": current, "selectable": selectable}
         tensors = {k: torch.from_numpy(v).to(dev) for k, v in arrays.items()}
         return {"graphs": graphs, "n": n, "dist_np": dist, "current_np": current, "selectable_np": selectable,
                 **tensors}  # fmt: skip
 
-    def _instructions(self, slots: Sequence[int]) -> tuple[Tensor, Tensor, Tensor]:
+    def _instructions(self, slots: Sequence[int]) -> tuple[Tensor, Tensor, Tensor, list[tuple[Tensor, Tensor]] | None]:
+        """The slots' instructions, padded, with each navigator layer's cross-attention keys and values.
+
+        Returns token features I, sentence features Î, the token mask and the keys and values (``None``:
+        the navigator projects them).
+
+        Without gradients (rollouts, evaluation) each episode's instruction is encoded and projected once,
+        when it first decides, and kept while the weights stay unchanged (their versions are checked); with
+        gradients each call encodes the batch, so that every decision's graph reaches the projections.
+        """
         eps = [self.episodes[s] for s in slots]
-        length = max(len(ep.tokens) for ep in eps)
-        raw = torch.zeros(len(eps), length, self.cfg.text_dim, device=self.device)
-        token_mask = torch.zeros(len(eps), length, dtype=torch.bool, device=self.device)
-        for r, ep in enumerate(eps):
-            raw[r, : len(ep.tokens)] = ep.tokens
-            token_mask[r, : len(ep.tokens)] = True
-        tokens, sentence = self.model.encode_instruction(raw, token_mask)
-        return tokens, sentence, token_mask
+        if torch.is_grad_enabled():
+            length = max(len(ep.tokens) for ep in eps)
+            raw = torch.zeros(len(eps), length, self.cfg.text_dim, device=self.device)
+            token_mask = torch.zeros(len(eps), length, dtype=torch.bool, device=self.device)
+            for r, ep in enumerate(eps):
+                raw[r, : len(ep.tokens)] = ep.tokens
+                token_mask[r, : len(ep.tokens)] = True
+            tokens, sentence = self.model.encode_instruction(raw, token_mask)
+            return tokens, sentence, token_mask, None
+        version = tuple(p._version for p in self._params)
+        stale = [s for s in slots if self._encoded.get(s) != version]
+        if stale:
+            eps = [self.episodes[s] for s in stale]
+            raw = pad_sequence([ep.tokens for ep in eps], batch_first=True)
+            lengths = torch.tensor([len(ep.tokens) for ep in eps], device=self.device)
+            mask = torch.arange(raw.shape[1], device=self.device) < lengths[:, None]
+            tokens, sentence = self.model.encode_instruction(raw, mask)
+            kv = torch.cat([tokens, *(t for pair in self.model.navigator.memory(tokens) for t in pair)], dim=-1)
+            self._grow(max(stale) + 1, raw.shape[1], kv.shape[-1])
+            for r, (s, ep) in enumerate(zip(stale, eps, strict=True)):
+                k = len(ep.tokens)
+                self._memory[s, :k] = kv[r, :k]
+                self._memory[s, k:] = 0.0
+                self._sentence[s] = sentence[r]
+                self._lengths[s] = k
+                self._encoded[s] = version
+        b, first = len(slots), slots[0]
+        contiguous = slots == list(range(first, first + b))
+        index = None if contiguous else torch.tensor(slots, device=self.device)
+        lengths = self._lengths[first : first + b] if index is None else self._lengths[index]
+        length = int(lengths.max())
+        kv = self._memory[first : first + b, :length] if index is None else self._memory[index, :length]
+        sentence = self._sentence[first : first + b] if index is None else self._sentence[index]
+        token_mask = torch.arange(length, device=self.device) < lengths[:, None]
+        d = self.cfg.dim
+        tokens, *rest = (kv[..., j * d : (j + 1) * d] for j in range(kv.shape[-1] // d))
+        memory = [(rest[2 * j], rest[2 * j + 1]) for j in range(len(rest) // 2)]
+        return tokens, sentence, token_mask, memory
+
+    def _grow(self, slots: int, length: int, width: int) -> None:
+        """Make the per-slot instruction buffers hold ``slots`` slots of ``length`` tokens."""
+        have_s, have_l = self._memory.shape[:2]
+        if slots <= have_s and length <= have_l:
+            return
+        s, n = max(slots, have_s), max(length, have_l)
+        memory = torch.zeros(s, n, width, device=self.device)
+        memory[:have_s, :have_l] = self._memory
+        sentence = torch.zeros(s, self.cfg.dim, device=self.device)
+        sentence[:have_s] = self._sentence
+        lengths = torch.zeros(s, dtype=torch.long, device=self.device)
+        lengths[:have_s] = self._lengths
+        self._memory, self._sentence, self._lengths = memory, sentence, lengths
 
     # ------------------------------------------------------------------ acting
     def act(
@@ -209,17 +288,18 @@ class AZHPAgent:
             if (learn or mode == "teacher" or teacher_forcing > 0) and ep.signal is None:
                 raise IncompatibleAgent("azhp (training)", ep.task.kind, ["info['teacher'] (the 'teacher' wrapper)"])
         batch = self._batch(slots, obs)
-        tokens, sentence, token_mask = self._instructions(slots)
+        tokens, sentence, token_mask, memory = self._instructions(slots)
         mask, current, n = batch["mask"], batch["current"], batch["n"]
-        h = self.model.encode_nodes(batch["feats"], mask, tokens, token_mask)
-        teacher = torch.full((len(slots),), IGNORE, dtype=torch.long)
-        heuristic = torch.full((len(slots),), IGNORE, dtype=torch.long)
+        h = self.model.encode_nodes(batch["feats"], mask, tokens, token_mask, memory)
+        teacher_l, heuristic_l = [IGNORE] * len(slots), [IGNORE] * len(slots)
         if learn or mode == "teacher" or teacher_forcing > 0:
             sel, dist_np, cur = batch["selectable_np"], batch["dist_np"], batch["current_np"]
             for r, (ep, _, nodes) in enumerate(batch["graphs"]):
                 k = len(nodes)
-                teacher[r] = self._teacher(ep, nodes, sel[r, :k], dist_np[r, int(cur[r]), :k], n)
-                heuristic[r] = self._heuristic_label(ep, nodes, sel[r, :k], n)
+                teacher_l[r] = self._teacher(ep, nodes, sel[r, :k], dist_np[r, int(cur[r]), :k], n)
+                heuristic_l[r] = self._heuristic_label(ep, nodes, sel[r, :k], n)
+        teacher = torch.tensor(teacher_l, dtype=torch.long)
+        heuristic = torch.tensor(heuristic_l, dtype=torch.long)
         choices = torch.full((len(slots),), IGNORE, dtype=torch.long)  # filled below
         step = AZHPStep(slots, h.new_zeros(0), h.new_zeros(0), choices, teacher.to(self.device),
                         heuristic.to(self.device), h.new_zeros(0))  # fmt: skip
@@ -228,18 +308,18 @@ class AZHPAgent:
         step.logits = logits
         step.full = self.model.navigator.logits(h, sentence, current, batch["selectable"]) if learn else logits
         step.value = self.model.value(self.model.value_low, h, mask, sentence)
-        choice = self._choose(logits, teacher, mode, teacher_forcing)
+        choice = self._choose(logits, teacher, mode, teacher_forcing).tolist()
         actions = []
         for r, (ep, _, nodes) in enumerate(batch["graphs"]):
             ep.zone_steps += 1
             ep.stats["decisions"] += 1
             if forced[r] is not None:
                 ep.stats["centre_moves"] += 1
-                step.choice[r] = IGNORE
+                choice[r] = IGNORE
                 actions.append(int(nodes[forced[r]]))
                 continue
-            step.choice[r] = int(choice[r])
-            actions.append(int(nodes[int(choice[r])]) if int(choice[r]) < n else -1)
+            actions.append(int(nodes[choice[r]]) if choice[r] < n else -1)
+        step.choice = torch.tensor(choice, dtype=torch.long)
         self._ground(batch, sentence, actions, step, learn)
         return actions, step
 

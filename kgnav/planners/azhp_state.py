@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 from torch import Tensor
 
 from kgnav.contract import TaskSpec, TeacherSignal
+from kgnav.nn.azhp import NODE_EXTRA
 
 from .base import ExploredMap
 
@@ -89,6 +90,9 @@ class EpisodeMemory:
         self.match = np.zeros(n, np.float32)
         self.visit_order: list[int] = []
         self.order = np.zeros(n, np.float32)  # (position in the visit order + 1) / 15, 0 if unvisited
+        # each node's input row as far as it does not depend on where the agent stands (the label mean, visit
+        # order, label count and instruction match), kept current as labels are read and nodes visited
+        self.feat = np.zeros((n, text_dim + NODE_EXTRA), np.float32)
         self.zone_mask: NDArray[np.bool_] | None = None  # the current zone (None before the first partition)
         self.zone_id = -1  # its index in the last partition
         self.assignment = np.full(n, -1, np.int64)  # each node's zone in the last partition (-1: seen since)

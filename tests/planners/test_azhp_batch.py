@@ -1,0 +1,96 @@
+"""The AZHP agent's batch: node features equal the straightforward per-node computation; instructions
+kept per slot without gradients decide as freshly encoded ones do, and are re-encoded when weights change."""
+
+from __future__ import annotations
+
+import copy
+from typing import Any
+
+import numpy as np
+import torch
+
+from kgnav.envs.vector import NavVectorEnv
+from kgnav.nn.azhp import NODE_EXTRA, AZHPConfig, AZHPModel
+from kgnav.planners.azhp import AZHPAgent
+from kgnav.planners.azhp_state import EpisodeMemory
+
+SMALL = {"dim": 32, "width": 16, "heads": 4, "layers": 2}
+HOUSES = {"seed": 0, "episodes": 40, "per_house": 4, "max_steps": 15}
+
+
+def _reference_features(ep: EpisodeMemory, obs: dict[str, Any], text_dim: int) -> np.ndarray:
+    """One slot's node rows as the agent's docstring defines them, computed node by node."""
+    nodes = np.flatnonzero(obs["visited"] | obs["frontier"])
+    node = int(obs["node"])
+    out = np.zeros((len(nodes), text_dim + NODE_EXTRA), np.float32)
+    for i, v in enumerate(nodes):
+        count = ep.count[v]
+        rel = (ep.map.pos[v] - ep.map.pos[node]) / 10.0
+        out[i, :text_dim] = ep.emb[v] / max(count, 1)
+        out[i, text_dim:] = [obs["visited"][v], obs["frontier"][v], v == node, *rel, np.linalg.norm(rel),
+                             ep.order[v], count / 10.0, ep.best[v], ep.match[v] / max(count, 1)]  # fmt: skip
+    return out
+
+
+def _run(agent: AZHPAgent, venv: NavVectorEnv, steps: int, grad: bool, check: Any = None,
+         update_at: int = -1) -> list[torch.Tensor]:  # fmt: skip
+    obs, infos = venv.begin([(i, i) for i in range(venv.num_envs)])  # (episode, seed) per slot
+    obs, infos = list(obs), list(infos)
+    for s in range(venv.num_envs):
+        agent.reset(infos[s]["task"], obs[s], s)
+    logits, running = [], list(range(venv.num_envs))
+    for t in range(steps):
+        if t == update_at:  # the weights change in the middle of the episodes
+            with torch.no_grad():
+                for p in agent.model.parameters():
+                    p.mul_(1.5)
+        with torch.set_grad_enabled(grad):
+            actions, step = agent.act([obs[s] for s in running], [infos[s] for s in running], running)
+        if check is not None:
+            check(agent, running, [obs[s] for s in running])
+        logits.append(step.logits.detach())
+        still = []
+        for slot, (o, _, term, trunc, info) in zip(running, venv.advance(running, actions), strict=True):
+            obs[slot], infos[slot] = o, info
+            if not (term or trunc):
+                still.append(slot)
+        running = still or running[:0]
+        if not running:
+            break
+    return logits
+
+
+def test_node_features_equal_the_per_node_computation() -> None:
+    torch.manual_seed(0)
+    venv = NavVectorEnv.make("house", 6, env_kwargs=HOUSES)
+    agent = AZHPAgent(AZHPModel(AZHPConfig(**SMALL)), venv.envs[0].unwrapped.vocabulary)
+    checked = []
+
+    def check(agent: AZHPAgent, slots: list[int], obs: list[dict[str, Any]]) -> None:
+        batch = agent._batch(slots, obs)
+        feats, mask = batch["feats"].numpy(), batch["mask"].numpy()
+        for r, (s, o) in enumerate(zip(slots, obs, strict=True)):
+            ref = _reference_features(agent.episodes[s], o, agent.cfg.text_dim)
+            assert mask[r].sum() == len(ref) and not mask[r, len(ref) :].any()
+            np.testing.assert_allclose(feats[r, : len(ref)], ref, rtol=1e-6, atol=1e-7)
+            assert not feats[r, len(ref) :].any()
+            checked.append(len(ref))
+
+    _run(agent, venv, 8, grad=False, check=check)
+    assert len(checked) >= 30 and max(checked) > 5  # maps that grew over several steps
+
+
+def test_kept_instructions_decide_as_fresh_ones_and_follow_weight_changes() -> None:
+    torch.manual_seed(0)
+    model = AZHPModel(AZHPConfig(**SMALL)).eval()
+    venv = NavVectorEnv.make("house", 5, env_kwargs=HOUSES)
+    vocabulary = venv.envs[0].unwrapped.vocabulary
+    for update_at in (-1, 3):
+        fresh_agent = AZHPAgent(copy.deepcopy(model), vocabulary)  # every call encodes the instructions
+        fresh = _run(fresh_agent, venv, 7, grad=True, update_at=update_at)
+        kept_agent = AZHPAgent(copy.deepcopy(model), vocabulary)
+        kept = _run(kept_agent, venv, 7, grad=False, update_at=update_at)
+        assert len(fresh) == len(kept) >= 5
+        for a, b in zip(fresh, kept, strict=True):
+            torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-5)
+        assert kept_agent._memory.shape[0] == 5  # one row per slot
