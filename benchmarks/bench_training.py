@@ -5,11 +5,14 @@ Side by side in one run, on procedural houses, full AZHP at D_h = 128 (the CPU d
 1. Training throughput, environment steps per second with forward and backward passes included: the
    sequential batch-of-one loop (8 episodes per update played one after another, one forward per decision
    of one episode: ``TrainSpec(lockstep=1)``, what ``kgnav train azhp`` did before the engine) against the
-   batched loop (8 and 64 episodes per update in lock-step, one forward per step for the batch).
-   Target: batched ≥ 10× sequential (84-90 steps/s before the engine).
+   batched loop (8 and 64 episodes per update in lock-step, one forward per step for the batch), over the
+   first ``--iterations`` updates (which generate most houses they meet) and in the steady state of a long
+   run (after ``--warmup-episodes``, read from ``log.csv``). Target: batched ≥ 10× sequential (84-90 steps/s
+   before the engine).
 2. Batched rollout without backward (evaluation: ``torch.no_grad``, arg-max), 64 episodes in lock-step,
    a slot whose episode ends starting the next (:func:`kgnav.train.loop.stream_episodes`), after a warm-up
-   pass. Target: ≥ 3,000 steps/s.
+   pass; then the same episodes again, their houses kept (what evaluation on scans, or a second pass, costs).
+   Target: ≥ 3,000 steps/s.
 3. The batched forward of one learned AZHP decision (features, navigator, SSM, SZP + GZS where zones
    switch, grounding) at B = 64: median ms per call and per episode. Target: ≤ 1 ms per episode.
 
@@ -21,10 +24,12 @@ Run: ``python benchmarks/bench_training.py [--iterations 6] [--threads 1]``
 from __future__ import annotations
 
 import argparse
+import csv
 import resource
 import statistics
 import tempfile
 import time
+from pathlib import Path
 from typing import Any
 
 import torch
@@ -40,25 +45,41 @@ from kgnav.train.loop import stream_episodes
 HOUSES = {"seed": 0, "episodes": 2000, "per_house": 10}
 
 
-def training(iterations: int, threads: int) -> list[list[object]]:
-    rows = []
-    base = None
+def training(iterations: int, warmup_episodes: int, threads: int) -> list[list[object]]:
+    """Each loop's throughput over its first ``iterations`` updates and in its steady state.
+
+    The first updates generate most of the houses they meet (12-14 ms a house, with its tables: the 2,000
+    episodes lie in 200 houses, all kept once seen); a long run generates each house once. The steady
+    state is read from ``log.csv`` over the updates after the first ``warmup_episodes`` episodes, for as
+    many episodes again.
+    """
+    with tempfile.TemporaryDirectory() as tmp:  # imports and first kernels, outside every timing
+        train(AZHPConfig(variant="full", batch=2), TrainSpec("house", HOUSES, iterations=1, threads=threads), tmp,
+              quiet=True)  # fmt: skip
+    rows: list[list[object]] = []
+    base: list[float] = []
     for label, batch, lockstep in (("sequential batch-of-one", 8, 1), ("batched", 8, None), ("batched", 64, None)):
+        warm = -(-warmup_episodes // batch)
         config = AZHPConfig(variant="full", batch=batch)
-        spec = TrainSpec("house", HOUSES, iterations=iterations, threads=threads, lockstep=lockstep)
+        spec = TrainSpec("house", HOUSES, iterations=2 * warm, threads=threads, lockstep=lockstep)
         with tempfile.TemporaryDirectory() as tmp:
-            t0 = time.perf_counter()
-            summary = train(config, spec, tmp, quiet=True)
-            elapsed = time.perf_counter() - t0
-        rate = summary["env_steps"] / elapsed
-        base = base or rate
-        rows.append([label, batch, lockstep or batch, summary["episodes"], summary["env_steps"], f"{elapsed:.1f}",
-                     f"{rate:,.0f}", f"{rate / base:.1f}x"])  # fmt: skip
+            train(config, spec, tmp, quiet=True)
+            log = list(csv.DictReader((Path(tmp) / "log.csv").open()))
+        first, warm_row, last = log[iterations - 1], log[warm - 1], log[-1]
+        first_rate = int(first["env_steps"]) / float(first["elapsed_s"])
+        steady_steps = int(last["env_steps"]) - int(warm_row["env_steps"])
+        steady_rate = steady_steps / (float(last["elapsed_s"]) - float(warm_row["elapsed_s"]))
+        base = base or [first_rate, steady_rate]
+        rows.append([label, batch, lockstep or batch, f"{first_rate:,.0f}", f"{first_rate / base[0]:.1f}x",
+                     len(log) - warm, steady_steps, f"{steady_rate:,.0f}", f"{steady_rate / base[1]:.1f}x"])  # fmt: skip
     return rows
 
 
-def rollout(batch: int, rounds: int, threads: int) -> tuple[list[object], list[float]]:
-    """Batched evaluation rollouts; returns the table row and the per-call times of the forward."""
+def rollout(batch: int, rounds: int, threads: int) -> tuple[list[list[object]], list[float]]:
+    """Batched evaluation rollouts, then the same episodes again (every house kept).
+
+    Returns the table rows and the per-call times of the forward in the second pass.
+    """
     torch.manual_seed(0)
     model = AZHPModel(AZHPConfig(variant="full")).eval()
     venv = NavVectorEnv.make("house", batch, env_kwargs={**HOUSES, "max_steps": 15})
@@ -76,33 +97,39 @@ def rollout(batch: int, rounds: int, threads: int) -> tuple[list[object], list[f
         sizes.append(len(slots))
         return out
 
+    episodes = [(i, i) for i in range(rounds * batch)]
+    rows = []
     with torch.no_grad():
         stream_episodes(venv, [(i, i) for i in range(batch)], start, decide)  # warm-up: houses, tables, kernels
-        calls.clear()
-        sizes.clear()
-        t0 = time.perf_counter()
-        _, steps = stream_episodes(venv, [(i, i) for i in range(rounds * batch)], start, decide)
-    elapsed = time.perf_counter() - t0
+        for label in ("houses generated as met", "houses already generated"):  # the same episodes twice
+            calls.clear()
+            sizes.clear()
+            t0 = time.perf_counter()
+            _, steps = stream_episodes(venv, episodes, start, decide)
+            elapsed = time.perf_counter() - t0
+            rows.append([label, batch, len(episodes), steps, f"{elapsed:.2f}", f"{steps / elapsed:,.0f}"])
     full = [c for c, s in zip(calls, sizes, strict=True) if s == batch]  # calls with every slot busy
-    row = [batch, rounds * batch, steps, f"{elapsed:.2f}", f"{steps / elapsed:,.0f}"]
-    return row, full
+    return rows, full
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__)
-    p.add_argument("--iterations", type=int, default=6, help="updates per training variant")
+    p.add_argument("--iterations", type=int, default=6, help="first updates timed per training variant")
+    p.add_argument("--warmup-episodes", type=int, default=384,
+                   help="episodes before the steady state is timed (as many again are timed)")  # fmt: skip
     p.add_argument("--rounds", type=int, default=8, help="the rollout runs rounds x 64 episodes, slots kept busy")
     p.add_argument("--threads", type=int, default=1, help="torch threads (the machine has 2 cores)")
     args = p.parse_args()
     torch.set_num_threads(args.threads)
-    rows = training(args.iterations, args.threads)
-    print(f"## AZHP training throughput (full, D_h 128, houses; {args.iterations} updates each; "
-          f"target: batched >= 10x sequential)\n")  # fmt: skip
-    print(table(["loop", "episodes/update", "lock-step", "episodes", "env steps", "s", "steps/s", "x sequential"],
-                rows))  # fmt: skip
-    row, calls = rollout(64, args.rounds, args.threads)
+    rows = training(args.iterations, args.warmup_episodes, args.threads)
+    print(f"## AZHP training throughput (full, D_h 128, houses; env steps/s with backward; target: batched >= 10x "
+          f"sequential)\n\nfirst {args.iterations} updates (houses generated as met), then the steady state: the "
+          f"updates after {args.warmup_episodes} episodes, for as many episodes\n")  # fmt: skip
+    print(table(["loop", "episodes/update", "lock-step", f"steps/s, first {args.iterations}", "x sequential",
+                 "steady updates", "env steps", "steps/s, steady", "x sequential"], rows))  # fmt: skip
+    rollout_rows, calls = rollout(64, args.rounds, args.threads)
     print("\n## Batched rollout without backward (arg-max, torch.no_grad; target >= 3,000 steps/s)\n")
-    print(table(["lock-step", "episodes", "env steps", "s", "steps/s"], [row]))
+    print(table(["pass", "lock-step", "episodes", "env steps", "s", "steps/s"], rollout_rows))
     per_call = 1000 * statistics.median(calls)
     print("\n## One batched AZHP decision at B = 64 (target <= 1 ms per episode)\n")
     print(table(["calls", "median ms per call", "ms per episode"], [[len(calls), f"{per_call:.1f}",
