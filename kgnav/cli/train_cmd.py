@@ -76,6 +76,9 @@ def _add_hspnav(models: Any) -> None:
     h.add_argument("--teacher-target", default="advantage", choices=["advantage", "values"],
                    help="regress each state's mean value and each pixel's offset from it (advantage, default) "
                    "or the values themselves")  # fmt: skip
+    h.add_argument("--augment", action="store_true",
+                   help="with --teacher: turn each regressed state and its values by a random symmetry of the "
+                   "square about the robot (the 8 turns and mirrors; --variant no-gsp only)")  # fmt: skip
     h.add_argument("--eps-start", type=float, default=1.0,
                    help="ε where Double DQN starts (default 1.0; lower after --teacher)")  # fmt: skip
     h.add_argument("--seed", type=int, default=0, help="seed of the network, the episodes and the schedule")
@@ -96,7 +99,8 @@ def run_hspnav(args: argparse.Namespace) -> int:
                          goal_input=args.goal_input)  # fmt: skip
     run = HSPNavRun(model=model, envs=args.envs, episodes=args.episodes, seed=args.seed,
                     gt_semantics=args.gt_semantics, teacher=args.teacher,
-                    teacher_target=args.teacher_target, eps_start=args.eps_start)  # fmt: skip
+                    teacher_target=args.teacher_target, eps_start=args.eps_start,
+                    augment=args.augment)  # fmt: skip
     summary = train_hspnav(run, args.out, iterations=args.iterations, seed=args.seed, device=args.device,
                            minutes=args.minutes, quiet=args.quiet, threads=args.threads)  # fmt: skip
     print(json.dumps({k: summary[k] for k in ("iterations", "elapsed_s", "env_steps", "episodes")}))

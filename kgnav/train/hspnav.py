@@ -18,7 +18,9 @@ With ``teacher = N`` the first N updates regress the whole Q-map on a privileged
 over the M² − 1 movable pixels a (Q̄: their mean; :func:`teacher_q_loss`, which also has the plain
 Huber(Q, Q_oracle)) on replayed states. It acts DAgger-style: the teacher's sub-goal with probability β,
 falling linearly from 1 to 0 over the N updates, else the network's own greedy one, so the states come
-more and more from the network's own visits. Double DQN then fine-tunes for the rest of the budget, its ε
+more and more from the network's own visits. With ``augment`` each regressed state is first turned by
+one of the 8 symmetries of the square about the robot (:func:`dihedral`), its values with it.
+Double DQN then fine-tunes for the rest of the budget, its ε
 schedule starting after the N updates.
 
 This is our reading of the authors' ``train_agent.py``, whose ``--Q_pretrained`` fine-tunes an already
@@ -96,6 +98,8 @@ class HSPNavRun:
         teacher: Updates at the start that regress the Q-map on the teacher's values (DAgger; see the module
             docstring; 0: Double DQN from scratch, as the paper's eq. 1 alone).
         teacher_target: ``"advantage"`` or ``"values"``: :func:`teacher_q_loss`'s form.
+        augment: In the teacher's updates, turn each regressed state and its values by a random symmetry of
+            the square about the robot (:func:`dihedral`; −GSP only).
     """
 
     model: HSPNavConfig = field(default_factory=HSPNavConfig)
@@ -115,6 +119,7 @@ class HSPNavRun:
     category_houses: int = 100
     teacher: int = 0
     teacher_target: str = "advantage"
+    augment: bool = False
 
     def __post_init__(self) -> None:
         if self.batch < 1 or self.envs < 1 or self.replay < self.batch:
@@ -123,6 +128,11 @@ class HSPNavRun:
             raise ConfigError("teacher", self.teacher, fix="0 (no teacher) or a number of updates")
         if self.teacher_target not in ("advantage", "values"):
             raise ConfigError("teacher_target", self.teacher_target, fix="'advantage' or 'values'")
+        if self.augment and self.model.gsp:
+            raise ConfigError("augment", self.augment,
+                              fix="augment the −GSP network only (the GSP's nodes do not turn with it)")  # fmt: skip
+        if self.augment and not self.teacher:
+            raise ConfigError("augment", self.augment, fix="augment needs teacher > 0 (it turns the teacher's values)")
         if not 0.0 <= self.eps_end <= self.eps_start <= 1.0:
             raise ConfigError("eps_start", self.eps_start, fix=f"0 <= eps_end ({self.eps_end}) <= eps_start <= 1")
 
@@ -137,8 +147,33 @@ def double_dqn_loss(online: nn.Module, target: nn.Module, s: dict[str, Tensor], 
     return F.smooth_l1_loss(q, y), y
 
 
+def dihedral(local: NDArray[np.uint8], values: NDArray[np.float32], k: int,
+             ) -> tuple[NDArray[np.uint8], NDArray[np.float32]]:  # fmt: skip
+    """Symmetry ``k`` of an ``(M, M)`` local map and its teacher's values ``(M · M,)`` about the robot.
+
+    ``k`` in 0-7: a quarter turn k mod 4 times, mirrored first for k ≥ 4. The robot stands at the corner the
+    four central pixels share (:func:`~kgnav.graph.semantic_map.pixel_offset`: pixel centres lie half a
+    cell from it), so the square's own symmetries turn the egocentric map about it: a quarter turn is the
+    same world seen with the heading turned by 90°, a mirror the mirrored world. A pixel's value — the
+    move's eq. 2 reward plus the oracle's return from where the move ends — depends on the world point the
+    pixel names, not on the heading, so the values turn exactly with the map; the map itself turns up to
+    the global map's nearest-cell sampling. The centre pixel ("no move", whose value is
+    not a move's) comes out as NaN wherever it lands, and the loss leaves it out.
+    """
+    m = local.shape[0]
+    grid = values.reshape(m, m).copy()
+    grid.flat[centre_pixel(m)] = np.nan
+    if k >= 4:
+        local, grid = local[:, ::-1], grid[:, ::-1]
+    turned_l = np.ascontiguousarray(np.rot90(local, k % 4))
+    turned_v = np.ascontiguousarray(np.rot90(grid, k % 4)).reshape(-1)
+    return turned_l, turned_v
+
+
 def teacher_q_loss(online: nn.Module, s: dict[str, Tensor], values: Tensor, m: int, target: str = "values") -> Tensor:
     """The Q-map's regression on the teacher's values, over the movable pixels (the centre, stop, excluded).
+
+    Pixels whose value is NaN (the centre a :func:`dihedral` turn moves) are left out.
 
     ``"values"``: Huber(Q(s, a), Q_oracle(s, a)) averaged over the pixels. ``"advantage"``: the same split
     into a state's mean and each pixel's offset from it (the dueling network's V + A), one Huber term each:
@@ -152,6 +187,7 @@ def teacher_q_loss(online: nn.Module, s: dict[str, Tensor], values: Tensor, m: i
     """
     keep = torch.ones(m * m, dtype=torch.bool, device=values.device)
     keep[centre_pixel(m)] = False
+    keep &= ~torch.isnan(values).any(0)
     q, v = online(**s)[:, keep], values[:, keep]
     if target == "values":
         return F.smooth_l1_loss(q, v)
@@ -278,9 +314,16 @@ class HSPNavLearner:
             taught = [b for b in batch if b[5] is not None]
             if not taught:
                 return Update(None, logs, env_steps=steps, episodes=ended)
+            states_t = [b[0] for b in taught]
             v = np.stack([b[5] for b in taught if b[5] is not None])
-            s = batch_states([b[0] for b in taught], r.model.classes, self.device)
+            if r.augment:
+                ks = self.rng.integers(0, 8, len(taught))
+                turned = [dihedral(st.local, val, int(k)) for st, val, k in zip(states_t, v, ks, strict=True)]
+                states_t = [replace(st, local=loc) for st, (loc, _) in zip(states_t, turned, strict=True)]
+                v = np.stack([val for _, val in turned])
+            s = batch_states(states_t, r.model.classes, self.device)
             movable = np.delete(v, centre_pixel(m), axis=1)
+            movable = movable[:, ~np.isnan(movable).any(0)]
             logs["q"] = float(movable.mean())
             logs["gap"] = float((movable.max(1) - np.median(movable, axis=1)).mean())
             return Update(teacher_q_loss(self.net, s, torch.from_numpy(v).to(self.device), m, r.teacher_target), logs,

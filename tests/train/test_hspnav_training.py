@@ -99,10 +99,11 @@ def test_a_run_records_each_goals_map_channel_and_an_older_run_loads_with_the_to
     assert old.goal_input == "token" and old.goal_categories == ()
 
 
-def test_a_teacher_phase_regresses_the_whole_q_map_then_double_dqn_takes_over(tmp_path: Path) -> None:
+@pytest.mark.parametrize("augment", [False, True])
+def test_a_teacher_phase_regresses_the_whole_q_map_then_double_dqn_takes_over(tmp_path: Path, augment: bool) -> None:
     run = HSPNavRun(model=HSPNavConfig(map_size=16, dim=16, gsp=False), envs=2, episodes=6, warmup=4, batch=4,
                     replay=40, max_steps=12, category_houses=4, gt_semantics=True, teacher=10,
-                    eps_start=0.2)  # fmt: skip
+                    eps_start=0.2, augment=augment)  # fmt: skip
     train_hspnav(run, tmp_path, iterations=16, quiet=True)
     rows = list(csv.DictReader((tmp_path / "log.csv").open()))
     phases = [r["phase"] for r in rows]
@@ -156,8 +157,53 @@ def test_the_cli_hands_the_teacher_options_to_the_run(tmp_path: Path, capsys: py
 
     args = ["train", "hspnav", "--variant", "no-gsp", "--iterations", "2", "--map-size", "16", "--dim", "16",
             "--episodes", "4", "--envs", "1", "--teacher", "2", "--teacher-target", "values", "--eps-start", "0.3",
-            "--threads", "1", "--quiet", "--out", str(tmp_path)]  # fmt: skip
+            "--augment", "--threads", "1", "--quiet", "--out", str(tmp_path)]  # fmt: skip
     assert main(args) == 0
     run = json.loads((tmp_path / "config.json").read_text())["learner"]["run"]
-    assert (run["teacher"], run["teacher_target"], run["eps_start"]) == (2, "values", 0.3)
+    assert (run["teacher"], run["teacher_target"], run["eps_start"], run["augment"]) == (2, "values", 0.3, True)
     assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["iterations"] == 2
+
+
+def test_a_quarter_turn_of_the_local_map_and_values_is_the_same_world_seen_with_the_heading_turned() -> None:
+    import copy as copy_
+
+    from kgnav.envs.objectnav import make_objectnav
+    from kgnav.envs.objectnav_teacher import subgoal_values
+    from kgnav.planners.hspnav_perception import centre_pixel
+    from kgnav.train.hspnav import dihedral
+
+    m = 16
+    env = make_objectnav(seed=3, episodes=2, per_house=2, actions="subgoal", local_map=m)
+    env.reset(seed=1, options={"episode": 1})
+    for _ in range(3):  # a few moves: walls and floor around the robot
+        env.step(int(np.argmax(np.delete(subgoal_values(env), env.stop_action))))
+    x, y, theta = env.pose
+    values = subgoal_values(env)
+    ids = np.arange(m * m).reshape(m, m)
+    local = (ids % 251).astype(np.uint8)
+    compare = np.arange(m * m) != centre_pixel(m)  # stop, not a move: never regressed
+    matched = []
+    for quarter in (1, -1):
+        turned = copy_.deepcopy(env)
+        turned.pose = (x, y, theta + quarter * math.pi / 2)
+        expected = subgoal_values(turned)
+        for k in range(8):
+            loc, val = dihedral(local, values, k)
+            assert np.isnan(val).sum() == 1  # the centre's value, wherever it landed
+            keep = compare & ~np.isnan(val)
+            if np.allclose(val[keep], expected[keep], rtol=1e-6, atol=1e-6):
+                matched.append((quarter, k))
+                # the map's pixels went where their values went
+                _, where = dihedral(local, ids.reshape(-1).astype(np.float32), k)
+                moved = ~np.isnan(where)
+                assert np.array_equal(loc.reshape(-1)[moved], local.reshape(-1)[where[moved].astype(int)])
+    assert sorted(matched) == [(-1, 1), (1, 3)]  # each quarter turn of the heading is one turn of the square
+    assert np.array_equal(dihedral(local, values, 4)[0], local[:, ::-1])  # k >= 4: mirrored first
+
+
+def test_augment_needs_the_teacher_and_the_gsp_free_network() -> None:
+    with pytest.raises(ConfigError, match="augment"):
+        HSPNavRun(model=HSPNavConfig(gsp=True), teacher=10, augment=True)
+    with pytest.raises(ConfigError, match="augment"):
+        HSPNavRun(model=HSPNavConfig(gsp=False), augment=True)
+    HSPNavRun(model=HSPNavConfig(gsp=False), teacher=10, augment=True)
