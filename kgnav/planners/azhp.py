@@ -92,8 +92,7 @@ class AZHPAgent:
         self.episodes: dict[int, EpisodeMemory] = {}
         # without gradients, per slot: the instruction's tokens with each navigator layer's keys and values,
         # (L, D + 4 D) padded, its sentence feature and length, and the weight versions that made them
-        self._params = list(model.parameters())
-        self._encoded: dict[int, tuple[int, ...]] = {}
+        self._encoded: dict[int, tuple[tuple[int, int], ...]] = {}
         width = self.cfg.dim * (1 + 2 * self.cfg.layers)
         self._memory = torch.zeros(0, 0, width, device=self.device)
         self._sentence = torch.zeros(0, self.cfg.dim, device=self.device)
@@ -199,8 +198,8 @@ class AZHPAgent:
         when it first decides, and kept while the weights stay unchanged (their versions are checked); with
         gradients each call encodes the batch, so that every decision's graph reaches the projections.
         """
-        eps = [self.episodes[s] for s in slots]
         if torch.is_grad_enabled():
+            eps = [self.episodes[s] for s in slots]
             length = max(len(ep.tokens) for ep in eps)
             raw = torch.zeros(len(eps), length, self.cfg.text_dim, device=self.device)
             token_mask = torch.zeros(len(eps), length, dtype=torch.bool, device=self.device)
@@ -209,7 +208,7 @@ class AZHPAgent:
                 token_mask[r, : len(ep.tokens)] = True
             tokens, sentence = self.model.encode_instruction(raw, token_mask)
             return tokens, sentence, token_mask, None
-        version = tuple(p._version for p in self._params)
+        version = tuple((id(p), p._version) for p in self.model.parameters())  # new tensors or in-place updates
         stale = [s for s in slots if self._encoded.get(s) != version]
         if stale:
             eps = [self.episodes[s] for s in stale]
