@@ -116,7 +116,8 @@ class HSPNavSubgoalPolicy:
     """The trained network as the sub-goal service's policy (``kgnav serve --checkpoint RUN``).
 
     The posted local map is the network's M × M in its 40 categories (``GET /v1/version`` lists them); a
-    posted global map (with ``global_origin``) gives the GSP, none an empty one. The target must be one of
+    posted global map (with ``global_origin``) gives the GSP, none an empty one (the −GSP network ignores
+    it, and it is not built). The target must be one of
     HSPNav's 7 goal categories.
     """
 
@@ -149,7 +150,7 @@ class HSPNavSubgoalPolicy:
         m = self.map_size
         if labels.shape != (m, m):
             raise ValueError(f"local_map.shape: {list(labels.shape)}; the model's local map is [{m}, {m}]")
-        if global_map is not None:
+        if global_map is not None and self.config.gsp:  # the −GSP network reads no graph: none is built
             top = np.where(global_map >= unknown, -1, global_map).astype(np.int16)
             x, ei, ea = gsp_arrays(top, self.categories.names, self.relations, self.aliases, self.embed, resolution,
                                    origin, pose)  # fmt: skip

@@ -7,6 +7,7 @@ import json
 import math
 import threading
 from collections.abc import Iterator
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -196,3 +197,28 @@ def test_the_trained_model_behind_the_service(trained) -> None:  # type: ignore[
         client.subgoal(np.full((64, 64), k, np.uint8), "bed", (0, 0, 0), 0.05)
     with pytest.raises(ServiceError, match="422: target: 'wall'"):
         client.subgoal(local, "wall", (0, 0, 0), 0.05)
+
+
+def test_the_gsp_free_network_builds_no_graph_from_a_posted_global_map(tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    import kgnav.planners.hspnav_perception as perception
+    from kgnav.nn.hspnav import HSPNavConfig
+    from kgnav.planners.hspnav import HSPNavSubgoalPolicy
+    from kgnav.train.hspnav import HSPNavRun, train_hspnav
+
+    run = HSPNavRun(model=HSPNavConfig(map_size=32, dim=16, gsp=False), envs=1, episodes=2, warmup=2, batch=2,
+                    replay=10, max_steps=4, category_houses=2, gt_semantics=True)  # fmt: skip
+    train_hspnav(run, tmp_path, iterations=3, quiet=True)
+    policy = HSPNavSubgoalPolicy(str(tmp_path))
+    names = list(policy.categories.names)
+    k = len(names)
+    local = np.full((32, 32), k, np.uint8)
+    local[10:22, 10:22] = 0
+    world = np.full((80, 80), k, np.uint8)
+    world[20:40, 20:40] = names.index("bed")
+    built = []
+    real = perception.gsp_arrays
+    monkeypatch.setattr(perception, "gsp_arrays", lambda top, *a, **kw: built.append(top.size) or real(top, *a, **kw))
+    with_map = policy.choose(local, names.index("bed"), k, 0.05, global_map=world)
+    without = policy.choose(local, names.index("bed"), k, 0.05)
+    assert (with_map.row, with_map.col, with_map.q) == (without.row, without.col, without.q)
+    assert built == [1, 1]  # only the empty graph, never the posted map's
