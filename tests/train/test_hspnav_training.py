@@ -198,6 +198,26 @@ def test_a_quarter_turn_of_the_local_map_and_values_is_the_same_world_seen_with_
                 moved = ~np.isnan(where)
                 assert np.array_equal(loc.reshape(-1)[moved], local.reshape(-1)[where[moved].astype(int)])
     assert sorted(matched) == [(-1, 1), (1, 3)]  # each quarter turn of the heading is one turn of the square
+    # the perception's local map turns the same way: the map and its values stay aligned
+    from kgnav.envs.completion import CompletionCategories
+    from kgnav.planners.hspnav_perception import HSPNavPerception, hspnav_knowledge
+
+    categories = CompletionCategories.from_houses(env.tasks, range(2), k=40)
+    relations, encoding = hspnav_knowledge()
+    seen = HSPNavPerception(categories, env.vocabulary.labels, m, relations=relations, encoding=encoding,
+                            camera=env.camera, gsp=False)  # fmt: skip
+    obs, _ = env.reset(seed=1, options={"episode": 1})
+    for _ in range(8):  # the 1.6 m around the robot seen from a few places
+        seen.observe(obs)
+        obs, *_ = env.step(int(np.argmax(np.delete(subgoal_values(env), env.stop_action))))
+    seen.observe(obs)
+    assert seen.map is not None
+    pose = tuple(float(v) for v in obs["pose"])
+    crop = seen._local(seen.map.crop(pose, 2 * m))
+    assert (crop != seen.k).mean() > 0.1  # some of it observed
+    for quarter, k in matched:
+        turned_pose = (pose[0], pose[1], pose[2] + quarter * math.pi / 2)
+        assert np.array_equal(seen._local(seen.map.crop(turned_pose, 2 * m)), dihedral(crop, values, k)[0])
     assert np.array_equal(dihedral(local, values, 4)[0], local[:, ::-1])  # k >= 4: mirrored first
 
 
