@@ -63,13 +63,7 @@ class ZoneNavigator(nn.Module):
 
     def memory(self, tokens: Tensor) -> list[tuple[Tensor, Tensor]]:
         """Each layer's cross-attention keys and values of the instruction tokens ``(B, L, D)``."""
-        out = []
-        for layer in self.layers:
-            ca: nn.MultiheadAttention = layer.multihead_attn  # type: ignore[assignment]
-            d, w, bias = tokens.shape[-1], ca.in_proj_weight, ca.in_proj_bias
-            bk, bv = (None, None) if bias is None else (bias[d : 2 * d], bias[2 * d :])
-            out.append((F.linear(tokens, w[d : 2 * d], bk), F.linear(tokens, w[2 * d :], bv)))
-        return out
+        return [memory_kv(layer, tokens) for layer in self.layers]  # type: ignore[arg-type]
 
     def logits(self, h: Tensor, sentence: Tensor, current: Tensor, allowed: Tensor) -> Tensor:
         """Node scores (−inf where not allowed) and the stop score, ``(B, N + 1)``."""
@@ -92,9 +86,17 @@ def _heads(x: Tensor, heads: int) -> Tensor:
     return x.view(b, n, heads, d // heads).transpose(1, 2)
 
 
+def memory_kv(layer: nn.TransformerDecoderLayer, memory: Tensor) -> tuple[Tensor, Tensor]:
+    """The layer's cross-attention keys and values of ``memory`` ``(B, L, D)`` (its in-projection's K, V rows)."""
+    ca, d = layer.multihead_attn, memory.shape[-1]
+    w, bias = ca.in_proj_weight, ca.in_proj_bias
+    bk, bv = (None, None) if bias is None else (bias[d : 2 * d], bias[2 * d :])
+    return F.linear(memory, w[d : 2 * d], bk), F.linear(memory, w[2 * d :], bv)
+
+
 def packed_layer(
     layer: nn.TransformerDecoderLayer, x: Tensor, index: tuple[Tensor, Tensor], mask: Tensor, memory: Tensor,
-    memory_mask: Tensor, memory_kv: tuple[Tensor, Tensor] | None = None,
+    memory_mask: Tensor, kv: tuple[Tensor, Tensor] | None = None,
 ) -> Tensor:  # fmt: skip
     """One post-norm ``nn.TransformerDecoderLayer`` (ReLU, no dropout) on packed nodes, with its own weights.
 
@@ -105,8 +107,8 @@ def packed_layer(
 
     Shapes:
         x: ``(T, D)`` real nodes, ``index`` their (row, position) in the ``(B, N)`` ``mask``;
-        memory: ``(B, L, D)``; memory_mask: ``(B, L)``; memory_kv: its keys and values, ``(B, L, D)`` each,
-        when already projected (:meth:`ZoneNavigator.memory`); output: ``(T, D)``
+        memory: ``(B, L, D)``; memory_mask: ``(B, L)``; kv: its keys and values, ``(B, L, D)`` each, when
+        already projected (:func:`memory_kv`); output: ``(T, D)``
     """
     sa, ca = layer.self_attn, layer.multihead_attn
     heads, (b, n), d = sa.num_heads, mask.shape, x.shape[-1]
@@ -117,12 +119,10 @@ def packed_layer(
     attn = F.scaled_dot_product_attention(q, k, v, attn_mask=mask[:, None, None, :])
     y = attn.transpose(1, 2).reshape(b, n, d)[index]
     x = layer.norm1(x + sa.out_proj(y))
-    wq, wk, wv = ca.in_proj_weight[:d], ca.in_proj_weight[d : 2 * d], ca.in_proj_weight[2 * d :]
     bias = ca.in_proj_bias
-    bq, bk, bv = (None, None, None) if bias is None else (bias[:d], bias[d : 2 * d], bias[2 * d :])
     queries = x.new_zeros(b, n, d)
-    queries[index] = F.linear(x, wq, bq)
-    keys, values = (F.linear(memory, wk, bk), F.linear(memory, wv, bv)) if memory_kv is None else memory_kv
+    queries[index] = F.linear(x, ca.in_proj_weight[:d], None if bias is None else bias[:d])
+    keys, values = memory_kv(layer, memory) if kv is None else kv
     attn = F.scaled_dot_product_attention(_heads(queries, heads), _heads(keys, heads), _heads(values, heads),
                                           attn_mask=memory_mask[:, None, None, :])  # fmt: skip
     x = layer.norm2(x + ca.out_proj(attn.transpose(1, 2).reshape(b, n, d)[index]))
