@@ -199,44 +199,39 @@ class AZHPAgent:
         gradients each call encodes the batch, so that every decision's graph reaches the projections.
         """
         if torch.is_grad_enabled():
-            eps = [self.episodes[s] for s in slots]
-            length = max(len(ep.tokens) for ep in eps)
-            raw = torch.zeros(len(eps), length, self.cfg.text_dim, device=self.device)
-            token_mask = torch.zeros(len(eps), length, dtype=torch.bool, device=self.device)
-            for r, ep in enumerate(eps):
-                raw[r, : len(ep.tokens)] = ep.tokens
-                token_mask[r, : len(ep.tokens)] = True
-            tokens, sentence = self.model.encode_instruction(raw, token_mask)
-            return tokens, sentence, token_mask, None
+            return (*self._encode(slots), None)
         version = tuple((id(p), p._version) for p in self.model.parameters())  # new tensors or in-place updates
         stale = [s for s in slots if self._encoded.get(s) != version]
         if stale:
-            eps = [self.episodes[s] for s in stale]
-            raw = pad_sequence([ep.tokens for ep in eps], batch_first=True)
-            lengths = torch.tensor([len(ep.tokens) for ep in eps], device=self.device)
-            mask = torch.arange(raw.shape[1], device=self.device) < lengths[:, None]
-            tokens, sentence = self.model.encode_instruction(raw, mask)
+            tokens, sentence, mask = self._encode(stale)
             kv = torch.cat([tokens, *(t for pair in self.model.navigator.memory(tokens) for t in pair)], dim=-1)
-            self._grow(max(stale) + 1, raw.shape[1], kv.shape[-1])
-            for r, (s, ep) in enumerate(zip(stale, eps, strict=True)):
-                k = len(ep.tokens)
+            self._grow(max(stale) + 1, kv.shape[1], kv.shape[-1])
+            for r, (s, k) in enumerate(zip(stale, mask.sum(1).tolist(), strict=True)):
                 self._memory[s, :k] = kv[r, :k]
                 self._memory[s, k:] = 0.0
                 self._sentence[s] = sentence[r]
                 self._lengths[s] = k
                 self._encoded[s] = version
-        b, first = len(slots), slots[0]
-        contiguous = slots == list(range(first, first + b))
-        index = None if contiguous else torch.tensor(slots, device=self.device)
-        lengths = self._lengths[first : first + b] if index is None else self._lengths[index]
+        first = slots[0]
+        contiguous = list(slots) == list(range(first, first + len(slots)))
+        rows = slice(first, first + len(slots)) if contiguous else torch.tensor(slots, device=self.device)
+        lengths = self._lengths[rows]  # a slice is a view: no copy of the buffers
         length = int(lengths.max())
-        kv = self._memory[first : first + b, :length] if index is None else self._memory[index, :length]
-        sentence = self._sentence[first : first + b] if index is None else self._sentence[index]
+        kv = self._memory[rows, :length]
         token_mask = torch.arange(length, device=self.device) < lengths[:, None]
         d = self.cfg.dim
         tokens, *rest = (kv[..., j * d : (j + 1) * d] for j in range(kv.shape[-1] // d))
         memory = [(rest[2 * j], rest[2 * j + 1]) for j in range(len(rest) // 2)]
-        return tokens, sentence, token_mask, memory
+        return tokens, self._sentence[rows], token_mask, memory
+
+    def _encode(self, slots: Sequence[int]) -> tuple[Tensor, Tensor, Tensor]:
+        """The slots' instructions through ``token_in``: token features, sentence features, token mask (padded)."""
+        eps = [self.episodes[s] for s in slots]
+        raw = pad_sequence([ep.tokens for ep in eps], batch_first=True)
+        lengths = torch.tensor([len(ep.tokens) for ep in eps], device=self.device)
+        token_mask = torch.arange(raw.shape[1], device=self.device) < lengths[:, None]
+        tokens, sentence = self.model.encode_instruction(raw, token_mask)
+        return tokens, sentence, token_mask
 
     def _grow(self, slots: int, length: int, width: int) -> None:
         """Make the per-slot instruction buffers hold ``slots`` slots of ``length`` tokens."""
