@@ -29,6 +29,7 @@ __all__ = ["Raster", "raycast"]
 
 F32 = NDArray[np.float32]
 I16 = NDArray[np.int16]
+I64 = NDArray[np.int64]
 SPAN = 1e4
 """Offset between columns in the one sorted search (larger than any (z_cam − h) / r, which is clipped)."""
 
@@ -57,6 +58,13 @@ class Raster:
         if self.resolution <= 0:
             raise ConfigError("resolution", self.resolution, fix="a positive cell size")
 
+    def cells(self, x: NDArray[np.float64], y: NDArray[np.float64]) -> tuple[I64, I64, NDArray[np.bool_]]:
+        """The (row, col) of world points (0 outside, for safe indexing) and whether they lie on the raster."""
+        col = np.floor((x - self.origin[0]) / self.resolution).astype(np.int64)
+        row = np.floor((y - self.origin[1]) / self.resolution).astype(np.int64)
+        inside = (row >= 0) & (row < self.height.shape[0]) & (col >= 0) & (col < self.height.shape[1])
+        return np.where(inside, row, 0), np.where(inside, col, 0), inside
+
 
 class Raycaster:
     """:func:`raycast` with the camera's per-pixel geometry computed once."""
@@ -80,10 +88,7 @@ class Raycaster:
         phi = theta + self.azimuth  # (W,)
         px = x0 + np.cos(phi)[:, None] * r[None, :]
         py = y0 + np.sin(phi)[:, None] * r[None, :]
-        col = np.floor((px - raster.origin[0]) / raster.resolution).astype(np.int64)
-        row = np.floor((py - raster.origin[1]) / raster.resolution).astype(np.int64)
-        inside = (row >= 0) & (row < raster.height.shape[0]) & (col >= 0) & (col < raster.height.shape[1])
-        rr, cc = np.where(inside, row, 0), np.where(inside, col, 0)
+        rr, cc, inside = raster.cells(px, py)
         h = np.where(inside, raster.height[rr, cc], 0.0)  # (W, S)
         g = np.where(h > 0, (cam.camera_height - h) / r[None, :], np.inf)  # the floor is handled exactly
         running = np.minimum.accumulate(np.clip(g, -SPAN / 4, SPAN / 4), axis=1)  # non-increasing along the ray

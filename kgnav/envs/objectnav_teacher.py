@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 from kgnav.errors import ConfigError
 from kgnav.graph.semantic_map import pixel_offset
 
+from .camera import Raster
 from .objectnav import FORWARD, LEFT, MOVE, RIGHT, STOP, SUBGOAL_STEP, TURN, ObjectNavEnv
 
 __all__ = ["ORACLE_GAMMA", "objectnav_teacher_action", "oracle_return", "subgoal_teacher_action", "subgoal_values"]
@@ -103,14 +104,10 @@ def oracle_return(distance: NDArray[np.float64], env: ObjectNavEnv, gamma: float
     return np.where(d > 0.0, walk + gamma**k * stop, stop)
 
 
-def _at(grid: NDArray[Any], r: Any, x: NDArray[np.float64], y: NDArray[np.float64], outside: Any) -> NDArray[Any]:
-    """``grid`` at world points ``(x, y)`` of raster ``r`` (:meth:`ObjectNavEnv._cell`'s cells), else ``outside``."""
-    rows = np.floor((y - r.origin[1]) / r.resolution).astype(np.int64)
-    cols = np.floor((x - r.origin[0]) / r.resolution).astype(np.int64)
-    inside = (rows >= 0) & (rows < grid.shape[0]) & (cols >= 0) & (cols < grid.shape[1])
-    out: NDArray[Any] = np.where(
-        inside, grid[np.clip(rows, 0, grid.shape[0] - 1), np.clip(cols, 0, grid.shape[1] - 1)], outside
-    )
+def _at(grid: NDArray[Any], r: Raster, x: NDArray[np.float64], y: NDArray[np.float64], outside: Any) -> NDArray[Any]:
+    """``grid`` (a layer of raster ``r``: its shape) at world points ``(x, y)``, else ``outside``."""
+    rows, cols, inside = r.cells(x, y)
+    out: NDArray[Any] = np.where(inside, grid[rows, cols], outside)
     return out
 
 
