@@ -54,7 +54,7 @@ def _run(agent: AZHPAgent, venv: NavVectorEnv, steps: int, grad: bool, check: An
             obs[slot], infos[slot] = o, info
             if not (term or trunc):
                 still.append(slot)
-        running = still or running[:0]
+        running = still
         if not running:
             break
     return logits
