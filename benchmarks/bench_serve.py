@@ -6,7 +6,7 @@ Starts ``kgnav serve`` in its own process, then ``--clients`` threads in this on
 still succeeds. The policy behind it is the trivial target-or-frontier one (the floor), or with
 ``--checkpoint RUN`` a trained HSPNav Q-network (``kgnav train hspnav``), then each request also carries a
 200 × 200 global map for the object graph and the local map is the network's M × M.
-Run: ``python benchmarks/bench_serve.py [--seconds 60] [--checkpoint RUN]``
+Run: ``python benchmarks/bench_serve.py [--seconds 60] [--checkpoint RUN] [--workers N]``
 """
 
 from __future__ import annotations
@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import socket
 import statistics
 import subprocess
 import sys
@@ -25,12 +24,7 @@ import numpy as np
 
 from kgnav.errors import ServiceError
 from kgnav.serve import Client, encode_map
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
+from kgnav.serve.local import free_port
 
 
 def local_maps(n: int, rng: np.random.Generator, unknown: int, side: int = 128) -> list[np.ndarray]:
@@ -111,9 +105,11 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=60.0)
     parser.add_argument("--clients", type=int, default=4)
     parser.add_argument("--checkpoint", help="a `kgnav train hspnav` run to serve")
+    parser.add_argument("--workers", type=int, default=1, help="server processes (`kgnav serve --workers`)")
     args = parser.parse_args()
     port = free_port()
     extra = ["--checkpoint", args.checkpoint] if args.checkpoint else []
+    extra += ["--workers", str(args.workers)]
     server = subprocess.Popen([sys.executable, "-m", "kgnav.cli", "serve", "--port", str(port), *extra],
                               env={**os.environ, "OMP_NUM_THREADS": "1"})  # fmt: skip
     url = f"http://127.0.0.1:{port}"
@@ -128,8 +124,9 @@ def main() -> None:
         version = client.version()
         unknown, glob = version["unknown"], bool(args.checkpoint)
         side = int(version["map_size"] or 128)
-        print(f"service {version['model']} at {url}; {args.clients} client threads, {args.seconds:.0f} s a phase; "
+        print(f"service {version['model']} at {url}, {args.workers} server process(es); {args.clients} client threads, {args.seconds:.0f} s a phase; "
               f"{side} x {side} local maps{' and 200 x 200 global maps' if glob else ''}")  # fmt: skip
+        hammer(url, 3.0, args.clients, 0.0, 2, unknown, side, glob)  # warm-up, untimed: every worker up
         rows = [("valid only", hammer(url, args.seconds, args.clients, 0.0, 0, unknown, side, glob)),
                 ("1 in 4 malformed", hammer(url, args.seconds, args.clients, 0.25, 1, unknown, side, glob))]  # fmt: skip
         print(f"{'phase':>18}  {'req/s':>7}  {'valid/s':>7}  {'p50 ms':>6}  {'p99 ms':>6}  {'refused':>7}  errors")

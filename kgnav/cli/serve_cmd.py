@@ -19,27 +19,38 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--log-level", default="warning", help="uvicorn's log level (default warning)")
     p.add_argument("--checkpoint", help="a `kgnav train hspnav` run to serve (default: the target-or-frontier policy)")
     p.add_argument("--device", default="cpu", help="the model's device (default cpu)")
+    p.add_argument("--workers", type=int, default=1,
+                   help="server processes, each with its own copy of the model and one torch thread "
+                   "(default 1: one process, torch's default threads); e.g. one per core")  # fmt: skip
     p.set_defaults(handler=run_serve)
 
 
 def run_serve(args: argparse.Namespace) -> int:
     """Run the service until interrupted."""
+    import os
+
     from kgnav.errors import ConfigError
 
     try:
         import uvicorn
 
-        from kgnav.serve.app import create_app
+        from kgnav.serve import app as service
     except ImportError as err:
         raise ConfigError("serve", f"{err.name} is not installed", fix="pip install 'kgnav[serve]'") from None
     if args.body_limit < 1024:
         raise ConfigError("--body-limit", args.body_limit, fix="at least 1024 bytes")
-    if args.checkpoint:
-        from kgnav.planners.hspnav import HSPNavSubgoalPolicy
+    if args.workers < 1:
+        raise ConfigError("--workers", args.workers, fix="at least 1 server process")
+    os.environ.update({service.ENV_BODY_LIMIT: str(args.body_limit), service.ENV_DEVICE: args.device,
+                       service.ENV_CHECKPOINT: args.checkpoint or ""})  # fmt: skip
+    if args.workers == 1:
+        uvicorn.run(service.app_from_env(), host=args.host, port=args.port, log_level=args.log_level)
+        return 0
+    if args.checkpoint:  # a bad run fails here, once, rather than in every worker
+        from kgnav.planners.hspnav import load_hspnav
 
-        policy = HSPNavSubgoalPolicy(args.checkpoint, device=args.device)
-        app = create_app(policy, categories=policy.categories.names, body_limit=args.body_limit)
-    else:
-        app = create_app(body_limit=args.body_limit)
-    uvicorn.run(app, host=args.host, port=args.port, log_level=args.log_level)
+        load_hspnav(args.checkpoint, "cpu")
+    os.environ["OMP_NUM_THREADS"] = "1"  # the workers share the cores: one torch thread each
+    uvicorn.run("kgnav.serve.app:app_from_env", factory=True, workers=args.workers, host=args.host,
+                port=args.port, log_level=args.log_level)  # fmt: skip
     return 0

@@ -10,7 +10,8 @@ eqs. 5-6 for its own navigation stack. Here the server does that conversion too 
   ``{pixel: [row, col], x, y, beta, q, reason, model, version}``;
 - ``POST /v1/next_viewpoint`` ``{positions, edges, current, goal?, visited?}`` → the next node towards
   ``goal`` on the shortest path, or towards the nearest unvisited node (exploration) without one;
-- ``GET /v1/health``, ``GET /v1/version`` (the categories the maps' ids mean, the model, the limits).
+- ``GET /v1/health`` (with the answering process's pid), ``GET /v1/version`` (the categories the maps' ids
+  mean, the model, the limits).
 
 Every malformed request gets **422** with a message naming the field (``local_map.shape: ...``), a body
 above the limit (8 MiB) **413**, and an unexpected failure **500**: the server keeps serving. A ROS node
@@ -22,6 +23,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from collections.abc import Sequence
 from importlib.metadata import PackageNotFoundError
 from importlib.metadata import version as _version
@@ -39,7 +41,7 @@ from kgnav.planners.subgoal import SubgoalPolicy, TargetOrFrontier
 
 from .maps import MapError, decode_map
 
-__all__ = ["BODY_LIMIT", "DEFAULT_CATEGORIES", "VERSION", "create_app"]
+__all__ = ["BODY_LIMIT", "DEFAULT_CATEGORIES", "VERSION", "app_from_env", "create_app"]
 
 BODY_LIMIT = 8 * 1024 * 1024
 """Largest request body (bytes); a larger one is answered 413."""
@@ -109,7 +111,7 @@ def create_app(policy: SubgoalPolicy | None = None, categories: Sequence[str] = 
 
     @app.get("/v1/health")
     async def health() -> dict[str, Any]:
-        return {"status": "ok"}
+        return {"status": "ok", "pid": os.getpid()}  # which process answered (``kgnav serve --workers``)
 
     @app.get("/v1/version")
     async def version() -> dict[str, Any]:
@@ -201,3 +203,25 @@ def create_app(policy: SubgoalPolicy | None = None, categories: Sequence[str] = 
                 "reason": reason}  # fmt: skip
 
     return app
+
+
+ENV_CHECKPOINT, ENV_DEVICE, ENV_BODY_LIMIT = "KGNAV_SERVE_CHECKPOINT", "KGNAV_SERVE_DEVICE", "KGNAV_SERVE_BODY_LIMIT"
+"""The settings :func:`app_from_env` reads: ``kgnav serve --workers N`` passes its options to its worker
+processes through them (uvicorn starts each worker from an import string, not from an app object)."""
+
+
+def app_from_env() -> FastAPI:
+    """The service as ``kgnav serve`` configures it, from the environment.
+
+    Reads :data:`ENV_CHECKPOINT` (a run; unset: the trivial policy), :data:`ENV_DEVICE` (default ``cpu``)
+    and :data:`ENV_BODY_LIMIT` (default :data:`BODY_LIMIT`). uvicorn's factory for ``kgnav serve
+    --workers N``: every worker process builds its own app (and loads its own copy of the network).
+    """
+    limit = int(os.environ.get(ENV_BODY_LIMIT, BODY_LIMIT))
+    checkpoint = os.environ.get(ENV_CHECKPOINT)
+    if not checkpoint:
+        return create_app(body_limit=limit)
+    from kgnav.planners.hspnav import HSPNavSubgoalPolicy
+
+    policy = HSPNavSubgoalPolicy(checkpoint, device=os.environ.get(ENV_DEVICE, "cpu"))
+    return create_app(policy, categories=policy.categories.names, body_limit=limit)

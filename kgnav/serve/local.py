@@ -15,7 +15,14 @@ import threading
 import time
 from collections.abc import Iterator
 
-__all__ = ["serving"]
+__all__ = ["free_port", "serving"]
+
+
+def free_port(host: str = "127.0.0.1") -> int:
+    """A TCP port of ``host`` that nothing listens on now."""
+    with socket.socket() as s:
+        s.bind((host, 0))
+        return int(s.getsockname()[1])
 
 
 @contextlib.contextmanager
@@ -27,9 +34,7 @@ def serving(app: object, host: str = "127.0.0.1", start_timeout: float = 10.0) -
     """
     import uvicorn
 
-    with socket.socket() as s:
-        s.bind((host, 0))
-        port = int(s.getsockname()[1])
+    port = free_port(host)
     server = uvicorn.Server(uvicorn.Config(app, host=host, port=port, log_level="error"))  # type: ignore[arg-type]
     thread = threading.Thread(target=server.run, daemon=True)
     thread.start()

@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import os
 import threading
 from collections.abc import Iterator
 from pathlib import Path
@@ -45,7 +46,7 @@ def _room() -> np.ndarray:
 
 
 def test_health_version_and_a_target_in_view(client: Client) -> None:
-    assert client.health() == {"status": "ok"}
+    assert client.health() == {"status": "ok", "pid": os.getpid()}  # served from a thread of this process
     v = client.version()
     assert v["categories"] == list(DEFAULT_CATEGORIES) and v["unknown"] == UNKNOWN
     m = _room()
@@ -148,7 +149,7 @@ def test_fuzzed_bodies_never_stop_valid_requests(client: Client) -> None:
         t.join()
     assert len(good) == 60 and all(good)
     assert set(statuses) <= {200, 422} and statuses.count(422) > 60  # refused, never a 500
-    assert client.health() == {"status": "ok"}
+    assert client.health() == {"status": "ok", "pid": os.getpid()}  # served from a thread of this process
 
 
 def test_next_viewpoint_follows_the_shortest_path_or_explores(client: Client) -> None:
@@ -165,16 +166,23 @@ def test_next_viewpoint_follows_the_shortest_path_or_explores(client: Client) ->
 
 
 @pytest.fixture(scope="module")
-def trained(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Client, list[str]]]:
+def trained_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A tiny ``kgnav train hspnav`` run (32 x 32 Q-map)."""
     from kgnav.nn.hspnav import HSPNavConfig
-    from kgnav.planners.hspnav import HSPNavSubgoalPolicy
     from kgnav.train.hspnav import HSPNavRun, train_hspnav
 
     out = tmp_path_factory.mktemp("hspnav")
     run = HSPNavRun(model=HSPNavConfig(map_size=32, dim=16), envs=1, episodes=2, warmup=2, batch=2, replay=10,
                     max_steps=4, category_houses=2, gt_semantics=True)  # fmt: skip
     train_hspnav(run, out, iterations=3, quiet=True)
-    policy = HSPNavSubgoalPolicy(str(out))
+    return out
+
+
+@pytest.fixture(scope="module")
+def trained(trained_run: Path) -> Iterator[tuple[Client, list[str]]]:
+    from kgnav.planners.hspnav import HSPNavSubgoalPolicy
+
+    policy = HSPNavSubgoalPolicy(str(trained_run))
     with _serving(create_app(policy, categories=policy.categories.names)) as c:
         yield c, list(policy.categories.names)
 
@@ -222,3 +230,46 @@ def test_the_gsp_free_network_builds_no_graph_from_a_posted_global_map(tmp_path:
     without = policy.choose(local, names.index("bed"), k, 0.05)
     assert (with_map.row, with_map.col, with_map.q) == (without.row, without.col, without.q)
     assert built == [1, 1]  # only the empty graph, never the posted map's
+
+
+def test_several_worker_processes_serve_the_trained_model(trained_run: Path) -> None:
+    """``kgnav serve --workers 2``: two processes, each with the run's network, behind one port."""
+    import subprocess
+    import sys
+    import time
+
+    from kgnav.serve.local import free_port
+
+    port = free_port()
+    server = subprocess.Popen([sys.executable, "-m", "kgnav.cli", "serve", "--port", str(port), "--workers", "2",
+                               "--checkpoint", str(trained_run), "--log-level", "error"],
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT)  # fmt: skip
+    try:
+        client = Client(f"http://127.0.0.1:{port}")
+        deadline = time.monotonic() + 120
+        pids: set[int] = set()
+        while len(pids) < 2 and time.monotonic() < deadline:  # a fresh connection may reach either worker
+            try:
+                pids.add(int(Client(f"http://127.0.0.1:{port}").health()["pid"]))
+            except OSError:
+                time.sleep(0.1)
+        assert len(pids) == 2 and server.pid not in pids
+        v = client.version()
+        assert v["model"] == "hspnav" and v["map_size"] == 32
+        k = len(v["categories"])
+        local = np.full((32, 32), k, np.uint8)
+        local[10:22, 10:22] = 0
+        assert client.subgoal(local, "bed", (0.0, 0.0, 0.0), 0.05)["reason"] == "q-map"
+    finally:
+        server.terminate()
+        out = server.communicate(timeout=30)[0].decode()
+    assert "Traceback" not in out, out
+
+
+def test_workers_must_be_positive() -> None:
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-m", "kgnav.cli", "serve", "--workers", "0"], capture_output=True,
+                          text=True, check=False)  # fmt: skip
+    assert proc.returncode != 0 and "--workers" in proc.stderr and "at least 1" in proc.stderr
