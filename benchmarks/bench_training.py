@@ -12,13 +12,15 @@ Side by side in one run, on procedural houses, full AZHP at D_h = 128 (the CPU d
 2. Batched rollout without backward (evaluation: ``torch.no_grad``, arg-max), 64 episodes in lock-step,
    a slot whose episode ends starting the next (:func:`kgnav.train.loop.stream_episodes`), after a warm-up
    pass; then the same episodes again, their houses kept (what evaluation on scans, or a second pass, costs).
-   Target: ≥ 3,000 steps/s.
+   Then the same episodes split over ``--processes`` processes (default 2, one per core) of 64 / 2 slots
+   each, one torch thread each: ``kgnav run --planner azhp --lockstep 32 --workers 2``'s split, through
+   the slot-agent path (:class:`~kgnav.contract.SlotAgent`). Target: ≥ 3,000 steps/s.
 3. The batched forward of one learned AZHP decision (features, navigator, SSM, SZP + GZS where zones
    switch, grounding) at B = 64: median ms per call and per episode. Target: ≤ 1 ms per episode.
 
 The threads torch used and the peak resident memory of the process are printed with the tables.
 
-Run: ``python benchmarks/bench_training.py [--iterations 6] [--threads 1]``
+Run: ``python benchmarks/bench_training.py [--iterations 6] [--threads 1] [--processes 2]``
 """
 
 from __future__ import annotations
@@ -112,6 +114,63 @@ def rollout(batch: int, rounds: int, threads: int) -> tuple[list[list[object]], 
     return rows, full
 
 
+def _shard(checkpoint: str, slots: int, episodes: list[tuple[int, int]], barrier: Any, queue: Any) -> None:
+    """One process of :func:`rollout_processes`: its episodes through AZHP's slot-agent path, 1 torch thread."""
+    from kgnav.planners.azhp import AZHPPlanner
+
+    planner = AZHPPlanner(checkpoint, threads=1)
+    venv = NavVectorEnv.make("house", slots, env_kwargs={**HOUSES, "max_steps": 15})
+
+    def start(slot: int, obs: Any, info: dict[str, Any]) -> None:
+        planner.reset_slot(slot, info["task"], obs, info)
+
+    def decide(running: list[int], obs: list[Any], infos: list[dict[str, Any]]) -> tuple[list[int], None]:
+        return planner.act_slots(running, obs, infos), None
+
+    stream_episodes(venv, episodes[:slots], start, decide)  # warm-up: houses, tables, kernels
+    for _ in range(2):  # houses generated as met, then kept
+        barrier.wait()
+        t0 = time.perf_counter()
+        _, steps = stream_episodes(venv, episodes, start, decide)
+        queue.put((steps, t0, time.perf_counter()))
+
+
+def rollout_processes(batch: int, workers: int, rounds: int) -> list[list[object]]:
+    """The rollout's episodes split over ``workers`` processes of ``batch / workers`` slots each.
+
+    What ``kgnav run --planner azhp --lockstep B/W --workers W`` does with each process's share (the model
+    is the one :func:`rollout` times, through the checkpoint file a user would pass); timed from a barrier
+    after every process's warm-up to the last one's end, so process start-up and imports are outside.
+    """
+    import multiprocessing as mp
+
+    from kgnav.nn.checkpoint import save_checkpoint
+
+    torch.manual_seed(0)
+    config = AZHPConfig(variant="full")
+    episodes = [(i, i) for i in range(rounds * batch)]
+    size = -(-len(episodes) // workers)
+    ctx = mp.get_context("spawn")
+    rows: list[list[object]] = []
+    with tempfile.TemporaryDirectory() as tmp:
+        checkpoint = str(Path(tmp) / "checkpoint.pt")
+        save_checkpoint(Path(checkpoint), {"config": config.to_dict(), "model": AZHPModel(config).state_dict()})
+        barrier, queue = ctx.Barrier(workers), ctx.Queue()
+        procs = [ctx.Process(target=_shard, args=(checkpoint, batch // workers, episodes[k : k + size], barrier, queue))
+                 for k in range(0, len(episodes), size)]  # fmt: skip
+        for proc in procs:
+            proc.start()
+        for label in ("houses generated as met", "houses already generated"):
+            parts = [queue.get() for _ in procs]
+            steps = sum(p[0] for p in parts)
+            elapsed = max(p[2] for p in parts) - min(p[1] for p in parts)
+            rows.append([f"{label}, {workers} processes x {batch // workers}", batch, len(episodes), steps,
+                         f"{elapsed:.2f}", f"{steps / elapsed:,.0f}"])  # fmt: skip
+        for proc in procs:
+            proc.join()
+    return rows
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--iterations", type=int, default=6, help="first updates timed per training variant")
@@ -119,6 +178,8 @@ def main() -> None:
                    help="episodes before the steady state is timed (as many again are timed)")  # fmt: skip
     p.add_argument("--rounds", type=int, default=8, help="the rollout runs rounds x 64 episodes, slots kept busy")
     p.add_argument("--threads", type=int, default=1, help="torch threads (the machine has 2 cores)")
+    p.add_argument("--processes", type=int, default=2,
+                   help="also run the rollout split over this many processes, one torch thread each (1: not)")  # fmt: skip
     args = p.parse_args()
     torch.set_num_threads(args.threads)
     rows = training(args.iterations, args.warmup_episodes, args.threads)
@@ -128,6 +189,8 @@ def main() -> None:
     print(table(["loop", "episodes/update", "lock-step", f"steps/s, first {args.iterations}", "x sequential",
                  "steady updates", "env steps", "steps/s, steady", "x sequential"], rows))  # fmt: skip
     rollout_rows, calls = rollout(64, args.rounds, args.threads)
+    if args.processes > 1:
+        rollout_rows += rollout_processes(64, args.processes, args.rounds)
     print("\n## Batched rollout without backward (arg-max, torch.no_grad; target >= 3,000 steps/s)\n")
     print(table(["pass", "lock-step", "episodes", "env steps", "s", "steps/s"], rollout_rows))
     per_call = 1000 * statistics.median(calls)

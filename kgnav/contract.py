@@ -18,6 +18,7 @@ Examples:
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal, Protocol, runtime_checkable
 
@@ -26,7 +27,7 @@ from numpy.typing import NDArray
 
 from kgnav.errors import IncompatibleAgent
 
-__all__ = ["Agent", "EpisodeRecord", "Requirements", "TaskSpec", "TeacherSignal", "Vocabulary", "require"]
+__all__ = ["Agent", "EpisodeRecord", "Requirements", "SlotAgent", "TaskSpec", "TeacherSignal", "Vocabulary", "require"]
 
 SuccessRule = Literal["view", "radius", "cells"]
 
@@ -220,3 +221,23 @@ class Agent(Protocol):
 
     def act(self, observation: Any, info: dict[str, Any]) -> int:
         """The next action."""
+
+
+@runtime_checkable
+class SlotAgent(Protocol):
+    """An agent that decides for many episodes at once, each kept in its own slot (batched evaluation).
+
+    What the runner drives with ``RunSpec.lockstep > 1`` (``kgnav run --lockstep B``): ``B`` episodes step
+    in lock-step through :class:`kgnav.envs.vector.NavVectorEnv`, one :meth:`act_slots` (one batched
+    forward, for a learned agent) per step for all that are running, and a slot whose episode ended starts
+    the next. Planners that decide one episode at a time implement only :class:`Agent`.
+    """
+
+    def reset_slot(self, slot: int, task: TaskSpec, observation: Any, info: dict[str, Any], *,
+                   seed: int | None = None) -> None:  # fmt: skip
+        """Start an episode in ``slot`` (the slot's previous episode, if any, is over)."""
+
+    def act_slots(
+        self, slots: Sequence[int], observations: Sequence[Any], infos: Sequence[dict[str, Any]]
+    ) -> list[int]:
+        """The next action of each running slot, in the order of ``slots``."""

@@ -79,6 +79,13 @@ def test_train_azhp_then_run_and_render(tmp_path: Path, capsys: pytest.CaptureFi
     assert main(["run", "--env", "house", "--planner", "azhp", "--checkpoint", str(out), "--episodes", "4",
                  "--max-steps", "15", "--out", str(pred), "--quiet"]) == 0  # fmt: skip
     assert len(json.loads(pred.read_text())) == 4
+    lock = tmp_path / "lock.json"  # the same episodes, 3 at a time, one batched decision a step
+    assert main(["run", "--env", "house", "--planner", "azhp", "--checkpoint", str(out), "--episodes", "4",
+                 "--max-steps", "15", "--lockstep", "3", "--out", str(lock), "--quiet"]) == 0  # fmt: skip
+    assert json.loads(lock.read_text()) == json.loads(pred.read_text())
+    assert main(["run", "--env", "house", "--planner", "frontier", "--episodes", "2", "--lockstep", "2",
+                 "--out", str(lock), "--quiet"]) == 2  # fmt: skip
+    assert "one episode at a time" in capsys.readouterr().err
     png = tmp_path / "z.png"
     assert main(["render", "--env", "house", "--planner", "azhp", "--checkpoint", str(out), "--max-steps", "15",
                  "--out", str(png)]) == 0  # fmt: skip

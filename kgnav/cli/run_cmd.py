@@ -59,6 +59,9 @@ def add_parser(sub: Any) -> None:
     group.add_argument("--ray", nargs="?", const=True, default=False, metavar="ADDRESS",
                        help="run on Ray: a local cluster, or the cluster at ADDRESS")  # fmt: skip
     p.add_argument("--checkpoint", help="model checkpoint of a learned planner (azhp)")
+    p.add_argument("--lockstep", type=int, default=1, metavar="B",
+                   help="episodes each process steps at once, one batched decision per step (a slot agent: "
+                   "azhp; default 1)")  # fmt: skip
     p.add_argument("--out", required=True, help="predictions JSON to write")
     p.add_argument("--records", help="also write per-episode records (CSV)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -161,7 +164,7 @@ def run_command(args: argparse.Namespace) -> int:
 
     planner_kwargs = {"checkpoint": args.checkpoint} if args.checkpoint else {}
     spec = RunSpec(args.env, args.planner, _env_kwargs(args, args.episodes), planner_kwargs, seed=args.seed,
-                   wrappers=tuple(args.wrapper))  # fmt: skip
+                   wrappers=tuple(args.wrapper), lockstep=args.lockstep)  # fmt: skip
     start = time.perf_counter()
     result = run(spec, episodes=args.episodes, workers=args.workers, ray=args.ray, quiet=args.quiet)
     elapsed = time.perf_counter() - start

@@ -44,6 +44,11 @@ class RunSpec:
         seed: Base seed; episode ``i`` uses ``seed + i``.
         wrappers: Registered wrappers around the environment, innermost first (``teacher``, ``assistant``);
             the wrappers a planner needs (the oracle: ``teacher``) are added innermost when missing.
+        lockstep: Episodes each process steps in lock-step (``1``: one after another). Above 1 the planner
+            must be a :class:`~kgnav.contract.SlotAgent` (AZHP is): it decides for all running episodes at
+            once, in one batched forward, on a :class:`~kgnav.envs.vector.NavVectorEnv`; each episode
+            still resets with its own seed, so the trajectories are those of the one-at-a-time run up to
+            float rounding (a batch's sums round differently from one episode's).
     """
 
     env: str
@@ -52,6 +57,11 @@ class RunSpec:
     planner_kwargs: dict[str, Any] = field(default_factory=dict)
     seed: int = 0
     wrappers: tuple[str, ...] = ()
+    lockstep: int = 1
+
+    def __post_init__(self) -> None:
+        if self.lockstep < 1:
+            raise ConfigError("lockstep", self.lockstep, fix="1 (one episode at a time) or more episodes at once")
 
 
 @dataclass
@@ -142,27 +152,76 @@ def _assistant(env: Any) -> Any:
     return None
 
 
+def _record(episode: int, last: dict[str, Any], diagnostics: dict[str, float] | None) -> Record:
+    """One episode's row: its metrics from the final ``info``'s record, diagnostics and asks."""
+    from kgnav.metrics import episode_metrics
+
+    record = last["episode"]
+    extra = {f"diag_{k}": v for k, v in (diagnostics or {}).items()}
+    if "ask_counts" in last:  # the assistant's requests this episode, in total and per rule
+        extra |= {"asks": last["asks"], **{f"ask_{rule}": n for rule, n in last["ask_counts"].items()}}
+    return {"episode": episode, "instr_id": record.instr_id, "scan": record.scan, "target": record.target,
+            **episode_metrics(record), "hops": len(record.nodes) - 1, **extra}  # fmt: skip
+
+
 def run_episodes(spec: RunSpec, indices: Sequence[int], progress: Any = None) -> tuple[list[Record], list[Record]]:
     """Run episodes ``indices`` in this process; returns (records, predictions) in that order."""
-    from kgnav.metrics import episode_metrics
     from kgnav.planners import make_planner
 
-    env = environment(spec)
     planner = make_planner(spec.planner, **spec.planner_kwargs)
+    if spec.lockstep > 1:
+        return _run_lockstep(spec, planner, indices, progress)
+    env = environment(spec)
     records, predictions = [], []
     for i in indices:
         last = rollout(env, planner, i, spec.seed)
-        record = last["episode"]
         report = getattr(planner, "diagnostics", None)  # a planner may report per-episode diagnostics
-        extra = {f"diag_{k}": v for k, v in report().items()} if callable(report) else {}
-        if "ask_counts" in last:  # the assistant's requests this episode, in total and per rule
-            extra |= {"asks": last["asks"], **{f"ask_{rule}": n for rule, n in last["ask_counts"].items()}}
-        records.append({"episode": i, "instr_id": record.instr_id, "scan": record.scan, "target": record.target,
-                        **episode_metrics(record), "hops": len(record.nodes) - 1, **extra})  # fmt: skip
-        predictions.append(record.prediction())
+        records.append(_record(i, last, report() if callable(report) else None))
+        predictions.append(last["episode"].prediction())
         if progress is not None:
             progress.update(1)
     return records, predictions
+
+
+def _run_lockstep(spec: RunSpec, planner: Any, indices: Sequence[int],
+                  progress: Any) -> tuple[list[Record], list[Record]]:  # fmt: skip
+    """``spec.lockstep`` episodes at a time through a vector env, one :meth:`act_slots` per step."""
+    from kgnav.contract import SlotAgent
+    from kgnav.envs.vector import NavVectorEnv
+    from kgnav.train.loop import stream_episodes
+
+    if not isinstance(planner, SlotAgent):
+        raise ConfigError("lockstep", spec.lockstep,
+                          fix=f"planner {spec.planner!r} decides one episode at a time: run it with lockstep 1 "
+                          "(drop --lockstep); slot agents (azhp) take more")  # fmt: skip
+    if not indices:
+        return [], []
+    episodes = [(int(i), spec.seed + int(i)) for i in indices]
+    venv = NavVectorEnv.make(spec.env, min(spec.lockstep, len(episodes)), env_kwargs=spec.env_kwargs,
+                             wrappers=wrappers(spec))  # fmt: skip
+    order = iter(episodes)  # stream_episodes starts them in this order
+    running: dict[int, int] = {}  # slot -> episode
+    diagnostics: dict[int, dict[str, float]] = {}
+    report = getattr(planner, "slot_diagnostics", None)
+
+    def start(slot: int, obs: Any, info: dict[str, Any]) -> None:
+        episode, seed = next(order)
+        running[slot] = episode
+        planner.reset_slot(slot, info["task"], obs, info, seed=seed)
+
+    def decide(slots: list[int], obs: list[Any], infos: list[dict[str, Any]]) -> tuple[list[int], None]:
+        return planner.act_slots(slots, obs, infos), None
+
+    def finish(slot: int, info: dict[str, Any]) -> None:
+        if callable(report):
+            diagnostics[running[slot]] = report(slot)
+        if progress is not None:
+            progress.update(1)
+
+    finals, _ = stream_episodes(venv, episodes, start, decide, finish)
+    venv.close()
+    records = [_record(e, last, diagnostics.get(e)) for (e, _), last in zip(episodes, finals, strict=True)]
+    return records, [last["episode"].prediction() for last in finals]
 
 
 def _chunks(indices: Sequence[int], parts: int) -> list[list[int]]:
@@ -228,7 +287,7 @@ def _run_processes(
     # (loading a checkpoint does) waits forever on locks no thread holds; start clean processes then
     forkable = "fork" in mp.get_all_start_methods() and os.name == "posix" and "torch" not in sys.modules
     method = "fork" if forkable else "spawn"
-    chunks = _chunks(indices, workers * 4)
+    chunks = _chunks(indices, workers if spec.lockstep > 1 else workers * 4)  # lock-step: one long stream each
     with ProcessPoolExecutor(workers, mp_context=mp.get_context(method)) as pool:
         futures = [pool.submit(_run_chunk, spec, c) for c in chunks]
         return [f.result() for f in tqdm(futures, disable=quiet, desc=f"{spec.planner} x{workers}", unit="chunk")]

@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 from torch import Tensor
 from torch.nn.utils.rnn import pad_sequence
 
-from kgnav.contract import Requirements, TaskSpec, Vocabulary
+from kgnav.contract import Requirements, TaskSpec, Vocabulary, require
 from kgnav.errors import IncompatibleAgent
 from kgnav.nn.azhp import NODE_EXTRA, AZHPConfig, AZHPModel
 from kgnav.nn.checkpoint import load_model
@@ -563,29 +563,38 @@ class AZHPAgent:
 class AZHPPlanner(Planner):
     """An AZHP checkpoint behind the planner protocol (``kgnav run --planner azhp --checkpoint FILE``).
 
+    One episode at a time (:meth:`reset`, :meth:`act`), or many in lock-step as a
+    :class:`~kgnav.contract.SlotAgent` (:meth:`reset_slot`, :meth:`act_slots`: ``kgnav run --lockstep B``),
+    where each step is one batched forward for every running episode.
+
     Args:
         checkpoint: A file written by ``kgnav train azhp`` (or its run folder).
         device: Where to run the model.
+        threads: torch's threads on CPU (default 1: the runner's worker processes share the cores;
+            ``None`` leaves torch's default, one per core, for a single process stepping many episodes).
     """
 
     name = "azhp"
     needs = Requirements(graph=True)
 
-    def __init__(self, checkpoint: str | Path, device: str = "cpu") -> None:
+    def __init__(self, checkpoint: str | Path, device: str = "cpu", threads: int | None = 1) -> None:
         self.device = device
         self.model = load_model(checkpoint, device=device)
         self.model.eval()
-        if device == "cpu":
-            torch.set_num_threads(1)
+        if device == "cpu" and threads is not None:
+            torch.set_num_threads(threads)
+
+    def _agent(self, task: TaskSpec) -> AZHPAgent:
+        agent: AZHPAgent | None = getattr(self, "agent", None)
+        if agent is None or agent.vocabulary != task.vocabulary:
+            self.agent = agent = AZHPAgent(self.model, task.vocabulary, self.device)
+        return agent
 
     def reset(self, task: TaskSpec, observation: Obs, info: dict[str, Any], *, seed: int | None = None) -> None:
         """Start an episode."""
         super().reset(task, observation, info, seed=seed)
-        agent: AZHPAgent | None = getattr(self, "agent", None)
-        if agent is None or agent.vocabulary != task.vocabulary:
-            self.agent = AZHPAgent(self.model, task.vocabulary, self.device)
         with torch.no_grad():
-            self.agent.reset(task, observation)
+            self._agent(task).reset(task, observation)
 
     def diagnostics(self) -> dict[str, float]:
         """The episode's zone diagnostics (partitions, zones per partition, switches, centre moves)."""
@@ -596,6 +605,25 @@ class AZHPPlanner(Planner):
         with torch.no_grad():
             actions, _ = self.agent.act([observation], [info])
         return actions[0]
+
+    def reset_slot(self, slot: int, task: TaskSpec, observation: Obs, info: dict[str, Any], *,
+                   seed: int | None = None) -> None:  # fmt: skip
+        """Start an episode in ``slot`` (checked against :attr:`needs`, as :meth:`reset`)."""
+        require(self.name, self.needs, task, info)
+        with torch.no_grad():
+            self._agent(task).reset(task, observation, slot)
+
+    def act_slots(
+        self, slots: Sequence[int], observations: Sequence[Obs], infos: Sequence[dict[str, Any]]
+    ) -> list[int]:
+        """The arg-max actions of the running ``slots``, decided in one batched forward."""
+        with torch.no_grad():
+            actions, _ = self.agent.act(list(observations), list(infos), list(slots))
+        return list(actions)
+
+    def slot_diagnostics(self, slot: int) -> dict[str, float]:
+        """:meth:`diagnostics` of the episode in ``slot``."""
+        return self.agent.episode(slot).diagnostics()
 
 
 __all__ = ["IGNORE", "AZHPAgent", "AZHPConfig", "AZHPPlanner", "AZHPStep", "Mode"]

@@ -297,12 +297,17 @@ def run_episodes(
 
 
 def stream_episodes(
-    venv: Any, episodes: Sequence[tuple[int, int]], start: Callable[[int, Any, dict[str, Any]], None], decide: Decide
+    venv: Any,
+    episodes: Sequence[tuple[int, int]],
+    start: Callable[[int, Any, dict[str, Any]], None],
+    decide: Decide,
+    finish: Callable[[int, dict[str, Any]], None] | None = None,
 ) -> tuple[list[dict[str, Any]], int]:
     """Run many ``(episode, seed)`` with every sub-environment kept busy.
 
     A slot whose episode ends starts the next one in the same step (evaluation rollouts, where no update
-    waits for whole batches).
+    waits for whole batches). Episodes start in the order of ``episodes``; ``finish(slot, final_info)``, if
+    given, is called when a slot's episode ends, before the slot starts another.
 
     Returns the final ``info`` of each episode, in the order of ``episodes``, and the environment steps.
     """
@@ -326,6 +331,8 @@ def stream_episodes(
                 still.append(slot)
                 continue
             finals[owner[slot]] = info
+            if finish is not None:
+                finish(slot, info)
             if queue:
                 k, (episode, seed) = queue.pop()
                 owner[slot] = k

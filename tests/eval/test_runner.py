@@ -65,3 +65,44 @@ def test_bad_arguments() -> None:
         run(SPEC, workers=0)
     with pytest.raises(ConfigError):
         run(SPEC, episodes=0)
+
+
+@pytest.fixture(scope="module")
+def azhp_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> str:
+    import torch
+
+    from kgnav.nn.azhp import AZHPConfig, AZHPModel
+    from kgnav.nn.checkpoint import save_checkpoint
+
+    torch.manual_seed(0)
+    config = AZHPConfig(variant="full", dim=32, width=16, heads=2, layers=2)
+    model = AZHPModel(config)
+    with torch.no_grad():  # stop sometimes, so that episodes end at different steps and slots restart apart
+        model.navigator.stop[2].bias.fill_(0.3)
+    path = tmp_path_factory.mktemp("azhp") / "checkpoint.pt"
+    save_checkpoint(path, {"config": config.to_dict(), "model": model.state_dict()})
+    return str(path)
+
+
+@pytest.mark.parametrize("wrappers", [(), ("assistant",)], ids=["bare", "assistant"])
+def test_lockstep_runs_the_episodes_of_the_one_at_a_time_run(azhp_checkpoint: str, wrappers: tuple[str, ...]) -> None:
+    """A slot agent in lock-step: every episode's record, diagnostics and trajectory as one at a time."""
+    env = {"seed": 2, "episodes": 14, "per_house": 7, "max_steps": 12}
+    one = run(RunSpec("house", "azhp", env, {"checkpoint": azhp_checkpoint}, seed=3, wrappers=wrappers))
+    spec = RunSpec("house", "azhp", env, {"checkpoint": azhp_checkpoint}, seed=3, wrappers=wrappers, lockstep=4)
+    batched = run(spec)  # 4 slots for 14 episodes: slots restart with the next episode
+    assert batched.records.equals(one.records)
+    assert batched.predictions == one.predictions
+    assert {"diag_partitions", "steps"} <= set(batched.records.columns) and one.records["steps"].nunique() > 1
+    assert ("asks" in batched.records.columns) == bool(wrappers)
+    apart = run(spec, workers=2)  # each process streams its half in lock-step
+    assert apart.records.equals(one.records) and apart.predictions == one.predictions
+
+
+def test_lockstep_needs_a_slot_agent() -> None:
+    from kgnav.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="one episode at a time"):
+        run(RunSpec("house", "knowledge", {"episodes": 4}, lockstep=2))
+    with pytest.raises(ConfigError, match="lockstep"):
+        RunSpec("house", "azhp", lockstep=0)
