@@ -7,8 +7,9 @@ Side by side in one run, on procedural houses, full AZHP at D_h = 128 (the CPU d
    of one episode: ``TrainSpec(lockstep=1)``, what ``kgnav train azhp`` did before the engine) against the
    batched loop (8 and 64 episodes per update in lock-step, one forward per step for the batch), over the
    first ``--iterations`` updates (which generate most houses they meet) and in the steady state of a long
-   run (after ``--warmup-episodes``, read from ``log.csv``). Target: batched ≥ 10× sequential (84-90 steps/s
-   before the engine).
+   run (after ``--warmup-episodes``, read from ``log.csv``); then the 64-episode loop data-parallel over
+   ``--processes`` processes (``kgnav train azhp --processes 2``). Target: batched ≥ 10× sequential
+   (84-90 steps/s before the engine).
 2. Batched rollout without backward (evaluation: ``torch.no_grad``, arg-max), 64 episodes in lock-step,
    a slot whose episode ends starting the next (:func:`kgnav.train.loop.stream_episodes`), after a warm-up
    pass; then the same episodes again, their houses kept (what evaluation on scans, or a second pass, costs).
@@ -47,23 +48,30 @@ from kgnav.train.loop import stream_episodes
 HOUSES = {"seed": 0, "episodes": 2000, "per_house": 10}
 
 
-def training(iterations: int, warmup_episodes: int, threads: int) -> list[list[object]]:
+def training(iterations: int, warmup_episodes: int, threads: int, processes: int = 1) -> list[list[object]]:
     """Each loop's throughput over its first ``iterations`` updates and in its steady state.
 
     The first updates generate most of the houses they meet (12-14 ms a house, with its tables: the 2,000
     episodes lie in 200 houses, all kept once seen); a long run generates each house once. The steady
     state is read from ``log.csv`` over the updates after the first ``warmup_episodes`` episodes, for as
-    many episodes again.
+    many episodes again. With ``processes > 1`` the 64-episode loop runs again data-parallel
+    (``--processes``: each process steps 64 / N episodes of every update with one torch thread, the
+    gradients averaged), timed by the lead process's clock from its first update (start-up outside).
     """
     with tempfile.TemporaryDirectory() as tmp:  # imports and first kernels, outside every timing
         train(AZHPConfig(variant="full", batch=2), TrainSpec("house", HOUSES, iterations=1, threads=threads), tmp,
               quiet=True)  # fmt: skip
     rows: list[list[object]] = []
     base: list[float] = []
-    for label, batch, lockstep in (("sequential batch-of-one", 8, 1), ("batched", 8, None), ("batched", 64, None)):
+    loops: list[tuple[str, int, int | None, int]] = [("sequential batch-of-one", 8, 1, 1), ("batched", 8, None, 1),
+                                                     ("batched", 64, None, 1)]  # fmt: skip
+    if processes > 1:
+        loops.append((f"batched, {processes} processes", 64, None, processes))
+    for label, batch, lockstep, procs in loops:
         warm = -(-warmup_episodes // batch)
         config = AZHPConfig(variant="full", batch=batch)
-        spec = TrainSpec("house", HOUSES, iterations=2 * warm, threads=threads, lockstep=lockstep)
+        spec = TrainSpec("house", HOUSES, iterations=2 * warm, threads=threads if procs == 1 else 1,
+                         lockstep=lockstep, processes=procs)  # fmt: skip
         with tempfile.TemporaryDirectory() as tmp:
             train(config, spec, tmp, quiet=True)
             log = list(csv.DictReader((Path(tmp) / "log.csv").open()))
@@ -72,7 +80,7 @@ def training(iterations: int, warmup_episodes: int, threads: int) -> list[list[o
         steady_steps = int(last["env_steps"]) - int(warm_row["env_steps"])
         steady_rate = steady_steps / (float(last["elapsed_s"]) - float(warm_row["elapsed_s"]))
         base = base or [first_rate, steady_rate]
-        rows.append([label, batch, lockstep or batch, f"{first_rate:,.0f}", f"{first_rate / base[0]:.1f}x",
+        rows.append([label, batch, lockstep or -(-batch // procs), f"{first_rate:,.0f}", f"{first_rate / base[0]:.1f}x",
                      len(log) - warm, steady_steps, f"{steady_rate:,.0f}", f"{steady_rate / base[1]:.1f}x"])  # fmt: skip
     return rows
 
@@ -179,10 +187,11 @@ def main() -> None:
     p.add_argument("--rounds", type=int, default=8, help="the rollout runs rounds x 64 episodes, slots kept busy")
     p.add_argument("--threads", type=int, default=1, help="torch threads (the machine has 2 cores)")
     p.add_argument("--processes", type=int, default=2,
-                   help="also run the rollout split over this many processes, one torch thread each (1: not)")  # fmt: skip
+                   help="also train the 64-episode loop and run the rollout split over this many processes, one "
+                   "torch thread each (1: not)")  # fmt: skip
     args = p.parse_args()
     torch.set_num_threads(args.threads)
-    rows = training(args.iterations, args.warmup_episodes, args.threads)
+    rows = training(args.iterations, args.warmup_episodes, args.threads, args.processes)
     print(f"## AZHP training throughput (full, D_h 128, houses; env steps/s with backward; target: batched >= 10x "
           f"sequential)\n\nfirst {args.iterations} updates (houses generated as met), then the steady state: the "
           f"updates after {args.warmup_episodes} episodes, for as many episodes\n")  # fmt: skip

@@ -26,7 +26,10 @@ def add_parser(sub: Any) -> None:
                    help="updates of single-step pre-training first (batches of 64; default 0)")  # fmt: skip
     a.add_argument("--minutes", type=float, help="a wall-clock cap on training (default: none)")
     a.add_argument("--device", default="cpu", help="cpu or cuda (default cpu)")
-    a.add_argument("--threads", type=int, default=1, help="torch threads on CPU (default 1)")
+    a.add_argument("--threads", type=int, default=1, help="torch threads on CPU (default 1; per process)")
+    a.add_argument("--processes", type=int, default=1,
+                   help="data-parallel training processes, each stepping batch / N episodes of every update, "
+                   "gradients averaged (gloo on CPU; with --device cuda one GPU each; default 1)")  # fmt: skip
     a.add_argument("--seed", type=int, default=0)
     a.add_argument("--ratio", type=float, help="zone ratio (eq. 5; default 0.3)")
     a.add_argument("--thr-d", type=float, help="SZP distance threshold in m (eq. 6; default 6)")
@@ -281,7 +284,7 @@ def run_azhp(args: argparse.Namespace) -> int:
     )
     spec = TrainSpec(args.env, env_kwargs, iterations=args.iterations, minutes=args.minutes, seed=args.seed,
                      pretrain_iterations=args.pretrain_iterations, device=args.device,
-                     threads=args.threads)  # fmt: skip
+                     threads=args.threads, processes=args.processes)  # fmt: skip
     summary = train(config, spec, args.out, quiet=args.quiet)
     print(json.dumps(summary))
     if args.eval:

@@ -30,6 +30,7 @@ fresh partition there), all 64 in one batched forward.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -45,7 +46,7 @@ from kgnav.nn.azhp import AZHPConfig, AZHPModel
 from kgnav.nn.checkpoint import load_model
 from kgnav.planners.azhp import IGNORE, AZHPAgent, AZHPStep, Mode
 
-from .loop import EpisodeTrace, LoopSpec, Update, run_episodes, train_loop
+from .loop import EpisodeTrace, LoopSpec, Update, rank_device, run_episodes, train_loop, train_parallel
 
 PRETRAIN_BATCH = 64
 """AZHP Sec. 4.2: pre-training batches of 64 single-step samples."""
@@ -70,6 +71,9 @@ class TrainSpec:
         pause_at: Stop this call after that many updates (see :class:`kgnav.train.loop.LoopSpec`).
         lockstep: Episodes stepped in lock-step (``None``: all ``batch`` of an update at once); 1 runs them one
             after another with batch-of-one forwards (the sequential loop, for comparison or little memory).
+        processes: Data-parallel processes (:func:`kgnav.train.loop.train_parallel`): each steps its share
+            of every update's ``batch`` episodes (``batch / processes``, 64 / 2 = 32), the gradients are
+            averaged; ``threads`` is then per process.
     """
 
     env: str = "house"
@@ -83,6 +87,7 @@ class TrainSpec:
     threads: int | None = 1
     pause_at: int | None = None
     lockstep: int | None = None
+    processes: int = 1
 
 
 def imitation_losses(steps: list[AZHPStep]) -> dict[str, Tensor]:
@@ -215,23 +220,29 @@ class AZHPLearner:
 
     columns: tuple[str, ...] = COLUMNS
 
-    def __init__(self, config: AZHPConfig, spec: TrainSpec) -> None:
+    def __init__(self, config: AZHPConfig, spec: TrainSpec, rank: int = 0, world: int = 1) -> None:
         self.cfg, self.spec, self.cursor = config, spec, 0
+        self.rank, self.world = rank, world  # this process's share of each batch (train_parallel)
         if self.spec.env not in ("reverie", "r2r", "house"):
             raise ConfigError("env", self.spec.env, fix="AZHP trains on a graph navigation env (reverie, r2r, house)")
+        if not 0 <= rank < world or world > config.batch:
+            raise ConfigError("processes", world, fix=f"at most batch = {config.batch} processes, rank below them")
         torch.manual_seed(self.spec.seed)
         self.model: torch.nn.Module = AZHPModel(config)
+        if rank:  # the same initial weights in every process, its own draws (sampled actions, teacher forcing)
+            torch.manual_seed(self.spec.seed * 1_000_003 + rank)
         env_kwargs = dict(self.spec.env_kwargs or {})
         env_kwargs.setdefault("max_steps", config.max_steps)
         if spec.lockstep is not None and spec.lockstep < 1:
             raise ConfigError("lockstep", spec.lockstep, fix="step 1 or more episodes at once")
-        self.lockstep = min(spec.lockstep or config.batch, config.batch)
-        width = max(self.lockstep, PRETRAIN_BATCH if self.spec.pretrain_iterations else 1)
+        share = -(-config.batch // world)
+        self.lockstep = min(spec.lockstep or share, share)
+        width = max(self.lockstep, -(-PRETRAIN_BATCH // world) if self.spec.pretrain_iterations else 1)
         self.venv = NavVectorEnv.make(self.spec.env, width, env_kwargs=env_kwargs, wrappers=("teacher",))
         base: Any = self.venv.envs[0].unwrapped
         self.order = np.random.default_rng(self.spec.seed).permutation(base.num_episodes).astype(np.int64)
-        self.agent = AZHPAgent(self.model, base.vocabulary, self.spec.device)
-        self.rng = np.random.default_rng([self.spec.seed, 1])
+        self.agent = AZHPAgent(self.model, base.vocabulary, rank_device(self.spec.device, rank, world))
+        self.rng = np.random.default_rng([self.spec.seed, 1] if world == 1 else [self.spec.seed, 1, rank])
         self._lengths: dict[int, int] = {}  # teacher episode lengths (single-step sampling)
 
     # ------------------------------------------------------------------ the Learner protocol
@@ -259,11 +270,12 @@ class AZHPLearner:
         self.rng.bit_generator.state = state["rng"]
 
     def _next(self, count: int) -> list[tuple[int, int]]:
+        """The next ``count`` ``(episode, seed)`` of the schedule; this process's share of them."""
         out = []
         for _ in range(count):
             out.append((int(self.order[self.cursor % len(self.order)]), self.spec.seed * 1_000_003 + self.cursor))
             self.cursor += 1
-        return out
+        return out[self.rank :: self.world]
 
     def update(self, iteration: int, phase: str) -> Update:
         """One batch: single-step samples (``pretrain``) or whole episodes, and their losses."""
@@ -351,11 +363,13 @@ def train(config: AZHPConfig, spec: TrainSpec, out: str | Path, quiet: bool = Fa
         out: Run folder (``checkpoint.pt``, ``log.csv``, ``config.json``).
         quiet: No progress bar.
     """
-    learner = AZHPLearner(config, spec)
     loop = LoopSpec(iterations=spec.pretrain_iterations + spec.iterations, minutes=spec.minutes, seed=spec.seed,
                     checkpoint_every=spec.checkpoint_every, device=spec.device, threads=spec.threads, clip=5.0,
-                    lr=config.lr, weight_decay=config.weight_decay, pause_at=spec.pause_at)  # fmt: skip
-    return train_loop(learner, loop, out, quiet=quiet, desc=f"azhp {config.variant}")
+                    lr=config.lr, weight_decay=config.weight_decay, pause_at=spec.pause_at,
+                    processes=spec.processes)  # fmt: skip
+    if spec.processes > 1:
+        return train_parallel(partial(AZHPLearner, config, spec), loop, out, quiet=quiet, desc=f"azhp {config.variant}")
+    return train_loop(AZHPLearner(config, spec), loop, out, quiet=quiet, desc=f"azhp {config.variant}")
 
 
 __all__ = ["AZHPLearner", "TrainSpec", "auxiliary_losses", "imitation_losses", "label_rates", "load_model",

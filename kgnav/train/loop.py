@@ -18,6 +18,7 @@ their ends, one batched decision per step for every running episode.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import math
@@ -36,7 +37,18 @@ from tqdm.auto import tqdm
 from kgnav.errors import ConfigError
 from kgnav.nn.checkpoint import checkpoint_path, read_checkpoint, save_checkpoint
 
-__all__ = ["EpisodeTrace", "Learner", "LoopSpec", "Update", "run_episodes", "stream_episodes", "train_loop"]
+__all__ = [
+    "EpisodeTrace",
+    "Group",
+    "Learner",
+    "LoopSpec",
+    "Update",
+    "rank_device",
+    "run_episodes",
+    "stream_episodes",
+    "train_loop",
+    "train_parallel",
+]
 
 BASE_COLUMNS = ("iteration", "phase", "elapsed_s", "env_steps", "episodes", "loss")
 
@@ -57,6 +69,8 @@ class LoopSpec:
         weight_decay: Its weight decay.
         pause_at: Stop this call after that many updates (a checkpoint is written); the budget still sets
             the schedule, and calling again resumes it as if it had never stopped.
+        processes: Data-parallel processes (:func:`train_parallel`): each collects its share of every
+            update's batch, the gradients are averaged over them and every process takes the same step.
     """
 
     iterations: int = 200
@@ -69,8 +83,11 @@ class LoopSpec:
     lr: float = 3e-4
     weight_decay: float = 0.01
     pause_at: int | None = None
+    processes: int = 1
 
     def __post_init__(self) -> None:
+        if self.processes < 1:
+            raise ConfigError("processes", self.processes, fix="1 (this process) or more data-parallel processes")
         if self.iterations < 0:
             raise ConfigError("iterations", self.iterations, fix="a budget of 0 or more updates")
         if self.minutes is not None and self.minutes <= 0:
@@ -127,9 +144,22 @@ def _format(value: float) -> str:
     return "nan" if isinstance(value, float) and math.isnan(value) else f"{value:.4f}"
 
 
+@dataclass(frozen=True)
+class Group:
+    """This process's place among :func:`train_parallel`'s processes (a ``torch.distributed`` group)."""
+
+    rank: int
+    world: int
+
+
+def rank_device(device: str, rank: int, world: int) -> str:
+    """The device of process ``rank``: ``"cuda"`` means one GPU per process (``cuda:rank``) when ``world > 1``."""
+    return f"cuda:{rank}" if world > 1 and device == "cuda" else device
+
+
 def train_loop(
     learner: Learner, spec: LoopSpec, out: str | Path, *, optimizer: torch.optim.Optimizer | None = None,
-    quiet: bool = False, desc: str = "train",
+    quiet: bool = False, desc: str = "train", group: Group | None = None,
 ) -> dict[str, Any]:  # fmt: skip
     """Train (or resume) ``learner`` into folder ``out``; returns a summary of the run.
 
@@ -140,71 +170,188 @@ def train_loop(
         optimizer: Overrides the default AdamW over the model's parameters.
         quiet: No progress bar.
         desc: The progress bar's label.
+        group: This process's rank among ``spec.processes`` (set by :func:`train_parallel`; ``None``: one
+            process).
 
     Raises:
-        ConfigError: If ``out`` holds a checkpoint of another configuration.
+        ConfigError: If ``out`` holds a checkpoint of another configuration, or ``spec.processes > 1``
+            without a group (use :func:`train_parallel`).
     """
+    if group is None and spec.processes > 1:
+        raise ConfigError("processes", spec.processes, fix="train in several processes with train_parallel")
+    rank, world = (0, 1) if group is None else (group.rank, group.world)
+    lead = rank == 0  # writes the log, the config and the checkpoints
+    device = rank_device(spec.device, rank, world)
     folder = Path(out)
     folder.mkdir(parents=True, exist_ok=True)
-    if spec.threads is not None and spec.device == "cpu":
+    if spec.threads is not None and device == "cpu":
         torch.set_num_threads(spec.threads)
-    learner.model.to(spec.device)
+    learner.model.to(device)
     opt = optimizer or torch.optim.AdamW(learner.model.parameters(), lr=spec.lr, weight_decay=spec.weight_decay)
     config = {"learner": learner.config(), "loop": asdict(spec)}
     ckpt = checkpoint_path(folder)
     state: dict[str, Any] = {"iteration": 0, "elapsed": 0.0, "env_steps": 0, "episodes": 0}
     if ckpt.is_file():
-        saved = read_checkpoint(ckpt, device=spec.device)
+        saved = read_checkpoint(ckpt, device=device)
         if saved.get("run") != _comparable(config):
             saved_at = folder / "config.json"
             raise ConfigError("config", "differs from the checkpoint's",
                               fix=f"use a new --out, or the configuration saved in {saved_at}")  # fmt: skip
         learner.model.load_state_dict(saved["model"])
         opt.load_state_dict(saved["optimizer"])
-        learner.load_state_dict(saved["learner"])
-        _set_rng(saved["rng"])
+        learner.load_state_dict(saved["learners"][rank] if group else saved["learner"])
+        _set_rng(saved["rngs"][rank] if group else saved["rng"])
         state = saved["state"]
-    (folder / "config.json").write_text(json.dumps(config, indent=2, default=str))
+    elif group is not None:  # every process starts from the lead's weights
+        for tensor in learner.model.state_dict().values():
+            torch.distributed.broadcast(tensor, 0)
+    if lead:
+        (folder / "config.json").write_text(json.dumps(config, indent=2, default=str))
     log_path = folder / "log.csv"
     new_log = state["iteration"] == 0 or not log_path.is_file()
     columns = list(BASE_COLUMNS) + list(learner.columns)
     cap = None if spec.minutes is None else spec.minutes * 60.0
-    bar = tqdm(total=spec.iterations, initial=state["iteration"], disable=quiet, desc=desc, unit="it")
-    with log_path.open("w" if new_log else "a", newline="") as fh:
-        writer = csv.writer(fh)
-        if new_log:
-            writer.writerow(columns)
+    bar = tqdm(total=spec.iterations, initial=state["iteration"], disable=quiet or not lead, desc=desc, unit="it")
+    with contextlib.ExitStack() as stack:
+        writer = None
+        fh = None
+        if lead:
+            fh = stack.enter_context(log_path.open("w" if new_log else "a", newline=""))
+            writer = csv.writer(fh)
+            if new_log:
+                writer.writerow(columns)
         start_elapsed, t0 = state["elapsed"], time.perf_counter()
         end = spec.iterations if spec.pause_at is None else min(spec.iterations, spec.pause_at)
         while state["iteration"] < end:
-            if cap is not None and start_elapsed + time.perf_counter() - t0 >= cap:
+            over = cap is not None and start_elapsed + time.perf_counter() - t0 >= cap
+            if group is not None:  # the lead's clock decides for every process
+                flag = torch.tensor([float(over and lead)], dtype=torch.float64)
+                torch.distributed.all_reduce(flag)
+                over = bool(flag.item())
+            if over:
                 break
             phase = learner.phase(state["iteration"], spec.iterations)
             update = learner.update(state["iteration"], phase)
-            loss = float("nan")
+            opt.zero_grad()
             if update.loss is not None:
-                opt.zero_grad()
                 update.loss.backward()  # type: ignore[no-untyped-call]
+            logs = {c: update.logs.get(c, float("nan")) for c in learner.columns}
+            loss, env_steps, episodes = (float("nan") if update.loss is None else float(update.loss.detach()),
+                                         update.env_steps, update.episodes)  # fmt: skip
+            stepped = update.loss is not None
+            if group is not None:
+                stepped, loss, env_steps, episodes, logs = _all_reduce(learner.model, update.loss is not None,
+                                                                       loss, env_steps, episodes, logs)  # fmt: skip
+            if stepped:
                 if spec.clip is not None:
                     torch.nn.utils.clip_grad_norm_(learner.model.parameters(), spec.clip)
                 opt.step()
-                loss = float(update.loss.detach())
             state["iteration"] += 1
             state["elapsed"] = start_elapsed + time.perf_counter() - t0
-            state["env_steps"] += update.env_steps
-            state["episodes"] += update.episodes
-            row = [state["iteration"], phase, f"{state['elapsed']:.2f}", state["env_steps"], state["episodes"],
-                   _format(loss), *[_format(update.logs.get(c, float("nan"))) for c in learner.columns]]  # fmt: skip
-            writer.writerow(row)
+            state["env_steps"] += env_steps
+            state["episodes"] += episodes
+            if writer is not None:
+                row = [state["iteration"], phase, f"{state['elapsed']:.2f}", state["env_steps"], state["episodes"]]
+                writer.writerow([*row, _format(loss), *[_format(logs[c]) for c in learner.columns]])
             bar.update(1)
             bar.set_postfix(loss=f"{loss:.3f}", refresh=False)
             if state["iteration"] % spec.checkpoint_every == 0:
-                fh.flush()
-                _checkpoint(ckpt, learner, opt, config, state)
+                if fh is not None:
+                    fh.flush()
+                _checkpoint(ckpt, learner, opt, config, state, group)
     bar.close()
-    _checkpoint(ckpt, learner, opt, config, state)
+    _checkpoint(ckpt, learner, opt, config, state, group)
     return {"iterations": state["iteration"], "elapsed_s": state["elapsed"], "env_steps": state["env_steps"],
             "episodes": state["episodes"], "checkpoint": str(ckpt)}  # fmt: skip
+
+
+def _all_reduce(model: nn.Module, has_loss: bool, loss: float, env_steps: int, episodes: int,
+                logs: dict[str, float]) -> tuple[bool, float, int, int, dict[str, float]]:  # fmt: skip
+    """Average the gradients over the processes that had a loss; sum the counts; average each log.
+
+    A parameter without a gradient here counts as zeros (another process's batch may reach it). The
+    gradient is the mean of the processes' gradients (DistributedDataParallel's rule), so with equal
+    shares of a batch it is the gradient of the mean of their losses.
+    """
+    params = [q for q in model.parameters() if q.requires_grad]
+    flat = torch.cat([(q.grad if q.grad is not None else torch.zeros_like(q)).reshape(-1) for q in params])
+    torch.distributed.all_reduce(flat)
+    values = [float(has_loss), loss if has_loss else 0.0, float(env_steps), float(episodes)]
+    for v in logs.values():
+        values += [0.0, 0.0] if math.isnan(v) else [v, 1.0]
+    totals = torch.tensor(values, dtype=torch.float64)
+    torch.distributed.all_reduce(totals)
+    t = totals.tolist()
+    with_loss = round(t[0])
+    if with_loss:
+        flat /= with_loss
+        offset = 0
+        for q in params:
+            q.grad = flat[offset : offset + q.numel()].view_as(q).clone()
+            offset += q.numel()
+    merged = {c: t[4 + 2 * k] / t[5 + 2 * k] if t[5 + 2 * k] else float("nan") for k, c in enumerate(logs)}
+    loss = t[1] / with_loss if with_loss else float("nan")
+    return with_loss > 0, loss, round(t[2]), round(t[3]), merged
+
+
+def train_parallel(
+    factory: Callable[[int, int], Learner], spec: LoopSpec, out: str | Path, *, quiet: bool = False,
+    desc: str = "train",
+) -> dict[str, Any]:  # fmt: skip
+    """Data-parallel :func:`train_loop` in ``spec.processes`` processes; returns the run's summary.
+
+    ``factory(rank, world)`` builds each process's learner (picklable: the processes start fresh), which
+    collects its share of every update's batch. After each backward the gradients are averaged over the
+    processes (``torch.distributed``: gloo on CPU, NCCL on CUDA with one GPU per process), so every
+    process takes the same optimiser step and holds the same weights. This process is rank 0: it shows
+    the progress, writes ``log.csv`` (the counts summed over the processes, each logged value averaged)
+    and the checkpoints, which keep every process's learner and RNG state, so a resumed run repeats a
+    straight one with the same number of processes exactly (tested).
+    """
+    world = spec.processes
+    if world == 1:
+        return train_loop(factory(0, 1), spec, out, quiet=quiet, desc=desc)
+    import multiprocessing as mp
+
+    folder = Path(out)
+    folder.mkdir(parents=True, exist_ok=True)
+    rendezvous = folder / ".processes"
+    rendezvous.unlink(missing_ok=True)
+    ctx = mp.get_context("spawn")
+    others = [ctx.Process(target=_process, args=(factory, spec, str(folder), rank, str(rendezvous), desc, True))
+              for rank in range(1, world)]  # fmt: skip
+    for proc in others:
+        proc.start()
+    try:
+        summary = _process(factory, spec, str(folder), 0, str(rendezvous), desc, quiet)
+    except BaseException:
+        for proc in others:
+            proc.terminate()
+        raise
+    finally:
+        for proc in others:
+            proc.join()
+        rendezvous.unlink(missing_ok=True)
+    failed = [proc.exitcode for proc in others if proc.exitcode != 0]
+    if failed:
+        raise RuntimeError(f"a training process exited with code {failed[0]}; its traceback is above")
+    return summary
+
+
+def _process(factory: Callable[[int, int], Learner], spec: LoopSpec, out: str, rank: int, rendezvous: str,
+             desc: str, quiet: bool) -> dict[str, Any]:  # fmt: skip
+    """One process of :func:`train_parallel`."""
+    import torch.distributed as dist
+
+    world = spec.processes
+    if spec.threads is not None and spec.device == "cpu":
+        torch.set_num_threads(spec.threads)
+    backend = "nccl" if spec.device.startswith("cuda") else "gloo"
+    dist.init_process_group(backend, init_method=f"file://{rendezvous}", rank=rank, world_size=world)
+    try:
+        return train_loop(factory(rank, world), spec, out, quiet=quiet, desc=desc, group=Group(rank, world))
+    finally:
+        dist.destroy_process_group()
 
 
 def _comparable(config: dict[str, Any]) -> dict[str, Any]:
@@ -231,11 +378,20 @@ def _set_rng(state: dict[str, Any]) -> None:
 
 
 def _checkpoint(
-    path: Path, learner: Learner, opt: torch.optim.Optimizer, config: dict[str, Any], state: dict[str, Any]
-) -> None:
-    save_checkpoint(path, {"model": learner.model.state_dict(), "optimizer": opt.state_dict(),
-                           "config": config["learner"].get("model", {}), "run": _comparable(config),
-                           "learner": learner.state_dict(), "state": dict(state), "rng": _rng_state()})  # fmt: skip
+    path: Path, learner: Learner, opt: torch.optim.Optimizer, config: dict[str, Any], state: dict[str, Any],
+    group: Group | None = None,
+) -> None:  # fmt: skip
+    saved = {"model": learner.model.state_dict(), "optimizer": opt.state_dict(),
+             "config": config["learner"].get("model", {}), "run": _comparable(config),
+             "learner": learner.state_dict(), "state": dict(state), "rng": _rng_state()}  # fmt: skip
+    if group is not None:  # every process's own state, gathered by the lead
+        mine = (learner.state_dict(), _rng_state())
+        every: list[Any] = [None] * group.world
+        torch.distributed.all_gather_object(every, mine)
+        saved["learners"], saved["rngs"] = [e[0] for e in every], [e[1] for e in every]
+        if group.rank != 0:
+            return
+    save_checkpoint(path, saved)
 
 
 @dataclass
