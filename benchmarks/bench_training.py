@@ -192,6 +192,7 @@ def main() -> None:
     args = p.parse_args()
     torch.set_num_threads(args.threads)
     rows = training(args.iterations, args.warmup_episodes, args.threads, args.processes)
+    torch.set_num_threads(args.threads)  # the data-parallel run's lead (this process) took one thread
     print(f"## AZHP training throughput (full, D_h 128, houses; env steps/s with backward; target: batched >= 10x "
           f"sequential)\n\nfirst {args.iterations} updates (houses generated as met), then the steady state: the "
           f"updates after {args.warmup_episodes} episodes, for as many episodes\n")  # fmt: skip
