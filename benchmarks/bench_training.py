@@ -21,7 +21,7 @@ Side by side in one run, on procedural houses, full AZHP at D_h = 128 (the CPU d
 
 The threads torch used and the peak resident memory of the process are printed with the tables.
 
-Run: ``python benchmarks/bench_training.py [--iterations 6] [--threads 1] [--processes 2]``
+Run: ``python benchmarks/bench_training.py [--iterations 6] [--threads 1] [--processes 2] [--repeats 3]``
 """
 
 from __future__ import annotations
@@ -48,7 +48,24 @@ from kgnav.train.loop import stream_episodes
 HOUSES = {"seed": 0, "episodes": 2000, "per_house": 10}
 
 
-def training(iterations: int, warmup_episodes: int, threads: int, processes: int = 1) -> list[list[object]]:
+def _rates(label: str, batch: int, lockstep: int | None, procs: int, iterations: int, warmup_episodes: int,
+           threads: int) -> tuple[float, float, int, int]:  # fmt: skip
+    """One training run: steps/s over its first ``iterations`` updates and in its steady state."""
+    warm = -(-warmup_episodes // batch)
+    config = AZHPConfig(variant="full", batch=batch)
+    spec = TrainSpec("house", HOUSES, iterations=2 * warm, threads=threads if procs == 1 else 1,
+                     lockstep=lockstep, processes=procs)  # fmt: skip
+    with tempfile.TemporaryDirectory() as tmp:
+        train(config, spec, tmp, quiet=True)
+        log = list(csv.DictReader((Path(tmp) / "log.csv").open()))
+    first, warm_row, last = log[iterations - 1], log[warm - 1], log[-1]
+    steady_steps = int(last["env_steps"]) - int(warm_row["env_steps"])
+    return (int(first["env_steps"]) / float(first["elapsed_s"]),
+            steady_steps / (float(last["elapsed_s"]) - float(warm_row["elapsed_s"])), len(log) - warm, steady_steps)  # fmt: skip
+
+
+def training(iterations: int, warmup_episodes: int, threads: int, processes: int = 1,
+             repeats: int = 1) -> tuple[list[list[object]], list[str]]:  # fmt: skip
     """Each loop's throughput over its first ``iterations`` updates and in its steady state.
 
     The first updates generate most of the houses they meet (12-14 ms a house, with its tables: the 2,000
@@ -57,32 +74,30 @@ def training(iterations: int, warmup_episodes: int, threads: int, processes: int
     many episodes again. With ``processes > 1`` the 64-episode loop runs again data-parallel
     (``--processes``: each process steps 64 / N episodes of every update with one torch thread, the
     gradients averaged), timed by the lead process's clock from its first update (start-up outside).
+    ``repeats`` rounds run every loop once each, one after another, so that a change of the machine's
+    speed falls on every loop alike; the table shows each loop's median rate and the ratios of the
+    medians, and the second return lists every round's steady-state ratios.
     """
     with tempfile.TemporaryDirectory() as tmp:  # imports and first kernels, outside every timing
         train(AZHPConfig(variant="full", batch=2), TrainSpec("house", HOUSES, iterations=1, threads=threads), tmp,
               quiet=True)  # fmt: skip
-    rows: list[list[object]] = []
-    base: list[float] = []
     loops: list[tuple[str, int, int | None, int]] = [("sequential batch-of-one", 8, 1, 1), ("batched", 8, None, 1),
                                                      ("batched", 64, None, 1)]  # fmt: skip
     if processes > 1:
         loops.append((f"batched, {processes} processes", 64, None, processes))
-    for label, batch, lockstep, procs in loops:
-        warm = -(-warmup_episodes // batch)
-        config = AZHPConfig(variant="full", batch=batch)
-        spec = TrainSpec("house", HOUSES, iterations=2 * warm, threads=threads if procs == 1 else 1,
-                         lockstep=lockstep, processes=procs)  # fmt: skip
-        with tempfile.TemporaryDirectory() as tmp:
-            train(config, spec, tmp, quiet=True)
-            log = list(csv.DictReader((Path(tmp) / "log.csv").open()))
-        first, warm_row, last = log[iterations - 1], log[warm - 1], log[-1]
-        first_rate = int(first["env_steps"]) / float(first["elapsed_s"])
-        steady_steps = int(last["env_steps"]) - int(warm_row["env_steps"])
-        steady_rate = steady_steps / (float(last["elapsed_s"]) - float(warm_row["elapsed_s"]))
-        base = base or [first_rate, steady_rate]
+    runs: list[list[tuple[float, float, int, int]]] = [[] for _ in loops]
+    rounds = []
+    for _ in range(repeats):
+        for k, loop in enumerate(loops):
+            runs[k].append(_rates(*loop, iterations, warmup_episodes, threads))
+        rounds.append(" / ".join(f"{r[-1][1] / runs[0][-1][1]:.1f}x" for r in runs[1:]))
+    rows: list[list[object]] = []
+    base = [statistics.median(r[0] for r in runs[0]), statistics.median(r[1] for r in runs[0])]
+    for (label, batch, lockstep, procs), got in zip(loops, runs, strict=True):
+        first_rate, steady_rate = statistics.median(r[0] for r in got), statistics.median(r[1] for r in got)
         rows.append([label, batch, lockstep or -(-batch // procs), f"{first_rate:,.0f}", f"{first_rate / base[0]:.1f}x",
-                     len(log) - warm, steady_steps, f"{steady_rate:,.0f}", f"{steady_rate / base[1]:.1f}x"])  # fmt: skip
-    return rows
+                     got[0][2], got[0][3], f"{steady_rate:,.0f}", f"{steady_rate / base[1]:.1f}x"])  # fmt: skip
+    return rows, rounds
 
 
 def rollout(batch: int, rounds: int, threads: int) -> tuple[list[list[object]], list[float]]:
@@ -186,18 +201,25 @@ def main() -> None:
                    help="episodes before the steady state is timed (as many again are timed)")  # fmt: skip
     p.add_argument("--rounds", type=int, default=8, help="the rollout runs rounds x 64 episodes, slots kept busy")
     p.add_argument("--threads", type=int, default=1, help="torch threads (the machine has 2 cores)")
+    p.add_argument("--repeats", type=int, default=1,
+                   help="rounds of the training loops, every loop once a round (medians; a noisy machine: 3)")  # fmt: skip
     p.add_argument("--processes", type=int, default=2,
                    help="also train the 64-episode loop and run the rollout split over this many processes, one "
                    "torch thread each (1: not)")  # fmt: skip
     args = p.parse_args()
     torch.set_num_threads(args.threads)
-    rows = training(args.iterations, args.warmup_episodes, args.threads, args.processes)
+    rows, rounds = training(args.iterations, args.warmup_episodes, args.threads, args.processes, args.repeats)
     torch.set_num_threads(args.threads)  # the data-parallel run's lead (this process) took one thread
     print(f"## AZHP training throughput (full, D_h 128, houses; env steps/s with backward; target: batched >= 10x "
           f"sequential)\n\nfirst {args.iterations} updates (houses generated as met), then the steady state: the "
-          f"updates after {args.warmup_episodes} episodes, for as many episodes\n")  # fmt: skip
+          f"updates after {args.warmup_episodes} episodes, for as many episodes; medians of {args.repeats} "
+          f"round(s)\n")  # fmt: skip
     print(table(["loop", "episodes/update", "lock-step", f"steps/s, first {args.iterations}", "x sequential",
                  "steady updates", "env steps", "steps/s, steady", "x sequential"], rows))  # fmt: skip
+    print(
+        f"\nsteady-state ratios to sequential, round by round ({', '.join(r[0] for r in rows[1:])}): "
+        + "; ".join(rounds)
+    )
     rollout_rows, calls = rollout(64, args.rounds, args.threads)
     if args.processes > 1:
         rollout_rows += rollout_processes(64, args.processes, args.rounds)
