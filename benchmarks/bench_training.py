@@ -217,7 +217,7 @@ def main() -> None:
     print(table(["loop", "episodes/update", "lock-step", f"steps/s, first {args.iterations}", "x sequential",
                  "steady updates", "env steps", "steps/s, steady", "x sequential"], rows))  # fmt: skip
     print(
-        f"\nsteady-state ratios to sequential, round by round ({', '.join(r[0] for r in rows[1:])}): "
+        f"\nsteady-state ratios to sequential, round by round ({', '.join(f'{r[0]} {r[1]}' for r in rows[1:])}): "
         + "; ".join(rounds)
     )
     rollout_rows, calls = rollout(64, args.rounds, args.threads)
