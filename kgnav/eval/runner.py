@@ -218,8 +218,10 @@ def _run_lockstep(spec: RunSpec, planner: Any, indices: Sequence[int],
         if progress is not None:
             progress.update(1)
 
-    finals, _ = stream_episodes(venv, episodes, start, decide, finish)
-    venv.close()
+    try:
+        finals, _ = stream_episodes(venv, episodes, start, decide, finish)
+    finally:
+        venv.close()
     records = [_record(e, last, diagnostics.get(e)) for (e, _), last in zip(episodes, finals, strict=True)]
     return records, [last["episode"].prediction() for last in finals]
 

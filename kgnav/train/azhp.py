@@ -258,6 +258,8 @@ class AZHPLearner:
         """The run's configuration (what a resumed run must repeat; the budgets may grow)."""
         free = ("iterations", "minutes", "checkpoint_every", "pause_at")
         spec = {k: v for k, v in asdict(self.spec).items() if k not in free}
+        if spec["processes"] == 1:  # the default: runs saved before the option existed resume
+            del spec["processes"]
         return {"model": self.cfg.to_dict(), "spec": spec}
 
     def state_dict(self) -> dict[str, Any]:

@@ -358,6 +358,8 @@ def _comparable(config: dict[str, Any]) -> dict[str, Any]:
     """The configuration a resumed run must repeat (the budget and the cap may grow)."""
     free = ("iterations", "minutes", "checkpoint_every", "pause_at")
     loop = {k: v for k, v in config["loop"].items() if k not in free}
+    if loop.get("processes") == 1:  # the default: runs saved before the option existed resume
+        del loop["processes"]
     return json.loads(json.dumps({"learner": config["learner"], "loop": loop}, default=str))  # type: ignore[no-any-return]
 
 

@@ -98,3 +98,11 @@ def test_azhp_trains_in_two_processes_from_the_cli(tmp_path: Path) -> None:
     log = pd.read_csv(out / "log.csv")
     assert log["episodes"].tolist() == [4, 8] and log["env_steps"].iloc[-1] > 8  # both halves counted
     assert read_checkpoint(out / "checkpoint.pt")["run"]["loop"]["processes"] == 2
+
+
+def test_a_run_saved_before_the_processes_option_resumes(tmp_path: Path) -> None:
+    """A one-process run's saved configuration has no ``processes`` key, as runs saved before it had none."""
+    train_loop(Regression(), LoopSpec(iterations=2, threads=1, pause_at=1), tmp_path, quiet=True)
+    saved = read_checkpoint(tmp_path / "checkpoint.pt")
+    assert "processes" not in saved["run"]["loop"] and "learners" not in saved
+    assert train_loop(Regression(), LoopSpec(iterations=2, threads=1), tmp_path, quiet=True)["iterations"] == 2
