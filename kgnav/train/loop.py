@@ -23,6 +23,7 @@ import csv
 import json
 import math
 import random
+import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
@@ -318,7 +319,7 @@ def train_parallel(
     rendezvous = folder / ".processes"
     rendezvous.unlink(missing_ok=True)
     ctx = mp.get_context("spawn")
-    others = [ctx.Process(target=_process, args=(factory, spec, str(folder), rank, str(rendezvous), desc, True))
+    others = [ctx.Process(target=_child, args=(factory, spec, str(folder), rank, str(rendezvous), desc))
               for rank in range(1, world)]  # fmt: skip
     for proc in others:
         proc.start()
@@ -338,6 +339,31 @@ def train_parallel(
     return summary
 
 
+def _child(factory: Callable[[int, int], Learner], spec: LoopSpec, out: str, rank: int, rendezvous: str,
+           desc: str) -> None:  # fmt: skip
+    """A process of rank > 0: :func:`_process`, then out without the interpreter's teardown.
+
+    The teardown of a process that used a gloo group can abort in C++ ("terminate called without an
+    active exception", about 1 run in 80 here) after all of its work is done; so the process reports
+    its outcome by its exit code and leaves at once.
+    """
+    import os
+    import traceback
+
+    code = 0
+    try:
+        _process(factory, spec, out, rank, rendezvous, desc, True)
+    except BaseException:
+        traceback.print_exc()
+        code = 1
+    from multiprocessing import util
+
+    util._exit_function()  # type: ignore[attr-defined]  # what a forked child runs before its os._exit: finalizers, semaphores released
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
 def _process(factory: Callable[[int, int], Learner], spec: LoopSpec, out: str, rank: int, rendezvous: str,
              desc: str, quiet: bool) -> dict[str, Any]:  # fmt: skip
     """One process of :func:`train_parallel`."""
@@ -349,7 +375,9 @@ def _process(factory: Callable[[int, int], Learner], spec: LoopSpec, out: str, r
     backend = "nccl" if spec.device.startswith("cuda") else "gloo"
     dist.init_process_group(backend, init_method=f"file://{rendezvous}", rank=rank, world_size=world)
     try:
-        return train_loop(factory(rank, world), spec, out, quiet=quiet, desc=desc, group=Group(rank, world))
+        summary = train_loop(factory(rank, world), spec, out, quiet=quiet, desc=desc, group=Group(rank, world))
+        dist.barrier()  # every process is done with the group before any takes it down
+        return summary
     finally:
         dist.destroy_process_group()
 
