@@ -139,22 +139,16 @@ def rollout(batch: int, rounds: int, threads: int) -> tuple[list[list[object]], 
 
 def _shard(checkpoint: str, slots: int, episodes: list[tuple[int, int]], barrier: Any, queue: Any) -> None:
     """One process of :func:`rollout_processes`: its episodes through AZHP's slot-agent path, 1 torch thread."""
+    from kgnav.eval.runner import stream_slot_agent
     from kgnav.planners.azhp import AZHPPlanner
 
     planner = AZHPPlanner(checkpoint, threads=1)
     venv = NavVectorEnv.make("house", slots, env_kwargs={**HOUSES, "max_steps": 15})
-
-    def start(slot: int, obs: Any, info: dict[str, Any]) -> None:
-        planner.reset_slot(slot, info["task"], obs, info)
-
-    def decide(running: list[int], obs: list[Any], infos: list[dict[str, Any]]) -> tuple[list[int], None]:
-        return planner.act_slots(running, obs, infos), None
-
-    stream_episodes(venv, episodes[:slots], start, decide)  # warm-up: houses, tables, kernels
+    stream_slot_agent(planner, venv, episodes[:slots])  # warm-up: houses, tables, kernels
     for _ in range(2):  # houses generated as met, then kept
         barrier.wait()
         t0 = time.perf_counter()
-        _, steps = stream_episodes(venv, episodes, start, decide)
+        _, _, steps = stream_slot_agent(planner, venv, episodes)
         queue.put((steps, t0, time.perf_counter()))
 
 

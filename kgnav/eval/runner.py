@@ -188,7 +188,6 @@ def _run_lockstep(spec: RunSpec, planner: Any, indices: Sequence[int],
     """``spec.lockstep`` episodes at a time through a vector env, one :meth:`act_slots` per step."""
     from kgnav.contract import SlotAgent
     from kgnav.envs.vector import NavVectorEnv
-    from kgnav.train.loop import stream_episodes
 
     if not isinstance(planner, SlotAgent):
         raise ConfigError("lockstep", spec.lockstep,
@@ -199,6 +198,24 @@ def _run_lockstep(spec: RunSpec, planner: Any, indices: Sequence[int],
     episodes = [(int(i), spec.seed + int(i)) for i in indices]
     venv = NavVectorEnv.make(spec.env, min(spec.lockstep, len(episodes)), env_kwargs=spec.env_kwargs,
                              wrappers=wrappers(spec))  # fmt: skip
+    try:
+        finals, diagnostics, _ = stream_slot_agent(planner, venv, episodes, progress)
+    finally:
+        venv.close()
+    records = [_record(e, last, diagnostics.get(e)) for (e, _), last in zip(episodes, finals, strict=True)]
+    return records, [last["episode"].prediction() for last in finals]
+
+
+def stream_slot_agent(
+    planner: Any, venv: Any, episodes: Sequence[tuple[int, int]], progress: Any = None
+) -> tuple[list[dict[str, Any]], dict[int, dict[str, float]], int]:
+    """Run ``(episode, seed)`` pairs with a :class:`~kgnav.contract.SlotAgent` on ``venv``'s slots, kept busy.
+
+    Returns each episode's final ``info`` (in the order of ``episodes``), each episode's
+    ``slot_diagnostics`` where the agent has them, and the environment steps.
+    """
+    from kgnav.train.loop import stream_episodes
+
     order = iter(episodes)  # stream_episodes starts them in this order
     running: dict[int, int] = {}  # slot -> episode
     diagnostics: dict[int, dict[str, float]] = {}
@@ -218,12 +235,8 @@ def _run_lockstep(spec: RunSpec, planner: Any, indices: Sequence[int],
         if progress is not None:
             progress.update(1)
 
-    try:
-        finals, _ = stream_episodes(venv, episodes, start, decide, finish)
-    finally:
-        venv.close()
-    records = [_record(e, last, diagnostics.get(e)) for (e, _), last in zip(episodes, finals, strict=True)]
-    return records, [last["episode"].prediction() for last in finals]
+    finals, steps = stream_episodes(venv, episodes, start, decide, finish)
+    return finals, diagnostics, steps
 
 
 def _chunks(indices: Sequence[int], parts: int) -> list[list[int]]:

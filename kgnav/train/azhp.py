@@ -46,7 +46,7 @@ from kgnav.nn.azhp import AZHPConfig, AZHPModel
 from kgnav.nn.checkpoint import load_model
 from kgnav.planners.azhp import IGNORE, AZHPAgent, AZHPStep, Mode
 
-from .loop import EpisodeTrace, LoopSpec, Update, rank_device, run_episodes, train_loop, train_parallel
+from .loop import EpisodeTrace, LoopSpec, Update, rank_device, run_episodes, train_parallel
 
 PRETRAIN_BATCH = 64
 """AZHP Sec. 4.2: pre-training batches of 64 single-step samples."""
@@ -256,10 +256,8 @@ class AZHPLearner:
 
     def config(self) -> dict[str, Any]:
         """The run's configuration (what a resumed run must repeat; the budgets may grow)."""
-        free = ("iterations", "minutes", "checkpoint_every", "pause_at")
+        free = ("iterations", "minutes", "checkpoint_every", "pause_at", "processes")  # the loop records processes
         spec = {k: v for k, v in asdict(self.spec).items() if k not in free}
-        if spec["processes"] == 1:  # the default: runs saved before the option existed resume
-            del spec["processes"]
         return {"model": self.cfg.to_dict(), "spec": spec}
 
     def state_dict(self) -> dict[str, Any]:
@@ -369,9 +367,7 @@ def train(config: AZHPConfig, spec: TrainSpec, out: str | Path, quiet: bool = Fa
                     checkpoint_every=spec.checkpoint_every, device=spec.device, threads=spec.threads, clip=5.0,
                     lr=config.lr, weight_decay=config.weight_decay, pause_at=spec.pause_at,
                     processes=spec.processes)  # fmt: skip
-    if spec.processes > 1:
-        return train_parallel(partial(AZHPLearner, config, spec), loop, out, quiet=quiet, desc=f"azhp {config.variant}")
-    return train_loop(AZHPLearner(config, spec), loop, out, quiet=quiet, desc=f"azhp {config.variant}")
+    return train_parallel(partial(AZHPLearner, config, spec), loop, out, quiet=quiet, desc=f"azhp {config.variant}")
 
 
 __all__ = ["AZHPLearner", "TrainSpec", "auxiliary_losses", "imitation_losses", "label_rates", "load_model",

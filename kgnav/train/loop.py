@@ -241,8 +241,8 @@ def train_loop(
                                          update.env_steps, update.episodes)  # fmt: skip
             stepped = update.loss is not None
             if group is not None:
-                stepped, loss, env_steps, episodes, logs = _all_reduce(learner.model, update.loss is not None,
-                                                                       loss, env_steps, episodes, logs)  # fmt: skip
+                stepped, loss, env_steps, episodes, logs = _all_reduce(learner.model, stepped, loss, env_steps,
+                                                                       episodes, logs)  # fmt: skip
             if stepped:
                 if spec.clip is not None:
                     torch.nn.utils.clip_grad_norm_(learner.model.parameters(), spec.clip)
@@ -288,7 +288,7 @@ def _all_reduce(model: nn.Module, has_loss: bool, loss: float, env_steps: int, e
         flat /= with_loss
         offset = 0
         for q in params:
-            q.grad = flat[offset : offset + q.numel()].view_as(q).clone()
+            q.grad = flat[offset : offset + q.numel()].view_as(q)  # views of the one reduced buffer
             offset += q.numel()
     merged = {c: t[4 + 2 * k] / t[5 + 2 * k] if t[5 + 2 * k] else float("nan") for k, c in enumerate(logs)}
     loss = t[1] / with_loss if with_loss else float("nan")
@@ -358,7 +358,8 @@ def _child(factory: Callable[[int, int], Learner], spec: LoopSpec, out: str, ran
         code = 1
     from multiprocessing import util
 
-    util._exit_function()  # type: ignore[attr-defined]  # what a forked child runs before its os._exit: finalizers, semaphores released
+    # what a forked child runs before its os._exit: the finalizers, its semaphores released
+    util._exit_function()  # type: ignore[attr-defined]
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(code)
@@ -370,8 +371,6 @@ def _process(factory: Callable[[int, int], Learner], spec: LoopSpec, out: str, r
     import torch.distributed as dist
 
     world = spec.processes
-    if spec.threads is not None and spec.device == "cpu":
-        torch.set_num_threads(spec.threads)
     backend = "nccl" if spec.device.startswith("cuda") else "gloo"
     dist.init_process_group(backend, init_method=f"file://{rendezvous}", rank=rank, world_size=world)
     try:
@@ -411,17 +410,17 @@ def _checkpoint(
     path: Path, learner: Learner, opt: torch.optim.Optimizer, config: dict[str, Any], state: dict[str, Any],
     group: Group | None = None,
 ) -> None:  # fmt: skip
-    saved = {"model": learner.model.state_dict(), "optimizer": opt.state_dict(),
-             "config": config["learner"].get("model", {}), "run": _comparable(config),
-             "learner": learner.state_dict(), "state": dict(state), "rng": _rng_state()}  # fmt: skip
+    mine, rng = learner.state_dict(), _rng_state()
+    extra: dict[str, Any] = {}
     if group is not None:  # every process's own state, gathered by the lead
-        mine = (learner.state_dict(), _rng_state())
         every: list[Any] = [None] * group.world
-        torch.distributed.all_gather_object(every, mine)
-        saved["learners"], saved["rngs"] = [e[0] for e in every], [e[1] for e in every]
+        torch.distributed.all_gather_object(every, (mine, rng))
         if group.rank != 0:
             return
-    save_checkpoint(path, saved)
+        extra = {"learners": [e[0] for e in every], "rngs": [e[1] for e in every]}
+    save_checkpoint(path, {"model": learner.model.state_dict(), "optimizer": opt.state_dict(),
+                           "config": config["learner"].get("model", {}), "run": _comparable(config),
+                           "learner": mine, "state": dict(state), "rng": rng, **extra})  # fmt: skip
 
 
 @dataclass
