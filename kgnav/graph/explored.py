@@ -1,7 +1,9 @@
 """The explored map G_t as an agent remembers it: positions, labels and rooms of the nodes seen so far.
 
 Every agent that reads graph observations (the frontier and knowledge planners, AZHP) keeps one, as DUET
-keeps its topological map: visited nodes and the frontier nodes their observations list.
+keeps its topological map: visited nodes and the frontier nodes their observations list. An agent that
+steps many episodes in lock-step keeps them in one :class:`ExploredMaps`, whose maps are views of shared
+arrays and are updated for the whole batch by one set of array operations.
 """
 
 from __future__ import annotations
@@ -13,9 +15,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["ExploredMap", "neighbour_count"]
+__all__ = ["ExploredMap", "ExploredMaps", "neighbour_count"]
 
 Obs = dict[str, Any]
+Fresh = tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]
+"""``(row, node, label)`` pairs of a batch first seen by an update."""
 _EMPTY = np.zeros(0, np.int64)
 
 
@@ -26,15 +30,19 @@ class ExploredMap:
     (its own and from neighbouring viewpoints) and room ids where viewpoints carry them.
     """
 
-    def __init__(self, max_nodes: int, num_labels: int, labels: bool = True, rooms: bool = True) -> None:
+    def __init__(self, max_nodes: int, num_labels: int, labels: bool = True, rooms: bool = True, *,
+                 arrays: tuple[NDArray[Any], NDArray[Any], NDArray[Any]] | None = None) -> None:  # fmt: skip
         self.labels, self.rooms = labels, rooms  # remember the labels seen, the rooms seen
-        self.pos = np.zeros((max_nodes, 3))
+        if arrays is None:  # its own arrays; else views of an ExploredMaps' (positions, seen pairs, rooms)
+            arrays = (np.zeros((max_nodes, 3)), np.zeros((max_nodes, max(1, num_labels) if labels else 1), bool),
+                      np.full(max_nodes, -1, dtype=np.int64))  # fmt: skip
+        self.pos: NDArray[np.float64] = arrays[0]
+        self.seen: NDArray[np.bool_] = arrays[1]
+        self.room: NDArray[np.int64] = arrays[2]  # room id of seen nodes (-1 unknown)
         self.xyz: dict[int, list[float]] = {}  # the same positions as Python floats (for few candidates)
-        self.seen = np.zeros((max_nodes, max(1, num_labels) if labels else 1), dtype=bool)  # (node, label) seen
         self.read: set[int] = set()  # nodes whose observation was read (it never changes)
         self.fresh: tuple[NDArray[np.int64], NDArray[np.int64]] = (_EMPTY, _EMPTY)  # (node, label) pairs first seen
         # by the last update
-        self.room = np.full(max_nodes, -1, dtype=np.int64)  # room id of seen nodes (-1 unknown)
 
     def update(self, obs: Obs) -> bool:
         """Read an observation (once per node: a viewpoint's observation does not change); True if new."""
@@ -94,6 +102,120 @@ class ExploredMap:
         d2 = delta[:, 0] + delta[:, 1]
         d2 += delta[:, 2]
         return int(np.asarray(candidates)[int(np.argmin(d2))])
+
+
+class ExploredMaps:
+    """The explored maps of many slots (lock-step episodes) in shared arrays, updated a batch at a time.
+
+    :meth:`start` gives a slot a fresh :class:`ExploredMap` whose ``pos``, ``seen`` and ``room`` are views of
+    this object's ``(slots, nodes, ...)`` arrays; :meth:`update` reads one observation per slot of a batch —
+    what :meth:`ExploredMap.update` does for each, with the same results bit for bit (tested), but in a
+    fixed number of array operations for the batch instead of per map. Maps updated this way keep no
+    ``xyz`` cache; :meth:`ExploredMap.nearest` then takes its array path, which gives the same answers.
+
+    Args:
+        num_labels: The label vocabulary's size.
+        labels: Remember the labels seen (as :class:`ExploredMap`).
+        rooms: Remember the rooms seen.
+    """
+
+    def __init__(self, num_labels: int, labels: bool = True, rooms: bool = True) -> None:
+        self.labels, self.rooms = labels, rooms
+        self.width = max(1, num_labels) if labels else 1
+        self.pos = np.zeros((0, 0, 3))
+        self.seen = np.zeros((0, 0, self.width), bool)
+        self.room = np.full((0, 0), -1, np.int64)
+        self.maps: dict[int, ExploredMap] = {}
+
+    @property
+    def capacity(self) -> tuple[int, int]:
+        """``(slots, nodes)`` the arrays hold."""
+        return self.pos.shape[0], self.pos.shape[1]
+
+    def start(self, slot: int, max_nodes: int) -> ExploredMap:
+        """A fresh map for ``slot`` (a graph of ``max_nodes`` nodes), replacing the slot's last one."""
+        self._grow(slot + 1, max_nodes)
+        self.pos[slot] = 0.0
+        self.seen[slot] = False
+        self.room[slot] = -1
+        view = (self.pos[slot, :max_nodes], self.seen[slot, :max_nodes], self.room[slot, :max_nodes])
+        self.maps[slot] = ExploredMap(max_nodes, self.width, self.labels, self.rooms, arrays=view)
+        return self.maps[slot]
+
+    def _grow(self, slots: int, nodes: int) -> None:
+        """Make the arrays hold ``slots`` × ``nodes``, the live maps' views moved to the new arrays."""
+        have_s, have_n = self.capacity
+        if slots <= have_s and nodes <= have_n:
+            return
+        s, n = max(slots, have_s, 2 * have_s), max(nodes, have_n)
+        pos, seen, room = np.zeros((s, n, 3)), np.zeros((s, n, self.width), bool), np.full((s, n), -1, np.int64)
+        pos[:have_s, :have_n], seen[:have_s, :have_n], room[:have_s, :have_n] = self.pos, self.seen, self.room
+        self.pos, self.seen, self.room = pos, seen, room
+        for slot, m in self.maps.items():
+            k = len(m.pos)
+            m.pos, m.seen, m.room = pos[slot, :k], seen[slot, :k], room[slot, :k]
+
+    def update(self, slots: Sequence[int], observations: Sequence[Obs]) -> tuple[NDArray[np.bool_], Fresh]:
+        """Read one observation per slot (each viewpoint once, as :meth:`ExploredMap.update`).
+
+        Returns which rows read a new viewpoint and the batch's fresh ``(row, node, label)`` pairs, grouped by
+        row and, within a row, in the order of :attr:`ExploredMap.fresh` (which is set for each map too).
+        """
+        new = np.zeros(len(slots), bool)
+        rows: list[int] = []
+        for r, (slot, o) in enumerate(zip(slots, observations, strict=True)):
+            m = self.maps[slot]
+            m.fresh = (_EMPTY, _EMPTY)
+            node = int(o["node"])
+            if node not in m.read:
+                m.read.add(node)
+                new[r] = True
+                rows.append(r)
+        if not rows:
+            return new, (_EMPTY, _EMPTY, _EMPTY)
+        obs = [observations[r] for r in rows]
+        n = self.capacity[1]
+        base = np.array([slots[r] for r in rows], np.int64) * n  # each row's first node in the flat arrays
+        here = base + np.array([int(o["node"]) for o in obs], np.int64)
+        nbrs = np.stack([o["neighbours"] for o in obs])
+        real = np.cumprod(nbrs >= 0, axis=1).astype(bool)  # the neighbours before the first pad
+        there = (base[:, None] + nbrs)[real]
+        pos = self.pos.reshape(-1, 3)
+        pos[here] = np.stack([o["position"] for o in obs])
+        pos[there] = np.stack([o["neighbour_positions"] for o in obs])[real]
+        fresh: Fresh = (_EMPTY, _EMPTY, _EMPTY)
+        if self.labels:
+            fresh = self._labels(rows, obs, here, nbrs, real, base)
+        if self.rooms:
+            room = self.room.reshape(-1)
+            room[here] = [o["room"][0] for o in obs]
+            room[there] = np.stack([o["neighbour_rooms"] for o in obs])[real]
+        return new, fresh
+
+    def _labels(self, rows: list[int], obs: list[Obs], here: NDArray[np.int64], nbrs: NDArray[np.int64],
+                real: NDArray[np.bool_], base: NDArray[np.int64]) -> Fresh:  # fmt: skip
+        """Mark the labels first seen by the batch's new viewpoints; the fresh pairs, per row sorted as one map's."""
+        n, width = self.capacity[1], self.width
+        own = np.stack([o["labels"] for o in obs])  # (R, L)
+        theirs = np.stack([o["neighbour_labels"] for o in obs])  # (R, K, L)
+        r_own, c_own = np.nonzero(own >= 0)
+        r_nb, k_nb, c_nb = np.nonzero((theirs >= 0) & real[..., None])
+        row = np.concatenate([r_own, r_nb])
+        flat = np.concatenate([here[r_own], base[r_nb] + nbrs[r_nb, k_nb]])  # slot * n + node
+        labs = np.concatenate([own[r_own, c_own], theirs[r_nb, k_nb, c_nb]])
+        seen = self.seen.reshape(-1, width)
+        new = ~seen[flat, labs]
+        row, flat, labs = row[new], flat[new], labs[new]
+        # one map sorts its pairs by (node, label) and counts a pair reported twice once: so does each row here
+        _, first = np.unique((row * n + flat - base[row]) * width + labs, return_index=True)
+        row, flat, labs = row[first], flat[first], labs[first]
+        seen[flat, labs] = True
+        node = flat - base[row]
+        cuts = np.searchsorted(row, np.arange(1, len(rows)))
+        for m, nodes, ls in zip((self.maps[s] for s in ((b // n) for b in base.tolist())),
+                                np.split(node, cuts), np.split(labs, cuts), strict=True):  # fmt: skip
+            m.fresh = (nodes, ls)
+        return np.asarray(rows, np.int64)[row], node, labs
 
 
 def neighbour_count(neighbours: NDArray[np.int64]) -> int:

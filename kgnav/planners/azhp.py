@@ -32,13 +32,14 @@ from torch.nn.utils.rnn import pad_sequence
 
 from kgnav.contract import Requirements, TaskSpec, Vocabulary, require
 from kgnav.errors import IncompatibleAgent
+from kgnav.graph.explored import ExploredMaps
 from kgnav.nn.azhp import NODE_EXTRA, AZHPConfig, AZHPModel
 from kgnav.nn.checkpoint import load_model
 from kgnav.nn.szp import centre_probs
 from kgnav.nn.zones import heuristic_partition, zone_number
 from kgnav.text import HashingEncoder
 
-from .azhp_state import IGNORE, AZHPStep, EpisodeMemory
+from .azhp_state import IGNORE, AZHPStep, EpisodeMemory, SlotArrays
 from .base import Obs, Planner
 
 Mode = Literal["argmax", "sample", "teacher"]
@@ -72,6 +73,25 @@ class ZoneProposal:
                             [self.zp[k] for k in at])  # fmt: skip
 
 
+def add_in_order(target: NDArray[Any], index: NDArray[np.int64], values: NDArray[Any]) -> None:
+    """``np.add.at(target, index, values)`` with the same result bit for bit, for rows of many columns.
+
+    Each target row receives its values in the order they are listed, as with ``np.add.at``; the additions
+    run as one vectorised ``+=`` per rank (every row's first value, then every row's second, ...), whose
+    indices are distinct, instead of ``np.add.at``'s element-wise loop (about 5 ms for 1,000 rows of 256).
+    """
+    if not len(index):
+        return
+    order = np.argsort(index, kind="stable")
+    sorted_index = index[order]
+    start = np.flatnonzero(np.r_[True, sorted_index[1:] != sorted_index[:-1]])
+    counts = np.diff(np.r_[start, len(index)])
+    rank = np.arange(len(index)) - np.repeat(start, counts)
+    by_rank = np.argsort(rank, kind="stable")
+    for rows in np.split(order[by_rank], np.searchsorted(rank[by_rank], np.arange(1, int(counts.max())))):
+        target[index[rows]] += values[rows]
+
+
 class AZHPAgent:
     """Runs an :class:`AZHPModel` on a batch of episodes of one vocabulary; see the module docstring.
 
@@ -90,6 +110,13 @@ class AZHPAgent:
         self.label_table = np.asarray(table, np.float32)
         self.labels = torch.tensor(self.label_table, device=self.device)
         self.episodes: dict[int, EpisodeMemory] = {}
+        # every slot's explored map and per-node sums live in shared blocks, so that a batch of observations is
+        # read by one set of array operations (each episode keeps views of its rows)
+        td = self.cfg.text_dim
+        self.maps = ExploredMaps(len(labels))
+        self.arrays = SlotArrays(emb=(td,), count=(), best=(), match=(), feat=(td + NODE_EXTRA,))
+        self._label_match = np.zeros((0, len(self.label_table)), np.float32)  # per slot: its episode's match
+        self._instruction_cache: dict[str, tuple[Tensor, NDArray[np.float32]]] = {}
         # without gradients, per slot: the instruction's tokens with each navigator layer's keys and values,
         # (L, D + 4 D) padded, its sentence feature and length, and the weight versions that made them
         self._encoded: dict[int, tuple[tuple[int, int], ...]] = {}
@@ -101,13 +128,31 @@ class AZHPAgent:
     # ------------------------------------------------------------------ episode state
     def reset(self, task: TaskSpec, obs: Obs, slot: int = 0) -> None:
         """Start an episode in ``slot``: encode the instruction, forget the map and the zone."""
-        _, vectors = self.encoder.encode_tokens(obs["instruction"])
+        tokens, match = self._tokens(str(obs["instruction"]))
+        if slot >= len(self._label_match):
+            grown = np.zeros((max(slot + 1, 2 * len(self._label_match)), self._label_match.shape[1]), np.float32)
+            grown[: len(self._label_match)] = self._label_match
+            self._label_match = grown
+        self._label_match[slot] = match
+        self.episodes[slot] = EpisodeMemory(task, tokens, match, self.cfg.text_dim,
+                                            explored=self.maps.start(slot, task.node_actions),
+                                            arrays=(self.arrays, slot))  # fmt: skip
+        self._encoded.pop(slot, None)
+
+    def _tokens(self, instruction: str) -> tuple[Tensor, NDArray[np.float32]]:
+        """The instruction's token vectors and each label's match to it (computed once per instruction text)."""
+        hit = self._instruction_cache.get(instruction)
+        if hit is not None:
+            return hit
+        _, vectors = self.encoder.encode_tokens(instruction)
         if not len(vectors):
             vectors = np.zeros((1, self.cfg.text_dim), np.float32)
         tokens = torch.tensor(vectors, dtype=torch.float32, device=self.device)
         match = (self.labels @ tokens.T).max(dim=1).values.clamp(min=0)  # max cosine to any token (unit vectors)
-        self.episodes[slot] = EpisodeMemory(task, tokens, match.cpu().numpy(), self.cfg.text_dim)
-        self._encoded.pop(slot, None)
+        if len(self._instruction_cache) >= 4096:  # a bound for long runs over many instructions
+            self._instruction_cache.clear()
+        self._instruction_cache[instruction] = hit = (tokens, match.cpu().numpy())
+        return hit
 
     def episode(self, slot: int = 0) -> EpisodeMemory:
         """The memory of the episode in ``slot`` (zones over time, for pictures and tests)."""
@@ -126,12 +171,50 @@ class AZHPAgent:
             self._read_labels(ep)
         ep.labels = np.asarray(obs["labels"])
 
+    def _observe_batch(self, slots: Sequence[int], obs: Sequence[Obs], infos: Sequence[dict[str, Any]]) -> None:
+        """:meth:`observe` for every slot of a batch: the maps and label sums updated by batched array operations."""
+        td = self.cfg.text_dim
+        for s, o, info in zip(slots, obs, infos, strict=True):
+            ep = self.episodes[s]
+            ep.hops = int(info.get("hops", 0))
+            node = int(o["node"])
+            if ep.order[node] == 0:  # first visit
+                ep.visit_order.append(node)
+                ep.order[node] = len(ep.visit_order) / 15.0
+                ep.feat[node, td + 7] = ep.order[node]
+            ep.labels = np.asarray(o["labels"])
+        if any(self.episodes[s].map is not self.maps.maps.get(s) for s in slots):  # memories not in the blocks
+            for s, o in zip(slots, obs, strict=True):
+                ep = self.episodes[s]
+                if ep.map.update(o):
+                    self._read_labels(ep)
+            return
+        _, (rows, nodes, labs) = self.maps.update(slots, obs)
+        if not rows.size:
+            return
+        # _read_labels for the whole batch: each (slot, node) target gets its labels in one map's order
+        slot_of = np.asarray(slots, np.int64)[rows]
+        at = slot_of * self.arrays.nodes + nodes
+        emb, count, best, match = (self.arrays.flat(k) for k in ("emb", "count", "best", "match"))
+        label_match = self._label_match[slot_of, labs]
+        add_in_order(emb, at, self.label_table[labs])
+        np.add.at(count, at, 1.0)
+        np.add.at(match, at, label_match)
+        np.maximum.at(best, at, label_match)
+        at = np.unique(at)
+        counts = np.maximum(count[at], 1)
+        feat = self.arrays.flat("feat")
+        feat[at, :td] = emb[at] / counts[:, None]
+        feat[at, td + 8] = count[at] / 10.0
+        feat[at, td + 9] = best[at]
+        feat[at, td + 10] = match[at] / counts
+
     def _read_labels(self, ep: EpisodeMemory) -> None:
         """Add the labels newly seen at each node to its sums (each (node, label) pair once)."""
         rows, labs = ep.map.fresh
         if not rows.size:
             return
-        np.add.at(ep.emb, rows, self.label_table[labs])
+        add_in_order(ep.emb, rows, self.label_table[labs])
         np.add.at(ep.count, rows, 1.0)
         np.add.at(ep.match, rows, ep.label_match[labs])
         np.maximum.at(ep.best, rows, ep.label_match[labs])
@@ -147,31 +230,57 @@ class AZHPAgent:
     def _batch(self, slots: Sequence[int], obs: Sequence[Obs]) -> dict[str, Any]:
         """Pad the slots' G_t into ``(b, N, F)`` node features, positions, masks and current positions.
 
-        Per slot only the gathers of its nodes' rows (:attr:`EpisodeMemory.feat`, positions, flags); the
-        columns that depend on where the agent stands are computed for the whole batch at once.
+        The nodes' rows (:attr:`EpisodeMemory.feat`, positions, flags) are gathered from the shared blocks for
+        the whole batch at once (per slot where a memory owns its arrays); the columns that depend on where
+        the agent stands are computed for the whole batch at once.
         """
-        graphs, rows, where, visited, frontier, here = [], [], [], [], [], []
-        current = np.zeros(len(slots), np.int64)
-        for r, (s, o) in enumerate(zip(slots, obs, strict=True)):
-            ep = self.episodes[s]
+        b = len(slots)
+        eps = [self.episodes[s] for s in slots]
+        nodes_of = [o["node"] for o in obs]
+        sizes = {len(o["visited"]) for o in obs}
+        if len(sizes) == 1 and all(ep.map is self.maps.maps.get(s) for s, ep in zip(slots, eps, strict=True)):
+            vis, fro = np.stack([o["visited"] for o in obs]), np.stack([o["frontier"] for o in obs])
+            seen = (vis | fro) != 0
+            r, c = np.nonzero(seen)  # row by row, each row's nodes ascending (np.flatnonzero's order)
+            counts = seen.sum(1)
+            at = np.asarray(slots, np.int64)[r] * self.arrays.nodes + c
+            node = np.fromiter((int(v) for v in nodes_of), np.int64, b)
+            here_at = np.asarray(slots, np.int64) * self.arrays.nodes + node
+            flat = self.arrays.flat("feat")[at]
+            positions = self.maps.pos.reshape(-1, 3)
+            at_pos, here = positions[at], positions[here_at]
+            current = np.cumsum(seen, axis=1)[np.arange(b), node] - seen[np.arange(b), node]  # = searchsorted
+            visited, frontier = vis[r, c], fro[r, c]
+            graphs = [
+                (ep, o, nodes) for ep, o, nodes in zip(eps, obs, np.split(c, np.cumsum(counts)[:-1]), strict=True)
+            ]
+            return self._pad(graphs, counts, flat, at_pos, here, current, visited, frontier)
+        graphs, rows, where, visited_l, frontier_l, here_l = [], [], [], [], [], []
+        current = np.zeros(b, np.int64)
+        for r_, (ep, o) in enumerate(zip(eps, obs, strict=True)):
             vis, fro = o["visited"], o["frontier"]
             nodes = np.flatnonzero(vis | fro)
-            node = int(o["node"])
+            node_ = int(o["node"])
             graphs.append((ep, o, nodes))
             rows.append(ep.feat[nodes])
             where.append(ep.map.pos[nodes])
-            visited.append(vis[nodes])
-            frontier.append(fro[nodes])
-            here.append(ep.map.pos[node])
-            current[r] = int(np.searchsorted(nodes, node))
-        ks = np.fromiter((len(g[2]) for g in graphs), np.int64, len(graphs))
-        b, n, td = len(slots), int(ks.max()), self.cfg.text_dim
-        flat = np.concatenate(rows)
-        at = np.concatenate(where)
-        rel = (at - np.repeat(np.stack(here), ks, axis=0)) / 10.0
+            visited_l.append(vis[nodes])
+            frontier_l.append(fro[nodes])
+            here_l.append(ep.map.pos[node_])
+            current[r_] = int(np.searchsorted(nodes, node_))
+        counts = np.fromiter((len(g[2]) for g in graphs), np.int64, b)
+        return self._pad(graphs, counts, np.concatenate(rows), np.concatenate(where), np.stack(here_l), current,
+                         np.concatenate(visited_l), np.concatenate(frontier_l))  # fmt: skip
+
+    def _pad(self, graphs: list[tuple[EpisodeMemory, Obs, NDArray[np.int64]]], ks: NDArray[np.int64],
+             flat: NDArray[np.float32], at: NDArray[np.float64], here: NDArray[np.float64], current: NDArray[np.int64],
+             visited: NDArray[Any], frontier: NDArray[Any]) -> dict[str, Any]:  # fmt: skip
+        """The padded batch from the rows' node features ``flat``, positions and flags, concatenated row by row."""
+        b, n, td = len(graphs), int(ks.max()), self.cfg.text_dim
+        rel = (at - np.repeat(here, ks, axis=0)) / 10.0
         start = np.cumsum(ks) - ks
-        flat[:, td] = np.concatenate(visited)
-        flat[:, td + 1] = np.concatenate(frontier)
+        flat[:, td] = visited
+        flat[:, td + 1] = frontier
         flat[start + current, td + 2] = 1.0
         flat[:, td + 3 : td + 6] = rel
         flat[:, td + 6] = np.linalg.norm(rel, axis=1)
@@ -181,12 +290,21 @@ class AZHPAgent:
         pos = np.zeros((b, n, 3), np.float32)
         pos[mask] = at
         dev = self.device
-        dist = np.sqrt(((pos[:, :, None, :] - pos[:, None, :, :]) ** 2).sum(-1))  # (b, N, N) metres
         selectable = feats[:, :, td + 1] > 0  # the nodes an action may name: unvisited ones (DUET)
-        arrays = {"feats": feats, "dist": dist, "mask": mask, "current": current, "selectable": selectable}
+        arrays = {"feats": feats, "mask": mask, "current": current, "selectable": selectable}
         tensors = {k: torch.from_numpy(v).to(dev) for k, v in arrays.items()}
-        return {"graphs": graphs, "n": n, "dist_np": dist, "current_np": current, "selectable_np": selectable,
+        return {"graphs": graphs, "n": n, "pos": pos, "current_np": current, "selectable_np": selectable,
                 **tensors}  # fmt: skip
+
+    @staticmethod
+    def _distances(batch: dict[str, Any], rows: Sequence[int]) -> NDArray[np.float32]:
+        """``(len(rows), N, N)`` straight-line metres between the nodes of those rows of the batch.
+
+        Computed when a partition needs them (most decisions keep their zone), the same entries as for the
+        whole batch.
+        """
+        pos = batch["pos"][np.asarray(rows, np.int64)]
+        return np.sqrt(((pos[:, :, None, :] - pos[:, None, :, :]) ** 2).sum(-1))  # type: ignore[no-any-return]
 
     def _instructions(self, slots: Sequence[int]) -> tuple[Tensor, Tensor, Tensor, list[tuple[Tensor, Tensor]] | None]:
         """The slots' instructions, padded, with each navigator layer's cross-attention keys and values.
@@ -275,8 +393,8 @@ class AZHPAgent:
             The environment actions and the :class:`AZHPStep` of the decision.
         """
         slots = list(range(len(obs))) if slots is None else list(slots)
-        for s, o, info in zip(slots, obs, infos, strict=True):
-            self.observe(o, info, s)
+        self._observe_batch(slots, obs, infos)
+        for s, info in zip(slots, infos, strict=True):
             ep = self.episodes[s]
             ep.signal = info.get("teacher")
             if (learn or mode == "teacher" or teacher_forcing > 0) and ep.signal is None:
@@ -287,10 +405,11 @@ class AZHPAgent:
         h = self.model.encode_nodes(batch["feats"], mask, tokens, token_mask, memory)
         teacher_l, heuristic_l = [IGNORE] * len(slots), [IGNORE] * len(slots)
         if learn or mode == "teacher" or teacher_forcing > 0:
-            sel, dist_np, cur = batch["selectable_np"], batch["dist_np"], batch["current_np"]
+            sel, pos, cur = batch["selectable_np"], batch["pos"], batch["current_np"]
             for r, (ep, _, nodes) in enumerate(batch["graphs"]):
                 k = len(nodes)
-                teacher_l[r] = self._teacher(ep, nodes, sel[r, :k], dist_np[r, int(cur[r]), :k], n)
+                from_here = np.sqrt(((pos[r, int(cur[r])] - pos[r, :k]) ** 2).sum(-1))  # the current node's distances
+                teacher_l[r] = self._teacher(ep, nodes, sel[r, :k], from_here, n)
                 heuristic_l[r] = self._heuristic_label(ep, nodes, sel[r, :k], n)
         teacher = torch.tensor(teacher_l, dtype=torch.long)
         heuristic = torch.tensor(heuristic_l, dtype=torch.long)
@@ -393,17 +512,18 @@ class AZHPAgent:
 
     def _partition(self, batch: dict[str, Any], h: Tensor, sentence: Tensor, rows: list[int]) -> ZoneProposal:
         """Partition G_t of ``rows`` into N_z zones (learned SZP or eq. 11) and score the zones (GZS or heuristic)."""
-        graphs, dist, mask = batch["graphs"], batch["dist"], batch["mask"]
+        graphs, mask = batch["graphs"], batch["mask"]
         dev, s, n = self.device, len(rows), batch["n"]
         index = torch.tensor(rows, device=dev)
-        dist_np = batch["dist_np"]
+        dist_np = self._distances(batch, rows)
+        dist = torch.from_numpy(dist_np).to(dev)
         n_z, heur = [], []
-        for r in rows:
+        for j, r in enumerate(rows):
             ep, _, nodes = graphs[r]
             k = len(nodes)
             n_z.append(zone_number(len(ep.visit_order), self.cfg.ratio))
             visits = np.searchsorted(nodes, ep.visit_order).tolist()  # every visited node lies in G_t
-            heur.append(heuristic_partition(dist_np[r, :k, :k], visits, n_z[-1]))
+            heur.append(heuristic_partition(dist_np[j, :k, :k], visits, n_z[-1]))
         width = max(len(c) for c, _ in heur)
         heur_centres = np.full((s, width), -1, np.int64)
         heur_labels = np.zeros((s, n), np.int64)
@@ -414,14 +534,14 @@ class AZHPAgent:
         hs, ms = h[index], mask[index]
         zp: list[Tensor | None] = [None] * s
         if self.cfg.parts["partition"] == "learned":
-            part = self.model.szp(hs, dist[index], ms, torch.tensor(n_z, device=dev))
+            part = self.model.szp(hs, dist, ms, torch.tensor(n_z, device=dev))
             centres, assign = part.centres, part.assign
             at = centres.clamp(min=0)
             zones = torch.gather(part.zones, 1, at[..., None].expand(-1, -1, hs.shape[-1]))
             # φ scales the centre features (the authors' ASAP-style pooling, x[perm] * fitness[perm]), so that
             # W_1-W_3 of eq. 7 learn through L_zs and the high-level policy; top-k indices alone carry no gradient
             zones = zones * torch.gather(part.phi, 1, at)[..., None]
-            probs, _ = centre_probs(part.scores, hc, dist[index])  # L_zp (eq. 12) on the eq. 11 labels
+            probs, _ = centre_probs(part.scores, hc, dist)  # L_zp (eq. 12) on the eq. 11 labels
             logp = torch.log(probs.gather(2, hl[..., None]).squeeze(-1).clamp(min=1e-8))
             zp = [logp[j, : len(graphs[r][2])] for j, r in enumerate(rows)]
         else:

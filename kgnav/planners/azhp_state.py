@@ -19,7 +19,7 @@ from kgnav.nn.azhp import NODE_EXTRA
 
 from .base import ExploredMap
 
-__all__ = ["IGNORE", "AZHPStep", "EpisodeMemory"]
+__all__ = ["IGNORE", "AZHPStep", "EpisodeMemory", "SlotArrays"]
 
 IGNORE = -100
 """Label of a row that has no target for a loss (``F.cross_entropy``'s ``ignore_index``)."""
@@ -77,22 +77,81 @@ class AZHPStep:
         return self._log_probs
 
 
-class EpisodeMemory:
-    """One slot's memory: the explored map, per-node label sums, visit order, the current zone."""
+class SlotArrays:
+    """Per-node arrays of many slots' episodes, one ``(slots, nodes, ...)`` block per name, grown as needed.
 
-    def __init__(self, task: TaskSpec, tokens: Tensor, label_match: NDArray[np.float32], text_dim: int) -> None:
+    :meth:`start` zeroes a slot's rows and sets them on its owner as views (``owner.emb = block[slot, :n]``,
+    ...); when a block grows, every live owner's views move to the new block. So per-episode code reads and
+    writes its own arrays while batched code indexes the blocks, flattened, at ``slot * nodes + node``.
+
+    Args:
+        fields: Per name, the trailing shape after ``(slots, nodes)``.
+    """
+
+    def __init__(self, **fields: tuple[int, ...]) -> None:
+        self.fields = fields
+        self.blocks = {k: np.zeros((0, 0, *shape), np.float32) for k, shape in fields.items()}
+        self.owners: dict[int, tuple[Any, int]] = {}
+
+    @property
+    def nodes(self) -> int:
+        """The node capacity (the stride of a slot in a flattened block)."""
+        return next(iter(self.blocks.values())).shape[1]
+
+    def flat(self, name: str) -> NDArray[np.float32]:
+        """A block as ``(slots * nodes, ...)`` (a view)."""
+        block = self.blocks[name]
+        return block.reshape(-1, *block.shape[2:])
+
+    def start(self, slot: int, nodes: int, owner: Any) -> None:
+        """Zero ``slot``'s rows and set them on ``owner`` as views of ``nodes`` nodes."""
+        have_s, have_n = next(iter(self.blocks.values())).shape[:2]
+        if slot >= have_s or nodes > have_n:
+            s, n = max(slot + 1, have_s, 2 * have_s), max(nodes, have_n)
+            for k, shape in self.fields.items():
+                block = np.zeros((s, n, *shape), np.float32)
+                block[:have_s, :have_n] = self.blocks[k]
+                self.blocks[k] = block
+            for at, (other, size) in self.owners.items():
+                self._bind(at, size, other)
+        for block in self.blocks.values():
+            block[slot] = 0.0
+        self.owners[slot] = (owner, nodes)
+        self._bind(slot, nodes, owner)
+
+    def _bind(self, slot: int, nodes: int, owner: Any) -> None:
+        for k, block in self.blocks.items():
+            setattr(owner, k, block[slot, :nodes])
+
+
+class EpisodeMemory:
+    """One slot's memory: the explored map, per-node label sums, visit order, the current zone.
+
+    ``explored`` and ``arrays``: the slot's views in an agent's shared :class:`~kgnav.graph.explored.ExploredMaps`
+    and :class:`SlotArrays` (``emb``, ``count``, ``best``, ``match``, ``feat``); without them the memory owns
+    its arrays.
+    """
+
+    def __init__(self, task: TaskSpec, tokens: Tensor, label_match: NDArray[np.float32], text_dim: int, *,
+                 explored: ExploredMap | None = None,
+                 arrays: tuple[SlotArrays, int] | None = None) -> None:  # fmt: skip
         n = task.node_actions
         self.task, self.tokens, self.label_match = task, tokens, label_match
-        self.map = ExploredMap(n, len(task.vocabulary.labels))
-        self.emb = np.zeros((n, text_dim), np.float32)  # sum of the embeddings of the labels seen at each node
-        self.count = np.zeros(n, np.float32)
-        self.best = np.zeros(n, np.float32)  # best and summed instruction match of those labels
-        self.match = np.zeros(n, np.float32)
-        self.visit_order: list[int] = []
-        self.order = np.zeros(n, np.float32)  # (position in the visit order + 1) / 15, 0 if unvisited
+        self.map = ExploredMap(n, len(task.vocabulary.labels)) if explored is None else explored
+        self.emb: NDArray[np.float32]  # sum of the embeddings of the labels seen at each node
+        self.count: NDArray[np.float32]
+        self.best: NDArray[np.float32]  # best and summed instruction match of those labels
+        self.match: NDArray[np.float32]
         # each node's input row as far as it does not depend on where the agent stands (the label mean, visit
         # order, label count and instruction match), kept current as labels are read and nodes visited
-        self.feat = np.zeros((n, text_dim + NODE_EXTRA), np.float32)
+        self.feat: NDArray[np.float32]
+        if arrays is None:
+            self.emb, self.feat = np.zeros((n, text_dim), np.float32), np.zeros((n, text_dim + NODE_EXTRA), np.float32)
+            self.count, self.best, self.match = (np.zeros(n, np.float32) for _ in range(3))
+        else:
+            arrays[0].start(arrays[1], n, self)
+        self.visit_order: list[int] = []
+        self.order = np.zeros(n, np.float32)  # (position in the visit order + 1) / 15, 0 if unvisited
         self.zone_mask: NDArray[np.bool_] | None = None  # the current zone (None before the first partition)
         self.zone_id = -1  # its index in the last partition
         self.assignment = np.full(n, -1, np.int64)  # each node's zone in the last partition (-1: seen since)

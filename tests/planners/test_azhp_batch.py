@@ -7,6 +7,7 @@ import copy
 from typing import Any
 
 import numpy as np
+import pytest
 import torch
 
 from kgnav.envs.vector import NavVectorEnv
@@ -94,3 +95,50 @@ def test_kept_instructions_decide_as_fresh_ones_and_follow_weight_changes() -> N
         for a, b in zip(fresh, kept, strict=True):
             torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-5)
         assert kept_agent._memory.shape[0] == 5  # one row per slot
+
+
+class _OwnArrays(AZHPAgent):
+    """The agent with every episode's memory in its own arrays: each slot read and gathered one at a time."""
+
+    def reset(self, task: Any, obs: Any, slot: int = 0) -> None:
+        super().reset(task, obs, slot)
+        ep = self.episodes[slot]
+        self.episodes[slot] = EpisodeMemory(task, ep.tokens, ep.label_match, self.cfg.text_dim)
+
+
+def _lockstep(agent: AZHPAgent, venv: NavVectorEnv, episodes: int, learn: bool) -> list[Any]:
+    """Every decision's slots, actions, logits and padded node features over a stream of episodes."""
+    from kgnav.train.loop import stream_episodes
+
+    out: list[Any] = []
+
+    def decide(slots: list[int], obs: list[Any], infos: list[Any]) -> tuple[list[int], Any]:
+        feats = agent._batch(slots, obs)["feats"].clone() if not learn else None
+        actions, step = agent.act(obs, infos, slots, mode="teacher" if learn else "argmax", learn=learn)
+        out.append((list(slots), list(actions), step.logits.detach().clone(), feats, step.teacher.clone()))
+        return actions, step
+
+    with torch.set_grad_enabled(learn):
+        stream_episodes(venv, [(i, i) for i in range(episodes)], lambda s, o, i: agent.reset(i["task"], o, s),
+                        decide)  # fmt: skip
+    return out
+
+
+@pytest.mark.parametrize(("variant", "learn"), [("full", False), ("heuristic", False), ("full", True)])
+def test_shared_blocks_decide_as_per_episode_arrays_bit_for_bit(variant: str, learn: bool) -> None:
+    """The batched reads (maps, label sums, gathers, distances) change no bit of any decision."""
+    torch.manual_seed(0)
+    model = AZHPModel(AZHPConfig(variant=variant, **SMALL)).eval()
+    wrappers = ["teacher"] if learn else []
+    runs = []
+    for cls in (AZHPAgent, _OwnArrays):
+        venv = NavVectorEnv.make("house", 6, env_kwargs=HOUSES, wrappers=wrappers)
+        runs.append(_lockstep(cls(copy.deepcopy(model), venv.envs[0].unwrapped.vocabulary), venv, 14, learn))
+    shared, own = runs
+    assert len(shared) == len(own) >= 20
+    for a, b in zip(shared, own, strict=True):
+        assert a[0] == b[0] and a[1] == b[1] and torch.equal(a[4], b[4])
+        assert torch.equal(a[2], b[2])
+        if a[3] is not None:
+            assert torch.equal(a[3], b[3])
+    assert len({len(d[0]) for d in shared}) > 1  # slots ended and restarted apart
