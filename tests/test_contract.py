@@ -9,6 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 import torch
 
@@ -143,6 +144,23 @@ def test_hspnav_runs_in_the_subgoal_layout(hspnav_checkpoint: str) -> None:
     env = {**SMALL_ENVS["objectnav"], "actions": "subgoal", "local_map": 32, "max_steps": 8}
     result = run(RunSpec("objectnav", "hspnav", env, {"checkpoint": hspnav_checkpoint}, seed=0), episodes=2)
     assert len(result.records) == 2 and result.summary["steps"] >= 1
+
+
+def test_hspnav_asks_its_network_again_only_for_a_new_input(hspnav_checkpoint: str) -> None:
+    from kgnav.planners.hspnav import HSPNavPlanner
+
+    env = make("objectnav", **{**SMALL_ENVS["objectnav"], "actions": "subgoal", "local_map": 32, "max_steps": 8})
+    planner = HSPNavPlanner(hspnav_checkpoint)
+    calls = []
+    forward = planner.net.forward
+    planner.net.forward = lambda *a, **k: calls.append(1) or forward(*a, **k)  # type: ignore[method-assign]
+    obs, info = env.reset(seed=0, options={"episode": 0})
+    planner.reset(info["task"], obs, info, seed=0)
+    first = planner.act(obs, info)
+    q = planner.q.copy()
+    assert planner.act(obs, info) == first and len(calls) == 1 and np.array_equal(planner.q, q)  # the same input
+    moved = planner.act(env.step(first)[0], info)  # a new frame, map and pose: asked again
+    assert len(calls) == 2 and moved in range(int(env.action_space.n))
 
 
 @pytest.mark.parametrize("env", ["house", "asknav", "grid"])

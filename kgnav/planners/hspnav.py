@@ -93,6 +93,7 @@ class HSPNavPlanner(Planner):
         self.perception.reset(pose, int(observation["goal"]))
         if self.blocked is not None:
             self.blocked.reset()
+        self._last: tuple[Any, torch.Tensor] | None = None  # the last state the network read, and its Q-map
 
     def act(self, observation: Obs, info: dict[str, Any]) -> int:
         """Stop when the stop check fires, else the best pixel."""
@@ -103,8 +104,12 @@ class HSPNavPlanner(Planner):
             return int(self.task.stop_action)
         if self.policy == "random":
             return random_subgoal(self.rng, self.config.map_size)
-        with torch.no_grad():
-            q = masked_q(self.net(**batch_states([state], self.config.classes, self.device)), self.config.map_size)
+        if self._last is not None and state.same_input(self._last[0]):  # e.g. a blocked move: the same answer
+            q = self._last[1]
+        else:
+            with torch.no_grad():
+                q = masked_q(self.net(**batch_states([state], self.config.classes, self.device)), self.config.map_size)
+            self._last = (state, q)
         self.q = q[0].cpu().numpy().astype(np.float32)
         if self.blocked is not None:
             pose = (float(observation["pose"][0]), float(observation["pose"][1]), float(observation["pose"][2]))

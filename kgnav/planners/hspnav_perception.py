@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -38,7 +38,7 @@ from torch import Tensor
 from kgnav.envs.completion import CompletionCategories
 from kgnav.envs.objectnav import GOALS
 from kgnav.errors import DataNotFound
-from kgnav.graph.scene_graph import GSP_D_MAX_CODE, build_scene_graph, node_features
+from kgnav.graph.scene_graph import GSP_D_MAX_CODE, SceneGraph, build_scene_graph, node_features
 from kgnav.graph.semantic_map import Camera, SemanticMap, pixel_offset
 from kgnav.knowledge.hspnav import EMBEDDING_DIM, CategoryEmbedding, hashed_embedding
 
@@ -79,6 +79,14 @@ class HSPNavState:
     def __post_init__(self) -> None:
         self.nodes = int(self.x.shape[0])
 
+    def same_input(self, other: HSPNavState) -> bool:
+        """Whether the network reads the same input from both states (so it answers the same)."""
+        return (self.goal == other.goal and np.array_equal(self.local, other.local)
+                and self.x.shape == other.x.shape and np.array_equal(self.x, other.x)
+                and self.edge_index.shape == other.edge_index.shape
+                and np.array_equal(self.edge_index, other.edge_index)
+                and np.array_equal(self.edge_attr, other.edge_attr))  # fmt: skip
+
 
 class HSPNavPerception:
     """See the module docstring.
@@ -110,6 +118,10 @@ class HSPNavPerception:
         self.goal_ids = [categories.names.index(name) for name in GOALS]  # each goal is a category
         self.map: SemanticMap | None = None
         self.goal = 0
+        # the last GSP with the top-label map it was built from: a step that leaves the map's labels as they
+        # were (about half the steps of a learned policy's evaluation: blocked moves, frames that change only
+        # confidences) reuses it; only its turn into the robot's frame is redone
+        self._scene: tuple[NDArray[np.int16], SceneGraph] | None = None
 
     def reset(self, pose: tuple[float, float, float], goal: int) -> None:
         """A new episode starting at ``pose`` towards goal category ``goal``."""
@@ -117,6 +129,7 @@ class HSPNavPerception:
         origin = (pose[0] - self.extent / 2, pose[1] - self.extent / 2)
         self.map = SemanticMap((cells, cells), origin, 0.05, classes=self.k, camera=self.camera)
         self.goal = int(goal)
+        self._scene = None
 
     def observe(self, obs: dict[str, Any]) -> HSPNavState:
         """Fuse one frame and build the step's state."""
@@ -180,8 +193,19 @@ class HSPNavPerception:
             return gsp_arrays(np.full((1, 1), -1, np.int16), self.categories.names, {}, {}, self.embed, 0.05,
                               (0.0, 0.0), pose)  # fmt: skip
         top = np.where(m.observed, m.labels[..., 0], -1).astype(np.int16)
-        return gsp_arrays(top, self.categories.names, self.relations, self.aliases, self.embed, m.resolution,
-                          m.origin, pose, self.d_max)  # fmt: skip
+        if self._scene is None or not np.array_equal(self._scene[0], top):
+            self._scene = (top, scene_graph(top, self.categories.names, self.relations, self.aliases, m.resolution,
+                                            m.origin, self.d_max))  # fmt: skip
+        return graph_arrays(self._scene[1], self.categories.names, self.embed, pose)
+
+
+def scene_graph(top: NDArray[np.integer], names: Sequence[str], relations: dict[str, Any], aliases: dict[str, str],
+                resolution: float, origin: tuple[float, float],
+                d_max: float = GSP_D_MAX_CODE) -> SceneGraph:  # fmt: skip
+    """The GSP of a top-label map (``-1`` unknown) in world coordinates (HSPNav Sec. III-C)."""
+    return build_scene_graph(top, names, relations, resolution=resolution, origin=origin, d_max=d_max,
+                             ignore=(0, 1), aliases=aliases,
+                             embed=lambda p: hashed_embedding("predicate " + p, EMBEDDING_DIM))  # fmt: skip
 
 
 def gsp_arrays(
@@ -193,17 +217,21 @@ def gsp_arrays(
 
     Node features in the robot's frame (ahead, left), edges, edge features (hashed predicate embeddings).
     """
-    g = build_scene_graph(top, names, relations, resolution=resolution, origin=origin, d_max=d_max,
-                          ignore=(0, 1), aliases=aliases,
-                          embed=lambda p: hashed_embedding("predicate " + p, EMBEDDING_DIM))  # fmt: skip
+    return graph_arrays(scene_graph(top, names, relations, aliases, resolution, origin, d_max), names, embed, pose)
+
+
+def graph_arrays(
+    g: SceneGraph, names: Sequence[str], embed: CategoryEmbedding, pose: tuple[float, float, float]
+) -> tuple[NDArray[np.float32], NDArray[np.int64], NDArray[np.float32]]:
+    """A world-frame GSP as network inputs in the robot's frame at ``pose`` (``g`` is left as it is)."""
     if g.num_nodes == 0:
         width = EMBEDDING_DIM + len(names) + 2 + 2 * g.contours.shape[1]
         none = np.zeros((0, 2 + EMBEDDING_DIM), np.float32)
         return np.zeros((0, width), np.float32), np.zeros((2, 0), np.int64), none
     c, s = math.cos(pose[2]), math.sin(pose[2])
     turn = np.array([[c, -s], [s, c]])  # a world offset @ turn = (ahead, left) of the robot
-    g.centres = (g.centres - np.array(pose[:2])) @ turn + np.array(pose[:2])
-    g.contours = (g.contours - np.array(pose[:2])) @ turn + np.array(pose[:2])
+    g = replace(g, centres=(g.centres - np.array(pose[:2])) @ turn + np.array(pose[:2]),
+                contours=(g.contours - np.array(pose[:2])) @ turn + np.array(pose[:2]))  # fmt: skip
     x = node_features(g, names, embed, relative_to=(pose[0], pose[1]))
     attr = g.edge_attr if g.edges.shape[1] else np.zeros((0, 2 + EMBEDDING_DIM), np.float32)
     return x, g.edges, attr

@@ -75,6 +75,34 @@ def test_a_perception_without_the_gsp_builds_an_empty_graph(setup) -> None:  # t
     assert (a.local == b.local).all() and a.goal_seen == b.goal_seen
 
 
+def test_a_map_whose_labels_did_not_change_reuses_its_graph_turned_to_the_new_pose(setup, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    import kgnav.planners.hspnav_perception as perception
+
+    cats, vocab = setup
+    builds = []
+    build = perception.build_scene_graph
+    monkeypatch.setattr(perception, "build_scene_graph", lambda *a, **k: builds.append(1) or build(*a, **k))
+    p = HSPNavPerception(cats, vocab, map_size=32)
+    p.reset((0.0, 0.0, math.pi / 2), GOALS.index("bed"))
+    first = p.observe(_obs(vocab, "bed", 2.0))
+    again = p.observe(_obs(vocab, "bed", 2.0))  # the same frame again: more confident, the same labels
+    assert len(builds) == 1 and again.nodes == first.nodes >= 1 and np.array_equal(again.x, first.x)
+    assert p.map is not None
+    turned = p._graph(p.map, (0.5, -0.2, math.pi / 2 + 0.4))  # the kept graph in the frame of another pose
+    assert len(builds) == 1
+    top = np.where(p.map.observed, p.map.labels[..., 0], -1).astype(np.int16)
+    for (x, edges, attr), pose in ((turned, (0.5, -0.2, math.pi / 2 + 0.4)), ((first.x, first.edge_index,
+                                   first.edge_attr), (0.0, 0.0, math.pi / 2))):  # fmt: skip
+        fresh = perception.gsp_arrays(top, cats.names, p.relations, p.aliases, p.embed, 0.05, p.map.origin, pose,
+                                      p.d_max)  # fmt: skip
+        assert all(np.array_equal(a, b) for a, b in zip((x, edges, attr), fresh, strict=True))  # as built afresh
+    assert not np.array_equal(turned[0], first.x)  # the node's centre moved with the robot
+    assert np.array_equal(p._graph(p.map, (0.0, 0.0, math.pi / 2))[0], first.x)  # the kept graph is unchanged
+    built = len(builds)
+    p.observe(_obs(vocab, "sofa", 2.0))  # other labels: a new graph
+    assert len(builds) == built + 1
+
+
 def test_a_direction_that_got_nowhere_is_skipped_until_the_robot_moves() -> None:
     import torch
 
