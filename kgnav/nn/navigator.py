@@ -53,13 +53,13 @@ class ZoneNavigator(nn.Module):
         (:meth:`memory`), where the caller keeps them per episode; computed from ``tokens`` otherwise.
         """
         index = node_mask.nonzero(as_tuple=True)
-        h = nodes[index]
+        flat = node_mask.reshape(-1).nonzero().squeeze(1)  # the same nodes as positions of the (B N) rows
+        b, n, d = nodes.shape
+        h = nodes.reshape(b * n, d).index_select(0, flat)
         for j, layer in enumerate(self.layers):
             kv = None if memory is None else memory[j]
-            h = packed_layer(layer, h, index, node_mask, tokens, token_mask, kv)  # type: ignore[arg-type]
-        out = nodes.new_zeros(nodes.shape)
-        out[index] = h
-        return out
+            h = packed_layer(layer, h, index, node_mask, tokens, token_mask, kv, flat)  # type: ignore[arg-type]
+        return nodes.new_zeros(b * n, d).index_copy(0, flat, h).view(b, n, d)
 
     def memory(self, tokens: Tensor) -> list[tuple[Tensor, Tensor]]:
         """Each layer's cross-attention keys and values of the instruction tokens ``(B, L, D)``."""
@@ -96,7 +96,7 @@ def memory_kv(layer: nn.TransformerDecoderLayer, memory: Tensor) -> tuple[Tensor
 
 def packed_layer(
     layer: nn.TransformerDecoderLayer, x: Tensor, index: tuple[Tensor, Tensor], mask: Tensor, memory: Tensor,
-    memory_mask: Tensor, kv: tuple[Tensor, Tensor] | None = None,
+    memory_mask: Tensor, kv: tuple[Tensor, Tensor] | None = None, flat: Tensor | None = None,
 ) -> Tensor:  # fmt: skip
     """One post-norm ``nn.TransformerDecoderLayer`` (ReLU, no dropout) on packed nodes, with its own weights.
 
@@ -108,22 +108,29 @@ def packed_layer(
     Shapes:
         x: ``(T, D)`` real nodes, ``index`` their (row, position) in the ``(B, N)`` ``mask``;
         memory: ``(B, L, D)``; memory_mask: ``(B, L)``; kv: its keys and values, ``(B, L, D)`` each, when
-        already projected (:func:`memory_kv`); output: ``(T, D)``
+        already projected (:func:`memory_kv`); output: ``(T, D)``; flat: the real nodes' positions in the
+        ``B × N`` rows (``index`` flattened), when the caller has them
+
+    Moving rows between the packed and the padded layout is ``index_copy`` / ``index_select`` over the
+    flattened rows (their backward passes are one copy each, where advanced indexing's sorts and
+    accumulates), and the in-projection's output is split by ``chunk`` (one backward, where three slices
+    each fill a zero tensor of the whole): the same values and gradients.
     """
     sa, ca = layer.self_attn, layer.multihead_attn
     heads, (b, n), d = sa.num_heads, mask.shape, x.shape[-1]
+    if flat is None:
+        flat = index[0] * n + index[1]
     qkv = F.linear(x, sa.in_proj_weight, sa.in_proj_bias)
-    padded = x.new_zeros(b, n, 3 * d)
-    padded[index] = qkv
-    q, k, v = (_heads(padded[..., j * d : (j + 1) * d], heads) for j in range(3))
+    padded = x.new_zeros(b * n, 3 * d).index_copy(0, flat, qkv).view(b, n, 3 * d)
+    q, k, v = (_heads(part, heads) for part in padded.chunk(3, dim=-1))
     attn = F.scaled_dot_product_attention(q, k, v, attn_mask=mask[:, None, None, :])
-    y = attn.transpose(1, 2).reshape(b, n, d)[index]
+    y = attn.transpose(1, 2).reshape(b * n, d).index_select(0, flat)
     x = layer.norm1(x + sa.out_proj(y))
     bias = ca.in_proj_bias
-    queries = x.new_zeros(b, n, d)
-    queries[index] = F.linear(x, ca.in_proj_weight[:d], None if bias is None else bias[:d])
+    projected = F.linear(x, ca.in_proj_weight[:d], None if bias is None else bias[:d])
+    queries = x.new_zeros(b * n, d).index_copy(0, flat, projected).view(b, n, d)
     keys, values = memory_kv(layer, memory) if kv is None else kv
     attn = F.scaled_dot_product_attention(_heads(queries, heads), _heads(keys, heads), _heads(values, heads),
                                           attn_mask=memory_mask[:, None, None, :])  # fmt: skip
-    x = layer.norm2(x + ca.out_proj(attn.transpose(1, 2).reshape(b, n, d)[index]))
+    x = layer.norm2(x + ca.out_proj(attn.transpose(1, 2).reshape(b * n, d).index_select(0, flat)))
     return layer.norm3(x + layer.linear2(F.relu(layer.linear1(x))))  # type: ignore[no-any-return]

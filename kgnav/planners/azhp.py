@@ -391,7 +391,14 @@ class AZHPAgent:
 
         Returns:
             The environment actions and the :class:`AZHPStep` of the decision.
+
+        Called without gradients (evaluation, rollouts), the decision runs in ``torch.inference_mode``, which
+        skips autograd's bookkeeping on every tensor operation (the same values; its tensors, the returned
+        step's included, cannot enter a later backward).
         """
+        if not torch.is_grad_enabled() and not torch.is_inference_mode_enabled():
+            with torch.inference_mode():
+                return self.act(obs, infos, slots, mode=mode, teacher_forcing=teacher_forcing, learn=learn, aux=aux)
         slots = list(range(len(obs))) if slots is None else list(slots)
         self._observe_batch(slots, obs, infos)
         for s, info in zip(slots, infos, strict=True):

@@ -154,7 +154,6 @@ def td_losses(
         gamma: Discount at both levels.
         weight: w_RL.
     """
-    out: dict[str, torch.Tensor] = {}
     values = [s["value"] for s in steps]
     actor, critic = [], []
     for t, s in enumerate(steps):
@@ -163,6 +162,16 @@ def td_losses(
         critic.append(0.5 * delta.pow(2))
         if s.get("logp") is not None:
             actor.append(delta.detach() * s["logp"])  # eq. 3
+    high_actor, high_critic = _high_level(steps, rewards, gamma)
+    out: dict[str, torch.Tensor] = {}
+    for name, terms in (("actor", actor), ("critic", critic), ("actor_high", high_actor), ("critic_high", high_critic)):
+        if terms:
+            out[name] = weight * torch.stack(terms).mean()
+    return out
+
+
+def _high_level(steps: list[dict[str, Any]], rewards: list[float], gamma: float) -> tuple[list[Tensor], list[Tensor]]:
+    """The high level's actor and critic terms (eqs. 1-2 over sub-goals: r^H sums a sub-goal's rewards)."""
     decisions = [t for t, s in enumerate(steps) if "value_high" in s]
     high_actor, high_critic = [], []
     for k, t in enumerate(decisions):
@@ -173,20 +182,63 @@ def td_losses(
         high_critic.append(0.5 * delta.pow(2))
         if steps[t].get("logp_high") is not None:
             high_actor.append(delta.detach() * steps[t]["logp_high"])
-    for name, terms in (("actor", actor), ("critic", critic), ("actor_high", high_actor), ("critic_high", high_critic)):
-        if terms:
-            out[name] = weight * torch.stack(terms).mean()
+    return high_actor, high_critic
+
+
+def batch_td_losses(traces: list[EpisodeTrace], gamma: float, weight: float) -> list[dict[str, Tensor]]:
+    """:func:`td_losses` of every episode of a batch, equal bit for bit, values and gradients (tested).
+
+    The low level reads every episode's values and log-probabilities with one index into the batch's
+    decisions (instead of one select per step, each a full-size zero tensor in the backward) and forms eq. 2-3
+    as vector operations over the episode's steps; the high level, a few sub-goals per episode, as
+    :func:`td_losses` does.
+    """
+    steps = list({id(s): s for t in traces for s, _ in t.decisions}.values())
+    at = {id(s): k for k, s in enumerate(steps)}
+    v_off = np.cumsum([0] + [len(s.slots) for s in steps])
+    logp = [s.log_probs() for s in steps]
+    l_off = np.cumsum([0] + [lp.numel() for lp in logp])
+    values = torch.cat([s.value for s in steps])
+    log_probs = torch.cat([lp.reshape(-1) for lp in logp])
+    out: list[dict[str, Tensor]] = []
+    for trace in traces:
+        v_at, l_at, acted = [], [], []
+        for t, (step, row) in enumerate(trace.decisions):
+            k = at[id(step)]
+            v_at.append(int(v_off[k]) + row)
+            c = int(step.choice[row])
+            if c != IGNORE:
+                l_at.append(int(l_off[k]) + row * logp[k].shape[1] + c)
+                acted.append(t)
+        v = values[torch.tensor(v_at, device=values.device)]
+        nxt = torch.cat([v[1:].detach(), v.new_zeros(1)])
+        rewards = torch.tensor(trace.rewards, dtype=v.dtype, device=v.device)
+        delta = v - (rewards + gamma * nxt)  # eq. 2
+        terms: dict[str, Tensor] = {"critic": weight * (0.5 * delta.pow(2)).mean()}
+        if acted:
+            chosen = log_probs[torch.tensor(l_at, device=values.device)]
+            terms["actor"] = weight * (delta.detach()[torch.tensor(acted, device=v.device)] * chosen).mean()  # eq. 3
+        high_actor, high_critic = _high_level(episode_steps(trace, low=False), trace.rewards, gamma)
+        for name, high in (("actor_high", high_actor), ("critic_high", high_critic)):
+            if high:
+                terms[name] = weight * torch.stack(high).mean()
+        out.append({k: terms[k] for k in ("actor", "critic", "actor_high", "critic_high") if k in terms})
     return out
 
 
-def episode_steps(trace: EpisodeTrace) -> list[dict[str, Any]]:
-    """One episode's per-step TD quantities, read from the batched records of its decisions."""
+def episode_steps(trace: EpisodeTrace, low: bool = True) -> list[dict[str, Any]]:
+    """One episode's per-step TD quantities, read from the batched records of its decisions.
+
+    ``low=False``: the high level's alone (no ``value`` or ``logp``).
+    """
     out = []
     for step, row in trace.decisions:
-        item: dict[str, Any] = {"value": step.value[row]}
-        c = int(step.choice[row])
-        if c != IGNORE:
-            item["logp"] = step.log_probs()[row, c]
+        item: dict[str, Any] = {}
+        if low:
+            item["value"] = step.value[row]
+            c = int(step.choice[row])
+            if c != IGNORE:
+                item["logp"] = step.log_probs()[row, c]
         if row in step.high:
             k = step.high.index(row)
             item["value_high"] = step.value_high[k]
@@ -304,9 +356,8 @@ class AZHPLearner:
         rates = label_rates(steps)
         if not imitate:
             rl: dict[str, list[Tensor]] = {}
-            for t in traces:
-                for name, value in td_losses(episode_steps(t), t.rewards, self.cfg.gamma,
-                                             self.cfg.rl_weight).items():  # fmt: skip
+            for terms in batch_td_losses(traces, self.cfg.gamma, self.cfg.rl_weight):
+                for name, value in terms.items():
                     rl.setdefault(name, []).append(value)
             parts |= {name: torch.stack(v).mean() for name, v in rl.items()}
         sr = float(np.mean([episode_metrics(t.final["episode"])["sr"] for t in traces]))
@@ -370,5 +421,5 @@ def train(config: AZHPConfig, spec: TrainSpec, out: str | Path, quiet: bool = Fa
     return train_parallel(partial(AZHPLearner, config, spec), loop, out, quiet=quiet, desc=f"azhp {config.variant}")
 
 
-__all__ = ["AZHPLearner", "TrainSpec", "auxiliary_losses", "imitation_losses", "label_rates", "load_model",
-           "td_losses", "train"]  # fmt: skip
+__all__ = ["AZHPLearner", "TrainSpec", "auxiliary_losses", "batch_td_losses", "imitation_losses", "label_rates",
+           "load_model", "td_losses", "train"]  # fmt: skip

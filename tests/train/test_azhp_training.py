@@ -152,3 +152,33 @@ def test_worker_processes_after_a_checkpoint_was_loaded_here(tmp_path: Path) -> 
         pytest.fail("worker processes hung")
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == "True"
+
+
+def test_batched_td_losses_equal_the_per_episode_ones_bit_for_bit() -> None:
+    """The batched TD losses (one index per episode) give td_losses' values and gradients exactly."""
+    from kgnav.envs.vector import NavVectorEnv
+    from kgnav.train.azhp import batch_td_losses, episode_steps, td_losses
+    from kgnav.train.loop import run_episodes
+
+    torch.manual_seed(0)
+    model = AZHPModel(AZHPConfig(**SMALL))
+    venv = NavVectorEnv.make("house", 5, env_kwargs={"seed": 0, "episodes": 20, "max_steps": 12},
+                             wrappers=["teacher"])  # fmt: skip
+    agent = AZHPAgent(model, venv.envs[0].unwrapped.vocabulary)
+    traces, _ = run_episodes(venv, [(i, i) for i in range(5)], lambda s, o, i: agent.reset(i["task"], o, s),
+                             lambda sl, o, inf: agent.act(o, inf, sl, mode="sample", learn=True))  # fmt: skip
+    per_episode = [td_losses(episode_steps(t), t.rewards, 0.9, 0.5) for t in traces]
+    batched = batch_td_losses(traces, 0.9, 0.5)
+    assert [list(a) for a in per_episode] == [list(b) for b in batched]
+    assert any("actor_high" in a for a in per_episode) and len({len(t.decisions) for t in traces}) > 1
+    grads = []
+    for terms in (per_episode, batched):
+        loss = torch.stack([v for t in terms for v in t.values()]).sum()
+        model.zero_grad()
+        loss.backward(retain_graph=True)
+        grads.append([p.grad.clone() if p.grad is not None else None for p in model.parameters()])
+        for a, b in zip(per_episode, terms, strict=True):
+            assert all(torch.equal(a[k], b[k]) for k in a)
+    assert sum(g is not None for g in grads[0]) > 5
+    for a, b in zip(*grads, strict=True):
+        assert (a is None) == (b is None) and (a is None or torch.equal(a, b))
