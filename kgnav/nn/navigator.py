@@ -59,7 +59,7 @@ class ZoneNavigator(nn.Module):
         for j, layer in enumerate(self.layers):
             kv = None if memory is None else memory[j]
             h = packed_layer(layer, h, index, node_mask, tokens, token_mask, kv, flat)  # type: ignore[arg-type]
-        return nodes.new_zeros(b * n, d).index_copy(0, flat, h).view(b, n, d)
+        return nodes.new_zeros(b * n, d).index_copy_(0, flat, h).view(b, n, d)
 
     def memory(self, tokens: Tensor) -> list[tuple[Tensor, Tensor]]:
         """Each layer's cross-attention keys and values of the instruction tokens ``(B, L, D)``."""
@@ -111,7 +111,7 @@ def packed_layer(
         already projected (:func:`memory_kv`); output: ``(T, D)``; flat: the real nodes' positions in the
         ``B × N`` rows (``index`` flattened), when the caller has them
 
-    Moving rows between the packed and the padded layout is ``index_copy`` / ``index_select`` over the
+    Moving rows between the packed and the padded layout is ``index_copy_`` / ``index_select`` over the
     flattened rows (their backward passes are one copy each, where advanced indexing's sorts and
     accumulates), and the in-projection's output is split by ``chunk`` (one backward, where three slices
     each fill a zero tensor of the whole): the same values and gradients.
@@ -121,14 +121,14 @@ def packed_layer(
     if flat is None:
         flat = index[0] * n + index[1]
     qkv = F.linear(x, sa.in_proj_weight, sa.in_proj_bias)
-    padded = x.new_zeros(b * n, 3 * d).index_copy(0, flat, qkv).view(b, n, 3 * d)
+    padded = x.new_zeros(b * n, 3 * d).index_copy_(0, flat, qkv).view(b, n, 3 * d)
     q, k, v = (_heads(part, heads) for part in padded.chunk(3, dim=-1))
     attn = F.scaled_dot_product_attention(q, k, v, attn_mask=mask[:, None, None, :])
     y = attn.transpose(1, 2).reshape(b * n, d).index_select(0, flat)
     x = layer.norm1(x + sa.out_proj(y))
     bias = ca.in_proj_bias
     projected = F.linear(x, ca.in_proj_weight[:d], None if bias is None else bias[:d])
-    queries = x.new_zeros(b * n, d).index_copy(0, flat, projected).view(b, n, d)
+    queries = x.new_zeros(b * n, d).index_copy_(0, flat, projected).view(b, n, d)
     keys, values = memory_kv(layer, memory) if kv is None else kv
     attn = F.scaled_dot_product_attention(_heads(queries, heads), _heads(keys, heads), _heads(values, heads),
                                           attn_mask=memory_mask[:, None, None, :])  # fmt: skip
