@@ -550,7 +550,9 @@ class AZHPAgent:
             zones = zones * torch.gather(part.phi, 1, at)[..., None]
             probs, _ = centre_probs(part.scores, hc, dist)  # L_zp (eq. 12) on the eq. 11 labels
             logp = torch.log(probs.gather(2, hl[..., None]).squeeze(-1).clamp(min=1e-8))
-            zp = [logp[j, : len(graphs[r][2])] for j, r in enumerate(rows)]
+            sizes = [len(graphs[r][2]) for r in rows]  # each row's nodes, cut from one index (one cheap backward)
+            at = torch.from_numpy(np.concatenate([j * n + np.arange(k) for j, k in enumerate(sizes)])).to(dev)
+            zp = list(torch.split(logp.reshape(-1).index_select(0, at), sizes))
         else:
             centres, assign = hc, hl
             one_hot = F.one_hot(hl, width).float() * ms[..., None]  # (s, N, K): each node's eq. 11 zone
@@ -572,6 +574,7 @@ class AZHPAgent:
         assign_np, counts = part.assign.cpu().numpy(), part.valid.sum(1).tolist()
         predicted = part.scores.argmax(1).tolist()
         learned_select = self.cfg.parts["select"] == "learned"
+        ssm_rows, ssm_labels = [], []
         for j, r in enumerate(part.rows):
             k, t = len(batch["graphs"][r][2]), labels[r]
             zp = part.zp[j]
@@ -583,7 +586,11 @@ class AZHPAgent:
             if aux and learned_select and counts[j] > 1 and bool(part.valid[j, zone]):
                 step.zs.append((part.scores[j][part.valid[j]], int(part.valid[j, :zone].sum())))
             if self.cfg.parts["switch"] == "ssm":
-                step.ssm.append((switch_logit[r], float(predicted[j] != zone)))  # keep ⇔ selected zone holds it
+                ssm_rows.append(r)
+                ssm_labels.append(float(predicted[j] != zone))  # keep ⇔ selected zone holds it
+        if ssm_rows:  # the rows' logits by one index (its backward is one copy, not a zero tensor per row)
+            picked = switch_logit.index_select(0, torch.tensor(ssm_rows, device=switch_logit.device))
+            step.ssm.extend(zip(picked.unbind(0), ssm_labels, strict=True))
 
     def _select(
         self, batch: dict[str, Any], part: ZoneProposal, h: Tensor, sentence: Tensor, step: AZHPStep, learn: bool,
@@ -607,13 +614,13 @@ class AZHPAgent:
         chosen = torch.tensor(picks_l, device=self.device)
         logp_high = torch.log_softmax(scores, 1).gather(1, chosen[:, None]).squeeze(1) if learned else None
         out = []
+        step.value_high.extend(value_high.unbind(0))
+        if logp_high is not None:
+            step.logp_high.extend(logp_high.unbind(0))
         for j, r in enumerate(rows):
             ep, _, nodes = batch["graphs"][r]
             k, pick = len(nodes), picks_l[j]
             step.high.append(r)
-            step.value_high.append(value_high[j])
-            if logp_high is not None:
-                step.logp_high.append(logp_high[j])
             zone_of = assign_np[j, :k]
             ep.zone_mask = np.zeros(ep.task.node_actions, bool)
             ep.zone_mask[nodes[zone_of == pick]] = True
