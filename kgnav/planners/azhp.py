@@ -538,7 +538,7 @@ class AZHPAgent:
             heur_centres[j, : len(c)] = c
             heur_labels[j, : len(lab)] = lab
         hc, hl = torch.from_numpy(heur_centres).to(dev), torch.from_numpy(heur_labels).to(dev)
-        hs, ms = h[index], mask[index]
+        hs, ms = h.index_select(0, index), mask[index]  # index_select: a cheap backward
         zp: list[Tensor | None] = [None] * s
         if self.cfg.parts["partition"] == "learned":
             part = self.model.szp(hs, dist, ms, torch.tensor(n_z, device=dev))
@@ -563,9 +563,13 @@ class AZHPAgent:
         usable = valid & open_zone
         valid = torch.where(usable.any(1, keepdim=True), usable, valid)  # a zone must leave something to visit
         if self.cfg.parts["select"] == "learned":
-            scores = self.model.gzs(sentence[index], zones, valid)
+            scores = self.model.gzs(sentence.index_select(0, index), zones, valid)
         else:  # heuristic: the zone whose mean feature is closest to the instruction's
-            scores = F.cosine_similarity(zones, sentence[index][:, None, :], dim=-1).detach().masked_fill(~valid, -2.0)
+            scores = (
+                F.cosine_similarity(zones, sentence.index_select(0, index)[:, None, :], dim=-1)
+                .detach()
+                .masked_fill(~valid, -2.0)
+            )
         return ZoneProposal(rows, centres, assign, scores, valid, zp)
 
     def _auxiliary_labels(self, batch: dict[str, Any], part: ZoneProposal, step: AZHPStep, labels: list[int],
@@ -610,7 +614,9 @@ class AZHPAgent:
                 if t != IGNORE and t < len(batch["graphs"][r][2]):
                     picks_l[j] = int(assign_np[j, t])
         index = torch.tensor(rows, device=self.device)
-        value_high = self.model.value(self.model.value_high, h[index], batch["mask"][index], sentence[index])
+        value_high = self.model.value(
+            self.model.value_high, h.index_select(0, index), batch["mask"][index], sentence.index_select(0, index)
+        )
         chosen = torch.tensor(picks_l, device=self.device)
         logp_high = torch.log_softmax(scores, 1).gather(1, chosen[:, None]).squeeze(1) if learned else None
         out = []
