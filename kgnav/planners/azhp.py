@@ -160,29 +160,26 @@ class AZHPAgent:
 
     def observe(self, obs: Obs, info: dict[str, Any], slot: int = 0) -> None:
         """Read an observation into the slot's memory without deciding (a teacher-forced prefix)."""
-        ep = self.episodes[slot]
+        ep = self._visit(self.episodes[slot], obs, info)
+        if ep.map.update(obs):
+            self._read_labels(ep)
+
+    def _visit(self, ep: EpisodeMemory, obs: Obs, info: dict[str, Any]) -> EpisodeMemory:
+        """The step count, the visit order and the labels seen here (the part of a read that is per episode)."""
         ep.hops = int(info.get("hops", 0))
         node = int(obs["node"])
         if ep.order[node] == 0:  # first visit
             ep.visit_order.append(node)
             ep.order[node] = len(ep.visit_order) / 15.0
             ep.feat[node, self.cfg.text_dim + 7] = ep.order[node]
-        if ep.map.update(obs):
-            self._read_labels(ep)
         ep.labels = np.asarray(obs["labels"])
+        return ep
 
     def _observe_batch(self, slots: Sequence[int], obs: Sequence[Obs], infos: Sequence[dict[str, Any]]) -> None:
         """:meth:`observe` for every slot of a batch: the maps and label sums updated by batched array operations."""
         td = self.cfg.text_dim
         for s, o, info in zip(slots, obs, infos, strict=True):
-            ep = self.episodes[s]
-            ep.hops = int(info.get("hops", 0))
-            node = int(o["node"])
-            if ep.order[node] == 0:  # first visit
-                ep.visit_order.append(node)
-                ep.order[node] = len(ep.visit_order) / 15.0
-                ep.feat[node, td + 7] = ep.order[node]
-            ep.labels = np.asarray(o["labels"])
+            self._visit(self.episodes[s], o, info)
         if any(self.episodes[s].map is not self.maps.maps.get(s) for s in slots):  # memories not in the blocks
             for s, o in zip(slots, obs, strict=True):
                 ep = self.episodes[s]

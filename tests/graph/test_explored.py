@@ -20,41 +20,40 @@ def _maps_equal(a: ExploredMap, b: ExploredMap) -> None:
 
 @pytest.mark.parametrize("order", ["ascending", "shuffled"])
 def test_a_batched_update_equals_each_maps_own(order: str) -> None:
+    from kgnav.train.loop import run_episodes
+
     venv = NavVectorEnv.make("house", 5, env_kwargs=HOUSES)
-    obs, infos = venv.begin([(i, i) for i in range(5)])
-    obs, infos = list(obs), list(infos)
-    tasks = [i["task"] for i in infos]
-    labels = len(tasks[0].vocabulary.labels)
+    labels = len(venv.envs[0].unwrapped.vocabulary.labels)  # type: ignore[attr-defined]
     shared = ExploredMaps(labels)
-    slots = [0, 1, 2, 3, 4] if order == "ascending" else [3, 0, 4, 1, 2]  # slot s plays sub-env row r
-    own = {s: ExploredMap(infos[r]["task"].node_actions, labels) for r, s in enumerate(slots)}
-    for r, s in enumerate(slots):
-        shared.start(s, infos[r]["task"].node_actions)
+    slot_of = [0, 1, 2, 3, 4] if order == "ascending" else [3, 0, 4, 1, 2]  # sub-env r keeps map slot_of[r]
+    own: dict[int, ExploredMap] = {}
+    tasks: dict[int, object] = {}
     rng = np.random.default_rng(0)
-    running, fresh_pairs, repeats = list(range(5)), 0, 0
-    for _ in range(12):
-        new, (rows, nodes, labs) = shared.update([slots[r] for r in running], [obs[r] for r in running])
-        for j, r in enumerate(running):
-            s = slots[r]
-            assert new[j] == own[s].update(obs[r])
-            repeats += not new[j]
+    counts = {"pairs": 0, "repeats": 0}
+
+    def start(r: int, obs: object, info: dict[str, object]) -> None:
+        task = tasks[r] = info["task"]
+        own[slot_of[r]] = ExploredMap(task.node_actions, labels)  # type: ignore[attr-defined]
+        shared.start(slot_of[r], task.node_actions)  # type: ignore[attr-defined]
+
+    def decide(running: list[int], obs: list[dict], infos: list[dict]) -> tuple[list[int], None]:  # type: ignore[type-arg]
+        new, (rows, nodes, labs) = shared.update([slot_of[r] for r in running], obs)
+        actions = []
+        for j, (r, o) in enumerate(zip(running, obs, strict=True)):
+            s = slot_of[r]
+            assert new[j] == own[s].update(o)
+            counts["repeats"] += not new[j]
             _maps_equal(shared.maps[s], own[s])
             mine = rows == j  # the batch's pairs of this row are the map's fresh pairs, in its order
             assert np.array_equal(nodes[mine], own[s].fresh[0]) and np.array_equal(labs[mine], own[s].fresh[1])
-        fresh_pairs += len(rows)
-        actions = []
-        for r in running:  # wander, coming back to read viewpoints again
-            ok = np.flatnonzero(obs[r]["action_mask"][: tasks[r].node_actions])
-            actions.append(int(rng.choice(ok)) if len(ok) else int(tasks[r].stop_action))
-        still = []
-        for r, (o, _, term, trunc, info) in zip(running, venv.advance(running, actions), strict=True):
-            obs[r], infos[r] = o, info
-            if not (term or trunc):
-                still.append(r)
-        running = still
-        if not running:
-            break
-    assert fresh_pairs > 50 and repeats > 0
+            task = tasks[r]
+            ok = np.flatnonzero(o["action_mask"][: task.node_actions])  # type: ignore[attr-defined]
+            actions.append(int(rng.choice(ok)) if len(ok) else int(task.stop_action))  # type: ignore[attr-defined]
+        counts["pairs"] += len(rows)
+        return actions, None  # wandering, coming back to read viewpoints again
+
+    run_episodes(venv, [(i, i) for i in range(5)], start, decide)
+    assert counts["pairs"] > 50 and counts["repeats"] > 0
 
 
 def test_growing_moves_every_live_map_to_the_new_arrays() -> None:
