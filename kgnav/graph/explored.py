@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["ExploredMap", "ExploredMaps", "neighbour_count"]
+__all__ = ["ExploredMap", "ExploredMaps", "SlotArrays", "neighbour_count"]
 
 Obs = dict[str, Any]
 Fresh = tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]
@@ -104,14 +104,64 @@ class ExploredMap:
         return int(np.asarray(candidates)[int(np.argmin(d2))])
 
 
+class SlotArrays:
+    """Per-node arrays of many slots' episodes, one ``(slots, nodes, ...)`` block per name, grown as needed.
+
+    :meth:`start` fills a slot's rows with each block's initial value and sets them on its owner as views
+    (``owner.pos = block[slot, :n]``, ...); when a block grows, every live owner's views move to the new
+    block. So per-episode code reads and writes its own arrays while batched code indexes the blocks,
+    flattened, at ``slot * nodes + node``.
+
+    Args:
+        fields: Per name, the trailing shape after ``(slots, nodes)``, the dtype and the initial value.
+    """
+
+    def __init__(self, **fields: tuple[tuple[int, ...], Any, Any]) -> None:
+        self.fields = fields
+        self.blocks = {k: np.full((0, 0, *shape), fill, dtype) for k, (shape, dtype, fill) in fields.items()}
+        self.owners: dict[int, tuple[Any, int]] = {}
+
+    @property
+    def capacity(self) -> tuple[int, int]:
+        """``(slots, nodes)`` the blocks hold (``nodes`` is a slot's stride in a flattened block)."""
+        slots, nodes = next(iter(self.blocks.values())).shape[:2]
+        return slots, nodes
+
+    def flat(self, name: str) -> NDArray[Any]:
+        """A block as ``(slots * nodes, ...)`` (a view)."""
+        block = self.blocks[name]
+        return block.reshape(-1, *block.shape[2:])
+
+    def start(self, slot: int, nodes: int, owner: Any) -> None:
+        """Reset ``slot``'s rows and set them on ``owner`` as views of ``nodes`` nodes."""
+        have_s, have_n = self.capacity
+        if slot >= have_s or nodes > have_n:
+            s, n = max(slot + 1, have_s, 2 * have_s), max(nodes, have_n)
+            for k, (shape, dtype, fill) in self.fields.items():
+                block = np.full((s, n, *shape), fill, dtype)
+                block[:have_s, :have_n] = self.blocks[k]
+                self.blocks[k] = block
+            for at, (other, size) in self.owners.items():
+                self._bind(at, size, other)
+        for k, (_, _, fill) in self.fields.items():
+            self.blocks[k][slot] = fill
+        self.owners[slot] = (owner, nodes)
+        self._bind(slot, nodes, owner)
+
+    def _bind(self, slot: int, nodes: int, owner: Any) -> None:
+        for k, block in self.blocks.items():
+            setattr(owner, k, block[slot, :nodes])
+
+
 class ExploredMaps:
     """The explored maps of many slots (lock-step episodes) in shared arrays, updated a batch at a time.
 
     :meth:`start` gives a slot a fresh :class:`ExploredMap` whose ``pos``, ``seen`` and ``room`` are views of
-    this object's ``(slots, nodes, ...)`` arrays; :meth:`update` reads one observation per slot of a batch —
-    what :meth:`ExploredMap.update` does for each, with the same results bit for bit (tested), but in a
-    fixed number of array operations for the batch instead of per map. Maps updated this way keep no
-    ``xyz`` cache; :meth:`ExploredMap.nearest` then takes its array path, which gives the same answers.
+    this object's ``(slots, nodes, ...)`` arrays (:class:`SlotArrays`); :meth:`update` reads one observation
+    per slot of a batch — what :meth:`ExploredMap.update` does for each, with the same results bit for bit
+    (tested), but in a fixed number of array operations for the batch instead of per map. Maps updated this
+    way keep no ``xyz`` cache; :meth:`ExploredMap.nearest` then takes its array path, which gives the same
+    answers.
 
     Args:
         num_labels: The label vocabulary's size.
@@ -122,38 +172,35 @@ class ExploredMaps:
     def __init__(self, num_labels: int, labels: bool = True, rooms: bool = True) -> None:
         self.labels, self.rooms = labels, rooms
         self.width = max(1, num_labels) if labels else 1
-        self.pos = np.zeros((0, 0, 3))
-        self.seen = np.zeros((0, 0, self.width), bool)
-        self.room = np.full((0, 0), -1, np.int64)
+        self.arrays = SlotArrays(pos=((3,), np.float64, 0.0), seen=((self.width,), bool, False),
+                                 room=((), np.int64, -1))  # fmt: skip
         self.maps: dict[int, ExploredMap] = {}
+
+    @property
+    def pos(self) -> NDArray[np.float64]:
+        """``(slots, nodes, 3)`` every slot's node positions."""
+        return self.arrays.blocks["pos"]
+
+    @property
+    def seen(self) -> NDArray[np.bool_]:
+        """``(slots, nodes, labels)`` every slot's (node, label) pairs seen."""
+        return self.arrays.blocks["seen"]
+
+    @property
+    def room(self) -> NDArray[np.int64]:
+        """``(slots, nodes)`` every slot's room ids (-1 unknown)."""
+        return self.arrays.blocks["room"]
 
     @property
     def capacity(self) -> tuple[int, int]:
         """``(slots, nodes)`` the arrays hold."""
-        return self.pos.shape[0], self.pos.shape[1]
+        return self.arrays.capacity
 
     def start(self, slot: int, max_nodes: int) -> ExploredMap:
         """A fresh map for ``slot`` (a graph of ``max_nodes`` nodes), replacing the slot's last one."""
-        self._grow(slot + 1, max_nodes)
-        self.pos[slot] = 0.0
-        self.seen[slot] = False
-        self.room[slot] = -1
-        view = (self.pos[slot, :max_nodes], self.seen[slot, :max_nodes], self.room[slot, :max_nodes])
-        self.maps[slot] = ExploredMap(max_nodes, self.width, self.labels, self.rooms, arrays=view)
-        return self.maps[slot]
-
-    def _grow(self, slots: int, nodes: int) -> None:
-        """Make the arrays hold ``slots`` × ``nodes``, the live maps' views moved to the new arrays."""
-        have_s, have_n = self.capacity
-        if slots <= have_s and nodes <= have_n:
-            return
-        s, n = max(slots, have_s, 2 * have_s), max(nodes, have_n)
-        pos, seen, room = np.zeros((s, n, 3)), np.zeros((s, n, self.width), bool), np.full((s, n), -1, np.int64)
-        pos[:have_s, :have_n], seen[:have_s, :have_n], room[:have_s, :have_n] = self.pos, self.seen, self.room
-        self.pos, self.seen, self.room = pos, seen, room
-        for slot, m in self.maps.items():
-            k = len(m.pos)
-            m.pos, m.seen, m.room = pos[slot, :k], seen[slot, :k], room[slot, :k]
+        self.maps[slot] = m = ExploredMap(max_nodes, self.width, self.labels, self.rooms)
+        self.arrays.start(slot, max_nodes, m)  # its arrays become views of the slot's rows
+        return m
 
     def update(self, slots: Sequence[int], observations: Sequence[Obs]) -> tuple[NDArray[np.bool_], Fresh]:
         """Read one observation per slot (each viewpoint once, as :meth:`ExploredMap.update`).

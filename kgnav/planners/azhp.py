@@ -32,14 +32,14 @@ from torch.nn.utils.rnn import pad_sequence
 
 from kgnav.contract import Requirements, TaskSpec, Vocabulary, require
 from kgnav.errors import IncompatibleAgent
-from kgnav.graph.explored import ExploredMaps
+from kgnav.graph.explored import ExploredMaps, SlotArrays
 from kgnav.nn.azhp import NODE_EXTRA, AZHPConfig, AZHPModel
 from kgnav.nn.checkpoint import load_model
 from kgnav.nn.szp import centre_probs
 from kgnav.nn.zones import heuristic_partition, zone_number
 from kgnav.text import HashingEncoder
 
-from .azhp_state import IGNORE, AZHPStep, EpisodeMemory, SlotArrays
+from .azhp_state import IGNORE, AZHPStep, EpisodeMemory
 from .base import Obs, Planner
 
 Mode = Literal["argmax", "sample", "teacher"]
@@ -114,7 +114,9 @@ class AZHPAgent:
         # read by one set of array operations (each episode keeps views of its rows)
         td = self.cfg.text_dim
         self.maps = ExploredMaps(len(labels))
-        self.arrays = SlotArrays(emb=(td,), count=(), best=(), match=(), feat=(td + NODE_EXTRA,))
+        block = np.float32, 0.0
+        self.arrays = SlotArrays(emb=((td,), *block), count=((), *block), best=((), *block), match=((), *block),
+                                 feat=((td + NODE_EXTRA,), *block))  # fmt: skip
         self._label_match = np.zeros((0, len(self.label_table)), np.float32)  # per slot: its episode's match
         self._instruction_cache: dict[str, tuple[Tensor, NDArray[np.float32]]] = {}
         # without gradients, per slot: the instruction's tokens with each navigator layer's keys and values,
@@ -191,7 +193,7 @@ class AZHPAgent:
             return
         # _read_labels for the whole batch: each (slot, node) target gets its labels in one map's order
         slot_of = np.asarray(slots, np.int64)[rows]
-        at = slot_of * self.arrays.nodes + nodes
+        at = slot_of * self.arrays.capacity[1] + nodes
         emb, count, best, match = (self.arrays.flat(k) for k in ("emb", "count", "best", "match"))
         label_match = self._label_match[slot_of, labs]
         add_in_order(emb, at, self.label_table[labs])
@@ -240,9 +242,9 @@ class AZHPAgent:
             seen = (vis | fro) != 0
             r, c = np.nonzero(seen)  # row by row, each row's nodes ascending (np.flatnonzero's order)
             counts = seen.sum(1)
-            at = np.asarray(slots, np.int64)[r] * self.arrays.nodes + c
+            at = np.asarray(slots, np.int64)[r] * self.arrays.capacity[1] + c
             node = np.fromiter((int(v) for v in nodes_of), np.int64, b)
-            here_at = np.asarray(slots, np.int64) * self.arrays.nodes + node
+            here_at = np.asarray(slots, np.int64) * self.arrays.capacity[1] + node
             flat = self.arrays.flat("feat")[at]
             positions = self.maps.pos.reshape(-1, 3)
             at_pos, here = positions[at], positions[here_at]

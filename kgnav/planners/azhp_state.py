@@ -15,11 +15,12 @@ from numpy.typing import NDArray
 from torch import Tensor
 
 from kgnav.contract import TaskSpec, TeacherSignal
+from kgnav.graph.explored import SlotArrays
 from kgnav.nn.azhp import NODE_EXTRA
 
 from .base import ExploredMap
 
-__all__ = ["IGNORE", "AZHPStep", "EpisodeMemory", "SlotArrays"]
+__all__ = ["IGNORE", "AZHPStep", "EpisodeMemory"]
 
 IGNORE = -100
 """Label of a row that has no target for a loss (``F.cross_entropy``'s ``ignore_index``)."""
@@ -77,59 +78,12 @@ class AZHPStep:
         return self._log_probs
 
 
-class SlotArrays:
-    """Per-node arrays of many slots' episodes, one ``(slots, nodes, ...)`` block per name, grown as needed.
-
-    :meth:`start` zeroes a slot's rows and sets them on its owner as views (``owner.emb = block[slot, :n]``,
-    ...); when a block grows, every live owner's views move to the new block. So per-episode code reads and
-    writes its own arrays while batched code indexes the blocks, flattened, at ``slot * nodes + node``.
-
-    Args:
-        fields: Per name, the trailing shape after ``(slots, nodes)``.
-    """
-
-    def __init__(self, **fields: tuple[int, ...]) -> None:
-        self.fields = fields
-        self.blocks = {k: np.zeros((0, 0, *shape), np.float32) for k, shape in fields.items()}
-        self.owners: dict[int, tuple[Any, int]] = {}
-
-    @property
-    def nodes(self) -> int:
-        """The node capacity (the stride of a slot in a flattened block)."""
-        return next(iter(self.blocks.values())).shape[1]
-
-    def flat(self, name: str) -> NDArray[np.float32]:
-        """A block as ``(slots * nodes, ...)`` (a view)."""
-        block = self.blocks[name]
-        return block.reshape(-1, *block.shape[2:])
-
-    def start(self, slot: int, nodes: int, owner: Any) -> None:
-        """Zero ``slot``'s rows and set them on ``owner`` as views of ``nodes`` nodes."""
-        have_s, have_n = next(iter(self.blocks.values())).shape[:2]
-        if slot >= have_s or nodes > have_n:
-            s, n = max(slot + 1, have_s, 2 * have_s), max(nodes, have_n)
-            for k, shape in self.fields.items():
-                block = np.zeros((s, n, *shape), np.float32)
-                block[:have_s, :have_n] = self.blocks[k]
-                self.blocks[k] = block
-            for at, (other, size) in self.owners.items():
-                self._bind(at, size, other)
-        for block in self.blocks.values():
-            block[slot] = 0.0
-        self.owners[slot] = (owner, nodes)
-        self._bind(slot, nodes, owner)
-
-    def _bind(self, slot: int, nodes: int, owner: Any) -> None:
-        for k, block in self.blocks.items():
-            setattr(owner, k, block[slot, :nodes])
-
-
 class EpisodeMemory:
     """One slot's memory: the explored map, per-node label sums, visit order, the current zone.
 
-    ``explored`` and ``arrays``: the slot's views in an agent's shared :class:`~kgnav.graph.explored.ExploredMaps`
-    and :class:`SlotArrays` (``emb``, ``count``, ``best``, ``match``, ``feat``); without them the memory owns
-    its arrays.
+    ``explored`` and ``arrays``: the slot's views in an agent's shared
+    :class:`~kgnav.graph.explored.ExploredMaps` and :class:`~kgnav.graph.explored.SlotArrays` (``emb``,
+    ``count``, ``best``, ``match``, ``feat``); without them the memory owns its arrays.
     """
 
     def __init__(self, task: TaskSpec, tokens: Tensor, label_match: NDArray[np.float32], text_dim: int, *,
