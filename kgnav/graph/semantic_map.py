@@ -283,12 +283,45 @@ class SemanticMap:
         """
         rr, cc, inside = egocentric_cells(pose, size, self.origin, self.resolution, self.shape)
         out = np.zeros((self.classes + 1, size, size), np.float32)
-        seen = inside & self.observed[rr, cc]
-        labels, conf = self.labels[rr, cc], self.conf[rr, cc]
+        flat = rr * self.shape[1] + cc  # one flat read (a (row, col) fancy index is 3x slower)
+        seen = inside & self.observed.ravel().take(flat)
+        labels = self.labels.reshape(-1, SEMANTIC_TOP_K).take(flat, axis=0)
+        conf = self.conf.reshape(-1, SEMANTIC_TOP_K).take(flat, axis=0)
         for slot in range(SEMANTIC_TOP_K):
             lab = labels[..., slot]
             ok = seen & (lab >= 0)
             i, j = np.nonzero(ok)
             out[lab[ok], i, j] = conf[..., slot][ok]
         out[self.classes][~seen] = 1.0
+        return out
+
+    def pooled_ids(self, pose: tuple[float, float, float], size: int = LOCAL_MAP, pool: int = 2) -> NDArray[np.uint8]:
+        """``crop(pose, size)`` average-pooled ``pool × pool`` and argmaxed over its K + 1 channels, without the crop.
+
+        Equal bit for bit to ``(sum of the pool² strided crops, rows before columns).argmax(0)`` (the same
+        float32 sums in the same order, the first of equal maxima), computed on ``(size / pool)²`` cells with
+        the channels last and the map read by flat index: the dense ``(K + 1, size, size)`` crop and its
+        strided reduction cost 3 ms a step.
+        """
+        if size <= 0 or size % pool:
+            raise ConfigError("size", size, fix=f"a positive multiple of the pooling ({pool})")
+        k, m, parts = self.classes, size // pool, pool * pool
+        rr, cc, inside = egocentric_cells(pose, size, self.origin, self.resolution, self.shape)
+        # part q = dc · pool + dr holds crop cells (pool·i + dr, pool·j + dc): the order of the strided sums
+        flat = (rr * self.shape[1] + cc).reshape(m, pool, m, pool).transpose(3, 1, 0, 2).reshape(parts, m * m)
+        ok_in = inside.reshape(m, pool, m, pool).transpose(3, 1, 0, 2).reshape(parts, m * m)
+        seen = ok_in & self.observed.ravel().take(flat)
+        labels = self.labels.reshape(-1, SEMANTIC_TOP_K).take(flat, axis=0)  # (parts, m², 3)
+        conf = self.conf.reshape(-1, SEMANTIC_TOP_K).take(flat, axis=0)
+        values = np.zeros((parts, m * m, k + 1), np.float32)
+        base = np.arange(parts * m * m).reshape(parts, m * m) * (k + 1)
+        for slot in range(SEMANTIC_TOP_K):  # later slots overwrite, as in `crop`
+            lab = labels[..., slot]
+            ok = seen & (lab >= 0)
+            values.ravel()[(base + lab)[ok]] = conf[..., slot][ok]
+        values[..., k][~seen] = 1.0
+        total = values[0]
+        for q in range(1, parts):
+            total = total + values[q]
+        out: NDArray[np.uint8] = total.argmax(-1).reshape(m, m).astype(np.uint8)
         return out

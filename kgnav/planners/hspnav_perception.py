@@ -146,7 +146,10 @@ class HSPNavPerception:
         conf[..., 0] = np.where(seen, obs["semantic_conf"][..., 0], 0.0)
         depth = obs["depth"][..., 0]
         m.integrate(depth, labels, conf, pose)
-        local = self._local(m.crop(pose, 2 * self.map_size))
+        if self.completion is None:  # the same ids as `_local` of the crop, without building the crop
+            local = m.pooled_ids(pose, 2 * self.map_size)
+        else:
+            local = self._local(m.crop(pose, 2 * self.map_size))
         goal_seen = int((labels[..., 0][seen] == self.goal_ids[self.goal]).sum()) >= STOP_PIXELS and self._near(pose)
         x, edge_index, edge_attr = self._graph(m, pose) if self.gsp else self._graph(None, pose)
         return HSPNavState(local, self.goal, x, edge_index, edge_attr, goal_seen)

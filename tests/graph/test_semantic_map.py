@@ -101,3 +101,26 @@ def test_bad_frames_and_cameras() -> None:
     for bad in ({"hfov": 180.0}, {"width": 0}, {"range_min": 5.0}):
         with pytest.raises(ConfigError):
             Camera(**bad)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("theta", [0.0, 0.7, math.pi, -2.2])
+def test_pooled_ids_equal_the_pooled_crops_argmax(theta: float) -> None:
+    """`pooled_ids` is `crop` → 2 × 2 strided sums → argmax bit for bit: near the map's edge, with unseen
+    cells, empty slots, a label repeated in one cell's slots (the later slot's value counts, as in `crop`)
+    and ties between classes (the first one wins)."""
+    rng = np.random.default_rng(int(abs(theta) * 10) + 5)
+    m = SemanticMap((90, 110), (-1.0, -2.0), 0.05, classes=12)
+    m.observed[:] = rng.random(m.shape) < 0.7
+    m.labels[:] = rng.integers(-1, 12, (*m.shape, 3))
+    m.labels[::7, :, 1] = m.labels[::7, :, 0]  # a repeated label in one cell
+    m.conf[:] = (rng.integers(0, 4, (*m.shape, 3)) / 8).astype(np.float32)  # coarse values: many ties
+    m.conf[::5, ::3] = rng.random((18, 37, 3)).astype(np.float32) / 3
+    for pose in ((0.3, 0.4, theta), (-0.9, 2.3, theta), (4.0, -1.9, theta)):  # the last two hang off the map
+        crop = m.crop(pose, 64)
+        pooled = crop[:, 0::2, 0::2] + crop[:, 1::2, 0::2] + crop[:, 0::2, 1::2] + crop[:, 1::2, 1::2]
+        ids = m.pooled_ids(pose, 64)
+        assert ids.dtype == np.uint8 and ids.shape == (32, 32)
+        assert np.array_equal(ids, pooled.argmax(0))
+    assert len(np.unique(ids)) > 5  # classes and the unknown channel all appear
+    with pytest.raises(ConfigError, match="size"):
+        m.pooled_ids((0.0, 0.0, 0.0), 63)
