@@ -1,7 +1,8 @@
 """HSPNav's perception against its targets, per core.
 
 The ray-cast camera ≥ 150 frames/s, projection + Alg. 1 fusion ≤ 3 ms per 160 × 120 frame, the whole step
-(ray-cast, project, fuse, crop) ≥ 60 steps/s, the GSP (HSPNav's object graph) ≤ 10 ms on a 600 × 600 map.
+(ray-cast, project, fuse, crop) ≥ 60 steps/s, the GSP (HSPNav's object graph) ≤ 10 ms on a 600 × 600 map;
+and HSPNav's 64 × 64 local category ids from the crop against :meth:`SemanticMap.pooled_ids`, side by side.
 
 Fusion: a synthetic room (walls 2-6 m away, a floor, random top-3 labels per pixel) seen from poses along
 a walk: the first frame fills empty cells, later frames fuse into cells seen before (the costly path).
@@ -91,11 +92,20 @@ def main() -> None:
         t0 = time.perf_counter()
         m.integrate(depth, labels, conf, pose)
         (first if k == 0 else later).append(1e3 * (time.perf_counter() - t0))
-    crop = []
+    crop, via_crop, pooled = [], [], []
     for k in range(20):
+        pose = (0.0, 0.0, math.radians(5 * k))
         t0 = time.perf_counter()
-        m.crop((0.0, 0.0, math.radians(5 * k)))
+        c = m.crop(pose)
         crop.append(1e3 * (time.perf_counter() - t0))
+        t0 = time.perf_counter()  # HSPNav's local map the former way: the crop, 2 x 2 sums, argmax
+        c = m.crop(pose)
+        ids = (c[:, 0::2, 0::2] + c[:, 1::2, 0::2] + c[:, 0::2, 1::2] + c[:, 1::2, 1::2]).argmax(0)
+        via_crop.append(1e3 * (time.perf_counter() - t0))
+        t0 = time.perf_counter()
+        same = m.pooled_ids(pose)
+        pooled.append(1e3 * (time.perf_counter() - t0))
+        assert np.array_equal(ids, same)
     raster = world(rng)
     cast = Raycaster(cam)
     poses = [(rng.uniform(-3, 3), rng.uniform(-3, 3), rng.uniform(-math.pi, math.pi)) for _ in range(40)]
@@ -138,7 +148,11 @@ def main() -> None:
             (f"GSP build, 600 x 600 house map ({nodes} nodes, {edges} edges): ms", gsp_ms, 10.0,
              "yes" if gsp_ms <= 10 else "NO"),
             ("project, the first frame into an empty map (cold): ms", first[0], float("nan"), ""),
-            ("128 x 128 egocentric crop (41 channels): ms", statistics.median(crop), float("nan"), "")]  # fmt: skip
+            ("128 x 128 egocentric crop (41 channels): ms", statistics.median(crop), float("nan"), ""),
+            ("64 x 64 local ids: crop, 2 x 2 sums, argmax: ms", statistics.median(via_crop), float("nan"), ""),
+            (f"64 x 64 local ids: pooled_ids (the same ids; "
+             f"{statistics.median(via_crop) / statistics.median(pooled):.1f}x): ms", statistics.median(pooled),
+             float("nan"), "")]  # fmt: skip
     print(table(("what", "median", "target", "within"), rows))
 
 
