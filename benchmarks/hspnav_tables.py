@@ -56,11 +56,14 @@ def result_file(out: Path, method: str, gt: bool, seed: int, split: str = "test"
 
 
 def evaluate_one(out: Path, method: str, gt: bool, seed: int, episodes: int, chunk: int = 50,
-                 split: str = "test", recover: bool = False) -> None:  # fmt: skip
+                 split: str = "test", recover: bool = False, from_end: bool = False) -> None:  # fmt: skip
     """Evaluate one method (in this process) unless its result exists.
 
     The test set runs ``chunk`` episodes at a time, each chunk's records kept in ``results/parts/`` as it
-    finishes, so an interrupted evaluation resumes at its first missing chunk.
+    finishes, so an interrupted evaluation resumes at its first missing chunk. A process claims a part
+    before running it (a ``.claim`` file with its pid; a dead process's claim is taken over), so several
+    processes can share one evaluation: each runs the parts nobody holds (``from_end``: from the last one),
+    then waits for the others' before writing the result.
     """
     from kgnav.eval.hspnav import evaluate_method, write_records
 
@@ -69,23 +72,59 @@ def evaluate_one(out: Path, method: str, gt: bool, seed: int, episodes: int, chu
         return
     run = run_folder(out, "full" if method == "random" else method, seed)
     checkpoint = run if method in ("random", *VARIANTS) else None
-    records: list[dict[str, object]] = []
-    seconds = 0.0
-    for start in range(0, episodes, chunk):
-        stop = min(start + chunk, episodes)
-        part = target.parent / "parts" / target.stem / f"{start:04d}-{stop:04d}.json"
-        if not part.is_file():
-            t0 = time.perf_counter()
+    spans = [(start, min(start + chunk, episodes)) for start in range(0, episodes, chunk)]
+    parts = {span: target.parent / "parts" / target.stem / f"{span[0]:04d}-{span[1]:04d}.json" for span in spans}
+    while True:
+        missing = [span for span in (reversed(spans) if from_end else spans) if not parts[span].is_file()]
+        if not missing:
+            break
+        mine = next((span for span in missing if _claim(parts[span])), None)
+        if mine is None:  # every missing part is being run by another process
+            time.sleep(5.0)
+            continue
+        start, stop = mine
+        t0 = time.perf_counter()
+        try:
             recs = evaluate_method(method, episodes, gt=gt, checkpoint=checkpoint, seed=seed, quiet=True,
                                    indices=range(start, stop), split=split, recover=recover)  # fmt: skip
-            write_records(part, method, recs, seconds=round(time.perf_counter() - t0, 1))
-            print(f"{target.stem}: episodes {start}-{stop - 1} in {time.perf_counter() - t0:.0f} s", flush=True)
-        done = json.loads(part.read_text())
+            write_records(parts[mine], method, recs, seconds=round(time.perf_counter() - t0, 1))
+        finally:
+            parts[mine].with_suffix(".claim").unlink(missing_ok=True)
+        print(f"{target.stem}: episodes {start}-{stop - 1} in {time.perf_counter() - t0:.0f} s", flush=True)
+    records: list[dict[str, object]] = []
+    seconds = 0.0
+    for span in spans:
+        done = json.loads(parts[span].read_text())
         records += done["records"]
         seconds += float(done["seconds"])
     write_records(target, method, records, gt=gt, seed=seed, checkpoint=None if checkpoint is None else str(run),
                   seconds=round(seconds, 1))  # fmt: skip
     print(f"evaluated {target.name} in {seconds:.0f} s", flush=True)
+
+
+def _claim(part: Path) -> bool:
+    """Whether this process now holds ``part`` (free, or held by a process that is gone)."""
+    import os
+
+    claim = part.with_suffix(".claim")
+    claim.parent.mkdir(parents=True, exist_ok=True)
+    for _ in range(2):
+        try:
+            fd = os.open(claim, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+        except FileExistsError:
+            try:
+                holder = int(claim.read_text() or "0")
+                os.kill(holder, 0)  # alive: leave it
+                return False
+            except (ValueError, ProcessLookupError, FileNotFoundError):
+                claim.unlink(missing_ok=True)  # a stale claim (or one just released): try again
+                continue
+            except PermissionError:
+                return False
+        os.write(fd, str(os.getpid()).encode())
+        os.close(fd)
+        return not part.is_file()  # finished while we looked
+    return False
 
 
 def probe(folder: Path, episodes: int = 20, max_steps: int = 500, recover: bool = False,
@@ -213,6 +252,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--probe", nargs="+", metavar="RUN", help="print probe() of these trained runs, then exit")
     p.add_argument("--probe-episodes", type=int, default=20, help="validation episodes per --probe run")
     p.add_argument("--probe-random", action="store_true", help="probe uniform sub-goals (the runs' categories)")
+    p.add_argument(
+        "--from-end",
+        action="store_true",
+        help="with --eval-one: run the unclaimed parts from the last (a second process on one evaluation)",
+    )
     p.add_argument("--eval-one", nargs=3, metavar=("METHOD", "GT", "SEED"), help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     out = Path(args.out)
@@ -228,7 +272,8 @@ def main(argv: list[str] | None = None) -> int:
 
         torch.set_num_threads(1)
         method, gt, seed = args.eval_one
-        evaluate_one(out, method, gt == "gt", int(seed), args.episodes, args.chunk, args.split, args.recover)
+        evaluate_one(out, method, gt == "gt", int(seed), args.episodes, args.chunk, args.split, args.recover,
+                     args.from_end)  # fmt: skip
         return 0
     base = args.seeds if args.baseline_seeds is None else args.baseline_seeds
     me = [__file__, "--out", str(out), "--episodes", str(args.episodes), "--chunk", str(args.chunk), "--split",

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -187,9 +188,15 @@ def results_tables(folder: str | Path, results: str = "results") -> str:
 
 
 def write_records(path: str | Path, method: str, records: list[dict[str, Any]], **meta: Any) -> Path:
-    """``{"method", "records", **meta}`` as JSON (NaN distances as null)."""
+    """``{"method", "records", **meta}`` as JSON (NaN distances as null).
+
+    Written to a temporary file beside ``path`` and renamed, so that a reader (another process sharing an
+    evaluation) never sees half a file.
+    """
     clean = [{k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in r.items()} for r in records]
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
-    p.write_text(json.dumps({"method": method, **meta, "records": clean}, indent=1))
+    tmp = p.with_name(f".{p.name}.{os.getpid()}.tmp")
+    tmp.write_text(json.dumps({"method": method, **meta, "records": clean}, indent=1))
+    os.replace(tmp, p)
     return p

@@ -128,3 +128,14 @@ def test_the_evaluator_hands_recover_to_the_agent(tiny_run: Path, monkeypatch: p
         seen.clear()
         evaluate_method("full", 2, checkpoint=tiny_run, map_size=32, max_steps=4, quiet=True, recover=recover)
         assert seen and set(seen) == {recover}
+
+
+def test_records_are_written_whole_and_replace_the_old_file(tmp_path: Path) -> None:
+    """A reader sharing an evaluation never meets half a file: the records go to a temporary file that is
+    renamed over the target, and nothing else is left in the folder."""
+    target = tmp_path / "parts" / "full_s0" / "0000-0025.json"
+    write_records(target, "full", [{"goal": "sink", "sr": 1.0, "ne": float("nan")}], seconds=1.5)
+    write_records(target, "full", [{"goal": "bed", "sr": 0.0}], seconds=2.0)
+    saved = json.loads(target.read_text())
+    assert saved["records"] == [{"goal": "bed", "sr": 0.0}] and saved["seconds"] == 2.0
+    assert [p.name for p in target.parent.iterdir()] == ["0000-0025.json"]
