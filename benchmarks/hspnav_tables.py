@@ -7,7 +7,9 @@ houses no training seed reaches, with the paper's goal mix): random sub-goals, t
 knowledge-led frontier explorer, −GSP and HSPNav, with noisy semantics; Table II adds −GSP and HSPNav
 evaluated on true labels (+GT). The baselines run with the first ``--baseline-seeds`` seeds (reset seeds
 of the episodes; the random baseline reads seed s's run for its 40 map categories). Finished runs,
-results and parts of results (``--chunk`` episodes each) are reused, so the command resumes.
+results and parts of results (``--chunk`` episodes each) are reused, so the command resumes; a network is
+trained only while a result that reads it is missing, and each result records its network's weights
+(SHA-256), so results kept from an earlier machine can be checked against a network trained again.
 
 Run: ``python benchmarks/hspnav_tables.py --out runs/hspnav_tables [--seeds 3] [--iterations 3000]
 [--episodes 687] [--baseline-seeds 3] [--jobs 2]``; ``--stage table`` prints the tables of what is there.
@@ -97,9 +99,36 @@ def evaluate_one(out: Path, method: str, gt: bool, seed: int, episodes: int, chu
         done = json.loads(parts[span].read_text())
         records += done["records"]
         seconds += float(done["seconds"])
+    weights = None if checkpoint is None else weights_sha256(run)
+    for other in sorted(target.parent.glob("*.json")):  # the other results read from the same run
+        meta = json.loads(other.read_text())
+        if weights and meta.get("checkpoint") == str(run) and meta.get("weights") not in (None, weights):
+            print(f"warning: {other.name} came from other weights of {run} (retrained on another machine?): "
+                  f"its rows and {target.name}'s are not one network's", flush=True)  # fmt: skip
     write_records(target, method, records, gt=gt, seed=seed, checkpoint=None if checkpoint is None else str(run),
-                  seconds=round(seconds, 1))  # fmt: skip
+                  weights=weights, seconds=round(seconds, 1))  # fmt: skip
     print(f"evaluated {target.name} in {seconds:.0f} s", flush=True)
+
+
+def _needs(method: str, seed: int, baseline_seeds: int) -> str | None:
+    """The trained variant an evaluation of ``method`` at ``seed`` reads (random: the full run's categories)."""
+    if method in VARIANTS:
+        return method
+    return "full" if method == "random" and seed < baseline_seeds else None
+
+
+def weights_sha256(run: Path) -> str:
+    """SHA-256 of a run's trained weights (every tensor's bytes, by name): which network a result came from."""
+    import hashlib
+
+    from kgnav.nn.checkpoint import read_checkpoint
+
+    model = read_checkpoint(run, what="HSPNav checkpoint")["model"]
+    digest = hashlib.sha256()
+    for name in sorted(model):
+        digest.update(name.encode())
+        digest.update(model[name].cpu().contiguous().numpy().tobytes())
+    return digest.hexdigest()
 
 
 def _claim(part: Path) -> bool:
@@ -285,7 +314,9 @@ def main(argv: list[str] | None = None) -> int:
                                           str(args.iterations), "--minutes", str(args.minutes), "--seed", str(s),
                                           "--threads", "1", "--quiet", "--teacher", str(args.teacher),
                                           "--eps-start", str(args.eps_start), "--out", str(run_folder(out, v, s))])
-                     for v in VARIANTS if not trained(run_folder(out, v, s), args.iterations)]  # fmt: skip
+                     for v in VARIANTS if not trained(run_folder(out, v, s), args.iterations)
+                     and any(not result_file(out, m, g == "gt", s, args.split).is_file()
+                             for m, g in pairs if _needs(m, s, base) == v)]  # fmt: skip
             _queue(train, args.jobs, out)
         if args.stage in ("all", "eval"):
             evals = [(f"eval-{m}-{g}-s{s}", [*me, m, g, str(s)]) for m, g in pairs
