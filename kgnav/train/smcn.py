@@ -73,6 +73,13 @@ class SMCNRun:
             raise ConfigError("class_weight", self.class_weight, fix="'sqrt' or 'none'")
 
 
+CHANNELS_LAST_MIN_WIDTH = 8
+"""Narrowest network trained in oneDNN's channels-last layout on CPU. Its AVX2 1 × 1 strided convolution
+corrupts memory in the backward pass with 2-5 input channels (seen as hangs, aborts and segmentation
+faults on an AVX2-only CPU: SMCN's stride-2 shortcut at width 4); narrower networks train in the
+standard layout."""
+
+
 class SMCNLearner:
     """The completion network on the shared loop (one supervised batch per update)."""
 
@@ -83,7 +90,8 @@ class SMCNLearner:
         self.run, self.inputs, self.targets, self.categories = run, inputs, targets, categories
         self.device, self.budget = device, budget
         self.net = SMCN(run.model)
-        if device == "cpu":
+        self.channels_last = device == "cpu" and run.model.width >= CHANNELS_LAST_MIN_WIDTH
+        if self.channels_last:
             self.net = self.net.to(memory_format=torch.channels_last)  # type: ignore[call-overload]  # mkldnn's layout
         self.optimizer = torch.optim.Adam(self.net.parameters(), lr=run.lr)
         self.rng = np.random.default_rng([seed, 0x534D434E])
@@ -112,8 +120,10 @@ class SMCNLearner:
         x = torch.from_numpy(self.inputs[idx]).to(self.device)
         y = torch.from_numpy(self.targets[idx]).to(self.device).long()
         one_hot = one_hot_map(x, self.categories.unknown)
-        if self.device == "cpu":
+        if self.channels_last:
             one_hot = one_hot.contiguous(memory_format=torch.channels_last)
+        elif self.device == "cpu":  # one_hot_map's strides are channels-last ones: they would pick that kernel too
+            one_hot = one_hot.contiguous()
         logits = self.net(one_hot)
         loss = F.cross_entropy(logits, y, weight=self.weight, ignore_index=IGNORE)
         with torch.no_grad():

@@ -44,3 +44,34 @@ def test_train_then_table(tmp_path: Path) -> None:
     floor = table["rows"][1]
     assert 0.5 < floor["unobserved_acc"] <= 1.0  # the house is mostly floor
     assert json.loads((tmp_path / "table.json").read_text())["samples"] == 2
+
+
+def test_narrow_networks_train_in_the_standard_layout_on_cpu() -> None:
+    """oneDNN's channels-last 1 x 1 strided backward corrupts memory below 6 input channels on AVX2 CPUs, so
+    a network narrower than CHANNELS_LAST_MIN_WIDTH trains in the standard layout, its input contiguous
+    (one_hot_map's own strides are channels-last ones); the default width keeps mkldnn's layout."""
+    import torch
+
+    from kgnav.envs.completion import CompletionCategories
+    from kgnav.envs.objectnav import ObjectNavTasks
+    from kgnav.train.smcn import CHANNELS_LAST_MIN_WIDTH, SMCNLearner
+
+    names = ["floor", "wall", *(f"c{i}" for i in range(37)), "other object"]
+    categories = CompletionCategories.from_names(names, ObjectNavTasks(seed=0).classes)
+    rng = np.random.default_rng(0)
+    inputs = rng.integers(0, 41, (6, 32, 32)).astype(np.uint8)
+    targets = rng.integers(0, 40, (6, 32, 32)).astype(np.uint8)
+    seen = {}
+    for width in (4, 16):
+        run = SMCNRun(model=SMCNConfig(width=width), batch=2)
+        learner = SMCNLearner(run, inputs, targets, categories, "cpu", budget=3, seed=0)
+        stem = learner.net.stem[0].weight
+        seen[width] = (learner.channels_last, stem.is_contiguous(memory_format=torch.channels_last))
+        for i in range(3):  # the narrow one crashed or hung here in the channels-last layout
+            update = learner.update(i, "completion")
+            learner.optimizer.zero_grad()
+            update.loss.backward()
+            learner.optimizer.step()
+            assert torch.isfinite(update.loss)
+    assert 4 < CHANNELS_LAST_MIN_WIDTH <= 16
+    assert seen == {4: (False, False), 16: (True, True)}
