@@ -74,6 +74,8 @@ def evaluate_one(out: Path, method: str, gt: bool, seed: int, episodes: int, chu
         return
     run = run_folder(out, "full" if method == "random" else method, seed)
     checkpoint = run if method in ("random", *VARIANTS) else None
+    if checkpoint is not None:
+        check_network(out, run)
     spans = [(start, min(start + chunk, episodes)) for start in range(0, episodes, chunk)]
     parts = {span: target.parent / "parts" / target.stem / f"{span[0]:04d}-{span[1]:04d}.json" for span in spans}
     while True:
@@ -102,7 +104,11 @@ def evaluate_one(out: Path, method: str, gt: bool, seed: int, episodes: int, chu
     weights = None if checkpoint is None else weights_sha256(run)
     for other in sorted(target.parent.glob("*.json")):  # the other results read from the same run
         meta = json.loads(other.read_text())
-        if weights and meta.get("checkpoint") == str(run) and meta.get("weights") not in (None, weights):
+        if (
+            weights
+            and Path(meta.get("checkpoint") or "").name == run.name
+            and meta.get("weights") not in (None, weights)
+        ):
             print(f"warning: {other.name} came from other weights of {run} (retrained on another machine?): "
                   f"its rows and {target.name}'s are not one network's", flush=True)  # fmt: skip
     write_records(target, method, records, gt=gt, seed=seed, checkpoint=None if checkpoint is None else str(run),
@@ -115,6 +121,27 @@ def _needs(method: str, seed: int, baseline_seeds: int) -> str | None:
     if method in VARIANTS:
         return method
     return "full" if method == "random" and seed < baseline_seeds else None
+
+
+def check_network(out: Path, run: Path) -> None:
+    """Refuse to add to results of ``run`` made by other weights (``out/networks.json``); record new ones.
+
+    Results and parts kept from an earlier machine name their network's SHA-256 there: a network trained
+    again elsewhere may differ in its last bits, and one evaluation must not mix two networks' episodes.
+    """
+    book = out / "networks.json"
+    known = json.loads(book.read_text()) if book.is_file() else {}
+    sha = weights_sha256(run)
+    held = known.get(run.name, {}).get("weights_sha256")
+    if held is None:
+        known.setdefault(run.name, {})["weights_sha256"] = sha
+        tmp = book.with_name(f".{book.name}.tmp")
+        tmp.write_text(json.dumps(known, indent=1) + "\n")
+        tmp.replace(book)
+    elif held != sha:
+        raise SystemExit(f"{run}: weights {sha[:12]}… but {book} holds {held[:12]}… for {run.name}: the kept "
+                         f"results came from another network (train it on the machine that made them, or "
+                         f"move {run.name}'s results and parts away to start it again)")  # fmt: skip
 
 
 def weights_sha256(run: Path) -> str:
