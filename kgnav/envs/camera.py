@@ -103,11 +103,11 @@ class Raycaster:
         floor = np.where(self.slope > 0, cam.camera_height / np.maximum(self.slope, 1e-12), np.inf)
         on_floor = floor < ground
         ground = np.minimum(ground, floor)
-        depth = ground * self.stretch
-        depth = np.where((depth >= cam.range_min) & (depth <= cam.range_max), depth, np.inf).astype(np.float32)
-        labels = np.where(inside[cols, k], raster.label[rr[cols, k], cc[cols, k]], -1)
-        labels = np.where(on_floor, raster.floor_label, labels)
-        labels = np.where(np.isfinite(depth), labels, -1).astype(np.int16)
+        along = ground * self.stretch
+        depth = np.where((along >= cam.range_min) & (along <= cam.range_max), along, np.inf).astype(np.float32)
+        hit_label = np.where(inside[cols, k], raster.label[rr[cols, k], cc[cols, k]], -1)
+        hit_label = np.where(on_floor, raster.floor_label, hit_label)
+        labels = np.where(np.isfinite(depth), hit_label, -1).astype(np.int16)
         return depth, labels
 
 
