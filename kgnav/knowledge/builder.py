@@ -218,11 +218,7 @@ class GraphBuilder:
         tail = np.frombuffer(self._tail, dtype=np.int32)
         weight = np.frombuffer(self._weight, dtype=np.float64)
         n_rel = max(len(self.relation_index), 1)
-        key = head.astype(np.int64)  # (head · relations + rel) · entities + tail, in place in int64
-        key *= n_rel
-        key += rel
-        key *= max(n_ent, 1)
-        key += tail
+        key = (head.astype(np.int64) * n_rel + rel) * max(n_ent, 1) + tail
         order, first = _duplicate_groups(key, weight)
         keep = order[first]  # the heaviest row of each (head, rel, tail)
         merged = int(order.size - keep.size)
@@ -288,7 +284,7 @@ class GraphBuilder:
 
 
 def _duplicate_groups(
-    key: NDArray[np.int64], weight: NDArray[np.float64]
+    key: NDArray[np.integer], weight: NDArray[np.float64]
 ) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
     """Rows grouped by ``key``, heaviest first within a group, and a mask of each group's first row.
 
