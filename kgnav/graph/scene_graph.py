@@ -5,7 +5,9 @@ Nodes are the connected components (8-connected) of each class on the map's top 
 — the mode that mean shift reaches from the component's centroid (flat kernel, ``bandwidth`` 0.5 m; one
 seed, so one mode: our reading of the paper's "MeanShift" centre) — and ``contour_points`` (20) points of
 its boundary, ordered by angle around the centre (ties in row-major order) and resampled evenly along that
-order. All nodes' centres and contours are computed together (one pass per class, not per node).
+order. The map is read once: one sort groups every class's cells and one pass marks every boundary cell;
+each class's components come from its bounding box, and all nodes' centres and contours are computed
+together.
 
 Two nodes are joined when Visual Genome relates their classes more than 3 times (HSPNav: count > 3; the
 shared ``matterport3D_rels.json``, ``{subject: {object: {predicate: count}}}``, in either direction) **and**
@@ -72,23 +74,57 @@ class SceneGraph:
         return int(self.classes.size)
 
 
-def _mode(points: NDArray[np.float64], start: NDArray[np.float64], bandwidth: float) -> NDArray[np.float64]:
-    """Flat-kernel mean shift of ``points`` from ``start`` (at most 20 shifts)."""
-    centre = start
+def _mode(
+    ys: NDArray[np.float64], xs: NDArray[np.float64], start: NDArray[np.float64], bandwidth: float,
+) -> NDArray[np.float64]:  # fmt: skip
+    """Flat-kernel mean shift of the points ``(ys, xs)`` from ``start`` (at most 20 shifts).
+
+    The points come row by row (``ys`` ascending), so each shift tests only the rows within the window
+    (and a margin that no rounding crosses): the points it keeps, their order and so their means are those
+    of the whole set's test.
+    """
+    cy, cx = float(start[0]), float(start[1])
     limit = bandwidth * bandwidth
-    x, y = points[:, 0], points[:, 1]
+    reach = bandwidth * (1.0 + 1e-9)  # a point in no row within this is outside the window
+    n = ys.size
+    d, e = np.empty(n), np.empty(n)
     for _ in range(20):
-        d2 = (x - centre[0]) ** 2 + (y - centre[1]) ** 2
-        near = d2 <= limit
-        if near.all():  # every point within the window: its mean is where the shift rests
-            return np.array([x.mean(), y.mean()])
-        if not near.any():
+        lo, hi = np.searchsorted(ys, (cy - reach, cy + reach)).tolist()
+        y, x, dy, dx = ys[lo:hi], xs[lo:hi], d[: hi - lo], e[: hi - lo]
+        np.subtract(y, cy, out=dy)
+        np.multiply(dy, dy, out=dy)
+        np.subtract(x, cx, out=dx)
+        np.multiply(dx, dx, out=dx)
+        near = np.add(dy, dx, out=dy) <= limit
+        inside = int(np.count_nonzero(near))
+        if inside == n:  # every point within the window: its mean is where the shift rests
+            return np.array([ys.mean(), xs.mean()])
+        if inside == 0:
             break
-        moved = np.array([x[near].mean(), y[near].mean()])
-        if abs(moved[0] - centre[0]) + abs(moved[1] - centre[1]) < 1e-4:
-            return moved
-        centre = moved
-    return centre
+        # np.mean's own arithmetic (the sum, then one division by the count), without its overhead.
+        my, mx = float(np.add.reduce(y[near])) / inside, float(np.add.reduce(x[near])) / inside
+        if abs(my - cy) + abs(mx - cx) < 1e-4:
+            return np.array([my, mx])
+        cy, cx = my, mx
+    return np.array([cy, cx])
+
+
+def _boundary(values: NDArray[np.integer]) -> NDArray[np.bool_]:
+    """Cells with an 8-neighbour of another value, or on the map's edge.
+
+    For the cells of one class, this is the class mask less its binary erosion (3 x 3, outside counted
+    as not the class), for every class at once: one pass over the map, not one erosion per class.
+    """
+    out = np.zeros(values.shape, bool)
+    for a, b in (
+        (np.s_[:, 1:], np.s_[:, :-1]), (np.s_[1:, :], np.s_[:-1, :]),
+        (np.s_[1:, 1:], np.s_[:-1, :-1]), (np.s_[1:, :-1], np.s_[:-1, 1:]),
+    ):  # fmt: skip
+        differs = values[a] != values[b]
+        out[a] |= differs
+        out[b] |= differs
+    out[0], out[-1], out[:, 0], out[:, -1] = True, True, True, True
+    return out
 
 
 def _contours(
@@ -160,24 +196,32 @@ def build_scene_graph(
     shifted = labels + 1  # 0 = unknown (-1); the map's own integer type
     shifted[labels < 0] = 0
     skip = set(ignore)
-    # Components of each class inside its bounding box: (cells, class, component id, class index).
+    # The cells of every class that can make a node (enough cells, not ignored), grouped by class and
+    # row-major inside one: one pass over the map, then each class's components inside its bounding box.
+    values = shifted.ravel()
+    named = np.ones(int(values.max()) + 1 if values.size else 1, bool)
+    named[0] = False
+    named[[k + 1 for k in skip if 0 <= k + 1 < named.size]] = False
+    cells = np.flatnonzero(named[values])
+    cells = cells[np.argsort(values[cells], kind="stable")]
+    counts = np.bincount(values[cells], minlength=named.size)
+    wanted = counts >= min_cells  # a class with fewer cells has no component large enough
+    # Components of each class: (cells, class, component id, class index); a class's cells and their ids.
     found: list[tuple[int, int, int, int]] = []
-    per_class: list[tuple[tuple[slice, slice], NDArray[np.bool_], NDArray[np.int64], NDArray[np.int64],
-                          NDArray[np.int32]]] = []  # fmt: skip
-    for k, box in enumerate(ndi.find_objects(shifted)):
-        if box is None or k in skip:
-            continue
-        mask = labels[box] == k
-        if np.count_nonzero(mask) < min_cells:  # no component of it can be large enough
-            continue
-        r, q = np.nonzero(mask)
+    per_class: list[tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int32]]] = []
+    ends = np.cumsum(counts)
+    for v in np.flatnonzero(wanted).tolist():
+        r, q = np.divmod(cells[ends[v] - counts[v] : ends[v]], shifted.shape[1])
+        r0, q0 = int(r[0]), int(q.min())
+        mask = np.zeros((int(r[-1]) - r0 + 1, int(q.max()) - q0 + 1), bool)
+        mask[r - r0, q - q0] = True
         comp, _ = ndi.label(mask, structure=EIGHT)
-        ids = comp[r, q]
+        ids = comp[r - r0, q - q0]
         sizes = np.bincount(ids)[1:]
         big = np.flatnonzero(sizes >= min_cells)
         if big.size:
-            found += [(int(sizes[j]), k, int(j) + 1, len(per_class)) for j in big]
-            per_class.append((box, mask, r, q, ids))
+            found += [(int(sizes[j]), v - 1, int(j) + 1, len(per_class)) for j in big]
+            per_class.append((r, q, ids))
     found.sort(key=lambda f: -f[0])  # stable: ties keep class then component order
     found = found[:max_nodes]
     n = len(found)
@@ -185,17 +229,19 @@ def build_scene_graph(
     lookups: dict[int, NDArray[np.int64]] = {}  # class index -> node of each component id (-1: dropped)
     for i, (_, _, j, c) in enumerate(found):
         if c not in lookups:
-            lookups[c] = np.full(int(per_class[c][4].max()) + 1, -1, np.int64)
+            lookups[c] = np.full(int(per_class[c][2].max()) + 1, -1, np.int64)
         lookups[c][j] = i
     cells_rc: list[tuple[NDArray[np.int64], ...]] = []
     ring_rc: list[tuple[NDArray[np.int64], ...]] = []
+    boundary = _boundary(shifted) if lookups else np.zeros((0, 0), bool)
     for c, lookup in lookups.items():
-        box, mask, r, q, ids = per_class[c]
+        r, q, ids = per_class[c]
         node = lookup[ids]
         keep = node >= 0
-        cells_rc.append((node[keep], r[keep] + box[0].start, q[keep] + box[1].start))
-        edge = keep & ~ndi.binary_erosion(mask, EIGHT, border_value=0)[r, q]  # an 8-neighbour outside
-        ring_rc.append((node[edge], r[edge] + box[0].start, q[edge] + box[1].start))
+        kept, rows, cols = node[keep], r[keep], q[keep]
+        cells_rc.append((kept, rows, cols))
+        edge = boundary[rows, cols]  # an 8-neighbour of another class, or the map's edge
+        ring_rc.append((kept[edge], rows[edge], cols[edge]))
     centres = np.zeros((n, 2))
     contours = np.zeros((n, contour_points, 2))
     if n:
@@ -209,7 +255,7 @@ def build_scene_graph(
         modes = mean.copy()
         for big_node in np.flatnonzero(far > bandwidth * bandwidth):  # only these can leave their centroid
             cut = slice(starts[big_node], starts[big_node] + counts[big_node])
-            modes[big_node] = _mode(np.stack([ys[cut], xs[cut]], axis=1), mean[big_node], bandwidth)
+            modes[big_node] = _mode(ys[cut], xs[cut], mean[big_node], bandwidth)
         mode_rc = modes / resolution
         centres = np.stack([origin[0] + modes[:, 1], origin[1] + modes[:, 0]], axis=1)
         node, r, q = (np.concatenate(a) for a in zip(*ring_rc, strict=True))

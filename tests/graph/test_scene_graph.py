@@ -158,3 +158,29 @@ def test_a_bad_category_table(tmp_path: Path) -> None:
     bad.write_text("class,category\nsofa,sofa\nlamp,lamps\n")
     with pytest.raises(DataFormatError, match=r"cats.csv.*line 3|line 3.*cats.csv|'lamps'"):
         read_categories(str(bad))
+
+
+def test_mean_shift_over_the_window_rows_equals_the_shift_over_every_point() -> None:
+    """Bit for bit: the rows outside the window (and its margin) never hold a point within it."""
+    from kgnav.graph.scene_graph import _mode
+
+    rng = np.random.default_rng(5)
+    for _ in range(40):
+        mask = rng.random((rng.integers(5, 80), rng.integers(5, 80))) < rng.uniform(0.2, 0.9)
+        rows, cols = np.nonzero(mask)  # row-major, as the build gives a node's cells
+        ys, xs = (rows + 0.5) * 0.05, (cols + 0.5) * 0.05
+        start = np.array([ys.mean(), xs.mean()])
+        centre = start  # the shift written plainly, over every point
+        for _ in range(20):
+            near = (ys - centre[0]) ** 2 + (xs - centre[1]) ** 2 <= 0.25
+            if near.all():
+                centre = np.array([ys.mean(), xs.mean()])
+                break
+            if not near.any():
+                break
+            moved = np.array([ys[near].mean(), xs[near].mean()])
+            if abs(moved[0] - centre[0]) + abs(moved[1] - centre[1]) < 1e-4:
+                centre = moved
+                break
+            centre = moved
+        assert _mode(ys, xs, start, 0.5).tobytes() == centre.tobytes()
