@@ -204,19 +204,19 @@ def build_scene_graph(
     named[[k + 1 for k in skip if 0 <= k + 1 < named.size]] = False
     cells = np.flatnonzero(named[values])
     cells = cells[np.argsort(values[cells], kind="stable")]
-    counts = np.bincount(values[cells], minlength=named.size)
-    wanted = counts >= min_cells  # a class with fewer cells has no component large enough
+    class_cells = np.bincount(values[cells], minlength=named.size)
+    wanted = class_cells >= min_cells  # a class with fewer cells has no component large enough
     # Components of each class: (cells, class, component id, class index); a class's cells and their ids.
     found: list[tuple[int, int, int, int]] = []
     per_class: list[tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int32]]] = []
-    ends = np.cumsum(counts)
+    ends = np.cumsum(class_cells)
     for v in np.flatnonzero(wanted).tolist():
-        r, q = np.divmod(cells[ends[v] - counts[v] : ends[v]], shifted.shape[1])
-        r0, q0 = int(r[0]), int(q.min())
-        mask = np.zeros((int(r[-1]) - r0 + 1, int(q.max()) - q0 + 1), bool)
-        mask[r - r0, q - q0] = True
+        r, q = np.divmod(cells[ends[v] - class_cells[v] : ends[v]], shifted.shape[1])
+        in_box = r - r[0], q - q.min()  # the class's cells inside its bounding box
+        mask = np.zeros((int(in_box[0][-1]) + 1, int(in_box[1].max()) + 1), bool)
+        mask[in_box] = True
         comp, _ = ndi.label(mask, structure=EIGHT)
-        ids = comp[r - r0, q - q0]
+        ids = comp[in_box]
         sizes = np.bincount(ids)[1:]
         big = np.flatnonzero(sizes >= min_cells)
         if big.size:
