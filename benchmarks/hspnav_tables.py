@@ -111,9 +111,20 @@ def evaluate_one(out: Path, method: str, gt: bool, seed: int, episodes: int, chu
         ):
             print(f"warning: {other.name} came from other weights of {run} (retrained on another machine?): "
                   f"its rows and {target.name}'s are not one network's", flush=True)  # fmt: skip
-    write_records(target, method, records, gt=gt, seed=seed, checkpoint=None if checkpoint is None else str(run),
+    write_records(target, method, records, gt=gt, seed=seed, checkpoint=None if checkpoint is None else shown(run),
                   weights=weights, seconds=round(seconds, 1))  # fmt: skip
     print(f"evaluated {target.name} in {seconds:.0f} s", flush=True)
+
+
+def shown(run: Path) -> str:
+    """How a result names its network: relative to the repository when the run lies in it, else absolute.
+
+    The command runs from ``benchmarks/``, so a path as given would read differently from the repository
+    root; results kept in the repository all name their network from there (only the name is compared).
+    """
+    repository = Path(__file__).resolve().parents[1]
+    where = run.resolve()
+    return where.relative_to(repository).as_posix() if where.is_relative_to(repository) else str(where)
 
 
 def _needs(method: str, seed: int, baseline_seeds: int) -> str | None:
