@@ -15,7 +15,9 @@ Side by side in one run, on procedural houses, full AZHP at D_h = 128 (the CPU d
    pass; then the same episodes again, their houses kept (what evaluation on scans, or a second pass, costs).
    Then the same episodes split over ``--processes`` processes (default 2, one per core) of 64 / 2 slots
    each, one torch thread each: ``kgnav run --planner azhp --lockstep 32 --workers 2``'s split, through
-   the slot-agent path (:class:`~kgnav.contract.SlotAgent`). Target: ≥ 3,000 steps/s.
+   the slot-agent path (:class:`~kgnav.contract.SlotAgent`). Target: ≥ 3,000 steps/s. The warm-up pass
+   counts the matrix products' FLOPs per step, and the rate of the navigator's widest projection is timed
+   at the batch's real nodes: the steps/s that the matrix products alone would allow.
 3. The batched forward of one learned AZHP decision (features, navigator, SSM, SZP + GZS where zones
    switch, grounding) at B = 64: median ms per call and per episode. Target: ≤ 1 ms per episode.
 
@@ -38,6 +40,7 @@ from typing import Any
 import torch
 from _common import table
 from bench_envs import machine_speed
+from torch import Tensor
 
 from kgnav.envs.vector import NavVectorEnv
 from kgnav.nn.azhp import AZHPConfig, AZHPModel
@@ -100,11 +103,16 @@ def training(iterations: int, warmup_episodes: int, threads: int, processes: int
     return rows, rounds
 
 
-def rollout(batch: int, rounds: int, threads: int) -> tuple[list[list[object]], list[float]]:
+def rollout(batch: int, rounds: int, threads: int) -> tuple[list[list[object]], list[float], dict[str, float]]:
     """Batched evaluation rollouts, then the same episodes again (every house kept).
 
-    Returns the table rows and the per-call times of the forward in the second pass.
+    Returns the table rows, the per-call times of the forward in the second pass, and the work of the
+    warm-up pass (untimed), counted by ``torch.utils.flop_counter``: ``flops_per_step`` of the matrix
+    products per environment step (the attention kernels are not counted on CPU) and ``nodes``, the
+    median real nodes of G_t that a full batch's navigator layer projects (for :func:`matmul_ceiling`).
     """
+    from torch.utils.flop_counter import FlopCounterMode
+
     torch.manual_seed(0)
     model = AZHPModel(AZHPConfig(variant="full")).eval()
     venv = NavVectorEnv.make("house", batch, env_kwargs={**HOUSES, "max_steps": 15})
@@ -122,10 +130,21 @@ def rollout(batch: int, rounds: int, threads: int) -> tuple[list[list[object]], 
         sizes.append(len(slots))
         return out
 
+    nodes: list[int] = []
+
+    def count(module: Any, args: tuple[Tensor, ...]) -> None:
+        if len(sizes) and sizes[-1] == batch:
+            nodes.append(args[0].shape[0])
+
     episodes = [(i, i) for i in range(rounds * batch)]
     rows = []
+    counter = FlopCounterMode(display=False)
+    hook = model.navigator.layers[0].linear1.register_forward_pre_hook(count)
+    with torch.no_grad(), counter:  # warm-up: houses, tables, kernels; the work counted
+        _, warm_steps = stream_episodes(venv, [(i, i) for i in range(batch)], start, decide)
+    hook.remove()
+    work = {"flops_per_step": counter.get_total_flops() / warm_steps, "nodes": statistics.median(nodes)}
     with torch.no_grad():
-        stream_episodes(venv, [(i, i) for i in range(batch)], start, decide)  # warm-up: houses, tables, kernels
         for label in ("houses generated as met", "houses already generated"):  # the same episodes twice
             calls.clear()
             sizes.clear()
@@ -134,7 +153,25 @@ def rollout(batch: int, rounds: int, threads: int) -> tuple[list[list[object]], 
             elapsed = time.perf_counter() - t0
             rows.append([label, batch, len(episodes), steps, f"{elapsed:.2f}", f"{steps / elapsed:,.0f}"])
     full = [c for c, s in zip(calls, sizes, strict=True) if s == batch]  # calls with every slot busy
-    return rows, full
+    return rows, full, work
+
+
+def matmul_ceiling(nodes: float, dim: int = 128, repeats: int = 200) -> float:
+    """The rate (FLOP/s, median, at torch's threads) of the navigator's widest projection: ``nodes`` rows, D_h → 3 D_h.
+
+    The matrix products of a rollout step run near this rate at best, so the rollout's matrix-product work
+    divided by it bounds the steps per second that any amount of Python and environment work leaves.
+    """
+    x, w, b = torch.randn(int(nodes), dim), torch.randn(3 * dim, dim), torch.randn(3 * dim)
+    with torch.inference_mode():
+        for _ in range(20):
+            torch.nn.functional.linear(x, w, b)
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            torch.nn.functional.linear(x, w, b)
+            times.append(time.perf_counter() - t0)
+    return 2 * int(nodes) * dim * 3 * dim / statistics.median(times)
 
 
 def _shard(checkpoint: str, slots: int, episodes: list[tuple[int, int]], barrier: Any, queue: Any) -> None:
@@ -214,11 +251,17 @@ def main() -> None:
         f"\nsteady-state ratios to sequential, round by round ({', '.join(f'{r[0]} {r[1]}' for r in rows[1:])}): "
         + "; ".join(rounds)
     )
-    rollout_rows, calls = rollout(64, args.rounds, args.threads)
+    rollout_rows, calls, work = rollout(64, args.rounds, args.threads)
+    rate = matmul_ceiling(work["nodes"])
     if args.processes > 1:
         rollout_rows += rollout_processes(64, args.processes, args.rounds)
     print("\n## Batched rollout without backward (arg-max, torch.no_grad; target >= 3,000 steps/s)\n")
     print(table(["pass", "lock-step", "episodes", "env steps", "s", "steps/s"], rollout_rows))
+    print(f"\nmatrix products: {work['flops_per_step'] / 1e6:.1f} MFLOP per env step (attention kernels not "
+          f"counted); {torch.get_num_threads()} torch thread(s) run the navigator's projection ({work['nodes']:.0f} "
+          f"real nodes x 128 -> 384) at "
+          f"{rate / 1e9:.0f} GFLOP/s, so the matrix products alone bound one process at "
+          f"{rate / work['flops_per_step']:,.0f} steps/s")  # fmt: skip
     per_call = 1000 * statistics.median(calls)
     print("\n## One batched AZHP decision at B = 64 (target <= 1 ms per episode)\n")
     print(table(["calls", "median ms per call", "ms per episode"], [[len(calls), f"{per_call:.1f}",
