@@ -5,9 +5,9 @@ Nodes are the connected components (8-connected) of each class on the map's top 
 — the mode that mean shift reaches from the component's centroid (flat kernel, ``bandwidth`` 0.5 m; one
 seed, so one mode: our reading of the paper's "MeanShift" centre) — and ``contour_points`` (20) points of
 its boundary, ordered by angle around the centre (ties in row-major order) and resampled evenly along that
-order. The map is read once: one sort groups every class's cells and one pass marks every boundary cell;
-each class's components come from its bounding box, and all nodes' centres and contours are computed
-together.
+order. The map is read once: one sort groups every class's cells; the components of every class come from
+one connected-components pass over those cells alone (objects cover a few per cent of a map), boundary
+cells are tested at those cells only, and all nodes' centres and contours are computed together.
 
 Two nodes are joined when Visual Genome relates their classes more than 3 times (HSPNav: count > 3; the
 shared ``matterport3D_rels.json``, ``{subject: {object: {predicate: count}}}``, in either direction) **and**
@@ -28,8 +28,9 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.ndimage as ndi
 from numpy.typing import NDArray
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
 from kgnav.errors import ConfigError
 
@@ -41,7 +42,8 @@ GSP_D_MAX_PAPER = 1.0
 """HSPNav Sec. III-C: related objects closer than 1.0 m are joined."""
 GSP_D_MAX_CODE = 5.0
 """The authors' code (kangjiaxu639/HSPNav) joins related objects closer than 5.0 m."""
-EIGHT = np.ones((3, 3), bool)
+FORWARD = ((0, 1), (1, -1), (1, 0), (1, 1))
+"""Half of the 8-neighbourhood (row, column steps): every neighbouring pair of cells is one of these once."""
 
 Relations = Mapping[str, Mapping[str, Mapping[str, float]]]
 
@@ -109,21 +111,60 @@ def _mode(
     return np.array([cy, cx])
 
 
-def _boundary(values: NDArray[np.integer]) -> NDArray[np.bool_]:
-    """Cells with an 8-neighbour of another value, or on the map's edge.
+def _components(values: NDArray[np.integer], cells: NDArray[np.int64], width: int) -> tuple[int, NDArray[np.int64]]:
+    """The 8-connected components of equal value among ``cells``, numbered in the order of their first cell.
 
-    For the cells of one class, this is the class mask less its binary erosion (3 x 3, outside counted
-    as not the class), for every class at once: one pass over the map, not one erosion per class.
+    ``values`` is a map's cells in rows of ``width``; ``cells`` are flat indices into it, grouped by value
+    and row-major inside one, holding every cell of each value they hold. The same components as
+    ``scipy.ndimage.label`` with a 3 x 3 structure on each value's mask, from the cells alone: each row's
+    runs of equal value are joined to the runs of the next row that they touch (overlapping or diagonal),
+    and ``connected_components`` merges the runs (far fewer than the cells).
     """
-    out = np.zeros(values.shape, bool)
-    for a, b in (
-        (np.s_[:, 1:], np.s_[:, :-1]), (np.s_[1:, :], np.s_[:-1, :]),
-        (np.s_[1:, 1:], np.s_[:-1, :-1]), (np.s_[1:, :-1], np.s_[:-1, 1:]),
-    ):  # fmt: skip
-        differs = values[a] != values[b]
-        out[a] |= differs
-        out[b] |= differs
-    out[0], out[-1], out[:, 0], out[:, -1] = True, True, True, True
+    m = cells.size
+    if m == 0:
+        return 0, np.zeros(0, np.int64)
+    r, q = np.divmod(cells, width)
+    v = values[cells].astype(np.int64)
+    cont = np.zeros(m, bool)  # a cell that continues the run of the cell before it
+    cont[1:] = (v[1:] == v[:-1]) & (r[1:] == r[:-1]) & (q[1:] == q[:-1] + 1)
+    start = np.flatnonzero(~cont)
+    run_of = np.cumsum(~cont) - 1
+    q0, q1 = q[start], q[np.append(start[1:], m) - 1]
+    # Runs in (value, row, first column) order: a key that sorts alike, and the same key on the last column.
+    row_key = (v[start] * (values.size // width + 2) + r[start]) * (width + 2)
+    below = row_key + (width + 2)  # the next row's key of the same value
+    lo = np.searchsorted(row_key + q1, below + q0 - 1)  # the first run there that ends at or after q0 - 1
+    hi = np.searchsorted(row_key + q0, below + q1 + 1, side="right")  # ... past the last that starts by q1 + 1
+    counts = np.maximum(hi - lo, 0)
+    src = np.repeat(np.arange(start.size), counts)
+    dst = lo[src] + np.arange(src.size) - np.repeat(np.cumsum(counts) - counts, counts)
+    graph = coo_matrix((np.ones(src.size, bool), (src, dst)), shape=(start.size, start.size))
+    count, comp = connected_components(graph, directed=False)
+    _, first = np.unique(comp, return_index=True)  # each component's first run, so its first cell
+    rank = np.empty(count, np.int64)
+    rank[np.argsort(first)] = np.arange(count)
+    return int(count), rank[comp][run_of]
+
+
+def _on_boundary(values: NDArray[np.integer], cells: NDArray[np.int64], width: int) -> NDArray[np.bool_]:
+    """Whether each of ``cells`` (flat indices) has an 8-neighbour of another value, or lies on the map's edge.
+
+    For the cells of one class, this is the class mask less its binary erosion (3 x 3, outside counted as
+    not the class), tested at those cells only.
+    """
+    if cells.size == 0:
+        return np.zeros(0, bool)
+    height = values.size // width
+    r, q = np.divmod(cells, width)
+    out: NDArray[np.bool_] = (r == 0) | (r == height - 1) | (q == 0) | (q == width - 1)
+    inner = np.flatnonzero(~out)
+    at = cells[inner]
+    mine = values[at]
+    hit = np.zeros(inner.size, bool)
+    for dr, dq in FORWARD:
+        for step in (dr * width + dq, -(dr * width + dq)):
+            hit |= values[at + step] != mine
+    out[inner] = hit
     return out
 
 
@@ -194,58 +235,40 @@ def build_scene_graph(
         raise ConfigError("resolution", resolution, fix="a positive cell size and d_max")
     aliases = aliases or {}
     shifted = labels + 1  # 0 = unknown (-1); the map's own integer type
-    shifted[labels < 0] = 0
+    np.maximum(shifted, 0, out=shifted)
     skip = set(ignore)
     # The cells of every class that can make a node (enough cells, not ignored), grouped by class and
-    # row-major inside one: one pass over the map, then each class's components inside its bounding box.
+    # row-major inside one: one pass over the map, then every class's components from those cells.
     values = shifted.ravel()
     named = np.ones(int(values.max()) + 1 if values.size else 1, bool)
     named[0] = False
     named[[k + 1 for k in skip if 0 <= k + 1 < named.size]] = False
-    cells = np.flatnonzero(named[values])
+    low = int(np.flatnonzero(~named)[-1]) + 1  # every value from here on is named (floor, wall: 0, 1)
+    cells = np.flatnonzero(values >= low if not named[:low].any() else named[values])
     cells = cells[np.argsort(values[cells], kind="stable")]
-    class_cells = np.bincount(values[cells], minlength=named.size)
-    wanted = class_cells >= min_cells  # a class with fewer cells has no component large enough
-    # Components of each class: (cells, class, component id, class index); a class's cells and their ids.
-    found: list[tuple[int, int, int, int]] = []
-    per_class: list[tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int32]]] = []
-    ends = np.cumsum(class_cells)
-    for v in np.flatnonzero(wanted).tolist():
-        r, q = np.divmod(cells[ends[v] - class_cells[v] : ends[v]], shifted.shape[1])
-        in_box = r - r[0], q - q.min()  # the class's cells inside its bounding box
-        mask = np.zeros((int(in_box[0][-1]) + 1, int(in_box[1].max()) + 1), bool)
-        mask[in_box] = True
-        comp, _ = ndi.label(mask, structure=EIGHT)
-        ids = comp[in_box]
-        sizes = np.bincount(ids)[1:]
-        big = np.flatnonzero(sizes >= min_cells)
-        if big.size:
-            found += [(int(sizes[j]), v - 1, int(j) + 1, len(per_class)) for j in big]
-            per_class.append((r, q, ids))
-    found.sort(key=lambda f: -f[0])  # stable: ties keep class then component order
-    found = found[:max_nodes]
-    n = len(found)
-    # Every kept node's cells and boundary cells, one class at a time, tagged with the node's index.
-    lookups: dict[int, NDArray[np.int64]] = {}  # class index -> node of each component id (-1: dropped)
-    for i, (_, _, j, c) in enumerate(found):
-        if c not in lookups:
-            lookups[c] = np.full(int(per_class[c][2].max()) + 1, -1, np.int64)
-        lookups[c][j] = i
-    cells_rc: list[tuple[NDArray[np.int64], ...]] = []
-    ring_rc: list[tuple[NDArray[np.int64], ...]] = []
-    boundary = _boundary(shifted) if lookups else np.zeros((0, 0), bool)
-    for c, lookup in lookups.items():
-        r, q, ids = per_class[c]
-        node = lookup[ids]
-        keep = node >= 0
-        kept, rows, cols = node[keep], r[keep], q[keep]
-        cells_rc.append((kept, rows, cols))
-        edge = boundary[rows, cols]  # an 8-neighbour of another class, or the map's edge
-        ring_rc.append((kept[edge], rows[edge], cols[edge]))
+    wanted = np.bincount(values[cells], minlength=named.size) >= min_cells  # else no component is big enough
+    cells = cells[wanted[values[cells]]]  # by class, row-major inside one
+    cols = shifted.shape[1]
+    components, comp = _components(values, cells, cols)
+    sizes = np.bincount(comp, minlength=components)
+    # Components come in class order, row-major inside a class; those of min_cells are kept, the largest
+    # first (a stable sort: ties keep that order), at most max_nodes.
+    big = np.flatnonzero(sizes >= min_cells)
+    kept = big[np.argsort(-sizes[big], kind="stable")][:max_nodes]
+    n = kept.size
+    node_of = np.full(components, -1, np.int64)
+    node_of[kept] = np.arange(n)
+    _, first = np.unique(comp, return_index=True)  # each component's first cell
+    classes = values[cells[first[kept]]].astype(np.int64) - 1
+    node = node_of[comp]
+    node_cells = cells[node >= 0]  # every kept node's cells, by class and row-major inside one
+    node = node[node >= 0]
     centres = np.zeros((n, 2))
     contours = np.zeros((n, contour_points, 2))
     if n:
-        node, r, q = (np.concatenate(a) for a in zip(*cells_rc, strict=True))
+        r, q = np.divmod(node_cells, cols)
+        edge = _on_boundary(values, node_cells, cols)  # an 8-neighbour of another class, or the map's edge
+        ring = node[edge], r[edge] + 0.5, q[edge] + 0.5
         order = np.argsort(node, kind="stable")  # group by node, row-major inside a node
         node, ys, xs = node[order], (r[order] + 0.5) * resolution, (q[order] + 0.5) * resolution
         counts = np.bincount(node, minlength=n)
@@ -258,11 +281,9 @@ def build_scene_graph(
             modes[big_node] = _mode(ys[cut], xs[cut], mean[big_node], bandwidth)
         mode_rc = modes / resolution
         centres = np.stack([origin[0] + modes[:, 1], origin[1] + modes[:, 0]], axis=1)
-        node, r, q = (np.concatenate(a) for a in zip(*ring_rc, strict=True))
-        ring = _contours(r + 0.5, q + 0.5, node, mode_rc, contour_points)
-        contours = np.stack([origin[0] + ring[..., 1] * resolution, origin[1] + ring[..., 0] * resolution], axis=-1)
-    classes = np.array([f[1] for f in found], np.int64)
-    cells = np.array([f[0] for f in found], np.int64)
+        points = _contours(ring[1], ring[2], ring[0], mode_rc, contour_points)
+        contours = np.stack([origin[0] + points[..., 1] * resolution, origin[1] + points[..., 0] * resolution], -1)
+    cells = sizes[kept].astype(np.int64)
     dist = np.hypot(*(centres[:, None, :] - centres[None, :, :]).transpose(2, 0, 1)) if n else np.zeros((0, 0))
     close = np.triu(dist < d_max, k=1)
     strongest: dict[tuple[int, int], tuple[str, float] | None] = {}

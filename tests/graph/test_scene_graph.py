@@ -113,6 +113,45 @@ def test_the_build_matches_a_plain_component_by_component_reference() -> None:
     assert np.allclose(g.centres, centres, atol=1e-9) and np.allclose(g.contours, contours, atol=1e-9)
 
 
+def test_components_and_boundary_cells_match_ndimage_on_random_maps() -> None:
+    """Noisy maps (diagonal touches everywhere, labels below -1, objects on the map's edge, other ignored
+    classes): the nodes are ndimage's 8-connected components of each class in its numbering, the largest
+    first, and the boundary cells are each class mask less its erosion."""
+    import scipy.ndimage as ndi
+
+    from kgnav.graph.scene_graph import _on_boundary
+
+    rng = np.random.default_rng(11)
+    eight = np.ones((3, 3), bool)
+    for t in range(40):
+        h, w = (int(x) for x in rng.integers(1, 60, 2))
+        m = rng.integers(-3, 7, (h, w))
+        if t % 2:  # blocks: long runs, rows that touch only at a corner
+            m = np.kron(m, np.ones((2, 3), np.int64))
+        ignore, min_cells, max_nodes = (
+            [(0, 1), (), (3,), (2, 5)][t % 4],
+            int(rng.integers(1, 9)),
+            int(rng.integers(1, 60)),
+        )
+        g = build_scene_graph(
+            m, [f"c{k}" for k in range(7)], {}, ignore=ignore, min_cells=min_cells, max_nodes=max_nodes
+        )
+        comps = []
+        for k in sorted(set(range(7)) - set(ignore)):
+            comp, count = ndi.label(m == k, structure=eight)
+            sizes = np.bincount(comp.ravel(), minlength=count + 1)[1:]
+            comps += [(int(sizes[j]), k) for j in range(count) if sizes[j] >= min_cells]
+        comps = sorted(comps, key=lambda c: -c[0])[:max_nodes]
+        assert g.cells.tolist() == [c[0] for c in comps] and g.classes.tolist() == [c[1] for c in comps]
+        values = (np.maximum(m, -1) + 1).ravel()
+        cells = np.flatnonzero(values > 0)
+        expect = np.zeros(m.shape, bool)
+        for k in range(7):
+            mask = m == k
+            expect |= mask & ~ndi.binary_erosion(mask, eight, border_value=0)
+        assert np.array_equal(_on_boundary(values, cells, m.shape[1]), expect.ravel()[cells])
+
+
 def test_node_features_embed_the_class_and_place_the_node_relative_to_the_robot() -> None:
     from kgnav.knowledge.hspnav import CategoryEmbedding, hashed_embedding
 
