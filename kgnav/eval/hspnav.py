@@ -160,18 +160,20 @@ def results_tables(folder: str | Path, results: str = "results") -> str:
         name = f.stem.rsplit("_s", 1)[0]
         runs.setdefault(name, []).append(summarise(json.loads(f.read_text())["records"]))
     episodes = {int(s["all"]["episodes"]) for rows in runs.values() for s in rows}
-    lines = [f"Table I (unseen houses, {'/'.join(map(str, sorted(episodes)))} episodes, noisy semantics; "
-             "mean ± sd over seeds; SPL x 100; NE, TL in m; ended: % stopped before the step limit)",
+    lines = [f"Table I (unseen houses, {'/'.join(map(str, sorted(episodes)))} episodes, noisy semantics; +GT: "
+             "true labels; mean ± sd over seeds; SPL x 100; NE, TL in m; ended: % stopped before the step limit)",
              f"{'method':<12}{'seeds':>6}{'SR %':>14}{'SPL':>14}" + "".join(
                  f"{h:>9}" for h in ("NE", "TL", "OSR %", "ended %"))]  # fmt: skip
-    for m in METHODS:
+    for m in (*METHODS, "no-gsp_gt", "full_gt"):
         rows = runs.get(m, [])
         if rows:
             sr = _mean_std([r["all"]["sr"] for r in rows])
             spl = _mean_std([100 * r["all"]["spl"] for r in rows])
             extra = [f"{np.mean(got):.1f}" if (got := [r["all"][k] for r in rows if k in r["all"]]) else "-"
                      for k in ("ne", "tl", "osr", "ended")]  # fmt: skip
-            lines.append(f"{m:<12}{len(rows):>6}{sr:>14}{spl:>14}" + "".join(f"{x:>9}" for x in extra))
+            lines.append(
+                f"{m.replace('_gt', ' +GT'):<12}{len(rows):>6}{sr:>14}{spl:>14}" + "".join(f"{x:>9}" for x in extra)
+            )
     lines += ["", "Table II (SR % / SPL x 100 per goal category; mean over seeds)",
               f"{'variant':<14}" + "".join(f"{g:>14}" for g in (*GOALS, "all"))]  # fmt: skip
     for m in ("no-gsp", "full", "no-gsp_gt", "full_gt"):

@@ -106,8 +106,13 @@ def test_the_tables_average_seeds_and_split_by_category(tmp_path: Path) -> None:
     write_records(tmp_path / "results" / "knowledge_s0.json", "knowledge", diag)
     knowledge = next(line for line in results_tables(tmp_path).splitlines() if line.startswith("knowledge"))
     assert knowledge.split()[-4:] == ["0.5", "6.0", "100.0", "50.0"]  # NE of the finite ones, TL, OSR, ended
-    gt = next(line for line in text.splitlines() if line.startswith("full +GT"))
+    table_1, table_2 = text.split("Table II")
+    gt = next(line for line in table_2.splitlines() if line.startswith("full +GT"))
     assert "100.0/50.0" in gt and gt.split()[-1] == "50.0/25.0"  # table column, then all
+    gt_row = next(line for line in table_1.splitlines() if line.startswith("full +GT"))  # true labels in Table I too
+    assert gt_row.split()[2:4] == ["1", "50.0"] and not any(
+        line.startswith("no-gsp +GT") for line in table_1.splitlines()
+    )
     assert json.loads((tmp_path / "results" / "full_s0.json").read_text())["method"] == "full"
     with pytest.raises(ConfigError, match="results"):
         results_tables(tmp_path / "empty")
