@@ -12,7 +12,8 @@ trained only while a result that reads it is missing, and each result records it
 (SHA-256), so results kept from an earlier machine can be checked against a network trained again.
 
 Run: ``python benchmarks/hspnav_tables.py --out runs/hspnav_tables [--seeds 3] [--iterations 3000]
-[--episodes 687] [--baseline-seeds 3] [--jobs 2]``; ``--stage table`` prints the tables of what is there.
+[--episodes 687] [--baseline-seeds 3] [--jobs 2]``; ``--stage table`` prints the tables of what is there,
+then the paired tests behind them (McNemar's exact on shared episodes) and each learned result's stops.
 ``--teacher N`` trains each network with ``kgnav train hspnav --teacher N`` (its Q-map regressed on
 the privileged teacher's values for the first N updates, then Double DQN).
 ``--split val`` evaluates on the validation houses instead (for choosing a setup; ``results_val/``),
@@ -360,9 +361,9 @@ def main(argv: list[str] | None = None) -> int:
             evals = [(f"eval-{m}-{g}-s{s}", [*me, m, g, str(s)]) for m, g in pairs
                      if (m in VARIANTS or s < base) and not result_file(out, m, g == "gt", s, args.split).is_file()]  # fmt: skip
             _queue(evals, args.jobs, out)
-    from kgnav.eval.hspnav import results_tables
+    from kgnav.eval.hspnav import paired_tests, results_tables
 
-    text = results_tables(out, RESULTS[args.split])
+    text = results_tables(out, RESULTS[args.split]) + "\n\n" + paired_tests(out, RESULTS[args.split])
     (out / f"{'tables' if args.split == 'test' else 'tables_val'}.txt").write_text(text + "\n")
     print(text)
     counts = {f.stem: len(json.loads(f.read_text())["records"])

@@ -189,6 +189,55 @@ def results_tables(folder: str | Path, results: str = "results") -> str:
     return "\n".join(lines)
 
 
+def mcnemar_exact(only_a: int, only_b: int) -> float:
+    """McNemar's exact test, two-sided: the binomial test at 1/2 of the pairs only one side solves.
+
+    ``only_a``, ``only_b``: the episodes only A, only B succeeds in. ``p = min(1, 2 P[X <= min])``, X ~
+    Binomial(only_a + only_b, 1/2); 1 where no episode tells the two apart.
+
+    Examples:
+        >>> round(mcnemar_exact(23, 12), 3), mcnemar_exact(6, 0), mcnemar_exact(0, 0)
+        (0.09, 0.03125, 1.0)
+    """
+    n, k = only_a + only_b, min(only_a, only_b)
+    return min(1.0, 2 * sum(math.comb(n, i) for i in range(k + 1)) / 2**n) if n else 1.0
+
+
+def paired_tests(folder: str | Path, results: str = "results", max_steps: int = OBJECTNAV_MAX_STEPS) -> str:
+    """The paired comparisons behind the tables, on the episodes two results share.
+
+    HSPNav against −GSP for every pair of seeds (noisy labels, then +GT), and each network's +GT run
+    against its noisy one (the same seed's network): the episodes only one of the two solves, and
+    McNemar's exact p (:func:`mcnemar_exact`). Then each learned result's stops: the episodes that ended
+    before ``max_steps``, and how many of those succeeded.
+    """
+    runs: dict[str, dict[int, dict[str, Any]]] = {}
+    for f in sorted(Path(folder, results).glob("*.json")):
+        recs = json.loads(f.read_text())["records"]
+        if recs and all("episode" in r for r in recs):
+            runs[f.stem] = {int(r["episode"]): r for r in recs}
+
+    def seeds(name: str) -> list[str]:
+        return sorted(k for k in runs if k.rsplit("_s", 1)[0] == name)
+
+    pairs = [(a, b) for gt in ("", "_gt") for a in seeds(f"full{gt}") for b in seeds(f"no-gsp{gt}")]
+    pairs += [(a, a.replace("_gt_", "_")) for v in ("full", "no-gsp") for a in seeds(f"{v}_gt")]
+    lines = ["Paired tests (McNemar's exact, on the episodes both results ran): only A / only B succeeds, p"]
+    for a, b in pairs:
+        if b not in runs:
+            continue
+        shared = sorted(runs[a].keys() & runs[b].keys())
+        only_a = sum(runs[a][e]["sr"] > runs[b][e]["sr"] for e in shared)
+        only_b = sum(runs[b][e]["sr"] > runs[a][e]["sr"] for e in shared)
+        p = mcnemar_exact(only_a, only_b)
+        lines.append(f"{a:>14} vs {b:<14}{only_a:>4} / {only_b:<4} " + ("p < 0.001" if p < 0.001 else f"p = {p:.3f}"))
+    lines += ["", "Stops (episodes that ended before the step limit): successful / all"]
+    for name in (*seeds("no-gsp"), *seeds("full"), *seeds("no-gsp_gt"), *seeds("full_gt")):
+        stops = [r for r in runs[name].values() if "steps" in r and r["steps"] < max_steps]
+        lines.append(f"{name:>14}{sum(r['sr'] > 0 for r in stops):>5} / {len(stops)}")
+    return "\n".join(lines)
+
+
 def write_records(path: str | Path, method: str, records: list[dict[str, Any]], **meta: Any) -> Path:
     """``{"method", "records", **meta}`` as JSON (NaN distances as null).
 

@@ -118,6 +118,31 @@ def test_the_tables_average_seeds_and_split_by_category(tmp_path: Path) -> None:
         results_tables(tmp_path / "empty")
 
 
+def test_paired_tests_count_the_episodes_only_one_result_solves(tmp_path: Path) -> None:
+    from kgnav.eval.hspnav import mcnemar_exact, paired_tests
+
+    def records(srs: list[int], steps: list[int]) -> list[dict[str, object]]:
+        return [{"episode": e, "goal": "bed", "sr": float(s), "spl": 0.0, "steps": float(n)}
+                for e, (s, n) in enumerate(zip(srs, steps, strict=True))]  # fmt: skip
+
+    results = tmp_path / "results"
+    write_records(results / "full_s0.json", "full", records([1, 1, 1, 1, 1, 1, 0, 1], [9, 9, 9, 9, 9, 9, 9, 500]))
+    write_records(results / "no-gsp_s0.json", "no-gsp", records([0, 0, 0, 0, 0, 0, 0, 1], [500] * 7 + [20]))
+    write_records(results / "full_gt_s0.json", "full", records([1, 1, 1, 1, 1, 1, 1, 0], [9] * 8))
+    write_records(results / "frontier_s0.json", "frontier", records([1] * 8, [9] * 8))
+    lines = paired_tests(tmp_path).splitlines()
+    row = next(line for line in lines if line.split()[:3] == ["full_s0", "vs", "no-gsp_s0"])
+    assert row.split()[3:] == ["6", "/", "0", "p", "=", "0.031"]  # 6 only full solves, none only -GSP: 2 / 2^6
+    gt = next(line for line in lines if line.split()[:3] == ["full_gt_s0", "vs", "full_s0"])
+    assert gt.split()[3:6] == ["1", "/", "1"] and gt.endswith("p = 1.000")
+    stops = {
+        line.split()[0]: line.split()[1:]
+        for line in lines[lines.index(next(x for x in lines if x.startswith("Stops"))) + 1 :]
+    }
+    assert stops["full_s0"] == ["6", "/", "7"] and stops["no-gsp_s0"] == ["1", "/", "1"] and "frontier_s0" not in stops
+    assert mcnemar_exact(24, 5) < 0.001 < mcnemar_exact(24, 6) and mcnemar_exact(3, 3) == 1.0
+
+
 def test_the_evaluator_hands_recover_to_the_agent(tiny_run: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     from kgnav.planners.hspnav import HSPNavPlanner
 
