@@ -111,18 +111,20 @@ def _mode(
     return np.array([cy, cx])
 
 
-def _components(values: NDArray[np.integer], cells: NDArray[np.int64], width: int) -> tuple[int, NDArray[np.int64]]:
-    """The 8-connected components of equal value among ``cells``, numbered in the order of their first cell.
+def _components(
+    values: NDArray[np.integer], cells: NDArray[np.int64], width: int,
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:  # fmt: skip
+    """Each cell's 8-connected component of equal value, and each component's first cell (in ``cells``).
 
-    ``values`` is a map's cells in rows of ``width``; ``cells`` are flat indices into it, grouped by value
-    and row-major inside one, holding every cell of each value they hold. The same components as
-    ``scipy.ndimage.label`` with a 3 x 3 structure on each value's mask, from the cells alone: each row's
-    runs of equal value are joined to the runs of the next row that they touch (overlapping or diagonal),
-    and ``connected_components`` merges the runs (far fewer than the cells).
+    Components are numbered in the order of their first cell. ``values`` is a map's cells in rows of ``width``;
+    ``cells`` are flat indices into it, grouped by value and row-major inside one, holding every cell of each
+    value they hold. The same components as ``scipy.ndimage.label`` with a 3 x 3 structure on each value's mask,
+    from the cells alone: each row's runs of equal value are joined to the runs of the next row that they touch
+    (overlapping or diagonal), and ``connected_components`` merges the runs (far fewer than the cells).
     """
     m = cells.size
     if m == 0:
-        return 0, np.zeros(0, np.int64)
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
     r, q = np.divmod(cells, width)
     v = values[cells].astype(np.int64)
     cont = np.zeros(m, bool)  # a cell that continues the run of the cell before it
@@ -140,10 +142,11 @@ def _components(values: NDArray[np.integer], cells: NDArray[np.int64], width: in
     dst = lo[src] + np.arange(src.size) - np.repeat(np.cumsum(counts) - counts, counts)
     graph = coo_matrix((np.ones(src.size, bool), (src, dst)), shape=(start.size, start.size))
     count, comp = connected_components(graph, directed=False)
-    _, first = np.unique(comp, return_index=True)  # each component's first run, so its first cell
+    _, first = np.unique(comp, return_index=True)  # each component's first run
+    order = np.argsort(first)
     rank = np.empty(count, np.int64)
-    rank[np.argsort(first)] = np.arange(count)
-    return int(count), rank[comp][run_of]
+    rank[order] = np.arange(count)
+    return rank[comp][run_of], start[first[order]]
 
 
 def _on_boundary(values: NDArray[np.integer], cells: NDArray[np.int64], width: int) -> NDArray[np.bool_]:
@@ -249,16 +252,15 @@ def build_scene_graph(
     wanted = np.bincount(values[cells], minlength=named.size) >= min_cells  # else no component is big enough
     cells = cells[wanted[values[cells]]]  # by class, row-major inside one
     cols = shifted.shape[1]
-    components, comp = _components(values, cells, cols)
-    sizes = np.bincount(comp, minlength=components)
+    comp, first = _components(values, cells, cols)
+    sizes = np.bincount(comp, minlength=first.size)
     # Components come in class order, row-major inside a class; those of min_cells are kept, the largest
     # first (a stable sort: ties keep that order), at most max_nodes.
     big = np.flatnonzero(sizes >= min_cells)
     kept = big[np.argsort(-sizes[big], kind="stable")][:max_nodes]
     n = kept.size
-    node_of = np.full(components, -1, np.int64)
+    node_of = np.full(first.size, -1, np.int64)
     node_of[kept] = np.arange(n)
-    _, first = np.unique(comp, return_index=True)  # each component's first cell
     classes = values[cells[first[kept]]].astype(np.int64) - 1
     node = node_of[comp]
     node_cells = cells[node >= 0]  # every kept node's cells, by class and row-major inside one
