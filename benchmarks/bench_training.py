@@ -130,11 +130,10 @@ def rollout(batch: int, rounds: int, threads: int) -> tuple[list[list[object]], 
         sizes.append(len(slots))
         return out
 
-    nodes: list[int] = []
+    nodes: list[int] = []  # the real nodes each decision's first navigator layer projects
 
     def count(module: Any, args: tuple[Tensor, ...]) -> None:
-        if len(sizes) and sizes[-1] == batch:
-            nodes.append(args[0].shape[0])
+        nodes.append(args[0].shape[0])
 
     episodes = [(i, i) for i in range(rounds * batch)]
     rows = []
@@ -143,7 +142,8 @@ def rollout(batch: int, rounds: int, threads: int) -> tuple[list[list[object]], 
     with torch.no_grad(), counter:  # warm-up: houses, tables, kernels; the work counted
         _, warm_steps = stream_episodes(venv, [(i, i) for i in range(batch)], start, decide)
     hook.remove()
-    work = {"flops_per_step": counter.get_total_flops() / warm_steps, "nodes": statistics.median(nodes)}
+    busy = [k for k, size in zip(nodes, sizes, strict=True) if size == batch]  # decisions with every slot busy
+    work = {"flops_per_step": counter.get_total_flops() / warm_steps, "nodes": statistics.median(busy)}
     with torch.no_grad():
         for label in ("houses generated as met", "houses already generated"):  # the same episodes twice
             calls.clear()
