@@ -9,7 +9,7 @@
   the first convolution sees where the goal is before it mixes the 41 categories into d / 2 channels (our
   addition; the paper does not say where the target enters); ``"token"``, only the token embedding (the
   runs written before the option load as such). Measured on validation houses after 3,000 updates, the
-  goal channels leave −GSP's SR where the tokens had it (README). Then ``map_blocks``
+  goal channels leave −GSP's SR where the tokens had it (docs/hspnav.md, "Directions tried"). Then ``map_blocks``
   (1) Transformer encoder layers over the tokens (4 heads, LayerNorm, residual): the paper's f^enc is
   SSCNav's CNN, whose bottleneck sees the whole map; three 3 × 3 stride-2 convolutions see 15 pixels
   (1.5 m at 0.1 m) per token, so without a global layer the Q of a pixel farther than that cannot see
