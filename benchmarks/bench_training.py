@@ -23,7 +23,8 @@ Side by side in one run, on procedural houses, full AZHP at D_h = 128 (the CPU d
 
 The threads torch used and the peak resident memory of the process are printed with the tables.
 
-Run: ``python benchmarks/bench_training.py [--iterations 6] [--threads 1] [--processes 2] [--repeats 3]``
+Run: ``python benchmarks/bench_training.py [--iterations 6] [--threads 1] [--processes 2] [--repeats 3]
+[--batches 8 64 128]``
 """
 
 from __future__ import annotations
@@ -67,8 +68,8 @@ def _rates(label: str, batch: int, lockstep: int | None, procs: int, iterations:
             steady_steps / (float(last["elapsed_s"]) - float(warm_row["elapsed_s"])), len(log) - warm, steady_steps)  # fmt: skip
 
 
-def training(iterations: int, warmup_episodes: int, threads: int, processes: int = 1,
-             repeats: int = 1) -> tuple[list[list[object]], list[str]]:  # fmt: skip
+def training(iterations: int, warmup_episodes: int, threads: int, processes: int = 1, repeats: int = 1,
+             batches: tuple[int, ...] = (8, 64)) -> tuple[list[list[object]], list[str]]:  # fmt: skip
     """Each loop's throughput over its first ``iterations`` updates and in its steady state.
 
     The first updates generate most of the houses they meet (12-14 ms a house, with its tables: the 2,000
@@ -79,13 +80,14 @@ def training(iterations: int, warmup_episodes: int, threads: int, processes: int
     gradients averaged), timed by the lead process's clock from its first update (start-up outside).
     ``repeats`` rounds run every loop once each, one after another, so that a change of the machine's
     speed falls on every loop alike; the table shows each loop's median rate and the ratios of the
-    medians, and the second return lists every round's steady-state ratios.
+    medians, and the second return lists every round's steady-state ratios. ``batches``: the episodes per
+    update of the batched single-process loops (all in lock-step; the sequential loop plays 8).
     """
     with tempfile.TemporaryDirectory() as tmp:  # imports and first kernels, outside every timing
         train(AZHPConfig(variant="full", batch=2), TrainSpec("house", HOUSES, iterations=1, threads=threads), tmp,
               quiet=True)  # fmt: skip
-    loops: list[tuple[str, int, int | None, int]] = [("sequential batch-of-one", 8, 1, 1), ("batched", 8, None, 1),
-                                                     ("batched", 64, None, 1)]  # fmt: skip
+    loops: list[tuple[str, int, int | None, int]] = [("sequential batch-of-one", 8, 1, 1)]
+    loops += [("batched", b, None, 1) for b in batches]
     if processes > 1:
         loops.append((f"batched, {processes} processes", 64, None, processes))
     runs: list[list[tuple[float, float, int, int]]] = [[] for _ in loops]
@@ -234,12 +236,21 @@ def main() -> None:
     p.add_argument("--threads", type=int, default=1, help="torch threads (the machine has 2 cores)")
     p.add_argument("--repeats", type=int, default=1,
                    help="rounds of the training loops, every loop once a round (medians; a noisy machine: 3)")  # fmt: skip
+    p.add_argument(
+        "--batches",
+        type=int,
+        nargs="+",
+        default=[8, 64],
+        help="episodes per update of the batched training loops (e.g. 8 64 128)",
+    )
     p.add_argument("--processes", type=int, default=2,
                    help="also train the 64-episode loop and run the rollout split over this many processes, one "
                    "torch thread each (1: not)")  # fmt: skip
     args = p.parse_args()
     torch.set_num_threads(args.threads)
-    rows, rounds = training(args.iterations, args.warmup_episodes, args.threads, args.processes, args.repeats)
+    rows, rounds = training(
+        args.iterations, args.warmup_episodes, args.threads, args.processes, args.repeats, tuple(args.batches)
+    )
     torch.set_num_threads(args.threads)  # the data-parallel run's lead (this process) took one thread
     print(f"## AZHP training throughput (full, D_h 128, houses; env steps/s with backward; target: batched >= 10x "
           f"sequential)\n\nfirst {args.iterations} updates (houses generated as met), then the steady state: the "
