@@ -57,15 +57,15 @@ def _rates(label: str, batch: int, lockstep: int | None, procs: int, iterations:
     """One training run: steps/s over its first ``iterations`` updates and in its steady state."""
     warm = -(-warmup_episodes // batch)
     config = AZHPConfig(variant="full", batch=batch)
-    spec = TrainSpec("house", HOUSES, iterations=2 * warm, threads=threads if procs == 1 else 1,
+    spec = TrainSpec("house", HOUSES, iterations=max(2 * warm, iterations), threads=threads if procs == 1 else 1,
                      lockstep=lockstep, processes=procs)  # fmt: skip
     with tempfile.TemporaryDirectory() as tmp:
         train(config, spec, tmp, quiet=True)
         log = list(csv.DictReader((Path(tmp) / "log.csv").open()))
-    first, warm_row, last = log[iterations - 1], log[warm - 1], log[-1]
+    first, warm_row, last = log[iterations - 1], log[warm - 1], log[2 * warm - 1]  # the steady state: warm updates
     steady_steps = int(last["env_steps"]) - int(warm_row["env_steps"])
     return (int(first["env_steps"]) / float(first["elapsed_s"]),
-            steady_steps / (float(last["elapsed_s"]) - float(warm_row["elapsed_s"])), len(log) - warm, steady_steps)  # fmt: skip
+            steady_steps / (float(last["elapsed_s"]) - float(warm_row["elapsed_s"])), warm, steady_steps)  # fmt: skip
 
 
 def training(iterations: int, warmup_episodes: int, threads: int, processes: int = 1, repeats: int = 1,
