@@ -159,7 +159,7 @@ class AZHPModel(nn.Module):
 
         ``memory``: see :meth:`ZoneNavigator.encode`.
         """
-        return self.navigator.encode(self.node_in(nodes), node_mask, tokens, token_mask, memory)
+        return self.navigator.encode(nodes, node_mask, tokens, token_mask, memory, project=self.node_in)
 
     def value(self, head: nn.Module, h: Tensor, node_mask: Tensor, sentence: Tensor) -> Tensor:
         """A critic on the mean node feature and the sentence, ``(B,)``."""

@@ -45,32 +45,53 @@ class ZoneNavigator(nn.Module):
         self.stop = nn.Sequential(nn.Linear(2 * dim, dim), nn.ReLU(), nn.Linear(dim, 1))
 
     def encode(self, nodes: Tensor, node_mask: Tensor, tokens: Tensor, token_mask: Tensor,
-               memory: Sequence[tuple[Tensor, Tensor]] | None = None) -> Tensor:  # fmt: skip
+               memory: Sequence[tuple[Tensor, Tensor]] | None = None,
+               project: nn.Module | None = None) -> Tensor:  # fmt: skip
         """Nodes after the cross-attention layers (the features SZP, GZS and SSM read).
 
         The layers' projections and feed-forward blocks run on the real nodes only (:func:`packed_layer`);
         padded positions come out as zeros. ``memory``: each layer's instruction keys and values
         (:meth:`memory`), where the caller keeps them per episode; computed from ``tokens`` otherwise.
+        ``project``: a row-wise input map applied first, to the real nodes' rows of ``nodes`` alone (the
+        node inputs, ``(B, N, F)``, to D).
         """
         index = node_mask.nonzero(as_tuple=True)
         flat = node_mask.reshape(-1).nonzero().squeeze(1)  # the same nodes as positions of the (B N) rows
-        b, n, d = nodes.shape
-        h = nodes.reshape(b * n, d).index_select(0, flat)
+        b, n = node_mask.shape
+        h = nodes.reshape(b * n, nodes.shape[-1]).index_select(0, flat)
+        if project is not None:
+            h = project(h)
         for j, layer in enumerate(self.layers):
             kv = None if memory is None else memory[j]
             h = packed_layer(layer, h, index, node_mask, tokens, token_mask, kv, flat)  # type: ignore[arg-type]
-        return nodes.new_zeros(b * n, d).index_copy_(0, flat, h).view(b, n, d)
+        return h.new_zeros(b * n, h.shape[-1]).index_copy_(0, flat, h).view(b, n, -1)
 
     def memory(self, tokens: Tensor) -> list[tuple[Tensor, Tensor]]:
         """Each layer's cross-attention keys and values of the instruction tokens ``(B, L, D)``."""
         return [memory_kv(layer, tokens) for layer in self.layers]  # type: ignore[arg-type]
 
-    def logits(self, h: Tensor, sentence: Tensor, current: Tensor, allowed: Tensor) -> Tensor:
-        """Node scores (−inf where not allowed) and the stop score, ``(B, N + 1)``."""
-        node = self.score(h).squeeze(-1).masked_fill(~allowed, float("-inf"))
-        here = h[torch.arange(h.shape[0]), current]
-        stop = self.stop(torch.cat([here, sentence], dim=-1))
-        return torch.cat([node, stop], dim=1)
+    def heads(self, h: Tensor, node_mask: Tensor, sentence: Tensor, current: Tensor) -> tuple[Tensor, Tensor]:
+        """The unmasked node scores ``(B, N)`` (0 at padding) and the stop score ``(B, 1)``.
+
+        The node head runs on the real nodes alone; several masks of one decision (:meth:`logits`'
+        ``heads``) share one evaluation.
+        """
+        flat = node_mask.reshape(-1).nonzero().squeeze(1)
+        b, n, d = h.shape
+        scores = self.score(h.reshape(b * n, d).index_select(0, flat)).squeeze(-1)
+        node = scores.new_zeros(b * n).index_copy_(0, flat, scores).view(b, n)
+        here = h[torch.arange(b), current]
+        return node, self.stop(torch.cat([here, sentence], dim=-1))
+
+    def logits(self, h: Tensor, sentence: Tensor, current: Tensor, allowed: Tensor,
+               heads: tuple[Tensor, Tensor] | None = None) -> Tensor:  # fmt: skip
+        """Node scores (−inf where not allowed) and the stop score, ``(B, N + 1)``.
+
+        ``heads``: :meth:`heads` of this ``h`` where already computed (``allowed`` must lie within its
+        ``node_mask``); computed on the nodes ``allowed`` names otherwise.
+        """
+        node, stop = self.heads(h, allowed, sentence, current) if heads is None else heads
+        return torch.cat([node.masked_fill(~allowed, float("-inf")), stop], dim=1)
 
     def forward(self, nodes: Tensor, node_mask: Tensor, tokens: Tensor, token_mask: Tensor, current: Tensor,
                 allowed: Tensor) -> tuple[Tensor, Tensor]:  # fmt: skip

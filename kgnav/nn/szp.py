@@ -98,9 +98,13 @@ class SceneZonePartition(nn.Module):
         return ((dist < self.thr_d) | eye) & mask[:, :, None] & mask[:, None, :]
 
     def relation_scores(self, h: Tensor, near: Tensor) -> Tensor:
-        """Eq. (6): s_ij, −inf outside the neighbourhood. [h_i W_H, h_j] W_S splits into two projections."""
+        """Eq. (6): s_ij, −inf outside the neighbourhood.
+
+        [h_i W_H, h_j] W_S splits into two projections, and W_H folds into the first half of W_S:
+        h_i W_H · W_S[:D] = h_i · (W_H W_S[:D]), one vector for every node instead of a D × D map per node.
+        """
         d = h.shape[-1]
-        left = self.w_h(h) @ self.w_s.weight[0, :d]  # (B, N): h_i W_H · W_S[:D]
+        left = h @ (self.w_h.weight.t() @ self.w_s.weight[0, :d])  # (B, N): h_i W_H · W_S[:D]
         right = h @ self.w_s.weight[0, d:]  # (B, N): h_j · W_S[D:]
         s: Tensor = self.act(left[:, :, None] + right[:, None, :])
         return s.masked_fill(~near, float("-inf"))

@@ -73,6 +73,23 @@ class ZoneProposal:
                             [self.zp[k] for k in at])  # fmt: skip
 
 
+@dataclass
+class _EncodedGroup:
+    """Instructions of episodes that decide together, encoded with gradients in one call (:meth:`AZHPAgent._grouped`).
+
+    ``episodes``: each slot's :class:`EpisodeMemory` when encoded (a slot that starts another episode leaves
+    the group); ``rows``: each slot's row of the tensors; ``memory``: each navigator layer's keys and values.
+    """
+
+    version: tuple[tuple[int, int], ...]
+    episodes: dict[int, EpisodeMemory]
+    rows: dict[int, int]
+    tokens: Tensor
+    sentence: Tensor
+    mask: Tensor
+    memory: list[tuple[Tensor, Tensor]]
+
+
 def add_in_order(target: NDArray[Any], index: NDArray[np.int64], values: NDArray[Any]) -> None:
     """``np.add.at(target, index, values)`` with the same result bit for bit, for rows of many columns.
 
@@ -126,6 +143,7 @@ class AZHPAgent:
         self._memory = torch.zeros(0, 0, width, device=self.device)
         self._sentence = torch.zeros(0, self.cfg.dim, device=self.device)
         self._lengths = torch.zeros(0, dtype=torch.long, device=self.device)
+        self._graph: _EncodedGroup | None = None  # with gradients: the episodes' instructions encoded together
 
     # ------------------------------------------------------------------ episode state
     def reset(self, task: TaskSpec, obs: Obs, slot: int = 0) -> None:
@@ -312,12 +330,16 @@ class AZHPAgent:
         the navigator projects them).
 
         Without gradients (rollouts, evaluation) each episode's instruction is encoded and projected once,
-        when it first decides, and kept while the weights stay unchanged (their versions are checked); with
-        gradients each call encodes the batch, so that every decision's graph reaches the projections.
+        when it first decides, and kept while the weights stay unchanged (their versions are checked). With
+        gradients, the episodes deciding together are encoded and projected in one call with its graph,
+        which their later decisions index (the episodes of a training update, until the optimizer changes
+        the weights or a slot starts an episode): the gradients of ``token_in`` and the projections then
+        flow through one graph instead of one per decision. A backward between two decisions of an episode
+        without a weight update frees that graph; call :meth:`release` after such a backward.
         """
         if torch.is_grad_enabled():
-            return (*self._encode(slots), None)
-        version = tuple((id(p), p._version) for p in self.model.parameters())  # new tensors or in-place updates
+            return self._grouped(slots)
+        version = self._weights_version()
         stale = [s for s in slots if self._encoded.get(s) != version]
         if stale:
             tokens, sentence, mask = self._encode(stale)
@@ -340,6 +362,37 @@ class AZHPAgent:
         tokens, *rest = (kv[..., j * d : (j + 1) * d] for j in range(kv.shape[-1] // d))
         memory = [(rest[2 * j], rest[2 * j + 1]) for j in range(len(rest) // 2)]
         return tokens, self._sentence[rows], token_mask, memory
+
+    def _weights_version(self) -> tuple[tuple[int, int], ...]:
+        """The parameters' identities and versions (new tensors or in-place updates change it)."""
+        return tuple((id(p), p._version) for p in self.model.parameters())
+
+    def _grouped(self, slots: Sequence[int]) -> tuple[Tensor, Tensor, Tensor, list[tuple[Tensor, Tensor]]]:
+        """:meth:`_instructions` with gradients: the slots' rows of their group's encoding (made if missing)."""
+        version, group = self._weights_version(), self._graph
+        if group is None or group.version != version or any(group.episodes.get(s) is not self.episodes[s]
+                                                             for s in slots):  # fmt: skip
+            tokens, sentence, mask = self._encode(slots)
+            memory = self.model.navigator.memory(tokens)
+            episodes, rows = {s: self.episodes[s] for s in slots}, {s: r for r, s in enumerate(slots)}
+            self._graph = _EncodedGroup(version, episodes, rows, tokens, sentence, mask, memory)
+            return tokens, sentence, mask, memory
+        at = [group.rows[s] for s in slots]
+        if at == list(range(len(group.rows))):
+            return group.tokens, group.sentence, group.mask, group.memory
+        index = torch.tensor(at, device=self.device)
+        mask = group.mask.index_select(0, index)
+        length = int(mask.sum(1).max())  # padded to these slots' longest instruction, as encoding them would
+
+        def cut(t: Tensor) -> Tensor:
+            return t.index_select(0, index)[:, :length]
+
+        memory = [(cut(k), cut(v)) for k, v in group.memory]
+        return cut(group.tokens), group.sentence.index_select(0, index), mask[:, :length], memory
+
+    def release(self) -> None:
+        """Forget the instructions encoded with gradients (after a backward within episodes: :meth:`_instructions`)."""
+        self._graph = None
 
     def _encode(self, slots: Sequence[int]) -> tuple[Tensor, Tensor, Tensor]:
         """The slots' instructions through ``token_in``: token features, sentence features, token mask (padded)."""
@@ -423,9 +476,10 @@ class AZHPAgent:
         step = AZHPStep(slots, h.new_zeros(0), h.new_zeros(0), choices, teacher.to(self.device),
                         heuristic.to(self.device), h.new_zeros(0))  # fmt: skip
         allowed, forced = self._zones(batch, h, sentence, step, learn, aux, mode, teacher)
-        logits = self.model.navigator.logits(h, sentence, current, allowed)
+        heads = self.model.navigator.heads(h, batch["selectable"], sentence, current)  # zones lie within it
+        logits = self.model.navigator.logits(h, sentence, current, allowed, heads)
         step.logits = logits
-        step.full = self.model.navigator.logits(h, sentence, current, batch["selectable"]) if learn else logits
+        step.full = self.model.navigator.logits(h, sentence, current, batch["selectable"], heads) if learn else logits
         step.value = self.model.value(self.model.value_low, h, mask, sentence)
         choice = self._choose(logits, teacher, mode, teacher_forcing).tolist()
         actions = []
@@ -574,20 +628,21 @@ class AZHPAgent:
     def _auxiliary_labels(self, batch: dict[str, Any], part: ZoneProposal, step: AZHPStep, labels: list[int],
                           switch_logit: Tensor, aux: bool) -> None:  # fmt: skip
         """L_zp, L_zs and the SSM's label on a fresh partition (rows with one zone carry no information)."""
-        assign_np, counts = part.assign.cpu().numpy(), part.valid.sum(1).tolist()
+        assign_np, valid_np = part.assign.cpu().numpy(), part.valid.cpu().numpy()
+        counts, zones = valid_np.sum(1).tolist(), part.centres.ge(0).sum(1).tolist()
         predicted = part.scores.argmax(1).tolist()
         learned_select = self.cfg.parts["select"] == "learned"
         ssm_rows, ssm_labels = [], []
         for j, r in enumerate(part.rows):
             k, t = len(batch["graphs"][r][2]), labels[r]
             zp = part.zp[j]
-            if aux and zp is not None and int(part.centres[j].ge(0).sum()) > 1:
+            if aux and zp is not None and zones[j] > 1:
                 step.zp_logp.append(zp)
             if t == IGNORE or t >= k:  # no teacher's node (the teacher stops)
                 continue
             zone = int(assign_np[j, t])
-            if aux and learned_select and counts[j] > 1 and bool(part.valid[j, zone]):
-                step.zs.append((part.scores[j][part.valid[j]], int(part.valid[j, :zone].sum())))
+            if aux and learned_select and counts[j] > 1 and valid_np[j, zone]:
+                step.zs.append((part.scores[j][part.valid[j]], int(valid_np[j, :zone].sum())))
             if self.cfg.parts["switch"] == "ssm":
                 ssm_rows.append(r)
                 ssm_labels.append(float(predicted[j] != zone))  # keep ⇔ selected zone holds it

@@ -351,6 +351,7 @@ class AZHPLearner:
             chunk, taken = run_episodes(self.venv, episodes[k : k + self.lockstep], start, decide)
             traces += chunk
             env_steps += taken
+        agent.release()  # the instructions' graph belongs to this update's losses alone
         steps = list({id(s): s for t in traces for s, _ in t.decisions}.values())
         parts = self._weighted(imitation_losses(steps) | auxiliary_losses(steps))
         rates = label_rates(steps)
@@ -401,6 +402,7 @@ class AZHPLearner:
                 ((obs[slot], _, _, _, infos[slot]),) = self.venv.advance([slot], [infos[slot]["teacher"].action])
                 env_steps += 1
         _, step = self.agent.act(obs, infos, list(range(len(episodes))), mode="teacher", learn=True, aux=True)
+        self.agent.release()
         parts = self._weighted(imitation_losses([step]) | auxiliary_losses([step]))
         return self._update(parts, env_steps, len(episodes), float("nan"), label_rates([step]))
 

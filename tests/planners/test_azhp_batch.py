@@ -1,5 +1,6 @@
 """The AZHP agent's batch: node features equal the straightforward per-node computation; instructions
-kept per slot without gradients decide as freshly encoded ones do, and are re-encoded when weights change."""
+kept per slot without gradients decide as freshly encoded ones do, and are re-encoded when weights change;
+instructions encoded once with gradients decide and learn as ones encoded at every decision."""
 
 from __future__ import annotations
 
@@ -95,6 +96,46 @@ def test_kept_instructions_decide_as_fresh_ones_and_follow_weight_changes() -> N
         for a, b in zip(fresh, kept, strict=True):
             torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-5)
         assert kept_agent._memory.shape[0] == 5  # one row per slot
+
+
+def test_instructions_encoded_once_with_gradients_decide_and_learn_as_fresh_ones() -> None:
+    from kgnav.train.loop import stream_episodes
+
+    torch.manual_seed(0)
+    model = AZHPModel(AZHPConfig(**SMALL))
+    venv = NavVectorEnv.make("house", 3, env_kwargs=HOUSES)
+    vocabulary = venv.envs[0].unwrapped.vocabulary
+    runs = []
+    for release in (True, False):  # release: every decision encodes its instructions afresh
+        agent = AZHPAgent(copy.deepcopy(model), vocabulary)
+        encoded: list[int] = []
+        agent.model.token_in.register_forward_hook(lambda m, a, out, seen=encoded: seen.append(out.shape[0]))
+        logits: list[torch.Tensor] = []
+
+        def decide(slots: list[int], obs: list[Any], infos: list[Any], agent: AZHPAgent = agent,
+                   release: bool = release, logits: list[torch.Tensor] = logits) -> tuple[list[int], Any]:  # fmt: skip
+            if release:
+                agent.release()
+            actions, step = agent.act(obs, infos, slots)
+            logits.append(step.logits)
+            return actions, step
+
+        # 7 episodes in 3 slots: slots start episodes while the others go on, and must leave the group
+        stream_episodes(venv, [(i, i) for i in range(7)], lambda s, o, i, agent=agent: agent.reset(i["task"], o, s),
+                        decide)  # fmt: skip
+        torch.stack([x[torch.isfinite(x)].sum() for x in logits]).sum().backward()
+        grads = [
+            agent.model.token_in[0].weight.grad,
+            agent.model.navigator.layers[1].multihead_attn.in_proj_weight.grad,
+        ]
+        runs.append((logits, [g.clone() for g in grads if g is not None], len(encoded)))
+    (fresh, fresh_grads, fresh_calls), (kept, kept_grads, kept_calls) = runs
+    assert len(fresh) == len(kept) == fresh_calls > 2 * kept_calls  # one encoding per decision, against a few
+    for a, b in zip(fresh, kept, strict=True):
+        torch.testing.assert_close(a.detach(), b.detach(), rtol=1e-5, atol=1e-5)
+    assert len(fresh_grads) == len(kept_grads) == 2
+    for a, b in zip(fresh_grads, kept_grads, strict=True):
+        torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-6)
 
 
 class _OwnArrays(AZHPAgent):
