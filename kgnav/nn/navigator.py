@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import torch
 import torch.nn.functional as F
@@ -49,9 +50,10 @@ class ZoneNavigator(nn.Module):
                project: nn.Module | None = None) -> Tensor:  # fmt: skip
         """Nodes after the cross-attention layers (the features SZP, GZS and SSM read).
 
-        The layers' projections and feed-forward blocks run on the real nodes only (:func:`packed_layer`);
-        padded positions come out as zeros. ``memory``: each layer's instruction keys and values
-        (:meth:`memory`), where the caller keeps them per episode; computed from ``tokens`` otherwise.
+        The layers' projections and feed-forward blocks run on the real nodes only (:func:`packed_layer`),
+        and the attention on several graphs to a row (:func:`pack_rows`); padded positions come out as
+        zeros. ``memory``: each layer's instruction keys and values (:meth:`memory`), where the caller keeps
+        them per episode; computed from ``tokens`` otherwise.
         ``project``: a row-wise input map applied first, to the real nodes' rows of ``nodes`` alone (the
         node inputs, ``(B, N, F)``, to D).
         """
@@ -61,9 +63,10 @@ class ZoneNavigator(nn.Module):
         h = nodes.reshape(b * n, nodes.shape[-1]).index_select(0, flat)
         if project is not None:
             h = project(h)
+        rows = pack_rows(node_mask, token_mask, index) if b > 1 else None
         for j, layer in enumerate(self.layers):
             kv = None if memory is None else memory[j]
-            h = packed_layer(layer, h, index, node_mask, tokens, token_mask, kv, flat)  # type: ignore[arg-type]
+            h = packed_layer(layer, h, index, node_mask, tokens, token_mask, kv, flat, rows)  # type: ignore[arg-type]
         return h.new_zeros(b * n, h.shape[-1]).index_copy_(0, flat, h).view(b, n, -1)
 
     def memory(self, tokens: Tensor) -> list[tuple[Tensor, Tensor]]:
@@ -115,16 +118,95 @@ def memory_kv(layer: nn.TransformerDecoderLayer, memory: Tensor) -> tuple[Tensor
     return F.linear(memory, w[d : 2 * d], bk), F.linear(memory, w[2 * d :], bv)
 
 
+@dataclass(frozen=True)
+class RowPacking:
+    """A batch's graphs placed several to an attention row, each attending only to its own nodes and tokens.
+
+    CPU attention costs about the same per (row, head) problem from a few to a few tens of positions, and a
+    batch of small graphs padded to its largest is mostly padding: placing them together, with
+    block-diagonal masks, runs the same attention in a third as many problems or fewer.
+
+    Attributes:
+        rows, width: The node layout, ``rows × width`` positions.
+        at: ``(T,)`` each real node's position there (in ``node_mask.nonzero()``'s order).
+        self_mask: ``(rows, 1, width, width)`` true where a node may attend to a node (its own graph's).
+        key_width: Token positions per row.
+        tokens: ``(K,)`` the real tokens as positions of the ``(B L)`` flattened tokens; ``keys_at`` ``(K,)``
+            their positions in the ``rows × key_width`` layout.
+        cross_mask: ``(rows, 1, width, key_width)`` true where a node may attend to a token (its episode's).
+
+    Positions that hold no node attend to every real position of their row (their outputs are dropped): no
+    row of a mask is empty.
+    """
+
+    rows: int
+    width: int
+    at: Tensor
+    self_mask: Tensor
+    key_width: int
+    tokens: Tensor
+    keys_at: Tensor
+    cross_mask: Tensor
+
+
+def pack_rows(node_mask: Tensor, token_mask: Tensor, index: tuple[Tensor, ...] | None = None,
+              min_width: int = 32) -> RowPacking:  # fmt: skip
+    """Place the graphs of ``node_mask`` ``(B, N)`` into attention rows, first fit by decreasing size.
+
+    A row holds graphs up to ``max(N, min_width)`` nodes (``min_width`` bounded by the batch's nodes);
+    ``token_mask`` ``(B, L)``: each episode's instruction tokens, placed in the rows of its nodes.
+    ``index``: ``node_mask.nonzero(as_tuple=True)`` where the caller has it.
+    """
+    dev = node_mask.device
+    b, n = node_mask.shape
+    sizes, lengths = node_mask.sum(1).tolist(), token_mask.sum(1).tolist()
+    width = max(n, min(min_width, sum(sizes)))
+    fill: list[int] = []
+    keys: list[int] = []
+    row_of, col_of, key_of = [0] * b, [0] * b, [0] * b
+    for e in sorted(range(b), key=lambda e: -sizes[e]):
+        if not sizes[e]:
+            continue
+        r = next((r for r, used in enumerate(fill) if used + sizes[e] <= width), len(fill))
+        if r == len(fill):
+            fill.append(0)
+            keys.append(0)
+        row_of[e], col_of[e], key_of[e] = r, fill[r], keys[r]
+        fill[r] += sizes[e]
+        keys[r] += lengths[e]
+    rows, key_width = max(len(fill), 1), max(keys, default=1)
+    start = torch.tensor([row_of[e] * width + col_of[e] for e in range(b)], device=dev)
+    key_start = torch.tensor([row_of[e] * key_width + key_of[e] for e in range(b)], device=dev)
+    episode, _ = node_mask.nonzero(as_tuple=True) if index is None else index
+    rank = (node_mask.cumsum(1) - 1)[node_mask]  # each real node's place among its graph's
+    at = start[episode] + rank
+    owner = torch.full((rows * width,), -1, dtype=torch.long, device=dev).index_copy_(0, at, episode).view(rows, -1)
+    tok_episode, tok_pos = token_mask.nonzero(as_tuple=True)
+    keys_at = key_start[tok_episode] + (token_mask.cumsum(1) - 1)[token_mask]
+    key_owner = torch.full((rows * key_width,), -1, dtype=torch.long, device=dev)
+    key_owner = key_owner.index_copy_(0, keys_at, tok_episode).view(rows, -1)
+    empty = (owner < 0)[:, :, None]
+
+    def mask(keys_owner: Tensor) -> Tensor:
+        same = (owner[:, :, None] == keys_owner[:, None, :]) & (keys_owner >= 0)[:, None, :]
+        return torch.where(empty, (keys_owner >= 0)[:, None, :], same)[:, None]
+
+    return RowPacking(rows, width, at, mask(owner), key_width, tok_episode * token_mask.shape[1] + tok_pos, keys_at,
+                      mask(key_owner))  # fmt: skip
+
+
 def packed_layer(
     layer: nn.TransformerDecoderLayer, x: Tensor, index: tuple[Tensor, Tensor], mask: Tensor, memory: Tensor,
     memory_mask: Tensor, kv: tuple[Tensor, Tensor] | None = None, flat: Tensor | None = None,
+    rows: RowPacking | None = None,
 ) -> Tensor:  # fmt: skip
     """One post-norm ``nn.TransformerDecoderLayer`` (ReLU, no dropout) on packed nodes, with its own weights.
 
     The same function as ``layer(x_padded, memory, tgt_key_padding_mask=~mask,
     memory_key_padding_mask=~memory_mask)`` at the real nodes (tested), but the linear maps — nearly all of
     the work — run on the ``T`` real nodes instead of ``B × N`` padded slots (a third of a batch's slots are
-    padding on houses); only the attention itself is padded.
+    padding on houses); only the attention itself is padded, one graph to a row, or several to a row with
+    ``rows`` (:func:`pack_rows`).
 
     Shapes:
         x: ``(T, D)`` real nodes, ``index`` their (row, position) in the ``(B, N)`` ``mask``;
@@ -141,17 +223,29 @@ def packed_layer(
     heads, (b, n), d = sa.num_heads, mask.shape, x.shape[-1]
     if flat is None:
         flat = index[0] * n + index[1]
+    keys, values = memory_kv(layer, memory) if kv is None else kv
+    if rows is None:
+        at, r, w, self_mask = flat, b, n, mask[:, None, None, :]
+        cross_mask = memory_mask[:, None, None, :]
+    else:
+        at, r, w, self_mask, cross_mask = rows.at, rows.rows, rows.width, rows.self_mask, rows.cross_mask
+        length = keys.shape[1]
+
+        def place(t: Tensor) -> Tensor:  # (B, L, D) keys or values to the rows' layout
+            real = t.reshape(b * length, d).index_select(0, rows.tokens)
+            return t.new_zeros(r * rows.key_width, d).index_copy_(0, rows.keys_at, real).view(r, rows.key_width, d)
+
+        keys, values = place(keys), place(values)
     qkv = F.linear(x, sa.in_proj_weight, sa.in_proj_bias)
-    padded = x.new_zeros(b * n, 3 * d).index_copy_(0, flat, qkv).view(b, n, 3 * d)
+    padded = x.new_zeros(r * w, 3 * d).index_copy_(0, at, qkv).view(r, w, 3 * d)
     q, k, v = (_heads(part, heads) for part in padded.chunk(3, dim=-1))
-    attn = F.scaled_dot_product_attention(q, k, v, attn_mask=mask[:, None, None, :])
-    y = attn.transpose(1, 2).reshape(b * n, d).index_select(0, flat)
+    attn = F.scaled_dot_product_attention(q, k, v, attn_mask=self_mask)
+    y = attn.transpose(1, 2).reshape(r * w, d).index_select(0, at)
     x = layer.norm1(x + sa.out_proj(y))
     bias = ca.in_proj_bias
     projected = F.linear(x, ca.in_proj_weight[:d], None if bias is None else bias[:d])
-    queries = x.new_zeros(b * n, d).index_copy_(0, flat, projected).view(b, n, d)
-    keys, values = memory_kv(layer, memory) if kv is None else kv
+    queries = x.new_zeros(r * w, d).index_copy_(0, at, projected).view(r, w, d)
     attn = F.scaled_dot_product_attention(_heads(queries, heads), _heads(keys, heads), _heads(values, heads),
-                                          attn_mask=memory_mask[:, None, None, :])  # fmt: skip
-    x = layer.norm2(x + ca.out_proj(attn.transpose(1, 2).reshape(b * n, d).index_select(0, flat)))
+                                          attn_mask=cross_mask)  # fmt: skip
+    x = layer.norm2(x + ca.out_proj(attn.transpose(1, 2).reshape(r * w, d).index_select(0, at)))
     return layer.norm3(x + layer.linear2(F.relu(layer.linear1(x))))  # type: ignore[no-any-return]

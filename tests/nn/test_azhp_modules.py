@@ -139,3 +139,26 @@ def test_packed_layers_equal_the_padded_decoder_layers() -> None:
         ref = layer(ref, tokens, tgt_key_padding_mask=~mask, memory_key_padding_mask=~token_mask)
     got = nav.encode(x, mask, tokens, token_mask)
     assert torch.allclose(ref[mask], got[mask], atol=1e-5) and (got[~mask] == 0).all()
+
+
+def test_graphs_sharing_an_attention_row_stay_apart() -> None:
+    """Graphs packed several to a row (block-diagonal masks) give what each gives alone, values and gradients."""
+    from kgnav.nn.navigator import ZoneNavigator, pack_rows
+
+    torch.manual_seed(1)
+    nav = ZoneNavigator(32, 2, 4)
+    sizes, lengths = torch.tensor([9, 3, 5, 1, 7, 2, 2, 4]), torch.tensor([6, 2, 4, 1, 5, 3, 6, 2])
+    mask, token_mask = torch.arange(9)[None] < sizes[:, None], torch.arange(6)[None] < lengths[:, None]
+    rows = pack_rows(mask, token_mask)
+    assert rows.rows < len(sizes) and rows.rows * rows.width >= int(sizes.sum())  # graphs share rows
+    x, tokens = torch.randn(8, 9, 32, requires_grad=True), torch.randn(8, 6, 32, requires_grad=True)
+    weights = torch.randn(8, 9, 32)
+    (nav.encode(x, mask, tokens, token_mask) * weights).sum().backward()
+    packed = x.grad.clone(), tokens.grad.clone()
+    x.grad, tokens.grad = None, None
+    together = nav.encode(x, mask, tokens, token_mask).detach()
+    for e in range(8):  # a batch of one is never packed
+        alone = nav.encode(x[e : e + 1], mask[e : e + 1], tokens[e : e + 1], token_mask[e : e + 1])
+        assert torch.allclose(alone[0][mask[e]], together[e][mask[e]], atol=1e-5)
+        (alone * weights[e : e + 1]).sum().backward()
+    assert torch.allclose(packed[0], x.grad, atol=1e-5) and torch.allclose(packed[1], tokens.grad, atol=1e-5)
