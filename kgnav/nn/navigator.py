@@ -174,7 +174,7 @@ def pack_rows(node_mask: Tensor, token_mask: Tensor, index: tuple[Tensor, ...] |
         row_of[e], col_of[e], key_of[e] = r, fill[r], keys[r]
         fill[r] += sizes[e]
         keys[r] += lengths[e]
-    rows, key_width = max(len(fill), 1), max(keys, default=1)
+    rows, key_width = max(len(fill), 1), max(max(keys, default=0), 1)
     start = torch.tensor([row_of[e] * width + col_of[e] for e in range(b)], device=dev)
     key_start = torch.tensor([row_of[e] * key_width + key_of[e] for e in range(b)], device=dev)
     episode, _ = node_mask.nonzero(as_tuple=True) if index is None else index
@@ -182,7 +182,10 @@ def pack_rows(node_mask: Tensor, token_mask: Tensor, index: tuple[Tensor, ...] |
     at = start[episode] + rank
     owner = torch.full((rows * width,), -1, dtype=torch.long, device=dev).index_copy_(0, at, episode).view(rows, -1)
     tok_episode, tok_pos = token_mask.nonzero(as_tuple=True)
-    keys_at = key_start[tok_episode] + (token_mask.cumsum(1) - 1)[token_mask]
+    tok_rank = (token_mask.cumsum(1) - 1)[token_mask]
+    placed = node_mask.any(1)[tok_episode]  # a graph without nodes has no row: its tokens are not placed
+    tok_episode, tok_pos, tok_rank = tok_episode[placed], tok_pos[placed], tok_rank[placed]
+    keys_at = key_start[tok_episode] + tok_rank
     key_owner = torch.full((rows * key_width,), -1, dtype=torch.long, device=dev)
     key_owner = key_owner.index_copy_(0, keys_at, tok_episode).view(rows, -1)
     empty = (owner < 0)[:, :, None]

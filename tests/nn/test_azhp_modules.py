@@ -162,3 +162,18 @@ def test_graphs_sharing_an_attention_row_stay_apart() -> None:
         assert torch.allclose(alone[0][mask[e]], together[e][mask[e]], atol=1e-5)
         (alone * weights[e : e + 1]).sum().backward()
     assert torch.allclose(packed[0], x.grad, atol=1e-5) and torch.allclose(packed[1], tokens.grad, atol=1e-5)
+
+
+def test_a_graph_without_nodes_leaves_the_rows_of_the_others_alone() -> None:
+    from kgnav.nn.navigator import ZoneNavigator
+
+    torch.manual_seed(2)
+    nav = ZoneNavigator(16, 1, 2).eval()
+    mask = torch.arange(4)[None] < torch.tensor([3, 0, 2])[:, None]
+    token_mask = torch.ones(3, 5, dtype=torch.bool)
+    x, tokens = torch.randn(3, 4, 16), torch.randn(3, 5, 16)
+    got = nav.encode(x, mask, tokens, token_mask)
+    for e in (0, 2):
+        alone = nav.encode(x[e : e + 1], mask[e : e + 1], tokens[e : e + 1], token_mask[e : e + 1])
+        assert torch.allclose(alone[0][mask[e]], got[e][mask[e]], atol=1e-5)
+    assert (got[1] == 0).all()
