@@ -73,11 +73,11 @@ class ZoneNavigator(nn.Module):
         """Each layer's cross-attention keys and values of the instruction tokens ``(B, L, D)``."""
         return [memory_kv(layer, tokens) for layer in self.layers]  # type: ignore[arg-type]
 
-    def heads(self, h: Tensor, node_mask: Tensor, sentence: Tensor, current: Tensor) -> tuple[Tensor, Tensor]:
+    def head_scores(self, h: Tensor, node_mask: Tensor, sentence: Tensor, current: Tensor) -> tuple[Tensor, Tensor]:
         """The unmasked node scores ``(B, N)`` (0 at padding) and the stop score ``(B, 1)``.
 
         The node head runs on the real nodes alone; several masks of one decision (:meth:`logits`'
-        ``heads``) share one evaluation.
+        ``scores``) share one evaluation.
         """
         flat = node_mask.reshape(-1).nonzero().squeeze(1)
         b, n, d = h.shape
@@ -87,13 +87,13 @@ class ZoneNavigator(nn.Module):
         return node, self.stop(torch.cat([here, sentence], dim=-1))
 
     def logits(self, h: Tensor, sentence: Tensor, current: Tensor, allowed: Tensor,
-               heads: tuple[Tensor, Tensor] | None = None) -> Tensor:  # fmt: skip
+               scores: tuple[Tensor, Tensor] | None = None) -> Tensor:  # fmt: skip
         """Node scores (−inf where not allowed) and the stop score, ``(B, N + 1)``.
 
-        ``heads``: :meth:`heads` of this ``h`` where already computed (``allowed`` must lie within its
+        ``scores``: :meth:`head_scores` of this ``h`` where already computed (``allowed`` must lie within its
         ``node_mask``); computed on the nodes ``allowed`` names otherwise.
         """
-        node, stop = self.heads(h, allowed, sentence, current) if heads is None else heads
+        node, stop = self.head_scores(h, allowed, sentence, current) if scores is None else scores
         return torch.cat([node.masked_fill(~allowed, float("-inf")), stop], dim=1)
 
     def forward(self, nodes: Tensor, node_mask: Tensor, tokens: Tensor, token_mask: Tensor, current: Tensor,

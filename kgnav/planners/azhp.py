@@ -476,10 +476,10 @@ class AZHPAgent:
         step = AZHPStep(slots, h.new_zeros(0), h.new_zeros(0), choices, teacher.to(self.device),
                         heuristic.to(self.device), h.new_zeros(0))  # fmt: skip
         allowed, forced = self._zones(batch, h, sentence, step, learn, aux, mode, teacher)
-        heads = self.model.navigator.heads(h, batch["selectable"], sentence, current)  # zones lie within it
-        logits = self.model.navigator.logits(h, sentence, current, allowed, heads)
+        scores = self.model.navigator.head_scores(h, batch["selectable"], sentence, current)  # zones lie within it
+        logits = self.model.navigator.logits(h, sentence, current, allowed, scores)
         step.logits = logits
-        step.full = self.model.navigator.logits(h, sentence, current, batch["selectable"], heads) if learn else logits
+        step.full = self.model.navigator.logits(h, sentence, current, batch["selectable"], scores) if learn else logits
         step.value = self.model.value(self.model.value_low, h, mask, sentence)
         choice = self._choose(logits, teacher, mode, teacher_forcing).tolist()
         actions = []
