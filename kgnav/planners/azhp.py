@@ -27,7 +27,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 from numpy.typing import NDArray
-from torch import Tensor
+from torch import Tensor, nn
 from torch.nn.utils.rnn import pad_sequence
 
 from kgnav.contract import Requirements, TaskSpec, Vocabulary, require
@@ -364,8 +364,18 @@ class AZHPAgent:
         return tokens, self._sentence[rows], token_mask, memory
 
     def _weights_version(self) -> tuple[tuple[int, int], ...]:
-        """The parameters' identities and versions (new tensors or in-place updates change it)."""
-        return tuple((id(p), p._version) for p in self.model.parameters())
+        """The identities and versions of the weights an encoded instruction depends on.
+
+        Those are ``token_in``'s and each navigator layer's cross-attention in-projection (its key and value
+        rows); new tensors or in-place updates change the result. They are looked up on every call, so a
+        replaced module or parameter is seen too.
+        """
+        weights = [*self.model.token_in.parameters()]
+        for layer in self.model.navigator.layers:
+            attention = layer.multihead_attn
+            assert isinstance(attention, nn.MultiheadAttention)
+            weights += [w for w in (attention.in_proj_weight, attention.in_proj_bias) if w is not None]
+        return tuple((id(w), w._version) for w in weights)
 
     def _grouped(self, slots: Sequence[int]) -> tuple[Tensor, Tensor, Tensor, list[tuple[Tensor, Tensor]]]:
         """:meth:`_instructions` with gradients: the slots' rows of their group's encoding (made if missing)."""
@@ -529,7 +539,7 @@ class AZHPAgent:
         switch_logit = self.model.ssm.logit(sentence, h[rows, current])
         switch_prob = torch.sigmoid(switch_logit).tolist()
         labels = teacher.tolist()
-        fresh = self._partition(batch, h, sentence, list(range(b))) if learn else None
+        fresh = self._partition(batch, h, sentence, list(range(b)), learn=True) if learn else None
         if fresh is not None:
             step.fresh = fresh
             self._auxiliary_labels(batch, fresh, step, labels, switch_logit, aux)
@@ -554,7 +564,8 @@ class AZHPAgent:
                     ep.stats[reason] += 1
                 switching.append(r)
         if switching:
-            part = fresh.subset(switching) if fresh is not None else self._partition(batch, h, sentence, switching)
+            # without learning there is no fresh partition, and no L_zp term is needed
+            part = fresh.subset(switching) if fresh else self._partition(batch, h, sentence, switching, learn=False)
             centres = self._select(batch, part, h, sentence, step, learn, mode, labels, force=imitating)
             for r, centre in zip(switching, centres, strict=True):
                 if self.cfg.move_to_centre and centre != int(batch["current_np"][r]):
@@ -570,30 +581,37 @@ class AZHPAgent:
             ep.known_mask[nodes] = True
         return torch.from_numpy(allowed).to(self.device), forced
 
-    def _partition(self, batch: dict[str, Any], h: Tensor, sentence: Tensor, rows: list[int]) -> ZoneProposal:
-        """Partition G_t of ``rows`` into N_z zones (learned SZP or eq. 11) and score the zones (GZS or heuristic)."""
+    def _partition(self, batch: dict[str, Any], h: Tensor, sentence: Tensor, rows: list[int],
+                   learn: bool) -> ZoneProposal:  # fmt: skip
+        """Partition G_t of ``rows`` into N_z zones (learned SZP or eq. 11) and score the zones (GZS or heuristic).
+
+        ``learn``: also L_zp's log-probabilities of the eq. 11 labels under SZP (``zp``); the eq. 11
+        partition is computed only where SZP learns from it or replaces it.
+        """
         graphs, mask = batch["graphs"], batch["mask"]
         dev, s, n = self.device, len(rows), batch["n"]
         index = torch.tensor(rows, device=dev)
         dist_np = self._distances(batch, rows)
         dist = torch.from_numpy(dist_np).to(dev)
-        n_z, heur = [], []
-        for j, r in enumerate(rows):
-            ep, _, nodes = graphs[r]
-            k = len(nodes)
-            n_z.append(zone_number(len(ep.visit_order), self.cfg.ratio))
-            visits = np.searchsorted(nodes, ep.visit_order).tolist()  # every visited node lies in G_t
-            heur.append(heuristic_partition(dist_np[j, :k, :k], visits, n_z[-1]))
-        width = max(len(c) for c, _ in heur)
-        heur_centres = np.full((s, width), -1, np.int64)
-        heur_labels = np.zeros((s, n), np.int64)
-        for j, (c, lab) in enumerate(heur):
-            heur_centres[j, : len(c)] = c
-            heur_labels[j, : len(lab)] = lab
-        hc, hl = torch.from_numpy(heur_centres).to(dev), torch.from_numpy(heur_labels).to(dev)
+        learned = self.cfg.parts["partition"] == "learned"
+        n_z = [zone_number(len(graphs[r][0].visit_order), self.cfg.ratio) for r in rows]
+        if learn or not learned:
+            heur = []
+            for j, r in enumerate(rows):
+                ep, _, nodes = graphs[r]
+                k = len(nodes)
+                visits = np.searchsorted(nodes, ep.visit_order).tolist()  # every visited node lies in G_t
+                heur.append(heuristic_partition(dist_np[j, :k, :k], visits, n_z[j]))
+            width = max(len(c) for c, _ in heur)
+            heur_centres = np.full((s, width), -1, np.int64)
+            heur_labels = np.zeros((s, n), np.int64)
+            for j, (c, lab) in enumerate(heur):
+                heur_centres[j, : len(c)] = c
+                heur_labels[j, : len(lab)] = lab
+            hc, hl = torch.from_numpy(heur_centres).to(dev), torch.from_numpy(heur_labels).to(dev)
         hs, ms = h.index_select(0, index), mask[index]  # index_select: a cheap backward
         zp: list[Tensor | None] = [None] * s
-        if self.cfg.parts["partition"] == "learned":
+        if learned:
             part = self.model.szp(hs, dist, ms, torch.tensor(n_z, device=dev))
             centres, assign = part.centres, part.assign
             at = centres.clamp(min=0)
@@ -601,12 +619,13 @@ class AZHPAgent:
             # φ scales the centre features (the authors' ASAP-style pooling, x[perm] * fitness[perm]), so that
             # W_1-W_3 of eq. 7 learn through L_zs and the high-level policy; top-k indices alone carry no gradient
             zones = zones * torch.gather(part.phi, 1, at)[..., None]
+        if learned and learn:
             probs, _ = centre_probs(part.scores, hc, dist)  # L_zp (eq. 12) on the eq. 11 labels
             logp = torch.log(probs.gather(2, hl[..., None]).squeeze(-1).clamp(min=1e-8))
             sizes = [len(graphs[r][2]) for r in rows]  # each row's nodes, cut from one index (one cheap backward)
             at = torch.from_numpy(np.concatenate([j * n + np.arange(k) for j, k in enumerate(sizes)])).to(dev)
             zp = list(torch.split(logp.reshape(-1).index_select(0, at), sizes))
-        else:
+        if not learned:
             centres, assign = hc, hl
             one_hot = F.one_hot(hl, width).float() * ms[..., None]  # (s, N, K): each node's eq. 11 zone
             zones = (one_hot.transpose(1, 2) @ hs) / one_hot.sum(1)[..., None].clamp(min=1)

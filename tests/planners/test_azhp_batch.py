@@ -1,5 +1,5 @@
 """The AZHP agent's batch: node features equal the straightforward per-node computation; instructions
-kept per slot without gradients decide as freshly encoded ones do, and are re-encoded when weights change;
+kept per slot without gradients decide as freshly encoded ones do, and are re-encoded when the weights they read change;
 instructions encoded once with gradients decide and learn as ones encoded at every decision."""
 
 from __future__ import annotations
@@ -96,6 +96,40 @@ def test_kept_instructions_decide_as_fresh_ones_and_follow_weight_changes() -> N
         for a, b in zip(fresh, kept, strict=True):
             torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-5)
         assert kept_agent._memory.shape[0] == 5  # one row per slot
+
+
+def test_kept_instructions_are_encoded_again_when_the_weights_they_read_change() -> None:
+    """Only ``token_in`` and the cross-attention in-projections make a kept instruction stale."""
+    torch.manual_seed(0)
+    model = AZHPModel(AZHPConfig(**SMALL)).eval()
+    venv = NavVectorEnv.make("house", 3, env_kwargs=HOUSES)
+    agent = AZHPAgent(model, venv.envs[0].unwrapped.vocabulary)
+    encoded: list[int] = []
+    model.token_in.register_forward_hook(lambda m, a, out: encoded.append(out.shape[0]))
+    obs, infos = venv.begin([(i, i) for i in range(3)])
+    for s in range(3):
+        agent.reset(infos[s]["task"], obs[s], s)
+    projection = model.navigator.layers[1].multihead_attn
+
+    def replace_token_in() -> None:
+        model.token_in[0].weight = torch.nn.Parameter(model.token_in[0].weight.detach().clone())
+
+    changes = [
+        (lambda: None, 0),
+        (lambda: model.navigator.score[0].weight.mul_(2.0), 0),  # a weight the instruction does not read
+        (lambda: model.szp.w_1.weight.mul_(2.0), 0),
+        (lambda: projection.in_proj_weight.mul_(1.5), 3),  # in place: its version moves
+        (replace_token_in, 3),  # a new tensor, equal values: its identity moves
+    ]
+    with torch.no_grad():
+        agent.act(list(obs), list(infos), [0, 1, 2])
+        assert encoded == [3]
+        for change, more in changes:
+            before = len(encoded)
+            change()
+            actions, _ = agent.act(list(obs), list(infos), [0, 1, 2])
+            assert sum(encoded[before:]) == more
+            assert len(actions) == 3
 
 
 def test_instructions_encoded_once_with_gradients_decide_and_learn_as_fresh_ones() -> None:
