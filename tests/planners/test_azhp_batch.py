@@ -1,6 +1,7 @@
 """The AZHP agent's batch: node features equal the straightforward per-node computation; instructions
-kept per slot without gradients decide as freshly encoded ones do, and are re-encoded when the weights they read change;
-instructions encoded once with gradients decide and learn as ones encoded at every decision."""
+kept per slot without gradients decide as freshly encoded ones do, and are re-encoded when the weights
+they read change; instructions encoded once with gradients decide and learn as ones encoded at every
+decision."""
 
 from __future__ import annotations
 
