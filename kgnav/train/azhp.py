@@ -38,6 +38,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import Tensor
+from torch.nn.utils.rnn import pad_sequence
 
 from kgnav.envs.vector import NavVectorEnv
 from kgnav.errors import ConfigError
@@ -102,10 +103,9 @@ def imitation_losses(steps: list[AZHPStep]) -> dict[str, Tensor]:
         terms = [F.cross_entropy(logits, t, ignore_index=IGNORE) for t in (teacher, heuristic) if (t != IGNORE).any()]
         if terms:  # the mean of both labels' terms, as a sum over the batch's terms of either kind
             out["nav"] = torch.stack(terms).mean()
-    og = [F.cross_entropy(scores[None], torch.tensor([label], device=scores.device)) for s in steps for scores, label
-          in s.og]  # fmt: skip
+    og = [row for s in steps for row in s.og]
     if og:
-        out["og"] = torch.stack(og).mean()
+        out["og"] = _row_cross_entropy(og)
     return out
 
 
@@ -115,16 +115,25 @@ def auxiliary_losses(steps: list[AZHPStep]) -> dict[str, Tensor]:
     zp = [-logp.mean() for s in steps for logp in s.zp_logp]
     if zp:
         out["zp"] = torch.stack(zp).mean()
-    zs = [F.cross_entropy(scores[None], torch.tensor([label], device=scores.device)) for s in steps for scores, label
-          in s.zs]  # fmt: skip
+    zs = [row for s in steps for row in s.zs]
     if zs:
-        out["zs"] = torch.stack(zs).mean()
+        out["zs"] = _row_cross_entropy(zs)
     ssm = [(logit, label) for s in steps for logit, label in s.ssm]
     if ssm:
         logits = torch.stack([logit for logit, _ in ssm])
         labels = torch.tensor([label for _, label in ssm], device=logits.device)
         out["ssm"] = F.binary_cross_entropy_with_logits(logits, labels)
     return out
+
+
+def _row_cross_entropy(rows: list[tuple[Tensor, int]]) -> Tensor:
+    """The mean cross-entropy of score vectors of different lengths, each with its label.
+
+    The rows are padded with −inf (probability 0, gradient 0) and scored in one call: the mean of the rows'
+    own cross-entropies, in one pair of kernels instead of a pair per row.
+    """
+    scores = pad_sequence([row for row, _ in rows], batch_first=True, padding_value=float("-inf"))
+    return F.cross_entropy(scores, torch.tensor([label for _, label in rows], device=scores.device))
 
 
 def label_rates(steps: list[AZHPStep]) -> dict[str, float]:

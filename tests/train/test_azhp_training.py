@@ -130,6 +130,24 @@ def test_learning_collects_every_loss() -> None:
     assert any(s.value_high for s in steps) and all(s.value.shape == (1,) for s in steps)
 
 
+def test_zone_and_object_losses_of_rows_of_different_lengths_equal_the_per_row_mean() -> None:
+    """L_zs and L_og score rows of different lengths (zones, visible objects; −inf where masked) in one call."""
+    from kgnav.train.azhp import _row_cross_entropy
+
+    torch.manual_seed(0)
+    raw = [torch.randn(k, requires_grad=True) for k in (2, 5, 3, 5, 1)]
+    labels = [1, 4, 0, 2, 0]
+    masked = [r.masked_fill(torch.arange(len(r)) == 3, float("-inf")) for r in raw]  # an object slot empty
+    batched = _row_cross_entropy(list(zip(masked, labels, strict=True)))
+    batched_grads = torch.autograd.grad(batched, raw, retain_graph=True)
+    per_row = torch.stack([torch.nn.functional.cross_entropy(r[None], torch.tensor([t]))
+                           for r, t in zip(masked, labels, strict=True)]).mean()  # fmt: skip
+    torch.testing.assert_close(batched, per_row)
+    for a, b in zip(batched_grads, torch.autograd.grad(per_row, raw), strict=True):
+        torch.testing.assert_close(a, b)
+        assert torch.isfinite(a).all()
+
+
 def test_worker_processes_after_a_checkpoint_was_loaded_here(tmp_path: Path) -> None:
     """Loading a checkpoint starts torch's thread pool; children forked after that hang, so none are forked.
 
