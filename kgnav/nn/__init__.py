@@ -10,9 +10,10 @@ from .gzs import GoalZoneSelection
 from .navigator import ZoneNavigator
 from .ssm import StateSwitcher
 from .szp import Partition, SceneZonePartition, centre_probs
-from .zones import heuristic_centres, heuristic_partition, zone_number
+from .zones import heuristic_centres, heuristic_partition, heuristic_partitions, zone_number
 
 __all__ = [
     "VARIANTS", "AZHPConfig", "AZHPModel", "GoalZoneSelection", "Partition", "SceneZonePartition", "StateSwitcher",
-    "ZoneNavigator", "centre_probs", "heuristic_centres", "heuristic_partition", "zone_number",
+    "ZoneNavigator", "centre_probs", "heuristic_centres", "heuristic_partition",
+    "heuristic_partitions", "zone_number",
 ]  # fmt: skip

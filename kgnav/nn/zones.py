@@ -66,8 +66,40 @@ def heuristic_partition(
         ``centres`` (``(K,)`` node indices, K = min(N_z, distinct centres)) and ``labels`` (``(N,)``:
         the position in ``centres`` of each node's zone, z̄_j = argmin_{i ∈ ī} e_ij).
     """
-    order = list(dict.fromkeys(visit_order))
-    picks = [order[p] for p in heuristic_centres(len(order), min(n_zones, len(order)))]
-    centres = np.array(list(dict.fromkeys(picks)), dtype=np.int64)
+    centres = np.array(_centre_nodes(visit_order, n_zones), dtype=np.int64)
     labels = np.argmin(np.asarray(distances)[:, centres], axis=1).astype(np.int64)
     return centres, labels
+
+
+def heuristic_partitions(
+    distances: NDArray[np.floating], visit_orders: Sequence[Sequence[int]], n_zones: Sequence[int],
+    sizes: Sequence[int],
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:  # fmt: skip
+    """:func:`heuristic_partition` of a padded batch of graphs at once (the same centres and labels).
+
+    Args:
+        distances: ``(S, N, N)``, graph ``j``'s in its first ``sizes[j]`` rows and columns.
+        visit_orders: Per graph, its nodes in the order they were visited.
+        n_zones: Per graph, N_z.
+        sizes: Per graph, its nodes.
+
+    Returns:
+        ``centres`` ``(S, K)`` (−1 pads graphs with fewer zones) and ``labels`` ``(S, N)`` (0 at padding).
+    """
+    picked = [_centre_nodes(order, k) for order, k in zip(visit_orders, n_zones, strict=True)]
+    s, n = len(picked), distances.shape[1]
+    centres = np.full((s, max(map(len, picked))), -1, np.int64)
+    for j, c in enumerate(picked):
+        centres[j, : len(c)] = c
+    to_centre = np.take_along_axis(np.asarray(distances), np.maximum(centres, 0)[:, None, :].repeat(n, 1), axis=2)
+    to_centre[np.broadcast_to(centres[:, None, :] < 0, to_centre.shape)] = np.inf
+    labels = to_centre.argmin(axis=2)  # ties: the first centre, as np.argmin over one graph's centres
+    labels[np.arange(n)[None, :] >= np.asarray(sizes)[:, None]] = 0
+    return centres, labels.astype(np.int64)
+
+
+def _centre_nodes(visit_order: Sequence[int], n_zones: int) -> list[int]:
+    """Eq. 11's centres as node indices: evenly spaced along the visit order, each once."""
+    order = list(dict.fromkeys(visit_order))
+    picks = [order[p] for p in heuristic_centres(len(order), min(n_zones, len(order)))]
+    return list(dict.fromkeys(picks))

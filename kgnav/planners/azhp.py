@@ -36,7 +36,7 @@ from kgnav.graph.explored import ExploredMaps, SlotArrays
 from kgnav.nn.azhp import NODE_EXTRA, AZHPConfig, AZHPModel
 from kgnav.nn.checkpoint import load_model
 from kgnav.nn.szp import centre_probs
-from kgnav.nn.zones import heuristic_partition, zone_number
+from kgnav.nn.zones import heuristic_partitions, zone_number
 from kgnav.text import HashingEncoder
 
 from .azhp_state import IGNORE, AZHPStep, EpisodeMemory
@@ -595,19 +595,11 @@ class AZHPAgent:
         dist = torch.from_numpy(dist_np).to(dev)
         learned = self.cfg.parts["partition"] == "learned"
         n_z = [zone_number(len(graphs[r][0].visit_order), self.cfg.ratio) for r in rows]
+        sizes = [len(graphs[r][2]) for r in rows]
         if learn or not learned:
-            heur = []
-            for j, r in enumerate(rows):
-                ep, _, nodes = graphs[r]
-                k = len(nodes)
-                visits = np.searchsorted(nodes, ep.visit_order).tolist()  # every visited node lies in G_t
-                heur.append(heuristic_partition(dist_np[j, :k, :k], visits, n_z[j]))
-            width = max(len(c) for c, _ in heur)
-            heur_centres = np.full((s, width), -1, np.int64)
-            heur_labels = np.zeros((s, n), np.int64)
-            for j, (c, lab) in enumerate(heur):
-                heur_centres[j, : len(c)] = c
-                heur_labels[j, : len(lab)] = lab
+            visits = [np.searchsorted(graphs[r][2], graphs[r][0].visit_order).tolist() for r in rows]  # all in G_t
+            heur_centres, heur_labels = heuristic_partitions(dist_np, visits, n_z, sizes)
+            width = heur_centres.shape[1]
             hc, hl = torch.from_numpy(heur_centres).to(dev), torch.from_numpy(heur_labels).to(dev)
         hs, ms = h.index_select(0, index), mask[index]  # index_select: a cheap backward
         zp: list[Tensor | None] = [None] * s
@@ -622,7 +614,7 @@ class AZHPAgent:
         if learned and learn:
             probs, _ = centre_probs(part.scores, hc, dist)  # L_zp (eq. 12) on the eq. 11 labels
             logp = torch.log(probs.gather(2, hl[..., None]).squeeze(-1).clamp(min=1e-8))
-            sizes = [len(graphs[r][2]) for r in rows]  # each row's nodes, cut from one index (one cheap backward)
+            # each row's nodes, cut from one index (one cheap backward)
             at = torch.from_numpy(np.concatenate([j * n + np.arange(k) for j, k in enumerate(sizes)])).to(dev)
             zp = list(torch.split(logp.reshape(-1).index_select(0, at), sizes))
         if not learned:

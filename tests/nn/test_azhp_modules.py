@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 from kgnav.errors import ConfigError
 from kgnav.nn import AZHPConfig, AZHPModel, SceneZonePartition, heuristic_centres, heuristic_partition, zone_number
 from kgnav.nn.azhp import NODE_EXTRA
+from kgnav.nn.zones import heuristic_partitions
 
 EQ5 = [(1, 0.3, 1), (3, 0.3, 1), (4, 0.3, 2), (10, 0.3, 3), (11, 0.3, 4), (5, 0.8, 4), (9, 0.0, 1), (7, 0.6, 5)]
 
@@ -38,6 +39,27 @@ def test_eq11_on_a_hand_made_graph() -> None:
     # visited in another order: centres follow the visit order, not the index
     centres, _ = heuristic_partition(dist, [6, 5, 4, 3, 2, 1, 0], 3)
     assert centres.tolist() == [5, 3, 1]
+
+
+def test_batched_heuristic_partitions_equal_each_graph_alone() -> None:
+    """Padded graphs of different sizes, orders with repeats, more zones than visits, distance ties."""
+    rng = np.random.default_rng(0)
+    sizes, n = [7, 1, 12, 4, 9], 12
+    dist = np.zeros((len(sizes), n, n))
+    orders, zones = [], [3, 1, 5, 9, 2]
+    for j, k in enumerate(sizes):
+        xy = rng.integers(0, 4, (k, 2)).astype(float)  # integer points: ties between centres
+        dist[j, :k, :k] = np.linalg.norm(xy[:, None] - xy[None], axis=-1)
+        dist[j, k:, :] = dist[j, :, k:] = rng.random()  # padding holds other values
+        visited = rng.permutation(k)[: max(1, k - 2)].tolist()
+        orders.append(visited + visited[:2])  # revisits come again at the end
+    centres, labels = heuristic_partitions(dist, orders, zones, sizes)
+    assert centres.shape == (5, max(len(heuristic_partition(dist[j, :k, :k], orders[j], zones[j])[0])
+                                    for j, k in enumerate(sizes)))  # fmt: skip
+    for j, k in enumerate(sizes):
+        c, lab = heuristic_partition(dist[j, :k, :k], orders[j], zones[j])
+        assert centres[j, : len(c)].tolist() == c.tolist() and (centres[j, len(c) :] == -1).all()
+        assert labels[j, :k].tolist() == lab.tolist() and not labels[j, k:].any()
 
 
 def _graph(n: int, seed: int) -> tuple[torch.Tensor, torch.Tensor]:
