@@ -321,7 +321,12 @@ class AZHPAgent:
         whole batch.
         """
         pos = batch["pos"][np.asarray(rows, np.int64)]
-        return np.sqrt(((pos[:, :, None, :] - pos[:, None, :, :]) ** 2).sum(-1))  # type: ignore[no-any-return]
+        squared = np.zeros(pos.shape[:2] + pos.shape[1:2], pos.dtype)
+        for axis in range(pos.shape[-1]):  # per coordinate, contiguous (S, N, N): the same sums, several times faster
+            c = pos[..., axis]
+            d = c[:, :, None] - c[:, None, :]
+            squared += d * d
+        return np.sqrt(squared, out=squared)
 
     def _instructions(self, slots: Sequence[int]) -> tuple[Tensor, Tensor, Tensor, list[tuple[Tensor, Tensor]] | None]:
         """The slots' instructions, padded, with each navigator layer's cross-attention keys and values.

@@ -218,3 +218,12 @@ def test_shared_blocks_decide_as_per_episode_arrays_bit_for_bit(variant: str, le
         if a[3] is not None:
             assert torch.equal(a[3], b[3])
     assert len({len(d[0]) for d in shared}) > 1  # slots ended and restarted apart
+
+
+def test_partition_distances_are_the_straight_line_metres_bit_for_bit() -> None:
+    rng = np.random.default_rng(0)
+    pos = (rng.random((5, 9, 3)) * 30).astype(np.float32)
+    rows = [3, 0, 4]
+    expected = np.sqrt(((pos[rows, :, None, :] - pos[rows, None, :, :]) ** 2).sum(-1))
+    got = AZHPAgent._distances({"pos": pos}, rows)
+    assert got.dtype == np.float32 and np.array_equal(got, expected)
