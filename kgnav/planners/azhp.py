@@ -648,7 +648,7 @@ class AZHPAgent:
         counts, zones = valid_np.sum(1).tolist(), part.centres.ge(0).sum(1).tolist()
         predicted = part.scores.argmax(1).tolist()
         learned_select = self.cfg.parts["select"] == "learned"
-        ssm_rows, ssm_labels = [], []
+        ssm_rows, ssm_labels, zs_rows, zs_labels = [], [], [], []
         for j, r in enumerate(part.rows):
             k, t = len(batch["graphs"][r][2]), labels[r]
             zp = part.zp[j]
@@ -658,11 +658,17 @@ class AZHPAgent:
                 continue
             zone = int(assign_np[j, t])
             if aux and learned_select and counts[j] > 1 and valid_np[j, zone]:
-                step.zs.append((part.scores[j][part.valid[j]], int(valid_np[j, :zone].sum())))
+                zs_rows.append(j)
+                zs_labels.append(zone)
             if self.cfg.parts["switch"] == "ssm":
                 ssm_rows.append(r)
                 ssm_labels.append(float(predicted[j] != zone))  # keep ⇔ selected zone holds it
-        if ssm_rows:  # the rows' logits by one index (its backward is one copy, not a zero tensor per row)
+        # the rows by one index each (its backward is one copy, not a zero tensor per row); GZS's scores are
+        # −inf at the invalid zones, so a full row's cross-entropy is that over the valid zones
+        if zs_rows:
+            picked = part.scores.index_select(0, torch.tensor(zs_rows, device=part.scores.device))
+            step.zs.extend(zip(picked.unbind(0), zs_labels, strict=True))
+        if ssm_rows:
             picked = switch_logit.index_select(0, torch.tensor(ssm_rows, device=switch_logit.device))
             step.ssm.extend(zip(picked.unbind(0), ssm_labels, strict=True))
 
@@ -720,15 +726,21 @@ class AZHPAgent:
         valid = torch.from_numpy(labels >= 0).to(self.device)
         emb = self.labels[torch.from_numpy(np.maximum(labels, 0)).to(self.device)]
         scores = self.model.object_scores(emb, sentence[need], valid)
+        any_valid, best = valid.any(1).tolist(), scores.argmax(1).tolist()
+        og_rows, og_labels = [], []
         for j, r in enumerate(need):
             ep = graphs[r][0]
-            if not bool(valid[j].any()):
+            if not any_valid[j]:
                 actions[r] = ep.task.stop_action
                 continue
             target = self._target_slot(ep) if learn else None
             if target is not None:
-                step.og.append((scores[j], target))
-            actions[r] = ep.task.stop_naming(int(scores[j].argmax()))
+                og_rows.append(j)
+                og_labels.append(target)
+            actions[r] = ep.task.stop_naming(best[j])
+        if og_rows:  # one index for the rows (one backward copy)
+            picked = scores.index_select(0, torch.tensor(og_rows, device=scores.device))
+            step.og.extend(zip(picked.unbind(0), og_labels, strict=True))
 
     # ------------------------------------------------------------------ labels from the teacher
     @staticmethod

@@ -47,7 +47,7 @@ class AZHPStep:
         zp_logp: Per row with a learned SZP and at least two zones, on a fresh partition of G_t at every
             learning step: ``(N,)`` log P of each node's eq. 11 zone (L_zp, eq. 12 sums over t).
         zs: Per row with a learned GZS, at least two zones and a teacher's node, on the same fresh partition:
-            ``(K,)`` zone scores and the teacher node's zone (L_zs, eq. 13).
+            ``(K,)`` zone scores (−inf at invalid zones) and the teacher node's zone (L_zs, eq. 13).
         ssm: ``(logit, label)`` per row with a teacher's node (SSM variants): label 1 (switch) unless the zone
             selected on the fresh partition holds the teacher's node (the authors' ``zone_judge_label``).
         og: ``(scores, slot)`` of the grounding head where the target is visible at a goal (L_og).
