@@ -95,11 +95,11 @@ class Scorer:
                 start, or steps between non-adjacent viewpoints (naming the instr_id and step).
         """
         n = len(episodes)
-        keys = REVERIE_KEYS if any(e.task == "reverie" for e in episodes) else R2R_KEYS
+        keys = REVERIE_KEYS if "reverie" in set(map(_TASK, episodes)) else R2R_KEYS
         out: Columns = {k: np.zeros(n) for k in (*keys, "steps")}
         groups: dict[str, list[int]] = defaultdict(list)
-        for i, ep in enumerate(episodes):
-            groups[ep.scan].append(i)
+        for i, scan in enumerate(map(_SCAN, episodes)):
+            groups[scan].append(i)
         for scan, rows in groups.items():
             take = _take(rows)
             values = self._score_scan(
@@ -108,9 +108,10 @@ class Scorer:
                 take(trajectories),
                 take(pred_objids) if pred_objids is not None else [None] * len(rows),
             )
+            at = np.asarray(rows)  # converted once for the scan's columns
             for key, column in values.items():
                 if key in out:
-                    out[key][rows] = column
+                    out[key][at] = column
         return out
 
     # ------------------------------------------------------------------ one scan, batched
@@ -172,6 +173,19 @@ class Scorer:
         *,
         is_reference: bool,
     ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        """``(B, L)`` node indices of the paths, each padded with its last node, and the lengths."""
+        if is_reference:  # an annotation's path serves several instructions: each distinct path is read once
+            first: dict[Sequence[str], int] = {}
+            code = np.fromiter((first.setdefault(p, len(first)) for p in paths), dtype=np.int64, count=len(paths))
+            if len(first) < len(paths):
+                _, owner = np.unique(code, return_index=True)  # each distinct path's first episode
+                padded, lengths = self._index(graph, list(first), [episodes[i] for i in owner.tolist()], True)
+                return padded[code], lengths[code]
+        return self._index(graph, paths, episodes, is_reference)
+
+    def _index(
+        self, graph: NavGraph, paths: Sequence[Sequence[str]], episodes: Sequence[Episode], is_reference: bool
+    ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
         lengths = np.fromiter(map(len, paths), dtype=np.int64, count=len(paths))
         flat = list(chain.from_iterable(paths))
         try:
@@ -229,7 +243,7 @@ class Scorer:
             )
 
 
-_PATH = attrgetter("path")
+_PATH, _SCAN, _TASK = attrgetter("path"), attrgetter("scan"), attrgetter("task")
 T = TypeVar("T")
 
 

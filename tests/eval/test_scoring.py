@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -132,6 +133,24 @@ def test_bad_predictions_name_instr_and_step(toy_dir: Path) -> None:
         scorer.score(episodes[:1], [["hall_a"]])
     with pytest.raises(PredictionError, match="'9_9'.*not an instruction"):
         evaluate(scans, episodes, [Prediction("9_9", ("kitchen_a",))])
+
+
+def test_instructions_sharing_a_path_score_as_each_alone(toy_dir: Path) -> None:
+    """A path read once for the instructions that share it: the same columns, and its errors name the first."""
+    scans = MatterportScans(toy_dir / "toyhouse.json")
+    episodes = load_annotations(toy_dir / "toy_r2r.json")
+    shared = [Episode(f"{e.instr_id}{k}", e.scan, tuple(e.path), e.instruction, e.heading, e.task, e.goal_viewpoints)
+              for e in episodes for k in range(3)]  # fmt: skip
+    trajs = [list(e.path[: 1 + i % len(e.path)]) for i, e in enumerate(shared)]
+    together = Scorer(scans).score(shared, trajs)
+    for b, (ep, traj) in enumerate(zip(shared, trajs, strict=True)):
+        alone = Scorer(scans).score([ep], [traj])
+        for key, column in alone.items():
+            assert together[key][b] == column[0], key
+    bad = Episode("7_0", shared[0].scan, (*shared[0].path, "nowhere"), "x", 0.0, "r2r", ("nowhere",))
+    twice = [shared[0], bad, dataclasses.replace(bad, instr_id="7_1")]
+    with pytest.raises(PredictionError, match=r"instr_id '7_0'.*ground-truth path viewpoint 'nowhere'"):
+        Scorer(scans).score(twice, [list(e.path[:1]) for e in twice])
 
 
 def test_missing_and_strict(toy_dir: Path) -> None:
