@@ -243,7 +243,7 @@ class Scorer:
             )
 
 
-_PATH, _SCAN, _TASK = attrgetter("path"), attrgetter("scan"), attrgetter("task")
+_PATH, _SCAN, _TASK, _INSTR_ID = attrgetter("path"), attrgetter("scan"), attrgetter("task"), attrgetter("instr_id")
 T = TypeVar("T")
 
 
@@ -342,21 +342,22 @@ def evaluate(
     Raises:
         PredictionError: An instr_id that no episode has; with ``strict``, an episode without a prediction.
     """
-    by_id = {e.instr_id: e for e in episodes}
-    for p in predictions:
-        if p.instr_id not in by_id:
-            raise PredictionError(
-                "is not an instruction of the annotation file", source=source, instr_id=p.instr_id,
-                fix="instr_id is '<path_id>_<k>' (R2R) or '<id>_<k>' (REVERIE)",
-            )  # fmt: skip
-    answered = {p.instr_id for p in predictions}
-    missing = [e.instr_id for e in episodes if e.instr_id not in answered]
+    ids = list(map(_INSTR_ID, predictions))
+    by_id = dict(zip(map(_INSTR_ID, episodes), episodes))
+    answered = set(ids)
+    if not answered <= by_id.keys():
+        unknown = next(i for i in ids if i not in by_id)  # the first in the file
+        raise PredictionError(
+            "is not an instruction of the annotation file", source=source, instr_id=unknown,
+            fix="instr_id is '<path_id>_<k>' (R2R) or '<id>_<k>' (REVERIE)",
+        )  # fmt: skip
+    missing = [i for i in map(_INSTR_ID, episodes) if i not in answered]
     if strict and missing:
         raise PredictionError(
             f"{len(missing)} instructions have no prediction (first: {missing[0]!r})",
             source=source, fix="predict every instruction, or drop --strict",
         )  # fmt: skip
-    chosen = [by_id[p.instr_id] for p in predictions]
+    chosen = list(map(by_id.__getitem__, ids))
     task: Task = episodes[0].task if episodes else "r2r"
     scorer = Scorer(scans, spl_variant=spl_variant, source=source)
     if chosen:
@@ -366,4 +367,4 @@ def evaluate(
     summary: dict[str, float | int] = dict(summarize(columns, task))
     summary["n"] = len(chosen)
     summary["missing"] = len(missing)
-    return EvalResult(task, summary, columns, [p.instr_id for p in predictions], missing)
+    return EvalResult(task, summary, columns, ids, missing)
