@@ -569,8 +569,10 @@ class AZHPAgent:
                     ep.stats[reason] += 1
                 switching.append(r)
         if switching:
-            # without learning there is no fresh partition, and no L_zp term is needed
-            part = fresh.subset(switching) if fresh else self._partition(batch, h, sentence, switching, learn=False)
+            if fresh is not None:
+                part = fresh.subset(switching)
+            else:  # without learning there is no fresh partition, and no L_zp term is needed
+                part = self._partition(batch, h, sentence, switching, learn=False)
             centres = self._select(batch, part, h, sentence, step, learn, mode, labels, force=imitating)
             for r, centre in zip(switching, centres, strict=True):
                 if self.cfg.move_to_centre and centre != int(batch["current_np"][r]):
