@@ -90,6 +90,11 @@ class _EncodedGroup:
     memory: list[tuple[Tensor, Tensor]]
 
 
+def _rows(t: Tensor, rows: list[int]) -> tuple[Tensor, ...]:
+    """The rows of ``t``, taken by one index (its backward is one copy, not a zero tensor per row)."""
+    return t.index_select(0, torch.tensor(rows, dtype=torch.long, device=t.device)).unbind(0)
+
+
 def add_in_order(target: NDArray[Any], index: NDArray[np.int64], values: NDArray[Any]) -> None:
     """``np.add.at(target, index, values)`` with the same result bit for bit, for rows of many columns.
 
@@ -618,13 +623,13 @@ class AZHPAgent:
             # φ scales the centre features (the authors' ASAP-style pooling, x[perm] * fitness[perm]), so that
             # W_1-W_3 of eq. 7 learn through L_zs and the high-level policy; top-k indices alone carry no gradient
             zones = zones * torch.gather(part.phi, 1, at)[..., None]
-        if learned and learn:
-            probs, _ = centre_probs(part.scores, hc, dist)  # L_zp (eq. 12) on the eq. 11 labels
-            logp = torch.log(probs.gather(2, hl[..., None]).squeeze(-1).clamp(min=1e-8))
-            # each row's nodes, cut from one index (one cheap backward)
-            at = torch.from_numpy(np.concatenate([j * n + np.arange(k) for j, k in enumerate(sizes)])).to(dev)
-            zp = list(torch.split(logp.reshape(-1).index_select(0, at), sizes))
-        if not learned:
+            if learn:
+                probs, _ = centre_probs(part.scores, hc, dist)  # L_zp (eq. 12) on the eq. 11 labels
+                logp = torch.log(probs.gather(2, hl[..., None]).squeeze(-1).clamp(min=1e-8))
+                # each row's nodes, cut from one index (one cheap backward)
+                at = torch.from_numpy(np.concatenate([j * n + np.arange(k) for j, k in enumerate(sizes)])).to(dev)
+                zp = list(torch.split(logp.reshape(-1).index_select(0, at), sizes))
+        else:
             centres, assign = hc, hl
             one_hot = F.one_hot(hl, width).float() * ms[..., None]  # (s, N, K): each node's eq. 11 zone
             zones = (one_hot.transpose(1, 2) @ hs) / one_hot.sum(1)[..., None].clamp(min=1)
@@ -665,14 +670,9 @@ class AZHPAgent:
             if self.cfg.parts["switch"] == "ssm":
                 ssm_rows.append(r)
                 ssm_labels.append(float(predicted[j] != zone))  # keep ⇔ selected zone holds it
-        # the rows by one index each (its backward is one copy, not a zero tensor per row); GZS's scores are
-        # −inf at the invalid zones, so a full row's cross-entropy is that over the valid zones
-        if zs_rows:
-            picked = part.scores.index_select(0, torch.tensor(zs_rows, device=part.scores.device))
-            step.zs.extend(zip(picked.unbind(0), zs_labels, strict=True))
-        if ssm_rows:
-            picked = switch_logit.index_select(0, torch.tensor(ssm_rows, device=switch_logit.device))
-            step.ssm.extend(zip(picked.unbind(0), ssm_labels, strict=True))
+        # GZS's scores are −inf at the invalid zones: a full row's cross-entropy is that over the valid zones
+        step.zs.extend(zip(_rows(part.scores, zs_rows), zs_labels, strict=True))
+        step.ssm.extend(zip(_rows(switch_logit, ssm_rows), ssm_labels, strict=True))
 
     def _select(
         self, batch: dict[str, Any], part: ZoneProposal, h: Tensor, sentence: Tensor, step: AZHPStep, learn: bool,
@@ -740,9 +740,7 @@ class AZHPAgent:
                 og_rows.append(j)
                 og_labels.append(target)
             actions[r] = ep.task.stop_naming(best[j])
-        if og_rows:  # one index for the rows (one backward copy)
-            picked = scores.index_select(0, torch.tensor(og_rows, device=scores.device))
-            step.og.extend(zip(picked.unbind(0), og_labels, strict=True))
+        step.og.extend(zip(_rows(scores, og_rows), og_labels, strict=True))
 
     # ------------------------------------------------------------------ labels from the teacher
     @staticmethod
