@@ -92,6 +92,8 @@ class _EncodedGroup:
 
 def _rows(t: Tensor, rows: list[int]) -> tuple[Tensor, ...]:
     """The rows of ``t``, taken by one index (its backward is one copy, not a zero tensor per row)."""
+    if not rows:  # most decisions switch no zone and name no object
+        return ()
     return t.index_select(0, torch.tensor(rows, dtype=torch.long, device=t.device)).unbind(0)
 
 

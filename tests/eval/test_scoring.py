@@ -139,8 +139,7 @@ def test_instructions_sharing_a_path_score_as_each_alone(toy_dir: Path) -> None:
     """A path read once for the instructions that share it: the same columns, and its errors name the first."""
     scans = MatterportScans(toy_dir / "toyhouse.json")
     episodes = load_annotations(toy_dir / "toy_r2r.json")
-    shared = [Episode(f"{e.instr_id}{k}", e.scan, tuple(e.path), e.instruction, e.heading, e.task, e.goal_viewpoints)
-              for e in episodes for k in range(3)]  # fmt: skip
+    shared = [dataclasses.replace(e, instr_id=f"{e.instr_id}{k}") for e in episodes for k in range(3)]
     trajs = [list(e.path[: 1 + i % len(e.path)]) for i, e in enumerate(shared)]
     together = Scorer(scans).score(shared, trajs)
     for b, (ep, traj) in enumerate(zip(shared, trajs, strict=True)):
