@@ -182,3 +182,20 @@ class ServiceError(KgnavError, RuntimeError):
         self.status = status
         self.detail = detail
         super().__init__(f"service answered {status}: {detail}")
+
+
+def _rebuild(cls: type[KgnavError], args: tuple[object, ...], state: dict[str, object]) -> KgnavError:
+    """An unpickled :class:`KgnavError`: its message and attributes, without calling its ``__init__``."""
+    err = cls.__new__(cls)
+    err.args = args
+    err.__dict__.update(state)
+    return err
+
+
+def _reduce(self: KgnavError) -> tuple[object, ...]:
+    return _rebuild, (type(self), self.args, dict(self.__dict__))
+
+
+# an error raised in a worker process (kgnav run --workers, --ray) reaches the parent as itself: the
+# subclasses' keyword-only __init__ cannot be called again with the message alone
+KgnavError.__reduce__ = _reduce  # type: ignore[method-assign,assignment]
