@@ -31,7 +31,10 @@ best pixel beats the median one by 0.1-0.2 (logged as ``gap``), on values of 10-
 
 Stopping is not one of the 4,096 actions the network learns: the agent stops when its stop check fires
 (the goal category within 1 m in the current frame, :class:`~kgnav.planners.hspnav_perception.HSPNavPerception`),
-as the authors' agent does; the centre pixel (no move) is masked out of the Q-map's choices.
+as the authors' agent does; the centre pixel (no move) is masked out of the Q-map's choices. The stop is
+still a transition of the replay — the centre pixel's, terminal, with eq. 2's full reward (+10 on
+success) — and a move into a state where the check fires bootstraps on that state's stop value rather than
+its best move (:func:`double_dqn_loss`'s ``stops``), so the success reward reaches the moves that led to it.
 """
 
 from __future__ import annotations
@@ -100,6 +103,7 @@ class HSPNavRun:
         teacher_target: ``"advantage"`` or ``"values"``: :func:`teacher_q_loss`'s form.
         augment: In the teacher's updates, turn each regressed state and its values by a random symmetry of
             the square about the robot (:func:`dihedral`; −GSP only).
+        subset: Train on these episodes of the set only (``None``: all ``episodes``), e.g. a tiny fixed task.
     """
 
     model: HSPNavConfig = field(default_factory=HSPNavConfig)
@@ -120,8 +124,11 @@ class HSPNavRun:
     teacher: int = 0
     teacher_target: str = "advantage"
     augment: bool = False
+    subset: tuple[int, ...] | None = None
 
     def __post_init__(self) -> None:
+        if self.subset is not None and (not self.subset or not all(0 <= i < self.episodes for i in self.subset)):
+            raise ConfigError("subset", self.subset, fix=f"indices of episodes in [0, {self.episodes}), at least one")
         if self.batch < 1 or self.envs < 1 or self.replay < self.batch:
             raise ConfigError("batch", self.batch, fix="envs >= 1 and 1 <= batch <= replay")
         if self.teacher < 0:
@@ -138,11 +145,20 @@ class HSPNavRun:
 
 
 def double_dqn_loss(online: nn.Module, target: nn.Module, s: dict[str, Tensor], a: Tensor, r: Tensor,
-                    s2: dict[str, Tensor], done: Tensor, gamma: float, m: int) -> tuple[Tensor, Tensor]:  # fmt: skip
-    """HSPNav eq. 1 (Double DQN): Huber(Q(s, a), r + γ (1 − done) Q_target(s', argmax_a' Q(s', a'))); and y."""
+                    s2: dict[str, Tensor], done: Tensor, gamma: float, m: int,
+                    stops: Tensor | None = None) -> tuple[Tensor, Tensor]:  # fmt: skip
+    """HSPNav eq. 1 (Double DQN): Huber(Q(s, a), r + γ (1 − done) Q_target(s', a')); and y.
+
+    a' = argmax_a' Q(s', a') over the moves (the centre pixel excluded), except where ``stops`` is true: there
+    the stop check fires in s', so the policy's next action is the stop (the centre pixel), and the target
+    values that one. Its own transition is stored as terminal with eq. 2's success reward, so the +10 of a
+    successful stop reaches the moves that led to it.
+    """
     q = online(**s).gather(1, a[:, None])[:, 0]
     with torch.no_grad():
         best = masked_q(online(**s2), m).argmax(1, keepdim=True)
+        if stops is not None:
+            best = torch.where(stops[:, None], torch.full_like(best, centre_pixel(m)), best)
         y = r + gamma * (1.0 - done) * target(**s2).gather(1, best)[:, 0]
     return F.smooth_l1_loss(q, y), y
 
@@ -252,9 +268,9 @@ class HSPNavLearner:
 
     def _reset(self, k: int) -> HSPNavState:
         env = self.envs[k]
-        obs, info = env.reset(
-            seed=int(self.rng.integers(2**31)), options={"episode": int(self.rng.integers(len(env.unwrapped.tasks)))}
-        )
+        pool = self.run.subset
+        episode = int(self.rng.integers(len(env.unwrapped.tasks))) if pool is None else int(self.rng.choice(pool))
+        obs, info = env.reset(seed=int(self.rng.integers(2**31)), options={"episode": episode})
         self.signals[k] = info.get("teacher")
         self.perception[k].reset(tuple(float(v) for v in obs["pose"]), int(obs["goal"]))  # type: ignore[arg-type]
         self.returns[k] = 0.0
@@ -290,8 +306,8 @@ class HSPNavLearner:
             self.returns[k] += reward
             nxt = self.perception[k].observe(obs)
             done = term or trunc
-            if action != env.unwrapped.stop_action:
-                self._push((state, action, float(reward), nxt, float(term), values if teaching else None))
+            # every transition is stored, the stop that ends an episode too: terminal, with its full reward
+            self._push((state, action, float(reward), nxt, float(term), values if teaching else None))
             self.signals[k] = info.get("teacher")
             if done:
                 ended += 1
@@ -333,7 +349,8 @@ class HSPNavLearner:
         a = torch.tensor([b[1] for b in batch], device=self.device)
         rew = torch.tensor([b[2] for b in batch], device=self.device, dtype=torch.float32)
         done_t = torch.tensor([b[4] for b in batch], device=self.device, dtype=torch.float32)
-        loss, y = double_dqn_loss(self.net, self.target, s, a, rew, s2, done_t, GAMMA, m)
+        stops = torch.tensor([b[3].goal_seen for b in batch], device=self.device)
+        loss, y = double_dqn_loss(self.net, self.target, s, a, rew, s2, done_t, GAMMA, m, stops)
         logs["q"] = float(y.mean())
         return Update(loss, logs, env_steps=steps, episodes=ended)
 

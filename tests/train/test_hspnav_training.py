@@ -13,7 +13,7 @@ from torch import nn
 
 from kgnav.errors import ConfigError
 from kgnav.nn.hspnav import HSPNavConfig
-from kgnav.planners.hspnav_perception import HSPNavState, batch_states
+from kgnav.planners.hspnav_perception import HSPNavState, batch_states, centre_pixel
 from kgnav.train.hspnav import GAMMA, HSPNavRun, double_dqn_loss, train_hspnav
 
 
@@ -227,3 +227,44 @@ def test_augment_needs_the_teacher_and_the_gsp_free_network() -> None:
     with pytest.raises(ConfigError, match="augment"):
         HSPNavRun(model=HSPNavConfig(gsp=False), augment=True)
     HSPNavRun(model=HSPNavConfig(gsp=False), teacher=10, augment=True)
+
+
+def test_the_transition_that_ends_an_episode_is_stored_terminal_with_its_full_reward() -> None:
+    """Eq. 2's +10 reaches the TD targets: each stop is a terminal transition of the replay (issue 40, defect 1).
+
+    The teacher walks four episodes whose goal is about a metre away, so that stops happen; every episode
+    that ended with a stop has its stop in the replay, terminal, with the reward the env paid.
+    """
+    from kgnav.train.hspnav import HSPNavLearner
+
+    run = HSPNavRun(model=HSPNavConfig(map_size=32, dim=16, gsp=False, map_blocks=0), envs=4, episodes=300,
+                    warmup=1000, batch=32, replay=2000, max_steps=16, category_houses=4, gt_semantics=True,
+                    subset=(133, 66, 216, 141), teacher=16)  # fmt: skip
+    torch.manual_seed(0)
+    learner = HSPNavLearner(run, "cpu", 16, 0)  # collecting only (warm-up): no update needed
+    for i in range(16):
+        learner.update(i, learner.phase(i, 16))
+    assert len(learner.finished) < learner.finished.maxlen  # type: ignore[operator]
+    successes = [ret for ret, success in learner.finished if success]
+    terminal = [t for t in learner.buffer if t[4] == 1.0]
+    assert successes, "the teacher should reach a goal a metre away"
+    assert all(t[0].goal_seen and t[1] == centre_pixel(32) for t in terminal)  # the stop check's stops
+    paid = sorted(t[2] for t in terminal if t[2] > 5)  # eq. 2's success reward (+10, less the step cost)
+    assert len(paid) == len(successes) and min(paid) > 9.0
+
+
+def test_a_move_into_a_state_where_the_stop_check_fires_bootstraps_on_the_stop() -> None:
+    m = 4  # the centre pixel is 10
+    online_next = torch.zeros(2, 16)
+    online_next[:, 3] = 5.0  # the best move in s'
+    target_next = torch.arange(32, dtype=torch.float32).reshape(2, 16)
+    calls = iter([torch.ones(2, 16, requires_grad=True), online_next])
+
+    class Online(nn.Module):
+        def forward(self, **_: torch.Tensor) -> torch.Tensor:
+            return next(calls)
+
+    _, y = double_dqn_loss(Online(), _Fixed(target_next), {}, torch.tensor([0, 1]), torch.tensor([0.0, 0.0]), {},
+                           torch.tensor([0.0, 0.0]), GAMMA, m, torch.tensor([True, False]))  # fmt: skip
+    assert math.isclose(float(y[0]), GAMMA * 10.0, rel_tol=1e-6)  # the stop (centre) valued by the target net
+    assert math.isclose(float(y[1]), GAMMA * (16 + 3.0), rel_tol=1e-6)  # the best move otherwise
