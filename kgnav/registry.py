@@ -151,6 +151,8 @@ BUILTINS: dict[str, dict[str, str]] = {
         "grid": "kgnav.envs:make_grid",
         "objectnav": "kgnav.envs.objectnav:make_objectnav",
     },
+    # learned systems (kgnav.systems): `kgnav train <name>` and the can-learn meta tests
+    "system": {name: f"kgnav.systems.{name}:SYSTEM" for name in ("azhp", "sfodnav", "akcr", "hspnav", "smcn")},
     # `kgnav run --wrapper`
     "wrapper": {"teacher": "kgnav.envs.wrappers:TeacherSignals", "assistant": "kgnav.envs.assistant:AskForHelp"},
 }

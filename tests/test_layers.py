@@ -22,6 +22,7 @@ LAYERS: list[set[str]] = [
     {"planners"},
     {"train"},
     {"eval"},
+    {"systems"},
     {"serve"},
     {"cli"},
 ]

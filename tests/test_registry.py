@@ -35,9 +35,15 @@ def test_data_format_error_message() -> None:
 
 
 def test_every_registered_component_resolves() -> None:
+    from kgnav.systems import System
+
     for kind in registry.REGISTRY.kinds():
         for name in registry.names(kind):
-            assert callable(registry.get(kind, name)), (kind, name)
+            component = registry.get(kind, name)
+            if kind == "system":
+                assert isinstance(component, System) and component.name == name, (kind, name)
+            else:
+                assert callable(component), (kind, name)
 
 
 def test_kg_formats_come_from_the_registry() -> None:

@@ -1,0 +1,39 @@
+"""AKCR-AH's tiny task: eight ASKNAV-style episodes of the training houses, solved without the assistant."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from kgnav.systems import Probe, Verdict
+
+__all__ = ["probe"]
+
+ENV = {"split": "train", "episodes": 8, "per_house": 8}
+
+
+def _solve(folder: Path) -> Verdict:
+    from dataclasses import replace
+
+    from kgnav.eval.akcr import evaluate_akcr
+    from kgnav.train.akcr import tiny_run, train_akcr
+
+    run = replace(tiny_run("AK", lr=1e-3), env=ENV)
+    train_akcr(run, folder, iterations=100, seed=0, threads=1, quiet=True)
+    rows = evaluate_akcr(folder, "train", 8, batch=8, ask=False, env={"per_house": 8})
+    success = sum(r["sr"] for r in rows) / len(rows)
+    return Verdict("success without help on the 8 training episodes", float(success), 0.9)
+
+
+def _learners() -> list[tuple[str, Any, int]]:
+    from dataclasses import replace
+
+    from kgnav.nn.akcr import AKCR_VARIANTS
+    from kgnav.train.akcr import AKCRLearner, tiny_run
+
+    return [(v, AKCRLearner(replace(tiny_run(v), env=ENV), 0), 2) for v in AKCR_VARIANTS]
+
+
+def probe() -> Probe:
+    """See the module docstring."""
+    return Probe("8 episodes of the training houses, width 32, 100 updates of 4 episodes", _solve, _learners)

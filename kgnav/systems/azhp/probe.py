@@ -1,0 +1,47 @@
+"""AZHP's tiny task: eight episodes of one procedural house, imitation with the zone losses."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from kgnav.systems import Probe, Verdict
+
+__all__ = ["probe"]
+
+SMALL: dict[str, Any] = {"dim": 32, "width": 16, "heads": 4, "layers": 1, "batch": 8}
+HOUSE = {"seed": 0, "episodes": 8, "per_house": 8}
+MAX_STEPS = 15
+
+
+def _spec(**kw: Any) -> Any:
+    from kgnav.train.azhp import TrainSpec
+
+    return TrainSpec(env="house", env_kwargs={**HOUSE, "max_steps": MAX_STEPS}, threads=1, **kw)
+
+
+def _solve(folder: Path) -> Verdict:
+    from kgnav.eval.runner import RunSpec, run
+    from kgnav.nn.azhp import AZHPConfig
+    from kgnav.train.azhp import train
+
+    cfg = AZHPConfig(variant="full", aux_fraction=1.0, lr=1e-3, max_steps=MAX_STEPS, **SMALL)
+    train(cfg, _spec(iterations=60), folder, quiet=True)
+    spec = RunSpec("house", "azhp", {**HOUSE, "max_steps": MAX_STEPS}, {"checkpoint": str(folder)})
+    return Verdict("success on the 8 training episodes", float(run(spec).summary["sr"]), 0.9)
+
+
+def _learners() -> list[tuple[str, Any, int]]:
+    from kgnav.nn.azhp import VARIANTS, AZHPConfig
+    from kgnav.train.azhp import AZHPLearner
+
+    out = []
+    for variant in VARIANTS:  # one pre-training update, then imitation + zone losses, then RL
+        cfg = AZHPConfig(variant=variant, aux_fraction=0.5, max_steps=MAX_STEPS, **SMALL)
+        out.append((variant, AZHPLearner(cfg, _spec(iterations=2, pretrain_iterations=1)), 3))
+    return out
+
+
+def probe() -> Probe:
+    """See the module docstring."""
+    return Probe("8 episodes of one house, D_h 32, 60 updates of 8 episodes", _solve, _learners)

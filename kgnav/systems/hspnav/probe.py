@@ -1,0 +1,50 @@
+"""HSPNav's tiny task: four episodes of objectnav seed 0 whose goal is about a metre from the start."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from kgnav.systems import Probe, Verdict
+
+__all__ = ["EPISODES", "probe"]
+
+EPISODES = (133, 66, 216, 141)
+"""The four episodes of ``ObjectNavTasks(seed=0, episodes=300)`` with the shortest paths (1.06-1.18 m)."""
+MAX_STEPS = 16
+
+
+def _run(**kw: Any) -> Any:
+    from kgnav.nn.hspnav import HSPNavConfig
+    from kgnav.train.hspnav import HSPNavRun
+
+    model = HSPNavConfig(map_size=32, dim=16, gsp=kw.pop("gsp", False), map_blocks=0)
+    base: dict[str, Any] = {"envs": 4, "episodes": 300, "warmup": 32, "batch": 32, "replay": 2000,
+                            "max_steps": MAX_STEPS, "category_houses": 4, "gt_semantics": True, "subset": EPISODES,
+                            "lr": 1e-3, "target_every": 25}  # fmt: skip
+    return HSPNavRun(model=model, **{**base, **kw})
+
+
+def _solve(folder: Path) -> Verdict:
+    from kgnav.eval.runner import RunSpec, run
+    from kgnav.train.hspnav import train_hspnav
+
+    train_hspnav(_run(), folder, iterations=300, quiet=True, threads=1)
+    env = {"seed": 0, "episodes": 300, "max_steps": MAX_STEPS, "actions": "subgoal", "local_map": 32}
+    result = run(RunSpec("objectnav", "hspnav", env, {"checkpoint": str(folder)}), episodes=list(EPISODES))
+    return Verdict(f"greedy success on the {len(EPISODES)} training episodes", float(result.summary["sr"]), 0.9)
+
+
+def _learners() -> list[tuple[str, Any, int]]:
+    from kgnav.train.hspnav import HSPNavLearner
+
+    out = []
+    for gsp in (True, False):  # all 300 episodes: graphs with nodes of several neighbours (attention's keys)
+        run = _run(gsp=gsp, envs=2, warmup=8, batch=8, replay=64, subset=None)
+        out.append(("full" if gsp else "no-gsp", HSPNavLearner(run, "cpu", 24, 0), 24))
+    return out
+
+
+def probe() -> Probe:
+    """See the module docstring: Double DQN for 300 updates on the four episodes, true labels, −GSP."""
+    return Probe("4 near-goal objectnav episodes, M = 32, d = 16, 300 Double DQN updates", _solve, _learners)

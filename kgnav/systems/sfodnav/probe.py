@@ -1,0 +1,43 @@
+"""SF-ODNav's tiny task: every start-goal pair of the small world X2, in the appearance it trained on."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from kgnav.systems import Probe, Verdict
+
+__all__ = ["probe"]
+
+
+def _config() -> Any:
+    from kgnav.envs.grid_images import ImageConfig
+    from kgnav.nn.sf_encoder import SFConfig
+    from kgnav.planners.sfodnav_model import SFODNavConfig
+
+    return SFODNavConfig(world="X2", image=ImageConfig(variants=1), sf=SFConfig(dim=16, sigma=0.02), channels=8,
+                         hidden=32, pair_batch=16, sf_batch=64, target_every=10, augment_copies=1)  # fmt: skip
+
+
+def _solve(folder: Path) -> Verdict:
+    from kgnav.eval.sfodnav import evaluate_sfodnav
+    from kgnav.planners.sfodnav_model import load_sfodnav
+    from kgnav.train.sfodnav import train_sfodnav
+
+    cfg = _config()
+    train_sfodnav(cfg, folder, encoder_iterations=150, sf_iterations=400, seed=0, threads=1, quiet=True)
+    result = evaluate_sfodnav(load_sfodnav(folder), "X2", cfg, appearance_seed=cfg.appearance_seed, max_steps=40)
+    return Verdict("OSR over every pair of X2, in its training render", float(result["osr"]), 0.9)
+
+
+def _learners() -> list[tuple[str, Any, int]]:
+    from kgnav.train.sfodnav import EncoderLearner, SuccessorLearner
+
+    cfg = _config()
+    encoder = EncoderLearner(cfg, 0)
+    return [("encoder", encoder, 2), ("sf", SuccessorLearner(cfg, encoder._model.encoder.requires_grad_(False), 0), 2)]
+
+
+def probe() -> Probe:
+    """See the module docstring."""
+    return Probe("X2, one render, 150 encoder and 400 successor-feature updates", _solve, _learners)
