@@ -104,21 +104,27 @@ def check_vocabulary(saved: dict[str, Any], task: TaskSpec, where: str) -> None:
 
 def save_akcr(path: Path, model: AKCRModel, extra: dict[str, Any] | None = None) -> None:
     """``model.pt``: the config, the vocabularies, the knowledge folder and the weights."""
-    torch.save({"config": model.config.to_dict(), "labels": list(model.inputs.labels),
-                "rooms": list(model.inputs.rooms), "state": model.state_dict(), **(extra or {})}, path)  # fmt: skip
+    from kgnav.nn.checkpoint import save_checkpoint
+
+    saved = {"system": "akcr", "config": model.config.to_dict(), "labels": list(model.inputs.labels),
+             "rooms": list(model.inputs.rooms), "state": model.state_dict(), **(extra or {})}  # fmt: skip
+    save_checkpoint(path, saved)
 
 
 def load_akcr(
     checkpoint: str | Path, device: str = "cpu", paths: DataPaths | None = None
 ) -> tuple[AKCRModel, dict[str, Any]]:
     """A trained model from a run folder (its ``model.pt``) or the file itself, and the saved dictionary."""
-    from kgnav.errors import DataNotFound
+    from kgnav.errors import ConfigError, DataNotFound
+    from kgnav.nn.checkpoint import read_checkpoint
 
     path = Path(checkpoint)
     path = path / "model.pt" if path.is_dir() else path
     if not path.is_file():
         raise DataNotFound(path, what="AKCR-AH model", fix="give a `kgnav train akcr` run folder")
-    saved = torch.load(path, map_location=device, weights_only=False)
+    saved = read_checkpoint(path, what="AKCR-AH model", device=device, system="akcr")
+    if not {"config", "labels", "rooms", "state"} <= set(saved) or "variant" not in saved["config"]:
+        raise ConfigError("checkpoint", str(checkpoint), fix="a run folder of `kgnav train akcr`")
     config = AKCRConfig(**saved["config"])
     inputs, _ = knowledge_inputs(saved["labels"], saved["rooms"], paths=paths, top_k=config.top_k)
     model = AKCRModel(config, inputs).to(device)

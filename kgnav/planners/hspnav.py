@@ -33,9 +33,13 @@ def load_hspnav(checkpoint: str | Path, device: str = "cpu") -> tuple[Any, Any, 
     from kgnav.nn.checkpoint import read_checkpoint
     from kgnav.nn.hspnav import HSPNavConfig, HSPNavNet
 
-    saved = read_checkpoint(checkpoint, what="HSPNav checkpoint", device=device)
+    saved = read_checkpoint(checkpoint, what="HSPNav checkpoint", device=device, system="hspnav")
     learner = saved.get("run", {}).get("learner", {})
-    if "categories" not in learner or "map_size" not in learner.get("model", {}):
+    if (
+        "categories" not in learner
+        or "map_size" not in learner.get("model", {})
+        or "eps_end" not in learner.get("run", {})
+    ):
         raise ConfigError("checkpoint", str(checkpoint), fix="a run folder of `kgnav train hspnav`")
     config = HSPNavConfig(**{"map_blocks": 0, "goal_input": "token", **learner["model"]})  # older runs lack them
     run = learner["run"]

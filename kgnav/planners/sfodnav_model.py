@@ -227,7 +227,7 @@ class SFODNavModel:
         """Write ``model.pt`` (what the ``sfodnav`` planner and ``kgnav render`` load)."""
         path = Path(path)
         cfg = self.config
-        save_checkpoint(path, {"config": cfg.to_dict(), "encoder": self.encoder.state_dict(),
+        save_checkpoint(path, {"system": "sfodnav", "config": cfg.to_dict(), "encoder": self.encoder.state_dict(),
                                "sf": self.sf.state_dict(), "trained_on": _trained_on(cfg)})  # fmt: skip
         return path
 
@@ -245,7 +245,9 @@ def load_sfodnav(run: str | Path, device: str = "cpu") -> SFODNavModel:
     """The model of a run folder (its ``model.pt``) or of a ``model.pt`` file."""
     path = Path(run)
     path = path / "model.pt" if path.is_dir() else path
-    state = read_checkpoint(path, what="SF-ODNav model", device=device)
+    state = read_checkpoint(path, what="SF-ODNav model", device=device, system="sfodnav")
+    if not {"config", "encoder", "sf"} <= set(state):
+        raise ConfigError("checkpoint", str(run), fix="a run folder of `kgnav train sfodnav` (its model.pt)")
     cfg = SFODNavConfig.from_dict(state["config"])
     encoder = StateEncoder(cfg.image.height, cfg.image.width, cfg.sf.dim, cfg.channels)
     encoder.load_state_dict(state["encoder"])

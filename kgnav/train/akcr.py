@@ -30,6 +30,7 @@ from torch.nn import functional as F
 
 from kgnav.envs.vector import NavVectorEnv
 from kgnav.nn.akcr import AKCRConfig, AKCRModel
+from kgnav.nn.checkpoint import claim_run
 from kgnav.planners.akcr_model import AKCRPolicy, DataPaths, knowledge_inputs, save_akcr
 
 from .loop import LoopSpec, Update, run_episodes, train_loop
@@ -179,12 +180,14 @@ def train_akcr(
     threads: int | None = None, minutes: float | None = None, quiet: bool = False,
 ) -> dict[str, Any]:  # fmt: skip
     """Train into ``out``; write ``out/model.pt`` and ``out/summary.json``."""
-    folder = Path(out)
+    folder = claim_run(out, "akcr")
     learner = AKCRLearner(run, seed, device)
     spec = LoopSpec(iterations=iterations, minutes=minutes, seed=seed, device=device, threads=threads, clip=5.0,
                     lr=run.model.lr, weight_decay=0.0)  # fmt: skip
     opt = torch.optim.Adam(learner.model.parameters(), lr=run.model.lr)  # Sec. 6.1.2
-    summary = train_loop(learner, spec, folder, optimizer=opt, quiet=quiet, desc=f"akcr {run.model.variant}")
+    summary = train_loop(
+        learner, spec, folder, optimizer=opt, quiet=quiet, desc=f"akcr {run.model.variant}", system="akcr"
+    )
     save_akcr(folder / "model.pt", learner._model.cpu(), {"run": asdict(run), "seed": seed})
     learner._model.to(device)
     summary |= {"variant": run.model.variant, "knowledge": learner.report}

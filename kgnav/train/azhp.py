@@ -429,7 +429,9 @@ def train(config: AZHPConfig, spec: TrainSpec, out: str | Path, quiet: bool = Fa
                     checkpoint_every=spec.checkpoint_every, device=spec.device, threads=spec.threads, clip=5.0,
                     lr=config.lr, weight_decay=config.weight_decay, pause_at=spec.pause_at,
                     processes=spec.processes)  # fmt: skip
-    return train_parallel(partial(AZHPLearner, config, spec), loop, out, quiet=quiet, desc=f"azhp {config.variant}")
+    return train_parallel(
+        partial(AZHPLearner, config, spec), loop, out, quiet=quiet, desc=f"azhp {config.variant}", system="azhp"
+    )
 
 
 __all__ = ["AZHPLearner", "TrainSpec", "auxiliary_losses", "batch_td_losses", "imitation_losses", "label_rates",

@@ -58,6 +58,7 @@ from kgnav.envs.objectnav_teacher import ORACLE_GAMMA
 from kgnav.envs.segmentation import SegmentationNoise
 from kgnav.envs.wrappers import TeacherSignals
 from kgnav.errors import ConfigError
+from kgnav.nn.checkpoint import claim_run
 from kgnav.nn.hspnav import HSPNavConfig, HSPNavNet
 from kgnav.planners.hspnav_perception import (
     HSPNavPerception,
@@ -380,9 +381,10 @@ def train_hspnav(run: HSPNavRun, out: str | Path, iterations: int = 2000, seed: 
                  minutes: float | None = None, quiet: bool = False,
                  threads: int | None = None) -> dict[str, Any]:  # fmt: skip
     """Train (or resume) into ``out``; returns the loop's summary."""
+    claim_run(out, "hspnav")
     torch.manual_seed(seed)
     learner = HSPNavLearner(run, device, iterations, seed)
     spec = LoopSpec(iterations=iterations, minutes=minutes, seed=seed, device=device, lr=run.lr, clip=1.0,
                     threads=threads, checkpoint_every=100)  # fmt: skip
     learner.target.to(device)
-    return train_loop(learner, spec, out, optimizer=learner.optimizer, quiet=quiet, desc="hspnav")
+    return train_loop(learner, spec, out, optimizer=learner.optimizer, quiet=quiet, desc="hspnav", system="hspnav")

@@ -36,7 +36,7 @@ from torch import Tensor, nn
 from tqdm.auto import tqdm
 
 from kgnav.errors import ConfigError
-from kgnav.nn.checkpoint import checkpoint_path, read_checkpoint, save_checkpoint
+from kgnav.nn.checkpoint import checkpoint_path, claim_run, read_checkpoint, save_checkpoint, write_atomic
 
 __all__ = [
     "EpisodeTrace",
@@ -160,7 +160,7 @@ def rank_device(device: str, rank: int, world: int) -> str:
 
 def train_loop(
     learner: Learner, spec: LoopSpec, out: str | Path, *, optimizer: torch.optim.Optimizer | None = None,
-    quiet: bool = False, desc: str = "train", group: Group | None = None,
+    quiet: bool = False, desc: str = "train", group: Group | None = None, system: str | None = None,
 ) -> dict[str, Any]:  # fmt: skip
     """Train (or resume) ``learner`` into folder ``out``; returns a summary of the run.
 
@@ -173,23 +173,27 @@ def train_loop(
         desc: The progress bar's label.
         group: This process's rank among ``spec.processes`` (set by :func:`train_parallel`; ``None``: one
             process).
+        system: The system's registry name, recorded in ``config.json`` and the checkpoint (a loader of
+            another system refuses the run, and so does a later ``train`` of another system into ``out``).
 
     Raises:
-        ConfigError: If ``out`` holds a checkpoint of another configuration, or ``spec.processes > 1``
-            without a group (use :func:`train_parallel`).
+        ConfigError: If ``out`` is a file, holds another system's run or a checkpoint of another
+            configuration, or ``spec.processes > 1`` without a group (use :func:`train_parallel`).
     """
     if group is None and spec.processes > 1:
         raise ConfigError("processes", spec.processes, fix="train in several processes with train_parallel")
     rank, world = (0, 1) if group is None else (group.rank, group.world)
     lead = rank == 0  # writes the log, the config and the checkpoints
     device = rank_device(spec.device, rank, world)
-    folder = Path(out)
+    folder = claim_run(out, system) if system is not None else Path(out)
+    if folder.exists() and not folder.is_dir():
+        raise ConfigError("out", str(folder), fix="a folder for the run (this is a file)")
     folder.mkdir(parents=True, exist_ok=True)
     if spec.threads is not None and device == "cpu":
         torch.set_num_threads(spec.threads)
     learner.model.to(device)
     opt = optimizer or torch.optim.AdamW(learner.model.parameters(), lr=spec.lr, weight_decay=spec.weight_decay)
-    config = {"learner": learner.config(), "loop": asdict(spec)}
+    config = {"system": system, "kgnav": _version(), "learner": learner.config(), "loop": asdict(spec)}
     ckpt = checkpoint_path(folder)
     state: dict[str, Any] = {"iteration": 0, "elapsed": 0.0, "env_steps": 0, "episodes": 0}
     if ckpt.is_file():
@@ -207,7 +211,8 @@ def train_loop(
         for tensor in learner.model.state_dict().values():
             torch.distributed.broadcast(tensor, 0)
     if lead:
-        (folder / "config.json").write_text(json.dumps(config, indent=2, default=str))
+        text = json.dumps(config, indent=2, default=str).encode()
+        write_atomic(folder / "config.json", lambda fh: fh.write(text))
     log_path = folder / "log.csv"
     new_log = state["iteration"] == 0 or not log_path.is_file()
     columns = list(BASE_COLUMNS) + list(learner.columns)
@@ -266,6 +271,15 @@ def train_loop(
             "episodes": state["episodes"], "checkpoint": str(ckpt)}  # fmt: skip
 
 
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("kgnav")
+    except PackageNotFoundError:  # pragma: no cover - run from a source tree that was never installed
+        return "unknown"
+
+
 def _all_reduce(model: nn.Module, has_loss: bool, loss: float, env_steps: int, episodes: int,
                 logs: dict[str, float]) -> tuple[bool, float, int, int, dict[str, float]]:  # fmt: skip
     """Average the gradients over the processes that had a loss; sum the counts; average each log.
@@ -297,7 +311,7 @@ def _all_reduce(model: nn.Module, has_loss: bool, loss: float, env_steps: int, e
 
 def train_parallel(
     factory: Callable[[int, int], Learner], spec: LoopSpec, out: str | Path, *, quiet: bool = False,
-    desc: str = "train",
+    desc: str = "train", system: str | None = None,
 ) -> dict[str, Any]:  # fmt: skip
     """Data-parallel :func:`train_loop` in ``spec.processes`` processes; returns the run's summary.
 
@@ -311,20 +325,20 @@ def train_parallel(
     """
     world = spec.processes
     if world == 1:
-        return train_loop(factory(0, 1), spec, out, quiet=quiet, desc=desc)
+        return train_loop(factory(0, 1), spec, out, quiet=quiet, desc=desc, system=system)
     import multiprocessing as mp
 
-    folder = Path(out)
+    folder = claim_run(out, system) if system is not None else Path(out)
     folder.mkdir(parents=True, exist_ok=True)
     rendezvous = folder / ".processes"
     rendezvous.unlink(missing_ok=True)
     ctx = mp.get_context("spawn")
-    others = [ctx.Process(target=_child, args=(factory, spec, str(folder), rank, str(rendezvous), desc))
+    others = [ctx.Process(target=_child, args=(factory, spec, str(folder), rank, str(rendezvous), desc, system))
               for rank in range(1, world)]  # fmt: skip
     for proc in others:
         proc.start()
     try:
-        summary = _process(factory, spec, str(folder), 0, str(rendezvous), desc, quiet)
+        summary = _process(factory, spec, str(folder), 0, str(rendezvous), desc, quiet, system)
     except BaseException:
         for proc in others:
             proc.terminate()
@@ -340,7 +354,7 @@ def train_parallel(
 
 
 def _child(factory: Callable[[int, int], Learner], spec: LoopSpec, out: str, rank: int, rendezvous: str,
-           desc: str) -> None:  # fmt: skip
+           desc: str, system: str | None = None) -> None:  # fmt: skip
     """A process of rank > 0: :func:`_process`, then out without the interpreter's teardown.
 
     The teardown of a process that used a gloo group can abort in C++ ("terminate called without an
@@ -352,7 +366,7 @@ def _child(factory: Callable[[int, int], Learner], spec: LoopSpec, out: str, ran
 
     code = 0
     try:
-        _process(factory, spec, out, rank, rendezvous, desc, True)
+        _process(factory, spec, out, rank, rendezvous, desc, True, system)
     except BaseException:
         traceback.print_exc()
         code = 1
@@ -366,7 +380,7 @@ def _child(factory: Callable[[int, int], Learner], spec: LoopSpec, out: str, ran
 
 
 def _process(factory: Callable[[int, int], Learner], spec: LoopSpec, out: str, rank: int, rendezvous: str,
-             desc: str, quiet: bool) -> dict[str, Any]:  # fmt: skip
+             desc: str, quiet: bool, system: str | None = None) -> dict[str, Any]:  # fmt: skip
     """One process of :func:`train_parallel`."""
     import torch.distributed as dist
 
@@ -374,7 +388,9 @@ def _process(factory: Callable[[int, int], Learner], spec: LoopSpec, out: str, r
     backend = "nccl" if spec.device.startswith("cuda") else "gloo"
     dist.init_process_group(backend, init_method=f"file://{rendezvous}", rank=rank, world_size=world)
     try:
-        summary = train_loop(factory(rank, world), spec, out, quiet=quiet, desc=desc, group=Group(rank, world))
+        summary = train_loop(
+            factory(rank, world), spec, out, quiet=quiet, desc=desc, group=Group(rank, world), system=system
+        )
         dist.barrier()  # every process is done with the group before any takes it down
         return summary
     finally:
@@ -391,7 +407,9 @@ def _comparable(config: dict[str, Any]) -> dict[str, Any]:
 
 
 def _rng_state() -> dict[str, Any]:
-    legacy = np.random.get_state()  # noqa: NPY002  (the global generator third-party code may draw from)
+    saved: Any = np.random.get_state()  # noqa: NPY002  (the global generator third-party code may draw from)
+    name, keys, pos, has_gauss, cached = saved
+    legacy = (name, torch.from_numpy(keys.astype(np.int64)), pos, has_gauss, cached)  # weights_only loads it
     out: dict[str, Any] = {"torch": torch.get_rng_state(), "python": random.getstate(), "numpy": legacy}
     if torch.cuda.is_available():
         out["cuda"] = torch.cuda.get_rng_state_all()
@@ -401,7 +419,8 @@ def _rng_state() -> dict[str, Any]:
 def _set_rng(state: dict[str, Any]) -> None:
     torch.set_rng_state(state["torch"])
     random.setstate(state["python"])
-    np.random.set_state(state["numpy"])  # noqa: NPY002
+    name, keys, pos, has_gauss, cached = state["numpy"]
+    np.random.set_state((name, np.asarray(keys, dtype=np.uint32), pos, has_gauss, cached))  # noqa: NPY002
     if "cuda" in state and torch.cuda.is_available():
         torch.cuda.set_rng_state_all(state["cuda"])
 
@@ -418,8 +437,9 @@ def _checkpoint(
         if group.rank != 0:
             return
         extra = {"learners": [e[0] for e in every], "rngs": [e[1] for e in every]}
-    save_checkpoint(path, {"model": learner.model.state_dict(), "optimizer": opt.state_dict(),
-                           "config": config["learner"].get("model", {}), "run": _comparable(config),
+    save_checkpoint(path, {"system": config["system"], "model": learner.model.state_dict(),
+                           "optimizer": opt.state_dict(), "config": config["learner"].get("model", {}),
+                           "run": _comparable(config),
                            "learner": mine, "state": dict(state), "rng": rng, **extra})  # fmt: skip
 
 

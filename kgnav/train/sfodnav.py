@@ -42,6 +42,7 @@ from torch import Tensor, nn
 from kgnav.envs.grid_env import layout
 from kgnav.errors import ConfigError
 from kgnav.graph.grid_walks import WALK_STEPS, random_walks, siamese_pairs
+from kgnav.nn.checkpoint import claim_run, write_atomic
 from kgnav.nn.sf_encoder import StateEncoder, contrastive_loss
 from kgnav.nn.successor import SuccessorFeatures, policy_average, sf_targets
 from kgnav.planners.sfodnav_model import (
@@ -272,8 +273,10 @@ def train_sfodnav(
         eval_every: Its interval in updates.
         quiet: No progress bars.
     """
-    folder = Path(out)
+    folder = claim_run(out, "sfodnav")
     folder.mkdir(parents=True, exist_ok=True)
+    text = json.dumps({"system": "sfodnav", "config": cfg.to_dict(), "seed": seed}, indent=2).encode()
+    write_atomic(folder / "config.json", lambda fh: fh.write(text))  # the run's own; each stage has one too
     summary: dict[str, Any] = {"config": cfg.to_dict(), "seed": seed}
     if encoder_from is not None:
         source = load_sfodnav(encoder_from)
@@ -284,7 +287,9 @@ def train_sfodnav(
         learner = EncoderLearner(cfg, seed, device)
         spec = LoopSpec(iterations=encoder_iterations, minutes=minutes, seed=seed, device=device, threads=threads,
                         clip=None, lr=1e-3, weight_decay=1e-4)  # fmt: skip
-        summary["encoder"] = train_loop(learner, spec, folder / "encoder", quiet=quiet, desc="sfodnav encoder")
+        summary["encoder"] = train_loop(
+            learner, spec, folder / "encoder", quiet=quiet, desc="sfodnav encoder", system="sfodnav"
+        )
         encoder = learner._model.encoder
     encoder = encoder.requires_grad_(False).eval()
     init = None
@@ -294,7 +299,7 @@ def train_sfodnav(
     sf_learner = SuccessorLearner(cfg, encoder, seed, device, init=init, evaluate=evaluate, eval_every=eval_every)
     sf_spec = LoopSpec(iterations=sf_iterations, minutes=minutes, seed=seed, device=device, threads=threads,
                        clip=10.0, lr=3e-4, weight_decay=0.0)  # fmt: skip
-    summary["sf"] = train_loop(sf_learner, sf_spec, folder / "sf", quiet=quiet, desc="sfodnav sf")
+    summary["sf"] = train_loop(sf_learner, sf_spec, folder / "sf", quiet=quiet, desc="sfodnav sf", system="sfodnav")
     model = SFODNavModel(cfg, encoder.cpu(), sf_learner._model.cpu().eval())
     summary["model"] = str(model.save(folder / "model.pt"))
     (folder / "summary.json").write_text(json.dumps(summary, indent=1, default=str))

@@ -28,7 +28,7 @@ from kgnav.envs.completion import IGNORE, CompletionCategories, completion_sampl
 from kgnav.envs.objectnav import ObjectNavTasks
 from kgnav.errors import ConfigError
 from kgnav.metrics import confusion, segmentation_scores
-from kgnav.nn.checkpoint import read_checkpoint
+from kgnav.nn.checkpoint import claim_run, read_checkpoint
 from kgnav.nn.smcn import SMCN, SMCNConfig, one_hot_map
 
 from .loop import LoopSpec, Update, train_loop
@@ -138,7 +138,7 @@ class SMCNLearner:
 
     def state_dict(self) -> dict[str, Any]:
         """The data order and cursor."""
-        return {"order": self.order, "cursor": self.cursor, "rng": self.rng.bit_generator.state}
+        return {"order": self.order.tolist(), "cursor": self.cursor, "rng": self.rng.bit_generator.state}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore :meth:`state_dict`."""
@@ -168,7 +168,7 @@ def train_smcn(run: SMCNRun, out: str | Path, iterations: int = 1500, seed: int 
     """
     import time
 
-    folder = Path(out)
+    folder = claim_run(out, "smcn")
     folder.mkdir(parents=True, exist_ok=True)
     tasks = ObjectNavTasks(seed=run.data_seed)
     categories = CompletionCategories.from_houses(tasks, range(min(run.category_houses, run.train_houses)),
@@ -185,16 +185,16 @@ def train_smcn(run: SMCNRun, out: str | Path, iterations: int = 1500, seed: int 
     learner = SMCNLearner(run, inputs, targets, categories, device, iterations, seed)
     spec = LoopSpec(iterations=iterations, minutes=minutes, seed=seed, device=device, lr=run.lr, clip=None,
                     threads=threads, checkpoint_every=100)  # fmt: skip
-    summary = train_loop(learner, spec, folder, optimizer=learner.optimizer, quiet=quiet, desc="smcn")
+    summary = train_loop(learner, spec, folder, optimizer=learner.optimizer, quiet=quiet, desc="smcn", system="smcn")
     summary["data_seconds"] = generated
     return summary
 
 
 def load_smcn(out: str | Path, device: str = "cpu") -> tuple[SMCN, CompletionCategories, SMCNRun]:
     """The trained network of a run folder, its categories and its run."""
-    saved = read_checkpoint(out, what="completion checkpoint", device=device)
-    learner = saved["run"]["learner"]
-    if "categories" not in learner:
+    saved = read_checkpoint(out, what="completion checkpoint", device=device, system="smcn")
+    learner = saved.get("run", {}).get("learner", {})
+    if "categories" not in learner or "data_seed" not in learner.get("run", {}):
         raise ConfigError("checkpoint", str(out), fix="a run folder of `kgnav train smcn`")
     run_fields = dict(learner["run"])
     run = SMCNRun(model=SMCNConfig(**learner["model"]), **run_fields)
