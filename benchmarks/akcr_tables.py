@@ -86,8 +86,17 @@ def main(argv: list[str] | None = None) -> int:
             while queue and len(running) < args.jobs:
                 v, s = queue.pop(0)
                 log = (out / f"{v}-s{s}.log").open("w")
-                cmd = [sys.executable, __file__, "--out", str(out), "--iterations", str(args.iterations),
-                       "--train-one", v, str(s)]  # fmt: skip
+                cmd = [
+                    sys.executable,
+                    __file__,
+                    "--out",
+                    str(out),
+                    "--iterations",
+                    str(args.iterations),
+                    "--train-one",
+                    v,
+                    str(s),
+                ]
                 running.append(subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT))
             time.sleep(5)
     if args.stage in ("all", "eval"):
@@ -117,8 +126,10 @@ def format_table(rows: dict[str, Any]) -> str:
             rules = " / ".join(
                 f"{statistics.mean(r[f'ask_{k}']):.2f}" for k in ("arrive", "deviate", "uncertain", "unmoved")
             )
-            lines.append(f"| {name} | {split} | {cell('sr')} | {cell('rsr')} | {cell('ne', 1.0, 2)} | "
-                         f"{cell('asks', 1.0, 2)} | {rules} |")  # fmt: skip
+            lines.append(
+                f"| {name} | {split} | {cell('sr')} | {cell('rsr')} | {cell('ne', 1.0, 2)} | "
+                f"{cell('asks', 1.0, 2)} | {rules} |"
+            )
     return "\n".join(lines)
 
 

@@ -27,26 +27,48 @@ import pandas as pd
 
 VARIANTS = ("base", "heuristic", "ssm", "szp", "full")
 NAMES = {"base": "Base-Net", "heuristic": "#1 heuristic", "ssm": "#2 + SSM", "szp": "#3 + SZP", "full": "#4 full"}
-PAPER = {"base": (43.62, 28.20), "heuristic": (44.90, 31.63), "ssm": (46.95, 32.86), "szp": (49.50, 34.13),
-         "full": (48.31, 36.63)}  # fmt: skip
+PAPER = {
+    "base": (43.62, 28.20),
+    "heuristic": (44.90, 31.63),
+    "ssm": (46.95, 32.86),
+    "szp": (49.50, 34.13),
+    "full": (48.31, 36.63),
+}
 """AZHP Table 4 (REVERIE val_unseen SR, SPL); its Base-Net row is DUET's."""
 RATIOS = (0.0, 0.2, 0.3, 0.6, 0.8)
 """AZHP Table 5a's zone ratios (0.3 is the default)."""
 THR_DS = (0.0, 3.0, 5.0, 6.0, 8.0)
 """AZHP Table 5b's THR_d values in metres (6 is the default)."""
 SPLITS = ("val_seen", "val_unseen")
-DIAGNOSTICS = ("partitions", "zones_per_partition", "ssm_switch_rate", "non_navigation_share", "exhausted_switches",
-               "teacher_switches", "cap_switches")  # fmt: skip
+DIAGNOSTICS = (
+    "partitions",
+    "zones_per_partition",
+    "ssm_switch_rate",
+    "non_navigation_share",
+    "exhausted_switches",
+    "teacher_switches",
+    "cap_switches",
+)
 
 
 def plan(seeds: int) -> list[dict[str, Any]]:
     """Every REVERIE run: name, variant, seed and overrides."""
-    runs = [{"name": f"{v}-s{s}", "variant": v, "seed": s, "args": []}
-            for s in range(seeds) for v in VARIANTS if s == 0 or v in ("base", "full")]  # fmt: skip
-    runs += [{"name": f"full-ratio{r}", "variant": "full", "seed": 0, "args": ["--ratio", str(r)]} for r in RATIOS
-             if r != 0.3]  # fmt: skip
-    runs += [{"name": f"full-thrd{t:g}", "variant": "full", "seed": 0, "args": ["--thr-d", str(t)]} for t in THR_DS
-             if t != 6.0]  # fmt: skip
+    runs = [
+        {"name": f"{v}-s{s}", "variant": v, "seed": s, "args": []}
+        for s in range(seeds)
+        for v in VARIANTS
+        if s == 0 or v in ("base", "full")
+    ]
+    runs += [
+        {"name": f"full-ratio{r}", "variant": "full", "seed": 0, "args": ["--ratio", str(r)]}
+        for r in RATIOS
+        if r != 0.3
+    ]
+    runs += [
+        {"name": f"full-thrd{t:g}", "variant": "full", "seed": 0, "args": ["--thr-d", str(t)]}
+        for t in THR_DS
+        if t != 6.0
+    ]
     return runs
 
 
@@ -56,10 +78,33 @@ def train(run: dict[str, Any], out: Path, a: argparse.Namespace, env: str = "rev
     splits = SPLITS if env == "reverie" else (str(a.house_eval),)
     done = all((folder / f"eval_{s}.json").is_file() for s in splits)
     if not done:
-        cmd = [sys.executable, "-m", "kgnav.cli", "train", "azhp", "--env", env, "--variant", run["variant"],
-               "--seed", str(run["seed"]), "--pretrain-iterations", str(a.pretrain), "--iterations",
-               str(a.iterations), "--threads", str(a.threads), "--out", str(folder), "--eval", *splits,
-               "--workers", str(a.workers), "--quiet", *run["args"]]  # fmt: skip
+        cmd = [
+            sys.executable,
+            "-m",
+            "kgnav.cli",
+            "train",
+            "azhp",
+            "--env",
+            env,
+            "--variant",
+            run["variant"],
+            "--seed",
+            str(run["seed"]),
+            "--pretrain-iterations",
+            str(a.pretrain),
+            "--iterations",
+            str(a.iterations),
+            "--threads",
+            str(a.threads),
+            "--out",
+            str(folder),
+            "--eval",
+            *splits,
+            "--workers",
+            str(a.workers),
+            "--quiet",
+            *run["args"],
+        ]
         t0 = time.perf_counter()
         subprocess.run(cmd, check=True)
         (folder / "wall.json").write_text(json.dumps({"seconds": time.perf_counter() - t0}))
@@ -70,8 +115,9 @@ def train(run: dict[str, Any], out: Path, a: argparse.Namespace, env: str = "rev
     result["train_s"] = float(log["elapsed_s"].iloc[-1])
     result["updates"] = len(log)
     fine = log[log["phase"] != "pretrain"]
-    result["labels"] = {c: float(fine[c].mean()) for c in ("zp_rate", "zs_rate", "ssm_rate", "ssm_switch_label")
-                        if c in fine}  # fmt: skip
+    result["labels"] = {
+        c: float(fine[c].mean()) for c in ("zp_rate", "zs_rate", "ssm_rate", "ssm_switch_label") if c in fine
+    }
     return result
 
 
@@ -108,34 +154,49 @@ def tables(results: list[dict[str, Any]], houses: list[dict[str, Any]], a: argpa
     for r in results:
         if not r["run"]["args"]:
             by_variant.setdefault(r["run"]["variant"], []).append(r)
-    lines = [f"Budget per run: {a.pretrain} pre-training updates (64 single steps each) + {a.iterations} fine-tuning "
-             f"updates (8 episodes each), the same for every variant; CPU, {a.threads} thread(s).", "",
-             "| variant | seeds | val_seen SR | val_seen SPL | val_unseen SR | val_unseen SPL | paper SR / SPL "
-             "| partitions / ep | zones / partition | SSM switch rate | non-nav share | train s |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    lines = [
+        f"Budget per run: {a.pretrain} pre-training updates (64 single steps each) + {a.iterations} fine-tuning "
+        f"updates (8 episodes each), the same for every variant; CPU, {a.threads} thread(s).",
+        "",
+        "| variant | seeds | val_seen SR | val_seen SPL | val_unseen SR | val_unseen SPL | paper SR / SPL "
+        "| partitions / ep | zones / partition | SSM switch rate | non-nav share | train s |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for v in VARIANTS:
         rs = by_variant.get(v, [])
         if not rs:
             continue
         cells = [ms([r[s][m] for r in rs]) for s in SPLITS for m in ("sr", "spl")]
-        diag = [statistics.mean(r["val_unseen"]["diagnostics"].get(k, float("nan")) for r in rs)
-                for k in DIAGNOSTICS[:4]]  # fmt: skip
+        diag = [
+            statistics.mean(r["val_unseen"]["diagnostics"].get(k, float("nan")) for r in rs) for k in DIAGNOSTICS[:4]
+        ]
         p_sr, p_spl = PAPER[v]
-        lines.append(f"| {NAMES[v]} | {len(rs)} | " + " | ".join(cells) + f" | {p_sr:.1f} / {p_spl:.1f} | "
-                     f"{diag[0]:.2f} | {diag[1]:.2f} | {100 * diag[2]:.1f} % | {100 * diag[3]:.1f} % | "
-                     f"{statistics.mean(r['train_s'] for r in rs):.0f} |")  # fmt: skip
+        lines.append(
+            f"| {NAMES[v]} | {len(rs)} | " + " | ".join(cells) + f" | {p_sr:.1f} / {p_spl:.1f} | "
+            f"{diag[0]:.2f} | {diag[1]:.2f} | {100 * diag[2]:.1f} % | {100 * diag[3]:.1f} % | "
+            f"{statistics.mean(r['train_s'] for r in rs):.0f} |"
+        )
     if by_variant.get("full") and by_variant.get("base"):
-        ci = bootstrap([r["folder"] for r in by_variant["full"]], [r["folder"] for r in by_variant["base"]],
-                       "val_unseen")  # fmt: skip
+        ci = bootstrap(
+            [r["folder"] for r in by_variant["full"]], [r["folder"] for r in by_variant["base"]], "val_unseen"
+        )
         lines += [
             "",
             "Full − Base-Net on val_unseen (mean over seeds, paired bootstrap over episodes, 95 % CI): "
             + "; ".join(f"{m.upper()} {x:+.2f} [{lo:+.2f}, {hi:+.2f}]" for m, (x, lo, hi) in ci.items()),
         ]
-    lines += ["", "Training label rates (per decision, fine-tuning): "
-              + "; ".join(f"{NAMES[v]}: " + ", ".join(f"{k} {np.mean([r['labels'].get(k, np.nan) for r in rs]):.2f}"
-                                                     for k in ("zp_rate", "zs_rate", "ssm_rate", "ssm_switch_label"))
-                          for v, rs in by_variant.items())]  # fmt: skip
+    lines += [
+        "",
+        "Training label rates (per decision, fine-tuning): "
+        + "; ".join(
+            f"{NAMES[v]}: "
+            + ", ".join(
+                f"{k} {np.mean([r['labels'].get(k, np.nan) for r in rs]):.2f}"
+                for k in ("zp_rate", "zs_rate", "ssm_rate", "ssm_switch_label")
+            )
+            for v, rs in by_variant.items()
+        ),
+    ]
     sweeps = {r["run"]["name"]: r for r in results}
     for title, key, values, flag in (("ratio", "ratio", RATIOS, 0.3), ("THR_d (m)", "thrd", THR_DS, 6.0)):
         row = []
@@ -165,9 +226,11 @@ def tables(results: list[dict[str, Any]], houses: list[dict[str, Any]], a: argpa
         ]
         for r in houses:
             e = r[str(a.house_eval)]
-            lines.append(f"| {NAMES[r['run']['variant']]} | {100 * e['sr']:.1f} | {100 * e['spl']:.1f} | "
-                         f"{e['diagnostics'].get('partitions', float('nan')):.2f} | "
-                         f"{100 * e['diagnostics'].get('non_navigation_share', float('nan')):.1f} % |")  # fmt: skip
+            lines.append(
+                f"| {NAMES[r['run']['variant']]} | {100 * e['sr']:.1f} | {100 * e['spl']:.1f} | "
+                f"{e['diagnostics'].get('partitions', float('nan')):.2f} | "
+                f"{100 * e['diagnostics'].get('non_navigation_share', float('nan')):.1f} % |"
+            )
     return "\n".join(lines)
 
 

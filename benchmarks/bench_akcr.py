@@ -65,18 +65,26 @@ def main() -> None:
             infer = median_ms(step)
         ext = [e.detach().requires_grad_() for e in external]
 
-        def train_step(x: object = x, h: torch.Tensor = h, i_obj: torch.Tensor = i_obj, i_room: torch.Tensor = i_room,
-                       ext: list[torch.Tensor] = ext) -> None:  # fmt: skip
+        def train_step(
+            x: object = x,
+            h: torch.Tensor = h,
+            i_obj: torch.Tensor = i_obj,
+            i_room: torch.Tensor = i_room,
+            ext: list[torch.Tensor] = ext,
+        ) -> None:
             f_o, f_dir, conf, i2, _ = model.knowledge(x, h, i_obj, i_room, ext)  # type: ignore[arg-type]
             (f_o.sum() + f_dir.sum() + conf.sum() + i2.sum()).backward()
 
         train = median_ms(train_step, 10)
         featurise = median_ms(lambda batch=batch: model.featurise(obs[:batch]))
-        rows.append((f"knowledge step, batch {batch}", infer, train, featurise, target,
-                     "yes" if infer <= target else "NO"))  # fmt: skip
-    print(f"{len(inputs.labels)} labels ({len(report['unmapped_labels'])} unmapped), {report['classes']} classes, "
-          f"{report['external_nodes']} external nodes, {report['external_nnz']} non-zeros; sampled classes per "
-          f"agent: {tuple(model.featurise(obs).classes.shape)} (batch, max)")  # fmt: skip
+        rows.append(
+            (f"knowledge step, batch {batch}", infer, train, featurise, target, "yes" if infer <= target else "NO")
+        )
+    print(
+        f"{len(inputs.labels)} labels ({len(report['unmapped_labels'])} unmapped), {report['classes']} classes, "
+        f"{report['external_nodes']} external nodes, {report['external_nnz']} non-zeros; sampled classes per "
+        f"agent: {tuple(model.featurise(obs).classes.shape)} (batch, max)"
+    )
     print(table(("what", "no-grad ms", "fwd+bwd ms", "featurise ms", "target ms", "within"), rows))
 
     gcn = model.external
@@ -93,9 +101,11 @@ def main() -> None:
         ours = median_ms(lambda: gcn.propagate(features))
         whole = median_ms(gcn)
         ref = median_ms(reference)
-    lines = [("external GCN: K = 2 layers (ours)", ours, ours / ref),
-             ("two sparse_csr layers (reference)", ref, 1.0),
-             ("ours + the 256 -> 300 input projection", whole, whole / ref)]  # fmt: skip
+    lines = [
+        ("external GCN: K = 2 layers (ours)", ours, ours / ref),
+        ("two sparse_csr layers (reference)", ref, 1.0),
+        ("ours + the 256 -> 300 input projection", whole, whole / ref),
+    ]
     try:
         from torch_geometric.nn import GCNConv
 

@@ -31,8 +31,15 @@ def graphs(b: int, n_max: int, d: int, seed: int = 0) -> tuple[torch.Tensor, tor
     return h, torch.cdist(xy, xy), mask, sizes
 
 
-def dense_forward(szp: SceneZonePartition, gzs: GoalZoneSelection, h: torch.Tensor, dist: torch.Tensor,
-                  mask: torch.Tensor, sentence: torch.Tensor, n_zones: torch.Tensor) -> torch.Tensor:  # fmt: skip
+def dense_forward(
+    szp: SceneZonePartition,
+    gzs: GoalZoneSelection,
+    h: torch.Tensor,
+    dist: torch.Tensor,
+    mask: torch.Tensor,
+    sentence: torch.Tensor,
+    n_zones: torch.Tensor,
+) -> torch.Tensor:
     part = szp(h, dist, mask, n_zones)
     zones = torch.gather(part.zones, 1, part.centres.clamp(min=0)[..., None].expand(-1, -1, h.shape[-1]))
     return gzs(sentence, zones, part.centres >= 0)
@@ -48,8 +55,9 @@ def to_pyg(h: torch.Tensor, dist: torch.Tensor, sizes: list[int], thr: float) ->
     return Batch.from_data_list(items)
 
 
-def sparse_forward(szp: SceneZonePartition, gzs: GoalZoneSelection, batch: object, sentence: torch.Tensor,
-                   k: int) -> torch.Tensor:  # fmt: skip
+def sparse_forward(
+    szp: SceneZonePartition, gzs: GoalZoneSelection, batch: object, sentence: torch.Tensor, k: int
+) -> torch.Tensor:
     from torch_geometric.utils import softmax, to_dense_batch
 
     x, (src, dst), graph = batch.x, batch.edge_index, batch.batch  # type: ignore[attr-defined]
@@ -98,8 +106,10 @@ def forward_table(repeats: int, threads: int) -> None:
         rows.append(["PyG Batch, + building the Batch", f"{sparse + build:.1f}", f"{(sparse + build) / dense:.2f}"])
     with torch.enable_grad():
         h.requires_grad_(True)
-        grad = median_ms(lambda: dense_forward(szp, gzs, h, dist, mask, sentence, nz).nan_to_num(0, 0, 0).sum().backward(),
-                         max(3, repeats // 2))  # fmt: skip
+        grad = median_ms(
+            lambda: dense_forward(szp, gzs, h, dist, mask, sentence, nz).nan_to_num(0, 0, 0).sum().backward(),
+            max(3, repeats // 2),
+        )
     rows.append(["dense padded, forward + backward", f"{grad:.1f}", f"{grad / dense:.2f}"])
     print(f"## SZP + GZS forward: {b} graphs x 60-{n} nodes, D_h = {d}, N_z = {k}, {threads} thread(s)\n")
     print(table(["path", "median ms", "x dense"], rows))

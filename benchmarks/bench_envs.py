@@ -34,8 +34,15 @@ def graph_stats(graphs: list[Any]) -> list[object]:
     nodes = [g.num_nodes for g in graphs]
     degree = np.concatenate([g.degree() for g in graphs])
     lengths = np.concatenate([g.weights for g in graphs])
-    return [len(graphs), f"{np.mean(nodes):.1f}", f"{np.median(nodes):.0f}", f"{min(nodes)}-{max(nodes)}",
-            f"{degree.mean():.2f}", f"{lengths.mean():.2f}", f"{np.median(lengths):.2f}"]  # fmt: skip
+    return [
+        len(graphs),
+        f"{np.mean(nodes):.1f}",
+        f"{np.median(nodes):.0f}",
+        f"{min(nodes)}-{max(nodes)}",
+        f"{degree.mean():.2f}",
+        f"{lengths.mean():.2f}",
+        f"{np.median(lengths):.2f}",
+    ]
 
 
 def houses_vs_scans(n: int) -> None:
@@ -55,8 +62,10 @@ def houses_vs_scans(n: int) -> None:
         rows.insert(0, ["Matterport3D scans", *graph_stats([scans[s] for s in scans])])
     print("## Procedural houses vs real scans\n")
     print(table(["graphs", "n", "nodes mean", "median", "range", "degree", "edge m mean", "median"], rows))
-    print(f"\nhouse generation: median {1000 * statistics.median(times):.1f} ms, "
-          f"p95 {1000 * np.percentile(times, 95):.1f} ms over {n} houses (target < 50 ms)\n")  # fmt: skip
+    print(
+        f"\nhouse generation: median {1000 * statistics.median(times):.1f} ms, "
+        f"p95 {1000 * np.percentile(times, 95):.1f} ms over {n} houses (target < 50 ms)\n"
+    )
     object_geometry(houses)
 
 
@@ -70,8 +79,10 @@ def object_geometry(houses: list[Any]) -> None:
         gaps.append(d)
         kinds += names
     d, k = np.vstack(gaps), np.array(kinds)
-    rows = [[r, int((k == r).sum()), f"{100 * (d[k == r, 0] <= 1).mean():.1f}", f"{100 * (d[k == r, 1] < 1).mean():.1f}"]
-            for r in sorted(set(kinds))]  # fmt: skip
+    rows = [
+        [r, int((k == r).sum()), f"{100 * (d[k == r, 0] <= 1).mean():.1f}", f"{100 * (d[k == r, 1] < 1).mean():.1f}"]
+        for r in sorted(set(kinds))
+    ]
     rows.append(["all", len(d), f"{100 * (d[:, 0] <= 1).mean():.1f}", f"{100 * (d[:, 1] < 1).mean():.1f}"])
     drawn = sum(len(h.objects) + h.dropped for h in houses)
     print(f"## Object layout: relations realised within 1.0 m over {len(houses)} houses (target >= 60 %)\n")
@@ -105,8 +116,18 @@ def throughput(env_name: str, env_kwargs: dict[str, Any], episodes: int, passes:
             if k:
                 rates.append((steps / total, steps / t_step, episodes / total))
         with_resets, without, per_episode = (statistics.median(r) for r in zip(*rates, strict=True))
-        rows.append([env_name, name, episodes, steps, f"{with_resets:,.0f}", f"{without:,.0f}",
-                     f"{1e6 / without:.1f}", f"{per_episode:,.0f}"])  # fmt: skip
+        rows.append(
+            [
+                env_name,
+                name,
+                episodes,
+                steps,
+                f"{with_resets:,.0f}",
+                f"{without:,.0f}",
+                f"{1e6 / without:.1f}",
+                f"{per_episode:,.0f}",
+            ]
+        )
     return rows
 
 
@@ -140,8 +161,14 @@ def parallel(episodes: int) -> None:
         on_ray = run(spec, workers=2, ray=True)
         t = time.perf_counter() - t0
         ray.shutdown()
-        rows.append([f"Ray, 2 CPUs (+{started:.1f} s cluster start)", f"{t:.2f}", f"{serial / t:.2f}",
-                     on_ray.records.equals(base.records)])  # fmt: skip
+        rows.append(
+            [
+                f"Ray, 2 CPUs (+{started:.1f} s cluster start)",
+                f"{t:.2f}",
+                f"{serial / t:.2f}",
+                on_ray.records.equals(base.records),
+            ]
+        )
     print(f"## Parallel rollouts: knowledge planner, {episodes} house episodes\n")
     print(table(["mode", "seconds", "speed-up", "same records"], rows))
     print()
@@ -150,14 +177,26 @@ def parallel(episodes: int) -> None:
 def results(house_episodes: int, reverie: bool) -> None:
     settings: list[tuple[str, str, dict[str, Any]]] = [("houses", "house", {"seed": 0, "episodes": house_episodes})]
     if reverie:
-        settings = [("REVERIE val_seen", "reverie", {"split": "val_seen"}),
-                    ("REVERIE val_unseen", "reverie", {"split": "val_unseen"}), *settings]  # fmt: skip
+        settings = [
+            ("REVERIE val_seen", "reverie", {"split": "val_seen"}),
+            ("REVERIE val_unseen", "reverie", {"split": "val_unseen"}),
+            *settings,
+        ]
     rows = []
     for label, env, kwargs in settings:
         for name in PLANNERS:
             s = run(RunSpec(env, name, kwargs, seed=0)).summary
-            rows.append([label, name, f"{100 * s['sr']:.1f}", f"{100 * s['spl']:.1f}", f"{100 * s['rgs']:.1f}",
-                         f"{100 * s['osr']:.1f}", f"{s['tl']:.2f}"])  # fmt: skip
+            rows.append(
+                [
+                    label,
+                    name,
+                    f"{100 * s['sr']:.1f}",
+                    f"{100 * s['spl']:.1f}",
+                    f"{100 * s['rgs']:.1f}",
+                    f"{100 * s['osr']:.1f}",
+                    f"{s['tl']:.2f}",
+                ]
+            )
     print("## SR / SPL / RGS (%)\n")
     print(table(["episodes", "planner", "SR", "SPL", "RGS", "OSR", "TL m"], rows))
 

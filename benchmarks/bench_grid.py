@@ -47,22 +47,42 @@ def main() -> None:
         result = roll_all(world, actions, max_steps=args.max_steps)
         t2 = time.perf_counter()
         s = result.summary(world)
-        rows.append([name, f"{s['pairs']:,.0f}", f"{t1 - t0:.1f}", f"{t2 - t1:.1f}", f"{t2 - t0:.1f}", target,
-                     f"{100 * s['osr']:.1f}", f"{100 * s['timeout']:.1f}", f"{100 * s['invalid']:.1f}"])  # fmt: skip
+        rows.append(
+            [
+                name,
+                f"{s['pairs']:,.0f}",
+                f"{t1 - t0:.1f}",
+                f"{t2 - t1:.1f}",
+                f"{t2 - t0:.1f}",
+                target,
+                f"{100 * s['osr']:.1f}",
+                f"{100 * s['timeout']:.1f}",
+                f"{100 * s['invalid']:.1f}",
+            ]
+        )
     world = layout("env1")
     bounds = bound_rows(world, GridImages(world).all(), max_steps=args.max_steps)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(
         f"\n## All pairs, random 512-d ψ, {args.max_steps}-step limit (peak resident memory {peak:,.0f} MB; target 2 GB)\n"
     )
-    print(table(["world", "pairs", "greedy s", "rollout s", "total s", "target s", "OSR %", "timeout %", "invalid %"],
-                rows))  # fmt: skip
+    print(
+        table(
+            ["world", "pairs", "greedy s", "rollout s", "total s", "target s", "OSR %", "timeout %", "invalid %"], rows
+        )
+    )
     print(
         "\n## Table I floor and ceiling on env1: exact successor features (gamma 0.95) on raw pixels and one-hot states\n"
     )
-    print(table(["features", "OSR %", "PR", "timeout %", "invalid %"],
-                [[k, f"{100 * v['osr']:.2f}", f"{v['pr']:.3f}", f"{100 * v['timeout']:.2f}", f"{100 * v['invalid']:.2f}"]
-                 for k, v in bounds.items()]))  # fmt: skip
+    print(
+        table(
+            ["features", "OSR %", "PR", "timeout %", "invalid %"],
+            [
+                [k, f"{100 * v['osr']:.2f}", f"{v['pr']:.3f}", f"{100 * v['timeout']:.2f}", f"{100 * v['invalid']:.2f}"]
+                for k, v in bounds.items()
+            ],
+        )
+    )
 
 
 if __name__ == "__main__":

@@ -64,11 +64,15 @@ def write_formats(
     with paths["dump"].open("w") as dump, paths["nt"].open("w") as nt, paths["tsv"].open("w") as tsv:
         for hi, ri, ti, wi in zip(h.tolist(), r.tolist(), t.tolist(), w.tolist(), strict=True):
             a, rel, b = names[hi], RELATIONS[ri], names[ti]
-            dump.write(f"/a/[/r/{rel}/,/c/en/{a}/,/c/en/{b}/]\t/r/{rel}\t/c/en/{a}\t/c/en/{b}\t"
-                       f'{{"dataset": "/d/synthetic", "license": "cc:by/4.0", "sources": [{{"contributor": "/s/bench"}}], '
-                       f'"weight": {wi}}}\n')  # fmt: skip
-            nt.write(f"<urn:kgnav:e:{a}> <urn:kgnav:r:{rel}> <urn:kgnav:e:{b}> .\n"
-                     f'<urn:kgnav:edge:{a}.{rel}.{b}> <urn:kgnav:weight> "{wi}"^^<http://www.w3.org/2001/XMLSchema#double> .\n')  # fmt: skip
+            dump.write(
+                f"/a/[/r/{rel}/,/c/en/{a}/,/c/en/{b}/]\t/r/{rel}\t/c/en/{a}\t/c/en/{b}\t"
+                f'{{"dataset": "/d/synthetic", "license": "cc:by/4.0", "sources": [{{"contributor": "/s/bench"}}], '
+                f'"weight": {wi}}}\n'
+            )
+            nt.write(
+                f"<urn:kgnav:e:{a}> <urn:kgnav:r:{rel}> <urn:kgnav:e:{b}> .\n"
+                f'<urn:kgnav:edge:{a}.{rel}.{b}> <urn:kgnav:weight> "{wi}"^^<http://www.w3.org/2001/XMLSchema#double> .\n'
+            )
             tsv.write(f"{a}\t{rel}\t{b}\t{wi}\n")
     return paths
 
@@ -226,16 +230,34 @@ def compare(name: str, paths: dict[str, Path], heads: np.ndarray, names: list[st
         results["rdflib (SPARQL)"] = {
             k.replace("sparql_", ""): v for k, v in both.items() if "sparql" in k or not k.endswith("_us")
         }
-    print(f"\n{name}: {len(heads)} facts; typical entity {typical!r} ({degree[names.index(typical)]} out-facts), "
-          f"hub {hub!r} ({degree.max()} out-facts)")  # fmt: skip
+    print(
+        f"\n{name}: {len(heads)} facts; typical entity {typical!r} ({degree[names.index(typical)]} out-facts), "
+        f"hub {hub!r} ({degree.max()} out-facts)"
+    )
     cols = ["load_s", "peak_mib", *(f"{w}_{q}_us" for w in ("typical", "hub") for q in ("rel", "top5", "2hop"))]
     rows = [[s, *[results[s].get(c, float("nan")) for c in cols]] for s in results]
-    print(table(["system", "load s", "peak MiB", "typ rel µs", "typ top5 µs", "typ 2hop µs",
-                 "hub rel µs", "hub top5 µs", "hub 2hop µs"], rows))  # fmt: skip
+    print(
+        table(
+            [
+                "system",
+                "load s",
+                "peak MiB",
+                "typ rel µs",
+                "typ top5 µs",
+                "typ 2hop µs",
+                "hub rel µs",
+                "hub top5 µs",
+                "hub 2hop µs",
+            ],
+            rows,
+        )
+    )
     if "rdflib (triple API)" in results:
         k, r, q = results["kgnav"], results["rdflib (triple API)"], results["rdflib (SPARQL)"]
-        print(f"kgnav vs rdflib: load {ratio(r, k, 'load_s')} faster, memory {ratio(k, r, 'peak_mib')} of rdflib's,"
-              f" hub top-5 {ratio(r, k, 'hub_top5_us')} (triple API), {ratio(q, k, 'hub_top5_us')} (SPARQL)")  # fmt: skip
+        print(
+            f"kgnav vs rdflib: load {ratio(r, k, 'load_s')} faster, memory {ratio(k, r, 'peak_mib')} of rdflib's,"
+            f" hub top-5 {ratio(r, k, 'hub_top5_us')} (triple API), {ratio(q, k, 'hub_top5_us')} (SPARQL)"
+        )
 
 
 def ratio(a: dict[str, float], b: dict[str, float], key: str) -> str:
@@ -261,8 +283,10 @@ def whole_process(out: Path, n: int, timeout: float) -> None:
     ]
     rdf_cmd = [sys.executable, "-c", f"import rdflib; rdflib.Graph().parse({str(paths['nt'])!r}, format='nt')"]
     rows, times = [], {}
-    for label, cmd in (("kgnav kg load (ConceptNet dump, provenance kept)", kg_cmd),
-                       ("rdflib Graph.parse (N-Triples, + weight triples)", rdf_cmd)):  # fmt: skip
+    for label, cmd in (
+        ("kgnav kg load (ConceptNet dump, provenance kept)", kg_cmd),
+        ("rdflib Graph.parse (N-Triples, + weight triples)", rdf_cmd),
+    ):
         runs = []
         for _ in range(3 if label.startswith("kgnav") else 1):
             t0 = time.perf_counter()
@@ -275,8 +299,10 @@ def whole_process(out: Path, n: int, timeout: float) -> None:
         rows.append([label, times[label]])
     kg, rdf = times[rows[0][0]], times[rows[1][0]]
     speedup = f"{rdf / kg:.1f}x" if np.isfinite(rdf) and np.isfinite(kg) else "nan"
-    print(f"\nWhole process, {n} ConceptNet rows ({paths['dump'].stat().st_size / 2**20:.1f} MiB dump): "
-          f"kgnav {speedup} rdflib's parse (target >= 10x)")  # fmt: skip
+    print(
+        f"\nWhole process, {n} ConceptNet rows ({paths['dump'].stat().st_size / 2**20:.1f} MiB dump): "
+        f"kgnav {speedup} rdflib's parse (target >= 10x)"
+    )
     print(table(["process", "wall s (kgnav: median of 3)"], rows))
 
 
@@ -306,9 +332,19 @@ def conceptnet_scale(out: Path, n: int) -> None:
         )
         rows.append([f"kgnav load, provenance={prov}", res["edges"], res["load_s"], res["peak_mib"], res["reopen_s"]])
     for extra in ([], ["--no-provenance"]):
-        cli = [sys.executable, "-c", "import sys; from kgnav.cli import main; rc = main(sys.argv[1:]); "
-               "assert 'torch' not in sys.modules; raise SystemExit(rc)",
-               "kg", "load", str(paths["dump"]), "--out", str(out / "cli_store"), "--quiet", *extra]  # fmt: skip
+        cli = [
+            sys.executable,
+            "-c",
+            "import sys; from kgnav.cli import main; rc = main(sys.argv[1:]); "
+            "assert 'torch' not in sys.modules; raise SystemExit(rc)",
+            "kg",
+            "load",
+            str(paths["dump"]),
+            "--out",
+            str(out / "cli_store"),
+            "--quiet",
+            *extra,
+        ]
         t0 = time.perf_counter()
         subprocess.run(cli, capture_output=True, check=True)
         label = "whole process: kgnav kg load " + " ".join(extra) + " (load + save, no torch)"

@@ -132,8 +132,17 @@ def main() -> None:
         ]
         print(table(["scorer", "median s", "speed-up", "peak MiB (tracemalloc)", "+ load s", "speed-up"], rows))
 
-        kg_cmd = ["kgnav.cli", "eval", "--connectivity", str(conn),
-                  "--annotations", str(ann_path), "--predictions", str(pred_path), "--json"]  # fmt: skip
+        kg_cmd = [
+            "kgnav.cli",
+            "eval",
+            "--connectivity",
+            str(conn),
+            "--annotations",
+            str(ann_path),
+            "--predictions",
+            str(pred_path),
+            "--json",
+        ]
         nx_cmd = [str(Path(__file__).with_name("_nx_scorer.py")), str(conn), str(ann_path), str(pred_path)]
         kept = ["kgnav.cli:main", *kg_cmd[1:]]
         commands = {"nx": nx_cmd, "kg": kg_cmd, "kept": kept}
@@ -149,9 +158,13 @@ def main() -> None:
         rows = [
             ["python _nx_scorer.py", wall["nx"], 1.0, rss["nx"]],
             ["kgnav eval --json", wall["kg"], wall["nx"] / wall["kg"], rss["kg"]],
-            ["  the same through main(), interpreter clean-up kept", wall["kept"], wall["nx"] / wall["kept"],
-             rss["kept"]],
-        ]  # fmt: skip
+            [
+                "  the same through main(), interpreter clean-up kept",
+                wall["kept"],
+                wall["nx"] / wall["kept"],
+                rss["kept"],
+            ],
+        ]
         print(table(["command", "wall s", "speed-up", "peak RSS MiB"], rows))
         print(f"\nkgnav eval: {out}")
 

@@ -138,21 +138,39 @@ def main() -> None:
         geo_ms.append(1e3 * (time.perf_counter() - t0))
     gsp_ms, nodes, edges = scene_graph_speed(houses)
     med = statistics.median(later)
-    rows = [("ray-cast camera: frames/s", 1e3 / ray, 150.0, "yes" if 1e3 / ray >= 150 else "NO"),
-            ("whole step (cast, project, fuse, crop): steps/s", 1e3 / whole, 60.0, "yes" if 1e3 / whole >= 60 else "NO"),
-            ("project + fuse, frame into seen cells: ms", med, 3.0, "yes" if med <= 3.0 else "NO"),
-            ("house raster at 0.05 m: ms", statistics.median(raster_ms), 20.0,
-             "yes" if statistics.median(raster_ms) <= 20 else "NO"),
-            ("geodesic field per (house, goal): ms", statistics.median(geo_ms), 500.0,
-             "yes" if statistics.median(geo_ms) <= 500 else "NO"),
-            (f"GSP build, 600 x 600 house map ({nodes} nodes, {edges} edges): ms", gsp_ms, 10.0,
-             "yes" if gsp_ms <= 10 else "NO"),
-            ("project, the first frame into an empty map (cold): ms", first[0], float("nan"), ""),
-            ("128 x 128 egocentric crop (41 channels): ms", statistics.median(crop), float("nan"), ""),
-            ("64 x 64 local ids: crop, 2 x 2 sums, argmax: ms", statistics.median(via_crop), float("nan"), ""),
-            (f"64 x 64 local ids: pooled_ids (the same ids; "
-             f"{statistics.median(via_crop) / statistics.median(pooled):.1f}x): ms", statistics.median(pooled),
-             float("nan"), "")]  # fmt: skip
+    rows = [
+        ("ray-cast camera: frames/s", 1e3 / ray, 150.0, "yes" if 1e3 / ray >= 150 else "NO"),
+        ("whole step (cast, project, fuse, crop): steps/s", 1e3 / whole, 60.0, "yes" if 1e3 / whole >= 60 else "NO"),
+        ("project + fuse, frame into seen cells: ms", med, 3.0, "yes" if med <= 3.0 else "NO"),
+        (
+            "house raster at 0.05 m: ms",
+            statistics.median(raster_ms),
+            20.0,
+            "yes" if statistics.median(raster_ms) <= 20 else "NO",
+        ),
+        (
+            "geodesic field per (house, goal): ms",
+            statistics.median(geo_ms),
+            500.0,
+            "yes" if statistics.median(geo_ms) <= 500 else "NO",
+        ),
+        (
+            f"GSP build, 600 x 600 house map ({nodes} nodes, {edges} edges): ms",
+            gsp_ms,
+            10.0,
+            "yes" if gsp_ms <= 10 else "NO",
+        ),
+        ("project, the first frame into an empty map (cold): ms", first[0], float("nan"), ""),
+        ("128 x 128 egocentric crop (41 channels): ms", statistics.median(crop), float("nan"), ""),
+        ("64 x 64 local ids: crop, 2 x 2 sums, argmax: ms", statistics.median(via_crop), float("nan"), ""),
+        (
+            f"64 x 64 local ids: pooled_ids (the same ids; "
+            f"{statistics.median(via_crop) / statistics.median(pooled):.1f}x): ms",
+            statistics.median(pooled),
+            float("nan"),
+            "",
+        ),
+    ]
     print(table(("what", "median", "target", "within"), rows))
 
 

@@ -43,21 +43,29 @@ def local_maps(n: int, rng: np.random.Generator, unknown: int, side: int = 128) 
     return out
 
 
-def hammer(url: str, seconds: float, clients: int, bad_share: float, seed: int, unknown: int, side: int,
-           with_global: bool) -> dict[str, float]:  # fmt: skip
+def hammer(
+    url: str, seconds: float, clients: int, bad_share: float, seed: int, unknown: int, side: int, with_global: bool
+) -> dict[str, float]:
     """``clients`` threads posting for ``seconds``; malformed bodies at ``bad_share``."""
     rng = np.random.default_rng(seed)
     maps = local_maps(16, rng, unknown, side)
     worlds = local_maps(16, rng, unknown, 200)
     bodies = []
     for m, w in zip(maps, worlds, strict=True):
-        body = {"local_map": encode_map(m), "target": "table", "pose": {"x": 1.0, "y": 2.0, "theta": 0.3},
-                "resolution": 0.05}  # fmt: skip
+        body = {
+            "local_map": encode_map(m),
+            "target": "table",
+            "pose": {"x": 1.0, "y": 2.0, "theta": 0.3},
+            "resolution": 0.05,
+        }
         if with_global:
             body.update(global_map=encode_map(w), global_origin={"x": -4.0, "y": -3.0})
         bodies.append(json.dumps(body).encode())
-    bad = [b"{not json", json.dumps({"local_map": {"data": "AA==", "shape": [3, 3], "dtype": "uint8"}}).encode(),
-           json.dumps({"local_map": encode_map(maps[0]), "target": "piano", "pose": {}, "resolution": 0}).encode()]  # fmt: skip
+    bad = [
+        b"{not json",
+        json.dumps({"local_map": {"data": "AA==", "shape": [3, 3], "dtype": "uint8"}}).encode(),
+        json.dumps({"local_map": encode_map(maps[0]), "target": "piano", "pose": {}, "resolution": 0}).encode(),
+    ]
     latencies: list[list[float]] = [[] for _ in range(clients)]
     errors = [0] * clients
     refused = [0] * clients
@@ -94,10 +102,16 @@ def hammer(url: str, seconds: float, clients: int, bad_share: float, seed: int, 
         t.join()
     wall = time.perf_counter() - t0
     lat = sorted(x for per in latencies for x in per)
-    return {"valid": len(lat), "refused": sum(refused), "errors": sum(errors), "seconds": wall,
-            "rps": (len(lat) + sum(refused)) / wall, "valid_rps": len(lat) / wall,
-            "p50_ms": 1e3 * statistics.median(lat) if lat else float("nan"),
-            "p99_ms": 1e3 * lat[int(0.99 * (len(lat) - 1))] if lat else float("nan")}  # fmt: skip
+    return {
+        "valid": len(lat),
+        "refused": sum(refused),
+        "errors": sum(errors),
+        "seconds": wall,
+        "rps": (len(lat) + sum(refused)) / wall,
+        "valid_rps": len(lat) / wall,
+        "p50_ms": 1e3 * statistics.median(lat) if lat else float("nan"),
+        "p99_ms": 1e3 * lat[int(0.99 * (len(lat) - 1))] if lat else float("nan"),
+    }
 
 
 def main() -> None:
@@ -110,8 +124,10 @@ def main() -> None:
     port = free_port()
     extra = ["--checkpoint", args.checkpoint] if args.checkpoint else []
     extra += ["--workers", str(args.workers)]
-    server = subprocess.Popen([sys.executable, "-m", "kgnav.cli", "serve", "--port", str(port), *extra],
-                              env={**os.environ, "OMP_NUM_THREADS": "1"})  # fmt: skip
+    server = subprocess.Popen(
+        [sys.executable, "-m", "kgnav.cli", "serve", "--port", str(port), *extra],
+        env={**os.environ, "OMP_NUM_THREADS": "1"},
+    )
     url = f"http://127.0.0.1:{port}"
     try:
         client = Client(url)
@@ -124,18 +140,26 @@ def main() -> None:
         version = client.version()
         unknown, glob = version["unknown"], bool(args.checkpoint)
         side = int(version["map_size"] or 128)
-        print(f"service {version['model']} at {url}, {args.workers} server process(es); {args.clients} client threads, {args.seconds:.0f} s a phase; "
-              f"{side} x {side} local maps{' and 200 x 200 global maps' if glob else ''}")  # fmt: skip
+        print(
+            f"service {version['model']} at {url}, {args.workers} server process(es); {args.clients} client threads, {args.seconds:.0f} s a phase; "
+            f"{side} x {side} local maps{' and 200 x 200 global maps' if glob else ''}"
+        )
         hammer(url, 3.0, args.clients, 0.0, 2, unknown, side, glob)  # warm-up, untimed: every worker up
-        rows = [("valid only", hammer(url, args.seconds, args.clients, 0.0, 0, unknown, side, glob)),
-                ("1 in 4 malformed", hammer(url, args.seconds, args.clients, 0.25, 1, unknown, side, glob))]  # fmt: skip
+        rows = [
+            ("valid only", hammer(url, args.seconds, args.clients, 0.0, 0, unknown, side, glob)),
+            ("1 in 4 malformed", hammer(url, args.seconds, args.clients, 0.25, 1, unknown, side, glob)),
+        ]
         print(f"{'phase':>18}  {'req/s':>7}  {'valid/s':>7}  {'p50 ms':>6}  {'p99 ms':>6}  {'refused':>7}  errors")
         for name, r in rows:
-            print(f"{name:>18}  {r['rps']:7.0f}  {r['valid_rps']:7.0f}  {r['p50_ms']:6.2f}  {r['p99_ms']:6.2f}  "
-                  f"{r['refused']:7d}  {r['errors']}")  # fmt: skip
+            print(
+                f"{name:>18}  {r['rps']:7.0f}  {r['valid_rps']:7.0f}  {r['p50_ms']:6.2f}  {r['p99_ms']:6.2f}  "
+                f"{r['refused']:7d}  {r['errors']}"
+            )
         ok = all(r["errors"] == 0 and r["rps"] >= 200 for _, r in rows) and client.health()["status"] == "ok"
-        print(f"target >= 200 requests/s with 0 errors: {'yes' if ok else 'NO'}; server alive after: "
-              f"{client.health()['status']}")  # fmt: skip
+        print(
+            f"target >= 200 requests/s with 0 errors: {'yes' if ok else 'NO'}; server alive after: "
+            f"{client.health()['status']}"
+        )
     finally:
         server.terminate()
         server.wait(timeout=10)

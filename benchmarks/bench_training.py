@@ -52,24 +52,41 @@ from kgnav.train.loop import stream_episodes
 HOUSES = {"seed": 0, "episodes": 2000, "per_house": 10}
 
 
-def _rates(label: str, batch: int, lockstep: int | None, procs: int, iterations: int, warmup_episodes: int,
-           threads: int) -> tuple[float, float, int, int]:  # fmt: skip
+def _rates(
+    label: str, batch: int, lockstep: int | None, procs: int, iterations: int, warmup_episodes: int, threads: int
+) -> tuple[float, float, int, int]:
     """One training run: steps/s over its first ``iterations`` updates and in its steady state."""
     warm = -(-warmup_episodes // batch)
     config = AZHPConfig(variant="full", batch=batch)
-    spec = TrainSpec("house", HOUSES, iterations=max(2 * warm, iterations), threads=threads if procs == 1 else 1,
-                     lockstep=lockstep, processes=procs)  # fmt: skip
+    spec = TrainSpec(
+        "house",
+        HOUSES,
+        iterations=max(2 * warm, iterations),
+        threads=threads if procs == 1 else 1,
+        lockstep=lockstep,
+        processes=procs,
+    )
     with tempfile.TemporaryDirectory() as tmp:
         train(config, spec, tmp, quiet=True)
         log = list(csv.DictReader((Path(tmp) / "log.csv").open()))
     first, warm_row, last = log[iterations - 1], log[warm - 1], log[2 * warm - 1]  # the steady state: warm updates
     steady_steps = int(last["env_steps"]) - int(warm_row["env_steps"])
-    return (int(first["env_steps"]) / float(first["elapsed_s"]),
-            steady_steps / (float(last["elapsed_s"]) - float(warm_row["elapsed_s"])), warm, steady_steps)  # fmt: skip
+    return (
+        int(first["env_steps"]) / float(first["elapsed_s"]),
+        steady_steps / (float(last["elapsed_s"]) - float(warm_row["elapsed_s"])),
+        warm,
+        steady_steps,
+    )
 
 
-def training(iterations: int, warmup_episodes: int, threads: int, processes: int = 1, repeats: int = 1,
-             batches: tuple[int, ...] = (8, 64)) -> tuple[list[list[object]], list[str]]:  # fmt: skip
+def training(
+    iterations: int,
+    warmup_episodes: int,
+    threads: int,
+    processes: int = 1,
+    repeats: int = 1,
+    batches: tuple[int, ...] = (8, 64),
+) -> tuple[list[list[object]], list[str]]:
     """Each loop's throughput over its first ``iterations`` updates and in its steady state.
 
     The first updates generate most of the houses they meet (12-14 ms a house, with its tables: the 2,000
@@ -84,8 +101,12 @@ def training(iterations: int, warmup_episodes: int, threads: int, processes: int
     update of the batched single-process loops (all in lock-step; the sequential loop plays 8).
     """
     with tempfile.TemporaryDirectory() as tmp:  # imports and first kernels, outside every timing
-        train(AZHPConfig(variant="full", batch=2), TrainSpec("house", HOUSES, iterations=1, threads=threads), tmp,
-              quiet=True)  # fmt: skip
+        train(
+            AZHPConfig(variant="full", batch=2),
+            TrainSpec("house", HOUSES, iterations=1, threads=threads),
+            tmp,
+            quiet=True,
+        )
     loops: list[tuple[str, int, int | None, int]] = [("sequential batch-of-one", 8, 1, 1)]
     loops += [("batched", b, None, 1) for b in batches]
     if processes > 1:
@@ -100,8 +121,19 @@ def training(iterations: int, warmup_episodes: int, threads: int, processes: int
     base = [statistics.median(r[0] for r in runs[0]), statistics.median(r[1] for r in runs[0])]
     for (label, batch, lockstep, procs), got in zip(loops, runs, strict=True):
         first_rate, steady_rate = statistics.median(r[0] for r in got), statistics.median(r[1] for r in got)
-        rows.append([label, batch, lockstep or -(-batch // procs), f"{first_rate:,.0f}", f"{first_rate / base[0]:.1f}x",
-                     got[0][2], got[0][3], f"{steady_rate:,.0f}", f"{steady_rate / base[1]:.1f}x"])  # fmt: skip
+        rows.append(
+            [
+                label,
+                batch,
+                lockstep or -(-batch // procs),
+                f"{first_rate:,.0f}",
+                f"{first_rate / base[0]:.1f}x",
+                got[0][2],
+                got[0][3],
+                f"{steady_rate:,.0f}",
+                f"{steady_rate / base[1]:.1f}x",
+            ]
+        )
     return rows, rounds
 
 
@@ -212,16 +244,26 @@ def rollout_processes(batch: int, workers: int, rounds: int) -> list[list[object
         checkpoint = str(Path(tmp) / "checkpoint.pt")
         save_checkpoint(Path(checkpoint), {"config": config.to_dict(), "model": AZHPModel(config).state_dict()})
         barrier, queue = ctx.Barrier(workers), ctx.Queue()
-        procs = [ctx.Process(target=_shard, args=(checkpoint, batch // workers, episodes[k : k + size], barrier, queue))
-                 for k in range(0, len(episodes), size)]  # fmt: skip
+        procs = [
+            ctx.Process(target=_shard, args=(checkpoint, batch // workers, episodes[k : k + size], barrier, queue))
+            for k in range(0, len(episodes), size)
+        ]
         for proc in procs:
             proc.start()
         for label in ("houses generated as met", "houses already generated"):
             parts = [queue.get() for _ in procs]
             steps = sum(p[0] for p in parts)
             elapsed = max(p[2] for p in parts) - min(p[1] for p in parts)
-            rows.append([f"{label}, {workers} processes x {batch // workers}", batch, len(episodes), steps,
-                         f"{elapsed:.2f}", f"{steps / elapsed:,.0f}"])  # fmt: skip
+            rows.append(
+                [
+                    f"{label}, {workers} processes x {batch // workers}",
+                    batch,
+                    len(episodes),
+                    steps,
+                    f"{elapsed:.2f}",
+                    f"{steps / elapsed:,.0f}",
+                ]
+            )
         for proc in procs:
             proc.join()
     return rows
@@ -230,12 +272,20 @@ def rollout_processes(batch: int, workers: int, rounds: int) -> list[list[object
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--iterations", type=int, default=6, help="first updates timed per training variant")
-    p.add_argument("--warmup-episodes", type=int, default=384,
-                   help="episodes before the steady state is timed (as many again are timed)")  # fmt: skip
+    p.add_argument(
+        "--warmup-episodes",
+        type=int,
+        default=384,
+        help="episodes before the steady state is timed (as many again are timed)",
+    )
     p.add_argument("--rounds", type=int, default=8, help="the rollout runs rounds x 64 episodes, slots kept busy")
     p.add_argument("--threads", type=int, default=1, help="torch threads (the machine has 2 cores)")
-    p.add_argument("--repeats", type=int, default=1,
-                   help="rounds of the training loops, every loop once a round (medians; a noisy machine: 3)")  # fmt: skip
+    p.add_argument(
+        "--repeats",
+        type=int,
+        default=1,
+        help="rounds of the training loops, every loop once a round (medians; a noisy machine: 3)",
+    )
     p.add_argument(
         "--batches",
         type=int,
@@ -243,21 +293,41 @@ def main() -> None:
         default=[8, 64],
         help="episodes per update of the batched training loops (e.g. 8 64 128)",
     )
-    p.add_argument("--processes", type=int, default=2,
-                   help="also train the 64-episode loop and run the rollout split over this many processes, one "
-                   "torch thread each (1: not)")  # fmt: skip
+    p.add_argument(
+        "--processes",
+        type=int,
+        default=2,
+        help="also train the 64-episode loop and run the rollout split over this many processes, one "
+        "torch thread each (1: not)",
+    )
     args = p.parse_args()
     torch.set_num_threads(args.threads)
     rows, rounds = training(
         args.iterations, args.warmup_episodes, args.threads, args.processes, args.repeats, tuple(args.batches)
     )
     torch.set_num_threads(args.threads)  # the data-parallel run's lead (this process) took one thread
-    print(f"## AZHP training throughput (full, D_h 128, houses; env steps/s with backward; target: batched >= 10x "
-          f"sequential)\n\nfirst {args.iterations} updates (houses generated as met), then the steady state: the "
-          f"updates after {args.warmup_episodes} episodes, for as many episodes; medians of {args.repeats} "
-          f"round(s)\n")  # fmt: skip
-    print(table(["loop", "episodes/update", "lock-step", f"steps/s, first {args.iterations}", "x sequential",
-                 "steady updates", "env steps", "steps/s, steady", "x sequential"], rows))  # fmt: skip
+    print(
+        f"## AZHP training throughput (full, D_h 128, houses; env steps/s with backward; target: batched >= 10x "
+        f"sequential)\n\nfirst {args.iterations} updates (houses generated as met), then the steady state: the "
+        f"updates after {args.warmup_episodes} episodes, for as many episodes; medians of {args.repeats} "
+        f"round(s)\n"
+    )
+    print(
+        table(
+            [
+                "loop",
+                "episodes/update",
+                "lock-step",
+                f"steps/s, first {args.iterations}",
+                "x sequential",
+                "steady updates",
+                "env steps",
+                "steps/s, steady",
+                "x sequential",
+            ],
+            rows,
+        )
+    )
     print(
         f"\nsteady-state ratios to sequential, round by round ({', '.join(f'{r[0]} {r[1]}' for r in rows[1:])}): "
         + "; ".join(rounds)
@@ -268,15 +338,20 @@ def main() -> None:
         rollout_rows += rollout_processes(64, args.processes, args.rounds)
     print("\n## Batched rollout without backward (arg-max, torch.no_grad; target >= 3,000 steps/s)\n")
     print(table(["pass", "lock-step", "episodes", "env steps", "s", "steps/s"], rollout_rows))
-    print(f"\nmatrix products: {work['flops_per_step'] / 1e6:.1f} MFLOP per env step (attention kernels not "
-          f"counted); {torch.get_num_threads()} torch thread(s) run the navigator's projection ({work['nodes']:.0f} "
-          f"real nodes x 128 -> 384) at "
-          f"{rate / 1e9:.0f} GFLOP/s, so the matrix products alone bound one process at "
-          f"{rate / work['flops_per_step']:,.0f} steps/s")  # fmt: skip
+    print(
+        f"\nmatrix products: {work['flops_per_step'] / 1e6:.1f} MFLOP per env step (attention kernels not "
+        f"counted); {torch.get_num_threads()} torch thread(s) run the navigator's projection ({work['nodes']:.0f} "
+        f"real nodes x 128 -> 384) at "
+        f"{rate / 1e9:.0f} GFLOP/s, so the matrix products alone bound one process at "
+        f"{rate / work['flops_per_step']:,.0f} steps/s"
+    )
     per_call = 1000 * statistics.median(calls)
     print("\n## One batched AZHP decision at B = 64 (target <= 1 ms per episode)\n")
-    print(table(["calls", "median ms per call", "ms per episode"], [[len(calls), f"{per_call:.1f}",
-                                                                     f"{per_call / 64:.3f}"]]))  # fmt: skip
+    print(
+        table(
+            ["calls", "median ms per call", "ms per episode"], [[len(calls), f"{per_call:.1f}", f"{per_call / 64:.3f}"]]
+        )
+    )
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"\ntorch threads: {torch.get_num_threads()}; peak resident memory {peak:,.0f} MB; {machine_speed()}")
 

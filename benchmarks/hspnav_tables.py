@@ -58,8 +58,17 @@ def result_file(out: Path, method: str, gt: bool, seed: int, split: str = "test"
     return out / RESULTS[split] / f"{method}{'_gt' if gt else ''}_s{seed}.json"
 
 
-def evaluate_one(out: Path, method: str, gt: bool, seed: int, episodes: int, chunk: int = 50,
-                 split: str = "test", recover: bool = False, from_end: bool = False) -> None:  # fmt: skip
+def evaluate_one(
+    out: Path,
+    method: str,
+    gt: bool,
+    seed: int,
+    episodes: int,
+    chunk: int = 50,
+    split: str = "test",
+    recover: bool = False,
+    from_end: bool = False,
+) -> None:
     """Evaluate one method (in this process) unless its result exists.
 
     The test set runs ``chunk`` episodes at a time, each chunk's records kept in ``results/parts/`` as it
@@ -90,8 +99,17 @@ def evaluate_one(out: Path, method: str, gt: bool, seed: int, episodes: int, chu
         start, stop = mine
         t0 = time.perf_counter()
         try:
-            recs = evaluate_method(method, episodes, gt=gt, checkpoint=checkpoint, seed=seed, quiet=True,
-                                   indices=range(start, stop), split=split, recover=recover)  # fmt: skip
+            recs = evaluate_method(
+                method,
+                episodes,
+                gt=gt,
+                checkpoint=checkpoint,
+                seed=seed,
+                quiet=True,
+                indices=range(start, stop),
+                split=split,
+                recover=recover,
+            )
             write_records(parts[mine], method, recs, seconds=round(time.perf_counter() - t0, 1))
         finally:
             parts[mine].with_suffix(".claim").unlink(missing_ok=True)
@@ -110,10 +128,21 @@ def evaluate_one(out: Path, method: str, gt: bool, seed: int, episodes: int, chu
             and Path(meta.get("checkpoint") or "").name == run.name
             and meta.get("weights") not in (None, weights)
         ):
-            print(f"warning: {other.name} came from other weights of {run} (retrained on another machine?): "
-                  f"its rows and {target.name}'s are not one network's", flush=True)  # fmt: skip
-    write_records(target, method, records, gt=gt, seed=seed, checkpoint=None if checkpoint is None else shown(run),
-                  weights=weights, seconds=round(seconds, 1))  # fmt: skip
+            print(
+                f"warning: {other.name} came from other weights of {run} (retrained on another machine?): "
+                f"its rows and {target.name}'s are not one network's",
+                flush=True,
+            )
+    write_records(
+        target,
+        method,
+        records,
+        gt=gt,
+        seed=seed,
+        checkpoint=None if checkpoint is None else shown(run),
+        weights=weights,
+        seconds=round(seconds, 1),
+    )
     print(f"evaluated {target.name} in {seconds:.0f} s", flush=True)
 
 
@@ -151,9 +180,11 @@ def check_network(out: Path, run: Path) -> None:
         tmp.write_text(json.dumps(known, indent=1) + "\n")
         tmp.replace(book)
     elif held != sha:
-        raise SystemExit(f"{run}: weights {sha[:12]}… but {book} holds {held[:12]}… for {run.name}: the kept "
-                         f"results came from another network (train it on the machine that made them, or "
-                         f"move {run.name}'s results and parts away to start it again)")  # fmt: skip
+        raise SystemExit(
+            f"{run}: weights {sha[:12]}… but {book} holds {held[:12]}… for {run.name}: the kept "
+            f"results came from another network (train it on the machine that made them, or "
+            f"move {run.name}'s results and parts away to start it again)"
+        )
 
 
 def weights_sha256(run: Path) -> str:
@@ -195,8 +226,9 @@ def _claim(part: Path) -> bool:
     return False
 
 
-def probe(folder: Path, episodes: int = 20, max_steps: int = 500, recover: bool = False,
-          random: bool = False) -> dict[str, float]:  # fmt: skip
+def probe(
+    folder: Path, episodes: int = 20, max_steps: int = 500, recover: bool = False, random: bool = False
+) -> dict[str, float]:
     """Whether a trained policy heads for the goal it can see: greedy steps on the validation split.
 
     Over ``episodes`` validation episodes (never the test houses), at every step whose local map shows a
@@ -231,11 +263,19 @@ def probe(folder: Path, episodes: int = 20, max_steps: int = 500, recover: bool 
 
     net, config, _, categories = load_hspnav(folder)
     m = config.map_size
-    env = make_objectnav(seed=VALIDATION_SEED, episodes=episodes, goals="paper", max_steps=max_steps,
-                         noise=SegmentationNoise(), actions="subgoal", local_map=m)  # fmt: skip
+    env = make_objectnav(
+        seed=VALIDATION_SEED,
+        episodes=episodes,
+        goals="paper",
+        max_steps=max_steps,
+        noise=SegmentationNoise(),
+        actions="subgoal",
+        local_map=m,
+    )
     relations, encoding = hspnav_knowledge()
-    seen = HSPNavPerception(categories, env.vocabulary.labels, m, relations=relations, encoding=encoding,
-                            camera=env.camera, gsp=config.gsp)  # fmt: skip
+    seen = HSPNavPerception(
+        categories, env.vocabulary.labels, m, relations=relations, encoding=encoding, camera=env.camera, gsp=config.gsp
+    )
     offsets = np.stack(pixel_offset(*np.divmod(np.arange(m * m), m), m), axis=1)  # (ahead, right) per pixel
     steps = visible = toward = closer = closer_all = blocked = agree = 0
     skip = BlockedDirections(m)
@@ -271,10 +311,16 @@ def probe(folder: Path, episodes: int = 20, max_steps: int = 500, recover: bool 
             state = seen.observe(obs)
             if term or trunc:
                 break
-    return {"episodes": episodes, "steps": steps, "visible": 100 * visible / max(1, steps),
-            "toward": 100 * toward / max(1, visible), "closer": 100 * closer / max(1, visible),
-            "blocked": 100 * blocked / max(1, visible), "closer_all": 100 * closer_all / max(1, steps),
-            "teacher": 100 * agree / max(1, steps)}  # fmt: skip
+    return {
+        "episodes": episodes,
+        "steps": steps,
+        "visible": 100 * visible / max(1, steps),
+        "toward": 100 * toward / max(1, visible),
+        "closer": 100 * closer / max(1, visible),
+        "blocked": 100 * blocked / max(1, visible),
+        "closer_all": 100 * closer_all / max(1, steps),
+        "teacher": 100 * agree / max(1, steps),
+    }
 
 
 def _cosine(a: Any, b: Any) -> float:
@@ -313,10 +359,17 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("--eps-start", type=float, default=1.0, help="Double DQN's first ε (kgnav train hspnav's)")
     p.add_argument("--stage", choices=("all", "train", "eval", "table"), default="all")
-    p.add_argument("--split", choices=tuple(RESULTS), default="test",
-                   help="the test houses, or the validation houses (for choosing a setup; results_val/)")  # fmt: skip
-    p.add_argument("--recover", action="store_true",
-                   help="learned policies skip directions that just got nowhere (BlockedDirections)")  # fmt: skip
+    p.add_argument(
+        "--split",
+        choices=tuple(RESULTS),
+        default="test",
+        help="the test houses, or the validation houses (for choosing a setup; results_val/)",
+    )
+    p.add_argument(
+        "--recover",
+        action="store_true",
+        help="learned policies skip directions that just got nowhere (BlockedDirections)",
+    )
     p.add_argument("--probe", nargs="+", metavar="RUN", help="print probe() of these trained runs, then exit")
     p.add_argument("--probe-episodes", type=int, default=20, help="validation episodes per --probe run")
     p.add_argument("--probe-random", action="store_true", help="probe uniform sub-goals (the runs' categories)")
@@ -332,42 +385,87 @@ def main(argv: list[str] | None = None) -> int:
     if args.probe:
         for folder in args.probe:
             result = probe(Path(folder), args.probe_episodes, recover=args.recover, random=args.probe_random)
-            print(json.dumps({"run": folder, "recover": args.recover, "random": args.probe_random, **result}),
-                  flush=True)  # fmt: skip
+            print(
+                json.dumps({"run": folder, "recover": args.recover, "random": args.probe_random, **result}), flush=True
+            )
         return 0
     if args.eval_one:
         import torch
 
         torch.set_num_threads(1)
         method, gt, seed = args.eval_one
-        evaluate_one(out, method, gt == "gt", int(seed), args.episodes, args.chunk, args.split, args.recover,
-                     args.from_end)  # fmt: skip
+        evaluate_one(
+            out, method, gt == "gt", int(seed), args.episodes, args.chunk, args.split, args.recover, args.from_end
+        )
         return 0
     base = args.seeds if args.baseline_seeds is None else args.baseline_seeds
-    me = [__file__, "--out", str(out), "--episodes", str(args.episodes), "--chunk", str(args.chunk), "--split",
-          args.split, *(["--recover"] if args.recover else []), "--eval-one"]  # fmt: skip
+    me = [
+        __file__,
+        "--out",
+        str(out),
+        "--episodes",
+        str(args.episodes),
+        "--chunk",
+        str(args.chunk),
+        "--split",
+        args.split,
+        *(["--recover"] if args.recover else []),
+        "--eval-one",
+    ]
     pairs = [*((m, "noisy") for m in ("random", "frontier", "knowledge", *VARIANTS)), *((v, "gt") for v in VARIANTS)]
     for s in range(args.seeds):  # seed by seed, so that an interrupted command leaves whole seeds
         if args.stage in ("all", "train"):
-            train = [(f"train-{v}-s{s}", ["-m", "kgnav.cli", "train", "hspnav", "--variant", v, "--iterations",
-                                          str(args.iterations), "--minutes", str(args.minutes), "--seed", str(s),
-                                          "--threads", "1", "--quiet", "--teacher", str(args.teacher),
-                                          "--eps-start", str(args.eps_start), "--out", str(run_folder(out, v, s))])
-                     for v in VARIANTS if not trained(run_folder(out, v, s), args.iterations)
-                     and any(not result_file(out, m, g == "gt", s, args.split).is_file()
-                             for m, g in pairs if _needs(m, s, base) == v)]  # fmt: skip
+            train = [
+                (
+                    f"train-{v}-s{s}",
+                    [
+                        "-m",
+                        "kgnav.cli",
+                        "train",
+                        "hspnav",
+                        "--variant",
+                        v,
+                        "--iterations",
+                        str(args.iterations),
+                        "--minutes",
+                        str(args.minutes),
+                        "--seed",
+                        str(s),
+                        "--threads",
+                        "1",
+                        "--quiet",
+                        "--teacher",
+                        str(args.teacher),
+                        "--eps-start",
+                        str(args.eps_start),
+                        "--out",
+                        str(run_folder(out, v, s)),
+                    ],
+                )
+                for v in VARIANTS
+                if not trained(run_folder(out, v, s), args.iterations)
+                and any(
+                    not result_file(out, m, g == "gt", s, args.split).is_file()
+                    for m, g in pairs
+                    if _needs(m, s, base) == v
+                )
+            ]
             _queue(train, args.jobs, out)
         if args.stage in ("all", "eval"):
-            evals = [(f"eval-{m}-{g}-s{s}", [*me, m, g, str(s)]) for m, g in pairs
-                     if (m in VARIANTS or s < base) and not result_file(out, m, g == "gt", s, args.split).is_file()]  # fmt: skip
+            evals = [
+                (f"eval-{m}-{g}-s{s}", [*me, m, g, str(s)])
+                for m, g in pairs
+                if (m in VARIANTS or s < base) and not result_file(out, m, g == "gt", s, args.split).is_file()
+            ]
             _queue(evals, args.jobs, out)
     from kgnav.eval.hspnav import paired_tests, results_tables
 
     text = results_tables(out, RESULTS[args.split]) + "\n\n" + paired_tests(out, RESULTS[args.split])
     (out / f"{'tables' if args.split == 'test' else 'tables_val'}.txt").write_text(text + "\n")
     print(text)
-    counts = {f.stem: len(json.loads(f.read_text())["records"])
-              for f in sorted((out / RESULTS[args.split]).glob("*.json"))}  # fmt: skip
+    counts = {
+        f.stem: len(json.loads(f.read_text())["records"]) for f in sorted((out / RESULTS[args.split]).glob("*.json"))
+    }
     print(f"\nepisodes per result: {counts}")
     return 0
 

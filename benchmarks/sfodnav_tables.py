@@ -31,19 +31,50 @@ from kgnav.planners.sfodnav_model import VARIANTS, SFODNavConfig, load_sfodnav, 
 from kgnav.train.grid_dqn import DQNConfig, train_goal_dqn
 from kgnav.train.sfodnav import train_sfodnav
 
-ROWS = ("dsfn", "dsfn-siamese", "sfodnav", "no-recon", "no-siamese", "no-contrastive", "no-multistep",
-        "no-perturbation")  # fmt: skip
-LABELS = {"dsfn": "DSFN (reconstruction only)", "dsfn-siamese": "DSFN-Siamese", "sfodnav": "SF-ODNav",
-          "no-recon": "SF-ODNav w/o reconstruction", "no-siamese": "SF-ODNav w/o siamese",
-          "no-contrastive": "SF-ODNav w/o contrastive", "no-multistep": "SF-ODNav w/o multi-step",
-          "no-perturbation": "SF-ODNav w/o perturbation"}  # fmt: skip
-PAPER = {"env1": {"dqn": (36.16, 1.944), "dsfn": (38.99, 1.691), "dsfn-siamese": (47.65, 1.569),
-                  "sfodnav": (71.34, 1.308), "no-recon": (68.76, 1.339), "no-siamese": (65.82, 1.347),
-                  "no-contrastive": (66.22, 1.326), "no-multistep": (54.61, 1.511), "no-perturbation": (68.40, 1.322)},
-         "env2": {"dqn": (41.36, 1.899), "dsfn": (42.27, 1.624), "dsfn-siamese": (51.38, 1.514),
-                  "sfodnav": (90.06, 1.198), "no-recon": (85.91, 1.231), "no-siamese": (80.51, 1.294),
-                  "no-contrastive": (81.48, 1.282), "no-multistep": (71.16, 1.308),
-                  "no-perturbation": (87.14, 1.216)}}  # fmt: skip
+ROWS = (
+    "dsfn",
+    "dsfn-siamese",
+    "sfodnav",
+    "no-recon",
+    "no-siamese",
+    "no-contrastive",
+    "no-multistep",
+    "no-perturbation",
+)
+LABELS = {
+    "dsfn": "DSFN (reconstruction only)",
+    "dsfn-siamese": "DSFN-Siamese",
+    "sfodnav": "SF-ODNav",
+    "no-recon": "SF-ODNav w/o reconstruction",
+    "no-siamese": "SF-ODNav w/o siamese",
+    "no-contrastive": "SF-ODNav w/o contrastive",
+    "no-multistep": "SF-ODNav w/o multi-step",
+    "no-perturbation": "SF-ODNav w/o perturbation",
+}
+PAPER = {
+    "env1": {
+        "dqn": (36.16, 1.944),
+        "dsfn": (38.99, 1.691),
+        "dsfn-siamese": (47.65, 1.569),
+        "sfodnav": (71.34, 1.308),
+        "no-recon": (68.76, 1.339),
+        "no-siamese": (65.82, 1.347),
+        "no-contrastive": (66.22, 1.326),
+        "no-multistep": (54.61, 1.511),
+        "no-perturbation": (68.40, 1.322),
+    },
+    "env2": {
+        "dqn": (41.36, 1.899),
+        "dsfn": (42.27, 1.624),
+        "dsfn-siamese": (51.38, 1.514),
+        "sfodnav": (90.06, 1.198),
+        "no-recon": (85.91, 1.231),
+        "no-siamese": (80.51, 1.294),
+        "no-contrastive": (81.48, 1.282),
+        "no-multistep": (71.16, 1.308),
+        "no-perturbation": (87.14, 1.216),
+    },
+}
 """SF-ODNav Table I (OSR %, PR)."""
 HELD_OUT = 1000
 """Appearance seed of the evaluation renders (training renders use 0)."""
@@ -63,8 +94,16 @@ def trained(folder: Path, cfg: SFODNavConfig, a: argparse.Namespace, seed: int, 
     """``folder`` trained (skipped when its model exists); returns it."""
     if not (folder / "model.pt").is_file():
         t0 = time.perf_counter()
-        train_sfodnav(cfg, folder, encoder_iterations=a.encoder_iterations, sf_iterations=a.sf_iterations,
-                      seed=seed, threads=a.threads, quiet=a.quiet, **kw)  # fmt: skip
+        train_sfodnav(
+            cfg,
+            folder,
+            encoder_iterations=a.encoder_iterations,
+            sf_iterations=a.sf_iterations,
+            seed=seed,
+            threads=a.threads,
+            quiet=a.quiet,
+            **kw,
+        )
         (folder / "wall.json").write_text(json.dumps({"seconds": time.perf_counter() - t0}))
     return folder
 
@@ -75,9 +114,11 @@ def evaluated(folder: Path, world: str, cfg: SFODNavConfig, goals: np.ndarray) -
     if path.is_file():
         return json.loads(path.read_text())  # type: ignore[no-any-return]
     model = load_sfodnav(folder)
-    out = {"held_out": evaluate_sfodnav(model, world, cfg, appearance_seed=HELD_OUT),
-           "training_renders": evaluate_sfodnav(model, world, cfg, appearance_seed=cfg.appearance_seed),
-           "goal_sample": evaluate_sfodnav(model, world, cfg, appearance_seed=HELD_OUT, goals=goals)}  # fmt: skip
+    out = {
+        "held_out": evaluate_sfodnav(model, world, cfg, appearance_seed=HELD_OUT),
+        "training_renders": evaluate_sfodnav(model, world, cfg, appearance_seed=cfg.appearance_seed),
+        "goal_sample": evaluate_sfodnav(model, world, cfg, appearance_seed=HELD_OUT, goals=goals),
+    }
     path.write_text(json.dumps(out, indent=1))
     return out
 
@@ -105,10 +146,14 @@ def table_one(a: argparse.Namespace, out: Path) -> list[str]:
             images = world_images(world, SFODNavConfig(world=world), HELD_OUT)[0]
             bounds_path.write_text(json.dumps(bound_rows(grid, images), indent=1))
         bounds = json.loads(bounds_path.read_text())
-        lines += ["", f"**{world}** ({grid.num_states:,} states; {a.seeds} seed(s); held-out appearance seed "
-                  f"{HELD_OUT}; {a.encoder_iterations} encoder + {a.sf_iterations} SF updates per run)", "",
-                  "| method | OSR % | PR | timeout % | invalid % | OSR % training renders | paper OSR % / PR |",
-                  "|---|---|---|---|---|---|---|"]  # fmt: skip
+        lines += [
+            "",
+            f"**{world}** ({grid.num_states:,} states; {a.seeds} seed(s); held-out appearance seed "
+            f"{HELD_OUT}; {a.encoder_iterations} encoder + {a.sf_iterations} SF updates per run)",
+            "",
+            "| method | OSR % | PR | timeout % | invalid % | OSR % training renders | paper OSR % / PR |",
+            "|---|---|---|---|---|---|---|",
+        ]
         g_label = f"goal sample ({a.dqn_goals} goals)"
         for v in ("dqn", *ROWS):
             rs = rows[v]
@@ -121,17 +166,23 @@ def table_one(a: argparse.Namespace, out: Path) -> list[str]:
                 train_r = [fmt([r["training_renders"]["osr"] for r in rs])]
                 name = LABELS[v]
             p_osr, p_pr = PAPER.get(world, {}).get(v, (float("nan"), float("nan")))
-            lines.append(f"| {name} | {fmt([h['osr'] for h in held])} | {fmt([h['pr'] for h in held], 1, 3)} | "
-                         f"{fmt([h['timeout'] for h in held])} | {fmt([h['invalid'] for h in held])} | "
-                         f"{train_r[0]} | {p_osr:.2f} / {p_pr:.3f} |")  # fmt: skip
+            lines.append(
+                f"| {name} | {fmt([h['osr'] for h in held])} | {fmt([h['pr'] for h in held], 1, 3)} | "
+                f"{fmt([h['timeout'] for h in held])} | {fmt([h['invalid'] for h in held])} | "
+                f"{train_r[0]} | {p_osr:.2f} / {p_pr:.3f} |"
+            )
             if v == "sfodnav":
                 same = [r["goal_sample"] for r in rs]
-                lines.append(f"| SF-ODNav, {g_label} | {fmt([h['osr'] for h in same])} | "
-                             f"{fmt([h['pr'] for h in same], 1, 3)} | {fmt([h['timeout'] for h in same])} | "
-                             f"{fmt([h['invalid'] for h in same])} | - | - |")  # fmt: skip
+                lines.append(
+                    f"| SF-ODNav, {g_label} | {fmt([h['osr'] for h in same])} | "
+                    f"{fmt([h['pr'] for h in same], 1, 3)} | {fmt([h['timeout'] for h in same])} | "
+                    f"{fmt([h['invalid'] for h in same])} | - | - |"
+                )
         for name, b in bounds.items():
-            lines.append(f"| exact SF on {name} (γ 0.95) | {100 * b['osr']:.2f} | {b['pr']:.3f} | "
-                         f"{100 * b['timeout']:.2f} | {100 * b['invalid']:.2f} | - | - |")  # fmt: skip
+            lines.append(
+                f"| exact SF on {name} (γ 0.95) | {100 * b['osr']:.2f} | {b['pr']:.3f} | "
+                f"{100 * b['timeout']:.2f} | {100 * b['invalid']:.2f} | - | - |"
+            )
     return lines
 
 
@@ -148,8 +199,10 @@ def encoder_probe(run: Path, label: str) -> tuple[dict[str, float], dict[str, di
     grid = layout(world)
     phi = state_features(model.encoder, world, model.config, HELD_OUT).double().numpy()
     cos, d = phi @ phi.T, grid.step_distances
-    bands = {f"{lo}-{hi}": float(cos[(d >= lo) & (d <= hi)].mean())
-             for lo, hi in ((1, 2), (3, 5), (6, 10), (11, 20), (21, 40), (41, 10_000))}  # fmt: skip
+    bands = {
+        f"{lo}-{hi}": float(cos[(d >= lo) & (d <= hi)].mean())
+        for lo, hi in ((1, 2), (3, 5), (6, 10), (11, 20), (21, 40), (41, 10_000))
+    }
     rows = {}
     for gamma in (0.95, 0.99):
         psi = exact_successor_features(grid, phi, gamma).float()
@@ -159,8 +212,11 @@ def encoder_probe(run: Path, label: str) -> tuple[dict[str, float], dict[str, di
 
 def probe(runs: list[str]) -> list[str]:
     """``--probe``: :func:`encoder_probe` of other runs (e.g. a ``kgnav train sfodnav --drop-near 10`` one)."""
-    lines = ["", "| run | cosine by steps: 1-2, 3-5, 6-10, 11-20, 21-40, 41+ | exact ψ OSR % (γ 0.95 / 0.99) |",
-             "|---|---|---|"]  # fmt: skip
+    lines = [
+        "",
+        "| run | cosine by steps: 1-2, 3-5, 6-10, 11-20, 21-40, 41+ | exact ψ OSR % (γ 0.95 / 0.99) |",
+        "|---|---|---|",
+    ]
     for run in runs:
         bands, rows = encoder_probe(Path(run), "φ")
         osr = " / ".join(f"{100 * r['osr']:.2f}" for r in rows.values())
@@ -190,14 +246,20 @@ def diagnostics(a: argparse.Namespace, out: Path) -> list[str]:
                 place /= np.linalg.norm(place, axis=1, keepdims=True)
                 psi = exact_successor_features(grid, place, 0.95).float()
                 rows[f"exact ψ on place features (Gaussian, {width:g} cells), γ 0.95"] = roll_all(
-                    grid, greedy_actions(psi)).summary(grid)  # fmt: skip
+                    grid, greedy_actions(psi)
+                ).summary(grid)
             stay = np.full((grid.num_states, grid.num_states), 2, np.int8)
             rows["always stay"] = roll_all(grid, stay).summary(grid)
             path.write_text(json.dumps({"cos_by_steps": bands, "rows": rows}, indent=1))
         diag = json.loads(path.read_text())
-        lines += ["", f"Diagnostics on {world} (held-out renders): mean cosine of SF-ODNav's φ by step distance — "
-                  + ", ".join(f"{k} steps {v:.3f}" for k, v in diag["cos_by_steps"].items()), "",
-                  "| features | OSR % | PR |", "|---|---|---|"]  # fmt: skip
+        lines += [
+            "",
+            f"Diagnostics on {world} (held-out renders): mean cosine of SF-ODNav's φ by step distance — "
+            + ", ".join(f"{k} steps {v:.3f}" for k, v in diag["cos_by_steps"].items()),
+            "",
+            "| features | OSR % | PR |",
+            "|---|---|---|",
+        ]
         lines += [f"| {k} | {100 * r['osr']:.2f} | {r['pr']:.3f} |" for k, r in diag["rows"].items()]
     return lines
 
@@ -247,8 +309,11 @@ def figures(a: argparse.Namespace, out: Path) -> list[str]:
     env1 = trained(out / "env1" / "sfodnav-s0", SFODNavConfig(world="env1"), a, 0)
     enc = load_sfodnav(env1).encoder
     every = max(1, a.sf_iterations // 10)
-    runs = {"X1 (trained)": ("X1", "X2", None), "X2 from X1's SF layers": ("X2", None, "x1"),
-            "X2 from scratch": ("X2", None, None)}  # fmt: skip
+    runs = {
+        "X1 (trained)": ("X1", "X2", None),
+        "X2 from X1's SF layers": ("X2", None, "x1"),
+        "X2 from scratch": ("X2", None, None),
+    }
     fig = Figure(figsize=(6, 4), dpi=100)
     ax = fig.subplots()
     lines = ["", "Fig. 4 analogue (env 1's SF-ODNav encoder fixed; held-out renders): final OSR %"]
@@ -257,9 +322,18 @@ def figures(a: argparse.Namespace, out: Path) -> list[str]:
         name = {"X1 (trained)": "x1", "X2 from X1's SF layers": "x2-pretrained", "X2 from scratch": "x2-scratch"}[label]
         folder = out / "fig4" / name
         if not (folder / "model.pt").is_file():
-            train_sfodnav(cfg, folder, sf_iterations=a.sf_iterations, seed=0, threads=a.threads, quiet=a.quiet,
-                          encoder_from=env1, sf_from=(out / "fig4" / init) if init else None,
-                          evaluate=curve_eval(world, other, enc, cfg), eval_every=every)  # fmt: skip
+            train_sfodnav(
+                cfg,
+                folder,
+                sf_iterations=a.sf_iterations,
+                seed=0,
+                threads=a.threads,
+                quiet=a.quiet,
+                encoder_from=env1,
+                sf_from=(out / "fig4" / init) if init else None,
+                evaluate=curve_eval(world, other, enc, cfg),
+                eval_every=every,
+            )
         log = pd.read_csv(folder / "sf" / "log.csv").dropna(subset=["osr"])
         ax.plot(log["iteration"], 100 * log["osr"], marker="o", label=f"{label}: OSR on {world}")
         lines.append(
@@ -283,9 +357,18 @@ def figures(a: argparse.Namespace, out: Path) -> list[str]:
         cfg = SFODNavConfig(world="E3", encoder_worlds=worlds)
         if not (folder / "model.pt").is_file():
             kw: dict[str, Any] = {"encoder_from": env1} if worlds == ("env1",) else {}
-            train_sfodnav(cfg, folder, encoder_iterations=a.encoder_iterations, sf_iterations=a.sf_iterations,
-                          seed=0, threads=a.threads, quiet=a.quiet, eval_every=every, **kw,
-                          evaluate=None)  # fmt: skip
+            train_sfodnav(
+                cfg,
+                folder,
+                encoder_iterations=a.encoder_iterations,
+                sf_iterations=a.sf_iterations,
+                seed=0,
+                threads=a.threads,
+                quiet=a.quiet,
+                eval_every=every,
+                **kw,
+                evaluate=None,
+            )
         final = evaluated(folder, "E3", cfg, np.arange(1))["held_out"]
         lines.append(f"- encoder from {label}: OSR {100 * final['osr']:.2f}, PR {final['pr']:.3f}")
         ax.bar(label, 100 * final["osr"])

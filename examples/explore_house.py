@@ -25,8 +25,10 @@ def main(argv: list[str] | None = None) -> dict[str, dict[str, float]]:
     env = make("house", seed=args.seed, episodes=args.episodes)
     scene, task = env.tasks.get(0)
     g = scene.graph
-    print(f"{scene.scan}: {len(scene.rooms)} rooms, {g.num_nodes} viewpoints, {g.num_edges} edges, "
-          f"{len(scene.objects)} objects")  # fmt: skip
+    print(
+        f"{scene.scan}: {len(scene.rooms)} rooms, {g.num_nodes} viewpoints, {g.num_edges} edges, "
+        f"{len(scene.objects)} objects"
+    )
     print("rooms:", ", ".join(r.kind for r in scene.rooms))
     print("episode 0:", task.episode.instruction)
 
@@ -34,8 +36,10 @@ def main(argv: list[str] | None = None) -> dict[str, dict[str, float]]:
     for name in ("knowledge", "frontier", "random"):
         spec = RunSpec("house", name, {"seed": args.seed, "episodes": args.episodes}, seed=args.seed)
         results[name] = run(spec).summary
-        print(f"{name:>9}: SR {100 * results[name]['sr']:5.1f}  SPL {100 * results[name]['spl']:5.1f}  "
-              f"RGS {100 * results[name]['rgs']:5.1f}")  # fmt: skip
+        print(
+            f"{name:>9}: SR {100 * results[name]['sr']:5.1f}  SPL {100 * results[name]['spl']:5.1f}  "
+            f"RGS {100 * results[name]['rgs']:5.1f}"
+        )
 
     planner = make_planner("knowledge")
     obs, info = env.reset(seed=args.seed, options={"episode": 0})

@@ -32,8 +32,10 @@ def main(argv: list[str] | None = None) -> dict[str, dict[str, float]] | None:
         scored = score(spec, result)  # the predictions through kgnav eval's scorer
         table[name] = scored.summary
         s = scored.summary
-        print(f"{name:>9}: SR {100 * s['sr']:5.1f}  SPL {100 * s['spl']:5.1f}  OSR {100 * s['osr']:5.1f}  "
-              f"RGS {100 * s['rgs']:5.1f}  TL {s['tl']:5.2f}")  # fmt: skip
+        print(
+            f"{name:>9}: SR {100 * s['sr']:5.1f}  SPL {100 * s['spl']:5.1f}  OSR {100 * s['osr']:5.1f}  "
+            f"RGS {100 * s['rgs']:5.1f}  TL {s['tl']:5.2f}"
+        )
     return table
 
 

@@ -37,16 +37,25 @@ def drive(url: str, steps: int) -> dict[str, Any]:
     # the env's label ids -> the service's categories (a robot maps its segmenter's classes the same way)
     other = categories.index("other object")
     goal_of = {c: g for g, members in GOAL_CLASSES.items() for c in members}
-    lookup = np.array([categories.index(goal_of.get(n, n)) if goal_of.get(n, n) in categories else other
-                       for n in info["task"].vocabulary.labels], np.int16)  # fmt: skip
+    lookup = np.array(
+        [
+            categories.index(goal_of.get(n, n)) if goal_of.get(n, n) in categories else other
+            for n in info["task"].vocabulary.labels
+        ],
+        np.int16,
+    )
     x, y, _ = (float(v) for v in obs["pose"])
     world = SemanticMap((800, 800), (x - 20, y - 20), RESOLUTION, classes=len(categories), camera=env.camera)
     reasons: list[str] = []
     done = False
     while not done:
         top = obs["semantic_top3"]
-        world.integrate(obs["depth"][..., 0], np.where(top >= 0, lookup[np.clip(top, 0, None)], -1),
-                        obs["semantic_conf"], tuple(float(v) for v in obs["pose"]))  # fmt: skip
+        world.integrate(
+            obs["depth"][..., 0],
+            np.where(top >= 0, lookup[np.clip(top, 0, None)], -1),
+            obs["semantic_conf"],
+            tuple(float(v) for v in obs["pose"]),
+        )
         local = world.crop(tuple(float(v) for v in obs["pose"]), M)  # K + 1 channels, row 0 ahead
         answer = client.subgoal(local, target=target, pose=obs["pose"], resolution=RESOLUTION)
         reasons.append(answer["reason"])
@@ -54,8 +63,12 @@ def drive(url: str, steps: int) -> dict[str, Any]:
         obs, _, term, trunc, info = env.step(row * M + col)  # the env's sub-goal action is the same pixel
         done = term or trunc
     record = info["episode"]
-    return {"target": target, "steps": record.steps, "success": bool(info["success"]),
-            "reasons": {r: reasons.count(r) for r in sorted(set(reasons))}}  # fmt: skip
+    return {
+        "target": target,
+        "steps": record.steps,
+        "success": bool(info["success"]),
+        "reasons": {r: reasons.count(r) for r in sorted(set(reasons))},
+    }
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
@@ -68,8 +81,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
 
     with contextlib.nullcontext(args.url) if args.url else serving(create_app()) as url:
         result = drive(url, args.steps)
-    print(f"target {result['target']}: {'reached' if result['success'] else 'not reached'} in {result['steps']} "
-          f"steps; the service's reasons: {result['reasons']}")  # fmt: skip
+    print(
+        f"target {result['target']}: {'reached' if result['success'] else 'not reached'} in {result['steps']} "
+        f"steps; the service's reasons: {result['reasons']}"
+    )
     return result
 
 

@@ -47,8 +47,13 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
         done = terminated or truncated
     agent, state = planner.agent, env.state  # type: ignore[attr-defined]
     memory = agent.episode()
-    fig = plot_zones(state.scene, state.trajectory, memory.zones_history, memory.partition_steps,
-                     title=state.task.episode.instruction)  # fmt: skip
+    fig = plot_zones(
+        state.scene,
+        state.trajectory,
+        memory.zones_history,
+        memory.partition_steps,
+        title=state.task.episode.instruction,
+    )
     print("zones:", save_png(fig, Path(args.out) / "zones.png"))
     return scores
 

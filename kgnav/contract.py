@@ -233,8 +233,9 @@ class SlotAgent(Protocol):
     the next. Planners that decide one episode at a time implement only :class:`Agent`.
     """
 
-    def reset_slot(self, slot: int, task: TaskSpec, observation: Any, info: dict[str, Any], *,
-                   seed: int | None = None) -> None:  # fmt: skip
+    def reset_slot(
+        self, slot: int, task: TaskSpec, observation: Any, info: dict[str, Any], *, seed: int | None = None
+    ) -> None:
         """Start an episode in ``slot`` (the slot's previous episode, if any, is over)."""
 
     def act_slots(

@@ -274,8 +274,14 @@ def episode_metrics(record: EpisodeRecord) -> dict[str, float]:
         ratio = moves / record.optimal_steps if succ and record.optimal_steps else float("nan")
         return {"sr": succ, "steps": float(record.steps), "invalid": float(record.invalid), "path_ratio": ratio}
     tl = float(np.sum(np.asarray(record.hop_lengths))) if len(record.nodes) > 1 else 0.0
-    out = {"tl": tl, "ne": float(record.goal_distances[-1]), "sr": succ, "spl": spl(succ, record.shortest, tl),
-           "osr": float(any(record.at_goal)), "steps": float(record.steps)}  # fmt: skip
+    out = {
+        "tl": tl,
+        "ne": float(record.goal_distances[-1]),
+        "sr": succ,
+        "spl": spl(succ, record.shortest, tl),
+        "osr": float(any(record.at_goal)),
+        "steps": float(record.steps),
+    }
     if record.kind in ("reverie", "house"):
         out["rgs"] = rgs(record.pred_objid, record.target_objid)
         out["rgspl"] = spl(out["rgs"], record.shortest, tl)
@@ -284,8 +290,9 @@ def episode_metrics(record: EpisodeRecord) -> dict[str, float]:
     return out
 
 
-def confusion(pred: NDArray[np.integer], target: NDArray[np.integer], classes: int,
-              mask: NDArray[np.bool_] | None = None) -> NDArray[np.int64]:  # fmt: skip
+def confusion(
+    pred: NDArray[np.integer], target: NDArray[np.integer], classes: int, mask: NDArray[np.bool_] | None = None
+) -> NDArray[np.int64]:
     """``(classes, classes)`` counts of (true, predicted) label pairs over the cells ``mask`` keeps.
 
     Cells whose target lies outside ``0 .. classes − 1`` (an ignore value) are left out.
@@ -319,6 +326,8 @@ def segmentation_scores(counts: NDArray[np.int64]) -> dict[str, float | list[flo
     with np.errstate(invalid="ignore", divide="ignore"):
         iou = np.where(union > 0, tp / union, np.nan)
     total = counts.sum()
-    return {"accuracy": float(tp.sum() / total) if total else float("nan"),
-            "miou": float(np.nanmean(iou)) if np.isfinite(iou).any() else float("nan"),
-            "iou": [float(v) for v in iou]}  # fmt: skip
+    return {
+        "accuracy": float(tp.sum() / total) if total else float("nan"),
+        "miou": float(np.nanmean(iou)) if np.isfinite(iou).any() else float("nan"),
+        "iou": [float(v) for v in iou],
+    }

@@ -18,9 +18,14 @@ def kgnav(*args: str) -> subprocess.CompletedProcess[str]:
 
 def toy_args(toy_dir: Path, predictions: Path | None = None) -> list[str]:
     return [
-        "eval", "--connectivity", str(toy_dir / "toyhouse.json"), "--annotations", str(toy_dir / "toy_r2r.json"),
-        "--predictions", str(predictions or toy_dir / "toy_predictions.json"),
-    ]  # fmt: skip
+        "eval",
+        "--connectivity",
+        str(toy_dir / "toyhouse.json"),
+        "--annotations",
+        str(toy_dir / "toy_r2r.json"),
+        "--predictions",
+        str(predictions or toy_dir / "toy_predictions.json"),
+    ]
 
 
 def test_eval_json(toy_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -109,8 +114,18 @@ def test_real_reverie_eval(scans: object, vln_dir: Path, mp3d_dir: Path, tmp_pat
     ann.write_text(json.dumps(records))
     pred = tmp_path / "pred.json"
     pred.write_text(json.dumps(preds))
-    proc = kgnav("eval", "--connectivity", str(mp3d_dir), "--annotations", str(ann), "--predictions", str(pred),
-                 "--objects", str(vln_dir / "REVERIE_objects_by_viewpoint.json"), "--json")  # fmt: skip
+    proc = kgnav(
+        "eval",
+        "--connectivity",
+        str(mp3d_dir),
+        "--annotations",
+        str(ann),
+        "--predictions",
+        str(pred),
+        "--objects",
+        str(vln_dir / "REVERIE_objects_by_viewpoint.json"),
+        "--json",
+    )
     assert proc.returncode == 0, proc.stderr
     out = json.loads(proc.stdout)
     assert out["sr"] == 1.0 and out["rgs"] == 1.0 and out["n"] == 20

@@ -18,8 +18,19 @@ def test_run_then_eval_on_houses(tmp_path: Path, capsys: pytest.CaptureFixture[s
     printed = capsys.readouterr().out
     assert "oracle" in printed and out.is_file() and len(json.loads(out.read_text())) == 12
     scenes = tmp_path / "pred.scenes"
-    args = ["eval", "--connectivity", str(scenes / "connectivity"), "--annotations", str(scenes / "annotations.json"),
-            "--objects", str(scenes / "objects.json"), "--predictions", str(out), "--json", "--strict"]  # fmt: skip
+    args = [
+        "eval",
+        "--connectivity",
+        str(scenes / "connectivity"),
+        "--annotations",
+        str(scenes / "annotations.json"),
+        "--objects",
+        str(scenes / "objects.json"),
+        "--predictions",
+        str(out),
+        "--json",
+        "--strict",
+    ]
     assert main(args) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["sr"] == summary["rgs"] == 1.0 and summary["n"] == 12
@@ -30,14 +41,50 @@ def test_run_reverie_then_eval(
 ) -> None:
     out = tmp_path / "reverie.json"
     records = tmp_path / "records.csv"
-    assert main(["run", "--env", "reverie", "--planner", "oracle", "--split", "val_seen", "--episodes", "30",
-                 "--connectivity", str(mp3d_dir), "--out", str(out), "--records", str(records), "--quiet",
-                 "--workers", "2"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "run",
+                "--env",
+                "reverie",
+                "--planner",
+                "oracle",
+                "--split",
+                "val_seen",
+                "--episodes",
+                "30",
+                "--connectivity",
+                str(mp3d_dir),
+                "--out",
+                str(out),
+                "--records",
+                str(records),
+                "--quiet",
+                "--workers",
+                "2",
+            ]
+        )
+        == 0
+    )
     capsys.readouterr()
     assert records.read_text().startswith("episode,instr_id")
-    assert main(["eval", "--connectivity", str(mp3d_dir), "--annotations", str(vln_dir / "REVERIE_v2_val_seen.json"),
-                 "--objects", str(vln_dir / "REVERIE_objects_by_viewpoint.json"), "--predictions", str(out),
-                 "--json"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "eval",
+                "--connectivity",
+                str(mp3d_dir),
+                "--annotations",
+                str(vln_dir / "REVERIE_v2_val_seen.json"),
+                "--objects",
+                str(vln_dir / "REVERIE_objects_by_viewpoint.json"),
+                "--predictions",
+                str(out),
+                "--json",
+            ]
+        )
+        == 0
+    )
     summary = json.loads(capsys.readouterr().out)
     assert summary["sr"] == 1.0 and summary["n"] == 30
 
@@ -72,27 +119,138 @@ def test_bad_input_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str
 
 def test_train_azhp_then_run_and_render(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "azhp"
-    assert main(["train", "azhp", "--env", "house", "--variant", "full", "--iterations", "2", "--batch", "2",
-                 "--dim", "32", "--episodes", "20", "--out", str(out), "--quiet"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "train",
+                "azhp",
+                "--env",
+                "house",
+                "--variant",
+                "full",
+                "--iterations",
+                "2",
+                "--batch",
+                "2",
+                "--dim",
+                "32",
+                "--episodes",
+                "20",
+                "--out",
+                str(out),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     assert (out / "checkpoint.pt").is_file() and (out / "log.csv").read_text().count("\n") == 3
     pred = tmp_path / "p.json"
-    assert main(["run", "--env", "house", "--planner", "azhp", "--checkpoint", str(out), "--episodes", "4",
-                 "--max-steps", "15", "--out", str(pred), "--quiet"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "run",
+                "--env",
+                "house",
+                "--planner",
+                "azhp",
+                "--checkpoint",
+                str(out),
+                "--episodes",
+                "4",
+                "--max-steps",
+                "15",
+                "--out",
+                str(pred),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     assert len(json.loads(pred.read_text())) == 4
     lock = tmp_path / "lock.json"  # the same episodes, 3 at a time, one batched decision a step
-    assert main(["run", "--env", "house", "--planner", "azhp", "--checkpoint", str(out), "--episodes", "4",
-                 "--max-steps", "15", "--lockstep", "3", "--out", str(lock), "--quiet"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "run",
+                "--env",
+                "house",
+                "--planner",
+                "azhp",
+                "--checkpoint",
+                str(out),
+                "--episodes",
+                "4",
+                "--max-steps",
+                "15",
+                "--lockstep",
+                "3",
+                "--out",
+                str(lock),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     assert json.loads(lock.read_text()) == json.loads(pred.read_text())
-    assert main(["run", "--env", "house", "--planner", "frontier", "--episodes", "2", "--lockstep", "2",
-                 "--out", str(lock), "--quiet"]) == 2  # fmt: skip
+    assert (
+        main(
+            [
+                "run",
+                "--env",
+                "house",
+                "--planner",
+                "frontier",
+                "--episodes",
+                "2",
+                "--lockstep",
+                "2",
+                "--out",
+                str(lock),
+                "--quiet",
+            ]
+        )
+        == 2
+    )
     assert "one episode at a time" in capsys.readouterr().err
     png = tmp_path / "z.png"
-    assert main(["render", "--env", "house", "--planner", "azhp", "--checkpoint", str(out), "--max-steps", "15",
-                 "--out", str(png)]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "render",
+                "--env",
+                "house",
+                "--planner",
+                "azhp",
+                "--checkpoint",
+                str(out),
+                "--max-steps",
+                "15",
+                "--out",
+                str(png),
+            ]
+        )
+        == 0
+    )
     assert (tmp_path / "z_zones.png").is_file()
     capsys.readouterr()
-    assert main(["run", "--env", "house", "--planner", "azhp", "--checkpoint", str(tmp_path / "none"),
-                 "--episodes", "1", "--out", str(pred)]) == 2  # fmt: skip
+    assert (
+        main(
+            [
+                "run",
+                "--env",
+                "house",
+                "--planner",
+                "azhp",
+                "--checkpoint",
+                str(tmp_path / "none"),
+                "--episodes",
+                "1",
+                "--out",
+                str(pred),
+            ]
+        )
+        == 2
+    )
     assert "AZHP checkpoint not found" in capsys.readouterr().err
 
 

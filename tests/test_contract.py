@@ -91,8 +91,17 @@ def hspnav_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> str:
     from kgnav.train.hspnav import HSPNavRun, train_hspnav
 
     out = tmp_path_factory.mktemp("hspnav")
-    run = HSPNavRun(model=HSPNavConfig(map_size=32, dim=16), envs=1, episodes=2, warmup=2, batch=2, replay=10,
-                    max_steps=4, category_houses=2, gt_semantics=True)  # fmt: skip
+    run = HSPNavRun(
+        model=HSPNavConfig(map_size=32, dim=16),
+        envs=1,
+        episodes=2,
+        warmup=2,
+        batch=2,
+        replay=10,
+        max_steps=4,
+        category_houses=2,
+        gt_semantics=True,
+    )
     train_hspnav(run, out, iterations=3, quiet=True)
     return str(out)
 
@@ -101,15 +110,24 @@ def hspnav_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> str:
 @pytest.mark.parametrize("env", sorted(SMALL_ENVS))
 @pytest.mark.parametrize("planner", names("planner"))
 def test_every_planner_on_every_env(
-    planner: str, env: str, wrappers: tuple[str, ...], azhp_checkpoint: str, sfodnav_checkpoint: str,
-    akcr_checkpoint: str, hspnav_checkpoint: str,
-) -> None:  # fmt: skip
+    planner: str,
+    env: str,
+    wrappers: tuple[str, ...],
+    azhp_checkpoint: str,
+    sfodnav_checkpoint: str,
+    akcr_checkpoint: str,
+    hspnav_checkpoint: str,
+) -> None:
     if env in ("r2r", "reverie") and not (data_root() / "mp3d_connectivity").is_dir():
         pytest.skip(f"real scans not found under {data_root()}; set KGNAV_DATA")
     if planner == "akcr" and not akcr_checkpoint:
         pytest.skip(f"the knowledge data an AKCR-AH model is built from is not under {data_root()}")
-    checkpoints = {"azhp": azhp_checkpoint, "sfodnav": sfodnav_checkpoint, "akcr": akcr_checkpoint,
-                   "hspnav": hspnav_checkpoint}  # fmt: skip
+    checkpoints = {
+        "azhp": azhp_checkpoint,
+        "sfodnav": sfodnav_checkpoint,
+        "akcr": akcr_checkpoint,
+        "hspnav": hspnav_checkpoint,
+    }
     kwargs = {"checkpoint": checkpoints[planner]} if planner in checkpoints else {}
     spec = RunSpec(env, planner, SMALL_ENVS[env], kwargs, seed=0, wrappers=wrappers)
     if env in ("grid", "objectnav") and "assistant" in wrappers:
@@ -226,8 +244,22 @@ def test_cli_applies_repeated_wrappers(tmp_path: Path, capsys: pytest.CaptureFix
     from kgnav.cli import main
 
     out = tmp_path / "house.json"
-    argv = ["run", "--env", "house", "--planner", "frontier", "--episodes", "3", "--wrapper", "teacher",
-            "--wrapper", "assistant", "--out", str(out), "--quiet"]  # fmt: skip
+    argv = [
+        "run",
+        "--env",
+        "house",
+        "--planner",
+        "frontier",
+        "--episodes",
+        "3",
+        "--wrapper",
+        "teacher",
+        "--wrapper",
+        "assistant",
+        "--out",
+        str(out),
+        "--quiet",
+    ]
     assert main(argv) == 0
     assert "3 episodes" in capsys.readouterr().out
 

@@ -68,13 +68,30 @@ def plugin(tmp_path: Path):  # type: ignore[no-untyped-def]
 
 def test_a_plugin_planner_runs_through_kgnav_run(plugin: None, tmp_path: Path) -> None:
     out = tmp_path / "preds.json"
-    cmd = [sys.executable, "-m", "kgnav.cli", "run", "--env", "house", "--planner", "firststep", "--episodes", "3",
-           "--out", str(out), "--quiet"]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-m",
+        "kgnav.cli",
+        "run",
+        "--env",
+        "house",
+        "--planner",
+        "firststep",
+        "--episodes",
+        "3",
+        "--out",
+        str(out),
+        "--quiet",
+    ]
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     assert "firststep" in done.stdout and "3 episodes" in done.stdout
-    listed = subprocess.run([sys.executable, "-c", "from kgnav.registry import names; print(names('planner'))"],
-                            capture_output=True, text=True, timeout=120)  # fmt: skip
+    listed = subprocess.run(
+        [sys.executable, "-c", "from kgnav.registry import names; print(names('planner'))"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert "firststep" in listed.stdout
 
 

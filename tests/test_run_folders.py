@@ -16,8 +16,28 @@ torch = pytest.importorskip("torch")
 @pytest.fixture(scope="module")
 def azhp_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("azhp") / "run"
-    assert main(["train", "azhp", "--env", "house", "--iterations", "1", "--batch", "2", "--dim", "32",
-                 "--episodes", "20", "--out", str(out), "--quiet"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "train",
+                "azhp",
+                "--env",
+                "house",
+                "--iterations",
+                "1",
+                "--batch",
+                "2",
+                "--dim",
+                "32",
+                "--episodes",
+                "20",
+                "--out",
+                str(out),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     return out
 
 
@@ -50,8 +70,22 @@ def test_a_bad_checkpoint_is_one_line_naming_the_file(
     kind: str, azhp_run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     folder = _bad_files(tmp_path, azhp_run)[kind]
-    code = main(["run", "--env", "house", "--planner", "azhp", "--checkpoint", str(folder), "--episodes", "1",
-                 "--out", str(tmp_path / "p.json"), "--quiet"])  # fmt: skip
+    code = main(
+        [
+            "run",
+            "--env",
+            "house",
+            "--planner",
+            "azhp",
+            "--checkpoint",
+            str(folder),
+            "--episodes",
+            "1",
+            "--out",
+            str(tmp_path / "p.json"),
+            "--quiet",
+        ]
+    )
     err = _one_line_error(capsys, code)
     assert str(folder / "checkpoint.pt") in err and "not a readable AZHP checkpoint" in err
 
@@ -59,8 +93,24 @@ def test_a_bad_checkpoint_is_one_line_naming_the_file(
 def test_another_systems_run_is_refused_by_name(
     azhp_run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    code = main(["run", "--env", "objectnav", "--actions", "subgoal", "--planner", "hspnav", "--checkpoint",
-                 str(azhp_run), "--episodes", "1", "--out", str(tmp_path / "p.json"), "--quiet"])  # fmt: skip
+    code = main(
+        [
+            "run",
+            "--env",
+            "objectnav",
+            "--actions",
+            "subgoal",
+            "--planner",
+            "hspnav",
+            "--checkpoint",
+            str(azhp_run),
+            "--episodes",
+            "1",
+            "--out",
+            str(tmp_path / "p.json"),
+            "--quiet",
+        ]
+    )
     err = _one_line_error(capsys, code)
     assert "`kgnav train azhp` run" in err and "--planner azhp" in err
 
@@ -74,8 +124,10 @@ def test_training_into_another_systems_run_or_a_file_touches_nothing(
     assert {p.name: p.read_bytes() for p in azhp_run.iterdir() if p.is_file()} == before
     afile = tmp_path / "notes.txt"
     afile.write_text("mine\n")
-    for argv in (["train", "azhp", "--env", "house", "--iterations", "1", "--out", str(afile), "--quiet"],
-                 ["train", "smcn", "--iterations", "1", "--out", str(afile), "--quiet"]):  # fmt: skip
+    for argv in (
+        ["train", "azhp", "--env", "house", "--iterations", "1", "--out", str(afile), "--quiet"],
+        ["train", "smcn", "--iterations", "1", "--out", str(afile), "--quiet"],
+    ):
         assert "this is a file" in _one_line_error(capsys, main(argv))
     assert afile.read_text() == "mine\n"
 

@@ -69,9 +69,14 @@ def _load(args: argparse.Namespace, sources: list[str], progress: bool = False) 
 
     reports: list[Any] = []
     kg = load(
-        sources, format=args.format, lang=None if args.lang == "all" else args.lang, errors=args.errors,
-        progress=progress, reports=reports, provenance=not getattr(args, "no_provenance", False),
-    )  # fmt: skip
+        sources,
+        format=args.format,
+        lang=None if args.lang == "all" else args.lang,
+        errors=args.errors,
+        progress=progress,
+        reports=reports,
+        provenance=not getattr(args, "no_provenance", False),
+    )
     return kg, reports
 
 
@@ -86,8 +91,10 @@ def run_load(args: argparse.Namespace) -> int:
             print(f"  {example}", file=sys.stderr)
     save(kg, args.out)
     stats = kg.stats()
-    print(f"saved {args.out}: {stats['entities']} entities, {stats['relations']} relations, "
-          f"{stats['edges']} edges ({stats['merged']} duplicates merged)")  # fmt: skip
+    print(
+        f"saved {args.out}: {stats['entities']} entities, {stats['relations']} relations, "
+        f"{stats['edges']} edges ({stats['merged']} duplicates merged)"
+    )
     return 0
 
 

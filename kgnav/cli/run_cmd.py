@@ -19,18 +19,31 @@ def _env_options(p: argparse.ArgumentParser) -> None:
 
     p.add_argument("--env", required=True, choices=names("env"), help="environment name")
     wrappers = names("wrapper")
-    p.add_argument("--wrapper", action="append", default=[], choices=wrappers, metavar="NAME",
-                   help=f"wrap the environment (repeatable, innermost first): {', '.join(wrappers)}")  # fmt: skip
+    p.add_argument(
+        "--wrapper",
+        action="append",
+        default=[],
+        choices=wrappers,
+        metavar="NAME",
+        help=f"wrap the environment (repeatable, innermost first): {', '.join(wrappers)}",
+    )
     p.add_argument("--connectivity", help="folder of <scan>_connectivity.json (r2r, reverie; default: $KGNAV_DATA)")
     p.add_argument("--annotations", help="R2R / REVERIE annotation file (default: the --split file under $KGNAV_DATA)")
     p.add_argument("--objects", help="REVERIE objects-by-viewpoint file")
-    p.add_argument("--split", default="val_seen",
-                   help="split: of the scans when --annotations is omitted; of asknav's houses (train, val_seen, "
-                        "val_unseen) (default val_seen)")  # fmt: skip
-    p.add_argument("--actions", choices=("global", "local", "subgoal"), default="global",
-                   help="action layout: of graph envs any explored node (global) or a neighbour / stay / stop "
-                        "(local, the ASKNAV agent's); of objectnav a cell of the local map (subgoal, HSPNav's) "
-                        "(default global; objectnav's is stop / forward / turns)")  # fmt: skip
+    p.add_argument(
+        "--split",
+        default="val_seen",
+        help="split: of the scans when --annotations is omitted; of asknav's houses (train, val_seen, "
+        "val_unseen) (default val_seen)",
+    )
+    p.add_argument(
+        "--actions",
+        choices=("global", "local", "subgoal"),
+        default="global",
+        help="action layout: of graph envs any explored node (global) or a neighbour / stay / stop "
+        "(local, the ASKNAV agent's); of objectnav a cell of the local map (subgoal, HSPNav's) "
+        "(default global; objectnav's is stop / forward / turns)",
+    )
     p.add_argument(
         "--local-map",
         type=int,
@@ -49,19 +62,32 @@ def add_parser(sub: Any) -> None:
     """Register ``run``, ``render`` and ``demo``."""
     from kgnav.registry import names
 
-    p = sub.add_parser("run", help="run a planner on an environment; write predictions for kgnav eval",
-                       description="Roll a planner out on N episodes; write predictions kgnav eval reads.")  # fmt: skip
+    p = sub.add_parser(
+        "run",
+        help="run a planner on an environment; write predictions for kgnav eval",
+        description="Roll a planner out on N episodes; write predictions kgnav eval reads.",
+    )
     _env_options(p)
     p.add_argument("--planner", required=True, choices=_planners(names), help="planner name")
     p.add_argument("--episodes", type=int, help="number of episodes (default: every instruction; 100 on houses)")
     group = p.add_mutually_exclusive_group()
     group.add_argument("--workers", type=int, default=1, help="processes (default 1)")
-    group.add_argument("--ray", nargs="?", const=True, default=False, metavar="ADDRESS",
-                       help="run on Ray: a local cluster, or the cluster at ADDRESS")  # fmt: skip
+    group.add_argument(
+        "--ray",
+        nargs="?",
+        const=True,
+        default=False,
+        metavar="ADDRESS",
+        help="run on Ray: a local cluster, or the cluster at ADDRESS",
+    )
     p.add_argument("--checkpoint", help="model checkpoint of a learned planner (azhp)")
-    p.add_argument("--lockstep", type=int, default=1, metavar="B",
-                   help="episodes each process steps at once, one batched decision per step (a slot agent: "
-                   "azhp; default 1)")  # fmt: skip
+    p.add_argument(
+        "--lockstep",
+        type=int,
+        default=1,
+        metavar="B",
+        help="episodes each process steps at once, one batched decision per step (a slot agent: azhp; default 1)",
+    )
     p.add_argument("--out", required=True, help="predictions JSON to write")
     p.add_argument("--records", help="also write per-episode records (CSV)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -75,9 +101,12 @@ def add_parser(sub: Any) -> None:
     r.add_argument("--out", required=True, help="PNG to write")
     r.set_defaults(handler=render_command)
 
-    d = sub.add_parser("demo", help="knowledge-guided vs random search in procedural houses (no data needed)",
-                       description="Build procedural houses from the shipped knowledge, run the knowledge-guided "
-                       "and random planners on find-the-object episodes, print metrics, write a PNG.")  # fmt: skip
+    d = sub.add_parser(
+        "demo",
+        help="knowledge-guided vs random search in procedural houses (no data needed)",
+        description="Build procedural houses from the shipped knowledge, run the knowledge-guided "
+        "and random planners on find-the-object episodes, print metrics, write a PNG.",
+    )
     d.add_argument("--episodes", type=int, default=100, help="episodes (default 100)")
     d.add_argument("--seed", type=int, default=0, help="seed (default 0)")
     d.add_argument("--out", default="kgnav-demo.png", help="trajectory picture to write (default kgnav-demo.png)")
@@ -103,8 +132,11 @@ def _env_kwargs(args: argparse.Namespace, episodes: int | None = None) -> dict[s
         if args.miss_rate or args.confusion_rate:
             from kgnav.errors import ConfigError
 
-            raise ConfigError("--miss-rate/--confusion-rate", args.miss_rate or args.confusion_rate,
-                              fix="detector noise applies to labelled graph environments, not grid worlds")  # fmt: skip
+            raise ConfigError(
+                "--miss-rate/--confusion-rate",
+                args.miss_rate or args.confusion_rate,
+                fix="detector noise applies to labelled graph environments, not grid worlds",
+            )
         if args.max_steps is not None:
             kw["max_steps"] = args.max_steps
         return kw
@@ -127,8 +159,11 @@ def _env_kwargs(args: argparse.Namespace, episodes: int | None = None) -> dict[s
     if args.env != "grid" and (args.world is not None or args.appearance_seed is not None):
         from kgnav.errors import ConfigError
 
-        raise ConfigError("--world/--appearance-seed", args.world or args.appearance_seed,
-                          fix="these choose grid worlds and their renders: use them with --env grid")  # fmt: skip
+        raise ConfigError(
+            "--world/--appearance-seed",
+            args.world or args.appearance_seed,
+            fix="these choose grid worlds and their renders: use them with --env grid",
+        )
     if args.max_steps is not None:
         kw["max_steps"] = args.max_steps
     if args.miss_rate or args.confusion_rate:
@@ -163,8 +198,15 @@ def run_command(args: argparse.Namespace) -> int:
     from kgnav.eval.runner import RunSpec, run
 
     planner_kwargs = {"checkpoint": args.checkpoint} if args.checkpoint else {}
-    spec = RunSpec(args.env, args.planner, _env_kwargs(args, args.episodes), planner_kwargs, seed=args.seed,
-                   wrappers=tuple(args.wrapper), lockstep=args.lockstep)  # fmt: skip
+    spec = RunSpec(
+        args.env,
+        args.planner,
+        _env_kwargs(args, args.episodes),
+        planner_kwargs,
+        seed=args.seed,
+        wrappers=tuple(args.wrapper),
+        lockstep=args.lockstep,
+    )
     start = time.perf_counter()
     result = run(spec, episodes=args.episodes, workers=args.workers, ray=args.ray, quiet=args.quiet)
     elapsed = time.perf_counter() - start
@@ -180,8 +222,10 @@ def run_command(args: argparse.Namespace) -> int:
         folder = out.with_suffix(".scenes")
         paths = export_tasks(environment(spec).unwrapped.tasks, list(result.records["episode"]), folder)
         objects = f" --objects {paths['objects']}" if args.env == "house" else ""
-        print(f"scenes -> {folder}; score with: kgnav eval --connectivity {paths['connectivity']} "
-              f"--annotations {paths['annotations']}{objects} --predictions {out}")  # fmt: skip
+        print(
+            f"scenes -> {folder}; score with: kgnav eval --connectivity {paths['connectivity']} "
+            f"--annotations {paths['annotations']}{objects} --predictions {out}"
+        )
     return 0
 
 
@@ -212,8 +256,14 @@ def render_command(args: argparse.Namespace) -> int:
     if args.env == "objectnav":
         return _render_objectnav(args)
     planner_kwargs = {"checkpoint": args.checkpoint} if args.checkpoint else {}
-    spec = RunSpec(args.env, args.planner, _env_kwargs(args, args.episode + 1), planner_kwargs, seed=args.seed,
-                   wrappers=tuple(args.wrapper))  # fmt: skip
+    spec = RunSpec(
+        args.env,
+        args.planner,
+        _env_kwargs(args, args.episode + 1),
+        planner_kwargs,
+        seed=args.seed,
+        wrappers=tuple(args.wrapper),
+    )
     env = environment(spec)
     planner = make_planner(args.planner, **planner_kwargs)
     info = _rollout(env, planner, args.episode, args.seed)
@@ -224,8 +274,9 @@ def render_command(args: argparse.Namespace) -> int:
         from kgnav.envs.render import plot_zones, save_png
 
         s = env.unwrapped.state  # type: ignore[attr-defined]
-        fig = plot_zones(s.scene, s.trajectory, memory.zones_history, memory.partition_steps,
-                         title=s.task.episode.instruction)  # fmt: skip
+        fig = plot_zones(
+            s.scene, s.trajectory, memory.zones_history, memory.partition_steps, title=s.task.episode.instruction
+        )
         zones_png = Path(args.out).with_name(Path(args.out).stem + "_zones.png")
         print(f"wrote {save_png(fig, zones_png)} (zone partitions over time)")
     return 0
@@ -239,16 +290,27 @@ def _render_objectnav(args: argparse.Namespace) -> int:
     from kgnav.planners import make_planner
 
     planner_kwargs = {"checkpoint": args.checkpoint} if args.checkpoint else {}
-    spec = RunSpec("objectnav", args.planner, _env_kwargs(args, args.episode + 1), planner_kwargs, seed=args.seed,
-                   wrappers=tuple(args.wrapper))  # fmt: skip
+    spec = RunSpec(
+        "objectnav",
+        args.planner,
+        _env_kwargs(args, args.episode + 1),
+        planner_kwargs,
+        seed=args.seed,
+        wrappers=tuple(args.wrapper),
+    )
     env = environment(spec)
     base = env.unwrapped
     planner = make_planner(args.planner, **planner_kwargs)
     obs, info = env.reset(seed=args.seed + args.episode, options={"episode": args.episode})
     planner.reset(info["task"], obs, info, seed=args.seed + args.episode)
     hr = base.raster
-    m = SemanticMap(hr.raster.height.shape, hr.raster.origin, hr.raster.resolution,
-                    classes=len(base.vocabulary.labels), camera=base.camera)  # fmt: skip
+    m = SemanticMap(
+        hr.raster.height.shape,
+        hr.raster.origin,
+        hr.raster.resolution,
+        classes=len(base.vocabulary.labels),
+        camera=base.camera,
+    )
     poses: list[tuple[float, float, float]] = [(float(obs["pose"][0]), float(obs["pose"][1]), float(obs["pose"][2]))]
     done = False
     while not done:
@@ -261,8 +323,16 @@ def _render_objectnav(args: argparse.Namespace) -> int:
         f"{info['task'].instruction if 'task' in info else record.target}: {args.planner}, "
         f"{'success' if info['success'] else 'failure'} in {record.steps} steps"
     )
-    fig = plot_semantic_map(m.labels[..., 0], m.observed, hr.raster.origin, hr.raster.resolution, poses,
-                            goal=base.episode.target, names=base.vocabulary.labels, title=title)  # fmt: skip
+    fig = plot_semantic_map(
+        m.labels[..., 0],
+        m.observed,
+        hr.raster.origin,
+        hr.raster.resolution,
+        poses,
+        goal=base.episode.target,
+        names=base.vocabulary.labels,
+        title=title,
+    )
     print(f"wrote {save_png(fig, args.out)}")
     return 0
 
@@ -303,8 +373,10 @@ def _render_grid(args: argparse.Namespace) -> int:
             state = int(world.transitions[state, a])
             path.append(world.cell_of(state))
     osr = float((result.outcome[0] == SUCCESS).mean())
-    title = (f"{world.name}: goal state {goal}; {100 * osr:.1f} % of starts succeed; "
-             f"longest successful path {len(path) - 1 if path else 0} actions")  # fmt: skip
+    title = (
+        f"{world.name}: goal state {goal}; {100 * osr:.1f} % of starts succeed; "
+        f"longest successful path {len(path) - 1 if path else 0} actions"
+    )
     fig = plot_grid_values(world.cells, similarity, path, world.cell_of(goal), title=title)
     print(f"wrote {save_png(fig, args.out)}")
     return 0
@@ -324,8 +396,10 @@ def demo_command(args: argparse.Namespace) -> int:
         if name == "knowledge":
             records = result.records
     houses = len({r for r in records["scan"]})
-    print(f"\n{args.episodes} find-the-object episodes in {houses} procedural houses (seed {args.seed}), "
-          f"built from the shipped knowledge base:\n")  # fmt: skip
+    print(
+        f"\n{args.episodes} find-the-object episodes in {houses} procedural houses (seed {args.seed}), "
+        f"built from the shipped knowledge base:\n"
+    )
     print(format_rows(rows))
     wins = records[records["sr"] > 0]
     episode = int(wins["episode"].iloc[0]) if len(wins) else 0

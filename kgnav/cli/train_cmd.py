@@ -14,30 +14,48 @@ def add_parser(sub: Any) -> None:
     """Register ``train``."""
     p = sub.add_parser("train", help="train a learned planner (azhp, sfodnav, akcr, hspnav) or map completion (smcn)")
     models = p.add_subparsers(dest="model", metavar="MODEL", required=True)
-    a = models.add_parser("azhp", help="AZHP: zone-aware hierarchical planner (CVPR 2023)",
-                          description="Train AZHP with imitation, auxiliary zone losses and hierarchical RL; "
-                          "resumes from OUT/checkpoint.pt.")  # fmt: skip
+    a = models.add_parser(
+        "azhp",
+        help="AZHP: zone-aware hierarchical planner (CVPR 2023)",
+        description="Train AZHP with imitation, auxiliary zone losses and hierarchical RL; "
+        "resumes from OUT/checkpoint.pt.",
+    )
     a.add_argument("--env", default="reverie", choices=["reverie", "r2r", "house"], help="training environment")
     a.add_argument("--split", default="train", help="annotation split on real scans (default train)")
-    a.add_argument("--variant", default="full", choices=["base", "heuristic", "ssm", "szp", "full"],
-                   help="Table 4 row: base (Base-Net), heuristic (#1), ssm (#2), szp (#3), full (#4)")  # fmt: skip
+    a.add_argument(
+        "--variant",
+        default="full",
+        choices=["base", "heuristic", "ssm", "szp", "full"],
+        help="Table 4 row: base (Base-Net), heuristic (#1), ssm (#2), szp (#3), full (#4)",
+    )
     a.add_argument("--iterations", type=int, default=200, help="update budget of fine-tuning (default 200)")
-    a.add_argument("--pretrain-iterations", type=int, default=0,
-                   help="updates of single-step pre-training first (batches of 64; default 0)")  # fmt: skip
+    a.add_argument(
+        "--pretrain-iterations",
+        type=int,
+        default=0,
+        help="updates of single-step pre-training first (batches of 64; default 0)",
+    )
     a.add_argument("--minutes", type=float, help="a wall-clock cap on training (default: none)")
     a.add_argument("--device", default="cpu", help="cpu or cuda (default cpu)")
     a.add_argument("--threads", type=int, default=1, help="torch threads on CPU (default 1; per process)")
-    a.add_argument("--processes", type=int, default=1,
-                   help="data-parallel training processes, each stepping batch / N episodes of every update, "
-                   "gradients averaged (gloo on CPU; with --device cuda one GPU each; default 1)")  # fmt: skip
+    a.add_argument(
+        "--processes",
+        type=int,
+        default=1,
+        help="data-parallel training processes, each stepping batch / N episodes of every update, "
+        "gradients averaged (gloo on CPU; with --device cuda one GPU each; default 1)",
+    )
     a.add_argument("--seed", type=int, default=0)
     a.add_argument("--ratio", type=float, help="zone ratio (eq. 5; default 0.3)")
     a.add_argument("--thr-d", type=float, help="SZP distance threshold in m (eq. 6; default 6)")
     a.add_argument("--dim", type=int, help="D_h (default 128)")
     a.add_argument("--batch", type=int, help="episodes per update (default 8)")
     a.add_argument("--lr", type=float, help="learning rate (default 3e-4)")
-    a.add_argument("--move-to-centre", action="store_true",
-                   help="move to a selected zone's centre first (the paper's text; default: masking only)")  # fmt: skip
+    a.add_argument(
+        "--move-to-centre",
+        action="store_true",
+        help="move to a selected zone's centre first (the paper's text; default: masking only)",
+    )
     a.add_argument("--episodes", type=int, default=2000, help="house episodes to train on (env house)")
     a.add_argument("--out", required=True, help="run folder (checkpoint.pt, log.csv, config.json)")
     a.add_argument(
@@ -54,9 +72,12 @@ def add_parser(sub: Any) -> None:
 
 
 def _add_hspnav(models: Any) -> None:
-    h = models.add_parser("hspnav", help="HSPNav: Double DQN over local-map sub-goals with the object graph",
-                          description="Train HSPNav's sub-goal Q-network (eq. 1, Double DQN) on objectnav's "
-                          "training houses in the subgoal layout; resumes from OUT/checkpoint.pt.")  # fmt: skip
+    h = models.add_parser(
+        "hspnav",
+        help="HSPNav: Double DQN over local-map sub-goals with the object graph",
+        description="Train HSPNav's sub-goal Q-network (eq. 1, Double DQN) on objectnav's "
+        "training houses in the subgoal layout; resumes from OUT/checkpoint.pt.",
+    )
     h.add_argument("--variant", default="full", choices=["full", "no-gsp"], help="with or without the GSP branch")
     h.add_argument("--gt-semantics", action="store_true", help="true labels (the paper's +GT) instead of noise")
     h.add_argument("--iterations", type=int, default=2000, help="update budget (default 2000)")
@@ -69,21 +90,38 @@ def _add_hspnav(models: Any) -> None:
         default=1,
         help="self-attention layers over the map tokens (default 1; 0: the encoder's 1.5 m view only)",
     )
-    h.add_argument("--goal-input", default="mask", choices=["mask", "tiled", "token"],
-                   help="how the goal enters the map encoder: its one-hot tiled over the map and a channel of "
-                   "its cells (mask, default), the one-hot only (tiled: the authors'), or the tokens only")  # fmt: skip
+    h.add_argument(
+        "--goal-input",
+        default="mask",
+        choices=["mask", "tiled", "token"],
+        help="how the goal enters the map encoder: its one-hot tiled over the map and a channel of "
+        "its cells (mask, default), the one-hot only (tiled: the authors'), or the tokens only",
+    )
     h.add_argument("--episodes", type=int, default=2000, help="training episodes (default 2000)")
-    h.add_argument("--teacher", type=int, default=0, metavar="N",
-                   help="regress the Q-map on the privileged teacher's values for the first N updates "
-                   "(DAgger), then Double DQN (default 0: Double DQN from scratch)")  # fmt: skip
-    h.add_argument("--teacher-target", default="advantage", choices=["advantage", "values"],
-                   help="regress each state's mean value and each pixel's offset from it (advantage, default) "
-                   "or the values themselves")  # fmt: skip
-    h.add_argument("--augment", action="store_true",
-                   help="with --teacher: turn each regressed state and its values by a random symmetry of the "
-                   "square about the robot (the 8 turns and mirrors; --variant no-gsp only)")  # fmt: skip
-    h.add_argument("--eps-start", type=float, default=1.0,
-                   help="ε where Double DQN starts (default 1.0; lower after --teacher)")  # fmt: skip
+    h.add_argument(
+        "--teacher",
+        type=int,
+        default=0,
+        metavar="N",
+        help="regress the Q-map on the privileged teacher's values for the first N updates "
+        "(DAgger), then Double DQN (default 0: Double DQN from scratch)",
+    )
+    h.add_argument(
+        "--teacher-target",
+        default="advantage",
+        choices=["advantage", "values"],
+        help="regress each state's mean value and each pixel's offset from it (advantage, default) "
+        "or the values themselves",
+    )
+    h.add_argument(
+        "--augment",
+        action="store_true",
+        help="with --teacher: turn each regressed state and its values by a random symmetry of the "
+        "square about the robot (the 8 turns and mirrors; --variant no-gsp only)",
+    )
+    h.add_argument(
+        "--eps-start", type=float, default=1.0, help="ε where Double DQN starts (default 1.0; lower after --teacher)"
+    )
     h.add_argument("--seed", type=int, default=0, help="seed of the network, the episodes and the schedule")
     h.add_argument("--minutes", type=float, help="a wall-clock cap on training (default: none)")
     h.add_argument("--device", default="cpu", help="cpu or cuda (default cpu)")
@@ -98,31 +136,58 @@ def run_hspnav(args: argparse.Namespace) -> int:
     from kgnav.nn.hspnav import HSPNavConfig
     from kgnav.train.hspnav import HSPNavRun, train_hspnav
 
-    model = HSPNavConfig(map_size=args.map_size, dim=args.dim, gsp=args.variant == "full", map_blocks=args.map_blocks,
-                         goal_input=args.goal_input)  # fmt: skip
-    run = HSPNavRun(model=model, envs=args.envs, episodes=args.episodes, seed=args.seed,
-                    gt_semantics=args.gt_semantics, teacher=args.teacher,
-                    teacher_target=args.teacher_target, eps_start=args.eps_start,
-                    augment=args.augment)  # fmt: skip
-    summary = train_hspnav(run, args.out, iterations=args.iterations, seed=args.seed, device=args.device,
-                           minutes=args.minutes, quiet=args.quiet, threads=args.threads)  # fmt: skip
+    model = HSPNavConfig(
+        map_size=args.map_size,
+        dim=args.dim,
+        gsp=args.variant == "full",
+        map_blocks=args.map_blocks,
+        goal_input=args.goal_input,
+    )
+    run = HSPNavRun(
+        model=model,
+        envs=args.envs,
+        episodes=args.episodes,
+        seed=args.seed,
+        gt_semantics=args.gt_semantics,
+        teacher=args.teacher,
+        teacher_target=args.teacher_target,
+        eps_start=args.eps_start,
+        augment=args.augment,
+    )
+    summary = train_hspnav(
+        run,
+        args.out,
+        iterations=args.iterations,
+        seed=args.seed,
+        device=args.device,
+        minutes=args.minutes,
+        quiet=args.quiet,
+        threads=args.threads,
+    )
     print(json.dumps({k: summary[k] for k in ("iterations", "elapsed_s", "env_steps", "episodes")}))
     return 0
 
 
 def _add_smcn(models: Any) -> None:
-    m = models.add_parser("smcn", help="HSPNav's semantic map completion network on objectnav houses",
-                          description="Generate completion samples (random walks in objectnav's training houses, "
-                          "the last 5 frames observed), train the SMCN on them, then score it against the "
-                          "floor and nearest-label fills on held-out houses (OUT/table.json).")  # fmt: skip
+    m = models.add_parser(
+        "smcn",
+        help="HSPNav's semantic map completion network on objectnav houses",
+        description="Generate completion samples (random walks in objectnav's training houses, "
+        "the last 5 frames observed), train the SMCN on them, then score it against the "
+        "floor and nearest-label fills on held-out houses (OUT/table.json).",
+    )
     m.add_argument("--iterations", type=int, default=1100, help="update budget (default 1100)")
     m.add_argument("--batch", type=int, default=32, help="samples per update (default 32)")
     m.add_argument("--width", type=int, default=16, help="channels of the first stage (SSCNav: 64; default 16)")
     m.add_argument("--blocks", type=int, default=1, help="residual blocks per stage (default 1)")
     m.add_argument("--train-houses", type=int, default=500, help="training houses (x 100 samples; default 500)")
     m.add_argument("--test-houses", type=int, default=40, help="held-out houses scored (default 40)")
-    m.add_argument("--class-weight", default="sqrt", choices=["sqrt", "none"],
-                   help="cross-entropy weights: f_c^-1/2 or none (default sqrt)")  # fmt: skip
+    m.add_argument(
+        "--class-weight",
+        default="sqrt",
+        choices=["sqrt", "none"],
+        help="cross-entropy weights: f_c^-1/2 or none (default sqrt)",
+    )
     m.add_argument("--seed", type=int, default=0, help="seed of the network and the batch order")
     m.add_argument("--minutes", type=float, help="a wall-clock cap on training (default: none)")
     m.add_argument("--device", default="cpu", help="cpu or cuda (default cpu)")
@@ -138,29 +203,54 @@ def run_smcn(args: argparse.Namespace) -> int:
     from kgnav.nn.smcn import SMCNConfig
     from kgnav.train.smcn import SMCNRun, completion_table, train_smcn
 
-    run = SMCNRun(model=SMCNConfig(width=args.width, blocks=args.blocks), train_houses=args.train_houses,
-                  batch=args.batch, class_weight=args.class_weight,
-                  category_houses=min(100, args.train_houses))  # fmt: skip
-    summary = train_smcn(run, args.out, iterations=args.iterations, seed=args.seed, device=args.device,
-                         minutes=args.minutes, quiet=args.quiet, threads=args.threads)  # fmt: skip
-    print(json.dumps({k: round(summary[k], 1) if isinstance(summary[k], float) else summary[k]
-                      for k in ("iterations", "elapsed_s", "data_seconds")}))  # fmt: skip
+    run = SMCNRun(
+        model=SMCNConfig(width=args.width, blocks=args.blocks),
+        train_houses=args.train_houses,
+        batch=args.batch,
+        class_weight=args.class_weight,
+        category_houses=min(100, args.train_houses),
+    )
+    summary = train_smcn(
+        run,
+        args.out,
+        iterations=args.iterations,
+        seed=args.seed,
+        device=args.device,
+        minutes=args.minutes,
+        quiet=args.quiet,
+        threads=args.threads,
+    )
+    print(
+        json.dumps(
+            {
+                k: round(summary[k], 1) if isinstance(summary[k], float) else summary[k]
+                for k in ("iterations", "elapsed_s", "data_seconds")
+            }
+        )
+    )
     if not args.no_eval:
         table = completion_table(args.out, test_houses=args.test_houses, device=args.device)
-        print(f"held-out houses: {table['test_houses']} ({table['samples']} samples, "
-              f"{100 * table['observed_fraction']:.1f} % of cells observed)")  # fmt: skip
+        print(
+            f"held-out houses: {table['test_houses']} ({table['samples']} samples, "
+            f"{100 * table['observed_fraction']:.1f} % of cells observed)"
+        )
         print(f"{'method':>22}  unobserved acc  unobserved mIoU  all acc  all mIoU")
         for r in table["rows"]:
-            print(f"{r['method']:>22}  {100 * r['unobserved_acc']:14.1f}  {100 * r['unobserved_miou']:15.1f}"
-                  f"  {100 * r['all_acc']:7.1f}  {100 * r['all_miou']:8.1f}")  # fmt: skip
+            print(
+                f"{r['method']:>22}  {100 * r['unobserved_acc']:14.1f}  {100 * r['unobserved_miou']:15.1f}"
+                f"  {100 * r['all_acc']:7.1f}  {100 * r['all_miou']:8.1f}"
+            )
     return 0
 
 
 def _add_akcr(models: Any) -> None:
-    k = models.add_parser("akcr", help="AKCR-AH: knowledge GCNs, room reasoning, memory transformer, assistant",
-                          description="Train AKCR-AH (or an ablation, or VNLA-Direct) on ASKNAV's training houses "
-                          "with student forcing and the assistant; resumes from OUT/checkpoint.pt; then "
-                          "`kgnav run --env asknav --planner akcr --checkpoint OUT`.")  # fmt: skip
+    k = models.add_parser(
+        "akcr",
+        help="AKCR-AH: knowledge GCNs, room reasoning, memory transformer, assistant",
+        description="Train AKCR-AH (or an ablation, or VNLA-Direct) on ASKNAV's training houses "
+        "with student forcing and the assistant; resumes from OUT/checkpoint.pt; then "
+        "`kgnav run --env asknav --planner akcr --checkpoint OUT`.",
+    )
     k.add_argument(
         "--variant",
         default="AK",
@@ -194,16 +284,27 @@ def run_akcr(args: argparse.Namespace) -> int:
     model = AKCRConfig(variant=args.variant)
     if args.hidden:
         model = replace(model, hidden=args.hidden)
-    run = AKCRRun(model=model, env={"split": "train", "episodes": args.episodes, "seed": args.house_seed},
-                  batch=args.batch, knowledge=args.knowledge)  # fmt: skip
-    summary = train_akcr(run, args.out, iterations=args.iterations, seed=args.seed, device=args.device,
-                         threads=args.threads, minutes=args.minutes, quiet=args.quiet)  # fmt: skip
+    run = AKCRRun(
+        model=model,
+        env={"split": "train", "episodes": args.episodes, "seed": args.house_seed},
+        batch=args.batch,
+        knowledge=args.knowledge,
+    )
+    summary = train_akcr(
+        run,
+        args.out,
+        iterations=args.iterations,
+        seed=args.seed,
+        device=args.device,
+        threads=args.threads,
+        minutes=args.minutes,
+        quiet=args.quiet,
+    )
     print(json.dumps({k: summary[k] for k in ("iterations", "elapsed_s", "env_steps", "episodes")}))
     for split in args.eval or ():
         from kgnav.eval.akcr import evaluate_akcr
 
-        records = evaluate_akcr(args.out, split, args.eval_episodes, env={"seed": args.house_seed},
-                                device=args.device)  # fmt: skip
+        records = evaluate_akcr(args.out, split, args.eval_episodes, env={"seed": args.house_seed}, device=args.device)
         means = {k: sum(r[k] for r in records) / len(records) for k in ("sr", "rsr", "ne", "asks")}
         (Path(args.out) / f"eval_{split}.json").write_text(json.dumps(means, indent=1))
         print(split, json.dumps(means))
@@ -213,16 +314,26 @@ def run_akcr(args: argparse.Namespace) -> int:
 def _add_sfodnav(models: Any) -> None:
     from kgnav.graph.grid_layouts import LAYOUTS, REGIONS
 
-    s = models.add_parser("sfodnav", help="SF-ODNav: successor-feature navigation in image grid worlds",
-                          description="Train SF-ODNav's encoder (reconstruction, siamese, contrastive losses), "
-                          "then its successor-feature layers; writes OUT/model.pt for `kgnav run --planner "
-                          "sfodnav --checkpoint OUT`. Stages resume from OUT/encoder and OUT/sf.")  # fmt: skip
-    s.add_argument("--variant", default="sfodnav",
-                   help="Table I row: sfodnav, no-recon, no-siamese, no-contrastive, no-multistep, no-perturbation, "
-                   "dsfn, dsfn-siamese (default sfodnav)")  # fmt: skip
+    s = models.add_parser(
+        "sfodnav",
+        help="SF-ODNav: successor-feature navigation in image grid worlds",
+        description="Train SF-ODNav's encoder (reconstruction, siamese, contrastive losses), "
+        "then its successor-feature layers; writes OUT/model.pt for `kgnav run --planner "
+        "sfodnav --checkpoint OUT`. Stages resume from OUT/encoder and OUT/sf.",
+    )
+    s.add_argument(
+        "--variant",
+        default="sfodnav",
+        help="Table I row: sfodnav, no-recon, no-siamese, no-contrastive, no-multistep, no-perturbation, "
+        "dsfn, dsfn-siamese (default sfodnav)",
+    )
     s.add_argument("--world", default="env1", choices=[*LAYOUTS, *REGIONS], help="world or region (default env1)")
-    s.add_argument("--encoder-worlds", nargs="+", choices=[*LAYOUTS, *REGIONS],
-                   help="train the encoder on these worlds instead (Fig. 5)")  # fmt: skip
+    s.add_argument(
+        "--encoder-worlds",
+        nargs="+",
+        choices=[*LAYOUTS, *REGIONS],
+        help="train the encoder on these worlds instead (Fig. 5)",
+    )
     s.add_argument("--encoder-iterations", type=int, default=1500, help="encoder updates (default 1500)")
     s.add_argument("--sf-iterations", type=int, default=3000, help="successor-feature updates (default 3000)")
     s.add_argument("--encoder-from", help="reuse the encoder of this run (no encoder training)")
@@ -237,8 +348,11 @@ def _add_sfodnav(models: Any) -> None:
     s.add_argument("--threads", type=int, default=1, help="torch threads on CPU (default 1)")
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--out", required=True, help="run folder")
-    s.add_argument("--eval", action="store_true",
-                   help="score every (start, goal) pair on a held-out appearance seed (OUT/eval.json)")  # fmt: skip
+    s.add_argument(
+        "--eval",
+        action="store_true",
+        help="score every (start, goal) pair on a held-out appearance seed (OUT/eval.json)",
+    )
     s.add_argument("--eval-appearance", type=int, default=1000, help="appearance seed of the evaluation renders")
     s.add_argument("--quiet", action="store_true")
     s.set_defaults(handler=run_sfodnav)
@@ -253,16 +367,30 @@ def run_sfodnav(args: argparse.Namespace) -> int:
     from kgnav.planners.sfodnav_model import SFODNavConfig, load_sfodnav
     from kgnav.train.sfodnav import train_sfodnav
 
-    cfg = SFODNavConfig(variant=args.variant, world=args.world, encoder_worlds=tuple(args.encoder_worlds or ()),
-                        image=ImageConfig(variants=args.variants), appearance_seed=args.appearance_seed,
-                        drop_near=args.drop_near)  # fmt: skip
+    cfg = SFODNavConfig(
+        variant=args.variant,
+        world=args.world,
+        encoder_worlds=tuple(args.encoder_worlds or ()),
+        image=ImageConfig(variants=args.variants),
+        appearance_seed=args.appearance_seed,
+        drop_near=args.drop_near,
+    )
     sf = {k: v for k, v in {"sigma": args.sigma, "gamma": args.gamma}.items() if v is not None}
     if sf:
         cfg = replace(cfg, sf=replace(cfg.sf, **sf))
-    summary = train_sfodnav(cfg, args.out, encoder_iterations=args.encoder_iterations,
-                            sf_iterations=args.sf_iterations, seed=args.seed, device=args.device,
-                            threads=args.threads, minutes=args.minutes, encoder_from=args.encoder_from,
-                            sf_from=args.sf_from, quiet=args.quiet)  # fmt: skip
+    summary = train_sfodnav(
+        cfg,
+        args.out,
+        encoder_iterations=args.encoder_iterations,
+        sf_iterations=args.sf_iterations,
+        seed=args.seed,
+        device=args.device,
+        threads=args.threads,
+        minutes=args.minutes,
+        encoder_from=args.encoder_from,
+        sf_from=args.sf_from,
+        quiet=args.quiet,
+    )
     print(json.dumps({k: summary[k] for k in ("encoder", "sf", "model") if k in summary}))
     if args.eval:
         result = evaluate_sfodnav(load_sfodnav(args.out), args.world, cfg, appearance_seed=args.eval_appearance)
@@ -276,15 +404,32 @@ def run_azhp(args: argparse.Namespace) -> int:
     from kgnav.nn.azhp import AZHPConfig
     from kgnav.train.azhp import TrainSpec, train
 
-    overrides = {k: v for k, v in {"ratio": args.ratio, "thr_d": args.thr_d, "dim": args.dim, "batch": args.batch,
-                                   "lr": args.lr}.items() if v is not None}  # fmt: skip
+    overrides = {
+        k: v
+        for k, v in {
+            "ratio": args.ratio,
+            "thr_d": args.thr_d,
+            "dim": args.dim,
+            "batch": args.batch,
+            "lr": args.lr,
+        }.items()
+        if v is not None
+    }
     config = AZHPConfig(variant=args.variant, move_to_centre=args.move_to_centre, **overrides)
     env_kwargs: dict[str, Any] = (
         {"split": args.split} if args.env != "house" else {"seed": args.seed, "episodes": args.episodes}
     )
-    spec = TrainSpec(args.env, env_kwargs, iterations=args.iterations, minutes=args.minutes, seed=args.seed,
-                     pretrain_iterations=args.pretrain_iterations, device=args.device,
-                     threads=args.threads, processes=args.processes)  # fmt: skip
+    spec = TrainSpec(
+        args.env,
+        env_kwargs,
+        iterations=args.iterations,
+        minutes=args.minutes,
+        seed=args.seed,
+        pretrain_iterations=args.pretrain_iterations,
+        device=args.device,
+        threads=args.threads,
+        processes=args.processes,
+    )
     summary = train(config, spec, args.out, quiet=args.quiet)
     print(json.dumps(summary))
     if args.eval:
@@ -293,8 +438,9 @@ def run_azhp(args: argparse.Namespace) -> int:
     return 0
 
 
-def evaluate_run(out: str | Path, env: str, splits: list[str], episodes: int | None, workers: int, seed: int,
-                 quiet: bool) -> dict[str, dict[str, float]]:  # fmt: skip
+def evaluate_run(
+    out: str | Path, env: str, splits: list[str], episodes: int | None, workers: int, seed: int, quiet: bool
+) -> dict[str, dict[str, float]]:
     """Score a run's checkpoint on ``splits``; writes ``eval_<split>.json`` and predictions beside it."""
     import numpy as np
 

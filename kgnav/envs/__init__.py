@@ -66,7 +66,7 @@ __all__ = [
     "sfodnav_reward",
     "shortest_path_action",
     "wrap",
-]  # fmt: skip
+]
 
 HOUSE_MAX_STEPS = 40
 """Step limit on houses (they are about as large as a Matterport3D scan, explored without a map)."""
@@ -85,33 +85,56 @@ def _vln_paths(
     return conn, ann, obj if (task == "reverie" or objects) else None
 
 
-def make_r2r(split: str = "val_seen", connectivity: str | Path | None = None,
-             annotations: str | Path | None = None, objects: str | Path | None = None,
-             max_steps: int = DUET_MAX_STEPS, **kwargs: Any) -> GraphNavEnv:  # fmt: skip
+def make_r2r(
+    split: str = "val_seen",
+    connectivity: str | Path | None = None,
+    annotations: str | Path | None = None,
+    objects: str | Path | None = None,
+    max_steps: int = DUET_MAX_STEPS,
+    **kwargs: Any,
+) -> GraphNavEnv:
     """R2R on the real scans (data under ``$KGNAV_DATA`` unless paths are given)."""
     conn, ann, obj = _vln_paths("r2r", split, connectivity, annotations, objects)
     return GraphNavEnv(ScanTasks(conn, ann, obj, kind="r2r"), max_steps=max_steps, **kwargs)
 
 
-def make_reverie(split: str = "val_seen", connectivity: str | Path | None = None,
-                 annotations: str | Path | None = None, objects: str | Path | None = None,
-                 max_steps: int = DUET_MAX_STEPS, **kwargs: Any) -> GraphNavEnv:  # fmt: skip
+def make_reverie(
+    split: str = "val_seen",
+    connectivity: str | Path | None = None,
+    annotations: str | Path | None = None,
+    objects: str | Path | None = None,
+    max_steps: int = DUET_MAX_STEPS,
+    **kwargs: Any,
+) -> GraphNavEnv:
     """REVERIE on the real scans, with objects per viewpoint and optional detector noise."""
     conn, ann, obj = _vln_paths("reverie", split, connectivity, annotations, objects)
     return GraphNavEnv(ScanTasks(conn, ann, obj, kind="reverie"), max_steps=max_steps, **kwargs)
 
 
-def make_house(seed: int = 0, episodes: int = 100, per_house: int = 10, max_steps: int = HOUSE_MAX_STEPS,
-               config: HouseConfig | None = None, **kwargs: Any) -> GraphNavEnv:  # fmt: skip
+def make_house(
+    seed: int = 0,
+    episodes: int = 100,
+    per_house: int = 10,
+    max_steps: int = HOUSE_MAX_STEPS,
+    config: HouseConfig | None = None,
+    **kwargs: Any,
+) -> GraphNavEnv:
     """Find-the-object episodes on procedural houses drawn from the shipped knowledge."""
     tasks = HouseTasks(seed, episodes, per_house, HouseGenerator(config=config), max_hops=max_steps - 1)
     return GraphNavEnv(tasks, max_steps=max_steps, **kwargs)
 
 
-def make_asknav(seed: int = 0, episodes: int | None = 100, per_house: int | None = None,
-                max_steps: int = ASKNAV_MAX_STEPS, labels_dir: str | Path | None = None, split: str = "train",
-                conceptnet: str | Path | None = None, categories: str | Path | None = None,
-                **kwargs: Any) -> GraphNavEnv:  # fmt: skip
+def make_asknav(
+    seed: int = 0,
+    episodes: int | None = 100,
+    per_house: int | None = None,
+    max_steps: int = ASKNAV_MAX_STEPS,
+    labels_dir: str | Path | None = None,
+    split: str = "train",
+    conceptnet: str | Path | None = None,
+    categories: str | Path | None = None,
+    **kwargs: Any,
+) -> GraphNavEnv:
     """ASKNAV "Find [O] in [R]" on procedural houses (ASKNAV's vocabulary when its label files are present).
 
     ``split`` is ``train``, ``val_seen`` or ``val_unseen`` (:data:`~kgnav.envs.tasks.ASKNAV_SPLITS`: 600
@@ -127,9 +150,16 @@ def make_asknav(seed: int = 0, episodes: int | None = 100, per_house: int | None
     houses, default_per_house = ASKNAV_SPLITS.get(split, (1, 1))
     per = per_house if per_house is not None else default_per_house
     count = episodes if episodes is not None else houses * per
-    tasks = AskNavTasks(seed, count, per, folder if folder.is_dir() else None, max_hops=max_steps - 1, split=split,
-                        conceptnet=cn if (conceptnet or cn.is_file()) else None,
-                        categories=cats if (categories or cats.is_file()) else None)  # fmt: skip
+    tasks = AskNavTasks(
+        seed,
+        count,
+        per,
+        folder if folder.is_dir() else None,
+        max_hops=max_steps - 1,
+        split=split,
+        conceptnet=cn if (conceptnet or cn.is_file()) else None,
+        categories=cats if (categories or cats.is_file()) else None,
+    )
     return GraphNavEnv(tasks, max_steps=max_steps, **kwargs)
 
 
@@ -139,8 +169,14 @@ def make_grid(world: str = "env1", **kwargs: Any) -> GridNavEnv:
 
 
 ENVS = {"r2r": make_r2r, "reverie": make_reverie, "house": make_house, "asknav": make_asknav, "grid": make_grid}
-GYM_IDS = {"r2r": "kgnav/R2R-v0", "reverie": "kgnav/REVERIE-v0", "house": "kgnav/House-v0",
-           "asknav": "kgnav/AskNav-v0", "grid": "kgnav/Grid-v0", "objectnav": "kgnav/ObjectNav-v0"}  # fmt: skip
+GYM_IDS = {
+    "r2r": "kgnav/R2R-v0",
+    "reverie": "kgnav/REVERIE-v0",
+    "house": "kgnav/House-v0",
+    "asknav": "kgnav/AskNav-v0",
+    "grid": "kgnav/Grid-v0",
+    "objectnav": "kgnav/ObjectNav-v0",
+}
 for _name, _factory in ENVS.items():  # kgnav's names are registered in kgnav.registry (objectnav below)
     if GYM_IDS[_name] not in gym.registry:
         gym.register(GYM_IDS[_name], entry_point=f"kgnav.envs:{_factory.__name__}")

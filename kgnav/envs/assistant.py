@@ -148,8 +148,13 @@ class Assistant:
             return "why_not"
         return None
 
-    def consult(self, env: GraphNavEnv, action: int, probs: Sequence[float] | np.ndarray | None = None,
-                teacher: Callable[[GraphNavEnv], int] = shortest_path_action) -> tuple[int, str | None]:  # fmt: skip
+    def consult(
+        self,
+        env: GraphNavEnv,
+        action: int,
+        probs: Sequence[float] | np.ndarray | None = None,
+        teacher: Callable[[GraphNavEnv], int] = shortest_path_action,
+    ) -> tuple[int, str | None]:
         """The action to take: the teacher's single step when a rule fires and budget is left (then spent)."""
         why = self.reason(env, action, probs)
         if why is None:

@@ -101,10 +101,18 @@ class CompletionCategories:
 
 
 def completion_samples(
-    tasks: ObjectNavTasks, houses: Sequence[int], categories: CompletionCategories, *, walks: int = 5,
-    steps: int = 24, memory: int = MEMORY, size: int = LOCAL_MAP, seed: int = 0, camera: Camera | None = None,
+    tasks: ObjectNavTasks,
+    houses: Sequence[int],
+    categories: CompletionCategories,
+    *,
+    walks: int = 5,
+    steps: int = 24,
+    memory: int = MEMORY,
+    size: int = LOCAL_MAP,
+    seed: int = 0,
+    camera: Camera | None = None,
     quiet: bool = True,
-) -> tuple[U8, U8]:  # fmt: skip
+) -> tuple[U8, U8]:
     """``(inputs, targets)``, each ``(N, size, size)`` uint8, N = houses × walks × (steps − memory + 1).
 
     Deterministic for a seed; see the module docstring.
@@ -130,8 +138,11 @@ def completion_samples(
         label_at = np.zeros(seen_at.size, np.uint8)
         for _ in range(walks):
             row, col = free[int(rng.integers(len(free)))]
-            pose = (r.origin[0] + (col + 0.5) * r.resolution, r.origin[1] + (row + 0.5) * r.resolution,
-                    float(rng.uniform(-math.pi, math.pi)))  # fmt: skip
+            pose = (
+                r.origin[0] + (col + 0.5) * r.resolution,
+                r.origin[1] + (row + 0.5) * r.resolution,
+                float(rng.uniform(-math.pi, math.pi)),
+            )
             seen_at[:] = -(10**9)
             for t in range(steps):
                 depth, semantic = cast(r, pose)
@@ -150,8 +161,13 @@ def completion_samples(
     return inputs, targets
 
 
-def _walk(rng: np.random.Generator, free: NDArray[np.bool_], origin: tuple[float, float], res: float,
-          pose: tuple[float, float, float]) -> tuple[float, float, float]:  # fmt: skip
+def _walk(
+    rng: np.random.Generator,
+    free: NDArray[np.bool_],
+    origin: tuple[float, float],
+    res: float,
+    pose: tuple[float, float, float],
+) -> tuple[float, float, float]:
     """One random-walk action: forward 0.25 m (70 %) unless blocked, else a 30° turn either way."""
     x, y, theta = pose
     if rng.random() < 0.7:

@@ -27,8 +27,12 @@ def export_tasks(tasks: HouseTasks, indices: Sequence[int], folder: str | Path) 
         _, task = tasks.get(i)
         ep = task.episode
         base = ep.instr_id.rsplit("_", 1)[0]
-        rec: dict[str, object] = {"scan": ep.scan, "path": list(ep.path), "instructions": [ep.instruction],
-                                  "heading": ep.heading}  # fmt: skip
+        rec: dict[str, object] = {
+            "scan": ep.scan,
+            "path": list(ep.path),
+            "instructions": [ep.instruction],
+            "heading": ep.heading,
+        }
         if ep.task == "reverie":
             rec.update(id=base, objId=ep.obj_id)
         else:

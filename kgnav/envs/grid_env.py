@@ -138,10 +138,17 @@ class GridNavEnv(gym.Env[dict[str, NDArray[np.uint8]], np.int64]):
         self.state, self.steps, self.invalid_moves, self.path = self.start, 0, 0, [self.start]
         self.goal_variant = self._variant()
         info = self._info(False, False)
-        info["task"] = TaskSpec(kind="grid", num_actions=4, stop_action=STAY, node_actions=0, object_stop=False,
-                                success="cells", max_steps=self.max_steps,
-                                episode_id=f"{self.world.name}-{self.start}-{self.goal}",
-                                scene=self.world.name or "grid")  # fmt: skip
+        info["task"] = TaskSpec(
+            kind="grid",
+            num_actions=4,
+            stop_action=STAY,
+            node_actions=0,
+            object_stop=False,
+            success="cells",
+            max_steps=self.max_steps,
+            episode_id=f"{self.world.name}-{self.start}-{self.goal}",
+            scene=self.world.name or "grid",
+        )
         return self._obs(), info
 
     def step(self, action: np.int64 | int) -> tuple[dict[str, Any], float, bool, bool, dict[str, Any]]:
@@ -181,28 +188,44 @@ class GridNavEnv(gym.Env[dict[str, NDArray[np.uint8]], np.int64]):
         cells = [self.world.cell_of(v) for v in self.path]
         optimal = self.optimal_steps()
         return EpisodeRecord(
-            kind="grid", instr_id=f"{self.world.name}-{self.start}-{self.goal}", scan=self.world.name or "grid",
-            target=None, trajectory=tuple(str(v) for v in self.path), nodes=tuple(self.path),
+            kind="grid",
+            instr_id=f"{self.world.name}-{self.start}-{self.goal}",
+            scan=self.world.name or "grid",
+            target=None,
+            trajectory=tuple(str(v) for v in self.path),
+            nodes=tuple(self.path),
             hop_lengths=(1.0,) * (len(self.path) - 1),
             goal_distances=tuple(float(max(abs(r - gr), abs(c - gc))) for r, c in cells),
-            at_goal=tuple(self.within(v) for v in self.path), shortest=float(optimal),
-            steps=self.steps, stopped=stopped, finished=finished,
-            invalid=self.invalid_moves, optimal_steps=optimal,
-        )  # fmt: skip
+            at_goal=tuple(self.within(v) for v in self.path),
+            shortest=float(optimal),
+            steps=self.steps,
+            stopped=stopped,
+            finished=finished,
+            invalid=self.invalid_moves,
+            optimal_steps=optimal,
+        )
 
     def _variant(self) -> int:
         count = self.images.cfg.variants
         return int(self.np_random.integers(count)) if count > 1 else 0
 
     def _obs(self) -> dict[str, NDArray[np.uint8]]:
-        return {"image": self.images(self.state, self._variant()).copy(),
-                "goal": self.images(self.goal, self.goal_variant).copy()}  # fmt: skip
+        return {
+            "image": self.images(self.state, self._variant()).copy(),
+            "goal": self.images(self.goal, self.goal_variant).copy(),
+        }
 
     def _info(self, invalid: bool, stopped: bool) -> dict[str, Any]:
         cell, goal = self.world.cell_of(self.state), self.world.cell_of(self.goal)
         success = M.grid_success(cell, goal, stopped) if not (invalid and self.invalid == "fail") else 0.0
-        return {"state": self.state, "goal_state": self.goal, "cell": cell, "invalid": invalid,
-                "success": success, "steps": self.steps}  # fmt: skip
+        return {
+            "state": self.state,
+            "goal_state": self.goal,
+            "cell": cell,
+            "invalid": invalid,
+            "success": success,
+            "steps": self.steps,
+        }
 
     def optimal_steps(self) -> int:
         """A* steps from the start to the goal state (the path-ratio reference)."""

@@ -186,8 +186,17 @@ class GridImages:
         img *= 1.0 + self.tint[state] + self.balance[variant, state]
         return np.clip(img, 0, 255).astype(np.uint8)
 
-    def _draw_skyline(self, img: NDArray[np.float32], row: int, col: int, fwd: NDArray[np.int64],
-                      right: NDArray[np.int64], horizon: int, offset: float, yaw: float) -> None:  # fmt: skip
+    def _draw_skyline(
+        self,
+        img: NDArray[np.float32],
+        row: int,
+        col: int,
+        fwd: NDArray[np.int64],
+        right: NDArray[np.int64],
+        horizon: int,
+        offset: float,
+        yaw: float,
+    ) -> None:
         """Distant buildings above the horizon, far ones first, placed by their bearing (parallax)."""
         h, w = img.shape[:2]
         rel = self.towers[:, :2] - np.array([row, col], np.float64)
@@ -202,9 +211,17 @@ class GridImages:
                 continue
             img[top:horizon, max(0, x - half) : min(w, x + half)] = self.tower_colour[t]
 
-    def _draw_landmarks(self, img: NDArray[np.float32], row: int, col: int, fwd: NDArray[np.int64],
-                        right: NDArray[np.int64], horizon: int, offset: float = 0.0,
-                        yaw: float = 0.0) -> None:  # fmt: skip
+    def _draw_landmarks(
+        self,
+        img: NDArray[np.float32],
+        row: int,
+        col: int,
+        fwd: NDArray[np.int64],
+        right: NDArray[np.int64],
+        horizon: int,
+        offset: float = 0.0,
+        yaw: float = 0.0,
+    ) -> None:
         h, w = img.shape[:2]
         names = list(LANDMARKS)
         for d in range(self.cfg.view_depth, 0, -1):  # far to near, so near ones cover far ones

@@ -311,8 +311,10 @@ def _relate(names: Sequence[str], relations: Mapping[str, list[tuple[str, str]]]
     first: dict[str, int] = {}
     for k, name in enumerate(names):
         first.setdefault(name, k)
-    return [[(r, first[t]) for r, t in relations.get(name, []) if t in first and first[t] != k]
-            for k, name in enumerate(names)]  # fmt: skip
+    return [
+        [(r, first[t]) for r, t in relations.get(name, []) if t in first and first[t] != k]
+        for k, name in enumerate(names)
+    ]
 
 
 def _floor_plan(rng: np.random.Generator, cfg: HouseConfig) -> list[Box]:
@@ -397,8 +399,10 @@ def _viewpoints(
                 room_of.append(r)
         edges += [(int(a), int(b)) for a, b in zip(grid[:-1].ravel(), grid[1:].ravel(), strict=True)]
         edges += [(int(a), int(b)) for a, b in zip(grid[:, :-1].ravel(), grid[:, 1:].ravel(), strict=True)]
-        for a, b in (*zip(grid[:-1, :-1].ravel(), grid[1:, 1:].ravel(), strict=True),
-                     *zip(grid[1:, :-1].ravel(), grid[:-1, 1:].ravel(), strict=True)):  # fmt: skip
+        for a, b in (
+            *zip(grid[:-1, :-1].ravel(), grid[1:, 1:].ravel(), strict=True),
+            *zip(grid[1:, :-1].ravel(), grid[:-1, 1:].ravel(), strict=True),
+        ):
             if rng.random() < cfg.diagonal_rate:
                 edges.append((int(a), int(b)))
         members.append(grid.ravel())

@@ -38,8 +38,16 @@ from kgnav.paths import knowledge_root
 
 from .scene import Scene
 
-__all__ = ["DEFAULT_SIZE", "DOOR_CLEARANCE", "GAP", "MAX_COVER", "Placed", "layout_room", "read_object_sizes",
-           "relation_distances"]  # fmt: skip
+__all__ = [
+    "DEFAULT_SIZE",
+    "DOOR_CLEARANCE",
+    "GAP",
+    "MAX_COVER",
+    "Placed",
+    "layout_room",
+    "read_object_sizes",
+    "relation_distances",
+]
 
 SUPPORT = frozenset({"on", "in"})
 BESIDE = frozenset({"near", "next to", "under", "above"})
@@ -76,11 +84,13 @@ def read_object_sizes(path: str | None = None) -> dict[str, tuple[float, float, 
             try:
                 size = (float(row["width"]), float(row["depth"]), float(row["height"]))
             except (KeyError, TypeError, ValueError):
-                raise DataFormatError(f"row {row}", source=str(file), line=number,
-                                      fix="columns class,width,depth,height in metres") from None  # fmt: skip
+                raise DataFormatError(
+                    f"row {row}", source=str(file), line=number, fix="columns class,width,depth,height in metres"
+                ) from None
             if min(size) <= 0 or not all(math.isfinite(v) for v in size):
-                raise DataFormatError(f"size {size} of {row['class']!r}", source=str(file), line=number,
-                                      fix="positive sizes in metres")  # fmt: skip
+                raise DataFormatError(
+                    f"size {size} of {row['class']!r}", source=str(file), line=number, fix="positive sizes in metres"
+                )
             out[row["class"].strip()] = size
     return out
 

@@ -31,8 +31,7 @@ from .camera import Raster
 from .house_layout import DEFAULT_SIZE, read_object_sizes
 from .scene import Scene
 
-__all__ = ["DEFAULT_SIZE", "DOOR_WIDTH", "ROBOT_RADIUS", "HouseRaster", "geodesic", "house_raster",
-           "read_object_sizes"]  # fmt: skip
+__all__ = ["DEFAULT_SIZE", "DOOR_WIDTH", "ROBOT_RADIUS", "HouseRaster", "geodesic", "house_raster", "read_object_sizes"]
 
 WALL_HEIGHT = 2.5
 """Wall height (m)."""
@@ -75,8 +74,13 @@ class HouseRaster:
         return int((y - r.origin[1]) // r.resolution), int((x - r.origin[0]) // r.resolution)
 
 
-def house_raster(scene: Scene, resolution: float = 0.05, sizes: Mapping[str, tuple[float, float, float]] | None = None,
-                 classes: Sequence[str] | None = None, margin: float = 0.5) -> HouseRaster:  # fmt: skip
+def house_raster(
+    scene: Scene,
+    resolution: float = 0.05,
+    sizes: Mapping[str, tuple[float, float, float]] | None = None,
+    classes: Sequence[str] | None = None,
+    margin: float = 0.5,
+) -> HouseRaster:
     """Draw ``scene`` (rooms, doors, objects) on a grid of ``resolution`` metres; see the module docstring."""
     sizes = read_object_sizes() if sizes is None else sizes
     boxes = np.array([room.box for room in scene.rooms], np.float64)

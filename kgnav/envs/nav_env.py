@@ -156,26 +156,28 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         self.action_space = spaces.Discrete(num_actions)
         self.vocabulary = Vocabulary(tuple(tasks.labels), tuple(tasks.rooms))
         inf = np.float32(np.inf)
-        self.observation_space = spaces.Dict({
-            "node": spaces.Discrete(n),
-            "position": spaces.Box(-inf, inf, (3,), np.float32),
-            "heading": spaces.Box(-np.pi, np.pi, (1,), np.float32),
-            "neighbours": spaces.Box(-1, n - 1, (d,), np.int64),
-            "neighbour_positions": spaces.Box(-inf, inf, (d, 3), np.float32),
-            "neighbour_geometry": spaces.Box(-inf, inf, (d, 3), np.float32),
-            "visited": spaces.MultiBinary(n),
-            "frontier": spaces.MultiBinary(n),
-            "labels": spaces.Box(-1, v - 1, (o,), np.int64),
-            "neighbour_labels": spaces.Box(-1, v - 1, (d, o), np.int64),
-            "label_distances": spaces.Box(-1.0, inf, (o,), np.float32),
-            "neighbour_label_distances": spaces.Box(-1.0, inf, (d, o), np.float32),
-            "room": spaces.Box(-1, nr - 1, (1,), np.int64),
-            "neighbour_rooms": spaces.Box(-1, nr - 1, (d,), np.int64),
-            "instruction": spaces.Text(tasks.max_instruction, min_length=0, charset=tasks.charset),
-            "instruction_encoding": spaces.Box(-1.0, 1.0, (self.encoder.dim,), np.float32),
-            "step": spaces.Discrete(max_steps + 1),
-            "action_mask": spaces.MultiBinary(num_actions),
-        })  # fmt: skip
+        self.observation_space = spaces.Dict(
+            {
+                "node": spaces.Discrete(n),
+                "position": spaces.Box(-inf, inf, (3,), np.float32),
+                "heading": spaces.Box(-np.pi, np.pi, (1,), np.float32),
+                "neighbours": spaces.Box(-1, n - 1, (d,), np.int64),
+                "neighbour_positions": spaces.Box(-inf, inf, (d, 3), np.float32),
+                "neighbour_geometry": spaces.Box(-inf, inf, (d, 3), np.float32),
+                "visited": spaces.MultiBinary(n),
+                "frontier": spaces.MultiBinary(n),
+                "labels": spaces.Box(-1, v - 1, (o,), np.int64),
+                "neighbour_labels": spaces.Box(-1, v - 1, (d, o), np.int64),
+                "label_distances": spaces.Box(-1.0, inf, (o,), np.float32),
+                "neighbour_label_distances": spaces.Box(-1.0, inf, (d, o), np.float32),
+                "room": spaces.Box(-1, nr - 1, (1,), np.int64),
+                "neighbour_rooms": spaces.Box(-1, nr - 1, (d,), np.int64),
+                "instruction": spaces.Text(tasks.max_instruction, min_length=0, charset=tasks.charset),
+                "instruction_encoding": spaces.Box(-1.0, 1.0, (self.encoder.dim,), np.float32),
+                "step": spaces.Discrete(max_steps + 1),
+                "action_mask": spaces.MultiBinary(num_actions),
+            }
+        )
         self._tables: OrderedDict[str, SceneTables] = OrderedDict()  # least recently used first
         self.table_cache = TABLE_CACHE
         self._current: SceneTables  # the running episode's scene tables (set by reset)
@@ -206,12 +208,22 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         explored[self.goal_stop] = 1
         heading = float(task.episode.heading)
         self.state = s = NavState(
-            scene=scene, task=task, goals=goals, goal_distance=goal_distance, goal_mask=goal_mask, node=start,
-            heading=heading, visited=np.zeros(n, np.int8), frontier=np.zeros(n, np.int8), labels=labels,
-            named=tables.named if labels is tables.labels else (labels >= 0).astype(np.int8), explored=explored,
+            scene=scene,
+            task=task,
+            goals=goals,
+            goal_distance=goal_distance,
+            goal_mask=goal_mask,
+            node=start,
+            heading=heading,
+            visited=np.zeros(n, np.int8),
+            frontier=np.zeros(n, np.int8),
+            labels=labels,
+            named=tables.named if labels is tables.labels else (labels >= 0).astype(np.int8),
+            explored=explored,
             view=_relative(tables.direction[start], tables.degree[start], heading),
-            at_goal=goal_mask.tolist(), distance=goal_distance.tolist(),
-        )  # fmt: skip
+            at_goal=goal_mask.tolist(),
+            distance=goal_distance.tolist(),
+        )
         self._current = tables
         self._text = task.episode.instruction[: self.tasks.max_instruction]
         charset = set(self.tasks.charset)
@@ -248,14 +260,21 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
     def task_spec(self, task: NavTask) -> TaskSpec:
         """The :class:`~kgnav.contract.TaskSpec` of an episode (what agents read from ``info["task"]``)."""
         return TaskSpec(
-            kind=self.tasks.kind, num_actions=int(self.action_space.n), stop_action=self.stop_action,  # type: ignore[attr-defined]
+            kind=self.tasks.kind,
+            num_actions=int(self.action_space.n),  # type: ignore[attr-defined]
+            stop_action=self.stop_action,
             node_actions=0 if self.local else self.stop_action,
             object_stop=self.tasks.max_objects > 0 and not self.local,
             neighbour_actions=self.tasks.max_degree if self.local else 0,
-            success="view" if self.by_object else "radius", max_steps=self.max_steps, vocabulary=self.vocabulary,
-            instruction=task.episode.instruction, episode_id=task.episode.instr_id,
-            max_degree=self.tasks.max_degree, max_objects=self.tasks.max_objects, scene=task.episode.scan,
-        )  # fmt: skip
+            success="view" if self.by_object else "radius",
+            max_steps=self.max_steps,
+            vocabulary=self.vocabulary,
+            instruction=task.episode.instruction,
+            episode_id=task.episode.instr_id,
+            max_degree=self.tasks.max_degree,
+            max_objects=self.tasks.max_objects,
+            scene=task.episode.scan,
+        )
 
     def step(self, action: np.int64 | int) -> tuple[dict[str, Any], float, bool, bool, dict[str, Any]]:
         """Take one action; see the module docstring."""
@@ -351,10 +370,16 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         if static is None:  # built on the first visit (what is seen from the neighbours is (D, L) per node)
             pad = tables.neighbours_pad[node]
             static = tables.static[node] = _readonly(
-                tables.pos[node], tables.neighbours[node], tables.neighbour_pos[node], tables.labels[node],
-                tables.labels[pad], tables.label_dist[node], tables.label_dist[pad], tables.rooms[node : node + 1],
+                tables.pos[node],
+                tables.neighbours[node],
+                tables.neighbour_pos[node],
+                tables.labels[node],
+                tables.labels[pad],
+                tables.label_dist[node],
+                tables.label_dist[pad],
+                tables.rooms[node : node + 1],
                 tables.rooms[pad],
-            )  # fmt: skip
+            )
         position, neighbours, neighbour_pos, labels, seen_there, label_dist, seen_dist, room, rooms = static
         if s.labels is not tables.labels:  # this episode's detector noise
             labels, seen_there = s.labels[node], s.labels[tables.neighbours_pad[node]]
@@ -416,17 +441,21 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         assert s is not None
         return s.at_goal[node]
 
-    def _info(self, invalid: bool, previous: float, stopped: bool = False,
-              left: int | None = None) -> dict[str, Any]:  # fmt: skip
+    def _info(self, invalid: bool, previous: float, stopped: bool = False, left: int | None = None) -> dict[str, Any]:
         s = self.state
         assert s is not None
         node, scene = s.node, s.scene
         info: dict[str, Any] = {
-            "viewpoint": scene.graph.ids[node], "distance": s.distance[node], "previous_distance": previous,
-            "invalid": invalid, "success": self.at_goal(node), "stopped": stopped, "hops": len(s.trajectory) - 1,
+            "viewpoint": scene.graph.ids[node],
+            "distance": s.distance[node],
+            "previous_distance": previous,
+            "invalid": invalid,
+            "success": self.at_goal(node),
+            "stopped": stopped,
+            "hops": len(s.trajectory) - 1,
             "passed_goal": left is not None and not stopped and node != left and self.at_goal(left),
             "room": scene.node_rooms[node] if scene.node_rooms else None,
-        }  # fmt: skip
+        }
         if s.done:
             info["episode"] = self.record(stopped)
         return info
@@ -439,15 +468,25 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         traj = np.asarray(s.trajectory)
         final = s.trajectory[-1]
         return EpisodeRecord(
-            kind=s.task.kind, instr_id=ep.instr_id, scan=ep.scan, target=s.task.target,
-            trajectory=tuple(g.ids[v] for v in s.trajectory), nodes=tuple(s.trajectory),
+            kind=s.task.kind,
+            instr_id=ep.instr_id,
+            scan=ep.scan,
+            target=s.task.target,
+            trajectory=tuple(g.ids[v] for v in s.trajectory),
+            nodes=tuple(s.trajectory),
             hop_lengths=tuple(g.distances[traj[:-1], traj[1:]].tolist()),
             goal_distances=tuple(s.goal_distance[traj].tolist()),
-            at_goal=tuple(s.goal_mask[traj].tolist()), shortest=float(g.distances[traj[0], g.index_of[ep.goal]]),
-            steps=s.steps, stopped=stopped, finished=s.done, pred_objid=s.pred_objid, target_objid=ep.obj_id,
-            final_room=scene.node_rooms[final] if scene.node_rooms else None, target_room=s.task.room,
+            at_goal=tuple(s.goal_mask[traj].tolist()),
+            shortest=float(g.distances[traj[0], g.index_of[ep.goal]]),
+            steps=s.steps,
+            stopped=stopped,
+            finished=s.done,
+            pred_objid=s.pred_objid,
+            target_objid=ep.obj_id,
+            final_room=scene.node_rooms[final] if scene.node_rooms else None,
+            target_room=s.task.room,
             invalid=s.invalid,
-        )  # fmt: skip
+        )
 
     # ------------------------------------------------------------------ tables
     def _scene_tables(self, scene: Scene) -> SceneTables:

@@ -68,10 +68,14 @@ __all__ = [
 GOALS = ("bed", "counter", "shower", "sink", "sofa", "table", "toilet")
 """HSPNav Sec. IV-A: the 7 goal categories."""
 GOAL_CLASSES = {
-    "bed": ("bed",), "counter": ("kitchen counter",), "shower": ("shower",), "sink": ("sink",),
-    "sofa": ("sofa",), "table": ("dining table", "coffee table", "side table", "patio table", "console table"),
+    "bed": ("bed",),
+    "counter": ("kitchen counter",),
+    "shower": ("shower",),
+    "sink": ("sink",),
+    "sofa": ("sofa",),
+    "table": ("dining table", "coffee table", "side table", "patio table", "console table"),
     "toilet": ("toilet",),
-}  # fmt: skip
+}
 """Which house classes count as each goal category."""
 PAPER_GOAL_COUNTS = {"bed": 48, "counter": 66, "shower": 70, "sink": 82, "sofa": 53, "table": 340, "toilet": 28}
 """HSPNav Sec. IV-A's 687 test episodes by goal category, counted in the authors' ``data/val.json`` (shared as
@@ -112,15 +116,22 @@ class ObjectNavTasks:
             drawn uniformly.
     """
 
-    def __init__(self, seed: int = 0, episodes: int = 100, per_house: int = 10,
-                 generator: HouseGenerator | None = None, goals: Sequence[str] | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        seed: int = 0,
+        episodes: int = 100,
+        per_house: int = 10,
+        generator: HouseGenerator | None = None,
+        goals: Sequence[str] | None = None,
+    ) -> None:
         if episodes < 1 or per_house < 1:
             raise ConfigError("episodes", episodes, fix="at least one episode and one per house")
         if goals is not None:
             unknown = sorted(set(goals) - set(GOALS))
             if unknown or len(goals) != episodes:
-                raise ConfigError("goals", unknown or len(goals),
-                                  fix=f"one of {', '.join(GOALS)} per episode ({episodes})")  # fmt: skip
+                raise ConfigError(
+                    "goals", unknown or len(goals), fix=f"one of {', '.join(GOALS)} per episode ({episodes})"
+                )
         self.goals = None if goals is None else tuple(GOALS.index(g) for g in goals)
         self.seed, self.n, self.per_house = seed, episodes, per_house
         self.generator = generator or HouseGenerator()
@@ -176,8 +187,9 @@ class ObjectNavTasks:
         key = (h, goal)
         if key not in self._fields:
             _, hr = self.house(h)
-            self._fields[key] = geodesic(hr.free, self._target(hr, goal), hr.raster.resolution,
-                                         walls=hr.raster.label == 1)  # fmt: skip
+            self._fields[key] = geodesic(
+                hr.free, self._target(hr, goal), hr.raster.resolution, walls=hr.raster.label == 1
+            )
             if len(self._fields) > 32:
                 self._fields.popitem(last=False)
         self._fields.move_to_end(key)
@@ -230,10 +242,17 @@ class ObjectNavEnv(gym.Env[dict[str, Any], np.int64]):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}  # noqa: RUF012
 
-    def __init__(self, tasks: ObjectNavTasks, max_steps: int = OBJECTNAV_MAX_STEPS, camera: Camera | None = None,
-                 reward: HSPNavRewardConfig | None = None, render_mode: str | None = None,
-                 noise: SegmentationNoise | None = None, actions: str = "discrete",
-                 local_map: int = LOCAL_MAP) -> None:  # fmt: skip
+    def __init__(
+        self,
+        tasks: ObjectNavTasks,
+        max_steps: int = OBJECTNAV_MAX_STEPS,
+        camera: Camera | None = None,
+        reward: HSPNavRewardConfig | None = None,
+        render_mode: str | None = None,
+        noise: SegmentationNoise | None = None,
+        actions: str = "discrete",
+        local_map: int = LOCAL_MAP,
+    ) -> None:
         if max_steps < 1:
             raise ConfigError("max_steps", max_steps, fix="allow at least one step")
         if actions not in ("discrete", "subgoal"):
@@ -253,23 +272,26 @@ class ObjectNavEnv(gym.Env[dict[str, Any], np.int64]):
         self.action_space = spaces.Discrete(self.num_actions)
         self.stop_action = STOP if actions == "discrete" else (local_map // 2) * local_map + local_map // 2
         inf = np.float32(np.inf)
-        self.observation_space = spaces.Dict({
-            "depth": spaces.Box(0.0, inf, (h, w, 1), np.float32),
-            "semantic": spaces.Box(-1, labels - 1, (h, w), np.int16),
-            "semantic_top3": spaces.Box(-1, labels - 1, (h, w, 3), np.int16),
-            "semantic_conf": spaces.Box(0.0, 1.0, (h, w, 3), np.float32),
-            "rgb": spaces.Box(0, 255, (h, w, 3), np.uint8),
-            "pose": spaces.Box(-inf, inf, (3,), np.float32),
-            "goal": spaces.Discrete(len(GOALS)),
-            "step": spaces.Discrete(max_steps + 1),
-        })  # fmt: skip
+        self.observation_space = spaces.Dict(
+            {
+                "depth": spaces.Box(0.0, inf, (h, w, 1), np.float32),
+                "semantic": spaces.Box(-1, labels - 1, (h, w), np.int16),
+                "semantic_top3": spaces.Box(-1, labels - 1, (h, w, 3), np.int16),
+                "semantic_conf": spaces.Box(0.0, 1.0, (h, w, 3), np.float32),
+                "rgb": spaces.Box(0, 255, (h, w, 3), np.uint8),
+                "pose": spaces.Box(-inf, inf, (3,), np.float32),
+                "goal": spaces.Discrete(len(GOALS)),
+                "step": spaces.Discrete(max_steps + 1),
+            }
+        )
         self.episode: ObjectNavEpisode | None = None
         self.raster: HouseRaster | None = None
         self.last_semantic = np.full((h, w), -1, np.int16)
 
     # ------------------------------------------------------------------ episode
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
-              ) -> tuple[dict[str, Any], dict[str, Any]]:  # fmt: skip
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, Any], dict[str, Any]]:
         """Start an episode: ``options={"episode": i}`` (or one the seeded RNG picks).
 
         ``"goal"`` (a category of :data:`GOALS`) and ``"pose"`` ``(x, y, θ)`` in ``options`` replace the
@@ -299,8 +321,7 @@ class ObjectNavEnv(gym.Env[dict[str, Any], np.int64]):
         self.distances = [self._distance()]
         self.positions = [self.pose]
         obs = self._observation()
-        info = {"distance": self.distances[-1], "success": False,
-                "task": self._spec()}  # fmt: skip
+        info = {"distance": self.distances[-1], "success": False, "task": self._spec()}
         return obs, info
 
     def _with_goal(self, name: str) -> ObjectNavEpisode:
@@ -320,11 +341,19 @@ class ObjectNavEnv(gym.Env[dict[str, Any], np.int64]):
     def _spec(self) -> TaskSpec:
         ep = self.episode
         assert ep is not None
-        return TaskSpec(kind="objectnav", num_actions=self.num_actions, stop_action=self.stop_action,
-                        node_actions=0, object_stop=False,
-                        success="radius", max_steps=self.max_steps, vocabulary=self.vocabulary,
-                        instruction=f"Find a {GOALS[ep.goal]}.", episode_id=f"{self.scene.scan}-{self.index}",
-                        scene=self.scene.scan)  # fmt: skip
+        return TaskSpec(
+            kind="objectnav",
+            num_actions=self.num_actions,
+            stop_action=self.stop_action,
+            node_actions=0,
+            object_stop=False,
+            success="radius",
+            max_steps=self.max_steps,
+            vocabulary=self.vocabulary,
+            instruction=f"Find a {GOALS[ep.goal]}.",
+            episode_id=f"{self.scene.scan}-{self.index}",
+            scene=self.scene.scan,
+        )
 
     def _cell(self, x: float, y: float) -> tuple[int, int] | None:
         assert self.raster is not None
@@ -418,15 +447,17 @@ class ObjectNavEnv(gym.Env[dict[str, Any], np.int64]):
         nearest cell lies within the horizontal field of view with no wall on the way.
         """
         assert self.episode is not None and self.raster is not None
-        ids = [2 + self.raster.classes.index(c) for c in GOAL_CLASSES[GOALS[self.episode.goal]]
-               if c in self.raster.classes]  # fmt: skip
+        ids = [
+            2 + self.raster.classes.index(c) for c in GOAL_CLASSES[GOALS[self.episode.goal]] if c in self.raster.classes
+        ]
         if np.isin(obs["semantic"], ids).any():
             return True
         r = self.raster.raster
         x, y, theta = self.pose
         cells = np.argwhere(self.episode.target)
-        centres = np.stack([r.origin[0] + (cells[:, 1] + 0.5) * r.resolution,
-                            r.origin[1] + (cells[:, 0] + 0.5) * r.resolution], axis=1)  # fmt: skip
+        centres = np.stack(
+            [r.origin[0] + (cells[:, 1] + 0.5) * r.resolution, r.origin[1] + (cells[:, 0] + 0.5) * r.resolution], axis=1
+        )
         k = int(np.argmin(np.hypot(centres[:, 0] - x, centres[:, 1] - y)))
         tx, ty = centres[k]
         off = (math.atan2(ty - y, tx - x) - theta + math.pi) % (2 * math.pi) - math.pi
@@ -448,11 +479,20 @@ class ObjectNavEnv(gym.Env[dict[str, Any], np.int64]):
         )
         at_goal = tuple([d == 0.0 for d in self.distances[:-1]] + [success])
         return EpisodeRecord(
-            kind="objectnav", instr_id=f"{self.scene.scan}-{self.index}", scan=self.scene.scan,
-            target=GOALS[ep.goal], trajectory=tuple(str(k) for k in range(n)), nodes=tuple(range(n)),
-            hop_lengths=hops, goal_distances=tuple(self.distances), at_goal=at_goal, shortest=ep.shortest,
-            steps=self.steps, stopped=stopped, finished=True,
-        )  # fmt: skip
+            kind="objectnav",
+            instr_id=f"{self.scene.scan}-{self.index}",
+            scan=self.scene.scan,
+            target=GOALS[ep.goal],
+            trajectory=tuple(str(k) for k in range(n)),
+            nodes=tuple(range(n)),
+            hop_lengths=hops,
+            goal_distances=tuple(self.distances),
+            at_goal=at_goal,
+            shortest=ep.shortest,
+            steps=self.steps,
+            stopped=stopped,
+            finished=True,
+        )
 
     def _observation(self) -> dict[str, Any]:
         assert self.raster is not None and self.episode is not None
@@ -463,9 +503,16 @@ class ObjectNavEnv(gym.Env[dict[str, Any], np.int64]):
         rgb[semantic < 0] = 0
         seed = int(self.tasks.seed * 1_000_003 + self.index)
         top3, conf = segment(semantic, len(self.vocabulary.labels), self.noise, seed, self.steps)
-        return {"depth": depth[..., None], "semantic": semantic, "semantic_top3": top3, "semantic_conf": conf,
-                "rgb": rgb, "pose": np.asarray(self.pose, np.float32), "goal": self.episode.goal,
-                "step": self.steps}  # fmt: skip
+        return {
+            "depth": depth[..., None],
+            "semantic": semantic,
+            "semantic_top3": top3,
+            "semantic_conf": conf,
+            "rgb": rgb,
+            "pose": np.asarray(self.pose, np.float32),
+            "goal": self.episode.goal,
+            "step": self.steps,
+        }
 
     @property
     def num_episodes(self) -> int:
@@ -480,8 +527,14 @@ class ObjectNavEnv(gym.Env[dict[str, Any], np.int64]):
         return out
 
 
-def make_objectnav(seed: int = 0, episodes: int = 100, per_house: int = 10, max_steps: int = OBJECTNAV_MAX_STEPS,
-                   goals: str | Sequence[str] | None = None, **kwargs: Any) -> ObjectNavEnv:  # fmt: skip
+def make_objectnav(
+    seed: int = 0,
+    episodes: int = 100,
+    per_house: int = 10,
+    max_steps: int = OBJECTNAV_MAX_STEPS,
+    goals: str | Sequence[str] | None = None,
+    **kwargs: Any,
+) -> ObjectNavEnv:
     """HSPNav-style ObjectNav on procedural houses with geometry.
 
     ``goals="paper"``: the test set's category mix (:func:`goal_mix`), or one category per episode.

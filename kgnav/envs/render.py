@@ -134,8 +134,14 @@ def plot_zones(
         zones = np.full(scene.graph.num_nodes, -1, dtype=np.int64)
         for node, zone in partitions[k].items():
             zones[node] = zone
-        plot_scene(scene, list(trajectory[: max(1, at[k])]), zones=zones, ax=ax, show_objects=False,
-                   title=f"partition {k + 1}: {int(zones.max()) + 1} zones, step {at[k]}")  # fmt: skip
+        plot_scene(
+            scene,
+            list(trajectory[: max(1, at[k])]),
+            zones=zones,
+            ax=ax,
+            show_objects=False,
+            title=f"partition {k + 1}: {int(zones.max()) + 1} zones, step {at[k]}",
+        )
     if title:
         fig.suptitle(title, fontsize=9)
     return fig
@@ -208,10 +214,16 @@ def scene_image(
     return np.asarray(canvas.buffer_rgba())[..., :3].copy()  # type: ignore[no-untyped-call]
 
 
-def plot_semantic_map(labels: NDArray[np.int16], observed: NDArray[np.bool_], origin: tuple[float, float],
-                      resolution: float, poses: Sequence[tuple[float, float, float]],
-                      goal: NDArray[np.bool_] | None = None, names: Sequence[str] = (),
-                      title: str = "") -> Figure:  # fmt: skip
+def plot_semantic_map(
+    labels: NDArray[np.int16],
+    observed: NDArray[np.bool_],
+    origin: tuple[float, float],
+    resolution: float,
+    poses: Sequence[tuple[float, float, float]],
+    goal: NDArray[np.bool_] | None = None,
+    names: Sequence[str] = (),
+    title: str = "",
+) -> Figure:
     """A top-down semantic map being built.
 
     Each observed cell in its top label's colour, the robot's path and final heading, the goal's cells outlined.
@@ -235,8 +247,12 @@ def plot_semantic_map(labels: NDArray[np.int16], observed: NDArray[np.bool_], or
         xy = np.array([p[:2] for p in poses])
         ax.plot(xy[:, 0], xy[:, 1], "-", color="black", linewidth=1.2)
         x, y, theta = poses[-1]
-        ax.annotate("", xy=(x + 0.6 * np.cos(theta), y + 0.6 * np.sin(theta)), xytext=(x, y),
-                    arrowprops={"arrowstyle": "->", "color": "black"})  # fmt: skip
+        ax.annotate(
+            "",
+            xy=(x + 0.6 * np.cos(theta), y + 0.6 * np.sin(theta)),
+            xytext=(x, y),
+            arrowprops={"arrowstyle": "->", "color": "black"},
+        )
     present = sorted({int(v) for v in np.unique(labels[seen])})[:12]
     for k in present:
         ax.plot([], [], "s", color=colours[k], label=names[k] if k < len(names) else str(k))

@@ -108,10 +108,16 @@ class Scene:
         for i, vp in enumerate(g.ids):
             x, y, z = (float(c) for c in g.pos[i])
             row = adjacency[i].tolist()
-            records.append({
-                "image_id": vp, "pose": [1, 0, 0, x, 0, 1, 0, y, 0, 0, 1, z, 0, 0, 0, 1], "included": True,
-                "unobstructed": row, "visible": row, "height": z,
-            })  # fmt: skip
+            records.append(
+                {
+                    "image_id": vp,
+                    "pose": [1, 0, 0, x, 0, 1, 0, y, 0, 0, 1, z, 0, 0, 0, 1],
+                    "included": True,
+                    "unobstructed": row,
+                    "visible": row,
+                    "height": z,
+                }
+            )
         return records
 
     def objects_by_viewpoint(self) -> dict[str, list[list[object]]]:

@@ -156,8 +156,10 @@ def label_slots(scene: Scene, max_objects: int, label_index: dict[str, int]) -> 
     """Label ids, object indices and object distances (m) of the first objects visible from each node."""
     g, o, n = scene.graph, max_objects, scene.graph.num_nodes
     label_of = np.array([label_index.get(ob.name, -1) for ob in scene.objects] + [-1], np.int64)
-    xy = np.array([ob.position[:2] if ob.position is not None else (np.nan, np.nan) for ob in scene.objects]
-                  + [(np.nan, np.nan)], np.float64).reshape(-1, 2)  # fmt: skip
+    xy = np.array(
+        [ob.position[:2] if ob.position is not None else (np.nan, np.nan) for ob in scene.objects] + [(np.nan, np.nan)],
+        np.float64,
+    ).reshape(-1, 2)
     shown = [objs[:o] for objs in scene.visible]
     counts = np.array([ks.size for ks in shown], np.int64)
     ks = np.concatenate(shown) if shown else np.zeros(0, np.int64)

@@ -41,8 +41,13 @@ class SegmentationNoise:
                 raise ConfigError(name, value, fix="a probability in [0, 1]")
 
 
-def segment(labels: NDArray[np.integer], classes: int, noise: SegmentationNoise | None, episode_seed: int = 0,
-            frame_seed: int = 0) -> tuple[NDArray[np.int16], NDArray[np.float32]]:  # fmt: skip
+def segment(
+    labels: NDArray[np.integer],
+    classes: int,
+    noise: SegmentationNoise | None,
+    episode_seed: int = 0,
+    frame_seed: int = 0,
+) -> tuple[NDArray[np.int16], NDArray[np.float32]]:
     """Top-3 labels ``(H, W, 3)`` (``-1`` empty) and confidences ``(H, W, 3)`` of a true label frame ``(H, W)``.
 
     Args:

@@ -253,8 +253,16 @@ class HouseTasks(TaskSet):
                 break
         path = path_to_nearest(g, start, goals)
         instruction = self._instruction(scene, obj, rng)
-        ep = Episode(f"{scene.scan}-{i}_0", scene.scan, path, instruction, float(rng.uniform(-np.pi, np.pi)),
-                     "reverie", tuple(g.ids[v] for v in goals), obj.obj_id)  # fmt: skip
+        ep = Episode(
+            f"{scene.scan}-{i}_0",
+            scene.scan,
+            path,
+            instruction,
+            float(rng.uniform(-np.pi, np.pi)),
+            "reverie",
+            tuple(g.ids[v] for v in goals),
+            obj.obj_id,
+        )
         return NavTask(ep, self.kind, target=obj.name, room=obj.room)
 
     def _instruction(self, scene: Scene, obj: SceneObject, rng: np.random.Generator) -> str:
@@ -319,11 +327,17 @@ def asknav_placement(labels_dir: str, conceptnet: str | None, categories: str | 
 
     vocab = hanna_vocabulary(Path(labels_dir))
     if vocab is None:
-        raise DataNotFound(labels_dir, what="ASKNAV labels (accepted_objects.txt, region_label.txt)",
-                           fix="point at the vnla_hanna_labels folder (shared data: knowledge/)")  # fmt: skip
+        raise DataNotFound(
+            labels_dir,
+            what="ASKNAV labels (accepted_objects.txt, region_label.txt)",
+            fix="point at the vnla_hanna_labels folder (shared data: knowledge/)",
+        )
     if conceptnet is not None and not Path(conceptnet).is_file():
-        raise DataNotFound(conceptnet, what="ConceptNet AtLocation dump",
-                           fix="point at AtLocation.csv (shared: knowledge/aloof_conceptnet56_household)")  # fmt: skip
+        raise DataNotFound(
+            conceptnet,
+            what="ConceptNet AtLocation dump",
+            fix="point at AtLocation.csv (shared: knowledge/aloof_conceptnet56_household)",
+        )
     kg = default_knowledge()
     rooms = HousePriors(kg).rooms
     cn = load([conceptnet]) if conceptnet is not None else None
@@ -382,9 +396,12 @@ class AskNavTasks(HouseTasks):
         houses = -(-episodes // per_house)
         if split == "val_seen":
             if houses > train_houses:
-                raise ConfigError("episodes", episodes,
-                                  fix=f"val_seen reuses the {train_houses} training houses: at most "
-                                      f"{train_houses * per_house} episodes at {per_house} per house")  # fmt: skip
+                raise ConfigError(
+                    "episodes",
+                    episodes,
+                    fix=f"val_seen reuses the {train_houses} training houses: at most "
+                    f"{train_houses * per_house} episodes at {per_house} per house",
+                )
             self.stream = (1,)
         elif split == "val_unseen":
             self.house_offset, self.house_prefix, self.stream = UNSEEN_OFFSET, f"house{seed}-u", (2,)
@@ -410,8 +427,15 @@ class AskNavTasks(HouseTasks):
         path = path_to_nearest(g, start, goals)
         article = "an" if name[0] in "aeiou" else "a"
         text = f"Find {article} {name} in the {self.room_names.get(room, room)}."
-        ep = Episode(f"{scene.scan}-{i}_0", scene.scan, path, text, float(rng.uniform(-np.pi, np.pi)), "r2r",
-                     tuple(g.ids[v] for v in goals))  # fmt: skip
+        ep = Episode(
+            f"{scene.scan}-{i}_0",
+            scene.scan,
+            path,
+            text,
+            float(rng.uniform(-np.pi, np.pi)),
+            "r2r",
+            tuple(g.ids[v] for v in goals),
+        )
         return NavTask(ep, self.kind, target=name, room=room)
 
 

@@ -42,9 +42,15 @@ def teacher_signal(env: gym.Env[Any, Any]) -> TeacherSignal:
             raise ConfigError("teacher", "no episode", fix="reset the environment first")
         distance = np.full(base.goal_stop, np.inf)
         distance[: s.goal_distance.size] = s.goal_distance
-        return TeacherSignal(action=r2r_teacher_action(base), shortest=shortest_path_action(base),
-                             stop=stop_action(base), at_goal=base.at_goal(s.node), goal_distance=distance,
-                             off_path=off_path(s), goal_room=s.task.room)  # fmt: skip
+        return TeacherSignal(
+            action=r2r_teacher_action(base),
+            shortest=shortest_path_action(base),
+            stop=stop_action(base),
+            at_goal=base.at_goal(s.node),
+            goal_distance=distance,
+            off_path=off_path(s),
+            goal_room=s.task.room,
+        )
     from .objectnav import ObjectNavEnv
     from .objectnav_teacher import objectnav_teacher_action, subgoal_teacher_action, subgoal_values
 
@@ -53,12 +59,19 @@ def teacher_signal(env: gym.Env[Any, Any]) -> TeacherSignal:
             raise ConfigError("teacher", "no episode", fix="reset the environment first")
         values = subgoal_values(base) if base.actions == "subgoal" else None
         action = objectnav_teacher_action(base) if values is None else subgoal_teacher_action(base, values)
-        return TeacherSignal(action=action, shortest=action, stop=base.stop_action, at_goal=base._distance() == 0.0,
-                             goal_distance=np.zeros(0), values=values)  # fmt: skip
+        return TeacherSignal(
+            action=action,
+            shortest=action,
+            stop=base.stop_action,
+            at_goal=base._distance() == 0.0,
+            goal_distance=np.zeros(0),
+            values=values,
+        )
     if isinstance(base, GridNavEnv):
         action = grid_teacher_action(base)
-        return TeacherSignal(action=action, shortest=action, stop=STAY, at_goal=base.within(base.state),
-                             goal_distance=np.zeros(0))  # fmt: skip
+        return TeacherSignal(
+            action=action, shortest=action, stop=STAY, at_goal=base.within(base.state), goal_distance=np.zeros(0)
+        )
     raise ConfigError("env", type(base).__name__, fix="the teacher wrapper takes a graph, grid or objectnav env")
 
 

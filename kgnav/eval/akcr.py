@@ -25,9 +25,17 @@ __all__ = ["EVAL_SPLITS", "evaluate_akcr", "planner_records", "results_table"]
 EVAL_SPLITS = ("val_seen", "val_unseen")
 
 
-def evaluate_akcr(checkpoint: str | Path, split: str = "val_seen", episodes: int | None = None, *,
-                  batch: int = 100, seed: int = 0, ask: bool | None = None, device: str = "cpu",
-                  env: dict[str, Any] | None = None) -> list[dict[str, float]]:  # fmt: skip
+def evaluate_akcr(
+    checkpoint: str | Path,
+    split: str = "val_seen",
+    episodes: int | None = None,
+    *,
+    batch: int = 100,
+    seed: int = 0,
+    ask: bool | None = None,
+    device: str = "cpu",
+    env: dict[str, Any] | None = None,
+) -> list[dict[str, float]]:
     """One record per episode of ``split`` (the first ``episodes`` of it).
 
     Args:
@@ -63,8 +71,13 @@ def evaluate_akcr(checkpoint: str | Path, split: str = "val_seen", episodes: int
 
             begun = [False]
 
-            def decide(slots: list[int], observations: list[Any], infos: list[dict[str, Any]],
-                       texts: list[str] = texts, begun: list[bool] = begun) -> tuple[list[int], Any]:  # fmt: skip
+            def decide(
+                slots: list[int],
+                observations: list[Any],
+                infos: list[dict[str, Any]],
+                texts: list[str] = texts,
+                begun: list[bool] = begun,
+            ) -> tuple[list[int], Any]:
                 if not begun[0]:
                     policy.begin(texts, external)
                     begun[0] = True
@@ -87,8 +100,13 @@ def planner_records(planner: str, split: str, episodes: int, assistant: bool, se
     """Records of a registered planner on the same episodes (global layout), with or without the assistant."""
     from kgnav.eval.runner import RunSpec, run
 
-    spec = RunSpec("asknav", planner, {"split": split, "episodes": episodes}, seed=seed,
-                   wrappers=("assistant",) if assistant else ())  # fmt: skip
+    spec = RunSpec(
+        "asknav",
+        planner,
+        {"split": split, "episodes": episodes},
+        seed=seed,
+        wrappers=("assistant",) if assistant else (),
+    )
     frame = run(spec, episodes=episodes, quiet=True).records
     for rule in ("asks", *(f"ask_{r}" for r in RULES)):
         if rule not in frame:

@@ -58,10 +58,14 @@ class AllPairs:
         optimal = world.step_distances[:, self.goals].T  # (G, S): fewest actions start -> goal
         ratio = self.moves[ok] / np.maximum(optimal[ok], 1)
         pairs = int(real.sum())
-        return {"osr": float(ok.sum() / pairs), "pr": float(ratio.mean()) if ratio.size else float("nan"),
-                "timeout": float(((self.outcome == TIMEOUT) & real).sum() / pairs),
-                "invalid": float(((self.outcome == INVALID) & real).sum() / pairs), "pairs": float(pairs),
-                "starts": float(s)}  # fmt: skip
+        return {
+            "osr": float(ok.sum() / pairs),
+            "pr": float(ratio.mean()) if ratio.size else float("nan"),
+            "timeout": float(((self.outcome == TIMEOUT) & real).sum() / pairs),
+            "invalid": float(((self.outcome == INVALID) & real).sum() / pairs),
+            "pairs": float(pairs),
+            "starts": float(s),
+        }
 
 
 def greedy_actions(
@@ -133,16 +137,19 @@ def exact_successor_features(world: GridWorld, phi: NDArray[np.float64], gamma: 
     return torch.from_numpy(psi)
 
 
-def bound_rows(world: GridWorld, images: NDArray[np.uint8], gamma: float = 0.95,
-               max_steps: int = 100) -> dict[str, dict[str, float]]:  # fmt: skip
+def bound_rows(
+    world: GridWorld, images: NDArray[np.uint8], gamma: float = 0.95, max_steps: int = 100
+) -> dict[str, dict[str, float]]:
     """Table I's floor and ceiling: exact successor features on raw pixels and on one-hot states.
 
     One-hot φ makes every state distinct (the best any encoder can do for this policy); raw pixels are
     what an encoder starts from. Both use the exact ψ, so the rows measure the features, not learning.
     """
     rows = {}
-    for name, phi in (("one-hot", np.eye(world.num_states)),
-                      ("raw pixels", images.reshape(len(images), -1).astype(np.float64) / 255.0)):  # fmt: skip
+    for name, phi in (
+        ("one-hot", np.eye(world.num_states)),
+        ("raw pixels", images.reshape(len(images), -1).astype(np.float64) / 255.0),
+    ):
         psi = exact_successor_features(world, phi, gamma).float()
         actions = greedy_actions(psi, valid=torch.from_numpy(world.transitions >= 0))  # invalid: never chosen
         rows[name] = roll_all(world, actions, max_steps=max_steps).summary(world)

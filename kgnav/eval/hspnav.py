@@ -56,9 +56,19 @@ METHODS = ("random", "frontier", "knowledge", "no-gsp", "full")
 """Table I's rows, in order."""
 
 
-def heldout_spec(method: str, episodes: int = TEST_EPISODES, *, gt: bool = False, checkpoint: str | Path | None = None,
-                 map_size: int = 64, seed: int = 0, device: str = "cpu", max_steps: int = OBJECTNAV_MAX_STEPS,
-                 split: str = "test", recover: bool = False) -> RunSpec:  # fmt: skip
+def heldout_spec(
+    method: str,
+    episodes: int = TEST_EPISODES,
+    *,
+    gt: bool = False,
+    checkpoint: str | Path | None = None,
+    map_size: int = 64,
+    seed: int = 0,
+    device: str = "cpu",
+    max_steps: int = OBJECTNAV_MAX_STEPS,
+    split: str = "test",
+    recover: bool = False,
+) -> RunSpec:
     """The run of ``method`` on the test set (``split="val"``: the validation houses, same goal mix).
 
     ``recover``: the learned methods skip directions that just got nowhere
@@ -73,32 +83,61 @@ def heldout_spec(method: str, episodes: int = TEST_EPISODES, *, gt: bool = False
         raise ConfigError("method", method, fix=f"one of {', '.join(METHODS)}")
     if split not in SPLITS:
         raise ConfigError("split", split, fix=f"one of {', '.join(SPLITS)}")
-    env: dict[str, Any] = {"seed": SPLITS[split], "episodes": episodes, "goals": "paper", "max_steps": max_steps,
-                           "noise": None if gt else SegmentationNoise()}  # fmt: skip
+    env: dict[str, Any] = {
+        "seed": SPLITS[split],
+        "episodes": episodes,
+        "goals": "paper",
+        "max_steps": max_steps,
+        "noise": None if gt else SegmentationNoise(),
+    }
     if method in ("frontier", "knowledge"):
         return RunSpec("objectnav", method, env_kwargs=env, seed=seed)
     if checkpoint is None:
         raise ConfigError("checkpoint", None, fix=f"a `kgnav train hspnav` run folder for {method!r}")
     env.update(actions="subgoal", local_map=map_size)
-    kwargs: dict[str, Any] = {"checkpoint": str(checkpoint), "device": device,
-                              "policy": "random" if method == "random" else "greedy"}  # fmt: skip
+    kwargs: dict[str, Any] = {
+        "checkpoint": str(checkpoint),
+        "device": device,
+        "policy": "random" if method == "random" else "greedy",
+    }
     if recover and method != "random":
         kwargs["recover"] = True
     return RunSpec("objectnav", "hspnav", env_kwargs=env, planner_kwargs=kwargs, seed=seed)
 
 
-def evaluate_method(method: str, episodes: int = TEST_EPISODES, *, gt: bool = False,
-                    checkpoint: str | Path | None = None, map_size: int = 64, seed: int = 0, workers: int = 1,
-                    device: str = "cpu", quiet: bool = False, max_steps: int = OBJECTNAV_MAX_STEPS,
-                    indices: Sequence[int] | None = None, split: str = "test",
-                    recover: bool = False) -> list[dict[str, Any]]:  # fmt: skip
+def evaluate_method(
+    method: str,
+    episodes: int = TEST_EPISODES,
+    *,
+    gt: bool = False,
+    checkpoint: str | Path | None = None,
+    map_size: int = 64,
+    seed: int = 0,
+    workers: int = 1,
+    device: str = "cpu",
+    quiet: bool = False,
+    max_steps: int = OBJECTNAV_MAX_STEPS,
+    indices: Sequence[int] | None = None,
+    split: str = "test",
+    recover: bool = False,
+) -> list[dict[str, Any]]:
     """One record per test episode: its goal category, SR, SPL, steps, path length, final distance.
 
     ``episodes`` is the size of the test set; ``indices`` runs only those of its episodes (each exactly as
     in a whole run: episode ``i`` always has reset seed ``seed + i``), so a long evaluation can be split.
     """
-    spec = heldout_spec(method, episodes, gt=gt, checkpoint=checkpoint, map_size=map_size, seed=seed, device=device,
-                        max_steps=max_steps, split=split, recover=recover)  # fmt: skip
+    spec = heldout_spec(
+        method,
+        episodes,
+        gt=gt,
+        checkpoint=checkpoint,
+        map_size=map_size,
+        seed=seed,
+        device=device,
+        max_steps=max_steps,
+        split=split,
+        recover=recover,
+    )
     chosen = list(range(episodes)) if indices is None else [int(i) for i in indices]
     outside = [i for i in chosen if not 0 <= i < episodes]
     if outside:
@@ -121,8 +160,11 @@ def summarise(records: Sequence[dict[str, Any]], max_steps: int = OBJECTNAV_MAX_
     """
 
     def block(rows: Sequence[dict[str, Any]]) -> dict[str, float]:
-        out = {"sr": 100 * float(np.mean([r["sr"] for r in rows])), "spl": float(np.mean([r["spl"] for r in rows])),
-               "episodes": float(len(rows))}  # fmt: skip
+        out = {
+            "sr": 100 * float(np.mean([r["sr"] for r in rows])),
+            "spl": float(np.mean([r["spl"] for r in rows])),
+            "episodes": float(len(rows)),
+        }
         for key in ("ne", "tl"):
             values = [float(r[key]) for r in rows if r.get(key) is not None and math.isfinite(float(r[key]))]
             if values:
@@ -160,22 +202,29 @@ def results_tables(folder: str | Path, results: str = "results") -> str:
         name = f.stem.rsplit("_s", 1)[0]
         runs.setdefault(name, []).append(summarise(json.loads(f.read_text())["records"]))
     episodes = {int(s["all"]["episodes"]) for rows in runs.values() for s in rows}
-    lines = [f"Table I (unseen houses, {'/'.join(map(str, sorted(episodes)))} episodes, noisy semantics; +GT: "
-             "true labels; mean ± sd over seeds; SPL x 100; NE, TL in m; ended: % stopped before the step limit)",
-             f"{'method':<12}{'seeds':>6}{'SR %':>14}{'SPL':>14}" + "".join(
-                 f"{h:>9}" for h in ("NE", "TL", "OSR %", "ended %"))]  # fmt: skip
+    lines = [
+        f"Table I (unseen houses, {'/'.join(map(str, sorted(episodes)))} episodes, noisy semantics; +GT: "
+        "true labels; mean ± sd over seeds; SPL x 100; NE, TL in m; ended: % stopped before the step limit)",
+        f"{'method':<12}{'seeds':>6}{'SR %':>14}{'SPL':>14}"
+        + "".join(f"{h:>9}" for h in ("NE", "TL", "OSR %", "ended %")),
+    ]
     for m in (*METHODS, "no-gsp_gt", "full_gt"):
         rows = runs.get(m, [])
         if rows:
             sr = _mean_std([r["all"]["sr"] for r in rows])
             spl = _mean_std([100 * r["all"]["spl"] for r in rows])
-            extra = [f"{np.mean(got):.1f}" if (got := [r["all"][k] for r in rows if k in r["all"]]) else "-"
-                     for k in ("ne", "tl", "osr", "ended")]  # fmt: skip
+            extra = [
+                f"{np.mean(got):.1f}" if (got := [r["all"][k] for r in rows if k in r["all"]]) else "-"
+                for k in ("ne", "tl", "osr", "ended")
+            ]
             lines.append(
                 f"{m.replace('_gt', ' +GT'):<12}{len(rows):>6}{sr:>14}{spl:>14}" + "".join(f"{x:>9}" for x in extra)
             )
-    lines += ["", "Table II (SR % / SPL x 100 per goal category; mean over seeds)",
-              f"{'variant':<14}" + "".join(f"{g:>14}" for g in (*GOALS, "all"))]  # fmt: skip
+    lines += [
+        "",
+        "Table II (SR % / SPL x 100 per goal category; mean over seeds)",
+        f"{'variant':<14}" + "".join(f"{g:>14}" for g in (*GOALS, "all")),
+    ]
     for m in ("no-gsp", "full", "no-gsp_gt", "full_gt"):
         rows = runs.get(m, [])
         if not rows:
@@ -183,8 +232,9 @@ def results_tables(folder: str | Path, results: str = "results") -> str:
         cells = []
         for g in (*GOALS, "all"):
             got = [r[g] for r in rows if g in r]
-            cells.append(f"{np.mean([c['sr'] for c in got]):.1f}/{100 * np.mean([c['spl'] for c in got]):.1f}"
-                         if got else "-")  # fmt: skip
+            cells.append(
+                f"{np.mean([c['sr'] for c in got]):.1f}/{100 * np.mean([c['spl'] for c in got]):.1f}" if got else "-"
+            )
         lines.append(f"{m.replace('_gt', ' +GT'):<14}" + "".join(f"{c:>14}" for c in cells))
     return "\n".join(lines)
 

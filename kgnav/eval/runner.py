@@ -160,8 +160,15 @@ def _record(episode: int, last: dict[str, Any], diagnostics: dict[str, float] | 
     extra = {f"diag_{k}": v for k, v in (diagnostics or {}).items()}
     if "ask_counts" in last:  # the assistant's requests this episode, in total and per rule
         extra |= {"asks": last["asks"], **{f"ask_{rule}": n for rule, n in last["ask_counts"].items()}}
-    return {"episode": episode, "instr_id": record.instr_id, "scan": record.scan, "target": record.target,
-            **episode_metrics(record), "hops": len(record.nodes) - 1, **extra}  # fmt: skip
+    return {
+        "episode": episode,
+        "instr_id": record.instr_id,
+        "scan": record.scan,
+        "target": record.target,
+        **episode_metrics(record),
+        "hops": len(record.nodes) - 1,
+        **extra,
+    }
 
 
 def run_episodes(spec: RunSpec, indices: Sequence[int], progress: Any = None) -> tuple[list[Record], list[Record]]:
@@ -183,21 +190,26 @@ def run_episodes(spec: RunSpec, indices: Sequence[int], progress: Any = None) ->
     return records, predictions
 
 
-def _run_lockstep(spec: RunSpec, planner: Any, indices: Sequence[int],
-                  progress: Any) -> tuple[list[Record], list[Record]]:  # fmt: skip
+def _run_lockstep(
+    spec: RunSpec, planner: Any, indices: Sequence[int], progress: Any
+) -> tuple[list[Record], list[Record]]:
     """``spec.lockstep`` episodes at a time through a vector env, one :meth:`act_slots` per step."""
     from kgnav.contract import SlotAgent
     from kgnav.envs.vector import NavVectorEnv
 
     if not isinstance(planner, SlotAgent):
-        raise ConfigError("lockstep", spec.lockstep,
-                          fix=f"planner {spec.planner!r} decides one episode at a time: run it with lockstep 1 "
-                          "(drop --lockstep); slot agents (azhp) take more")  # fmt: skip
+        raise ConfigError(
+            "lockstep",
+            spec.lockstep,
+            fix=f"planner {spec.planner!r} decides one episode at a time: run it with lockstep 1 "
+            "(drop --lockstep); slot agents (azhp) take more",
+        )
     if not indices:
         return [], []
     episodes = [(int(i), spec.seed + int(i)) for i in indices]
-    venv = NavVectorEnv.make(spec.env, min(spec.lockstep, len(episodes)), env_kwargs=spec.env_kwargs,
-                             wrappers=wrappers(spec))  # fmt: skip
+    venv = NavVectorEnv.make(
+        spec.env, min(spec.lockstep, len(episodes)), env_kwargs=spec.env_kwargs, wrappers=wrappers(spec)
+    )
     try:
         finals, diagnostics, _ = stream_slot_agent(planner, venv, episodes, progress)
     finally:

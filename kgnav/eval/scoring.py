@@ -148,9 +148,16 @@ class Scorer:
         ndtw = np.exp(-_batched_dtw(cost, pred_len, ref_len) / (self.margin * ref_len))
         cls = _batched_cls(cost, ref_len, gt_len, tl, self.margin)
         values: Columns = {
-            "ne": ne, "sr": sr, "osr": osr, "tl": tl, "spl": sr * weight, "ndtw": ndtw,
-            "sdtw": sr * ndtw, "cls": cls, "steps": (pred_len - 1).astype(np.float64),
-        }  # fmt: skip
+            "ne": ne,
+            "sr": sr,
+            "osr": osr,
+            "tl": tl,
+            "spl": sr * weight,
+            "ndtw": ndtw,
+            "sdtw": sr * ndtw,
+            "cls": cls,
+            "steps": (pred_len - 1).astype(np.float64),
+        }
         if episodes[0].task == "reverie":
             rgs = np.array([float(o is not None and o == e.obj_id) for o, e in zip(objids, episodes, strict=True)])
             values["rgs"], values["rgspl"] = rgs, rgs * weight
@@ -348,15 +355,18 @@ def evaluate(
     if not answered <= by_id.keys():
         unknown = next(i for i in ids if i not in by_id)  # the first in the file
         raise PredictionError(
-            "is not an instruction of the annotation file", source=source, instr_id=unknown,
+            "is not an instruction of the annotation file",
+            source=source,
+            instr_id=unknown,
             fix="instr_id is '<path_id>_<k>' (R2R) or '<id>_<k>' (REVERIE)",
-        )  # fmt: skip
+        )
     missing = [i for i in map(_INSTR_ID, episodes) if i not in answered]
     if strict and missing:
         raise PredictionError(
             f"{len(missing)} instructions have no prediction (first: {missing[0]!r})",
-            source=source, fix="predict every instruction, or drop --strict",
-        )  # fmt: skip
+            source=source,
+            fix="predict every instruction, or drop --strict",
+        )
     chosen = list(map(by_id.__getitem__, ids))
     task: Task = episodes[0].task if episodes else "r2r"
     scorer = Scorer(scans, spl_variant=spl_variant, source=source)

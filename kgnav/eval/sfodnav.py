@@ -19,10 +19,16 @@ __all__ = ["evaluate_sfodnav", "state_features"]
 
 
 def evaluate_sfodnav(
-    model: SFODNavModel | SuccessorFeatures, world: str, cfg: SFODNavConfig, *, appearance_seed: int = 1000,
-    view_seed: int = 0, max_steps: int = 100, encoder: StateEncoder | None = None,
+    model: SFODNavModel | SuccessorFeatures,
+    world: str,
+    cfg: SFODNavConfig,
+    *,
+    appearance_seed: int = 1000,
+    view_seed: int = 0,
+    max_steps: int = 100,
+    encoder: StateEncoder | None = None,
     goals: NDArray[np.int64] | None = None,
-) -> dict[str, float]:  # fmt: skip
+) -> dict[str, float]:
     """All-pairs OSR / PR / timeout / invalid of a model on ``world`` rendered with ``appearance_seed``.
 
     Every state is shown in one appearance variant drawn by ``view_seed`` (a state looks the same
@@ -47,8 +53,9 @@ def evaluate_sfodnav(
     return roll_all(grid, greedy_actions(psi, goals), goals, max_steps=max_steps).summary(grid)
 
 
-def state_features(encoder: StateEncoder, world: str, cfg: SFODNavConfig, appearance_seed: int,
-                   view_seed: int = 0) -> Tensor:  # fmt: skip
+def state_features(
+    encoder: StateEncoder, world: str, cfg: SFODNavConfig, appearance_seed: int, view_seed: int = 0
+) -> Tensor:
     """φ of every state of ``world``, each in one appearance variant drawn by ``view_seed``."""
     grid = layout(world)
     images = world_images(world, cfg, appearance_seed)

@@ -17,8 +17,13 @@ if TYPE_CHECKING:
 
 __all__ = ["ExploredMap", "MatterportScans", "NavGraph", "NavGraphView", "load_connectivity"]
 
-_HOME = {"ExploredMap": "explored", "MatterportScans": "mp3d", "load_connectivity": "mp3d", "NavGraph": "navgraph",
-         "NavGraphView": "navgraph"}  # fmt: skip
+_HOME = {
+    "ExploredMap": "explored",
+    "MatterportScans": "mp3d",
+    "load_connectivity": "mp3d",
+    "NavGraph": "navgraph",
+    "NavGraphView": "navgraph",
+}
 
 
 def __getattr__(name: str) -> Any:

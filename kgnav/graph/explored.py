@@ -30,12 +30,22 @@ class ExploredMap:
     (its own and from neighbouring viewpoints) and room ids where viewpoints carry them.
     """
 
-    def __init__(self, max_nodes: int, num_labels: int, labels: bool = True, rooms: bool = True, *,
-                 arrays: tuple[NDArray[Any], NDArray[Any], NDArray[Any]] | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        max_nodes: int,
+        num_labels: int,
+        labels: bool = True,
+        rooms: bool = True,
+        *,
+        arrays: tuple[NDArray[Any], NDArray[Any], NDArray[Any]] | None = None,
+    ) -> None:
         self.labels, self.rooms = labels, rooms  # remember the labels seen, the rooms seen
         if arrays is None:  # its own arrays; else views of an ExploredMaps' (positions, seen pairs, rooms)
-            arrays = (np.zeros((max_nodes, 3)), np.zeros((max_nodes, max(1, num_labels) if labels else 1), bool),
-                      np.full(max_nodes, -1, dtype=np.int64))  # fmt: skip
+            arrays = (
+                np.zeros((max_nodes, 3)),
+                np.zeros((max_nodes, max(1, num_labels) if labels else 1), bool),
+                np.full(max_nodes, -1, dtype=np.int64),
+            )
         self.pos: NDArray[np.float64] = arrays[0]
         self.seen: NDArray[np.bool_] = arrays[1]
         self.room: NDArray[np.int64] = arrays[2]  # room id of seen nodes (-1 unknown)
@@ -172,8 +182,9 @@ class ExploredMaps:
     def __init__(self, num_labels: int, labels: bool = True, rooms: bool = True) -> None:
         self.labels, self.rooms = labels, rooms
         self.width = max(1, num_labels) if labels else 1
-        self.arrays = SlotArrays(pos=((3,), np.float64, 0.0), seen=((self.width,), bool, False),
-                                 room=((), np.int64, -1))  # fmt: skip
+        self.arrays = SlotArrays(
+            pos=((3,), np.float64, 0.0), seen=((self.width,), bool, False), room=((), np.int64, -1)
+        )
         self.maps: dict[int, ExploredMap] = {}
 
     @property
@@ -239,8 +250,15 @@ class ExploredMaps:
             room[there] = np.stack([o["neighbour_rooms"] for o in obs])[real]
         return new, fresh
 
-    def _labels(self, rows: list[int], obs: list[Obs], here: NDArray[np.int64], nbrs: NDArray[np.int64],
-                real: NDArray[np.bool_], base: NDArray[np.int64]) -> Fresh:  # fmt: skip
+    def _labels(
+        self,
+        rows: list[int],
+        obs: list[Obs],
+        here: NDArray[np.int64],
+        nbrs: NDArray[np.int64],
+        real: NDArray[np.bool_],
+        base: NDArray[np.int64],
+    ) -> Fresh:
         """Mark the labels first seen by the batch's new viewpoints; the fresh pairs, per row sorted as one map's."""
         n, width = self.capacity[1], self.width
         own = np.stack([o["labels"] for o in obs])  # (R, L)
@@ -259,8 +277,12 @@ class ExploredMaps:
         seen[flat, labs] = True
         node = flat - base[row]
         cuts = np.searchsorted(row, np.arange(1, len(rows)))
-        for m, nodes, ls in zip((self.maps[s] for s in ((b // n) for b in base.tolist())),
-                                np.split(node, cuts), np.split(labs, cuts), strict=True):  # fmt: skip
+        for m, nodes, ls in zip(
+            (self.maps[s] for s in ((b // n) for b in base.tolist())),
+            np.split(node, cuts),
+            np.split(labs, cuts),
+            strict=True,
+        ):
             m.fresh = (nodes, ls)
         return np.asarray(rows, np.int64)[row], node, labs
 

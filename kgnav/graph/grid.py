@@ -241,9 +241,12 @@ class SubWorld(GridWorld):
     """
 
     def __init__(
-        self, parent: GridWorld, rows: tuple[int, int] | None = None, cols: tuple[int, int] | None = None,
+        self,
+        parent: GridWorld,
+        rows: tuple[int, int] | None = None,
+        cols: tuple[int, int] | None = None,
         name: str = "",
-    ) -> None:  # fmt: skip
+    ) -> None:
         height = len(parent.rows)
         width = max(o + n for n, o in zip(parent.rows, parent.offsets, strict=True))
         r0, r1 = _range("rows", rows, height)
@@ -255,8 +258,11 @@ class SubWorld(GridWorld):
             lo, hi = max(parent.offsets[r], c0 - 1), min(parent.offsets[r] + parent.rows[r], c1)
             if hi <= lo:
                 if kept_rows:
-                    raise ConfigError("rows", (r0, r1), fix=f"row {r + 1} holds no cell of columns {c0}-{c1}: "
-                                      "a region is one band of consecutive rows")  # fmt: skip
+                    raise ConfigError(
+                        "rows",
+                        (r0, r1),
+                        fix=f"row {r + 1} holds no cell of columns {c0}-{c1}: a region is one band of consecutive rows",
+                    )
                 continue
             first_row = r if first_row is None else first_row
             kept_rows.append(hi - lo)

@@ -71,9 +71,13 @@ def random_walks(
 
 
 def siamese_pairs(
-    walks: I64, first: int = PAIR_STEPS, last: int = PAIR_STEPS, *, drop_near: int | None = None,
+    walks: I64,
+    first: int = PAIR_STEPS,
+    last: int = PAIR_STEPS,
+    *,
+    drop_near: int | None = None,
     distances: NDArray[np.float64] | None = None,
-) -> tuple[I64, I64, I64]:  # fmt: skip
+) -> tuple[I64, I64, I64]:
     """Siamese pairs ``(s1, s2, y)``: each walk's origin with the states of its first and last steps.
 
     Args:
@@ -107,6 +111,8 @@ def pair_noise(s1: I64, s2: I64, y: I64, distances: NDArray[np.float64], within:
     """
     d = distances[s1, s2]
     far, near = y == 1, y == 0
-    return {"unachievable_within": float(np.mean(d[far] <= within)) if far.any() else float("nan"),
-            "achievable_beyond": float(np.mean(d[near] > within)) if near.any() else float("nan"),
-            "pairs": float(len(y))}  # fmt: skip
+    return {
+        "unachievable_within": float(np.mean(d[far] <= within)) if far.any() else float("nan"),
+        "achievable_beyond": float(np.mean(d[near] > within)) if near.any() else float("nan"),
+        "pairs": float(len(y)),
+    }

@@ -77,8 +77,11 @@ class SceneGraph:
 
 
 def _mode(
-    ys: NDArray[np.float64], xs: NDArray[np.float64], start: NDArray[np.float64], bandwidth: float,
-) -> NDArray[np.float64]:  # fmt: skip
+    ys: NDArray[np.float64],
+    xs: NDArray[np.float64],
+    start: NDArray[np.float64],
+    bandwidth: float,
+) -> NDArray[np.float64]:
     """Flat-kernel mean shift of the points ``(ys, xs)`` from ``start`` (at most 20 shifts).
 
     The points come row by row (``ys`` ascending), so each shift tests only the rows within the window
@@ -112,8 +115,10 @@ def _mode(
 
 
 def _components(
-    values: NDArray[np.integer], cells: NDArray[np.int64], width: int,
-) -> tuple[NDArray[np.int64], NDArray[np.int64]]:  # fmt: skip
+    values: NDArray[np.integer],
+    cells: NDArray[np.int64],
+    width: int,
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
     """Each cell's 8-connected component of equal value, and each component's first cell (in ``cells``).
 
     Components are numbered in the order of their first cell. ``values`` is a map's cells in rows of ``width``;
@@ -172,9 +177,12 @@ def _on_boundary(values: NDArray[np.integer], cells: NDArray[np.int64], width: i
 
 
 def _contours(
-    rows: NDArray[np.floating], cols: NDArray[np.floating], node: NDArray[np.int64], centres_rc: NDArray[np.float64],
+    rows: NDArray[np.floating],
+    cols: NDArray[np.floating],
+    node: NDArray[np.int64],
+    centres_rc: NDArray[np.float64],
     n: int,
-) -> NDArray[np.float64]:  # fmt: skip
+) -> NDArray[np.float64]:
     """``(N, n, 2)`` contour points (row, col) of every node at once.
 
     ``rows``, ``cols`` are the boundary cells' centres and ``node`` their node; every node has one at least.
@@ -210,12 +218,22 @@ def _contours(
 
 
 def build_scene_graph(
-    labels: NDArray[np.integer], names: Sequence[str], relations: Relations, *, resolution: float = 0.05,
-    origin: tuple[float, float] = (0.0, 0.0), d_max: float = GSP_D_MAX_PAPER, min_count: float = GSP_MIN_COUNT,
-    min_cells: int = 50, max_nodes: int = 125, contour_points: int = 20, bandwidth: float = 0.5,
-    ignore: Sequence[int] = (), aliases: Mapping[str, str] | None = None,
+    labels: NDArray[np.integer],
+    names: Sequence[str],
+    relations: Relations,
+    *,
+    resolution: float = 0.05,
+    origin: tuple[float, float] = (0.0, 0.0),
+    d_max: float = GSP_D_MAX_PAPER,
+    min_count: float = GSP_MIN_COUNT,
+    min_cells: int = 50,
+    max_nodes: int = 125,
+    contour_points: int = 20,
+    bandwidth: float = 0.5,
+    ignore: Sequence[int] = (),
+    aliases: Mapping[str, str] | None = None,
     embed: Callable[[str], NDArray[np.floating]] | None = None,
-) -> SceneGraph:  # fmt: skip
+) -> SceneGraph:
     """The GSP of a top-label map ``labels (H, W)`` (``-1`` unknown); see the module docstring.
 
     Args:
@@ -325,9 +343,11 @@ def build_scene_graph(
 
 
 def node_features(
-    graph: SceneGraph, names: Sequence[str], embed: Callable[[str], NDArray[np.floating]],
+    graph: SceneGraph,
+    names: Sequence[str],
+    embed: Callable[[str], NDArray[np.floating]],
     relative_to: tuple[float, float] = (0.0, 0.0),
-) -> NDArray[np.float32]:  # fmt: skip
+) -> NDArray[np.float32]:
     """``(N, D + C + 2 + 2P)``: class embedding, one-hot class (C = ``len(names)``), centre, contour."""
     n, c = graph.num_nodes, len(names)
     if n == 0:

@@ -52,16 +52,20 @@ def check_semantic_set(labels: Sequence[str], conf: Sequence[float], what: str =
     Valid: finite confidences in [0, 1], one per distinct label, summing to at most 1.
     """
     if len(labels) != len(conf):
-        raise DataFormatError(f"{len(labels)} labels, {len(conf)} confidences", source=what,
-                              fix="one confidence per label")  # fmt: skip
+        raise DataFormatError(
+            f"{len(labels)} labels, {len(conf)} confidences", source=what, fix="one confidence per label"
+        )
     if len(set(labels)) != len(labels):
         raise DataFormatError(f"labels {list(labels)} repeat", source=what, fix="each label once per set")
     for label, c in zip(labels, conf, strict=True):
         if not math.isfinite(c) or not 0.0 <= c <= 1.0:
             raise DataFormatError(f"confidence {c} of {label!r}", source=what, fix="confidences lie in [0, 1]")
     if sum(conf) > 1.0 + TOLERANCE:
-        raise DataFormatError(f"confidences sum to {sum(conf):.4f}", source=what,
-                              fix="a set's confidences sum to at most 1 (the rest is 'others')")  # fmt: skip
+        raise DataFormatError(
+            f"confidences sum to {sum(conf):.4f}",
+            source=what,
+            fix="a set's confidences sum to at most 1 (the rest is 'others')",
+        )
 
 
 def _complete(own: dict[str, float], other: dict[str, float], alpha: float) -> tuple[dict[str, float], float]:
@@ -76,9 +80,13 @@ def _complete(own: dict[str, float], other: dict[str, float], alpha: float) -> t
 
 
 def bayesian_fusion(
-    p1: SemanticSet, p2: SemanticSet, alpha: float = HSPNAV_ALPHA, k: int = SEMANTIC_TOP_K,
-    renormalise: bool = True, classes: int = HSPNAV_CLASSES,
-) -> tuple[list[str], list[float]]:  # fmt: skip
+    p1: SemanticSet,
+    p2: SemanticSet,
+    alpha: float = HSPNAV_ALPHA,
+    k: int = SEMANTIC_TOP_K,
+    renormalise: bool = True,
+    classes: int = HSPNAV_CLASSES,
+) -> tuple[list[str], list[float]]:
     """HSPNav Alg. 1 on two ``(labels, confidences)`` sets; see the module docstring.
 
     Args:

@@ -91,9 +91,15 @@ class Camera:
 
 
 def fuse_sets(
-    l1: I16, c1: F32, l2: I16, c2: F32, classes: int = HSPNAV_CLASSES, alpha: float = HSPNAV_ALPHA,
-    k: int = SEMANTIC_TOP_K, renormalise: bool = True,
-) -> tuple[I16, F32]:  # fmt: skip
+    l1: I16,
+    c1: F32,
+    l2: I16,
+    c2: F32,
+    classes: int = HSPNAV_CLASSES,
+    alpha: float = HSPNAV_ALPHA,
+    k: int = SEMANTIC_TOP_K,
+    renormalise: bool = True,
+) -> tuple[I16, F32]:
     """HSPNav Alg. 1 over N cells at once: top-k ``(N, k)`` label ids (``-1`` empty) and confidences.
 
     Same result as :func:`kgnav.graph.semantic_fusion.bayesian_fusion` cell by cell (tested), over label ids
@@ -144,9 +150,12 @@ def _rank(p: NDArray[np.floating[Any]], labels: NDArray[np.int64], k: int) -> ND
 
 
 def egocentric_cells(
-    pose: tuple[float, float, float], size: int, origin: tuple[float, float], resolution: float,
+    pose: tuple[float, float, float],
+    size: int,
+    origin: tuple[float, float],
+    resolution: float,
     shape: tuple[int, int],
-) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.bool_]]:  # fmt: skip
+) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.bool_]]:
     """The map cell under each cell of a ``size × size`` egocentric crop: rows, cols (0 outside) and inside.
 
     Row 0 is ahead of the robot, the centre column its position, one crop cell per map cell (nearest).
@@ -171,8 +180,9 @@ def pixel_offset(row: Any, col: Any, size: int) -> tuple[Any, Any]:
     return size / 2 - row - 0.5, col + 0.5 - size / 2
 
 
-def subgoal_point(pose: tuple[float, float, float], row: int, col: int, size: int,
-                  step: float) -> tuple[float, float, float]:  # fmt: skip
+def subgoal_point(
+    pose: tuple[float, float, float], row: int, col: int, size: int, step: float
+) -> tuple[float, float, float]:
     """HSPNav eqs. 5-6: the world sub-goal ``(x, y, β)`` of pixel ``(row, col)`` of a ``size``-cell local map.
 
     β is the world direction from the map's centre (the robot) to the pixel's centre, and the sub-goal is
@@ -198,9 +208,14 @@ class SemanticMap:
         camera: The camera frames come from.
     """
 
-    def __init__(self, shape: tuple[int, int], origin: tuple[float, float] = (0.0, 0.0),
-                 resolution: float = MAP_RESOLUTION, classes: int = HSPNAV_CLASSES,
-                 camera: Camera | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        shape: tuple[int, int],
+        origin: tuple[float, float] = (0.0, 0.0),
+        resolution: float = MAP_RESOLUTION,
+        classes: int = HSPNAV_CLASSES,
+        camera: Camera | None = None,
+    ) -> None:
         if resolution <= 0 or min(shape) <= 0:
             raise ConfigError("resolution", resolution, fix="a positive cell size and map shape")
         self.shape, self.origin, self.resolution, self.classes = shape, origin, resolution, classes
@@ -216,8 +231,9 @@ class SemanticMap:
         """Flat cell index of each pixel's point, and which pixels land in range and on the map."""
         cam = self.camera
         if depth.shape != (cam.height, cam.width):
-            raise DataFormatError(f"depth of shape {depth.shape}", source="depth",
-                                  fix=f"a {cam.height} x {cam.width} frame")  # fmt: skip
+            raise DataFormatError(
+                f"depth of shape {depth.shape}", source="depth", fix=f"a {cam.height} x {cam.width} frame"
+            )
         if np.isnan(depth).any():
             raise DataFormatError("NaN depth", source="depth", fix="inf beyond range, never NaN")
         x0, y0, theta = pose
@@ -242,11 +258,17 @@ class SemanticMap:
         """
         total = conf[..., 0] + conf[..., 1] + conf[..., 2] if conf.shape[-1] == SEMANTIC_TOP_K else conf.sum(-1)
         if not (conf.min() >= 0 and conf.max() <= 1 and total.max() <= 1 + 1e-5):  # NaN fails them too
-            raise DataFormatError("confidences outside [0, 1] or summing above 1", source="frame",
-                                  fix="each pixel's top-3 confidences lie in [0, 1] and sum to at most 1")  # fmt: skip
+            raise DataFormatError(
+                "confidences outside [0, 1] or summing above 1",
+                source="frame",
+                fix="each pixel's top-3 confidences lie in [0, 1] and sum to at most 1",
+            )
         if labels.size and int(labels.max()) >= self.classes:
-            raise DataFormatError(f"label id {int(labels.max())}", source="frame",
-                                  fix=f"ids below the map's {self.classes} classes (its classes=)")  # fmt: skip
+            raise DataFormatError(
+                f"label id {int(labels.max())}",
+                source="frame",
+                fix=f"ids below the map's {self.classes} classes (its classes=)",
+            )
         flat, ok = self.cells(depth, pose)
         idx = np.flatnonzero(ok.ravel())
         if idx.size == 0:

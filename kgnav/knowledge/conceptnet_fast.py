@@ -173,8 +173,9 @@ def _work(data: bytes, line_offset: int, keep_info: bool) -> _Chunk:
             texts.append((line, row.actual_columns))
         return "skip"
 
-    table = pcsv.read_csv(pa.py_buffer(data), read_options=_READ, parse_options=_parse_options(on_invalid),
-                          convert_options=_CONVERT)  # fmt: skip
+    table = pcsv.read_csv(
+        pa.py_buffer(data), read_options=_READ, parse_options=_parse_options(on_invalid), convert_options=_CONVERT
+    )
     rel_col, start_col, end_col, info = (_single(table.column(i)) for i in range(4))
     weight_ok, weights = _weights(info)
     empty = pc.and_(pc.equal(pc.utf8_length(info), 0), pc.equal(pc.utf8_length(rel_col), 0))
@@ -182,8 +183,18 @@ def _work(data: bytes, line_offset: int, keep_info: bool) -> _Chunk:
     rows = np.flatnonzero(weight_ok)
     take = pa.array(rows)
     rel_names, rel_codes = _encode(rel_col)
-    chunk = _Chunk(len(info), bad, invalid, skipped, texts, start_col.take(take), end_col.take(take), weights[rows],
-                   rel_names, rel_codes[rows])  # fmt: skip
+    chunk = _Chunk(
+        len(info),
+        bad,
+        invalid,
+        skipped,
+        texts,
+        start_col.take(take),
+        end_col.take(take),
+        weights[rows],
+        rel_names,
+        rel_codes[rows],
+    )
     if keep_info:  # records of every row stay as parsed; edges will point at their rows
         chunk.dataset_names, chunk.dataset_codes = _encode(_dataset_names(info))
         chunk.info, chunk.info_rows = info, rows

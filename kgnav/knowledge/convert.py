@@ -65,9 +65,13 @@ def from_pyg(data: Data) -> KnowledgeGraph:
         raise DataFormatError("Data lacks .entities / .relations", fix="build it with kgnav.knowledge.convert.to_pyg")
     ei = data.edge_index.cpu().numpy()
     return KnowledgeGraph.from_arrays(
-        data.entities, data.relations, ei[0], data.edge_type.cpu().numpy(), ei[1],
+        data.entities,
+        data.relations,
+        ei[0],
+        data.edge_type.cpu().numpy(),
+        ei[1],
         data.edge_weight.cpu().numpy().astype(np.float64),
-    )  # fmt: skip
+    )
 
 
 def to_hetero(

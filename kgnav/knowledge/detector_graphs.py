@@ -88,8 +88,11 @@ def load_detector_vocabulary(path: str | Path, expected: int | None = VG_CLASSES
     """
     path = Path(path)
     if not path.is_file():
-        raise DataNotFound(path, what="detector vocabulary (objects_vocab.txt)",
-                           fix="point at the VG 1600 vocabulary (shared data: knowledge/vg1600_bottomup)")  # fmt: skip
+        raise DataNotFound(
+            path,
+            what="detector vocabulary (objects_vocab.txt)",
+            fix="point at the VG 1600 vocabulary (shared data: knowledge/vg1600_bottomup)",
+        )
     classes: list[str] = []
     synonyms: dict[str, str] = {}
     seen: dict[str, int] = {}
@@ -102,14 +105,22 @@ def load_detector_vocabulary(path: str | Path, expected: int | None = VG_CLASSES
             raise DataFormatError("a blank line", source=str(path), line=number, fix="one class per line")
         for name in names:
             if name in seen:
-                raise DataFormatError(f"{name!r} again (first on line {seen[name]})", source=str(path), line=number,
-                                      fix="each class or synonym names one class")  # fmt: skip
+                raise DataFormatError(
+                    f"{name!r} again (first on line {seen[name]})",
+                    source=str(path),
+                    line=number,
+                    fix="each class or synonym names one class",
+                )
             seen[name] = number
         classes.append(names[0])
         synonyms.update({alias: names[0] for alias in names[1:]})
     if expected is not None and len(classes) != expected:
-        raise DataFormatError(f"{len(classes)} classes", source=str(path), line=len(lines),
-                              fix=f"the detector vocabulary has {expected} classes (one per line)")  # fmt: skip
+        raise DataFormatError(
+            f"{len(classes)} classes",
+            source=str(path),
+            line=len(lines),
+            fix=f"the detector vocabulary has {expected} classes (one per line)",
+        )
     return DetectorVocabulary(classes, synonyms, str(path))
 
 
@@ -166,9 +177,10 @@ class DetectorGraphs:
     def report(self) -> str:
         """One line of counts, then the isolated classes."""
         c = len(self.classes)
-        return (f"{c} classes ({self.matched} in ConceptNet), {len(self.nodes) - c} fact tails, {self.facts} facts, "
-                f"{self.external.nnz} non-zeros in A_E; {len(self.isolated)} isolated classes: "
-                + ", ".join(self.isolated))  # fmt: skip
+        return (
+            f"{c} classes ({self.matched} in ConceptNet), {len(self.nodes) - c} fact tails, {self.facts} facts, "
+            f"{self.external.nnz} non-zeros in A_E; {len(self.isolated)} isolated classes: " + ", ".join(self.isolated)
+        )
 
 
 def _entity(kg: KnowledgeGraph, name: str) -> str | None:
@@ -243,8 +255,9 @@ class LabelMap:
     unmapped: list[str]
 
 
-def map_labels(labels: Sequence[str], vocab: DetectorVocabulary,
-               categories: Mapping[str, Sequence[str]] | None = None) -> LabelMap:  # fmt: skip
+def map_labels(
+    labels: Sequence[str], vocab: DetectorVocabulary, categories: Mapping[str, Sequence[str]] | None = None
+) -> LabelMap:
     """Each label's detector class: its name or a synonym, a singular form, then a Matterport3D category name."""
     index = vocab.index()
     out = np.full(len(labels), -1, np.int64)

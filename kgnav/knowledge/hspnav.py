@@ -26,17 +26,61 @@ from numpy.typing import NDArray
 from kgnav.errors import DataFormatError, DataNotFound
 from kgnav.paths import data_root, knowledge_root
 
-__all__ = ["EMBEDDING_DIM", "HSPNAV_CATEGORIES", "RELATION_ALIASES", "CategoryEmbedding", "hashed_embedding",
-           "hspnav_files", "read_categories", "read_object_encoding", "read_relations"]  # fmt: skip
+__all__ = [
+    "EMBEDDING_DIM",
+    "HSPNAV_CATEGORIES",
+    "RELATION_ALIASES",
+    "CategoryEmbedding",
+    "hashed_embedding",
+    "hspnav_files",
+    "read_categories",
+    "read_object_encoding",
+    "read_relations",
+]
 
 EMBEDDING_DIM = 300
 """HSPNav Sec. III-C: ω_c ∈ R^300."""
 HSPNAV_CATEGORIES = (
-    "appliance", "bathtub", "beam", "bed", "blinds", "board", "cabinet", "ceiling", "chair", "clothes", "column",
-    "counter", "curtain", "cushion", "door", "drawer", "fireplace", "floor", "furniture", "gym equipment",
-    "lighting", "mirror", "monitor", "objects", "picture", "plant", "railing", "seating", "shelving", "shower",
-    "sink", "sofa", "stairs", "stool", "table", "toilet", "towel", "wall", "window",
-)  # fmt: skip
+    "appliance",
+    "bathtub",
+    "beam",
+    "bed",
+    "blinds",
+    "board",
+    "cabinet",
+    "ceiling",
+    "chair",
+    "clothes",
+    "column",
+    "counter",
+    "curtain",
+    "cushion",
+    "door",
+    "drawer",
+    "fireplace",
+    "floor",
+    "furniture",
+    "gym equipment",
+    "lighting",
+    "mirror",
+    "monitor",
+    "objects",
+    "picture",
+    "plant",
+    "railing",
+    "seating",
+    "shelving",
+    "shower",
+    "sink",
+    "sofa",
+    "stairs",
+    "stool",
+    "table",
+    "toilet",
+    "towel",
+    "wall",
+    "window",
+)
 """The categories of HSPNav's ``object_encoding.json``."""
 RELATION_ALIASES = {"appliance": "appliances", "monitor": "tv_monitor"}
 """Category → the name ``matterport3D_rels.json`` uses for it."""
@@ -48,8 +92,11 @@ def hspnav_files(root: str | Path | None = None) -> Path:
     """The shared folder of HSPNav's knowledge files (``<data>/knowledge/hspnav_vg_relations``)."""
     folder = Path(root) if root else data_root() / "knowledge" / "hspnav_vg_relations"
     if not folder.is_dir():
-        raise DataNotFound(folder, what="HSPNav's knowledge files",
-                           fix="set KGNAV_DATA to the shared data folder (knowledge/hspnav_vg_relations)")  # fmt: skip
+        raise DataNotFound(
+            folder,
+            what="HSPNav's knowledge files",
+            fix="set KGNAV_DATA to the shared data folder (knowledge/hspnav_vg_relations)",
+        )
     return folder
 
 
@@ -59,8 +106,9 @@ def _json(path: Path) -> object:
     try:
         return json.loads(path.read_text(encoding="utf-8"))
     except json.JSONDecodeError as err:
-        raise DataFormatError(f"invalid JSON ({err.msg})", source=str(path), line=err.lineno,
-                              fix="the file as HSPNav publishes it") from None  # fmt: skip
+        raise DataFormatError(
+            f"invalid JSON ({err.msg})", source=str(path), line=err.lineno, fix="the file as HSPNav publishes it"
+        ) from None
 
 
 @lru_cache(maxsize=2)
@@ -79,8 +127,9 @@ def read_relations(root: str | None = None) -> Relations:
             try:
                 out[subject][obj] = {str(p): float(c) for p, c in dict(predicates).items()}
             except (TypeError, ValueError):
-                raise DataFormatError(f"counts of {subject!r} -> {obj!r}", source=str(path),
-                                      fix="numeric predicate counts") from None  # fmt: skip
+                raise DataFormatError(
+                    f"counts of {subject!r} -> {obj!r}", source=str(path), fix="numeric predicate counts"
+                ) from None
     return out
 
 
@@ -95,8 +144,11 @@ def read_object_encoding(root: str | None = None) -> dict[str, NDArray[np.float3
     for name, vec in raw.items():
         a = np.asarray(vec, dtype=np.float32)
         if a.shape != (EMBEDDING_DIM,) or not np.isfinite(a).all():
-            raise DataFormatError(f"vector of {name!r} with shape {a.shape}", source=str(path),
-                                  fix=f"{EMBEDDING_DIM} finite floats per category")  # fmt: skip
+            raise DataFormatError(
+                f"vector of {name!r} with shape {a.shape}",
+                source=str(path),
+                fix=f"{EMBEDDING_DIM} finite floats per category",
+            )
         out[name] = a
     return out
 
@@ -112,8 +164,12 @@ def read_categories(path: str | None = None) -> dict[str, str]:
         for number, row in enumerate(csv.DictReader(fh), 2):
             category = (row.get("category") or "").strip()
             if category not in HSPNAV_CATEGORIES:
-                raise DataFormatError(f"category {category!r}", source=str(file), line=number,
-                                      fix=f"one of {', '.join(HSPNAV_CATEGORIES)}")  # fmt: skip
+                raise DataFormatError(
+                    f"category {category!r}",
+                    source=str(file),
+                    line=number,
+                    fix=f"one of {', '.join(HSPNAV_CATEGORIES)}",
+                )
             out[(row.get("class") or "").strip()] = category
     return out
 
@@ -134,8 +190,9 @@ class CategoryEmbedding:
         categories: ``class → category`` (:func:`read_categories` by default).
     """
 
-    def __init__(self, encoding: dict[str, NDArray[np.float32]] | None = None,
-                 categories: dict[str, str] | None = None) -> None:  # fmt: skip
+    def __init__(
+        self, encoding: dict[str, NDArray[np.float32]] | None = None, categories: dict[str, str] | None = None
+    ) -> None:
         self.encoding = encoding or {}
         self.categories = read_categories() if categories is None else categories
         self.hashed: set[str] = set()

@@ -313,9 +313,11 @@ def read_table(
         missing = [c for c in (head, relation, tail) if c not in (reader.fieldnames or [])]
         if missing:
             raise DataFormatError(
-                f"no column {missing[0]!r} in header {reader.fieldnames}", source=source, line=1,
+                f"no column {missing[0]!r} in header {reader.fieldnames}",
+                source=source,
+                line=1,
                 fix="name the columns with head=, relation=, tail=",
-            )  # fmt: skip
+            )
         for row in reader:
             lineno = reader.line_num
             try:

@@ -101,15 +101,22 @@ def read_category_mapping(path: str | Path) -> dict[str, list[str]]:
     """
     path = Path(path)
     if not path.is_file():
-        raise DataNotFound(path, what="Matterport3D category mapping",
-                           fix="point at category_mapping.tsv (shared: knowledge/matterport3d_metadata)")  # fmt: skip
+        raise DataNotFound(
+            path,
+            what="Matterport3D category mapping",
+            fix="point at category_mapping.tsv (shared: knowledge/matterport3d_metadata)",
+        )
     out: dict[str, list[str]] = {}
     with path.open(encoding="utf-8", newline="") as fh:
         rows = csv.DictReader(fh, delimiter="\t")
         needed = {"raw_category", "category", "mpcat40", "nyu40class"}
         if rows.fieldnames is None or not needed <= set(rows.fieldnames):
-            raise DataFormatError(f"columns {rows.fieldnames}", source=str(path), line=1,
-                                  fix=f"a category mapping has the columns {sorted(needed)}")  # fmt: skip
+            raise DataFormatError(
+                f"columns {rows.fieldnames}",
+                source=str(path),
+                line=1,
+                fix=f"a category mapping has the columns {sorted(needed)}",
+            )
         for row in rows:
             names = [row["category"], row["mpcat40"], row["nyu40class"]]
             out[row["raw_category"].strip()] = [n.strip() for n in names if n and n.strip()]
@@ -121,8 +128,9 @@ def _room_rows(kg: KnowledgeGraph, rooms: Sequence[str]) -> dict[str, F]:
     return {o: prior.counts[i] for i, o in enumerate(prior.objects) if prior.counts[i].sum() > 0}
 
 
-def _conceptnet_row(kg: KnowledgeGraph, forms: Iterable[str], room_index: Mapping[str, int],
-                    places: Mapping[str, F], size: int) -> F:  # fmt: skip
+def _conceptnet_row(
+    kg: KnowledgeGraph, forms: Iterable[str], room_index: Mapping[str, int], places: Mapping[str, F], size: int
+) -> F:
     row = np.zeros(size)
     relations = [r for r in LOCATION_RELATIONS if r in kg.relation_index]
     for form in forms:

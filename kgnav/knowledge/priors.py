@@ -85,8 +85,13 @@ class ObjectRoomPrior:
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready form: vocabularies, counts and P(room | object)."""
-        return {"objects": self.objects, "rooms": self.rooms, "alpha": self.alpha,
-                "counts": self.counts.tolist(), "p_room_given_object": self.p_room_given_object.tolist()}  # fmt: skip
+        return {
+            "objects": self.objects,
+            "rooms": self.rooms,
+            "alpha": self.alpha,
+            "counts": self.counts.tolist(),
+            "p_room_given_object": self.p_room_given_object.tolist(),
+        }
 
 
 def laplace_rows(counts: F, alpha: float) -> F:

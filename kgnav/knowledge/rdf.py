@@ -37,8 +37,17 @@ ENTITY = "urn:kgnav:e:"
 RELATION = "urn:kgnav:r:"
 FACT = "urn:kgnav:Fact"
 _P = {k: f"urn:kgnav:{k}" for k in ("subject", "predicate", "object", "weight")}
-SUFFIX_FORMATS = {".ttl": "turtle", ".nt": "nt", ".rdf": "xml", ".owl": "xml", ".xml": "xml", ".n3": "n3",
-                  ".jsonld": "json-ld", ".trig": "trig", ".nq": "nquads"}  # fmt: skip
+SUFFIX_FORMATS = {
+    ".ttl": "turtle",
+    ".nt": "nt",
+    ".rdf": "xml",
+    ".owl": "xml",
+    ".xml": "xml",
+    ".n3": "n3",
+    ".jsonld": "json-ld",
+    ".trig": "trig",
+    ".nq": "nquads",
+}
 
 
 def _encode(name: str) -> str:

@@ -13,7 +13,17 @@ from .szp import Partition, SceneZonePartition, centre_probs
 from .zones import heuristic_centres, heuristic_partition, heuristic_partitions, zone_number
 
 __all__ = [
-    "VARIANTS", "AZHPConfig", "AZHPModel", "GoalZoneSelection", "Partition", "SceneZonePartition", "StateSwitcher",
-    "ZoneNavigator", "centre_probs", "heuristic_centres", "heuristic_partition",
-    "heuristic_partitions", "zone_number",
-]  # fmt: skip
+    "VARIANTS",
+    "AZHPConfig",
+    "AZHPModel",
+    "GoalZoneSelection",
+    "Partition",
+    "SceneZonePartition",
+    "StateSwitcher",
+    "ZoneNavigator",
+    "centre_probs",
+    "heuristic_centres",
+    "heuristic_partition",
+    "heuristic_partitions",
+    "zone_number",
+]

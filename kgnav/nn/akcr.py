@@ -341,9 +341,17 @@ class AKCRModel(nn.Module):
             return torch.as_tensor(a, dtype=dt, device=dev)
 
         return StepInputs(
-            t(labels), t(geo, torch.float32), t(valid, torch.bool), t(union), t(member, torch.bool), t(seen),
-            t(seen_member, torch.bool), t(bag, torch.float32), degree, t(mask, torch.bool),
-        )  # fmt: skip
+            t(labels),
+            t(geo, torch.float32),
+            t(valid, torch.bool),
+            t(union),
+            t(member, torch.bool),
+            t(seen),
+            t(seen_member, torch.bool),
+            t(bag, torch.float32),
+            degree,
+            t(mask, torch.bool),
+        )
 
     def encode_instructions(self, tokens: list[NDArray[np.float32]]) -> tuple[Tensor, Tensor]:
         """Ê ``(B, T, D_w)`` and its padding mask ``(B, T)`` (True: a token) from per-instruction token embeddings."""
@@ -372,8 +380,9 @@ class AKCRModel(nn.Module):
         return self.h0.expand(batch, -1)
 
     # ------------------------------------------------------------------ one step
-    def knowledge(self, x: StepInputs, h: Tensor, i_obj: Tensor, i_room: Tensor,
-                  external: list[Tensor]) -> tuple[Tensor, Tensor, Tensor, Tensor, dict[str, Tensor]]:  # fmt: skip
+    def knowledge(
+        self, x: StepInputs, h: Tensor, i_obj: Tensor, i_room: Tensor, external: list[Tensor]
+    ) -> tuple[Tensor, Tensor, Tensor, Tensor, dict[str, Tensor]]:
         """The knowledge step (Sec. 3.2.3-3.2.4): sub-graph gather, fusion, internal GCN, attentions, rooms.
 
         Returns F^o ``(B, D_w)``, F^o per direction ``(B, J, D_w)``, c ``(B, J, 128)``, the enriched Î^o and
@@ -393,8 +402,9 @@ class AKCRModel(nn.Module):
         conf = s[..., None].expand(-1, -1, self.config.confidence)
         return f_o, f_dir, conf, i_obj, {"room_instruction": p_lang, "room_directions": p_dir, "alpha": alpha}
 
-    def step(self, x: StepInputs, words: tuple[Tensor, Tensor], h: Tensor, memory: Memory,
-             external: list[Tensor] | None) -> dict[str, Tensor]:  # fmt: skip
+    def step(
+        self, x: StepInputs, words: tuple[Tensor, Tensor], h: Tensor, memory: Memory, external: list[Tensor] | None
+    ) -> dict[str, Tensor]:
         """One decision: logits over the env's actions, the new hidden state, the room distributions.
 
         Returns a dict with ``logits (B, A)`` (−inf where invalid), ``h (B, D_h)``, and with knowledge
@@ -442,8 +452,12 @@ class AKCRModel(nn.Module):
         full = scores.new_full((b, x.mask.shape[1]), float("-inf"))
         d = x.degree
         valid = torch.cat([x.valid[:, :-1], torch.ones(b, 2, dtype=torch.bool, device=self.device)], dim=1)
-        cols = torch.cat([torch.arange(d, device=self.device), torch.tensor([x.mask.shape[1] - 2, x.mask.shape[1] - 1],
-                                                                            device=self.device)])  # fmt: skip
+        cols = torch.cat(
+            [
+                torch.arange(d, device=self.device),
+                torch.tensor([x.mask.shape[1] - 2, x.mask.shape[1] - 1], device=self.device),
+            ]
+        )
         full[:, cols] = scores.masked_fill(~valid, float("-inf"))
         out["logits"] = full.masked_fill(~x.mask, float("-inf"))
         out["h"] = h_new

@@ -108,8 +108,9 @@ class AZHPConfig:
         if not 0.0 <= self.thr_s <= 1.0:
             raise ConfigError("thr_s", self.thr_s, fix="THR_S lies in [0, 1]")
         if self.ssm_label != "authors":
-            raise ConfigError("ssm_label", self.ssm_label,
-                              fix="'authors' (the old 'grown' / 'core' labels never fired; retrain)")  # fmt: skip
+            raise ConfigError(
+                "ssm_label", self.ssm_label, fix="'authors' (the old 'grown' / 'core' labels never fired; retrain)"
+            )
         if self.dim % self.heads:
             raise ConfigError("dim", self.dim, fix=f"dim must be a multiple of heads ({self.heads})")
 
@@ -153,8 +154,14 @@ class AZHPModel(nn.Module):
         sentence = (t * token_mask[..., None]).sum(1) / token_mask.sum(1, keepdim=True).clamp(min=1)
         return t, sentence
 
-    def encode_nodes(self, nodes: Tensor, node_mask: Tensor, tokens: Tensor, token_mask: Tensor,
-                     memory: Sequence[tuple[Tensor, Tensor]] | None = None) -> Tensor:  # fmt: skip
+    def encode_nodes(
+        self,
+        nodes: Tensor,
+        node_mask: Tensor,
+        tokens: Tensor,
+        token_mask: Tensor,
+        memory: Sequence[tuple[Tensor, Tensor]] | None = None,
+    ) -> Tensor:
         """Node features H of G_t after the cross-modal layers, ``(B, N, D)``.
 
         ``memory``: see :meth:`ZoneNavigator.encode`.

@@ -73,12 +73,16 @@ def _check_system(checkpoint: str | Path, system: str | None, saved: dict[str, A
     if saved is not None and isinstance(saved.get("system"), str):
         recorded = saved["system"]
     if recorded is not None and recorded != system:
-        raise ConfigError("checkpoint", str(checkpoint),
-                          fix=f"this is a `kgnav train {recorded}` run: run it with --planner {recorded}")  # fmt: skip
+        raise ConfigError(
+            "checkpoint",
+            str(checkpoint),
+            fix=f"this is a `kgnav train {recorded}` run: run it with --planner {recorded}",
+        )
 
 
-def read_checkpoint(checkpoint: str | Path, what: str = "checkpoint", device: str = "cpu",
-                    system: str | None = None) -> dict[str, Any]:  # fmt: skip
+def read_checkpoint(
+    checkpoint: str | Path, what: str = "checkpoint", device: str = "cpu", system: str | None = None
+) -> dict[str, Any]:
     """The dictionary saved in a checkpoint file (or a run folder's ``checkpoint.pt``).
 
     With ``system``, a run that records another system (its ``config.json``, or the file itself) is refused.
@@ -98,12 +102,18 @@ def read_checkpoint(checkpoint: str | Path, what: str = "checkpoint", device: st
     except Exception as err:  # torch raises half a dozen types for a bad file; each means the same here
         reason = str(err).strip().splitlines()[0][:160] if str(err).strip() else type(err).__name__
         size = path.stat().st_size
-        raise DataFormatError(f"not a readable {what} ({size} bytes; {reason})", source=path,
-                              fix="give a run folder written by `kgnav train` (an interrupted copy is truncated: "
-                              "copy it again, or train anew)") from None  # fmt: skip
+        raise DataFormatError(
+            f"not a readable {what} ({size} bytes; {reason})",
+            source=path,
+            fix="give a run folder written by `kgnav train` (an interrupted copy is truncated: "
+            "copy it again, or train anew)",
+        ) from None
     if not isinstance(state, dict):
-        raise DataFormatError(f"not a {what}: it holds a {type(state).__name__}, not a dictionary", source=path,
-                              fix="give a run folder written by `kgnav train`")  # fmt: skip
+        raise DataFormatError(
+            f"not a {what}: it holds a {type(state).__name__}, not a dictionary",
+            source=path,
+            fix="give a run folder written by `kgnav train`",
+        )
     _check_system(checkpoint, system, state)
     return state
 

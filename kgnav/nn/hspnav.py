@@ -118,10 +118,13 @@ class HSPNavNet(nn.Module):
         self.goal_channel: Tensor
         self.register_buffer("goal_channel", torch.tensor(c.goal_categories or (0,) * c.goals), persistent=False)
         self.encoder = nn.Sequential(
-            nn.Conv2d(c.classes + 1 + extra, d // 2, 3, stride=2, padding=1), nn.ReLU(),
-            nn.Conv2d(d // 2, d, 3, stride=2, padding=1), nn.ReLU(),
-            nn.Conv2d(d, d, 3, stride=2, padding=1), nn.ReLU(),
-        )  # fmt: skip
+            nn.Conv2d(c.classes + 1 + extra, d // 2, 3, stride=2, padding=1),
+            nn.ReLU(),
+            nn.Conv2d(d // 2, d, 3, stride=2, padding=1),
+            nn.ReLU(),
+            nn.Conv2d(d, d, 3, stride=2, padding=1),
+            nn.ReLU(),
+        )
         side = c.map_size // 8
         self.position = nn.Parameter(torch.zeros(1, side * side, d))
         if c.map_blocks:
@@ -141,13 +144,22 @@ class HSPNavNet(nn.Module):
             self.cross = nn.MultiheadAttention(d, c.heads, batch_first=True)
             self.cross_norm = nn.LayerNorm(d)
         self.decoder = nn.Sequential(
-            nn.ConvTranspose2d(d, d, 4, stride=2, padding=1), nn.ReLU(),
-            nn.ConvTranspose2d(d, d // 2, 4, stride=2, padding=1), nn.ReLU(),
+            nn.ConvTranspose2d(d, d, 4, stride=2, padding=1),
+            nn.ReLU(),
+            nn.ConvTranspose2d(d, d // 2, 4, stride=2, padding=1),
+            nn.ReLU(),
             nn.ConvTranspose2d(d // 2, 1, 4, stride=2, padding=1),
-        )  # fmt: skip
+        )
 
-    def forward(self, local: Tensor, goal: Tensor, x: Tensor | None = None, edge_index: Tensor | None = None,
-                edge_attr: Tensor | None = None, batch: Tensor | None = None) -> Tensor:  # fmt: skip
+    def forward(
+        self,
+        local: Tensor,
+        goal: Tensor,
+        x: Tensor | None = None,
+        edge_index: Tensor | None = None,
+        edge_attr: Tensor | None = None,
+        batch: Tensor | None = None,
+    ) -> Tensor:
         """``(B, M · M)`` Q-values of a ``(B, K + 1, M, M)`` local map, the goals and the batched GSPs.
 
         ``x`` (nodes × node_dim), ``edge_index`` (2 × E), ``edge_attr`` (E × edge_dim) and ``batch`` (the

@@ -50,9 +50,12 @@ def csr_tensor(matrix: sp.spmatrix, dtype: torch.dtype = torch.float32) -> Tenso
     with warnings.catch_warnings():  # torch flags sparse CSR as beta on every construction
         warnings.simplefilter("ignore", UserWarning)
         return torch.sparse_csr_tensor(
-            torch.from_numpy(m.indptr.astype(np.int64)), torch.from_numpy(m.indices.astype(np.int64)),
-            torch.from_numpy(m.data.astype(np.float32)).to(dtype), size=m.shape, check_invariants=False,
-        )  # fmt: skip
+            torch.from_numpy(m.indptr.astype(np.int64)),
+            torch.from_numpy(m.indices.astype(np.int64)),
+            torch.from_numpy(m.data.astype(np.float32)).to(dtype),
+            size=m.shape,
+            check_invariants=False,
+        )
 
 
 class ExternalGCN(nn.Module):
@@ -68,8 +71,13 @@ class ExternalGCN(nn.Module):
         output: ``K + 1`` tensors ``(N_E, D_w)``: H_E^(0) (the projected features), ..., H_E^(K).
     """
 
-    def __init__(self, adjacency: sp.spmatrix, features: NDArray[np.floating] | Tensor, dim: int = AKCR_DW,
-                 layers: int = AKCR_GCN_LAYERS) -> None:  # fmt: skip
+    def __init__(
+        self,
+        adjacency: sp.spmatrix,
+        features: NDArray[np.floating] | Tensor,
+        dim: int = AKCR_DW,
+        layers: int = AKCR_GCN_LAYERS,
+    ) -> None:
         super().__init__()
         x = torch.as_tensor(np.asarray(features, dtype=np.float32))
         self.register_buffer("features", x, persistent=False)
@@ -112,8 +120,14 @@ class InternalKnowledge(nn.Module):
         output: ``(B, M, D_w)`` H_v^I(K) (zero at padding) and ``(B, M, K, 2)`` the (α_I, α_E) of each layer.
     """
 
-    def __init__(self, adjacency: NDArray[np.floating] | Tensor, features: NDArray[np.floating] | Tensor,
-                 hidden: int, dim: int = AKCR_DW, layers: int = AKCR_GCN_LAYERS) -> None:  # fmt: skip
+    def __init__(
+        self,
+        adjacency: NDArray[np.floating] | Tensor,
+        features: NDArray[np.floating] | Tensor,
+        hidden: int,
+        dim: int = AKCR_DW,
+        layers: int = AKCR_GCN_LAYERS,
+    ) -> None:
         super().__init__()
         self.a = nn.Parameter(torch.as_tensor(np.asarray(adjacency, dtype=np.float32)).clone())
         self.h = nn.Parameter(torch.as_tensor(np.asarray(features, dtype=np.float32)).clone())

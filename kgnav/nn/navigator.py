@@ -45,9 +45,15 @@ class ZoneNavigator(nn.Module):
         self.score = nn.Sequential(nn.Linear(dim, dim), nn.ReLU(), nn.Linear(dim, 1))
         self.stop = nn.Sequential(nn.Linear(2 * dim, dim), nn.ReLU(), nn.Linear(dim, 1))
 
-    def encode(self, nodes: Tensor, node_mask: Tensor, tokens: Tensor, token_mask: Tensor,
-               memory: Sequence[tuple[Tensor, Tensor]] | None = None,
-               project: nn.Module | None = None) -> Tensor:  # fmt: skip
+    def encode(
+        self,
+        nodes: Tensor,
+        node_mask: Tensor,
+        tokens: Tensor,
+        token_mask: Tensor,
+        memory: Sequence[tuple[Tensor, Tensor]] | None = None,
+        project: nn.Module | None = None,
+    ) -> Tensor:
         """Nodes after the cross-attention layers (the features SZP, GZS and SSM read).
 
         The layers' projections and feed-forward blocks run on the real nodes only (:func:`packed_layer`),
@@ -86,8 +92,9 @@ class ZoneNavigator(nn.Module):
         here = h[torch.arange(b), current]
         return node, self.stop(torch.cat([here, sentence], dim=-1))
 
-    def logits(self, h: Tensor, sentence: Tensor, current: Tensor, allowed: Tensor,
-               scores: tuple[Tensor, Tensor] | None = None) -> Tensor:  # fmt: skip
+    def logits(
+        self, h: Tensor, sentence: Tensor, current: Tensor, allowed: Tensor, scores: tuple[Tensor, Tensor] | None = None
+    ) -> Tensor:
         """Node scores (−inf where not allowed) and the stop score, ``(B, N + 1)``.
 
         ``scores``: :meth:`head_scores` of this ``h`` where already computed (``allowed`` must lie within its
@@ -96,8 +103,9 @@ class ZoneNavigator(nn.Module):
         node, stop = self.head_scores(h, allowed, sentence, current) if scores is None else scores
         return torch.cat([node.masked_fill(~allowed, float("-inf")), stop], dim=1)
 
-    def forward(self, nodes: Tensor, node_mask: Tensor, tokens: Tensor, token_mask: Tensor, current: Tensor,
-                allowed: Tensor) -> tuple[Tensor, Tensor]:  # fmt: skip
+    def forward(
+        self, nodes: Tensor, node_mask: Tensor, tokens: Tensor, token_mask: Tensor, current: Tensor, allowed: Tensor
+    ) -> tuple[Tensor, Tensor]:
         """Encoded nodes and eq. (9)'s scores."""
         h = self.encode(nodes, node_mask, tokens, token_mask)
         sentence = (tokens * token_mask[..., None]).sum(1) / token_mask.sum(1, keepdim=True).clamp(min=1)
@@ -149,8 +157,9 @@ class RowPacking:
     cross_mask: Tensor
 
 
-def pack_rows(node_mask: Tensor, token_mask: Tensor, index: tuple[Tensor, ...] | None = None,
-              min_width: int = 32) -> RowPacking:  # fmt: skip
+def pack_rows(
+    node_mask: Tensor, token_mask: Tensor, index: tuple[Tensor, ...] | None = None, min_width: int = 32
+) -> RowPacking:
     """Place the graphs of ``node_mask`` ``(B, N)`` into attention rows, first fit by decreasing size.
 
     A row holds graphs up to ``max(N, min_width)`` nodes (``min_width`` bounded by the batch's nodes);
@@ -194,15 +203,22 @@ def pack_rows(node_mask: Tensor, token_mask: Tensor, index: tuple[Tensor, ...] |
         same = (owner[:, :, None] == keys_owner[:, None, :]) & (keys_owner >= 0)[:, None, :]
         return torch.where(empty, (keys_owner >= 0)[:, None, :], same)[:, None]
 
-    return RowPacking(rows, width, at, mask(owner), key_width, tok_episode * token_mask.shape[1] + tok_pos, keys_at,
-                      mask(key_owner))  # fmt: skip
+    return RowPacking(
+        rows, width, at, mask(owner), key_width, tok_episode * token_mask.shape[1] + tok_pos, keys_at, mask(key_owner)
+    )
 
 
 def packed_layer(
-    layer: nn.TransformerDecoderLayer, x: Tensor, index: tuple[Tensor, Tensor], mask: Tensor, memory: Tensor,
-    memory_mask: Tensor, kv: tuple[Tensor, Tensor] | None = None, flat: Tensor | None = None,
+    layer: nn.TransformerDecoderLayer,
+    x: Tensor,
+    index: tuple[Tensor, Tensor],
+    mask: Tensor,
+    memory: Tensor,
+    memory_mask: Tensor,
+    kv: tuple[Tensor, Tensor] | None = None,
+    flat: Tensor | None = None,
     rows: RowPacking | None = None,
-) -> Tensor:  # fmt: skip
+) -> Tensor:
     """One post-norm ``nn.TransformerDecoderLayer`` (ReLU, no dropout) on packed nodes, with its own weights.
 
     The same function as ``layer(x_padded, memory, tgt_key_padding_mask=~mask,
@@ -248,7 +264,8 @@ def packed_layer(
     bias = ca.in_proj_bias
     projected = F.linear(x, ca.in_proj_weight[:d], None if bias is None else bias[:d])
     queries = x.new_zeros(r * w, d).index_copy_(0, at, projected).view(r, w, d)
-    attn = F.scaled_dot_product_attention(_heads(queries, heads), _heads(keys, heads), _heads(values, heads),
-                                          attn_mask=cross_mask)  # fmt: skip
+    attn = F.scaled_dot_product_attention(
+        _heads(queries, heads), _heads(keys, heads), _heads(values, heads), attn_mask=cross_mask
+    )
     x = layer.norm2(x + ca.out_proj(attn.transpose(1, 2).reshape(r * w, d).index_select(0, at)))
     return layer.norm3(x + layer.linear2(F.relu(layer.linear1(x))))  # type: ignore[no-any-return]

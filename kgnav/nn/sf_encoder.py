@@ -83,9 +83,15 @@ class StateEncoder(nn.Module):
         self.height, self.width = height, width
         c = channels
         self.features = nn.Sequential(
-            nn.Conv2d(3, c, 3, 2, 1), nn.ReLU(), nn.Conv2d(c, 2 * c, 3, 2, 1), nn.ReLU(),
-            nn.Conv2d(2 * c, 2 * c, 3, 2, 1), nn.ReLU(), nn.Conv2d(2 * c, 4 * c, 3, 2, 1), nn.ReLU(),
-        )  # fmt: skip
+            nn.Conv2d(3, c, 3, 2, 1),
+            nn.ReLU(),
+            nn.Conv2d(c, 2 * c, 3, 2, 1),
+            nn.ReLU(),
+            nn.Conv2d(2 * c, 2 * c, 3, 2, 1),
+            nn.ReLU(),
+            nn.Conv2d(2 * c, 4 * c, 3, 2, 1),
+            nn.ReLU(),
+        )
         self.grid = (-(-height // 16), -(-width // 16))
         self.project = nn.Linear(4 * c * self.grid[0] * self.grid[1], dim)
 
@@ -104,9 +110,14 @@ class Reconstruction(nn.Module):
         self.grid = (-(-height // 16), -(-width // 16))
         self.expand = nn.Linear(dim, 4 * c * self.grid[0] * self.grid[1])
         self.layers = nn.Sequential(
-            nn.ConvTranspose2d(4 * c, 2 * c, 4, 2, 1), nn.ReLU(), nn.ConvTranspose2d(2 * c, 2 * c, 4, 2, 1), nn.ReLU(),
-            nn.ConvTranspose2d(2 * c, c, 4, 2, 1), nn.ReLU(), nn.ConvTranspose2d(c, 3, 4, 2, 1),
-        )  # fmt: skip
+            nn.ConvTranspose2d(4 * c, 2 * c, 4, 2, 1),
+            nn.ReLU(),
+            nn.ConvTranspose2d(2 * c, 2 * c, 4, 2, 1),
+            nn.ReLU(),
+            nn.ConvTranspose2d(2 * c, c, 4, 2, 1),
+            nn.ReLU(),
+            nn.ConvTranspose2d(c, 3, 4, 2, 1),
+        )
         self.channels = 4 * c
 
     def forward(self, phi: Tensor) -> Tensor:

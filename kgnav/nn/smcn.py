@@ -67,10 +67,15 @@ class _Down(nn.Module):
     def __init__(self, cin: int, cout: int, stride: int = 1) -> None:
         super().__init__()
         self.body = nn.Sequential(
-            nn.Conv2d(cin, cout, 1, bias=False), nn.BatchNorm2d(cout), nn.LeakyReLU(inplace=True),
-            nn.Conv2d(cout, cout, 3, stride=stride, padding=1, bias=False), nn.BatchNorm2d(cout),
-            nn.LeakyReLU(inplace=True), nn.Conv2d(cout, cout, 1, bias=False), nn.BatchNorm2d(cout),
-        )  # fmt: skip
+            nn.Conv2d(cin, cout, 1, bias=False),
+            nn.BatchNorm2d(cout),
+            nn.LeakyReLU(inplace=True),
+            nn.Conv2d(cout, cout, 3, stride=stride, padding=1, bias=False),
+            nn.BatchNorm2d(cout),
+            nn.LeakyReLU(inplace=True),
+            nn.Conv2d(cout, cout, 1, bias=False),
+            nn.BatchNorm2d(cout),
+        )
         self.skip = (
             nn.Sequential(nn.Conv2d(cin, cout, 1, stride=stride, bias=False), nn.BatchNorm2d(cout))
             if cin != cout or stride != 1
@@ -87,11 +92,15 @@ class _Up(nn.Module):
     def __init__(self, cin: int, cout: int, stride: int = 1) -> None:
         super().__init__()
         self.body = nn.Sequential(
-            nn.Conv2d(cin, cout, 1, bias=False), nn.BatchNorm2d(cout), nn.LeakyReLU(inplace=True),
-            nn.ConvTranspose2d(cout, cout, 3, stride=stride, padding=1, output_padding=stride - 1, bias=False),
-            nn.BatchNorm2d(cout), nn.LeakyReLU(inplace=True), nn.Conv2d(cout, cout, 1, bias=False),
+            nn.Conv2d(cin, cout, 1, bias=False),
             nn.BatchNorm2d(cout),
-        )  # fmt: skip
+            nn.LeakyReLU(inplace=True),
+            nn.ConvTranspose2d(cout, cout, 3, stride=stride, padding=1, output_padding=stride - 1, bias=False),
+            nn.BatchNorm2d(cout),
+            nn.LeakyReLU(inplace=True),
+            nn.Conv2d(cout, cout, 1, bias=False),
+            nn.BatchNorm2d(cout),
+        )
         self.skip = (
             nn.Sequential(nn.Conv2d(cin, cout, 1, bias=False), nn.BatchNorm2d(cout)) if cin != cout else nn.Identity()
         )
@@ -117,19 +126,26 @@ class SMCN(nn.Module):
         self.config = c = config or SMCNConfig()
         w, n = c.width, c.blocks
         self.stem = nn.Sequential(
-            nn.Conv2d(c.classes + 1, w, 7, stride=2, padding=3, bias=False), nn.BatchNorm2d(w),
-            nn.LeakyReLU(inplace=True), nn.MaxPool2d(3, stride=2, padding=1),
-        )  # fmt: skip
+            nn.Conv2d(c.classes + 1, w, 7, stride=2, padding=3, bias=False),
+            nn.BatchNorm2d(w),
+            nn.LeakyReLU(inplace=True),
+            nn.MaxPool2d(3, stride=2, padding=1),
+        )
         widths = [w, 2 * w, 4 * w, 8 * w]
         self.down = nn.Sequential(
-            _stage(_Down, w, widths[0], 2, n, True), _stage(_Down, widths[0], widths[1], 1, n, True),
-            _stage(_Down, widths[1], widths[2], 1, n, True), _stage(_Down, widths[2], widths[3], 1, n, True),
-        )  # fmt: skip
+            _stage(_Down, w, widths[0], 2, n, True),
+            _stage(_Down, widths[0], widths[1], 1, n, True),
+            _stage(_Down, widths[1], widths[2], 1, n, True),
+            _stage(_Down, widths[2], widths[3], 1, n, True),
+        )
         self.up = nn.Sequential(
-            _stage(_Up, widths[3], widths[3], 1, n, False), _stage(_Up, widths[3], widths[2], 1, n, False),
-            _stage(_Up, widths[2], widths[1], 1, n, False), _stage(_Up, widths[1], widths[0], 2, n, False),
-            _stage(_Up, widths[0], w, 2, n, False), _Up(w, w, 2),
-        )  # fmt: skip
+            _stage(_Up, widths[3], widths[3], 1, n, False),
+            _stage(_Up, widths[3], widths[2], 1, n, False),
+            _stage(_Up, widths[2], widths[1], 1, n, False),
+            _stage(_Up, widths[1], widths[0], 2, n, False),
+            _stage(_Up, widths[0], w, 2, n, False),
+            _Up(w, w, 2),
+        )
         self.head = nn.Conv2d(w, c.classes, 1)
 
     def forward(self, x: Tensor) -> Tensor:

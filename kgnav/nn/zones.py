@@ -72,9 +72,11 @@ def heuristic_partition(
 
 
 def heuristic_partitions(
-    distances: NDArray[np.floating], visit_orders: Sequence[Sequence[int]], n_zones: Sequence[int],
+    distances: NDArray[np.floating],
+    visit_orders: Sequence[Sequence[int]],
+    n_zones: Sequence[int],
     sizes: Sequence[int],
-) -> tuple[NDArray[np.int64], NDArray[np.int64]]:  # fmt: skip
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
     """:func:`heuristic_partition` of a padded batch of graphs at once (the same centres and labels).
 
     Args:

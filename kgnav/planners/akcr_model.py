@@ -65,9 +65,15 @@ def room_transition_prior(scenes: Iterable[Any], rooms: Sequence[str]) -> NDArra
     return out
 
 
-def knowledge_inputs(labels: Sequence[str], rooms: Sequence[str], *, scenes: Iterable[Any] = (),
-                     paths: DataPaths | None = None, encoder: TextEncoder | str = "hashing",
-                     top_k: int = 5) -> tuple[KnowledgeInputs, dict[str, Any]]:  # fmt: skip
+def knowledge_inputs(
+    labels: Sequence[str],
+    rooms: Sequence[str],
+    *,
+    scenes: Iterable[Any] = (),
+    paths: DataPaths | None = None,
+    encoder: TextEncoder | str = "hashing",
+    top_k: int = 5,
+) -> tuple[KnowledgeInputs, dict[str, Any]]:
     """The model's inputs for an env vocabulary, and a report (unmapped labels, isolated classes, sizes)."""
     from kgnav.knowledge.detector_graphs import map_labels
     from kgnav.knowledge.placement import read_category_mapping
@@ -82,13 +88,25 @@ def knowledge_inputs(labels: Sequence[str], rooms: Sequence[str], *, scenes: Ite
         room_transition_prior(scenes, rooms) if scenes else np.full((len(rooms),) * 2, 1.0 / max(1, len(rooms)))
     )
     inputs = KnowledgeInputs(
-        labels=tuple(labels), rooms=tuple(rooms), label_features=enc.encode_labels(list(labels)),
-        label_classes=label_map.classes, node_features=enc.encode_labels(graphs.nodes), external=graphs.external,
-        internal=graphs.internal, room_transitions=transitions, token_dim=enc.dim,
-    )  # fmt: skip
-    report = {"labels": len(labels), "unmapped_labels": label_map.unmapped, "classes": len(graphs.classes),
-              "external_nodes": len(graphs.nodes), "external_nnz": int(graphs.external.nnz),
-              "isolated_classes": len(graphs.isolated), "matched_classes": graphs.matched}  # fmt: skip
+        labels=tuple(labels),
+        rooms=tuple(rooms),
+        label_features=enc.encode_labels(list(labels)),
+        label_classes=label_map.classes,
+        node_features=enc.encode_labels(graphs.nodes),
+        external=graphs.external,
+        internal=graphs.internal,
+        room_transitions=transitions,
+        token_dim=enc.dim,
+    )
+    report = {
+        "labels": len(labels),
+        "unmapped_labels": label_map.unmapped,
+        "classes": len(graphs.classes),
+        "external_nodes": len(graphs.nodes),
+        "external_nnz": int(graphs.external.nnz),
+        "isolated_classes": len(graphs.isolated),
+        "matched_classes": graphs.matched,
+    }
     return inputs, report
 
 
@@ -98,16 +116,25 @@ def check_vocabulary(saved: dict[str, Any], task: TaskSpec, where: str) -> None:
         mine = tuple(saved[key])
         if mine != tuple(env_side):
             extra = sorted(set(mine) ^ set(env_side))[:5]
-            raise ConfigError(f"checkpoint {key}", f"{len(mine)} in {where}, {len(env_side)} in the env",
-                              fix=f"train on this env's vocabulary (they differ in e.g. {extra})")  # fmt: skip
+            raise ConfigError(
+                f"checkpoint {key}",
+                f"{len(mine)} in {where}, {len(env_side)} in the env",
+                fix=f"train on this env's vocabulary (they differ in e.g. {extra})",
+            )
 
 
 def save_akcr(path: Path, model: AKCRModel, extra: dict[str, Any] | None = None) -> None:
     """``model.pt``: the config, the vocabularies, the knowledge folder and the weights."""
     from kgnav.nn.checkpoint import save_checkpoint
 
-    saved = {"system": "akcr", "config": model.config.to_dict(), "labels": list(model.inputs.labels),
-             "rooms": list(model.inputs.rooms), "state": model.state_dict(), **(extra or {})}  # fmt: skip
+    saved = {
+        "system": "akcr",
+        "config": model.config.to_dict(),
+        "labels": list(model.inputs.labels),
+        "rooms": list(model.inputs.rooms),
+        "state": model.state_dict(),
+        **(extra or {}),
+    }
     save_checkpoint(path, saved)
 
 

@@ -69,8 +69,9 @@ class ZoneProposal:
         """The proposal of some of its rows."""
         at = [self.rows.index(r) for r in rows]
         i = torch.tensor(at, device=self.centres.device)
-        return ZoneProposal(list(rows), self.centres[i], self.assign[i], self.scores[i], self.valid[i],
-                            [self.zp[k] for k in at])  # fmt: skip
+        return ZoneProposal(
+            list(rows), self.centres[i], self.assign[i], self.scores[i], self.valid[i], [self.zp[k] for k in at]
+        )
 
 
 @dataclass
@@ -139,8 +140,13 @@ class AZHPAgent:
         td = self.cfg.text_dim
         self.maps = ExploredMaps(len(labels))
         block = np.float32, 0.0
-        self.arrays = SlotArrays(emb=((td,), *block), count=((), *block), best=((), *block), match=((), *block),
-                                 feat=((td + NODE_EXTRA,), *block))  # fmt: skip
+        self.arrays = SlotArrays(
+            emb=((td,), *block),
+            count=((), *block),
+            best=((), *block),
+            match=((), *block),
+            feat=((td + NODE_EXTRA,), *block),
+        )
         self._label_match = np.zeros((0, len(self.label_table)), np.float32)  # per slot: its episode's match
         self._instruction_cache: dict[str, tuple[Tensor, NDArray[np.float32]]] = {}
         # without gradients, per slot: the instruction's tokens with each navigator layer's keys and values,
@@ -161,9 +167,14 @@ class AZHPAgent:
             grown[: len(self._label_match)] = self._label_match
             self._label_match = grown
         self._label_match[slot] = match
-        self.episodes[slot] = EpisodeMemory(task, tokens, match, self.cfg.text_dim,
-                                            explored=self.maps.start(slot, task.node_actions),
-                                            arrays=(self.arrays, slot))  # fmt: skip
+        self.episodes[slot] = EpisodeMemory(
+            task,
+            tokens,
+            match,
+            self.cfg.text_dim,
+            explored=self.maps.start(slot, task.node_actions),
+            arrays=(self.arrays, slot),
+        )
         self._encoded.pop(slot, None)
 
     def _tokens(self, instruction: str) -> tuple[Tensor, NDArray[np.float32]]:
@@ -293,12 +304,28 @@ class AZHPAgent:
             here_l.append(ep.map.pos[node_])
             current[r_] = int(np.searchsorted(nodes, node_))
         counts = np.fromiter((len(g[2]) for g in graphs), np.int64, b)
-        return self._pad(graphs, counts, np.concatenate(rows), np.concatenate(where), np.stack(here_l), current,
-                         np.concatenate(visited_l), np.concatenate(frontier_l))  # fmt: skip
+        return self._pad(
+            graphs,
+            counts,
+            np.concatenate(rows),
+            np.concatenate(where),
+            np.stack(here_l),
+            current,
+            np.concatenate(visited_l),
+            np.concatenate(frontier_l),
+        )
 
-    def _pad(self, graphs: list[tuple[EpisodeMemory, Obs, NDArray[np.int64]]], ks: NDArray[np.int64],
-             flat: NDArray[np.float32], at: NDArray[np.float64], here: NDArray[np.float64], current: NDArray[np.int64],
-             visited: NDArray[Any], frontier: NDArray[Any]) -> dict[str, Any]:  # fmt: skip
+    def _pad(
+        self,
+        graphs: list[tuple[EpisodeMemory, Obs, NDArray[np.int64]]],
+        ks: NDArray[np.int64],
+        flat: NDArray[np.float32],
+        at: NDArray[np.float64],
+        here: NDArray[np.float64],
+        current: NDArray[np.int64],
+        visited: NDArray[Any],
+        frontier: NDArray[Any],
+    ) -> dict[str, Any]:
         """The padded batch from the rows' node features ``flat``, positions and flags, concatenated row by row."""
         b, n, td = len(graphs), int(ks.max()), self.cfg.text_dim
         rel = (at - np.repeat(here, ks, axis=0)) / 10.0
@@ -317,8 +344,7 @@ class AZHPAgent:
         selectable = feats[:, :, td + 1] > 0  # the nodes an action may name: unvisited ones (DUET)
         arrays = {"feats": feats, "mask": mask, "current": current, "selectable": selectable}
         tensors = {k: torch.from_numpy(v).to(dev) for k, v in arrays.items()}
-        return {"graphs": graphs, "n": n, "pos": pos, "current_np": current, "selectable_np": selectable,
-                **tensors}  # fmt: skip
+        return {"graphs": graphs, "n": n, "pos": pos, "current_np": current, "selectable_np": selectable, **tensors}
 
     @staticmethod
     def _distances(batch: dict[str, Any], rows: Sequence[int]) -> NDArray[np.float32]:
@@ -392,8 +418,11 @@ class AZHPAgent:
     def _grouped(self, slots: Sequence[int]) -> tuple[Tensor, Tensor, Tensor, list[tuple[Tensor, Tensor]]]:
         """:meth:`_instructions` with gradients: the slots' rows of their group's encoding (made if missing)."""
         version, group = self._weights_version(), self._graph
-        if group is None or group.version != version or any(group.episodes.get(s) is not self.episodes[s]
-                                                             for s in slots):  # fmt: skip
+        if (
+            group is None
+            or group.version != version
+            or any(group.episodes.get(s) is not self.episodes[s] for s in slots)
+        ):
             tokens, sentence, mask = self._encode(slots)
             memory = self.model.navigator.memory(tokens)
             episodes, rows = {s: self.episodes[s] for s in slots}, {s: r for r, s in enumerate(slots)}
@@ -495,8 +524,15 @@ class AZHPAgent:
         teacher = torch.tensor(teacher_l, dtype=torch.long)
         heuristic = torch.tensor(heuristic_l, dtype=torch.long)
         choices = torch.full((len(slots),), IGNORE, dtype=torch.long)  # filled below
-        step = AZHPStep(slots, h.new_zeros(0), h.new_zeros(0), choices, teacher.to(self.device),
-                        heuristic.to(self.device), h.new_zeros(0))  # fmt: skip
+        step = AZHPStep(
+            slots,
+            h.new_zeros(0),
+            h.new_zeros(0),
+            choices,
+            teacher.to(self.device),
+            heuristic.to(self.device),
+            h.new_zeros(0),
+        )
         allowed, forced = self._zones(batch, h, sentence, step, learn, aux, mode, teacher)
         scores = self.model.navigator.head_scores(h, batch["selectable"], sentence, current)  # zones lie within it
         logits = self.model.navigator.logits(h, sentence, current, allowed, scores)
@@ -530,9 +566,16 @@ class AZHPAgent:
         return choice
 
     def _zones(
-        self, batch: dict[str, Any], h: Tensor, sentence: Tensor, step: AZHPStep, learn: bool, aux: bool, mode: Mode,
+        self,
+        batch: dict[str, Any],
+        h: Tensor,
+        sentence: Tensor,
+        step: AZHPStep,
+        learn: bool,
+        aux: bool,
+        mode: Mode,
         teacher: Tensor,
-    ) -> tuple[Tensor, list[int | None]]:  # fmt: skip
+    ) -> tuple[Tensor, list[int | None]]:
         """The allowed-node masks (zones), and per row a forced move to a new zone's centre (or None).
 
         While learning, every step partitions G_t afresh for the auxiliary losses (eqs. 12-13 sum over t)
@@ -595,8 +638,9 @@ class AZHPAgent:
             ep.known_mask[nodes] = True
         return torch.from_numpy(allowed).to(self.device), forced
 
-    def _partition(self, batch: dict[str, Any], h: Tensor, sentence: Tensor, rows: list[int],
-                   learn: bool) -> ZoneProposal:  # fmt: skip
+    def _partition(
+        self, batch: dict[str, Any], h: Tensor, sentence: Tensor, rows: list[int], learn: bool
+    ) -> ZoneProposal:
         """Partition G_t of ``rows`` into N_z zones (learned SZP or eq. 11) and score the zones (GZS or heuristic).
 
         ``learn``: also L_zp's log-probabilities of the eq. 11 labels under SZP (``zp``); the eq. 11
@@ -650,8 +694,15 @@ class AZHPAgent:
             )
         return ZoneProposal(rows, centres, assign, scores, valid, zp)
 
-    def _auxiliary_labels(self, batch: dict[str, Any], part: ZoneProposal, step: AZHPStep, labels: list[int],
-                          switch_logit: Tensor, aux: bool) -> None:  # fmt: skip
+    def _auxiliary_labels(
+        self,
+        batch: dict[str, Any],
+        part: ZoneProposal,
+        step: AZHPStep,
+        labels: list[int],
+        switch_logit: Tensor,
+        aux: bool,
+    ) -> None:
         """L_zp, L_zs and the SSM's label on a fresh partition (rows with one zone carry no information)."""
         assign_np, valid_np = part.assign.cpu().numpy(), part.valid.cpu().numpy()
         counts, zones = valid_np.sum(1).tolist(), part.centres.ge(0).sum(1).tolist()
@@ -677,9 +728,17 @@ class AZHPAgent:
         step.ssm.extend(zip(_rows(switch_logit, ssm_rows), ssm_labels, strict=True))
 
     def _select(
-        self, batch: dict[str, Any], part: ZoneProposal, h: Tensor, sentence: Tensor, step: AZHPStep, learn: bool,
-        mode: Mode, labels: list[int], force: bool = False,
-    ) -> list[int]:  # fmt: skip
+        self,
+        batch: dict[str, Any],
+        part: ZoneProposal,
+        h: Tensor,
+        sentence: Tensor,
+        step: AZHPStep,
+        learn: bool,
+        mode: Mode,
+        labels: list[int],
+        force: bool = False,
+    ) -> list[int]:
         """GZS (or the heuristic) picks one zone per row (the teacher's with ``force``); returns the centres."""
         learned = self.cfg.parts["select"] == "learned"
         rows, scores = part.rows, part.scores
@@ -746,8 +805,13 @@ class AZHPAgent:
 
     # ------------------------------------------------------------------ labels from the teacher
     @staticmethod
-    def _teacher(ep: EpisodeMemory, nodes: NDArray[np.int64], selectable: NDArray[np.bool_],
-                 from_here: NDArray[np.float32], n: int) -> int:  # fmt: skip
+    def _teacher(
+        ep: EpisodeMemory,
+        nodes: NDArray[np.int64],
+        selectable: NDArray[np.bool_],
+        from_here: NDArray[np.float32],
+        n: int,
+    ) -> int:
         """The teacher's action as a position in G_t (``n`` = stop), over unvisited nodes only.
 
         The R2R teacher's node when it is unvisited; otherwise, as DUET's global teacher, the unvisited node
@@ -830,8 +894,9 @@ class AZHPPlanner(Planner):
             actions, _ = self.agent.act([observation], [info])
         return actions[0]
 
-    def reset_slot(self, slot: int, task: TaskSpec, observation: Obs, info: dict[str, Any], *,
-                   seed: int | None = None) -> None:  # fmt: skip
+    def reset_slot(
+        self, slot: int, task: TaskSpec, observation: Obs, info: dict[str, Any], *, seed: int | None = None
+    ) -> None:
         """Start an episode in ``slot`` (checked against :attr:`needs`, as :meth:`reset`)."""
         require(self.name, self.needs, task, info)
         with torch.no_grad():

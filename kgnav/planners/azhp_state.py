@@ -86,9 +86,16 @@ class EpisodeMemory:
     ``count``, ``best``, ``match``, ``feat``); without them the memory owns its arrays.
     """
 
-    def __init__(self, task: TaskSpec, tokens: Tensor, label_match: NDArray[np.float32], text_dim: int, *,
-                 explored: ExploredMap | None = None,
-                 arrays: tuple[SlotArrays, int] | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        task: TaskSpec,
+        tokens: Tensor,
+        label_match: NDArray[np.float32],
+        text_dim: int,
+        *,
+        explored: ExploredMap | None = None,
+        arrays: tuple[SlotArrays, int] | None = None,
+    ) -> None:
         n = task.node_actions
         self.task, self.tokens, self.label_match = task, tokens, label_match
         self.map = ExploredMap(n, len(task.vocabulary.labels)) if explored is None else explored
@@ -116,18 +123,30 @@ class EpisodeMemory:
         self.labels = np.zeros(0, np.int64)
         self.signal: TeacherSignal | None = None
         self.hops = 0
-        self.stats = {"decisions": 0, "partitions": 0, "zones": 0, "ssm_switches": 0, "cap_switches": 0,
-                      "exhausted_switches": 0, "teacher_switches": 0, "centre_moves": 0}  # fmt: skip
+        self.stats = {
+            "decisions": 0,
+            "partitions": 0,
+            "zones": 0,
+            "ssm_switches": 0,
+            "cap_switches": 0,
+            "exhausted_switches": 0,
+            "teacher_switches": 0,
+            "centre_moves": 0,
+        }
 
     def diagnostics(self) -> dict[str, float]:
         """Per-episode zone diagnostics: partitions, zones per partition, why it switched, centre moves."""
         s, parts = self.stats, max(self.stats["partitions"], 1)
         decisions = max(s["decisions"], 1)
-        return {"partitions": float(s["partitions"]), "zones_per_partition": s["zones"] / parts,
-                "ssm_switch_rate": s["ssm_switches"] / decisions, "cap_switches": float(s["cap_switches"]),
-                "exhausted_switches": float(s["exhausted_switches"]),
-                "teacher_switches": float(s["teacher_switches"]),
-                "non_navigation_share": s["centre_moves"] / decisions}  # fmt: skip
+        return {
+            "partitions": float(s["partitions"]),
+            "zones_per_partition": s["zones"] / parts,
+            "ssm_switch_rate": s["ssm_switches"] / decisions,
+            "cap_switches": float(s["cap_switches"]),
+            "exhausted_switches": float(s["exhausted_switches"]),
+            "teacher_switches": float(s["teacher_switches"]),
+            "non_navigation_share": s["centre_moves"] / decisions,
+        }
 
     @property
     def zone(self) -> set[int] | None:

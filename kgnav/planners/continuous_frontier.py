@@ -49,9 +49,17 @@ class ContinuousFrontier:
         reach: Distance (m) from a leading object within which frontier cells are preferred.
     """
 
-    def __init__(self, task: TaskSpec, camera: Camera | None = None, resolution: float = 0.1, size: float = 40.0,
-                 replan: int = 4, relatedness: NDArray[np.float64] | None = None, lead: float = 0.5,
-                 reach: float = 2.0) -> None:  # fmt: skip
+    def __init__(
+        self,
+        task: TaskSpec,
+        camera: Camera | None = None,
+        resolution: float = 0.1,
+        size: float = 40.0,
+        replan: int = 4,
+        relatedness: NDArray[np.float64] | None = None,
+        lead: float = 0.5,
+        reach: float = 2.0,
+    ) -> None:
         from kgnav.envs.objectnav import GOAL_CLASSES, GOALS
 
         self.task, self.camera, self.resolution, self.replan = task, camera or Camera(), resolution, replan
@@ -72,8 +80,13 @@ class ContinuousFrontier:
         """A new episode: an empty map centred on the start."""
         x, y, _ = (float(v) for v in observation["pose"])
         half = self.cells * self.resolution / 2
-        self.map = SemanticMap((self.cells, self.cells), (x - half, y - half), self.resolution,
-                               classes=len(self.task.vocabulary.labels), camera=self.camera)  # fmt: skip
+        self.map = SemanticMap(
+            (self.cells, self.cells),
+            (x - half, y - half),
+            self.resolution,
+            classes=len(self.task.vocabulary.labels),
+            camera=self.camera,
+        )
         self.blocked = np.zeros((self.cells, self.cells), bool)
         self.visited = np.zeros((self.cells, self.cells), bool)
         self.field, self.since, self.last, self.target_kind = None, 0, None, ""
@@ -94,8 +107,9 @@ class ContinuousFrontier:
             r, c = self._cell(pose[0] + 0.3 * math.cos(pose[2]), pose[1] + 0.3 * math.sin(pose[2]))
             self.blocked[max(0, r - 1) : r + 2, max(0, c - 1) : c + 2] = True
             self.field = None
-        self.map.integrate(observation["depth"][..., 0], observation["semantic_top3"], observation["semantic_conf"],
-                           pose)  # fmt: skip
+        self.map.integrate(
+            observation["depth"][..., 0], observation["semantic_top3"], observation["semantic_conf"], pose
+        )
         top = self.map.labels[..., 0]
         seen = self.map.observed
         goal = seen & np.isin(top, self.goal_ids[int(observation["goal"])])
@@ -134,8 +148,9 @@ class ContinuousFrontier:
         self.last = pose
         return action
 
-    def _led(self, frontier: NDArray[np.bool_], seen: NDArray[np.bool_], top: NDArray[np.integer],
-             goal: int) -> NDArray[np.bool_]:  # fmt: skip
+    def _led(
+        self, frontier: NDArray[np.bool_], seen: NDArray[np.bool_], top: NDArray[np.integer], goal: int
+    ) -> NDArray[np.bool_]:
         """The frontier cells near an object that leads to the goal, where there are any; else all of them."""
         if self.relatedness is None or not frontier.any():
             return frontier

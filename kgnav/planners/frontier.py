@@ -62,8 +62,9 @@ class FrontierPlanner(Planner):
             self.explorer.begin(observation)
             return
         super().reset(task, observation, info, seed=seed)
-        self.map = ExploredMap(task.node_actions, len(task.vocabulary.labels), labels=self.remembers_labels,
-                               rooms=self.remembers_rooms)  # fmt: skip
+        self.map = ExploredMap(
+            task.node_actions, len(task.vocabulary.labels), labels=self.remembers_labels, rooms=self.remembers_rooms
+        )
         self.targets, self.room_cues = self.parser(task.vocabulary).parse(observation["instruction"])
         self.targets = self.targets[:1]
 

@@ -65,8 +65,9 @@ class HSPNavPlanner(Planner):
     name = "hspnav"
     needs = Requirements(kinds=("objectnav",))
 
-    def __init__(self, checkpoint: str | Path, device: str = "cpu", policy: str = "greedy",
-                 recover: bool = False) -> None:  # fmt: skip
+    def __init__(
+        self, checkpoint: str | Path, device: str = "cpu", policy: str = "greedy", recover: bool = False
+    ) -> None:
         from .hspnav_perception import BlockedDirections
 
         if policy not in ("greedy", "random"):
@@ -82,8 +83,11 @@ class HSPNavPlanner(Planner):
         super().reset(task, observation, info, seed=seed)
         m = self.config.map_size
         if task.num_actions != m * m:
-            raise IncompatibleAgent(self.name, task.kind, [f"the subgoal layout with a {m} x {m} local map "
-                                                           f"(--actions subgoal, local_map={m})"])  # fmt: skip
+            raise IncompatibleAgent(
+                self.name,
+                task.kind,
+                [f"the subgoal layout with a {m} x {m} local map (--actions subgoal, local_map={m})"],
+            )
         relations, encoding = hspnav_knowledge()
         self.perception = HSPNavPerception(
             self.categories,
@@ -144,9 +148,17 @@ class HSPNavSubgoalPolicy:
         self.aliases = {n: self.embed.relation_name(n) for n in self.categories.names}
         self.map_size = self.config.map_size
 
-    def choose(self, labels: np.ndarray, target: int, unknown: int, resolution: float, *,
-               global_map: np.ndarray | None = None, pose: tuple[float, float, float] = (0.0, 0.0, 0.0),
-               origin: tuple[float, float] = (0.0, 0.0)) -> Any:  # fmt: skip
+    def choose(
+        self,
+        labels: np.ndarray,
+        target: int,
+        unknown: int,
+        resolution: float,
+        *,
+        global_map: np.ndarray | None = None,
+        pose: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        origin: tuple[float, float] = (0.0, 0.0),
+    ) -> Any:
         """The pixel of the highest Q (the centre excluded)."""
         from kgnav.envs.objectnav import GOALS
         from kgnav.planners.subgoal import SubgoalChoice
@@ -161,11 +173,13 @@ class HSPNavSubgoalPolicy:
             raise ValueError(f"local_map.shape: {list(labels.shape)}; the model's local map is [{m}, {m}]")
         if global_map is not None and self.config.gsp:  # the −GSP network reads no graph: none is built
             top = np.where(global_map >= unknown, -1, global_map).astype(np.int16)
-            x, ei, ea = gsp_arrays(top, self.categories.names, self.relations, self.aliases, self.embed, resolution,
-                                   origin, pose)  # fmt: skip
+            x, ei, ea = gsp_arrays(
+                top, self.categories.names, self.relations, self.aliases, self.embed, resolution, origin, pose
+            )
         else:
-            x, ei, ea = gsp_arrays(np.full((1, 1), -1, np.int16), self.categories.names, {}, {}, self.embed,
-                                   resolution, origin, pose)  # fmt: skip
+            x, ei, ea = gsp_arrays(
+                np.full((1, 1), -1, np.int16), self.categories.names, {}, {}, self.embed, resolution, origin, pose
+            )
         state = HSPNavState(labels.astype(np.uint8), GOALS.index(name), x, ei, ea)
         with torch.no_grad():
             q = masked_q(self.net(**batch_states([state], self.config.classes, self.device)), m)[0]

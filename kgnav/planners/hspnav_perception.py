@@ -81,11 +81,15 @@ class HSPNavState:
 
     def same_input(self, other: HSPNavState) -> bool:
         """Whether the network reads the same input from both states (so it answers the same)."""
-        return (self.goal == other.goal and np.array_equal(self.local, other.local)
-                and self.x.shape == other.x.shape and np.array_equal(self.x, other.x)
-                and self.edge_index.shape == other.edge_index.shape
-                and np.array_equal(self.edge_index, other.edge_index)
-                and np.array_equal(self.edge_attr, other.edge_attr))  # fmt: skip
+        return (
+            self.goal == other.goal
+            and np.array_equal(self.local, other.local)
+            and self.x.shape == other.x.shape
+            and np.array_equal(self.x, other.x)
+            and self.edge_index.shape == other.edge_index.shape
+            and np.array_equal(self.edge_index, other.edge_index)
+            and np.array_equal(self.edge_attr, other.edge_attr)
+        )
 
 
 class HSPNavPerception:
@@ -104,10 +108,19 @@ class HSPNavPerception:
         gsp: Build the GSP each step (``False`` for a "−GSP" network, which never reads it: an empty graph).
     """
 
-    def __init__(self, categories: CompletionCategories, vocabulary: tuple[str, ...], map_size: int = 64,
-                 completion: Any = None, relations: dict[str, Any] | None = None,
-                 encoding: dict[str, NDArray[np.float32]] | None = None, d_max: float = GSP_D_MAX_CODE,
-                 camera: Camera | None = None, extent: float = 40.0, gsp: bool = True) -> None:  # fmt: skip
+    def __init__(
+        self,
+        categories: CompletionCategories,
+        vocabulary: tuple[str, ...],
+        map_size: int = 64,
+        completion: Any = None,
+        relations: dict[str, Any] | None = None,
+        encoding: dict[str, NDArray[np.float32]] | None = None,
+        d_max: float = GSP_D_MAX_CODE,
+        camera: Camera | None = None,
+        extent: float = 40.0,
+        gsp: bool = True,
+    ) -> None:
         self.categories, self.map_size, self.completion, self.gsp = categories, map_size, completion, gsp
         self.lookup = categories.lookup(vocabulary[2:]).astype(np.int16)
         self.relations = relations or {}
@@ -193,29 +206,54 @@ class HSPNavPerception:
     ) -> tuple[NDArray[np.float32], NDArray[np.int64], NDArray[np.float32]]:
         """The GSP of the map so far (``m=None``: the empty graph)."""
         if m is None:
-            return gsp_arrays(np.full((1, 1), -1, np.int16), self.categories.names, {}, {}, self.embed, 0.05,
-                              (0.0, 0.0), pose)  # fmt: skip
+            return gsp_arrays(
+                np.full((1, 1), -1, np.int16), self.categories.names, {}, {}, self.embed, 0.05, (0.0, 0.0), pose
+            )
         top = np.where(m.observed, m.labels[..., 0], -1).astype(np.int16)
         if self._scene is None or not np.array_equal(self._scene[0], top):
-            self._scene = (top, scene_graph(top, self.categories.names, self.relations, self.aliases, m.resolution,
-                                            m.origin, self.d_max))  # fmt: skip
+            self._scene = (
+                top,
+                scene_graph(
+                    top, self.categories.names, self.relations, self.aliases, m.resolution, m.origin, self.d_max
+                ),
+            )
         return graph_arrays(self._scene[1], self.categories.names, self.embed, pose)
 
 
-def scene_graph(top: NDArray[np.integer], names: Sequence[str], relations: dict[str, Any], aliases: dict[str, str],
-                resolution: float, origin: tuple[float, float],
-                d_max: float = GSP_D_MAX_CODE) -> SceneGraph:  # fmt: skip
+def scene_graph(
+    top: NDArray[np.integer],
+    names: Sequence[str],
+    relations: dict[str, Any],
+    aliases: dict[str, str],
+    resolution: float,
+    origin: tuple[float, float],
+    d_max: float = GSP_D_MAX_CODE,
+) -> SceneGraph:
     """The GSP of a top-label map (``-1`` unknown) in world coordinates (HSPNav Sec. III-C)."""
-    return build_scene_graph(top, names, relations, resolution=resolution, origin=origin, d_max=d_max,
-                             ignore=(0, 1), aliases=aliases,
-                             embed=lambda p: hashed_embedding("predicate " + p, EMBEDDING_DIM))  # fmt: skip
+    return build_scene_graph(
+        top,
+        names,
+        relations,
+        resolution=resolution,
+        origin=origin,
+        d_max=d_max,
+        ignore=(0, 1),
+        aliases=aliases,
+        embed=lambda p: hashed_embedding("predicate " + p, EMBEDDING_DIM),
+    )
 
 
 def gsp_arrays(
-    top: NDArray[np.integer], names: Sequence[str], relations: dict[str, Any], aliases: dict[str, str],
-    embed: CategoryEmbedding, resolution: float, origin: tuple[float, float], pose: tuple[float, float, float],
+    top: NDArray[np.integer],
+    names: Sequence[str],
+    relations: dict[str, Any],
+    aliases: dict[str, str],
+    embed: CategoryEmbedding,
+    resolution: float,
+    origin: tuple[float, float],
+    pose: tuple[float, float, float],
     d_max: float = GSP_D_MAX_CODE,
-) -> tuple[NDArray[np.float32], NDArray[np.int64], NDArray[np.float32]]:  # fmt: skip
+) -> tuple[NDArray[np.float32], NDArray[np.int64], NDArray[np.float32]]:
     """The GSP of a top-label map (``-1`` unknown) as network inputs.
 
     Node features in the robot's frame (ahead, left), edges, edge features (hashed predicate embeddings).
@@ -233,8 +271,11 @@ def graph_arrays(
         return np.zeros((0, width), np.float32), np.zeros((2, 0), np.int64), none
     c, s = math.cos(pose[2]), math.sin(pose[2])
     turn = np.array([[c, -s], [s, c]])  # a world offset @ turn = (ahead, left) of the robot
-    g = replace(g, centres=(g.centres - np.array(pose[:2])) @ turn + np.array(pose[:2]),
-                contours=(g.contours - np.array(pose[:2])) @ turn + np.array(pose[:2]))  # fmt: skip
+    g = replace(
+        g,
+        centres=(g.centres - np.array(pose[:2])) @ turn + np.array(pose[:2]),
+        contours=(g.contours - np.array(pose[:2])) @ turn + np.array(pose[:2]),
+    )
     x = node_features(g, names, embed, relative_to=(pose[0], pose[1]))
     attr = g.edge_attr if g.edges.shape[1] else np.zeros((0, 2 + EMBEDDING_DIM), np.float32)
     return x, g.edges, attr
@@ -255,10 +296,14 @@ def batch_states(states: list[HSPNavState], classes: int, device: str) -> dict[s
         attrs.append(s.edge_attr)
         owner.append(np.full(s.nodes, k, np.int64))
         offset += s.nodes
-    return {"local": one_hot, "goal": goal, "x": torch.from_numpy(np.concatenate(xs)).to(device),
-            "edge_index": torch.from_numpy(np.concatenate(edges, axis=1)).to(device),
-            "edge_attr": torch.from_numpy(np.concatenate(attrs)).to(device),
-            "batch": torch.from_numpy(np.concatenate(owner)).to(device)}  # fmt: skip
+    return {
+        "local": one_hot,
+        "goal": goal,
+        "x": torch.from_numpy(np.concatenate(xs)).to(device),
+        "edge_index": torch.from_numpy(np.concatenate(edges, axis=1)).to(device),
+        "edge_attr": torch.from_numpy(np.concatenate(attrs)).to(device),
+        "batch": torch.from_numpy(np.concatenate(owner)).to(device),
+    }
 
 
 def centre_pixel(m: int) -> int:

@@ -70,8 +70,13 @@ class KnowledgePlanner(FrontierPlanner):
     remembers_labels = False  # what it needs of the labels is kept in label_score
     remembers_rooms = True
 
-    def __init__(self, kg: KnowledgeGraph | None = None, room_weight: float = 1.0, room_prior_weight: float = 1.0,
-                 travel_cost: float = 0.03) -> None:  # fmt: skip
+    def __init__(
+        self,
+        kg: KnowledgeGraph | None = None,
+        room_weight: float = 1.0,
+        room_prior_weight: float = 1.0,
+        travel_cost: float = 0.03,
+    ) -> None:
         super().__init__()
         self.kg = kg
         self.room_weight, self.room_prior_weight, self.travel_cost = room_weight, room_prior_weight, travel_cost

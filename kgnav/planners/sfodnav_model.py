@@ -30,8 +30,19 @@ from kgnav.nn.checkpoint import read_checkpoint, save_checkpoint
 from kgnav.nn.sf_encoder import Reconstruction, SFConfig, SiameseHead, StateEncoder
 from kgnav.nn.successor import SuccessorFeatures
 
-__all__ = ["VARIANTS", "EncoderModel", "Recipe", "SFODNavConfig", "SFODNavModel", "augment", "check_matches",
-           "embed", "load_sfodnav", "to_tensor", "world_images"]  # fmt: skip
+__all__ = [
+    "VARIANTS",
+    "EncoderModel",
+    "Recipe",
+    "SFODNavConfig",
+    "SFODNavModel",
+    "augment",
+    "check_matches",
+    "embed",
+    "load_sfodnav",
+    "to_tensor",
+    "world_images",
+]
 
 
 @dataclass(frozen=True)
@@ -191,8 +202,12 @@ def to_tensor(images: NDArray[np.uint8] | Tensor) -> Tensor:
 
 
 @torch.no_grad()
-def embed(encoder: StateEncoder, images: NDArray[np.uint8] | Tensor, batch: int = 512,
-          transform: Callable[[Tensor], Tensor] | None = None) -> Tensor:  # fmt: skip
+def embed(
+    encoder: StateEncoder,
+    images: NDArray[np.uint8] | Tensor,
+    batch: int = 512,
+    transform: Callable[[Tensor], Tensor] | None = None,
+) -> Tensor:
     """L2-normalised φ of ``(N, H, W, 3)`` uint8 images (the input of the successor features).
 
     ``transform`` is applied to each batch of ``(B, 3, H, W)`` floats first (eq. 8's augmented renders).
@@ -227,8 +242,16 @@ class SFODNavModel:
         """Write ``model.pt`` (what the ``sfodnav`` planner and ``kgnav render`` load)."""
         path = Path(path)
         cfg = self.config
-        save_checkpoint(path, {"system": "sfodnav", "config": cfg.to_dict(), "encoder": self.encoder.state_dict(),
-                               "sf": self.sf.state_dict(), "trained_on": _trained_on(cfg)})  # fmt: skip
+        save_checkpoint(
+            path,
+            {
+                "system": "sfodnav",
+                "config": cfg.to_dict(),
+                "encoder": self.encoder.state_dict(),
+                "sf": self.sf.state_dict(),
+                "trained_on": _trained_on(cfg),
+            },
+        )
         return path
 
 
@@ -237,8 +260,11 @@ def _trained_on(cfg: SFODNavConfig) -> dict[str, Any]:
 
     parent = getattr(layout(cfg.world), "parent", None)
     root = parent.name if parent is not None else cfg.world
-    return {"world": cfg.world, "image": [cfg.image.height, cfg.image.width],
-            "palette": "forest+grassland" if root in FOREST_COLUMNS else "grassland"}  # fmt: skip
+    return {
+        "world": cfg.world,
+        "image": [cfg.image.height, cfg.image.width],
+        "palette": "forest+grassland" if root in FOREST_COLUMNS else "grassland",
+    }
 
 
 def load_sfodnav(run: str | Path, device: str = "cpu") -> SFODNavModel:
@@ -265,10 +291,16 @@ def check_matches(model: SFODNavModel, world: GridWorld | str, image_shape: Sequ
     name = world if isinstance(world, str) else world.name
     trained = _trained_on(model.config)
     if name != trained["world"]:
-        raise ConfigError("world", f"{name} (the checkpoint {where} was trained on {trained['world']})",
-                          fix=f"run on --world {trained['world']}, or train SF layers on {name}")  # fmt: skip
+        raise ConfigError(
+            "world",
+            f"{name} (the checkpoint {where} was trained on {trained['world']})",
+            fix=f"run on --world {trained['world']}, or train SF layers on {name}",
+        )
     h, w = int(image_shape[0]), int(image_shape[1])
     if [h, w] != trained["image"]:
         th, tw = trained["image"]
-        raise ConfigError("image size", f"{h}x{w} (the checkpoint {where} was trained on {th}x{tw})",
-                          fix=f"render {th}x{tw} images (ImageConfig(height={th}, width={tw}))")  # fmt: skip
+        raise ConfigError(
+            "image size",
+            f"{h}x{w} (the checkpoint {where} was trained on {th}x{tw})",
+            fix=f"render {th}x{tw} images (ImageConfig(height={th}, width={tw}))",
+        )

@@ -40,9 +40,17 @@ class SubgoalPolicy(Protocol):
 
     name: str
 
-    def choose(self, labels: NDArray[np.integer], target: int, unknown: int, resolution: float, *,
-               global_map: NDArray[np.integer] | None = None, pose: tuple[float, float, float] = (0.0, 0.0, 0.0),
-               origin: tuple[float, float] = (0.0, 0.0)) -> SubgoalChoice:  # fmt: skip
+    def choose(
+        self,
+        labels: NDArray[np.integer],
+        target: int,
+        unknown: int,
+        resolution: float,
+        *,
+        global_map: NDArray[np.integer] | None = None,
+        pose: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        origin: tuple[float, float] = (0.0, 0.0),
+    ) -> SubgoalChoice:
         """The sub-goal of an ``(M, M)`` category map (``unknown`` where unseen) for category ``target``.
 
         ``global_map`` (category ids, ``origin`` its corner in the world) and the robot's ``pose`` are what a
@@ -74,9 +82,17 @@ class TargetOrFrontier:
     floor: int = 0
     name: str = "target-or-frontier"
 
-    def choose(self, labels: NDArray[np.integer], target: int, unknown: int, resolution: float, *,
-               global_map: NDArray[np.integer] | None = None, pose: tuple[float, float, float] = (0.0, 0.0, 0.0),
-               origin: tuple[float, float] = (0.0, 0.0)) -> SubgoalChoice:  # fmt: skip
+    def choose(
+        self,
+        labels: NDArray[np.integer],
+        target: int,
+        unknown: int,
+        resolution: float,
+        *,
+        global_map: NDArray[np.integer] | None = None,
+        pose: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        origin: tuple[float, float] = (0.0, 0.0),
+    ) -> SubgoalChoice:
         """See the module docstring (the global map, pose and origin are not read)."""
         m = labels.shape[0]
         radius = _radius(m)

@@ -74,8 +74,9 @@ def _index(value: object, field: str, n: int) -> int:
     return value
 
 
-def create_app(policy: SubgoalPolicy | None = None, categories: Sequence[str] = DEFAULT_CATEGORIES,
-               body_limit: int = BODY_LIMIT) -> FastAPI:  # fmt: skip
+def create_app(
+    policy: SubgoalPolicy | None = None, categories: Sequence[str] = DEFAULT_CATEGORIES, body_limit: int = BODY_LIMIT
+) -> FastAPI:
     """The service; ``policy`` picks sub-goals (:class:`~kgnav.planners.subgoal.TargetOrFrontier` by default)."""
     chooser: SubgoalPolicy = policy or TargetOrFrontier(floor=list(categories).index("floor"))
     names = list(categories)
@@ -115,9 +116,15 @@ def create_app(policy: SubgoalPolicy | None = None, categories: Sequence[str] = 
 
     @app.get("/v1/version")
     async def version() -> dict[str, Any]:
-        return {"version": VERSION, "model": chooser.name, "categories": names, "unknown": unknown,
-                "body_limit": body_limit, "step": SUBGOAL_STEP,
-                "map_size": getattr(chooser, "map_size", None)}  # fmt: skip
+        return {
+            "version": VERSION,
+            "model": chooser.name,
+            "categories": names,
+            "unknown": unknown,
+            "body_limit": body_limit,
+            "step": SUBGOAL_STEP,
+            "map_size": getattr(chooser, "map_size", None),
+        }
 
     @app.post("/v1/subgoal")
     async def subgoal(request: Request) -> dict[str, Any]:
@@ -145,8 +152,9 @@ def create_app(policy: SubgoalPolicy | None = None, categories: Sequence[str] = 
         resolution = _number(body, "resolution", positive=True)
         step = _number(body, "step", positive=True, default=SUBGOAL_STEP)
         try:
-            choice = chooser.choose(labels, index[target], unknown, resolution, global_map=global_map,
-                                    pose=(x, y, theta), origin=origin)  # fmt: skip
+            choice = chooser.choose(
+                labels, index[target], unknown, resolution, global_map=global_map, pose=(x, y, theta), origin=origin
+            )
         except ValueError as err:  # the policy refuses this input (e.g. a map of another size)
             raise _Refused(422, str(err)) from None
         m = labels.shape[0]
@@ -154,8 +162,16 @@ def create_app(policy: SubgoalPolicy | None = None, categories: Sequence[str] = 
             gx, gy, beta = x, y, theta
         else:
             gx, gy, beta = subgoal_point((x, y, theta), choice.row, choice.col, m, step)
-        return {"pixel": [choice.row, choice.col], "x": gx, "y": gy, "beta": beta, "q": choice.q,
-                "reason": choice.reason, "model": chooser.name, "version": VERSION}  # fmt: skip
+        return {
+            "pixel": [choice.row, choice.col],
+            "x": gx,
+            "y": gy,
+            "beta": beta,
+            "q": choice.q,
+            "reason": choice.reason,
+            "model": chooser.name,
+            "version": VERSION,
+        }
 
     @app.post("/v1/next_viewpoint")
     async def next_viewpoint(request: Request) -> dict[str, Any]:
@@ -199,8 +215,12 @@ def create_app(policy: SubgoalPolicy | None = None, categories: Sequence[str] = 
         while path[-1] != current:
             path.append(int(pred[path[-1]]))
         path.reverse()
-        return {"next": path[1] if len(path) > 1 else current, "path": path, "distance": float(dist[goal_index]),
-                "reason": reason}  # fmt: skip
+        return {
+            "next": path[1] if len(path) > 1 else current,
+            "path": path,
+            "distance": float(dist[goal_index]),
+            "reason": reason,
+        }
 
     return app
 

@@ -78,23 +78,43 @@ class Client:
         """``GET /v1/version``: the version, the model, the categories the maps' ids mean."""
         return self.request("GET", "/v1/version")
 
-    def subgoal(self, local_map: NDArray[Any], target: str, pose: Sequence[float], resolution: float, *,
-                global_map: NDArray[Any] | None = None, step: float | None = None) -> dict[str, Any]:  # fmt: skip
+    def subgoal(
+        self,
+        local_map: NDArray[Any],
+        target: str,
+        pose: Sequence[float],
+        resolution: float,
+        *,
+        global_map: NDArray[Any] | None = None,
+        step: float | None = None,
+    ) -> dict[str, Any]:
         """``POST /v1/subgoal`` with a label map ``(M, M)`` or a channel map ``(K + 1, M, M)``."""
-        body: dict[str, Any] = {"local_map": encode_map(local_map), "target": target,
-                                "pose": {"x": float(pose[0]), "y": float(pose[1]), "theta": float(pose[2])},
-                                "resolution": float(resolution)}  # fmt: skip
+        body: dict[str, Any] = {
+            "local_map": encode_map(local_map),
+            "target": target,
+            "pose": {"x": float(pose[0]), "y": float(pose[1]), "theta": float(pose[2])},
+            "resolution": float(resolution),
+        }
         if global_map is not None:
             body["global_map"] = encode_map(global_map)
         if step is not None:
             body["step"] = float(step)
         return self.request("POST", "/v1/subgoal", json.dumps(body).encode())
 
-    def next_viewpoint(self, positions: NDArray[np.floating] | Sequence[Sequence[float]],
-                       edges: NDArray[np.integer] | Sequence[Sequence[int]], current: int, goal: int | None = None,
-                       visited: Sequence[int] = ()) -> dict[str, Any]:  # fmt: skip
+    def next_viewpoint(
+        self,
+        positions: NDArray[np.floating] | Sequence[Sequence[float]],
+        edges: NDArray[np.integer] | Sequence[Sequence[int]],
+        current: int,
+        goal: int | None = None,
+        visited: Sequence[int] = (),
+    ) -> dict[str, Any]:
         """``POST /v1/next_viewpoint``: the next node towards ``goal`` (or the nearest unvisited one)."""
-        body = {"positions": np.asarray(positions, float).tolist(), "edges": np.asarray(edges, int).tolist(),
-                "current": int(current), "goal": None if goal is None else int(goal),
-                "visited": [int(v) for v in visited]}  # fmt: skip
+        body = {
+            "positions": np.asarray(positions, float).tolist(),
+            "edges": np.asarray(edges, int).tolist(),
+            "current": int(current),
+            "goal": None if goal is None else int(goal),
+            "visited": [int(v) for v in visited],
+        }
         return self.request("POST", "/v1/next_viewpoint", json.dumps(body).encode())

@@ -39,8 +39,12 @@ def encode_map(array: NDArray[Any], encoding: str | None = None) -> dict[str, An
     """The wire form of a label map ``(M, M)`` or a channel map ``(K + 1, M, M)``."""
     a = np.ascontiguousarray(array)
     kind = encoding or ("labels" if a.ndim == 2 else "channels")
-    return {"data": base64.b64encode(a.tobytes()).decode("ascii"), "shape": list(a.shape), "dtype": str(a.dtype),
-            "encoding": kind}  # fmt: skip
+    return {
+        "data": base64.b64encode(a.tobytes()).decode("ascii"),
+        "shape": list(a.shape),
+        "dtype": str(a.dtype),
+        "encoding": kind,
+    }
 
 
 def decode_map(wire: object, field: str, classes: int, *, square: bool = True) -> NDArray[np.int64]:

@@ -50,14 +50,20 @@ class MiniLMEncoder(TextEncoder):
         """Mean-pooled, normalised sentence embeddings."""
         if not texts:
             return np.zeros((0, self.dim), dtype=np.float32)
-        out = self.model.encode(list(texts), batch_size=self.batch_size, normalize_embeddings=True,
-                                convert_to_numpy=True, show_progress_bar=False)  # fmt: skip
+        out = self.model.encode(
+            list(texts),
+            batch_size=self.batch_size,
+            normalize_embeddings=True,
+            convert_to_numpy=True,
+            show_progress_bar=False,
+        )
         return np.asarray(out, dtype=np.float32)
 
     def encode_tokens(self, text: str) -> tuple[list[str], F32]:
         """Word-piece tokens (without [CLS]/[SEP]) and their contextual embeddings."""
-        vectors = self.model.encode(text, output_value="token_embeddings", convert_to_numpy=False,
-                                    show_progress_bar=False)  # fmt: skip
+        vectors = self.model.encode(
+            text, output_value="token_embeddings", convert_to_numpy=False, show_progress_bar=False
+        )
         ids = self.model.tokenizer(text, truncation=True, max_length=self.model.max_seq_length)["input_ids"]
         tokens = self.model.tokenizer.convert_ids_to_tokens(ids)
         array = np.asarray(vectors.detach().cpu().numpy(), dtype=np.float32)

@@ -74,8 +74,9 @@ class AKCRLearner:
         vocabulary = base.vocabulary
         houses = [base.tasks.house(h) for h in range(min(run.room_houses, -(-len(base.tasks) // base.tasks.per_house)))]
         torch.manual_seed(seed)
-        inputs, self.report = knowledge_inputs(vocabulary.labels, vocabulary.rooms, scenes=houses,
-                                               paths=DataPaths(run.knowledge), top_k=run.model.top_k)  # fmt: skip
+        inputs, self.report = knowledge_inputs(
+            vocabulary.labels, vocabulary.rooms, scenes=houses, paths=DataPaths(run.knowledge), top_k=run.model.top_k
+        )
         self._model = AKCRModel(run.model, inputs).to(device)
         self.policy = AKCRPolicy(self._model)
         self.room_index = {r: k for k, r in enumerate(vocabulary.rooms)}
@@ -176,14 +177,29 @@ class AKCRLearner:
 
 
 def train_akcr(
-    run: AKCRRun, out: str | Path, *, iterations: int = 300, seed: int = 0, device: str = "cpu",
-    threads: int | None = None, minutes: float | None = None, quiet: bool = False,
-) -> dict[str, Any]:  # fmt: skip
+    run: AKCRRun,
+    out: str | Path,
+    *,
+    iterations: int = 300,
+    seed: int = 0,
+    device: str = "cpu",
+    threads: int | None = None,
+    minutes: float | None = None,
+    quiet: bool = False,
+) -> dict[str, Any]:
     """Train into ``out``; write ``out/model.pt`` and ``out/summary.json``."""
     folder = claim_run(out, "akcr")
     learner = AKCRLearner(run, seed, device)
-    spec = LoopSpec(iterations=iterations, minutes=minutes, seed=seed, device=device, threads=threads, clip=5.0,
-                    lr=run.model.lr, weight_decay=0.0)  # fmt: skip
+    spec = LoopSpec(
+        iterations=iterations,
+        minutes=minutes,
+        seed=seed,
+        device=device,
+        threads=threads,
+        clip=5.0,
+        lr=run.model.lr,
+        weight_decay=0.0,
+    )
     opt = torch.optim.Adam(learner.model.parameters(), lr=run.model.lr)  # Sec. 6.1.2
     summary = train_loop(
         learner, spec, folder, optimizer=opt, quiet=quiet, desc=f"akcr {run.model.variant}", system="akcr"

@@ -51,8 +51,23 @@ from .loop import EpisodeTrace, LoopSpec, Update, rank_device, run_episodes, tra
 
 PRETRAIN_BATCH = 64
 """AZHP Sec. 4.2: pre-training batches of 64 single-step samples."""
-COLUMNS = ("nav", "og", "zp", "zs", "ssm", "actor", "critic", "actor_high", "critic_high", "train_sr",
-           "zp_rate", "zs_rate", "ssm_rate", "ssm_switch_label", "high_rate")  # fmt: skip
+COLUMNS = (
+    "nav",
+    "og",
+    "zp",
+    "zs",
+    "ssm",
+    "actor",
+    "critic",
+    "actor_high",
+    "critic_high",
+    "train_sr",
+    "zp_rate",
+    "zs_rate",
+    "ssm_rate",
+    "ssm_switch_label",
+    "high_rate",
+)
 
 
 @dataclass(frozen=True)
@@ -146,10 +161,13 @@ def label_rates(steps: list[AZHPStep]) -> dict[str, float]:
     if not decisions:
         return {}
     ssm = [label for s in steps for _, label in s.ssm]
-    return {"zp_rate": sum(len(s.zp_logp) for s in steps) / decisions,
-            "zs_rate": sum(len(s.zs) for s in steps) / decisions, "ssm_rate": len(ssm) / decisions,
-            "ssm_switch_label": float(np.mean(ssm)) if ssm else float("nan"),
-            "high_rate": sum(len(s.high) for s in steps) / decisions}  # fmt: skip
+    return {
+        "zp_rate": sum(len(s.zp_logp) for s in steps) / decisions,
+        "zs_rate": sum(len(s.zs) for s in steps) / decisions,
+        "ssm_rate": len(ssm) / decisions,
+        "ssm_switch_label": float(np.mean(ssm)) if ssm else float("nan"),
+        "high_rate": sum(len(s.high) for s in steps) / decisions,
+    }
 
 
 def td_losses(
@@ -378,8 +396,9 @@ class AZHPLearner:
         weights = {"zp": c.lambda_zp, "zs": c.lambda_zs, "nav": c.lambda_nav, "og": 1.0, "ssm": 1.0}
         return {k: weights[k] * v for k, v in parts.items()}
 
-    def _update(self, parts: dict[str, Tensor], env_steps: int, episodes: int, sr: float,
-                rates: dict[str, float]) -> Update:  # fmt: skip
+    def _update(
+        self, parts: dict[str, Tensor], env_steps: int, episodes: int, sr: float, rates: dict[str, float]
+    ) -> Update:
         loss = torch.stack(list(parts.values())).sum() if parts else None
         logs = {k: float(v.detach()) for k, v in parts.items()} | {"train_sr": sr} | rates
         return Update(loss, logs, env_steps, episodes)
@@ -425,14 +444,32 @@ def train(config: AZHPConfig, spec: TrainSpec, out: str | Path, quiet: bool = Fa
         out: Run folder (``checkpoint.pt``, ``log.csv``, ``config.json``).
         quiet: No progress bar.
     """
-    loop = LoopSpec(iterations=spec.pretrain_iterations + spec.iterations, minutes=spec.minutes, seed=spec.seed,
-                    checkpoint_every=spec.checkpoint_every, device=spec.device, threads=spec.threads, clip=5.0,
-                    lr=config.lr, weight_decay=config.weight_decay, pause_at=spec.pause_at,
-                    processes=spec.processes)  # fmt: skip
+    loop = LoopSpec(
+        iterations=spec.pretrain_iterations + spec.iterations,
+        minutes=spec.minutes,
+        seed=spec.seed,
+        checkpoint_every=spec.checkpoint_every,
+        device=spec.device,
+        threads=spec.threads,
+        clip=5.0,
+        lr=config.lr,
+        weight_decay=config.weight_decay,
+        pause_at=spec.pause_at,
+        processes=spec.processes,
+    )
     return train_parallel(
         partial(AZHPLearner, config, spec), loop, out, quiet=quiet, desc=f"azhp {config.variant}", system="azhp"
     )
 
 
-__all__ = ["AZHPLearner", "TrainSpec", "auxiliary_losses", "batch_td_losses", "imitation_losses", "label_rates",
-           "load_model", "td_losses", "train"]  # fmt: skip
+__all__ = [
+    "AZHPLearner",
+    "TrainSpec",
+    "auxiliary_losses",
+    "batch_td_losses",
+    "imitation_losses",
+    "label_rates",
+    "load_model",
+    "td_losses",
+    "train",
+]

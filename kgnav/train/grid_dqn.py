@@ -53,14 +53,20 @@ class DQNConfig:
         if not 0.0 < self.gamma < 1.0:
             raise ConfigError("gamma", self.gamma, fix="a discount in (0, 1)")
         if self.iterations < 1 or self.batch < 1 or self.target_every < 1:
-            raise ConfigError("iterations/batch/target_every", (self.iterations, self.batch, self.target_every),
-                              fix="1 or more each")  # fmt: skip
+            raise ConfigError(
+                "iterations/batch/target_every", (self.iterations, self.batch, self.target_every), fix="1 or more each"
+            )
 
 
 def train_goal_dqn(
-    world: GridWorld, phi: Tensor, goals: NDArray[np.int64], cfg: DQNConfig | None = None, seed: int = 0,
-    quiet: bool = True, phi_eval: Tensor | None = None,
-) -> NDArray[np.int8]:  # fmt: skip
+    world: GridWorld,
+    phi: Tensor,
+    goals: NDArray[np.int64],
+    cfg: DQNConfig | None = None,
+    seed: int = 0,
+    quiet: bool = True,
+    phi_eval: Tensor | None = None,
+) -> NDArray[np.int8]:
     """Train one Q-network per goal; returns its greedy actions ``(len(goals), S)`` for :func:`roll_all`.
 
     Args:

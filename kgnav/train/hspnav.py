@@ -137,17 +137,27 @@ class HSPNavRun:
         if self.teacher_target not in ("advantage", "values"):
             raise ConfigError("teacher_target", self.teacher_target, fix="'advantage' or 'values'")
         if self.augment and self.model.gsp:
-            raise ConfigError("augment", self.augment,
-                              fix="augment the −GSP network only (the GSP's nodes do not turn with it)")  # fmt: skip
+            raise ConfigError(
+                "augment", self.augment, fix="augment the −GSP network only (the GSP's nodes do not turn with it)"
+            )
         if self.augment and not self.teacher:
             raise ConfigError("augment", self.augment, fix="augment needs teacher > 0 (it turns the teacher's values)")
         if not 0.0 <= self.eps_end <= self.eps_start <= 1.0:
             raise ConfigError("eps_start", self.eps_start, fix=f"0 <= eps_end ({self.eps_end}) <= eps_start <= 1")
 
 
-def double_dqn_loss(online: nn.Module, target: nn.Module, s: dict[str, Tensor], a: Tensor, r: Tensor,
-                    s2: dict[str, Tensor], done: Tensor, gamma: float, m: int,
-                    stops: Tensor | None = None) -> tuple[Tensor, Tensor]:  # fmt: skip
+def double_dqn_loss(
+    online: nn.Module,
+    target: nn.Module,
+    s: dict[str, Tensor],
+    a: Tensor,
+    r: Tensor,
+    s2: dict[str, Tensor],
+    done: Tensor,
+    gamma: float,
+    m: int,
+    stops: Tensor | None = None,
+) -> tuple[Tensor, Tensor]:
     """HSPNav eq. 1 (Double DQN): Huber(Q(s, a), r + γ (1 − done) Q_target(s', a')); and y.
 
     a' = argmax_a' Q(s', a') over the moves (the centre pixel excluded), except where ``stops`` is true: there
@@ -164,8 +174,11 @@ def double_dqn_loss(online: nn.Module, target: nn.Module, s: dict[str, Tensor], 
     return F.smooth_l1_loss(q, y), y
 
 
-def dihedral(local: NDArray[np.uint8], values: NDArray[np.float32], k: int,
-             ) -> tuple[NDArray[np.uint8], NDArray[np.float32]]:  # fmt: skip
+def dihedral(
+    local: NDArray[np.uint8],
+    values: NDArray[np.float32],
+    k: int,
+) -> tuple[NDArray[np.uint8], NDArray[np.float32]]:
     """Symmetry ``k`` of an ``(M, M)`` local map and its teacher's values ``(M · M,)`` about the robot.
 
     ``k`` in 0-7: a quarter turn k mod 4 times, mirrored first for k ≥ 4. The robot stands at the corner the
@@ -226,15 +239,26 @@ class HSPNavLearner:
         channels = tuple(self.categories.names.index(name) for name in GOALS)  # each goal is a category
         self.config_model = c = replace(run.model, goal_categories=run.model.goal_categories or channels)
         noise = None if run.gt_semantics else SegmentationNoise()
-        self.envs: list[Any] = [ObjectNavEnv(tasks, max_steps=run.max_steps, noise=noise, actions="subgoal",
-                                             local_map=c.map_size) for _ in range(run.envs)]  # fmt: skip
+        self.envs: list[Any] = [
+            ObjectNavEnv(tasks, max_steps=run.max_steps, noise=noise, actions="subgoal", local_map=c.map_size)
+            for _ in range(run.envs)
+        ]
         if run.teacher:
             self.envs = [TeacherSignals(e) for e in self.envs]
         relations, encoding = hspnav_knowledge()
         vocabulary = self.envs[0].unwrapped.vocabulary.labels
-        self.perception = [HSPNavPerception(self.categories, vocabulary, c.map_size, relations=relations,
-                                            encoding=encoding, camera=e.unwrapped.camera, gsp=c.gsp)
-                           for e in self.envs]  # fmt: skip
+        self.perception = [
+            HSPNavPerception(
+                self.categories,
+                vocabulary,
+                c.map_size,
+                relations=relations,
+                encoding=encoding,
+                camera=e.unwrapped.camera,
+                gsp=c.gsp,
+            )
+            for e in self.envs
+        ]
         self.net = HSPNavNet(c)
         self.target = copy.deepcopy(self.net)
         self.optimizer = torch.optim.Adam(self.net.parameters(), lr=run.lr)
@@ -343,8 +367,12 @@ class HSPNavLearner:
             movable = movable[:, ~np.isnan(movable).any(0)]
             logs["q"] = float(movable.mean())
             logs["gap"] = float((movable.max(1) - np.median(movable, axis=1)).mean())
-            return Update(teacher_q_loss(self.net, s, torch.from_numpy(v).to(self.device), m, r.teacher_target), logs,
-                          env_steps=steps, episodes=ended)  # fmt: skip
+            return Update(
+                teacher_q_loss(self.net, s, torch.from_numpy(v).to(self.device), m, r.teacher_target),
+                logs,
+                env_steps=steps,
+                episodes=ended,
+            )
         s = batch_states([b[0] for b in batch], r.model.classes, self.device)
         s2 = batch_states([b[3] for b in batch], r.model.classes, self.device)
         a = torch.tensor([b[1] for b in batch], device=self.device)
@@ -364,8 +392,11 @@ class HSPNavLearner:
 
     def config(self) -> dict[str, Any]:
         """The network, the run and the categories."""
-        return {"model": asdict(self.config_model), "run": {k: v for k, v in asdict(self.run).items() if k != "model"},
-                "categories": list(self.categories.names)}  # fmt: skip
+        return {
+            "model": asdict(self.config_model),
+            "run": {k: v for k, v in asdict(self.run).items() if k != "model"},
+            "categories": list(self.categories.names),
+        }
 
     def state_dict(self) -> dict[str, Any]:
         """The target network and the RNG (the replay is not kept: a resumed run refills it)."""
@@ -377,14 +408,29 @@ class HSPNavLearner:
         self.rng.bit_generator.state = state["rng"]
 
 
-def train_hspnav(run: HSPNavRun, out: str | Path, iterations: int = 2000, seed: int = 0, device: str = "cpu",
-                 minutes: float | None = None, quiet: bool = False,
-                 threads: int | None = None) -> dict[str, Any]:  # fmt: skip
+def train_hspnav(
+    run: HSPNavRun,
+    out: str | Path,
+    iterations: int = 2000,
+    seed: int = 0,
+    device: str = "cpu",
+    minutes: float | None = None,
+    quiet: bool = False,
+    threads: int | None = None,
+) -> dict[str, Any]:
     """Train (or resume) into ``out``; returns the loop's summary."""
     claim_run(out, "hspnav")
     torch.manual_seed(seed)
     learner = HSPNavLearner(run, device, iterations, seed)
-    spec = LoopSpec(iterations=iterations, minutes=minutes, seed=seed, device=device, lr=run.lr, clip=1.0,
-                    threads=threads, checkpoint_every=100)  # fmt: skip
+    spec = LoopSpec(
+        iterations=iterations,
+        minutes=minutes,
+        seed=seed,
+        device=device,
+        lr=run.lr,
+        clip=1.0,
+        threads=threads,
+        checkpoint_every=100,
+    )
     learner.target.to(device)
     return train_loop(learner, spec, out, optimizer=learner.optimizer, quiet=quiet, desc="hspnav", system="hspnav")

@@ -159,9 +159,16 @@ def rank_device(device: str, rank: int, world: int) -> str:
 
 
 def train_loop(
-    learner: Learner, spec: LoopSpec, out: str | Path, *, optimizer: torch.optim.Optimizer | None = None,
-    quiet: bool = False, desc: str = "train", group: Group | None = None, system: str | None = None,
-) -> dict[str, Any]:  # fmt: skip
+    learner: Learner,
+    spec: LoopSpec,
+    out: str | Path,
+    *,
+    optimizer: torch.optim.Optimizer | None = None,
+    quiet: bool = False,
+    desc: str = "train",
+    group: Group | None = None,
+    system: str | None = None,
+) -> dict[str, Any]:
     """Train (or resume) ``learner`` into folder ``out``; returns a summary of the run.
 
     Args:
@@ -200,8 +207,11 @@ def train_loop(
         saved = read_checkpoint(ckpt, device=device)
         if saved.get("run") != _comparable(config):
             saved_at = folder / "config.json"
-            raise ConfigError("config", "differs from the checkpoint's",
-                              fix=f"use a new --out, or the configuration saved in {saved_at}")  # fmt: skip
+            raise ConfigError(
+                "config",
+                "differs from the checkpoint's",
+                fix=f"use a new --out, or the configuration saved in {saved_at}",
+            )
         learner.model.load_state_dict(saved["model"])
         opt.load_state_dict(saved["optimizer"])
         learner.load_state_dict(saved["learners"][rank] if group else saved["learner"])
@@ -242,12 +252,16 @@ def train_loop(
             if update.loss is not None:
                 update.loss.backward()  # type: ignore[no-untyped-call]
             logs = {c: update.logs.get(c, float("nan")) for c in learner.columns}
-            loss, env_steps, episodes = (float("nan") if update.loss is None else float(update.loss.detach()),
-                                         update.env_steps, update.episodes)  # fmt: skip
+            loss, env_steps, episodes = (
+                float("nan") if update.loss is None else float(update.loss.detach()),
+                update.env_steps,
+                update.episodes,
+            )
             stepped = update.loss is not None
             if group is not None:
-                stepped, loss, env_steps, episodes, logs = _all_reduce(learner.model, stepped, loss, env_steps,
-                                                                       episodes, logs)  # fmt: skip
+                stepped, loss, env_steps, episodes, logs = _all_reduce(
+                    learner.model, stepped, loss, env_steps, episodes, logs
+                )
             if stepped:
                 if spec.clip is not None:
                     torch.nn.utils.clip_grad_norm_(learner.model.parameters(), spec.clip)
@@ -267,8 +281,13 @@ def train_loop(
                 _checkpoint(ckpt, learner, opt, config, state, group)
     bar.close()
     _checkpoint(ckpt, learner, opt, config, state, group)
-    return {"iterations": state["iteration"], "elapsed_s": state["elapsed"], "env_steps": state["env_steps"],
-            "episodes": state["episodes"], "checkpoint": str(ckpt)}  # fmt: skip
+    return {
+        "iterations": state["iteration"],
+        "elapsed_s": state["elapsed"],
+        "env_steps": state["env_steps"],
+        "episodes": state["episodes"],
+        "checkpoint": str(ckpt),
+    }
 
 
 def _version() -> str:
@@ -280,8 +299,9 @@ def _version() -> str:
         return "unknown"
 
 
-def _all_reduce(model: nn.Module, has_loss: bool, loss: float, env_steps: int, episodes: int,
-                logs: dict[str, float]) -> tuple[bool, float, int, int, dict[str, float]]:  # fmt: skip
+def _all_reduce(
+    model: nn.Module, has_loss: bool, loss: float, env_steps: int, episodes: int, logs: dict[str, float]
+) -> tuple[bool, float, int, int, dict[str, float]]:
     """Average the gradients over the processes that had a loss; sum the counts; average each log.
 
     A parameter without a gradient here counts as zeros (another process's batch may reach it). The
@@ -310,9 +330,14 @@ def _all_reduce(model: nn.Module, has_loss: bool, loss: float, env_steps: int, e
 
 
 def train_parallel(
-    factory: Callable[[int, int], Learner], spec: LoopSpec, out: str | Path, *, quiet: bool = False,
-    desc: str = "train", system: str | None = None,
-) -> dict[str, Any]:  # fmt: skip
+    factory: Callable[[int, int], Learner],
+    spec: LoopSpec,
+    out: str | Path,
+    *,
+    quiet: bool = False,
+    desc: str = "train",
+    system: str | None = None,
+) -> dict[str, Any]:
     """Data-parallel :func:`train_loop` in ``spec.processes`` processes; returns the run's summary.
 
     ``factory(rank, world)`` builds each process's learner (picklable: the processes start fresh), which
@@ -333,8 +358,10 @@ def train_parallel(
     rendezvous = folder / ".processes"
     rendezvous.unlink(missing_ok=True)
     ctx = mp.get_context("spawn")
-    others = [ctx.Process(target=_child, args=(factory, spec, str(folder), rank, str(rendezvous), desc, system))
-              for rank in range(1, world)]  # fmt: skip
+    others = [
+        ctx.Process(target=_child, args=(factory, spec, str(folder), rank, str(rendezvous), desc, system))
+        for rank in range(1, world)
+    ]
     for proc in others:
         proc.start()
     try:
@@ -353,8 +380,15 @@ def train_parallel(
     return summary
 
 
-def _child(factory: Callable[[int, int], Learner], spec: LoopSpec, out: str, rank: int, rendezvous: str,
-           desc: str, system: str | None = None) -> None:  # fmt: skip
+def _child(
+    factory: Callable[[int, int], Learner],
+    spec: LoopSpec,
+    out: str,
+    rank: int,
+    rendezvous: str,
+    desc: str,
+    system: str | None = None,
+) -> None:
     """A process of rank > 0: :func:`_process`, then out without the interpreter's teardown.
 
     The teardown of a process that used a gloo group can abort in C++ ("terminate called without an
@@ -379,8 +413,16 @@ def _child(factory: Callable[[int, int], Learner], spec: LoopSpec, out: str, ran
     os._exit(code)
 
 
-def _process(factory: Callable[[int, int], Learner], spec: LoopSpec, out: str, rank: int, rendezvous: str,
-             desc: str, quiet: bool, system: str | None = None) -> dict[str, Any]:  # fmt: skip
+def _process(
+    factory: Callable[[int, int], Learner],
+    spec: LoopSpec,
+    out: str,
+    rank: int,
+    rendezvous: str,
+    desc: str,
+    quiet: bool,
+    system: str | None = None,
+) -> dict[str, Any]:
     """One process of :func:`train_parallel`."""
     import torch.distributed as dist
 
@@ -426,9 +468,13 @@ def _set_rng(state: dict[str, Any]) -> None:
 
 
 def _checkpoint(
-    path: Path, learner: Learner, opt: torch.optim.Optimizer, config: dict[str, Any], state: dict[str, Any],
+    path: Path,
+    learner: Learner,
+    opt: torch.optim.Optimizer,
+    config: dict[str, Any],
+    state: dict[str, Any],
     group: Group | None = None,
-) -> None:  # fmt: skip
+) -> None:
     mine, rng = learner.state_dict(), _rng_state()
     extra: dict[str, Any] = {}
     if group is not None:  # every process's own state, gathered by the lead
@@ -437,10 +483,20 @@ def _checkpoint(
         if group.rank != 0:
             return
         extra = {"learners": [e[0] for e in every], "rngs": [e[1] for e in every]}
-    save_checkpoint(path, {"system": config["system"], "model": learner.model.state_dict(),
-                           "optimizer": opt.state_dict(), "config": config["learner"].get("model", {}),
-                           "run": _comparable(config),
-                           "learner": mine, "state": dict(state), "rng": rng, **extra})  # fmt: skip
+    save_checkpoint(
+        path,
+        {
+            "system": config["system"],
+            "model": learner.model.state_dict(),
+            "optimizer": opt.state_dict(),
+            "config": config["learner"].get("model", {}),
+            "run": _comparable(config),
+            "learner": mine,
+            "state": dict(state),
+            "rng": rng,
+            **extra,
+        },
+    )
 
 
 @dataclass

@@ -161,9 +161,16 @@ class SuccessorLearner:
 
     columns = ("l_sf", "psi_norm", "osr", "osr_transfer")
 
-    def __init__(self, cfg: SFODNavConfig, encoder: StateEncoder, seed: int = 0, device: str = "cpu",
-                 init: dict[str, Tensor] | None = None, evaluate: Any = None,
-                 eval_every: int = 0) -> None:  # fmt: skip
+    def __init__(
+        self,
+        cfg: SFODNavConfig,
+        encoder: StateEncoder,
+        seed: int = 0,
+        device: str = "cpu",
+        init: dict[str, Tensor] | None = None,
+        evaluate: Any = None,
+        eval_every: int = 0,
+    ) -> None:
         self.cfg, self.seed, self.device = cfg, seed, torch.device(device)
         self.sfc = cfg.sf_config
         torch.manual_seed(seed)
@@ -180,8 +187,10 @@ class SuccessorLearner:
         self.phi_aug = self.phi
         if cfg.recipe.perturb:
             gen = torch.Generator().manual_seed(seed + 1)
-            copies = [embed(encoder, flat, transform=lambda x: augment(x, gen)).view(v, s, -1)
-                      for _ in range(cfg.augment_copies)]  # fmt: skip
+            copies = [
+                embed(encoder, flat, transform=lambda x: augment(x, gen)).view(v, s, -1)
+                for _ in range(cfg.augment_copies)
+            ]
             self.phi_aug = torch.cat(copies)
         self.table = torch.as_tensor(self.world.transitions, device=self.device)
         self.valid = self.table >= 0
@@ -251,11 +260,21 @@ class SuccessorLearner:
 
 
 def train_sfodnav(
-    cfg: SFODNavConfig, out: str | Path, *, encoder_iterations: int = 1500, sf_iterations: int = 3000,
-    seed: int = 0, device: str = "cpu", threads: int | None = None, minutes: float | None = None,
-    encoder_from: str | Path | None = None, sf_from: str | Path | None = None, evaluate: Any = None,
-    eval_every: int = 0, quiet: bool = False,
-) -> dict[str, Any]:  # fmt: skip
+    cfg: SFODNavConfig,
+    out: str | Path,
+    *,
+    encoder_iterations: int = 1500,
+    sf_iterations: int = 3000,
+    seed: int = 0,
+    device: str = "cpu",
+    threads: int | None = None,
+    minutes: float | None = None,
+    encoder_from: str | Path | None = None,
+    sf_from: str | Path | None = None,
+    evaluate: Any = None,
+    eval_every: int = 0,
+    quiet: bool = False,
+) -> dict[str, Any]:
     """Train the encoder, then the SF layers, into ``out``; write ``out/model.pt``.
 
     Args:
@@ -285,8 +304,16 @@ def train_sfodnav(
         summary["encoder_from"] = str(encoder_from)
     else:
         learner = EncoderLearner(cfg, seed, device)
-        spec = LoopSpec(iterations=encoder_iterations, minutes=minutes, seed=seed, device=device, threads=threads,
-                        clip=None, lr=1e-3, weight_decay=1e-4)  # fmt: skip
+        spec = LoopSpec(
+            iterations=encoder_iterations,
+            minutes=minutes,
+            seed=seed,
+            device=device,
+            threads=threads,
+            clip=None,
+            lr=1e-3,
+            weight_decay=1e-4,
+        )
         summary["encoder"] = train_loop(
             learner, spec, folder / "encoder", quiet=quiet, desc="sfodnav encoder", system="sfodnav"
         )
@@ -297,8 +324,16 @@ def train_sfodnav(
         init = load_sfodnav(sf_from).sf.state_dict()
         summary["sf_from"] = str(sf_from)
     sf_learner = SuccessorLearner(cfg, encoder, seed, device, init=init, evaluate=evaluate, eval_every=eval_every)
-    sf_spec = LoopSpec(iterations=sf_iterations, minutes=minutes, seed=seed, device=device, threads=threads,
-                       clip=10.0, lr=3e-4, weight_decay=0.0)  # fmt: skip
+    sf_spec = LoopSpec(
+        iterations=sf_iterations,
+        minutes=minutes,
+        seed=seed,
+        device=device,
+        threads=threads,
+        clip=10.0,
+        lr=3e-4,
+        weight_decay=0.0,
+    )
     summary["sf"] = train_loop(sf_learner, sf_spec, folder / "sf", quiet=quiet, desc="sfodnav sf", system="sfodnav")
     model = SFODNavModel(cfg, encoder.cpu(), sf_learner._model.cpu().eval())
     summary["model"] = str(model.save(folder / "model.pt"))
@@ -309,5 +344,8 @@ def train_sfodnav(
 def _check_image(source: SFODNavConfig, cfg: SFODNavConfig, where: str | Path) -> None:
     a, b = (source.image.height, source.image.width), (cfg.image.height, cfg.image.width)
     if a != b:
-        raise ConfigError("image size", f"{a[0]}x{a[1]} in {where}, {b[0]}x{b[1]} asked",
-                          fix="train with the image size of the encoder you reuse")  # fmt: skip
+        raise ConfigError(
+            "image size",
+            f"{a[0]}x{a[1]} in {where}, {b[0]}x{b[1]} asked",
+            fix="train with the image size of the encoder you reuse",
+        )

@@ -85,8 +85,16 @@ class SMCNLearner:
 
     columns = ("lr", "unobserved_acc")
 
-    def __init__(self, run: SMCNRun, inputs: np.ndarray, targets: np.ndarray, categories: CompletionCategories,
-                 device: str, budget: int, seed: int) -> None:  # fmt: skip
+    def __init__(
+        self,
+        run: SMCNRun,
+        inputs: np.ndarray,
+        targets: np.ndarray,
+        categories: CompletionCategories,
+        device: str,
+        budget: int,
+        seed: int,
+    ) -> None:
         self.run, self.inputs, self.targets, self.categories = run, inputs, targets, categories
         self.device, self.budget = device, budget
         self.net = SMCN(run.model)
@@ -133,8 +141,11 @@ class SMCNLearner:
 
     def config(self) -> dict[str, Any]:
         """The network, the data and the categories."""
-        return {"model": asdict(self.run.model), "run": {k: v for k, v in asdict(self.run).items() if k != "model"},
-                "categories": list(self.categories.names)}  # fmt: skip
+        return {
+            "model": asdict(self.run.model),
+            "run": {k: v for k, v in asdict(self.run).items() if k != "model"},
+            "categories": list(self.categories.names),
+        }
 
     def state_dict(self) -> dict[str, Any]:
         """The data order and cursor."""
@@ -158,9 +169,16 @@ def class_weights(targets: np.ndarray, classes: int, how: str = "sqrt") -> torch
     return torch.tensor(w, dtype=torch.float32)
 
 
-def train_smcn(run: SMCNRun, out: str | Path, iterations: int = 1500, seed: int = 0, device: str = "cpu",
-               minutes: float | None = None, quiet: bool = False,
-               threads: int | None = None) -> dict[str, Any]:  # fmt: skip
+def train_smcn(
+    run: SMCNRun,
+    out: str | Path,
+    iterations: int = 1500,
+    seed: int = 0,
+    device: str = "cpu",
+    minutes: float | None = None,
+    quiet: bool = False,
+    threads: int | None = None,
+) -> dict[str, Any]:
     """Generate the training samples, train for ``iterations`` updates into ``out``; returns the summary.
 
     ``out`` gets the loop's files (``log.csv``, ``checkpoint.pt``, ``config.json``) and ``data.json``
@@ -171,20 +189,37 @@ def train_smcn(run: SMCNRun, out: str | Path, iterations: int = 1500, seed: int 
     folder = claim_run(out, "smcn")
     folder.mkdir(parents=True, exist_ok=True)
     tasks = ObjectNavTasks(seed=run.data_seed)
-    categories = CompletionCategories.from_houses(tasks, range(min(run.category_houses, run.train_houses)),
-                                                  k=run.model.classes)  # fmt: skip
+    categories = CompletionCategories.from_houses(
+        tasks, range(min(run.category_houses, run.train_houses)), k=run.model.classes
+    )
     t0 = time.perf_counter()
-    inputs, targets = completion_samples(tasks, range(run.train_houses), categories, walks=run.walks,
-                                         steps=run.steps, seed=run.data_seed, quiet=quiet)  # fmt: skip
+    inputs, targets = completion_samples(
+        tasks, range(run.train_houses), categories, walks=run.walks, steps=run.steps, seed=run.data_seed, quiet=quiet
+    )
     generated = time.perf_counter() - t0
-    (folder / "data.json").write_text(json.dumps({"samples": len(inputs), "houses": run.train_houses,
-                                                  "seconds": round(generated, 1),
-                                                  "observed_fraction": float((inputs != categories.unknown).mean())},
-                                                 indent=2))  # fmt: skip
+    (folder / "data.json").write_text(
+        json.dumps(
+            {
+                "samples": len(inputs),
+                "houses": run.train_houses,
+                "seconds": round(generated, 1),
+                "observed_fraction": float((inputs != categories.unknown).mean()),
+            },
+            indent=2,
+        )
+    )
     torch.manual_seed(seed)
     learner = SMCNLearner(run, inputs, targets, categories, device, iterations, seed)
-    spec = LoopSpec(iterations=iterations, minutes=minutes, seed=seed, device=device, lr=run.lr, clip=None,
-                    threads=threads, checkpoint_every=100)  # fmt: skip
+    spec = LoopSpec(
+        iterations=iterations,
+        minutes=minutes,
+        seed=seed,
+        device=device,
+        lr=run.lr,
+        clip=None,
+        threads=threads,
+        checkpoint_every=100,
+    )
     summary = train_loop(learner, spec, folder, optimizer=learner.optimizer, quiet=quiet, desc="smcn", system="smcn")
     summary["data_seconds"] = generated
     return summary
@@ -205,16 +240,20 @@ def load_smcn(out: str | Path, device: str = "cpu") -> tuple[SMCN, CompletionCat
     return net, CompletionCategories.from_names(learner["categories"], classes), run
 
 
-def completion_table(out: str | Path, test_houses: int = 40, device: str = "cpu", batch: int = 32,
-                     quiet: bool = True) -> dict[str, Any]:  # fmt: skip
+def completion_table(
+    out: str | Path, test_houses: int = 40, device: str = "cpu", batch: int = 32, quiet: bool = True
+) -> dict[str, Any]:
     """SMCN against the "floor" and "nearest" fills on held-out houses; written to ``out/table.json``."""
     net, categories, run = load_smcn(out, device)
     tasks = ObjectNavTasks(seed=run.test_seed)
-    inputs, targets = completion_samples(tasks, range(test_houses), categories, walks=run.walks, steps=run.steps,
-                                         seed=run.test_seed, quiet=quiet)  # fmt: skip
+    inputs, targets = completion_samples(
+        tasks, range(test_houses), categories, walks=run.walks, steps=run.steps, seed=run.test_seed, quiet=quiet
+    )
     k, unknown = run.model.classes, categories.unknown
-    preds = {"observed + floor": fill_unknown(inputs, unknown, "floor"),
-             "nearest-label fill": fill_unknown(inputs, unknown, "nearest")}  # fmt: skip
+    preds = {
+        "observed + floor": fill_unknown(inputs, unknown, "floor"),
+        "nearest-label fill": fill_unknown(inputs, unknown, "nearest"),
+    }
     out_pred = np.empty_like(inputs)
     with torch.no_grad():
         for s in range(0, len(inputs), batch):
@@ -227,10 +266,23 @@ def completion_table(out: str | Path, test_houses: int = 40, device: str = "cpu"
     for name, pred in preds.items():
         hidden = segmentation_scores(confusion(pred, targets, k, mask=~observed))
         every = segmentation_scores(confusion(pred, targets, k))
-        rows.append({"method": name, "unobserved_acc": hidden["accuracy"], "unobserved_miou": hidden["miou"],
-                     "all_acc": every["accuracy"], "all_miou": every["miou"], "iou": hidden["iou"]})  # fmt: skip
-    table = {"test_houses": test_houses, "test_seed": run.test_seed, "samples": len(inputs),
-             "observed_fraction": float(observed.mean()), "categories": list(categories.names),
-             "rows": rows}  # fmt: skip
+        rows.append(
+            {
+                "method": name,
+                "unobserved_acc": hidden["accuracy"],
+                "unobserved_miou": hidden["miou"],
+                "all_acc": every["accuracy"],
+                "all_miou": every["miou"],
+                "iou": hidden["iou"],
+            }
+        )
+    table = {
+        "test_houses": test_houses,
+        "test_seed": run.test_seed,
+        "samples": len(inputs),
+        "observed_fraction": float(observed.mean()),
+        "categories": list(categories.names),
+        "rows": rows,
+    }
     Path(out, "table.json").write_text(json.dumps(table, indent=2))
     return table

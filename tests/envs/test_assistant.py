@@ -138,7 +138,13 @@ def test_unmoved_fires_for_an_agent_that_stays_on_purpose() -> None:
 def test_presets() -> None:
     akcr, vnla = PRESETS["akcr"], PRESETS["vnla"]
     assert (akcr.deviate, akcr.uncertain, akcr.unmoved, akcr.arrive, akcr.why_not, akcr.budget) == (
-        8.0, 1.0, 9, True, False, 10)  # fmt: skip
+        8.0,
+        1.0,
+        9,
+        True,
+        False,
+        10,
+    )
     assert vnla.why_not and (vnla.deviate, vnla.uncertain, vnla.unmoved) == (8.0, 1.0, 9)
     assert AskRules() == akcr and AskRules.preset("akcr", budget=0).budget == 0
     with pytest.raises(ConfigError, match="akcr"):

@@ -82,8 +82,16 @@ def test_reaching_the_goal_pays_one(env: GridNavEnv) -> None:
 
 def test_regions_count_like_the_paper_and_share_the_parent_images() -> None:
     counts = {n: layout(n).num_states for n in ("env1", "env2", "env2-842", "X1", "X2", "E1", "E2", "E3")}
-    assert counts == {"env1": 2368, "env2": 3376, "env2-842": 3368, "X1": 1320, "X2": 1048, "E1": 2368,
-                      "E2": 2048, "E3": 1328}  # fmt: skip
+    assert counts == {
+        "env1": 2368,
+        "env2": 3376,
+        "env2-842": 3368,
+        "X1": 1320,
+        "X2": 1048,
+        "E1": 2368,
+        "E2": 2048,
+        "E3": 1328,
+    }
     x2, whole = GridNavEnv("X2", scene_seed=1), GridNavEnv("env1", scene_seed=1)
     region = x2.world
     assert isinstance(region, SubWorld)

@@ -47,8 +47,9 @@ def test_same_seed_same_house(generator: HouseGenerator) -> None:
     a, b, c = generator.generate(5), generator.generate(5), generator.generate(6)
     assert a.graph.ids == b.graph.ids and np.array_equal(a.graph.pos, b.graph.pos)
     assert a.objects == b.objects and a.rooms == b.rooms
-    assert not np.array_equal(a.graph.pos[: min(len(a.graph.ids), len(c.graph.ids))],
-                              c.graph.pos[: min(len(a.graph.ids), len(c.graph.ids))])  # fmt: skip
+    assert not np.array_equal(
+        a.graph.pos[: min(len(a.graph.ids), len(c.graph.ids))], c.graph.pos[: min(len(a.graph.ids), len(c.graph.ids))]
+    )
 
 
 def test_objects_follow_the_room_prior(generator: HouseGenerator) -> None:

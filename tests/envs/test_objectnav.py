@@ -104,8 +104,23 @@ def test_cli_renders_the_semantic_map(tmp_path) -> None:  # type: ignore[no-unty
     from kgnav.cli import main
 
     out = tmp_path / "map.png"
-    assert main(["run", "--env", "objectnav", "--planner", "random", "--episodes", "3", "--quiet",
-                 "--out", str(tmp_path / "p.json")]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "run",
+                "--env",
+                "objectnav",
+                "--planner",
+                "random",
+                "--episodes",
+                "3",
+                "--quiet",
+                "--out",
+                str(tmp_path / "p.json"),
+            ]
+        )
+        == 0
+    )
     assert main(["render", "--env", "objectnav", "--planner", "oracle", "--episode", "1", "--out", str(out)]) == 0
     assert out.is_file() and out.stat().st_size > 10_000
 
@@ -157,8 +172,10 @@ def test_a_subgoal_is_a_local_map_cell_turned_into_a_world_step_by_eqs_5_and_6()
     assert math.isclose(reward, -0.01 + (env.distances[-2] - env.distances[-1]) + penalty, abs_tol=1e-6)
     with pytest.raises(ConfigError, match="local-map cell"):
         env.step(64 * 64)
-    check_env(make_objectnav(seed=1, episodes=2, per_house=2, max_steps=5, actions="subgoal", local_map=16),
-              skip_render_check=True)  # fmt: skip
+    check_env(
+        make_objectnav(seed=1, episodes=2, per_house=2, max_steps=5, actions="subgoal", local_map=16),
+        skip_render_check=True,
+    )
 
 
 def test_geodesic_fields_are_cached_per_house_and_category() -> None:

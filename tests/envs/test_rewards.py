@@ -47,7 +47,12 @@ def test_passing_the_goal_is_penalised(house_env: GraphNavEnv) -> None:
 def test_hspnav_reward() -> None:
     c = HSPNavRewardConfig()
     assert (c.time_penalty, c.collision_penalty, c.collision_step, c.success_reward, c.success_distance) == (
-        -0.01, -0.25, 0.125, 10.0, 1.0)  # fmt: skip
+        -0.01,
+        -0.25,
+        0.125,
+        10.0,
+        1.0,
+    )
     assert hspnav_reward(0.5, 3.0, 2.5, stopped=False) == pytest.approx(-0.01 + 0.5)
     assert hspnav_reward(0.1, 3.0, 3.0, stopped=False) == pytest.approx(-0.26)
     assert hspnav_reward(0.5, 1.2, 0.9, stopped=True) == pytest.approx(-0.01 + 0.3 + 10.0)

@@ -27,8 +27,17 @@ from kgnav.train.hspnav import HSPNavRun, train_hspnav
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("hspnav") / "run"
-    run = HSPNavRun(model=HSPNavConfig(map_size=32, dim=16), envs=2, episodes=4, warmup=4, batch=4, replay=20,
-                    max_steps=6, category_houses=3, gt_semantics=True)  # fmt: skip
+    run = HSPNavRun(
+        model=HSPNavConfig(map_size=32, dim=16),
+        envs=2,
+        episodes=4,
+        warmup=4,
+        batch=4,
+        replay=20,
+        max_steps=6,
+        category_houses=3,
+        gt_semantics=True,
+    )
     train_hspnav(run, out, iterations=4, quiet=True)
     return out
 
@@ -57,8 +66,11 @@ def test_every_method_meets_the_same_held_out_episodes_with_the_papers_goal_mix(
 
 def test_a_test_set_split_into_parts_gives_the_records_of_a_whole_run(tiny_run: Path) -> None:
     whole = evaluate_method("random", 4, checkpoint=tiny_run, map_size=32, max_steps=12, quiet=True)
-    parts = [r for part in ([2, 3], [0, 1]) for r in evaluate_method(
-        "random", 4, checkpoint=tiny_run, map_size=32, max_steps=12, quiet=True, indices=part)]  # fmt: skip
+    parts = [
+        r
+        for part in ([2, 3], [0, 1])
+        for r in evaluate_method("random", 4, checkpoint=tiny_run, map_size=32, max_steps=12, quiet=True, indices=part)
+    ]
     assert [r["episode"] for r in parts] == [2, 3, 0, 1]
     assert sorted(parts, key=lambda r: r["episode"]) == whole  # same starts, goals, noise and draws
     with pytest.raises(ConfigError, match="indices.*0 .. 3"):
@@ -101,8 +113,10 @@ def test_the_tables_average_seeds_and_split_by_category(tmp_path: Path) -> None:
     assert "75.0 ± 35.4" in full and full.split()[1] == "2"  # two seeds: mean ± sample sd
     assert any(line.startswith("frontier") and "25.0" in line for line in text.splitlines())
     assert next(line for line in text.splitlines() if line.startswith("full ")).split()[-4:] == ["-"] * 4
-    diag = [{"goal": "sink", "sr": 1.0, "spl": 0.5, "ne": 0.5, "tl": 4.0, "osr": 1.0, "steps": 12.0},
-            {"goal": "bed", "sr": 0.0, "spl": 0.0, "ne": None, "tl": 8.0, "osr": 1.0, "steps": 500.0}]  # fmt: skip
+    diag = [
+        {"goal": "sink", "sr": 1.0, "spl": 0.5, "ne": 0.5, "tl": 4.0, "osr": 1.0, "steps": 12.0},
+        {"goal": "bed", "sr": 0.0, "spl": 0.0, "ne": None, "tl": 8.0, "osr": 1.0, "steps": 500.0},
+    ]
     write_records(tmp_path / "results" / "knowledge_s0.json", "knowledge", diag)
     knowledge = next(line for line in results_tables(tmp_path).splitlines() if line.startswith("knowledge"))
     assert knowledge.split()[-4:] == ["0.5", "6.0", "100.0", "50.0"]  # NE of the finite ones, TL, OSR, ended
@@ -122,8 +136,10 @@ def test_paired_tests_count_the_episodes_only_one_result_solves(tmp_path: Path) 
     from kgnav.eval.hspnav import mcnemar_exact, paired_tests
 
     def records(srs: list[int], steps: list[int]) -> list[dict[str, object]]:
-        return [{"episode": e, "goal": "bed", "sr": float(s), "spl": 0.0, "steps": float(n)}
-                for e, (s, n) in enumerate(zip(srs, steps, strict=True))]  # fmt: skip
+        return [
+            {"episode": e, "goal": "bed", "sr": float(s), "spl": 0.0, "steps": float(n)}
+            for e, (s, n) in enumerate(zip(srs, steps, strict=True))
+        ]
 
     results = tmp_path / "results"
     write_records(results / "full_s0.json", "full", records([1, 1, 1, 1, 1, 1, 0, 1], [9, 9, 9, 9, 9, 9, 9, 500]))

@@ -10,11 +10,7 @@ import pytest
 from kgnav.eval import metrics as M
 
 # a path graph 0 - 1 - 2 - 3 with edges 1 m, 2 m, 3 m
-DIST = np.array(
-    [[0, 1, 3, 6],
-     [1, 0, 2, 5],
-     [3, 2, 0, 3],
-     [6, 5, 3, 0]], dtype=float)  # fmt: skip
+DIST = np.array([[0, 1, 3, 6], [1, 0, 2, 5], [3, 2, 0, 3], [6, 5, 3, 0]], dtype=float)
 
 
 def test_success_boundary_is_strict() -> None:

@@ -17,8 +17,14 @@ from kgnav.graph.mp3d import parse_connectivity
 
 def records() -> list[dict[str, Any]]:
     def rec(i: str, x: float, inc: bool, unob: list[bool]) -> dict[str, Any]:
-        return {"image_id": i, "pose": [1, 0, 0, x, 0, 1, 0, 0, 0, 0, 1, 1.5, 0, 0, 0, 1], "included": inc,
-                "visible": unob, "unobstructed": unob, "height": 1.4}  # fmt: skip
+        return {
+            "image_id": i,
+            "pose": [1, 0, 0, x, 0, 1, 0, 0, 0, 0, 1, 1.5, 0, 0, 0, 1],
+            "included": inc,
+            "visible": unob,
+            "unobstructed": unob,
+            "height": 1.4,
+        }
 
     return [
         rec("a", 0.0, True, [False, True, True]),

@@ -57,8 +57,9 @@ def test_hspnav_relations_on_a_large_map(knowledge_data_dir: Path) -> None:
     assert (g.edge_attr[:, 1] > 3).all() and (g.edge_attr[:, 0] < GSP_D_MAX_CODE).all()
 
 
-def _reference_graph(labels: np.ndarray, min_cells: int, max_nodes: int, res: float, origin: tuple[float, float],
-                     n: int = 20) -> tuple[list[int], np.ndarray, np.ndarray]:  # fmt: skip
+def _reference_graph(
+    labels: np.ndarray, min_cells: int, max_nodes: int, res: float, origin: tuple[float, float], n: int = 20
+) -> tuple[list[int], np.ndarray, np.ndarray]:
     """The GSP's nodes written plainly, component by component over the whole map (what the build vectorises)."""
     import scipy.ndimage as ndi
 

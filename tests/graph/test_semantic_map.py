@@ -96,8 +96,9 @@ def test_bad_frames_and_cameras() -> None:
     with pytest.raises(DataFormatError, match="confidences"):
         m.integrate(np.ones(shape, np.float32), labels, np.full((*shape, 3), 0.5, np.float32), (0, 0, 0))
     with pytest.raises(DataFormatError, match="label id 40"):
-        m.integrate(np.ones(shape, np.float32), np.full((*shape, 3), 40, np.int16), np.zeros((*shape, 3), np.float32),
-                    (0, 0, 0))  # fmt: skip
+        m.integrate(
+            np.ones(shape, np.float32), np.full((*shape, 3), 40, np.int16), np.zeros((*shape, 3), np.float32), (0, 0, 0)
+        )
     for bad in ({"hfov": 180.0}, {"width": 0}, {"range_min": 5.0}):
         with pytest.raises(ConfigError):
             Camera(**bad)  # type: ignore[arg-type]

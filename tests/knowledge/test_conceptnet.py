@@ -18,8 +18,10 @@ from kgnav.knowledge import GraphBuilder, load
 from kgnav.knowledge.conceptnet_fast import read_conceptnet_file
 from kgnav.knowledge.loaders import LoadReport, open_text, read_conceptnet
 
-ROW = ("/a/[/r/AtLocation/,/c/en/cup/,/c/en/kitchen/]\t/r/AtLocation\t/c/en/cup\t/c/en/kitchen/n\t"
-       '{"dataset": "/d/conceptnet/4/en", "license": "cc:by/4.0", "weight": 2.0}')  # fmt: skip
+ROW = (
+    "/a/[/r/AtLocation/,/c/en/cup/,/c/en/kitchen/]\t/r/AtLocation\t/c/en/cup\t/c/en/kitchen/n\t"
+    '{"dataset": "/d/conceptnet/4/en", "license": "cc:by/4.0", "weight": 2.0}'
+)
 
 
 def both_readers(path: Path, **kwargs: object) -> tuple[tuple[object, ...], tuple[object, ...]]:
@@ -35,8 +37,10 @@ def both_readers(path: Path, **kwargs: object) -> tuple[tuple[object, ...], tupl
             with open_text(path) as fh:
                 report = read_conceptnet(fh, b, source=str(path), **kwargs)  # type: ignore[arg-type]
         kg = b.build()
-        facts = sorted((kg.entities[h], kg.relations[r], kg.entities[t], w)
-                       for h, r, t, w in zip(kg.head, kg.rel, kg.tail, kg.weight, strict=True))  # fmt: skip
+        facts = sorted(
+            (kg.entities[h], kg.relations[r], kg.entities[t], w)
+            for h, r, t, w in zip(kg.head, kg.rel, kg.tail, kg.weight, strict=True)
+        )
         attrs = sorted(
             zip(kg.entities, kg.attrs.get("lang", [""] * kg.num_entities), strict=True)
         )  # pos/sense: first seen
@@ -69,10 +73,15 @@ def test_duplicates_merge(knowledge_data_dir: Path) -> None:
 
 @pytest.mark.parametrize(
     "name",
-    ["conceptnet5_testdata/assertions.csv", "conceptnet5_testdata_edges/wordnet.csv",
-     "conceptnet5_testdata_edges/dbpedia_en.csv", "conceptnet5_testdata_edges/wiktionary_en.csv",
-     "aloof_conceptnet56_household/PartOf.csv", "aloof_conceptnet56_household/AtLocation.csv"],
-)  # fmt: skip
+    [
+        "conceptnet5_testdata/assertions.csv",
+        "conceptnet5_testdata_edges/wordnet.csv",
+        "conceptnet5_testdata_edges/dbpedia_en.csv",
+        "conceptnet5_testdata_edges/wiktionary_en.csv",
+        "aloof_conceptnet56_household/PartOf.csv",
+        "aloof_conceptnet56_household/AtLocation.csv",
+    ],
+)
 @pytest.mark.parametrize("lang", ["en", None])
 def test_arrow_and_row_readers_agree(knowledge_data_dir: Path, name: str, lang: str | None) -> None:
     fast, slow = both_readers(knowledge_data_dir / name, lang=lang, keep_external=lang is None)

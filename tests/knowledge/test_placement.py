@@ -21,8 +21,13 @@ def test_each_source_in_order_and_nothing_dropped() -> None:
     cn.add("book", "AtLocation", "shelf", 4.0)  # through a receptacle the shipped knowledge places
     cn.add("kettle", "AtLocation", "kitchen", 1.0)  # straight to a room
     cn.add("kettle", "AtLocation", "cup", 0.0)
-    p = place_labels(["books", "kettle", "armchair", "sock", "thing"], ["kitchen", "study"], kg, cn.build(),
-                     {"armchair": ["chair", "cup"], "thing": ["objects"]})  # fmt: skip
+    p = place_labels(
+        ["books", "kettle", "armchair", "sock", "thing"],
+        ["kitchen", "study"],
+        kg,
+        cn.build(),
+        {"armchair": ["chair", "cup"], "thing": ["objects"]},
+    )
     assert p.sources == {"books": "conceptnet", "kettle": "conceptnet", "armchair": "mp3d:cup"}
     assert p.left_out == ["sock", "thing"]  # "objects" is a catch-all class: not inherited
     assert p.counts.tolist() == [[3.0, 1.0], [1.0, 0.0], [2.0, 0.0]]  # 4 spread over shelf's rooms 3:1

@@ -34,8 +34,10 @@ def test_prior_without_smoothing_matches_counts() -> None:
 
 
 @settings(max_examples=50, deadline=None)
-@given(st.lists(st.lists(st.tuples(st.sampled_from("abcd"), st.sampled_from("abcd")), max_size=6), max_size=5),
-       st.floats(0, 3))  # fmt: skip
+@given(
+    st.lists(st.lists(st.tuples(st.sampled_from("abcd"), st.sampled_from("abcd")), max_size=6), max_size=5),
+    st.floats(0, 3),
+)
 def test_room_transitions_rows_are_distributions(scenes, alpha) -> None:  # type: ignore[no-untyped-def]
     a = room_transitions(scenes, rooms=list("abcd"), alpha=alpha)
     np.testing.assert_allclose(a.counts, a.counts.T)

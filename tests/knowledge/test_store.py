@@ -35,8 +35,13 @@ def merged_truth(rows: list[tuple[str, str, str, float]]) -> dict[tuple[str, str
 
 
 @settings(max_examples=80, deadline=None)
-@given(triples, st.sampled_from(NAMES), st.sampled_from([None, *RELS]), st.sampled_from(["out", "in", "both"]),
-       st.one_of(st.none(), st.floats(0.1, 5.0)))  # fmt: skip
+@given(
+    triples,
+    st.sampled_from(NAMES),
+    st.sampled_from([None, *RELS]),
+    st.sampled_from(["out", "in", "both"]),
+    st.one_of(st.none(), st.floats(0.1, 5.0)),
+)
 def test_facts_match_brute_force(rows, term, rel, direction, min_weight) -> None:  # type: ignore[no-untyped-def]
     kg = build(rows)
     truth = merged_truth(rows)
@@ -52,10 +57,12 @@ def test_facts_match_brute_force(rows, term, rel, direction, min_weight) -> None
         return
     got = kg.facts(term, relation=rel, direction=direction, min_weight=min_weight)  # type: ignore[arg-type]
     expected = [
-        (h, r, t, w) for (h, r, t), w in truth.items()
-        if (rel is None or r == rel) and (min_weight is None or w >= min_weight)
+        (h, r, t, w)
+        for (h, r, t), w in truth.items()
+        if (rel is None or r == rel)
+        and (min_weight is None or w >= min_weight)
         and ((direction in ("out", "both") and h == term) or (direction in ("in", "both") and t == term))
-    ]  # fmt: skip
+    ]
     if direction == "both":  # a self loop appears once per direction
         expected += [(h, r, t, w) for (h, r, t, w) in expected if h == t == term]
     assert sorted(got) == sorted(expected)
@@ -90,10 +97,15 @@ def test_merge_keeps_max_weight_and_unions_provenance() -> None:
 
 
 def test_neighbourhood_path_subgraph_walks() -> None:
-    kg = build([
-        ("cup", "AtLocation", "kitchen", 3.0), ("kitchen", "next to", "hall", 1.0),
-        ("hall", "next to", "bedroom", 1.0), ("cup", "on", "table", 0.5), ("pillow", "on", "bed", 1.0),
-    ])  # fmt: skip
+    kg = build(
+        [
+            ("cup", "AtLocation", "kitchen", 3.0),
+            ("kitchen", "next to", "hall", 1.0),
+            ("hall", "next to", "bedroom", 1.0),
+            ("cup", "on", "table", 0.5),
+            ("pillow", "on", "bed", 1.0),
+        ]
+    )
     assert kg.neighborhood("cup", 1) == ["cup", "kitchen", "table"]
     assert set(kg.neighborhood("cup", 2)) == {"cup", "kitchen", "table", "hall"}
     path = kg.relation_path("cup", "bedroom")

@@ -70,12 +70,16 @@ def _inputs(labels: int = 6, rooms: int = 3) -> KnowledgeInputs:
     rng = np.random.default_rng(0)
     a, x = _graph()
     return KnowledgeInputs(
-        labels=tuple(f"l{i}" for i in range(labels)), rooms=tuple(f"r{i}" for i in range(rooms)),
+        labels=tuple(f"l{i}" for i in range(labels)),
+        rooms=tuple(f"r{i}" for i in range(rooms)),
         label_features=rng.normal(size=(labels, 10)).astype(np.float32),
-        label_classes=np.array([0, 3, 5, -1, 7, 3]), node_features=x, external=a,
+        label_classes=np.array([0, 3, 5, -1, 7, 3]),
+        node_features=x,
+        external=a,
         internal=gcn_normalise(sp.random(C, C, density=0.4, random_state=1)).toarray().astype(np.float32),
-        room_transitions=np.full((rooms, rooms), 1 / rooms), token_dim=10,
-    )  # fmt: skip
+        room_transitions=np.full((rooms, rooms), 1 / rooms),
+        token_dim=10,
+    )
 
 
 def _obs(rng: np.random.Generator, degree: int = 4, slots: int = 3) -> dict[str, np.ndarray]:
@@ -86,9 +90,15 @@ def _obs(rng: np.random.Generator, degree: int = 4, slots: int = 3) -> dict[str,
     labels[k:] = -1
     mask = np.zeros(degree + 2, np.int8)
     mask[:k], mask[degree:] = 1, 1
-    return {"neighbours": nbrs, "labels": rng.integers(-1, 6, slots), "neighbour_labels": labels,
-            "neighbour_geometry": rng.normal(size=(degree, 3)).astype(np.float32), "action_mask": mask,
-            "neighbour_rooms": rng.integers(-1, 3, degree), "room": np.array([1])}  # fmt: skip
+    return {
+        "neighbours": nbrs,
+        "labels": rng.integers(-1, 6, slots),
+        "neighbour_labels": labels,
+        "neighbour_geometry": rng.normal(size=(degree, 3)).astype(np.float32),
+        "action_mask": mask,
+        "neighbour_rooms": rng.integers(-1, 3, degree),
+        "room": np.array([1]),
+    }
 
 
 @pytest.mark.parametrize("variant", ["AK", "NK", "vnla-direct"])

@@ -54,8 +54,10 @@ def test_batched_heuristic_partitions_equal_each_graph_alone() -> None:
         visited = rng.permutation(k)[: max(1, k - 2)].tolist()
         orders.append(visited + visited[:2])  # revisits come again at the end
     centres, labels = heuristic_partitions(dist, orders, zones, sizes)
-    assert centres.shape == (5, max(len(heuristic_partition(dist[j, :k, :k], orders[j], zones[j])[0])
-                                    for j, k in enumerate(sizes)))  # fmt: skip
+    assert centres.shape == (
+        5,
+        max(len(heuristic_partition(dist[j, :k, :k], orders[j], zones[j])[0]) for j, k in enumerate(sizes)),
+    )
     for j, k in enumerate(sizes):
         c, lab = heuristic_partition(dist[j, :k, :k], orders[j], zones[j])
         assert centres[j, : len(c)].tolist() == c.tolist() and (centres[j, len(c) :] == -1).all()

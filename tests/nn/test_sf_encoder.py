@@ -9,8 +9,9 @@ from kgnav.errors import ConfigError
 from kgnav.nn.sf_encoder import Reconstruction, SFConfig, SiameseHead, StateEncoder, contrastive_loss
 
 
-@pytest.mark.parametrize("bad", [{"gamma": 1.0}, {"gamma": 0.0}, {"n_step": 0}, {"sigma": -0.1},
-                                 {"m1": 1.2, "m2": 1.15}])  # fmt: skip
+@pytest.mark.parametrize(
+    "bad", [{"gamma": 1.0}, {"gamma": 0.0}, {"n_step": 0}, {"sigma": -0.1}, {"m1": 1.2, "m2": 1.15}]
+)
 def test_bad_configurations(bad: dict[str, float]) -> None:
     with pytest.raises(ConfigError):
         SFConfig(**bad)  # type: ignore[arg-type]

@@ -30,13 +30,23 @@ def _reference_features(ep: EpisodeMemory, obs: dict[str, Any], text_dim: int) -
         count = ep.count[v]
         rel = (ep.map.pos[v] - ep.map.pos[node]) / 10.0
         out[i, :text_dim] = ep.emb[v] / max(count, 1)
-        out[i, text_dim:] = [obs["visited"][v], obs["frontier"][v], v == node, *rel, np.linalg.norm(rel),
-                             ep.order[v], count / 10.0, ep.best[v], ep.match[v] / max(count, 1)]  # fmt: skip
+        out[i, text_dim:] = [
+            obs["visited"][v],
+            obs["frontier"][v],
+            v == node,
+            *rel,
+            np.linalg.norm(rel),
+            ep.order[v],
+            count / 10.0,
+            ep.best[v],
+            ep.match[v] / max(count, 1),
+        ]
     return out
 
 
-def _run(agent: AZHPAgent, venv: NavVectorEnv, steps: int, grad: bool, check: Any = None,
-         update_at: int = -1) -> list[torch.Tensor]:  # fmt: skip
+def _run(
+    agent: AZHPAgent, venv: NavVectorEnv, steps: int, grad: bool, check: Any = None, update_at: int = -1
+) -> list[torch.Tensor]:
     obs, infos = venv.begin([(i, i) for i in range(venv.num_envs)])  # (episode, seed) per slot
     obs, infos = list(obs), list(infos)
     for s in range(venv.num_envs):
@@ -147,8 +157,14 @@ def test_instructions_encoded_once_with_gradients_decide_and_learn_as_fresh_ones
         agent.model.token_in.register_forward_hook(lambda m, a, out, seen=encoded: seen.append(out.shape[0]))
         logits: list[torch.Tensor] = []
 
-        def decide(slots: list[int], obs: list[Any], infos: list[Any], agent: AZHPAgent = agent,
-                   release: bool = release, logits: list[torch.Tensor] = logits) -> tuple[list[int], Any]:  # fmt: skip
+        def decide(
+            slots: list[int],
+            obs: list[Any],
+            infos: list[Any],
+            agent: AZHPAgent = agent,
+            release: bool = release,
+            logits: list[torch.Tensor] = logits,
+        ) -> tuple[list[int], Any]:
             if release:
                 agent.release()
             actions, step = agent.act(obs, infos, slots)
@@ -156,8 +172,9 @@ def test_instructions_encoded_once_with_gradients_decide_and_learn_as_fresh_ones
             return actions, step
 
         # 7 episodes in 3 slots: slots start episodes while the others go on, and must leave the group
-        stream_episodes(venv, [(i, i) for i in range(7)], lambda s, o, i, agent=agent: agent.reset(i["task"], o, s),
-                        decide)  # fmt: skip
+        stream_episodes(
+            venv, [(i, i) for i in range(7)], lambda s, o, i, agent=agent: agent.reset(i["task"], o, s), decide
+        )
         torch.stack([x[torch.isfinite(x)].sum() for x in logits]).sum().backward()
         grads = [
             agent.model.token_in[0].weight.grad,
@@ -195,8 +212,7 @@ def _lockstep(agent: AZHPAgent, venv: NavVectorEnv, episodes: int, learn: bool) 
         return actions, step
 
     with torch.set_grad_enabled(learn):
-        stream_episodes(venv, [(i, i) for i in range(episodes)], lambda s, o, i: agent.reset(i["task"], o, s),
-                        decide)  # fmt: skip
+        stream_episodes(venv, [(i, i) for i in range(episodes)], lambda s, o, i: agent.reset(i["task"], o, s), decide)
     return out
 
 

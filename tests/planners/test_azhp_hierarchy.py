@@ -24,8 +24,7 @@ def _setup(variant: str = "full", episode: int = 1, **kw: Any) -> tuple[AZHPAgen
     return agent, env, obs, info
 
 
-def _episode(agent: AZHPAgent, env: Any, obs: Any, info: dict[str, Any], steps: int = 8,
-             **act: Any) -> list[AZHPStep]:  # fmt: skip
+def _episode(agent: AZHPAgent, env: Any, obs: Any, info: dict[str, Any], steps: int = 8, **act: Any) -> list[AZHPStep]:
     out = []
     for _ in range(steps):
         (action,), step = agent.act([obs], [info], learn=True, **act)

@@ -28,8 +28,13 @@ def _obs(vocab: tuple[str, ...], label: str, depth: float, pixels: int | None = 
     mark = np.zeros((cam.height, cam.width), bool)
     mark.ravel()[: pixels if pixels is not None else mark.size] = True
     top[..., 0][mark] = vocab.index(label)
-    return {"depth": d, "semantic_top3": top, "semantic_conf": conf, "pose": np.array([0.0, 0.0, math.pi / 2]),
-            "goal": GOALS.index("bed")}  # fmt: skip
+    return {
+        "depth": d,
+        "semantic_top3": top,
+        "semantic_conf": conf,
+        "pose": np.array([0.0, 0.0, math.pi / 2]),
+        "goal": GOALS.index("bed"),
+    }
 
 
 def test_the_stop_check_needs_the_goal_in_view_and_on_the_map_within_reach(setup) -> None:  # type: ignore[no-untyped-def]
@@ -91,10 +96,13 @@ def test_a_map_whose_labels_did_not_change_reuses_its_graph_turned_to_the_new_po
     turned = p._graph(p.map, (0.5, -0.2, math.pi / 2 + 0.4))  # the kept graph in the frame of another pose
     assert len(builds) == 1
     top = np.where(p.map.observed, p.map.labels[..., 0], -1).astype(np.int16)
-    for (x, edges, attr), pose in ((turned, (0.5, -0.2, math.pi / 2 + 0.4)), ((first.x, first.edge_index,
-                                   first.edge_attr), (0.0, 0.0, math.pi / 2))):  # fmt: skip
-        fresh = perception.gsp_arrays(top, cats.names, p.relations, p.aliases, p.embed, 0.05, p.map.origin, pose,
-                                      p.d_max)  # fmt: skip
+    for (x, edges, attr), pose in (
+        (turned, (0.5, -0.2, math.pi / 2 + 0.4)),
+        ((first.x, first.edge_index, first.edge_attr), (0.0, 0.0, math.pi / 2)),
+    ):
+        fresh = perception.gsp_arrays(
+            top, cats.names, p.relations, p.aliases, p.embed, 0.05, p.map.origin, pose, p.d_max
+        )
         assert all(np.array_equal(a, b) for a, b in zip((x, edges, attr), fresh, strict=True))  # as built afresh
     assert not np.array_equal(turned[0], first.x)  # the node's centre moved with the robot
     assert np.array_equal(p._graph(p.map, (0.0, 0.0, math.pi / 2))[0], first.x)  # the kept graph is unchanged

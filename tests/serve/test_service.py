@@ -79,8 +79,10 @@ def test_frontier_when_the_target_is_unseen_and_channels_work(client: Client) ->
         (lambda b: b["local_map"].update(dtype="float64"), "local_map.dtype"),
         (lambda b: b["local_map"].update(data="***"), "local_map.data"),
         (lambda b: b["local_map"].update(data=encode_map(np.full((64, 64), 99, np.uint8))["data"]), "local_map.data"),
-        (lambda b: b.update(local_map=encode_map(np.full((UNKNOWN + 1, 64, 64), np.nan, np.float32))),
-         "local_map.data"),
+        (
+            lambda b: b.update(local_map=encode_map(np.full((UNKNOWN + 1, 64, 64), np.nan, np.float32))),
+            "local_map.data",
+        ),
         (lambda b: b.update(target="piano"), "target"),
         (lambda b: b.update(resolution=0), "resolution"),
         (lambda b: b.update(resolution="fine"), "resolution"),
@@ -88,10 +90,14 @@ def test_frontier_when_the_target_is_unseen_and_channels_work(client: Client) ->
         (lambda b: b.update(pose=[0, 0, 0]), "pose"),
         (lambda b: b.update(global_map={"data": "", "shape": [2], "dtype": "uint8"}), "global_map.shape"),
     ],
-)  # fmt: skip
+)
 def test_a_malformed_request_gets_422_naming_the_field(client: Client, change, field) -> None:  # type: ignore[no-untyped-def]
-    body = {"local_map": encode_map(_room()), "target": "table", "pose": {"x": 0, "y": 0, "theta": 0},
-            "resolution": 0.05}  # fmt: skip
+    body = {
+        "local_map": encode_map(_room()),
+        "target": "table",
+        "pose": {"x": 0, "y": 0, "theta": 0},
+        "resolution": 0.05,
+    }
     change(body)
     with pytest.raises(ServiceError) as err:
         client.request("POST", "/v1/subgoal", json.dumps(body).encode())
@@ -109,8 +115,12 @@ def test_not_json_and_too_large(client: Client) -> None:
 
 def test_fuzzed_bodies_never_stop_valid_requests(client: Client) -> None:
     rng = np.random.default_rng(0)
-    valid = {"local_map": encode_map(_room()), "target": "bed", "pose": {"x": 0, "y": 0, "theta": 0},
-             "resolution": 0.05}  # fmt: skip
+    valid = {
+        "local_map": encode_map(_room()),
+        "target": "bed",
+        "pose": {"x": 0, "y": 0, "theta": 0},
+        "resolution": 0.05,
+    }
     text = json.dumps(valid)
     statuses: list[int] = []
     good: list[bool] = []
@@ -172,8 +182,17 @@ def trained_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     from kgnav.train.hspnav import HSPNavRun, train_hspnav
 
     out = tmp_path_factory.mktemp("hspnav")
-    run = HSPNavRun(model=HSPNavConfig(map_size=32, dim=16), envs=1, episodes=2, warmup=2, batch=2, replay=10,
-                    max_steps=4, category_houses=2, gt_semantics=True)  # fmt: skip
+    run = HSPNavRun(
+        model=HSPNavConfig(map_size=32, dim=16),
+        envs=1,
+        episodes=2,
+        warmup=2,
+        batch=2,
+        replay=10,
+        max_steps=4,
+        category_houses=2,
+        gt_semantics=True,
+    )
     train_hspnav(run, out, iterations=3, quiet=True)
     return out
 
@@ -196,8 +215,14 @@ def test_the_trained_model_behind_the_service(trained) -> None:  # type: ignore[
     local[10:22, 10:22] = 0
     world = np.full((80, 80), k, np.uint8)
     world[20:40, 20:40] = names.index("bed")
-    body = {"local_map": encode_map(local), "global_map": encode_map(world), "global_origin": {"x": -2.0, "y": -2.0},
-            "target": "bed", "pose": {"x": 0.0, "y": 0.0, "theta": 0.0}, "resolution": 0.05}  # fmt: skip
+    body = {
+        "local_map": encode_map(local),
+        "global_map": encode_map(world),
+        "global_origin": {"x": -2.0, "y": -2.0},
+        "target": "bed",
+        "pose": {"x": 0.0, "y": 0.0, "theta": 0.0},
+        "resolution": 0.05,
+    }
     a = client.request("POST", "/v1/subgoal", json.dumps(body).encode())
     assert a["reason"] == "q-map" and a["pixel"] != [16, 16] and math.isfinite(a["q"])
     assert math.isclose(math.hypot(a["x"], a["y"]), 0.25)
@@ -213,8 +238,17 @@ def test_the_gsp_free_network_builds_no_graph_from_a_posted_global_map(tmp_path:
     from kgnav.planners.hspnav import HSPNavSubgoalPolicy
     from kgnav.train.hspnav import HSPNavRun, train_hspnav
 
-    run = HSPNavRun(model=HSPNavConfig(map_size=32, dim=16, gsp=False), envs=1, episodes=2, warmup=2, batch=2,
-                    replay=10, max_steps=4, category_houses=2, gt_semantics=True)  # fmt: skip
+    run = HSPNavRun(
+        model=HSPNavConfig(map_size=32, dim=16, gsp=False),
+        envs=1,
+        episodes=2,
+        warmup=2,
+        batch=2,
+        replay=10,
+        max_steps=4,
+        category_houses=2,
+        gt_semantics=True,
+    )
     train_hspnav(run, tmp_path, iterations=3, quiet=True)
     policy = HSPNavSubgoalPolicy(str(tmp_path))
     names = list(policy.categories.names)
@@ -241,9 +275,24 @@ def test_several_worker_processes_serve_the_trained_model(trained_run: Path) -> 
     from kgnav.serve.local import free_port
 
     port = free_port()
-    server = subprocess.Popen([sys.executable, "-m", "kgnav.cli", "serve", "--port", str(port), "--workers", "2",
-                               "--checkpoint", str(trained_run), "--log-level", "error"],
-                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT)  # fmt: skip
+    server = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "kgnav.cli",
+            "serve",
+            "--port",
+            str(port),
+            "--workers",
+            "2",
+            "--checkpoint",
+            str(trained_run),
+            "--log-level",
+            "error",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+    )
     try:
         client = Client(f"http://127.0.0.1:{port}")
         deadline = time.monotonic() + 120
@@ -270,6 +319,7 @@ def test_workers_must_be_positive() -> None:
     import subprocess
     import sys
 
-    proc = subprocess.run([sys.executable, "-m", "kgnav.cli", "serve", "--workers", "0"], capture_output=True,
-                          text=True, check=False)  # fmt: skip
+    proc = subprocess.run(
+        [sys.executable, "-m", "kgnav.cli", "serve", "--workers", "0"], capture_output=True, text=True, check=False
+    )
     assert proc.returncode != 0 and "--workers" in proc.stderr and "at least 1" in proc.stderr

@@ -140,8 +140,9 @@ def test_zone_and_object_losses_of_rows_of_different_lengths_equal_the_per_row_m
     masked = [r.masked_fill(torch.arange(len(r)) == 3, float("-inf")) for r in raw]  # an object slot empty
     batched = _row_cross_entropy(list(zip(masked, labels, strict=True)))
     batched_grads = torch.autograd.grad(batched, raw, retain_graph=True)
-    per_row = torch.stack([torch.nn.functional.cross_entropy(r[None], torch.tensor([t]))
-                           for r, t in zip(masked, labels, strict=True)]).mean()  # fmt: skip
+    per_row = torch.stack(
+        [torch.nn.functional.cross_entropy(r[None], torch.tensor([t])) for r, t in zip(masked, labels, strict=True)]
+    ).mean()
     torch.testing.assert_close(batched, per_row)
     for a, b in zip(batched_grads, torch.autograd.grad(per_row, raw), strict=True):
         torch.testing.assert_close(a, b)
@@ -180,11 +181,14 @@ def test_batched_td_losses_equal_the_per_episode_ones_bit_for_bit() -> None:
 
     torch.manual_seed(0)
     model = AZHPModel(AZHPConfig(**SMALL))
-    venv = NavVectorEnv.make("house", 5, env_kwargs={"seed": 0, "episodes": 20, "max_steps": 12},
-                             wrappers=["teacher"])  # fmt: skip
+    venv = NavVectorEnv.make("house", 5, env_kwargs={"seed": 0, "episodes": 20, "max_steps": 12}, wrappers=["teacher"])
     agent = AZHPAgent(model, venv.envs[0].unwrapped.vocabulary)
-    traces, _ = run_episodes(venv, [(i, i) for i in range(5)], lambda s, o, i: agent.reset(i["task"], o, s),
-                             lambda sl, o, inf: agent.act(o, inf, sl, mode="sample", learn=True))  # fmt: skip
+    traces, _ = run_episodes(
+        venv,
+        [(i, i) for i in range(5)],
+        lambda s, o, i: agent.reset(i["task"], o, s),
+        lambda sl, o, inf: agent.act(o, inf, sl, mode="sample", learn=True),
+    )
     per_episode = [td_losses(episode_steps(t), t.rewards, 0.9, 0.5) for t in traces]
     batched = batch_td_losses(traces, 0.9, 0.5)
     assert [list(a) for a in per_episode] == [list(b) for b in batched]

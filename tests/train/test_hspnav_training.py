@@ -43,8 +43,17 @@ def test_the_double_dqn_target_takes_the_online_argmax_valued_by_the_target_net(
             Online.calls += 1
             return torch.ones(2, 16, requires_grad=True) if Online.calls == 1 else online_next
 
-    loss, y = double_dqn_loss(Online(), _Fixed(target_next), {}, torch.tensor([0, 1]), torch.tensor([1.0, -0.5]),
-                              {}, torch.tensor([0.0, 1.0]), GAMMA, m)  # fmt: skip
+    loss, y = double_dqn_loss(
+        Online(),
+        _Fixed(target_next),
+        {},
+        torch.tensor([0, 1]),
+        torch.tensor([1.0, -0.5]),
+        {},
+        torch.tensor([0.0, 1.0]),
+        GAMMA,
+        m,
+    )
     assert math.isclose(
         float(y[0]), 1.0 + GAMMA * 3.0, rel_tol=1e-6
     )  # a* = 3 (not the centre), valued by the target: 3
@@ -56,8 +65,13 @@ def test_the_double_dqn_target_takes_the_online_argmax_valued_by_the_target_net(
 def test_graphs_are_batched_with_offsets() -> None:
     def state(nodes: int, goal: int) -> HSPNavState:
         edges = np.array([[0, 1], [1, 0]]) if nodes > 1 else np.zeros((2, 0), np.int64)
-        return HSPNavState(np.zeros((8, 8), np.uint8), goal, np.ones((nodes, 5), np.float32), edges,
-                           np.ones((edges.shape[1], 3), np.float32))  # fmt: skip
+        return HSPNavState(
+            np.zeros((8, 8), np.uint8),
+            goal,
+            np.ones((nodes, 5), np.float32),
+            edges,
+            np.ones((edges.shape[1], 3), np.float32),
+        )
 
     b = batch_states([state(2, 1), state(0, 2), state(3, 0)], classes=4, device="cpu")
     assert b["local"].shape == (3, 5, 8, 8) and b["goal"].tolist() == [1, 2, 0]
@@ -66,8 +80,17 @@ def test_graphs_are_batched_with_offsets() -> None:
 
 
 def test_a_tiny_run_learns_on_the_shared_loop(tmp_path: Path) -> None:
-    run = HSPNavRun(model=HSPNavConfig(map_size=32, dim=16), envs=2, episodes=6, warmup=8, batch=4, replay=40,
-                    max_steps=12, category_houses=4, gt_semantics=True)  # fmt: skip
+    run = HSPNavRun(
+        model=HSPNavConfig(map_size=32, dim=16),
+        envs=2,
+        episodes=6,
+        warmup=8,
+        batch=4,
+        replay=40,
+        max_steps=12,
+        category_houses=4,
+        gt_semantics=True,
+    )
     summary = train_hspnav(run, tmp_path, iterations=14, quiet=True)
     assert summary["iterations"] == 14 and summary["env_steps"] == 28 and summary["episodes"] >= 2
     rows = list(csv.DictReader((tmp_path / "log.csv").open()))
@@ -82,8 +105,17 @@ def test_a_run_records_each_goals_map_channel_and_an_older_run_loads_with_the_to
     from kgnav.envs.objectnav import GOALS
     from kgnav.planners.hspnav import load_hspnav
 
-    run = HSPNavRun(model=HSPNavConfig(map_size=32, dim=16), envs=1, episodes=2, warmup=2, batch=2, replay=10,
-                    max_steps=4, category_houses=3, gt_semantics=True)  # fmt: skip
+    run = HSPNavRun(
+        model=HSPNavConfig(map_size=32, dim=16),
+        envs=1,
+        episodes=2,
+        warmup=2,
+        batch=2,
+        replay=10,
+        max_steps=4,
+        category_houses=3,
+        gt_semantics=True,
+    )
     train_hspnav(run, tmp_path / "new", iterations=3, quiet=True)
     _, config, _, categories = load_hspnav(tmp_path / "new")
     assert config.goal_input == "mask" and [categories.names[g] for g in config.goal_categories] == list(GOALS)
@@ -101,9 +133,20 @@ def test_a_run_records_each_goals_map_channel_and_an_older_run_loads_with_the_to
 
 @pytest.mark.parametrize("augment", [False, True])
 def test_a_teacher_phase_regresses_the_whole_q_map_then_double_dqn_takes_over(tmp_path: Path, augment: bool) -> None:
-    run = HSPNavRun(model=HSPNavConfig(map_size=16, dim=16, gsp=False), envs=2, episodes=6, warmup=4, batch=4,
-                    replay=40, max_steps=12, category_houses=4, gt_semantics=True, teacher=10,
-                    eps_start=0.2, augment=augment)  # fmt: skip
+    run = HSPNavRun(
+        model=HSPNavConfig(map_size=16, dim=16, gsp=False),
+        envs=2,
+        episodes=6,
+        warmup=4,
+        batch=4,
+        replay=40,
+        max_steps=12,
+        category_houses=4,
+        gt_semantics=True,
+        teacher=10,
+        eps_start=0.2,
+        augment=augment,
+    )
     train_hspnav(run, tmp_path, iterations=16, quiet=True)
     rows = list(csv.DictReader((tmp_path / "log.csv").open()))
     phases = [r["phase"] for r in rows]
@@ -155,9 +198,34 @@ def test_the_cli_hands_the_teacher_options_to_the_run(tmp_path: Path, capsys: py
 
     from kgnav.cli import main
 
-    args = ["train", "hspnav", "--variant", "no-gsp", "--iterations", "2", "--map-size", "16", "--dim", "16",
-            "--episodes", "4", "--envs", "1", "--teacher", "2", "--teacher-target", "values", "--eps-start", "0.3",
-            "--augment", "--threads", "1", "--quiet", "--out", str(tmp_path)]  # fmt: skip
+    args = [
+        "train",
+        "hspnav",
+        "--variant",
+        "no-gsp",
+        "--iterations",
+        "2",
+        "--map-size",
+        "16",
+        "--dim",
+        "16",
+        "--episodes",
+        "4",
+        "--envs",
+        "1",
+        "--teacher",
+        "2",
+        "--teacher-target",
+        "values",
+        "--eps-start",
+        "0.3",
+        "--augment",
+        "--threads",
+        "1",
+        "--quiet",
+        "--out",
+        str(tmp_path),
+    ]
     assert main(args) == 0
     run = json.loads((tmp_path / "config.json").read_text())["learner"]["run"]
     assert (run["teacher"], run["teacher_target"], run["eps_start"], run["augment"]) == (2, "values", 0.3, True)
@@ -204,8 +272,9 @@ def test_a_quarter_turn_of_the_local_map_and_values_is_the_same_world_seen_with_
 
     categories = CompletionCategories.from_houses(env.tasks, range(2), k=40)
     relations, encoding = hspnav_knowledge()
-    seen = HSPNavPerception(categories, env.vocabulary.labels, m, relations=relations, encoding=encoding,
-                            camera=env.camera, gsp=False)  # fmt: skip
+    seen = HSPNavPerception(
+        categories, env.vocabulary.labels, m, relations=relations, encoding=encoding, camera=env.camera, gsp=False
+    )
     obs, _ = env.reset(seed=1, options={"episode": 1})
     for _ in range(8):  # the 1.6 m around the robot seen from a few places
         seen.observe(obs)
@@ -237,9 +306,19 @@ def test_the_transition_that_ends_an_episode_is_stored_terminal_with_its_full_re
     """
     from kgnav.train.hspnav import HSPNavLearner
 
-    run = HSPNavRun(model=HSPNavConfig(map_size=32, dim=16, gsp=False, map_blocks=0), envs=4, episodes=300,
-                    warmup=1000, batch=32, replay=2000, max_steps=16, category_houses=4, gt_semantics=True,
-                    subset=(133, 66, 216, 141), teacher=16)  # fmt: skip
+    run = HSPNavRun(
+        model=HSPNavConfig(map_size=32, dim=16, gsp=False, map_blocks=0),
+        envs=4,
+        episodes=300,
+        warmup=1000,
+        batch=32,
+        replay=2000,
+        max_steps=16,
+        category_houses=4,
+        gt_semantics=True,
+        subset=(133, 66, 216, 141),
+        teacher=16,
+    )
     torch.manual_seed(0)
     learner = HSPNavLearner(run, "cpu", 16, 0)  # collecting only (warm-up): no update needed
     for i in range(16):
@@ -264,7 +343,17 @@ def test_a_move_into_a_state_where_the_stop_check_fires_bootstraps_on_the_stop()
         def forward(self, **_: torch.Tensor) -> torch.Tensor:
             return next(calls)
 
-    _, y = double_dqn_loss(Online(), _Fixed(target_next), {}, torch.tensor([0, 1]), torch.tensor([0.0, 0.0]), {},
-                           torch.tensor([0.0, 0.0]), GAMMA, m, torch.tensor([True, False]))  # fmt: skip
+    _, y = double_dqn_loss(
+        Online(),
+        _Fixed(target_next),
+        {},
+        torch.tensor([0, 1]),
+        torch.tensor([0.0, 0.0]),
+        {},
+        torch.tensor([0.0, 0.0]),
+        GAMMA,
+        m,
+        torch.tensor([True, False]),
+    )
     assert math.isclose(float(y[0]), GAMMA * 10.0, rel_tol=1e-6)  # the stop (centre) valued by the target net
     assert math.isclose(float(y[1]), GAMMA * (16 + 3.0), rel_tol=1e-6)  # the best move otherwise

@@ -93,8 +93,32 @@ def test_azhp_trains_in_two_processes_from_the_cli(tmp_path: Path) -> None:
     from kgnav.cli import main
 
     out = tmp_path / "azhp"
-    assert main(["train", "azhp", "--env", "house", "--variant", "full", "--iterations", "2", "--batch", "4",
-                 "--dim", "32", "--episodes", "20", "--processes", "2", "--out", str(out), "--quiet"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "train",
+                "azhp",
+                "--env",
+                "house",
+                "--variant",
+                "full",
+                "--iterations",
+                "2",
+                "--batch",
+                "4",
+                "--dim",
+                "32",
+                "--episodes",
+                "20",
+                "--processes",
+                "2",
+                "--out",
+                str(out),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     log = pd.read_csv(out / "log.csv")
     assert log["episodes"].tolist() == [4, 8] and log["env_steps"].iloc[-1] > 8  # both halves counted
     assert read_checkpoint(out / "checkpoint.pt")["run"]["loop"]["processes"] == 2

@@ -19,8 +19,17 @@ from kgnav.nn.sf_encoder import SFConfig
 from kgnav.planners.sfodnav_model import VARIANTS, SFODNavConfig, augment, check_matches, load_sfodnav
 from kgnav.train.sfodnav import SuccessorLearner, train_sfodnav
 
-TINY = SFODNavConfig(world="X2", image=ImageConfig(variants=2), sf=SFConfig(dim=16, sigma=0.02), channels=8,
-                     hidden=16, pair_batch=8, sf_batch=16, target_every=2, augment_copies=1)  # fmt: skip
+TINY = SFODNavConfig(
+    world="X2",
+    image=ImageConfig(variants=2),
+    sf=SFConfig(dim=16, sigma=0.02),
+    channels=8,
+    hidden=16,
+    pair_batch=8,
+    sf_batch=16,
+    target_every=2,
+    augment_copies=1,
+)
 
 
 @pytest.fixture(scope="module")
@@ -99,13 +108,45 @@ def test_all_pairs_evaluation_counts_every_pair(tiny_run: Path) -> None:
 
 def test_cli_trains_evaluates_and_renders(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "cli"
-    args = ["train", "sfodnav", "--world", "X2", "--variant", "dsfn", "--encoder-iterations", "2",
-            "--sf-iterations", "2", "--variants", "1", "--out", str(out), "--quiet", "--eval"]  # fmt: skip
+    args = [
+        "train",
+        "sfodnav",
+        "--world",
+        "X2",
+        "--variant",
+        "dsfn",
+        "--encoder-iterations",
+        "2",
+        "--sf-iterations",
+        "2",
+        "--variants",
+        "1",
+        "--out",
+        str(out),
+        "--quiet",
+        "--eval",
+    ]
     assert main(args) == 0
     assert (out / "model.pt").is_file() and (out / "eval.json").is_file()
     png = tmp_path / "heat.png"
-    assert main(["render", "--env", "grid", "--world", "X2", "--planner", "sfodnav", "--checkpoint", str(out),
-                 "--out", str(png)]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "render",
+                "--env",
+                "grid",
+                "--world",
+                "X2",
+                "--planner",
+                "sfodnav",
+                "--checkpoint",
+                str(out),
+                "--out",
+                str(png),
+            ]
+        )
+        == 0
+    )
     assert png.stat().st_size > 1000
     assert main(["render", "--env", "grid", "--world", "X2", "--planner", "random", "--out", str(png)]) == 2
     assert "--planner sfodnav" in capsys.readouterr().err

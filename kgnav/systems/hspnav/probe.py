@@ -19,9 +19,19 @@ def _run(**kw: Any) -> Any:
     from kgnav.train.hspnav import HSPNavRun
 
     model = HSPNavConfig(map_size=32, dim=16, gsp=kw.pop("gsp", False), map_blocks=0)
-    base: dict[str, Any] = {"envs": 4, "episodes": 300, "warmup": 32, "batch": 32, "replay": 2000,
-                            "max_steps": MAX_STEPS, "category_houses": 4, "gt_semantics": True, "subset": EPISODES,
-                            "lr": 1e-3, "target_every": 25}  # fmt: skip
+    base: dict[str, Any] = {
+        "envs": 4,
+        "episodes": 300,
+        "warmup": 32,
+        "batch": 32,
+        "replay": 2000,
+        "max_steps": MAX_STEPS,
+        "category_houses": 4,
+        "gt_semantics": True,
+        "subset": EPISODES,
+        "lr": 1e-3,
+        "target_every": 25,
+    }
     return HSPNavRun(model=model, **{**base, **kw})
 
 

@@ -15,8 +15,17 @@ def _config() -> Any:
     from kgnav.nn.sf_encoder import SFConfig
     from kgnav.planners.sfodnav_model import SFODNavConfig
 
-    return SFODNavConfig(world="X2", image=ImageConfig(variants=1), sf=SFConfig(dim=16, sigma=0.02), channels=8,
-                         hidden=32, pair_batch=16, sf_batch=64, target_every=10, augment_copies=1)  # fmt: skip
+    return SFODNavConfig(
+        world="X2",
+        image=ImageConfig(variants=1),
+        sf=SFConfig(dim=16, sigma=0.02),
+        channels=8,
+        hidden=32,
+        pair_batch=16,
+        sf_batch=64,
+        target_every=10,
+        augment_copies=1,
+    )
 
 
 def _solve(folder: Path) -> Verdict:

@@ -29,8 +29,9 @@ def _solve(folder: Path) -> Verdict:
     with (folder / "log.csv").open() as fh:
         losses = [float(row["loss"]) for row in csv.DictReader(fh)]
     first, last = sum(losses[:10]) / 10, sum(losses[-10:]) / 10
-    return Verdict(f"training loss after {ITERATIONS} updates over its first updates'", last / first, FRACTION,
-                   higher=False)  # fmt: skip
+    return Verdict(
+        f"training loss after {ITERATIONS} updates over its first updates'", last / first, FRACTION, higher=False
+    )
 
 
 def _learners() -> list[tuple[str, Any, int]]:
