@@ -40,11 +40,11 @@ def protocol_run(variant: str) -> AKCRRun:
 
 
 def train_one(variant: str, seed: int, out: Path, iterations: int) -> None:
-    """Train one run (in this process) unless its ``model.pt`` exists."""
+    """Train one run (in this process) unless it is complete."""
     from kgnav.train.akcr import train_akcr
 
     folder = out / f"{variant}-s{seed}"
-    if (folder / "model.pt").is_file():
+    if (folder / "COMPLETE").is_file():
         return
     t0 = time.perf_counter()
     train_akcr(protocol_run(variant), folder, iterations=iterations, seed=seed, threads=1, quiet=True)

@@ -75,7 +75,7 @@ def plan(seeds: int) -> list[dict[str, Any]]:
 def train(run: dict[str, Any], out: Path, a: argparse.Namespace, env: str = "reverie") -> dict[str, Any]:
     """Train and evaluate one run unless its evaluations exist; returns its results."""
     folder = out / run["name"]
-    splits = SPLITS if env == "reverie" else (str(a.house_eval),)
+    splits = SPLITS if env == "reverie" else ("val",)
     done = all((folder / f"eval_{s}.json").is_file() for s in splits)
     if not done:
         cmd = [
@@ -100,6 +100,7 @@ def train(run: dict[str, Any], out: Path, a: argparse.Namespace, env: str = "rev
             str(folder),
             "--eval",
             *splits,
+            *([] if env == "reverie" else ["--eval-episodes", str(a.house_eval)]),
             "--workers",
             str(a.workers),
             "--quiet",
@@ -225,7 +226,7 @@ def tables(results: list[dict[str, Any]], houses: list[dict[str, Any]], a: argpa
             "|---|---|---|---|---|",
         ]
         for r in houses:
-            e = r[str(a.house_eval)]
+            e = r["val"]
             lines.append(
                 f"| {NAMES[r['run']['variant']]} | {100 * e['sr']:.1f} | {100 * e['spl']:.1f} | "
                 f"{e['diagnostics'].get('partitions', float('nan')):.2f} | "
@@ -262,7 +263,7 @@ def main() -> None:
     if a.houses:
         for v in VARIANTS:
             run = {"name": f"house-{v}", "variant": v, "seed": 0, "args": []}
-            if a.report and not (out / run["name"] / f"eval_{a.house_eval}.json").is_file():
+            if a.report and not (out / run["name"] / "eval_val.json").is_file():
                 continue
             houses.append(train(run, out, a, env="house"))
     text = tables(results, houses, a)

@@ -232,7 +232,7 @@ def rollout_processes(batch: int, workers: int, rounds: int) -> list[list[object
     """
     import multiprocessing as mp
 
-    from kgnav.nn.checkpoint import save_checkpoint
+    from kgnav.nn.checkpoint import save_model
 
     torch.manual_seed(0)
     config = AZHPConfig(variant="full")
@@ -241,8 +241,7 @@ def rollout_processes(batch: int, workers: int, rounds: int) -> list[list[object
     ctx = mp.get_context("spawn")
     rows: list[list[object]] = []
     with tempfile.TemporaryDirectory() as tmp:
-        checkpoint = str(Path(tmp) / "checkpoint.pt")
-        save_checkpoint(Path(checkpoint), {"config": config.to_dict(), "model": AZHPModel(config).state_dict()})
+        checkpoint = str(save_model(Path(tmp) / "run", AZHPModel(config)))
         barrier, queue = ctx.Barrier(workers), ctx.Queue()
         procs = [
             ctx.Process(target=_shard, args=(checkpoint, batch // workers, episodes[k : k + size], barrier, queue))

@@ -47,7 +47,7 @@ def run_folder(out: Path, variant: str, seed: int) -> Path:
 def trained(folder: Path, iterations: int) -> bool:
     """Whether ``folder`` holds a run that reached ``iterations`` updates."""
     log = folder / "log.csv"
-    if not (folder / "checkpoint.pt").is_file() or not log.is_file():
+    if not (folder / "COMPLETE").is_file() or not log.is_file():
         return False
     last = log.read_text().strip().splitlines()[-1].split(",")[0]
     return last.isdigit() and int(last) >= iterations
@@ -191,9 +191,9 @@ def weights_sha256(run: Path) -> str:
     """SHA-256 of a run's trained weights (every tensor's bytes, by name): which network a result came from."""
     import hashlib
 
-    from kgnav.nn.checkpoint import read_checkpoint
+    from kgnav.nn.checkpoint import read_weights
 
-    model = read_checkpoint(run, what="HSPNav checkpoint")["model"]
+    model, _ = read_weights(run, what="HSPNav model", allow_partial=True)
     digest = hashlib.sha256()
     for name in sorted(model):
         digest.update(name.encode())

@@ -92,7 +92,7 @@ def encoder_owner(variant: str) -> str:
 
 def trained(folder: Path, cfg: SFODNavConfig, a: argparse.Namespace, seed: int, **kw: Any) -> Path:
     """``folder`` trained (skipped when its model exists); returns it."""
-    if not (folder / "model.pt").is_file():
+    if not (folder / "COMPLETE").is_file():
         t0 = time.perf_counter()
         train_sfodnav(
             cfg,
@@ -321,7 +321,7 @@ def figures(a: argparse.Namespace, out: Path) -> list[str]:
         cfg = SFODNavConfig(world=world)
         name = {"X1 (trained)": "x1", "X2 from X1's SF layers": "x2-pretrained", "X2 from scratch": "x2-scratch"}[label]
         folder = out / "fig4" / name
-        if not (folder / "model.pt").is_file():
+        if not (folder / "COMPLETE").is_file():
             train_sfodnav(
                 cfg,
                 folder,
@@ -355,7 +355,7 @@ def figures(a: argparse.Namespace, out: Path) -> list[str]:
     for label, worlds in (("E1", ("env1",)), ("E2", ("E2",)), ("E1+E2", ("env1", "E2")), ("E3", ("E3",))):
         folder = out / "fig5" / label.replace("+", "_")
         cfg = SFODNavConfig(world="E3", encoder_worlds=worlds)
-        if not (folder / "model.pt").is_file():
+        if not (folder / "COMPLETE").is_file():
             kw: dict[str, Any] = {"encoder_from": env1} if worlds == ("env1",) else {}
             train_sfodnav(
                 cfg,

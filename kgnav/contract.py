@@ -152,6 +152,10 @@ class EpisodeRecord:
         target_room: The goal room (ASKNAV).
         invalid: Actions that were not possible.
         optimal_steps: A* steps from start to goal (grid worlds; SF-ODNav's path-ratio reference).
+        final_error: NE: distance from the final node to the reference path's end, as R2R's and REVERIE's
+            evaluation scripts (and ``kgnav eval``) measure it (``None``: ``goal_distances[-1]``). On
+            REVERIE the two differ: success is stopping at any viewpoint that sees the object, while NE is
+            measured to the one the reference path ends at.
     """
 
     kind: str
@@ -173,6 +177,7 @@ class EpisodeRecord:
     target_room: str | None = None
     invalid: int = 0
     optimal_steps: int | None = None
+    final_error: float | None = None
 
     def prediction(self) -> dict[str, Any]:
         """The episode's answer in the format ``kgnav eval`` reads."""

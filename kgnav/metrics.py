@@ -276,7 +276,7 @@ def episode_metrics(record: EpisodeRecord) -> dict[str, float]:
     tl = float(np.sum(np.asarray(record.hop_lengths))) if len(record.nodes) > 1 else 0.0
     out = {
         "tl": tl,
-        "ne": float(record.goal_distances[-1]),
+        "ne": float(record.goal_distances[-1] if record.final_error is None else record.final_error),
         "sr": succ,
         "spl": spl(succ, record.shortest, tl),
         "osr": float(any(record.at_goal)),

@@ -89,6 +89,26 @@ def test_run_reverie_then_eval(
     assert summary["sr"] == 1.0 and summary["n"] == 30
 
 
+def test_run_and_eval_measure_ne_alike_on_reverie(
+    tmp_path: Path, mp3d_dir: Path, vln_dir: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """NE is the distance to the reference path's end in both (not to the nearest viewpoint seeing the object)."""
+    import pandas as pd
+
+    out, records = tmp_path / "knowledge.json", tmp_path / "records.csv"
+    run = ["run", "--env", "reverie", "--planner", "knowledge", "--split", "val_seen", "--episodes", "40"]
+    assert main([*run, "--connectivity", str(mp3d_dir), "--out", str(out), "--records", str(records), "--quiet"]) == 0
+    capsys.readouterr()
+    evaluation = ["eval", "--connectivity", str(mp3d_dir), "--annotations", str(vln_dir / "REVERIE_v2_val_seen.json")]
+    objects = ["--objects", str(vln_dir / "REVERIE_objects_by_viewpoint.json")]
+    assert main([*evaluation, *objects, "--predictions", str(out), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    mine = pd.read_csv(records)
+    assert summary["n"] == len(mine) == 40
+    assert mine["ne"].mean() == pytest.approx(summary["ne"], abs=1e-6)
+    assert mine["sr"].mean() == pytest.approx(summary["sr"], abs=1e-9)
+
+
 def test_demo_without_torch(tmp_path: Path) -> None:
     png = tmp_path / "demo.png"
     code = (
@@ -143,7 +163,11 @@ def test_train_azhp_then_run_and_render(tmp_path: Path, capsys: pytest.CaptureFi
         )
         == 0
     )
-    assert (out / "checkpoint.pt").is_file() and (out / "log.csv").read_text().count("\n") == 3
+    assert (
+        (out / "weights.safetensors").is_file()
+        and (out / "COMPLETE").is_file()
+        and (out / "log.csv").read_text().count("\n") == 3
+    )
     pred = tmp_path / "p.json"
     assert (
         main(
@@ -251,7 +275,7 @@ def test_train_azhp_then_run_and_render(tmp_path: Path, capsys: pytest.CaptureFi
         )
         == 2
     )
-    assert "AZHP checkpoint not found" in capsys.readouterr().err
+    assert "`kgnav train azhp` run not found" in capsys.readouterr().err
 
 
 def test_cli_start_up_imports_no_environment_or_torch() -> None:

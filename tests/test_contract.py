@@ -41,13 +41,11 @@ SUBGOAL_ONLY = {"hspnav"}  # planners that choose local-map pixels (objectnav's 
 @pytest.fixture(scope="module")
 def azhp_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> str:
     from kgnav.nn.azhp import AZHPConfig, AZHPModel
-    from kgnav.nn.checkpoint import save_checkpoint
+    from kgnav.nn.checkpoint import save_model
 
     torch.manual_seed(0)
     config = AZHPConfig(dim=16, width=8, heads=2, layers=1)
-    path = tmp_path_factory.mktemp("azhp") / "checkpoint.pt"
-    save_checkpoint(path, {"config": config.to_dict(), "model": AZHPModel(config).state_dict()})
-    return str(path)
+    return str(save_model(tmp_path_factory.mktemp("azhp"), AZHPModel(config)))
 
 
 @pytest.fixture(scope="module")
@@ -59,7 +57,9 @@ def sfodnav_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> str:
     torch.manual_seed(0)
     cfg = SFODNavConfig(world="env1", sf=SFConfig(dim=16), channels=8, hidden=16)
     model = SFODNavModel(cfg, StateEncoder(32, 96, 16, 8), SuccessorFeatures(16, 4, 16))
-    return str(model.save(tmp_path_factory.mktemp("sfodnav") / "model.pt"))
+    folder = tmp_path_factory.mktemp("sfodnav")
+    model.save(folder)
+    return str(folder)
 
 
 @pytest.fixture(scope="module")
@@ -74,9 +74,7 @@ def akcr_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> str:
     vocabulary = make("asknav", **SMALL_ENVS["asknav"]).vocabulary  # type: ignore[attr-defined]
     inputs, _ = knowledge_inputs(vocabulary.labels, vocabulary.rooms)
     model = AKCRModel(AKCRConfig(width=16, hidden=16, confidence=4, heads=2), inputs)
-    path = tmp_path_factory.mktemp("akcr") / "model.pt"
-    save_akcr(path, model)
-    return str(path)
+    return str(save_akcr(tmp_path_factory.mktemp("akcr"), model))
 
 
 def test_every_component_kind_is_registered() -> None:

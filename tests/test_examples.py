@@ -55,7 +55,7 @@ def test_reverie_baselines(mp3d_dir: Path, vln_dir: Path) -> None:
 def test_train_azhp_tiny(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     scores = run_example("train_azhp_tiny.py", "--iterations", "3", "--out", str(tmp_path / "run"))
     assert isinstance(scores, dict) and set(scores) == {"azhp", "random"}
-    assert (tmp_path / "run" / "zones.png").is_file() and (tmp_path / "run" / "checkpoint.pt").is_file()
+    assert (tmp_path / "run" / "zones.png").is_file() and (tmp_path / "run" / "COMPLETE").is_file()
     assert "trained 3 updates" in capsys.readouterr().out
 
 

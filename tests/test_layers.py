@@ -14,7 +14,7 @@ from kgnav.paths import REPO_ROOT
 
 LAYERS: list[set[str]] = [
     {"errors", "paths"},
-    {"registry", "contract", "jsonio"},
+    {"registry", "contract", "jsonio", "runs"},
     {"metrics"},
     {"text", "graph", "knowledge"},
     {"datasets"},

@@ -21,8 +21,9 @@ Handler = Callable[[argparse.Namespace], int]
 def build_parser() -> argparse.ArgumentParser:
     """The full argument parser, with one sub-parser per subcommand."""
     from kgnav.cli import eval_cmd, kg_cmd, run_cmd, serve_cmd, train_cmd
+    from kgnav.cli.args import OneLineParser
 
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="kgnav", description="Commonsense knowledge and embodied navigation on one graph substrate."
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
@@ -37,7 +38,10 @@ _console = False  # True in the ``kgnav`` console script (entry()), False for ca
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the exit code (0 ok, 2 bad input)."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as done:  # a usage error (one line, :class:`~kgnav.cli.args.OneLineParser`) or --help
+        return done.code if isinstance(done.code, int) else 2
     handler: Handler = args.handler
     try:
         return handler(args)

@@ -61,6 +61,14 @@ def run(args: argparse.Namespace) -> int:
     for scan in sorted({e.scan for e in episodes} & set(scans)):
         scans[scan].distances  # noqa: B018  (all-pairs distances, computed while the predictions are read)
     predictions = pending.result()
+    if not predictions:
+        from kgnav.errors import PredictionError
+
+        raise PredictionError(
+            "holds no predictions (an empty list): there is nothing to score",
+            source=args.predictions,
+            fix="give the file `kgnav run --out` wrote, one {instr_id, trajectory} record per episode",
+        )
     result = evaluate(scans, episodes, predictions, strict=args.strict, spl_variant=args.spl, source=args.predictions)
     if args.json:
         print(json.dumps(result.summary))

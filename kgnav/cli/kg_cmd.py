@@ -7,6 +7,8 @@ import json
 import sys
 from typing import Any
 
+from kgnav.cli.args import count, number
+
 __all__ = ["add_parser"]
 
 
@@ -34,8 +36,8 @@ def add_parser(sub: Any) -> None:
     p.add_argument("term", help="entity label, e.g. 'dining table'")
     p.add_argument("--rel", help="only this relation (short name, e.g. AtLocation)")
     p.add_argument("--dir", choices=["out", "in", "both"], default="out")
-    p.add_argument("--top", type=int, help="at most K facts")
-    p.add_argument("--min-weight", type=float)
+    p.add_argument("--top", type=count(1), help="at most K facts")
+    p.add_argument("--min-weight", type=number())
     _source_options(p)
     p.add_argument("--json", action="store_true", help="a JSON list of {head, relation, tail, weight}")
     p.set_defaults(handler=run_query)
@@ -50,7 +52,7 @@ def add_parser(sub: Any) -> None:
     p = kg_sub.add_parser("priors", help="object-room prior P(room | object) as JSON")
     p.add_argument("source")
     p.add_argument("--rooms", nargs="+", help="room vocabulary (default: entities that IsA room)")
-    p.add_argument("--alpha", type=float, default=1.0, help="Laplace smoothing")
+    p.add_argument("--alpha", type=number(0.0), default=1.0, help="Laplace smoothing")
     p.add_argument("--out", required=True)
     _source_options(p)
     p.set_defaults(handler=run_priors)
@@ -82,8 +84,9 @@ def _load(args: argparse.Namespace, sources: list[str], progress: bool = False) 
 
 def run_load(args: argparse.Namespace) -> int:
     """``kgnav kg load``."""
-    from kgnav.knowledge.persist import save
+    from kgnav.knowledge.persist import check_store_folder, save
 
+    check_store_folder(args.out)  # before the sources are read, not after
     kg, reports = _load(args, args.sources, progress=not args.quiet)
     for r in reports:
         print(f"{r.source}: {r.rows} rows, {r.bad} bad rows skipped, {r.filtered} filtered", file=sys.stderr)

@@ -7,6 +7,9 @@ import time
 from pathlib import Path
 from typing import Any
 
+from kgnav.cli.args import count, fraction
+from kgnav.cli.limits import MAX_EPISODES
+
 __all__ = ["add_parser", "format_rows"]
 
 SCAN_ENVS = ("r2r", "reverie")
@@ -46,16 +49,28 @@ def _env_options(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--local-map",
-        type=int,
+        type=count(8),
         help="objectnav's subgoal layout: the local map's side M (default 128; "
         "a `kgnav train hspnav` model's own M, 64 by default)",
     )
     p.add_argument("--seed", type=int, default=0, help="seed of episodes, planners and houses (default 0)")
     p.add_argument("--world", help="grid world or region (env grid; default env1)")
     p.add_argument("--appearance-seed", type=int, help="appearance seed of the grid renders (env grid)")
-    p.add_argument("--max-steps", type=int, help="step limit (default: 15 on real scans, 40 on houses, 25 ASKNAV)")
-    p.add_argument("--miss-rate", type=float, default=0.0, help="detector noise: probability an object is missed")
-    p.add_argument("--confusion-rate", type=float, default=0.0, help="detector noise: probability a label is wrong")
+    p.add_argument("--max-steps", type=count(1), help="step limit (default: 15 on real scans, 40 on houses, 25 ASKNAV)")
+    p.add_argument("--miss-rate", type=fraction, default=0.0, help="detector noise: probability an object is missed")
+    p.add_argument("--confusion-rate", type=fraction, default=0.0, help="detector noise: probability a label is wrong")
+
+
+def _model_options(p: argparse.ArgumentParser, checkpoint_help: str) -> None:
+    """``--checkpoint``, ``--device`` and ``--threads``: where a learned planner's model comes from and runs."""
+    p.add_argument("--checkpoint", metavar="RUN", help=checkpoint_help)
+    p.add_argument(
+        "--allow-partial", action="store_true", help="load a run that has not finished its budget (default: refused)"
+    )
+    p.add_argument("--device", default="cpu", help="a learned planner's device: cpu or cuda (default cpu)")
+    p.add_argument(
+        "--threads", type=count(1), default=1, help="torch threads per process (default 1; the workers share the cores)"
+    )
 
 
 def add_parser(sub: Any) -> None:
@@ -68,10 +83,16 @@ def add_parser(sub: Any) -> None:
         description="Roll a planner out on N episodes; write predictions kgnav eval reads.",
     )
     _env_options(p)
-    p.add_argument("--planner", required=True, choices=_planners(names), help="planner name")
-    p.add_argument("--episodes", type=int, help="number of episodes (default: every instruction; 100 on houses)")
+    p.add_argument(
+        "--planner",
+        choices=_planners(names),
+        help="planner name (with --checkpoint RUN it may be omitted: the run's config.json names its system)",
+    )
+    p.add_argument(
+        "--episodes", type=count(1, MAX_EPISODES), help="number of episodes (default: every instruction; 100 on houses)"
+    )
     group = p.add_mutually_exclusive_group()
-    group.add_argument("--workers", type=int, default=1, help="processes (default 1)")
+    group.add_argument("--workers", type=count(1), default=1, help="processes (default 1)")
     group.add_argument(
         "--ray",
         nargs="?",
@@ -80,10 +101,10 @@ def add_parser(sub: Any) -> None:
         metavar="ADDRESS",
         help="run on Ray: a local cluster, or the cluster at ADDRESS",
     )
-    p.add_argument("--checkpoint", help="model checkpoint of a learned planner (azhp)")
+    _model_options(p, "a run folder of `kgnav train <system>` (akcr, azhp, hspnav, sfodnav)")
     p.add_argument(
         "--lockstep",
-        type=int,
+        type=count(1),
         default=1,
         metavar="B",
         help="episodes each process steps at once, one batched decision per step (a slot agent: azhp; default 1)",
@@ -95,9 +116,13 @@ def add_parser(sub: Any) -> None:
 
     r = sub.add_parser("render", help="draw a scene from above with a planner's trajectory (PNG)")
     _env_options(r)
-    r.add_argument("--planner", default="oracle", choices=_planners(names), help="planner whose trajectory to draw")
-    r.add_argument("--episode", type=int, default=0, help="episode index (default 0)")
-    r.add_argument("--checkpoint", help="model checkpoint of a learned planner (azhp: also draws its zones)")
+    r.add_argument(
+        "--planner",
+        choices=_planners(names),
+        help="planner whose trajectory to draw (default oracle; with --checkpoint RUN: the run's system)",
+    )
+    r.add_argument("--episode", type=count(0), default=0, help="episode index (default 0)")
+    _model_options(p=r, checkpoint_help="a run folder of `kgnav train <system>` (azhp: also draws its zones)")
     r.add_argument("--out", required=True, help="PNG to write")
     r.set_defaults(handler=render_command)
 
@@ -107,7 +132,7 @@ def add_parser(sub: Any) -> None:
         description="Build procedural houses from the shipped knowledge, run the knowledge-guided "
         "and random planners on find-the-object episodes, print metrics, write a PNG.",
     )
-    d.add_argument("--episodes", type=int, default=100, help="episodes (default 100)")
+    d.add_argument("--episodes", type=count(1, MAX_EPISODES), default=100, help="episodes (default 100)")
     d.add_argument("--seed", type=int, default=0, help="seed (default 0)")
     d.add_argument("--out", default="kgnav-demo.png", help="trajectory picture to write (default kgnav-demo.png)")
     d.set_defaults(handler=demo_command)
@@ -115,6 +140,73 @@ def add_parser(sub: Any) -> None:
 
 def _planners(names: Any) -> list[str]:
     return list(names("planner"))
+
+
+def resolve_planner(args: argparse.Namespace, default: str | None = None) -> dict[str, Any]:
+    """Settle ``args.planner`` against ``--checkpoint`` and return the planner's keyword arguments.
+
+    A run folder names its system in ``config.json``: ``--planner`` may then be omitted and, if given, must
+    be that system's planner. A learned planner without a run, or a run given to a planner that takes none,
+    is refused before anything is built. Sets this process's torch threads (``--threads``) for the
+    learned planners and the environment variable the worker processes start theirs from.
+
+    Raises:
+        ConfigError: If the planner and the run disagree, or one is missing.
+    """
+    import os
+
+    from kgnav.errors import ConfigError
+    from kgnav.registry import get, names
+    from kgnav.runs import run_folder, run_system
+
+    systems = {name: get("system", name) for name in names("system")}
+    learned = {s.planner: s.name for s in systems.values() if s.planner is not None}
+    checkpoint = getattr(args, "checkpoint", None)
+    if checkpoint is not None:
+        recorded = run_system(run_folder(checkpoint))
+        if recorded is not None:
+            system = systems.get(recorded)
+            if system is None or system.planner is None:
+                raise ConfigError(
+                    "--checkpoint",
+                    checkpoint,
+                    fix=f"a run of a navigating system: this is a `kgnav train {recorded}` run",
+                )
+            if args.planner is None:
+                args.planner = system.planner
+            elif args.planner != system.planner:
+                raise ConfigError(
+                    "--planner",
+                    args.planner,
+                    fix=f"--planner {system.planner} (or leave it out): {checkpoint} is a `kgnav train {recorded}` run",
+                )
+        elif args.planner is None:
+            raise ConfigError(
+                "--planner", None, fix=f"name the planner: {checkpoint} records no system (no config.json with one)"
+            )
+        if args.planner not in learned:
+            raise ConfigError("--checkpoint", checkpoint, fix=f"leave it out: --planner {args.planner} takes no run")
+    if args.planner is None:
+        if default is None:
+            raise ConfigError("--planner", None, fix=f"one of {', '.join(names('planner'))}, or --checkpoint RUN")
+        args.planner = default
+    if args.planner in learned and checkpoint is None:
+        raise ConfigError(
+            "--checkpoint",
+            None,
+            fix=f"a run folder of `kgnav train {learned[args.planner]}`: --planner {args.planner} runs a trained model",
+        )
+    if checkpoint is None:
+        return {}
+    from kgnav.nn.checkpoint import inspect_run
+
+    name = learned[args.planner]  # the run's files are checked here, before an environment is built
+    inspect_run(checkpoint, what=f"`kgnav train {name}` run", system=name, allow_partial=args.allow_partial)
+    os.environ["OMP_NUM_THREADS"] = str(args.threads)  # worker processes start torch with this many threads
+    import torch
+
+    torch.set_num_threads(args.threads)
+    return {"checkpoint": checkpoint, "device": args.device, "allow_partial": args.allow_partial}
 
 
 def _env_kwargs(args: argparse.Namespace, episodes: int | None = None) -> dict[str, Any]:
@@ -197,7 +289,7 @@ def run_command(args: argparse.Namespace) -> int:
     """Run, write predictions (and scenes for houses), print the means."""
     from kgnav.eval.runner import RunSpec, run
 
-    planner_kwargs = {"checkpoint": args.checkpoint} if args.checkpoint else {}
+    planner_kwargs = resolve_planner(args)
     spec = RunSpec(
         args.env,
         args.planner,
@@ -251,11 +343,11 @@ def render_command(args: argparse.Namespace) -> int:
     from kgnav.eval.runner import RunSpec, environment
     from kgnav.planners import make_planner
 
+    planner_kwargs = resolve_planner(args, default="oracle")
     if args.env == "grid":
         return _render_grid(args)
     if args.env == "objectnav":
-        return _render_objectnav(args)
-    planner_kwargs = {"checkpoint": args.checkpoint} if args.checkpoint else {}
+        return _render_objectnav(args, planner_kwargs)
     spec = RunSpec(
         args.env,
         args.planner,
@@ -282,14 +374,13 @@ def render_command(args: argparse.Namespace) -> int:
     return 0
 
 
-def _render_objectnav(args: argparse.Namespace) -> int:
+def _render_objectnav(args: argparse.Namespace, planner_kwargs: dict[str, Any]) -> int:
     """One objectnav episode with the top-down semantic map built from its frames (HSPNav Sec. III-A)."""
     from kgnav.envs.render import plot_semantic_map, save_png
     from kgnav.eval.runner import RunSpec, environment
     from kgnav.graph.semantic_map import SemanticMap
     from kgnav.planners import make_planner
 
-    planner_kwargs = {"checkpoint": args.checkpoint} if args.checkpoint else {}
     spec = RunSpec(
         "objectnav",
         args.planner,
@@ -352,7 +443,7 @@ def _render_grid(args: argparse.Namespace) -> int:
         fix = "on grid worlds kgnav render draws an SF-ODNav run: --planner sfodnav --checkpoint RUN"
         raise ConfigError("--planner", args.planner, fix=fix)
     env = environment(RunSpec("grid", "sfodnav", _env_kwargs(args, args.episode + 1), seed=args.seed)).unwrapped
-    model = load_sfodnav(args.checkpoint)
+    model = load_sfodnav(args.checkpoint, device=args.device, allow_partial=args.allow_partial)
     world = env.world  # type: ignore[attr-defined]
     images = env.images.all(0)  # type: ignore[attr-defined]
     check_matches(model, world.name, images.shape[1:3], args.checkpoint)

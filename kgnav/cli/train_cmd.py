@@ -4,8 +4,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 from typing import Any
+
+from kgnav.cli.args import count, fraction, number, positive
+from kgnav.cli.limits import MAX_EPISODES
 
 __all__ = ["add_parser"]
 
@@ -28,42 +32,49 @@ def add_parser(sub: Any) -> None:
         choices=["base", "heuristic", "ssm", "szp", "full"],
         help="Table 4 row: base (Base-Net), heuristic (#1), ssm (#2), szp (#3), full (#4)",
     )
-    a.add_argument("--iterations", type=int, default=200, help="update budget of fine-tuning (default 200)")
+    a.add_argument("--iterations", type=count(1), default=200, help="update budget of fine-tuning (default 200)")
     a.add_argument(
         "--pretrain-iterations",
-        type=int,
+        type=count(0),
         default=0,
         help="updates of single-step pre-training first (batches of 64; default 0)",
     )
-    a.add_argument("--minutes", type=float, help="a wall-clock cap on training (default: none)")
+    a.add_argument("--minutes", type=positive, help="a wall-clock cap on training (default: none)")
     a.add_argument("--device", default="cpu", help="cpu or cuda (default cpu)")
-    a.add_argument("--threads", type=int, default=1, help="torch threads on CPU (default 1; per process)")
+    a.add_argument("--threads", type=count(1), default=1, help="torch threads on CPU (default 1; per process)")
     a.add_argument(
         "--processes",
-        type=int,
+        type=count(1),
         default=1,
         help="data-parallel training processes, each stepping batch / N episodes of every update, "
         "gradients averaged (gloo on CPU; with --device cuda one GPU each; default 1)",
     )
     a.add_argument("--seed", type=int, default=0)
-    a.add_argument("--ratio", type=float, help="zone ratio (eq. 5; default 0.3)")
-    a.add_argument("--thr-d", type=float, help="SZP distance threshold in m (eq. 6; default 6)")
-    a.add_argument("--dim", type=int, help="D_h (default 128)")
-    a.add_argument("--batch", type=int, help="episodes per update (default 8)")
-    a.add_argument("--lr", type=float, help="learning rate (default 3e-4)")
+    a.add_argument("--ratio", type=number(0.0, 1.0, strict=True), help="zone ratio (eq. 5; default 0.3)")
+    a.add_argument("--thr-d", type=positive, help="SZP distance threshold in m (eq. 6; default 6)")
+    a.add_argument("--dim", type=count(1), help="D_h (default 128)")
+    a.add_argument("--batch", type=count(1), help="episodes per update (default 8)")
+    a.add_argument("--lr", type=positive, help="learning rate (default 3e-4)")
     a.add_argument(
         "--move-to-centre",
         action="store_true",
         help="move to a selected zone's centre first (the paper's text; default: masking only)",
     )
-    a.add_argument("--episodes", type=int, default=2000, help="house episodes to train on (env house)")
+    a.add_argument(
+        "--episodes", type=count(1, MAX_EPISODES), default=2000, help="house episodes to train on (env house)"
+    )
     a.add_argument("--out", required=True, help="run folder (checkpoint.pt, log.csv, config.json)")
     a.add_argument(
         "--eval", nargs="*", metavar="SPLIT", help="after training, score these splits (e.g. val_seen val_unseen)"
     )
-    a.add_argument("--eval-episodes", type=int, help="at most this many episodes per split, evenly spaced over it")
-    a.add_argument("--workers", type=int, default=2, help="processes for evaluation")
+    a.add_argument("--eval-episodes", type=count(1), help="at most this many episodes per split, evenly spaced over it")
+    a.add_argument("--workers", type=count(1), default=2, help="processes for evaluation")
     a.add_argument("--quiet", action="store_true")
+    a.add_argument(
+        "--extend",
+        action="store_true",
+        help="resume OUT with a larger --iterations than its budget (default: a different budget is refused)",
+    )
     a.set_defaults(handler=run_azhp)
     _add_sfodnav(models)
     _add_akcr(models)
@@ -80,13 +91,15 @@ def _add_hspnav(models: Any) -> None:
     )
     h.add_argument("--variant", default="full", choices=["full", "no-gsp"], help="with or without the GSP branch")
     h.add_argument("--gt-semantics", action="store_true", help="true labels (the paper's +GT) instead of noise")
-    h.add_argument("--iterations", type=int, default=2000, help="update budget (default 2000)")
-    h.add_argument("--envs", type=int, default=4, help="episodes stepped per update (default 4)")
-    h.add_argument("--map-size", type=int, default=64, help="Q-map side M at 0.1 m (the paper's 128 at 0.05 m; 64)")
-    h.add_argument("--dim", type=int, default=64, help="token / node width d (default 64)")
+    h.add_argument("--iterations", type=count(1), default=2000, help="update budget (default 2000)")
+    h.add_argument("--envs", type=count(1), default=4, help="episodes stepped per update (default 4)")
+    h.add_argument(
+        "--map-size", type=count(8), default=64, help="Q-map side M at 0.1 m (the paper's 128 at 0.05 m; 64)"
+    )
+    h.add_argument("--dim", type=count(1), default=64, help="token / node width d (default 64)")
     h.add_argument(
         "--map-blocks",
-        type=int,
+        type=count(0),
         default=1,
         help="self-attention layers over the map tokens (default 1; 0: the encoder's 1.5 m view only)",
     )
@@ -97,10 +110,10 @@ def _add_hspnav(models: Any) -> None:
         help="how the goal enters the map encoder: its one-hot tiled over the map and a channel of "
         "its cells (mask, default), the one-hot only (tiled: the authors'), or the tokens only",
     )
-    h.add_argument("--episodes", type=int, default=2000, help="training episodes (default 2000)")
+    h.add_argument("--episodes", type=count(1, MAX_EPISODES), default=2000, help="training episodes (default 2000)")
     h.add_argument(
         "--teacher",
-        type=int,
+        type=count(0),
         default=0,
         metavar="N",
         help="regress the Q-map on the privileged teacher's values for the first N updates "
@@ -120,14 +133,19 @@ def _add_hspnav(models: Any) -> None:
         "square about the robot (the 8 turns and mirrors; --variant no-gsp only)",
     )
     h.add_argument(
-        "--eps-start", type=float, default=1.0, help="ε where Double DQN starts (default 1.0; lower after --teacher)"
+        "--eps-start", type=fraction, default=1.0, help="ε where Double DQN starts (default 1.0; lower after --teacher)"
     )
     h.add_argument("--seed", type=int, default=0, help="seed of the network, the episodes and the schedule")
-    h.add_argument("--minutes", type=float, help="a wall-clock cap on training (default: none)")
+    h.add_argument("--minutes", type=positive, help="a wall-clock cap on training (default: none)")
     h.add_argument("--device", default="cpu", help="cpu or cuda (default cpu)")
-    h.add_argument("--threads", type=int, help="torch threads on CPU (default: torch's)")
+    h.add_argument("--threads", type=count(1), help="torch threads on CPU (default: torch's)")
     h.add_argument("--out", required=True, help="run folder (checkpoint.pt, log.csv, config.json)")
     h.add_argument("--quiet", action="store_true")
+    h.add_argument(
+        "--extend",
+        action="store_true",
+        help="resume OUT with a larger --iterations than its budget (default: a different budget is refused)",
+    )
     h.set_defaults(handler=run_hspnav)
 
 
@@ -162,9 +180,12 @@ def run_hspnav(args: argparse.Namespace) -> int:
         device=args.device,
         minutes=args.minutes,
         quiet=args.quiet,
+        extend=args.extend,
         threads=args.threads,
     )
-    print(json.dumps({k: summary[k] for k in ("iterations", "elapsed_s", "env_steps", "episodes")}))
+    print(
+        json.dumps({k: summary[k] for k in ("iterations", "budget", "complete", "elapsed_s", "env_steps", "episodes")})
+    )
     return 0
 
 
@@ -176,12 +197,12 @@ def _add_smcn(models: Any) -> None:
         "the last 5 frames observed), train the SMCN on them, then score it against the "
         "floor and nearest-label fills on held-out houses (OUT/table.json).",
     )
-    m.add_argument("--iterations", type=int, default=1100, help="update budget (default 1100)")
-    m.add_argument("--batch", type=int, default=32, help="samples per update (default 32)")
-    m.add_argument("--width", type=int, default=16, help="channels of the first stage (SSCNav: 64; default 16)")
-    m.add_argument("--blocks", type=int, default=1, help="residual blocks per stage (default 1)")
-    m.add_argument("--train-houses", type=int, default=500, help="training houses (x 100 samples; default 500)")
-    m.add_argument("--test-houses", type=int, default=40, help="held-out houses scored (default 40)")
+    m.add_argument("--iterations", type=count(1), default=1100, help="update budget (default 1100)")
+    m.add_argument("--batch", type=count(1), default=32, help="samples per update (default 32)")
+    m.add_argument("--width", type=count(1), default=16, help="channels of the first stage (SSCNav: 64; default 16)")
+    m.add_argument("--blocks", type=count(1), default=1, help="residual blocks per stage (default 1)")
+    m.add_argument("--train-houses", type=count(1), default=500, help="training houses (x 100 samples; default 500)")
+    m.add_argument("--test-houses", type=count(1), default=40, help="held-out houses scored (default 40)")
     m.add_argument(
         "--class-weight",
         default="sqrt",
@@ -189,12 +210,17 @@ def _add_smcn(models: Any) -> None:
         help="cross-entropy weights: f_c^-1/2 or none (default sqrt)",
     )
     m.add_argument("--seed", type=int, default=0, help="seed of the network and the batch order")
-    m.add_argument("--minutes", type=float, help="a wall-clock cap on training (default: none)")
+    m.add_argument("--minutes", type=positive, help="a wall-clock cap on training (default: none)")
     m.add_argument("--device", default="cpu", help="cpu or cuda (default cpu)")
-    m.add_argument("--threads", type=int, help="torch threads on CPU (default: torch's)")
+    m.add_argument("--threads", type=count(1), help="torch threads on CPU (default: torch's)")
     m.add_argument("--out", required=True, help="run folder (checkpoint.pt, log.csv, data.json, table.json)")
     m.add_argument("--no-eval", action="store_true", help="skip the held-out table")
     m.add_argument("--quiet", action="store_true")
+    m.add_argument(
+        "--extend",
+        action="store_true",
+        help="resume OUT with a larger --iterations than its budget (default: a different budget is refused)",
+    )
     m.set_defaults(handler=run_smcn)
 
 
@@ -218,18 +244,21 @@ def run_smcn(args: argparse.Namespace) -> int:
         device=args.device,
         minutes=args.minutes,
         quiet=args.quiet,
+        extend=args.extend,
         threads=args.threads,
     )
     print(
         json.dumps(
             {
                 k: round(summary[k], 1) if isinstance(summary[k], float) else summary[k]
-                for k in ("iterations", "elapsed_s", "data_seconds")
+                for k in ("iterations", "budget", "complete", "elapsed_s", "data_seconds")
             }
         )
     )
     if not args.no_eval:
-        table = completion_table(args.out, test_houses=args.test_houses, device=args.device)
+        table = completion_table(
+            args.out, test_houses=args.test_houses, device=args.device, allow_partial=_partial(summary)
+        )
         print(
             f"held-out houses: {table['test_houses']} ({table['samples']} samples, "
             f"{100 * table['observed_fraction']:.1f} % of cells observed)"
@@ -257,20 +286,25 @@ def _add_akcr(models: Any) -> None:
         choices=["AK", "NQ", "NK", "NQK", "vnla-direct"],
         help="AK (full), NQ (never asks), NK (no knowledge), NQK (neither), vnla-direct (default AK)",
     )
-    k.add_argument("--iterations", type=int, default=400, help="update budget (default 400)")
-    k.add_argument("--batch", type=int, default=32, help="episodes per update (the paper's 100; default 32)")
-    k.add_argument("--hidden", type=int, help="D_h (default 512, the paper's)")
-    k.add_argument("--episodes", type=int, help="training episodes (default: the split's 12,000)")
+    k.add_argument("--iterations", type=count(1), default=400, help="update budget (default 400)")
+    k.add_argument("--batch", type=count(1), default=32, help="episodes per update (the paper's 100; default 32)")
+    k.add_argument("--hidden", type=count(1), help="D_h (default 512, the paper's)")
+    k.add_argument("--episodes", type=count(1, MAX_EPISODES), help="training episodes (default: the split's 12,000)")
     k.add_argument("--seed", type=int, default=0, help="seed of the model and the episode order")
     k.add_argument("--house-seed", type=int, default=0, help="seed of the houses (the env's)")
     k.add_argument("--knowledge", default="", help="shared knowledge folder (default: $KGNAV_DATA/knowledge)")
-    k.add_argument("--minutes", type=float, help="a wall-clock cap on training (default: none)")
+    k.add_argument("--minutes", type=positive, help="a wall-clock cap on training (default: none)")
     k.add_argument("--device", default="cpu", help="cpu or cuda (default cpu)")
-    k.add_argument("--threads", type=int, default=1, help="torch threads on CPU (default 1)")
+    k.add_argument("--threads", type=count(1), default=1, help="torch threads on CPU (default 1)")
     k.add_argument("--out", required=True, help="run folder (checkpoint.pt, log.csv, model.pt)")
     k.add_argument("--eval", nargs="*", metavar="SPLIT", help="then score these splits (val_seen val_unseen)")
-    k.add_argument("--eval-episodes", type=int, help="at most this many episodes per split")
+    k.add_argument("--eval-episodes", type=count(1), help="at most this many episodes per split")
     k.add_argument("--quiet", action="store_true")
+    k.add_argument(
+        "--extend",
+        action="store_true",
+        help="resume OUT with a larger --iterations than its budget (default: a different budget is refused)",
+    )
     k.set_defaults(handler=run_akcr)
 
 
@@ -278,9 +312,14 @@ def run_akcr(args: argparse.Namespace) -> int:
     """Train AKCR-AH, then optionally evaluate it."""
     from dataclasses import replace
 
+    from kgnav.envs.tasks import ASKNAV_SPLITS
+    from kgnav.errors import ConfigError
     from kgnav.nn.akcr import AKCRConfig
     from kgnav.train.akcr import AKCRRun, train_akcr
 
+    for split in args.eval or ():  # before training, not after it
+        if split not in ASKNAV_SPLITS:
+            raise ConfigError("--eval", split, fix=f"one of ASKNAV's splits: {', '.join(ASKNAV_SPLITS)}")
     model = AKCRConfig(variant=args.variant)
     if args.hidden:
         model = replace(model, hidden=args.hidden)
@@ -299,12 +338,23 @@ def run_akcr(args: argparse.Namespace) -> int:
         threads=args.threads,
         minutes=args.minutes,
         quiet=args.quiet,
+        extend=args.extend,
     )
-    print(json.dumps({k: summary[k] for k in ("iterations", "elapsed_s", "env_steps", "episodes")}))
+    print(
+        json.dumps({k: summary[k] for k in ("iterations", "budget", "complete", "elapsed_s", "env_steps", "episodes")})
+    )
+    partial = _partial(summary) if args.eval else False
     for split in args.eval or ():
         from kgnav.eval.akcr import evaluate_akcr
 
-        records = evaluate_akcr(args.out, split, args.eval_episodes, env={"seed": args.house_seed}, device=args.device)
+        records = evaluate_akcr(
+            args.out,
+            split,
+            args.eval_episodes,
+            env={"seed": args.house_seed},
+            device=args.device,
+            allow_partial=partial,
+        )
         means = {k: sum(r[k] for r in records) / len(records) for k in ("sr", "rsr", "ne", "asks")}
         (Path(args.out) / f"eval_{split}.json").write_text(json.dumps(means, indent=1))
         print(split, json.dumps(means))
@@ -334,18 +384,18 @@ def _add_sfodnav(models: Any) -> None:
         choices=[*LAYOUTS, *REGIONS],
         help="train the encoder on these worlds instead (Fig. 5)",
     )
-    s.add_argument("--encoder-iterations", type=int, default=1500, help="encoder updates (default 1500)")
-    s.add_argument("--sf-iterations", type=int, default=3000, help="successor-feature updates (default 3000)")
+    s.add_argument("--encoder-iterations", type=count(1), default=1500, help="encoder updates (default 1500)")
+    s.add_argument("--sf-iterations", type=count(1), default=3000, help="successor-feature updates (default 3000)")
     s.add_argument("--encoder-from", help="reuse the encoder of this run (no encoder training)")
     s.add_argument("--sf-from", help="start the SF layers from this run's (pre-trained SF layers, Fig. 4)")
-    s.add_argument("--variants", type=int, default=4, help="appearance variants per state (default 4)")
+    s.add_argument("--variants", type=count(1), default=4, help="appearance variants per state (default 4)")
     s.add_argument("--appearance-seed", type=int, default=0, help="appearance seed of the training renders")
-    s.add_argument("--sigma", type=float, help="eq. 8's noise std on unit-norm phi (default 0.02)")
-    s.add_argument("--gamma", type=float, help="discount (default 0.95)")
-    s.add_argument("--drop-near", type=int, help="drop 'unachievable' pairs within this many steps (checked rule)")
-    s.add_argument("--minutes", type=float, help="a wall-clock cap per stage (default: none)")
+    s.add_argument("--sigma", type=number(0.0), help="eq. 8's noise std on unit-norm phi (default 0.02)")
+    s.add_argument("--gamma", type=number(0.0, 1.0, strict=True), help="discount (default 0.95)")
+    s.add_argument("--drop-near", type=count(0), help="drop 'unachievable' pairs within this many steps (checked rule)")
+    s.add_argument("--minutes", type=positive, help="a wall-clock cap per stage (default: none)")
     s.add_argument("--device", default="cpu", help="cpu or cuda (default cpu)")
-    s.add_argument("--threads", type=int, default=1, help="torch threads on CPU (default 1)")
+    s.add_argument("--threads", type=count(1), default=1, help="torch threads on CPU (default 1)")
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--out", required=True, help="run folder")
     s.add_argument(
@@ -355,6 +405,11 @@ def _add_sfodnav(models: Any) -> None:
     )
     s.add_argument("--eval-appearance", type=int, default=1000, help="appearance seed of the evaluation renders")
     s.add_argument("--quiet", action="store_true")
+    s.add_argument(
+        "--extend",
+        action="store_true",
+        help="resume OUT with a larger --iterations than its budget (default: a different budget is refused)",
+    )
     s.set_defaults(handler=run_sfodnav)
 
 
@@ -390,10 +445,12 @@ def run_sfodnav(args: argparse.Namespace) -> int:
         encoder_from=args.encoder_from,
         sf_from=args.sf_from,
         quiet=args.quiet,
+        extend=args.extend,
     )
     print(json.dumps({k: summary[k] for k in ("encoder", "sf", "model") if k in summary}))
     if args.eval:
-        result = evaluate_sfodnav(load_sfodnav(args.out), args.world, cfg, appearance_seed=args.eval_appearance)
+        model = load_sfodnav(args.out, allow_partial=_partial(summary))
+        result = evaluate_sfodnav(model, args.world, cfg, appearance_seed=args.eval_appearance)
         (Path(args.out) / "eval.json").write_text(json.dumps(result, indent=1))
         print(json.dumps(result))
     return 0
@@ -429,31 +486,99 @@ def run_azhp(args: argparse.Namespace) -> int:
         device=args.device,
         threads=args.threads,
         processes=args.processes,
+        extend=args.extend,
     )
+    check_eval_splits(args.env, args.eval or [])  # before training, not after it
     summary = train(config, spec, args.out, quiet=args.quiet)
     print(json.dumps(summary))
     if args.eval:
-        results = evaluate_run(args.out, args.env, args.eval, args.eval_episodes, args.workers, args.seed, args.quiet)
+        results = evaluate_run(
+            args.out,
+            args.env,
+            args.eval,
+            args.eval_episodes,
+            args.workers,
+            args.seed,
+            args.quiet,
+            allow_partial=_partial(summary),
+        )
         print(json.dumps(results, indent=1))
     return 0
 
 
+HOUSE_EVAL_SPLIT = "val"
+"""The one evaluation split of procedural houses: held-out houses (seed ``10_000 + --seed``)."""
+HOUSE_EVAL_EPISODES = 200
+"""Episodes scored on :data:`HOUSE_EVAL_SPLIT` when ``--eval-episodes`` is not given."""
+
+
+def check_eval_splits(env: str, splits: list[str]) -> None:
+    """Refuse, before any training, an evaluation split the environment does not have.
+
+    Raises:
+        ConfigError: If a split is not ``val`` on houses, or has no annotation file on real scans.
+    """
+    from kgnav.errors import ConfigError
+
+    for split in splits:
+        if env == "house":
+            if split != HOUSE_EVAL_SPLIT:
+                raise ConfigError(
+                    "--eval",
+                    split,
+                    fix=f"env house has one evaluation split, {HOUSE_EVAL_SPLIT} (held-out houses; "
+                    f"--eval-episodes N, default {HOUSE_EVAL_EPISODES})",
+                )
+            continue
+        from kgnav.envs import vln_paths
+
+        _, annotations, _ = vln_paths(env, split, None, None, None)
+        if not annotations.is_file():
+            raise ConfigError(
+                "--eval", split, fix=f"a split with an annotation file ({annotations} does not exist), e.g. val_seen"
+            )
+
+
+def _partial(summary: dict[str, Any]) -> bool:
+    """Whether a run just trained stopped short of its budget (it is then evaluated, with a word)."""
+    complete = bool(summary.get("complete", True)) and all(
+        part.get("complete", True) for part in summary.values() if isinstance(part, dict)
+    )
+    if not complete:
+        print("evaluating an incomplete run (its budget was cut): read its numbers as such", file=sys.stderr)
+    return not complete
+
+
 def evaluate_run(
-    out: str | Path, env: str, splits: list[str], episodes: int | None, workers: int, seed: int, quiet: bool
+    out: str | Path,
+    env: str,
+    splits: list[str],
+    episodes: int | None,
+    workers: int,
+    seed: int,
+    quiet: bool,
+    allow_partial: bool = False,
 ) -> dict[str, dict[str, float]]:
-    """Score a run's checkpoint on ``splits``; writes ``eval_<split>.json`` and predictions beside it."""
+    """Score a run on ``splits``; writes ``eval_<split>.json`` and predictions beside it.
+
+    On houses the split is ``val``: ``episodes`` (default 200) of the held-out houses of seed ``10_000 + seed``.
+    """
     import numpy as np
 
     from kgnav.eval.runner import RunSpec, run, score
     from kgnav.nn.checkpoint import load_model
 
     folder = Path(out)
-    max_steps = load_model(folder).config.max_steps  # evaluate under the step limit it was trained with
+    check_eval_splits(env, splits)
+    max_steps = load_model(folder, allow_partial=allow_partial).config.max_steps  # the step limit it trained with
     results = {}
     for split in splits:
-        kwargs: dict[str, Any] = {"split": split} if env != "house" else {"seed": 10_000 + seed, "episodes": int(split)}
+        kwargs: dict[str, Any] = (
+            {"split": split} if env != "house" else {"seed": 10_000 + seed, "episodes": episodes or HOUSE_EVAL_EPISODES}
+        )
         kwargs["max_steps"] = max_steps
-        spec = RunSpec(env, "azhp", kwargs, {"checkpoint": str(folder / "checkpoint.pt")}, seed=seed)
+        planner = {"checkpoint": str(folder), "allow_partial": allow_partial}
+        spec = RunSpec(env, "azhp", kwargs, planner, seed=seed)
         chosen: list[int] | None = None
         if episodes is not None:
             from kgnav.eval.runner import environment

@@ -373,10 +373,8 @@ class PendingPredictions:
         with paused_gc():
             steps = joined.split("\n") if joined else []
             ends = list(accumulate(lengths))
-            return [
-                Prediction(i, tuple(steps[a:b]), o)
-                for i, o, a, b in zip(ids, objids, [0, *ends[:-1]], ends, strict=True)
-            ]
+            starts = [0, *ends[:-1]] if ends else []
+            return [Prediction(i, tuple(steps[a:b]), o) for i, o, a, b in zip(ids, objids, starts, ends, strict=True)]
 
 
 def _packed_predictions(path: str) -> tuple[list[str], list[str | None], str, list[int]] | None:

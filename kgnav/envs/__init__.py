@@ -65,6 +65,7 @@ __all__ = [
     "scene_from_reverie",
     "sfodnav_reward",
     "shortest_path_action",
+    "vln_paths",
     "wrap",
 ]
 
@@ -74,9 +75,10 @@ ASKNAV_MAX_STEPS = 25
 """VNLA / ASKNAV ``max_episode_length``."""
 
 
-def _vln_paths(
+def vln_paths(
     task: str, split: str, connectivity: str | Path | None, annotations: str | Path | None, objects: str | Path | None
 ) -> tuple[Path, Path, Path | None]:
+    """The connectivity folder, annotation file and objects file of ``task``'s ``split`` (``None``: defaults)."""
     root = data_root()
     conn = Path(connectivity) if connectivity else root / "mp3d_connectivity"
     name = f"R2R_{split}.json" if task == "r2r" else f"REVERIE_v2_{split}.json"
@@ -94,7 +96,7 @@ def make_r2r(
     **kwargs: Any,
 ) -> GraphNavEnv:
     """R2R on the real scans (data under ``$KGNAV_DATA`` unless paths are given)."""
-    conn, ann, obj = _vln_paths("r2r", split, connectivity, annotations, objects)
+    conn, ann, obj = vln_paths("r2r", split, connectivity, annotations, objects)
     return GraphNavEnv(ScanTasks(conn, ann, obj, kind="r2r"), max_steps=max_steps, **kwargs)
 
 
@@ -107,7 +109,7 @@ def make_reverie(
     **kwargs: Any,
 ) -> GraphNavEnv:
     """REVERIE on the real scans, with objects per viewpoint and optional detector noise."""
-    conn, ann, obj = _vln_paths("reverie", split, connectivity, annotations, objects)
+    conn, ann, obj = vln_paths("reverie", split, connectivity, annotations, objects)
     return GraphNavEnv(ScanTasks(conn, ann, obj, kind="reverie"), max_steps=max_steps, **kwargs)
 
 

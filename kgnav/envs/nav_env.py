@@ -486,6 +486,7 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
             final_room=scene.node_rooms[final] if scene.node_rooms else None,
             target_room=s.task.room,
             invalid=s.invalid,
+            final_error=float(g.distances[final, g.index_of[ep.goal]]),
         )
 
     # ------------------------------------------------------------------ tables

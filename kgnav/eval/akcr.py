@@ -35,11 +35,12 @@ def evaluate_akcr(
     ask: bool | None = None,
     device: str = "cpu",
     env: dict[str, Any] | None = None,
+    allow_partial: bool = False,
 ) -> list[dict[str, float]]:
     """One record per episode of ``split`` (the first ``episodes`` of it).
 
     Args:
-        checkpoint: A ``kgnav train akcr`` run folder or its ``model.pt``.
+        checkpoint: A ``kgnav train akcr`` run folder.
         split: ``val_seen``, ``val_unseen`` (or ``train``).
         episodes: How many of the split's episodes (``None``: all).
         batch: Episodes in lock-step.
@@ -47,10 +48,11 @@ def evaluate_akcr(
         ask: Wrap the envs with the assistant (default: as the variant was trained).
         device: ``"cpu"`` or ``"cuda"``.
         env: Extra ``make_asknav`` arguments (e.g. the house ``seed``).
+        allow_partial: Evaluate a run that has not finished its budget.
     """
     from kgnav.metrics import episode_metrics
 
-    model, _ = load_akcr(checkpoint, device=device)
+    model, _ = load_akcr(checkpoint, device=device, allow_partial=allow_partial)
     asks = model.config.ask if ask is None else ask
     kwargs = {"split": split, "episodes": episodes, "actions": "local", **(env or {})}
     wrappers = ("assistant",) if asks else ()

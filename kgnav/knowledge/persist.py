@@ -26,12 +26,12 @@ from pathlib import Path
 
 import numpy as np
 
-from kgnav.errors import DataFormatError, DataNotFound
+from kgnav.errors import ConfigError, DataFormatError, DataNotFound
 from kgnav.knowledge.aliases import AliasMap
 from kgnav.knowledge.provenance import ArrowStrings, Provenance
 from kgnav.knowledge.store import KnowledgeGraph
 
-__all__ = ["FORMAT_VERSION", "is_store", "open_store", "save"]
+__all__ = ["FORMAT_VERSION", "check_store_folder", "is_store", "open_store", "save"]
 
 FORMAT_VERSION = 1
 ARRAYS = ("head", "rel", "tail", "weight", "out_indptr", "in_indptr", "out_by_weight", "in_by_rel", "in_by_weight")
@@ -57,9 +57,21 @@ def _write_text(path: Path, text: str) -> None:
         os.fsync(fh.fileno())
 
 
+def check_store_folder(path: str | Path) -> Path:
+    """``path`` as a folder a store may be written to (new, or a folder); nothing is created.
+
+    Raises:
+        ConfigError: If ``path`` is a file (it is left as it is).
+    """
+    root = Path(path)
+    if root.exists() and not root.is_dir():
+        raise ConfigError("out", str(root), fix="a folder for the store (this is a file; nothing was written)")
+    return root
+
+
 def save(kg: KnowledgeGraph, path: str | Path) -> Path:
     """Write ``kg`` to the directory ``path`` atomically; returns the version folder written."""
-    root = Path(path)
+    root = check_store_folder(path)
     root.mkdir(parents=True, exist_ok=True)
     n = 1 + max([int(p.name[2:]) for p in root.glob("v-*") if p.name[2:].isdigit()], default=0)
     version = root / f"v-{n}"

@@ -1,53 +1,67 @@
-"""Checkpoint files of learned models: atomic saving and safe loading next to the models they hold.
+"""Run folders of learned systems: atomic writing and safe reading of what a trained model needs.
 
-A checkpoint is a ``torch.save`` dictionary with at least ``"config"`` (the model's config as a dict) and
-``"model"`` (its ``state_dict``); trainers add the optimizer, RNG states and their position. It holds
-tensors, numbers, strings, lists, tuples and dicts only, and is read with ``torch.load(weights_only=True)``:
-an untrusted checkpoint cannot run code. Every file is written under a temporary name, flushed to disk and
-renamed, so a reader (or a crash) never sees half a file.
+A run folder (``kgnav train <system> --out RUN``) holds
+
+- ``config.json``: the system's name, the kgnav version and the full configuration;
+- ``weights.safetensors``: the model's tensors (``safetensors``: no pickle, so an untrusted run cannot run
+  code when it is loaded), with a JSON header entry ``kgnav`` holding what a loader needs beside them (the
+  system, the model's config, the run's comparable configuration, the update reached and the budget);
+- ``state.pt``: what an exact resume needs (optimizer, RNG states, the learner's cursor), read with
+  ``torch.load(weights_only=True)``;
+- ``log.csv``, one row per update;
+- ``COMPLETE``, written last, once the whole budget is trained: a loader refuses a run without it (one that
+  was stopped, cut by ``--minutes``, or is still training) unless told ``allow_partial``.
+
+Every file is written under a temporary name, flushed to disk and renamed, so a reader (or a crash) never
+sees half a file.
 """
 
 from __future__ import annotations
 
 import json
 import os
-from collections.abc import Callable
+import struct
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import IO, Any
 
 import torch
+from torch import Tensor
 
 from kgnav.errors import ConfigError, DataFormatError, DataNotFound
+from kgnav.runs import run_folder, run_system
 
 from .azhp import AZHPConfig, AZHPModel
 
 __all__ = [
+    "COMPLETE",
+    "STATE",
+    "WEIGHTS",
     "checkpoint_path",
     "claim_run",
+    "inspect_run",
     "load_model",
+    "mark_complete",
     "read_checkpoint",
+    "read_run",
+    "read_weights",
     "run_system",
     "save_checkpoint",
+    "save_model",
+    "save_weights",
+    "with_prefix",
     "write_atomic",
 ]
 
+WEIGHTS = "weights.safetensors"
+STATE = "state.pt"
+COMPLETE = "COMPLETE"
+
 
 def checkpoint_path(checkpoint: str | Path) -> Path:
-    """The checkpoint file of a file name or of a run folder (its ``checkpoint.pt``)."""
+    """The resume state of a run folder (its ``state.pt``), or the file itself."""
     path = Path(checkpoint)
-    return path / "checkpoint.pt" if path.is_dir() else path
-
-
-def run_system(folder: str | Path) -> str | None:
-    """The system whose run ``folder`` holds, as its ``config.json`` records it (``None``: none recorded)."""
-    config = Path(folder) / "config.json"
-    if not config.is_file():
-        return None
-    try:
-        recorded = json.loads(config.read_text()).get("system")
-    except (ValueError, AttributeError, OSError):
-        return None
-    return recorded if isinstance(recorded, str) else None
+    return path / STATE if path.is_dir() else path
 
 
 def claim_run(folder: str | Path, system: str) -> Path:
@@ -144,9 +158,134 @@ def save_checkpoint(path: Path, payload: dict[str, Any]) -> None:
     write_atomic(path, lambda fh: torch.save(payload, fh))
 
 
-def load_model(checkpoint: str | Path, device: str = "cpu") -> AZHPModel:
-    """The AZHP model of a checkpoint file (or of a run folder's ``checkpoint.pt``), on ``device``."""
-    state = read_checkpoint(checkpoint, what="AZHP checkpoint", device=device, system="azhp")
+def save_weights(path: Path, tensors: Mapping[str, Tensor], meta: Mapping[str, Any]) -> None:
+    """Write ``tensors`` (a ``state_dict``) and the JSON-able ``meta`` to a safetensors file, atomically.
+
+    Tensors are copied to the CPU as contiguous, unshared blocks (safetensors stores no views).
+    """
+    data = {name: t.detach().to("cpu").clone().contiguous() for name, t in tensors.items()}
+    blob = _safetensors().save(data, metadata={"kgnav": json.dumps(dict(meta), default=str)})
+    write_atomic(path, lambda fh: fh.write(blob))
+
+
+def mark_complete(folder: Path, meta: Mapping[str, Any]) -> None:
+    """Write the run's ``COMPLETE`` marker (last, after every other file)."""
+    text = json.dumps(dict(meta), default=str).encode()
+    write_atomic(folder / COMPLETE, lambda fh: fh.write(text))
+
+
+def with_prefix(tensors: Mapping[str, Tensor], prefix: str) -> dict[str, Tensor]:
+    """The tensors whose names start with ``prefix``, the prefix dropped (one module of a bundle)."""
+    return {name[len(prefix) :]: t for name, t in tensors.items() if name.startswith(prefix)}
+
+
+def _safetensors() -> Any:
+    import safetensors.torch
+
+    return safetensors.torch
+
+
+def inspect_run(
+    run: str | Path,
+    what: str = "model",
+    system: str | None = None,
+    allow_partial: bool = False,
+) -> dict[str, Any]:
+    """The ``kgnav`` header of a run's weights, after every check :func:`read_weights` makes but the tensors.
+
+    Reads the file's header only (a few kB), so a command can refuse a bad run before it builds anything.
+
+    Raises:
+        DataNotFound: If there is no weights file (naming what the folder holds instead).
+        DataFormatError: If the file is not a safetensors file kgnav wrote (empty, truncated, text, ...).
+        ConfigError: If the run is another system's, or is incomplete and ``allow_partial`` is off.
+    """
+    return _open_run(run, what, system, allow_partial, tensors=False)[1]
+
+
+def read_weights(
+    run: str | Path,
+    what: str = "model",
+    device: str = "cpu",
+    system: str | None = None,
+    allow_partial: bool = False,
+) -> tuple[dict[str, Tensor], dict[str, Any]]:
+    """The tensors and the ``kgnav`` header of a run folder's ``weights.safetensors`` (or of that file).
+
+    Raises:
+        DataNotFound: If there is no weights file (naming what the folder holds instead).
+        DataFormatError: If the file is not a safetensors file kgnav wrote (empty, truncated, text, ...).
+        ConfigError: If the run is another system's, or is incomplete and ``allow_partial`` is off.
+    """
+    tensors, meta = _open_run(run, what, system, allow_partial, tensors=True)
+    return {name: tensors[name].to(device) for name in sorted(tensors)}, meta  # the file's map has no order
+
+
+def _open_run(
+    run: str | Path, what: str, system: str | None, allow_partial: bool, tensors: bool
+) -> tuple[dict[str, Tensor], dict[str, Any]]:
+    path = Path(run)
+    folder = run_folder(path)
+    weights = path / WEIGHTS if path.is_dir() else path
+    _check_system(folder, system)
+    if not weights.is_file():
+        found = sorted(p.name for p in folder.iterdir())[:6] if folder.is_dir() else []
+        older = {"checkpoint.pt", "model.pt"} & set(found)
+        raise DataNotFound(
+            weights,
+            what=what,
+            fix=f"give a run folder written by `kgnav train` (this one holds {', '.join(found) or 'nothing'}"
+            + ("; checkpoint.pt / model.pt are the files of an older kgnav: train the run again)" if older else ")"),
+        )
+    try:
+        with weights.open("rb") as fh:
+            (size,) = struct.unpack("<Q", fh.read(8))
+            header = json.loads(fh.read(min(size, 100_000_000)))
+            meta = json.loads(header.get("__metadata__", {}).get("kgnav", "{}"))
+            end = max((v["data_offsets"][1] for k, v in header.items() if k != "__metadata__"), default=0)
+            if 8 + size + end != weights.stat().st_size:
+                raise ValueError(f"{weights.stat().st_size} bytes where its header lays out {8 + size + end}")
+            loaded: dict[str, Tensor] = {}
+            if tensors:
+                fh.seek(0)
+                loaded = _safetensors().load(fh.read())
+    except Exception as err:  # struct, JSON and safetensors each raise their own type for a bad file
+        reason = str(err).strip().splitlines()[0][:160] if str(err).strip() else type(err).__name__
+        raise DataFormatError(
+            f"not a readable {what} ({weights.stat().st_size} bytes; {reason})",
+            source=weights,
+            fix="give a run folder written by `kgnav train` (an interrupted copy is truncated: copy it again, "
+            "or train anew)",
+        ) from None
+    if not isinstance(meta, dict):
+        raise DataFormatError(f"not a {what}: its kgnav header is not an object", source=weights)
+    _check_system(folder, system, meta)
+    if not allow_partial and not (folder / COMPLETE).is_file():
+        reached, budget = meta.get("iteration", "?"), meta.get("budget", "?")
+        raise ConfigError(
+            "checkpoint",
+            str(run),
+            fix=f"a finished run: this one is incomplete, its last update {reached} of {budget} (stopped, cut by "
+            "--minutes or still training); finish it with the same `kgnav train` command, or pass --allow-partial",
+        )
+    return loaded, meta
+
+
+def read_run(
+    run: str | Path,
+    what: str = "model",
+    device: str = "cpu",
+    system: str | None = None,
+    allow_partial: bool = False,
+) -> dict[str, Any]:
+    """A run's ``kgnav`` header with its tensors under ``"model"`` (:func:`read_weights`)."""
+    tensors, meta = read_weights(run, what=what, device=device, system=system, allow_partial=allow_partial)
+    return {**meta, "model": tensors}
+
+
+def load_model(checkpoint: str | Path, device: str = "cpu", allow_partial: bool = False) -> AZHPModel:
+    """The AZHP model of a run folder (or its ``weights.safetensors``), on ``device``."""
+    state = read_run(checkpoint, what="AZHP model", device=device, system="azhp", allow_partial=allow_partial)
     try:
         config = AZHPConfig(**state["config"])
     except (KeyError, TypeError):
@@ -154,3 +293,16 @@ def load_model(checkpoint: str | Path, device: str = "cpu") -> AZHPModel:
     model = AZHPModel(config)
     model.load_state_dict(state["model"])
     return model.to(device)
+
+
+def save_model(folder: str | Path, model: AZHPModel) -> Path:
+    """Write ``model`` as a complete AZHP run folder (its weights and ``COMPLETE``); returns the folder.
+
+    For a model built or trained outside ``kgnav train azhp`` (which writes the same files through the
+    training loop): ``kgnav run --planner azhp --checkpoint FOLDER`` loads it.
+    """
+    path = Path(folder)
+    path.mkdir(parents=True, exist_ok=True)
+    save_weights(path / WEIGHTS, model.state_dict(), {"system": "azhp", "config": model.config.to_dict()})
+    mark_complete(path, {"system": "azhp"})
+    return path

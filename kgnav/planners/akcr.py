@@ -26,18 +26,19 @@ class AKCRPlanner(Planner):
     """Greedy AKCR-AH (or an ablation / VNLA-Direct) from a trained run.
 
     Args:
-        checkpoint: A ``kgnav train akcr`` run folder or its ``model.pt``.
+        checkpoint: A ``kgnav train akcr`` run folder.
         device: ``"cpu"`` or ``"cuda"``.
+        allow_partial: Load a run that has not finished its budget.
     """
 
     name = "akcr"
     needs = Requirements(kinds=("asknav",))
 
-    def __init__(self, checkpoint: str | Path, device: str = "cpu") -> None:
+    def __init__(self, checkpoint: str | Path, device: str = "cpu", allow_partial: bool = False) -> None:
         from .akcr_model import AKCRPolicy, load_akcr
 
         self.where = str(checkpoint)
-        self.model, self.saved = load_akcr(checkpoint, device=device)
+        self.model, self.saved = load_akcr(checkpoint, device=device, allow_partial=allow_partial)
         self.policy = AKCRPolicy(self.model)
         with torch.no_grad():
             self.external = self.model.external_features()

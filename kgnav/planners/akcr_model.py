@@ -123,39 +123,42 @@ def check_vocabulary(saved: dict[str, Any], task: TaskSpec, where: str) -> None:
             )
 
 
-def save_akcr(path: Path, model: AKCRModel, extra: dict[str, Any] | None = None) -> None:
-    """``model.pt``: the config, the vocabularies, the knowledge folder and the weights."""
-    from kgnav.nn.checkpoint import save_checkpoint
+def save_akcr(folder: Path, model: AKCRModel, extra: dict[str, Any] | None = None) -> Path:
+    """Write ``model`` as a complete AKCR-AH run folder (``weights.safetensors`` and ``COMPLETE``).
 
-    saved = {
+    The weights' header holds the config, the vocabularies and ``extra``; :func:`load_akcr` reads it back.
+    (``kgnav train akcr`` writes the same files through the training loop.)
+    """
+    from kgnav.nn.checkpoint import WEIGHTS, mark_complete, save_weights
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    meta = {
         "system": "akcr",
         "config": model.config.to_dict(),
         "labels": list(model.inputs.labels),
         "rooms": list(model.inputs.rooms),
-        "state": model.state_dict(),
         **(extra or {}),
     }
-    save_checkpoint(path, saved)
+    save_weights(folder / WEIGHTS, model.state_dict(), meta)
+    mark_complete(folder, {"system": "akcr"})
+    return folder
 
 
 def load_akcr(
-    checkpoint: str | Path, device: str = "cpu", paths: DataPaths | None = None
+    checkpoint: str | Path, device: str = "cpu", paths: DataPaths | None = None, allow_partial: bool = False
 ) -> tuple[AKCRModel, dict[str, Any]]:
-    """A trained model from a run folder (its ``model.pt``) or the file itself, and the saved dictionary."""
-    from kgnav.errors import ConfigError, DataNotFound
-    from kgnav.nn.checkpoint import read_checkpoint
+    """A trained model from a ``kgnav train akcr`` run folder, and its weights' header."""
+    from kgnav.errors import ConfigError
+    from kgnav.nn.checkpoint import read_run
 
-    path = Path(checkpoint)
-    path = path / "model.pt" if path.is_dir() else path
-    if not path.is_file():
-        raise DataNotFound(path, what="AKCR-AH model", fix="give a `kgnav train akcr` run folder")
-    saved = read_checkpoint(path, what="AKCR-AH model", device=device, system="akcr")
-    if not {"config", "labels", "rooms", "state"} <= set(saved) or "variant" not in saved["config"]:
+    saved = read_run(checkpoint, what="AKCR-AH model", device=device, system="akcr", allow_partial=allow_partial)
+    if not {"config", "labels", "rooms"} <= set(saved) or "variant" not in saved["config"]:
         raise ConfigError("checkpoint", str(checkpoint), fix="a run folder of `kgnav train akcr`")
     config = AKCRConfig(**saved["config"])
     inputs, _ = knowledge_inputs(saved["labels"], saved["rooms"], paths=paths, top_k=config.top_k)
     model = AKCRModel(config, inputs).to(device)
-    model.load_state_dict(saved["state"])
+    model.load_state_dict(saved["model"])
     model.eval()
     return model, saved
 

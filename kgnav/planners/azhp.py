@@ -856,18 +856,21 @@ class AZHPPlanner(Planner):
     where each step is one batched forward for every running episode.
 
     Args:
-        checkpoint: A file written by ``kgnav train azhp`` (or its run folder).
+        checkpoint: A run folder written by ``kgnav train azhp``.
         device: Where to run the model.
         threads: torch's threads on CPU (default 1: the runner's worker processes share the cores;
             ``None`` leaves torch's default, one per core, for a single process stepping many episodes).
+        allow_partial: Load a run that has not finished its budget.
     """
 
     name = "azhp"
     needs = Requirements(graph=True)
 
-    def __init__(self, checkpoint: str | Path, device: str = "cpu", threads: int | None = 1) -> None:
+    def __init__(
+        self, checkpoint: str | Path, device: str = "cpu", threads: int | None = 1, allow_partial: bool = False
+    ) -> None:
         self.device = device
-        self.model = load_model(checkpoint, device=device)
+        self.model = load_model(checkpoint, device=device, allow_partial=allow_partial)
         self.model.eval()
         if device == "cpu" and threads is not None:
             torch.set_num_threads(threads)

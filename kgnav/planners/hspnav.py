@@ -26,14 +26,16 @@ from .base import Obs, Planner
 __all__ = ["HSPNavPlanner", "HSPNavSubgoalPolicy", "load_hspnav"]
 
 
-def load_hspnav(checkpoint: str | Path, device: str = "cpu") -> tuple[Any, Any, dict[str, Any], Any]:
+def load_hspnav(
+    checkpoint: str | Path, device: str = "cpu", allow_partial: bool = False
+) -> tuple[Any, Any, dict[str, Any], Any]:
     """The trained network of a ``kgnav train hspnav`` run, its config, its run and its 40 categories."""
     from kgnav.envs.completion import CompletionCategories
     from kgnav.envs.objectnav import ObjectNavTasks
-    from kgnav.nn.checkpoint import read_checkpoint
+    from kgnav.nn.checkpoint import read_run
     from kgnav.nn.hspnav import HSPNavConfig, HSPNavNet
 
-    saved = read_checkpoint(checkpoint, what="HSPNav checkpoint", device=device, system="hspnav")
+    saved = read_run(checkpoint, what="HSPNav model", device=device, system="hspnav", allow_partial=allow_partial)
     learner = saved.get("run", {}).get("learner", {})
     if (
         "categories" not in learner
@@ -54,7 +56,7 @@ class HSPNavPlanner(Planner):
     """Greedy HSPNav (or −GSP) from a trained run.
 
     Args:
-        checkpoint: A ``kgnav train hspnav`` run folder or its ``checkpoint.pt``.
+        checkpoint: A ``kgnav train hspnav`` run folder.
         device: ``"cpu"`` or ``"cuda"``.
         policy: ``"greedy"`` (the highest Q), or ``"random"``: a uniformly random pixel (the centre excluded)
             with the same perception and stop check — Table I's random baseline, the ε = 1 policy.
@@ -66,13 +68,18 @@ class HSPNavPlanner(Planner):
     needs = Requirements(kinds=("objectnav",))
 
     def __init__(
-        self, checkpoint: str | Path, device: str = "cpu", policy: str = "greedy", recover: bool = False
+        self,
+        checkpoint: str | Path,
+        device: str = "cpu",
+        policy: str = "greedy",
+        recover: bool = False,
+        allow_partial: bool = False,
     ) -> None:
         from .hspnav_perception import BlockedDirections
 
         if policy not in ("greedy", "random"):
             raise ConfigError("policy", policy, fix="'greedy' or 'random'")
-        self.net, self.config, self.run, self.categories = load_hspnav(checkpoint, device)
+        self.net, self.config, self.run, self.categories = load_hspnav(checkpoint, device, allow_partial)
         self.device, self.policy = device, policy
         self.blocked = BlockedDirections(self.config.map_size) if recover else None
 
@@ -136,10 +143,10 @@ class HSPNavSubgoalPolicy:
 
     name = "hspnav"
 
-    def __init__(self, checkpoint: str | Path, device: str = "cpu") -> None:
+    def __init__(self, checkpoint: str | Path, device: str = "cpu", allow_partial: bool = False) -> None:
         from .hspnav_perception import hspnav_knowledge
 
-        self.net, self.config, self.run, self.categories = load_hspnav(checkpoint, device)
+        self.net, self.config, self.run, self.categories = load_hspnav(checkpoint, device, allow_partial)
         self.device = device
         self.relations, encoding = hspnav_knowledge()
         from kgnav.knowledge.hspnav import CategoryEmbedding

@@ -25,18 +25,19 @@ class SFODNavPlanner(Planner):
     """Greedy successor-feature navigation towards the goal image.
 
     Args:
-        checkpoint: A ``kgnav train sfodnav`` run folder or its ``model.pt``.
+        checkpoint: A ``kgnav train sfodnav`` run folder.
         device: ``"cpu"`` or ``"cuda"``.
+        allow_partial: Load a run that has not finished its budget.
     """
 
     name = "sfodnav"
     needs = Requirements(kinds=("grid",))
 
-    def __init__(self, checkpoint: str | Path, device: str = "cpu") -> None:
+    def __init__(self, checkpoint: str | Path, device: str = "cpu", allow_partial: bool = False) -> None:
         from kgnav.planners.sfodnav_model import load_sfodnav
 
         self.where = str(checkpoint)
-        self.model = load_sfodnav(checkpoint, device=device)
+        self.model = load_sfodnav(checkpoint, device=device, allow_partial=allow_partial)
         self.goal = torch.zeros(0)
 
     def reset(self, task: TaskSpec, observation: Obs, info: dict[str, Any], *, seed: int | None = None) -> None:

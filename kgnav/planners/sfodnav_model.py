@@ -3,7 +3,7 @@
 - :data:`VARIANTS`: what each Table I row trains (encoder loss weights, the n of eq. 7, eq. 8's perturbation).
 - :class:`SFODNavConfig`: one run (world, renders, γ / n / σ / margins, batch sizes).
 - :func:`augment`: the paper's augmentation (Sec. III-B); :func:`embed`: L2-normalised φ of images.
-- :class:`SFODNavModel`: the frozen encoder and the successor features (``model.pt``), with
+- :class:`SFODNavModel`: the frozen encoder and the successor features (``weights.safetensors``), with
   :func:`load_sfodnav` and :func:`check_matches` (a model is tied to its world and image size).
 
 Training is :mod:`kgnav.train.sfodnav`; the all-pairs evaluation :mod:`kgnav.eval.sfodnav`.
@@ -26,7 +26,7 @@ from kgnav.envs.grid_env import layout
 from kgnav.envs.grid_images import ImageConfig, images_for
 from kgnav.errors import ConfigError, UnknownComponent
 from kgnav.graph.grid import GridWorld
-from kgnav.nn.checkpoint import read_checkpoint, save_checkpoint
+from kgnav.nn.checkpoint import WEIGHTS, mark_complete, read_run, save_weights, with_prefix
 from kgnav.nn.sf_encoder import Reconstruction, SFConfig, SiameseHead, StateEncoder
 from kgnav.nn.successor import SuccessorFeatures
 
@@ -238,21 +238,23 @@ class SFODNavModel:
         out: Tensor = self.sf(phi.to(next(self.sf.parameters()).device))
         return out
 
-    def save(self, path: str | Path) -> Path:
-        """Write ``model.pt`` (what the ``sfodnav`` planner and ``kgnav render`` load)."""
-        path = Path(path)
+    def save(self, folder: str | Path, complete: bool = True) -> Path:
+        """Write the run folder's weights, then ``COMPLETE`` if ``complete``.
+
+        ``weights.safetensors`` holds the encoder's and the SF layers' tensors (``encoder.*``, ``sf.*``):
+        what the ``sfodnav`` planner and ``kgnav render`` load.
+        """
+        folder = Path(folder)
         cfg = self.config
-        save_checkpoint(
-            path,
-            {
-                "system": "sfodnav",
-                "config": cfg.to_dict(),
-                "encoder": self.encoder.state_dict(),
-                "sf": self.sf.state_dict(),
-                "trained_on": _trained_on(cfg),
-            },
-        )
-        return path
+        tensors = {
+            **{f"encoder.{k}": v for k, v in self.encoder.state_dict().items()},
+            **{f"sf.{k}": v for k, v in self.sf.state_dict().items()},
+        }
+        meta = {"system": "sfodnav", "config": cfg.to_dict(), "trained_on": _trained_on(cfg)}
+        save_weights(folder / WEIGHTS, tensors, meta)
+        if complete:
+            mark_complete(folder, {"system": "sfodnav"})
+        return folder / WEIGHTS
 
 
 def _trained_on(cfg: SFODNavConfig) -> dict[str, Any]:
@@ -267,18 +269,17 @@ def _trained_on(cfg: SFODNavConfig) -> dict[str, Any]:
     }
 
 
-def load_sfodnav(run: str | Path, device: str = "cpu") -> SFODNavModel:
-    """The model of a run folder (its ``model.pt``) or of a ``model.pt`` file."""
-    path = Path(run)
-    path = path / "model.pt" if path.is_dir() else path
-    state = read_checkpoint(path, what="SF-ODNav model", device=device, system="sfodnav")
-    if not {"config", "encoder", "sf"} <= set(state):
-        raise ConfigError("checkpoint", str(run), fix="a run folder of `kgnav train sfodnav` (its model.pt)")
+def load_sfodnav(run: str | Path, device: str = "cpu", allow_partial: bool = False) -> SFODNavModel:
+    """The model of a ``kgnav train sfodnav`` run folder (its ``weights.safetensors``)."""
+    state = read_run(run, what="SF-ODNav model", device=device, system="sfodnav", allow_partial=allow_partial)
+    encoder_state, sf_state = with_prefix(state["model"], "encoder."), with_prefix(state["model"], "sf.")
+    if "config" not in state or not encoder_state or not sf_state:
+        raise ConfigError("checkpoint", str(run), fix="a run folder of `kgnav train sfodnav` (not one of its stages)")
     cfg = SFODNavConfig.from_dict(state["config"])
     encoder = StateEncoder(cfg.image.height, cfg.image.width, cfg.sf.dim, cfg.channels)
-    encoder.load_state_dict(state["encoder"])
+    encoder.load_state_dict(encoder_state)
     sf = SuccessorFeatures(cfg.sf.dim, 4, cfg.hidden)
-    sf.load_state_dict(state["sf"])
+    sf.load_state_dict(sf_state)
     return SFODNavModel(cfg, encoder.to(device).eval(), sf.to(device).eval())
 
 

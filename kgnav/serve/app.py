@@ -226,6 +226,7 @@ def create_app(
 
 
 ENV_CHECKPOINT, ENV_DEVICE, ENV_BODY_LIMIT = "KGNAV_SERVE_CHECKPOINT", "KGNAV_SERVE_DEVICE", "KGNAV_SERVE_BODY_LIMIT"
+ENV_ALLOW_PARTIAL = "KGNAV_SERVE_ALLOW_PARTIAL"
 """The settings :func:`app_from_env` reads: ``kgnav serve --workers N`` passes its options to its worker
 processes through them (uvicorn starts each worker from an import string, not from an app object)."""
 
@@ -234,7 +235,8 @@ def app_from_env() -> FastAPI:
     """The service as ``kgnav serve`` configures it, from the environment.
 
     Reads :data:`ENV_CHECKPOINT` (a run; unset: the trivial policy), :data:`ENV_DEVICE` (default ``cpu``)
-    and :data:`ENV_BODY_LIMIT` (default :data:`BODY_LIMIT`). uvicorn's factory for ``kgnav serve
+    :data:`ENV_BODY_LIMIT` (default :data:`BODY_LIMIT`) and :data:`ENV_ALLOW_PARTIAL` (``1``: serve a run that
+    has not finished its budget). uvicorn's factory for ``kgnav serve
     --workers N``: every worker process builds its own app (and loads its own copy of the network).
     """
     limit = int(os.environ.get(ENV_BODY_LIMIT, BODY_LIMIT))
@@ -243,5 +245,7 @@ def app_from_env() -> FastAPI:
         return create_app(body_limit=limit)
     from kgnav.planners.hspnav import HSPNavSubgoalPolicy
 
-    policy = HSPNavSubgoalPolicy(checkpoint, device=os.environ.get(ENV_DEVICE, "cpu"))
+    policy = HSPNavSubgoalPolicy(
+        checkpoint, device=os.environ.get(ENV_DEVICE, "cpu"), allow_partial=os.environ.get(ENV_ALLOW_PARTIAL) == "1"
+    )
     return create_app(policy, categories=policy.categories.names, body_limit=limit)

@@ -11,9 +11,9 @@ evaluation (Sec. 3.4, 5.4). The loss is L = λ1 L_IL + λ2 L_R (Sec. 5.5.3, λ1 
   each neighbour direction (and of "here"), averaged over the labelled ones; without knowledge (NK, NQK,
   VNLA-Direct) there is no room head and L_R = 0.
 
-Adam at 1e-4 (Sec. 6.1.2). :func:`train_akcr` writes the run folder: ``log.csv`` (il, room, asks per
-episode, training SR), ``checkpoint.pt`` (resumable) and ``model.pt`` (what ``kgnav run --planner akcr``
-loads).
+Adam at 1e-4 (Sec. 6.1.2). :func:`train_akcr` writes the run folder (:mod:`kgnav.nn.checkpoint`):
+``log.csv`` (il, room, asks per episode, training SR), ``state.pt`` (resumable) and ``weights.safetensors``
+with the vocabularies in its header (what ``kgnav run --planner akcr`` loads).
 """
 
 from __future__ import annotations
@@ -31,9 +31,9 @@ from torch.nn import functional as F
 from kgnav.envs.vector import NavVectorEnv
 from kgnav.nn.akcr import AKCRConfig, AKCRModel
 from kgnav.nn.checkpoint import claim_run
-from kgnav.planners.akcr_model import AKCRPolicy, DataPaths, knowledge_inputs, save_akcr
+from kgnav.planners.akcr_model import AKCRPolicy, DataPaths, knowledge_inputs
 
-from .loop import LoopSpec, Update, run_episodes, train_loop
+from .loop import LoopSpec, Update, announce, run_episodes, train_loop
 
 __all__ = ["AKCRLearner", "AKCRRun", "train_akcr"]
 
@@ -96,6 +96,16 @@ class AKCRLearner:
     def config(self) -> dict[str, Any]:
         """The run's configuration."""
         return {"run": asdict(self.run), "seed": self.seed}
+
+    def metadata(self) -> dict[str, Any]:
+        """What :func:`~kgnav.planners.akcr_model.load_akcr` needs beside the weights (their header)."""
+        return {
+            "config": self._model.config.to_dict(),
+            "labels": list(self._model.inputs.labels),
+            "rooms": list(self._model.inputs.rooms),
+            "run": asdict(self.run),
+            "seed": self.seed,
+        }
 
     def state_dict(self) -> dict[str, Any]:
         """The episode order and cursor, and the sampling RNG."""
@@ -186,13 +196,16 @@ def train_akcr(
     threads: int | None = None,
     minutes: float | None = None,
     quiet: bool = False,
+    extend: bool = False,
 ) -> dict[str, Any]:
-    """Train into ``out``; write ``out/model.pt`` and ``out/summary.json``."""
+    """Train into the run folder ``out`` (the ``akcr`` planner loads it); write ``out/summary.json``."""
     folder = claim_run(out, "akcr")
+    announce(f"akcr {run.model.variant}", f"building {run.batch} ASKNAV envs and the knowledge inputs", quiet)
     learner = AKCRLearner(run, seed, device)
     spec = LoopSpec(
         iterations=iterations,
         minutes=minutes,
+        extend=extend,
         seed=seed,
         device=device,
         threads=threads,
@@ -204,8 +217,6 @@ def train_akcr(
     summary = train_loop(
         learner, spec, folder, optimizer=opt, quiet=quiet, desc=f"akcr {run.model.variant}", system="akcr"
     )
-    save_akcr(folder / "model.pt", learner._model.cpu(), {"run": asdict(run), "seed": seed})
-    learner._model.to(device)
     summary |= {"variant": run.model.variant, "knowledge": learner.report}
     (folder / "summary.json").write_text(json.dumps(summary, indent=1, default=str))
     return summary

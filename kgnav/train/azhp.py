@@ -90,6 +90,7 @@ class TrainSpec:
         processes: Data-parallel processes (:func:`kgnav.train.loop.train_parallel`): each steps its share
             of every update's ``batch`` episodes (``batch / processes``, 64 / 2 = 32), the gradients are
             averaged; ``threads`` is then per process.
+        extend: Resume with a larger budget than the run's (see :class:`kgnav.train.loop.LoopSpec`).
     """
 
     env: str = "house"
@@ -104,6 +105,7 @@ class TrainSpec:
     pause_at: int | None = None
     lockstep: int | None = None
     processes: int = 1
+    extend: bool = False
 
 
 def imitation_losses(steps: list[AZHPStep]) -> dict[str, Tensor]:
@@ -335,7 +337,7 @@ class AZHPLearner:
 
     def config(self) -> dict[str, Any]:
         """The run's configuration (what a resumed run must repeat; the budgets may grow)."""
-        free = ("iterations", "minutes", "checkpoint_every", "pause_at", "processes")  # the loop records processes
+        free = ("iterations", "minutes", "checkpoint_every", "pause_at", "processes", "extend")  # the loop has them
         spec = {k: v for k, v in asdict(self.spec).items() if k not in free}
         return {"model": self.cfg.to_dict(), "spec": spec}
 
@@ -441,12 +443,13 @@ def train(config: AZHPConfig, spec: TrainSpec, out: str | Path, quiet: bool = Fa
     Args:
         config: Model and loss configuration (``config.batch`` episodes per update).
         spec: Environment, budgets (pre-training + fine-tuning iterations), seed, device.
-        out: Run folder (``checkpoint.pt``, ``log.csv``, ``config.json``).
+        out: Run folder (:mod:`kgnav.nn.checkpoint`).
         quiet: No progress bar.
     """
     loop = LoopSpec(
         iterations=spec.pretrain_iterations + spec.iterations,
         minutes=spec.minutes,
+        extend=spec.extend,
         seed=spec.seed,
         checkpoint_every=spec.checkpoint_every,
         device=spec.device,

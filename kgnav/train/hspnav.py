@@ -70,7 +70,7 @@ from kgnav.planners.hspnav_perception import (
     random_subgoal,
 )
 
-from .loop import LoopSpec, Update, train_loop
+from .loop import LoopSpec, Update, announce, train_loop
 
 __all__ = ["HSPNavLearner", "HSPNavRun", "double_dqn_loss", "teacher_q_loss", "train_hspnav"]
 
@@ -130,8 +130,12 @@ class HSPNavRun:
     def __post_init__(self) -> None:
         if self.subset is not None and (not self.subset or not all(0 <= i < self.episodes for i in self.subset)):
             raise ConfigError("subset", self.subset, fix=f"indices of episodes in [0, {self.episodes}), at least one")
-        if self.batch < 1 or self.envs < 1 or self.replay < self.batch:
-            raise ConfigError("batch", self.batch, fix="envs >= 1 and 1 <= batch <= replay")
+        if self.envs < 1:
+            raise ConfigError("envs", self.envs, fix="1 or more episodes stepped per update")
+        if self.episodes < 1:
+            raise ConfigError("episodes", self.episodes, fix="1 or more training episodes")
+        if not 1 <= self.batch <= self.replay:
+            raise ConfigError("batch", self.batch, fix=f"1 <= batch <= replay ({self.replay})")
         if self.teacher < 0:
             raise ConfigError("teacher", self.teacher, fix="0 (no teacher) or a number of updates")
         if self.teacher_target not in ("advantage", "values"):
@@ -407,6 +411,17 @@ class HSPNavLearner:
         self.target.load_state_dict(state["target"])
         self.rng.bit_generator.state = state["rng"]
 
+    def resume_note(self) -> str:
+        """What a resumed run does not restore (the loop prints it): the replay buffer.
+
+        At the default capacity the buffer is thousands of local maps (hundreds of MB); it is not written
+        every ``checkpoint_every`` updates, and a resumed run refills it from new episodes.
+        """
+        return (
+            f"the replay buffer (up to {self.run.replay} transitions) is not saved: it refills from new episodes, "
+            "so the resumed run differs from a straight one from here on"
+        )
+
 
 def train_hspnav(
     run: HSPNavRun,
@@ -416,15 +431,18 @@ def train_hspnav(
     device: str = "cpu",
     minutes: float | None = None,
     quiet: bool = False,
+    extend: bool = False,
     threads: int | None = None,
 ) -> dict[str, Any]:
     """Train (or resume) into ``out``; returns the loop's summary."""
     claim_run(out, "hspnav")
     torch.manual_seed(seed)
+    announce("hspnav", f"building {run.envs} objectnav envs, the perception and the knowledge graph", quiet)
     learner = HSPNavLearner(run, device, iterations, seed)
     spec = LoopSpec(
         iterations=iterations,
         minutes=minutes,
+        extend=extend,
         seed=seed,
         device=device,
         lr=run.lr,

@@ -8,9 +8,12 @@ loss to minimise with its parts. :func:`train_loop` does the rest, the same for 
 - AdamW (or the learner's optimiser), gradient clipping, an optional device;
 - ``log.csv``: one row per update with ``iteration, phase, elapsed_s, env_steps, episodes``, the loss and
   the learner's logged columns; ``config.json``; tqdm progress (``quiet`` turns it off);
-- ``checkpoint.pt`` (atomically replaced every ``checkpoint_every`` updates and at the end) holding the
-  model, the optimiser, every RNG state and the learner's own state, so that a resumed run repeats a
-  straight run exactly (tested).
+- the run folder of :mod:`kgnav.nn.checkpoint`: ``weights.safetensors`` (the model) and ``state.pt`` (the
+  optimiser, every RNG state and the learner's own state), atomically replaced every ``checkpoint_every``
+  updates and at the end, so that a resumed run repeats a straight run exactly (tested); ``COMPLETE`` once
+  the budget is trained;
+- a resumed run must repeat the configuration and the budget (``extend``: grow the budget); a run that the
+  wall-clock cap cuts says so, on stderr and in its summary.
 
 :func:`run_episodes` is the batched rollout the learners share: a fixed batch of episodes in lock-step to
 their ends, one batched decision per step for every running episode.
@@ -36,7 +39,18 @@ from torch import Tensor, nn
 from tqdm.auto import tqdm
 
 from kgnav.errors import ConfigError
-from kgnav.nn.checkpoint import checkpoint_path, claim_run, read_checkpoint, save_checkpoint, write_atomic
+from kgnav.nn.checkpoint import (
+    COMPLETE,
+    STATE,
+    WEIGHTS,
+    claim_run,
+    mark_complete,
+    read_checkpoint,
+    read_weights,
+    save_checkpoint,
+    save_weights,
+    write_atomic,
+)
 
 __all__ = [
     "EpisodeTrace",
@@ -44,6 +58,7 @@ __all__ = [
     "Learner",
     "LoopSpec",
     "Update",
+    "announce",
     "rank_device",
     "run_episodes",
     "stream_episodes",
@@ -72,6 +87,8 @@ class LoopSpec:
             the schedule, and calling again resumes it as if it had never stopped.
         processes: Data-parallel processes (:func:`train_parallel`): each collects its share of every
             update's batch, the gradients are averaged over them and every process takes the same step.
+        extend: Resuming with a larger ``iterations`` than the run's grows its budget (the schedule's
+            phases are laid over the new budget from here on); without it a different budget is refused.
     """
 
     iterations: int = 200
@@ -85,14 +102,19 @@ class LoopSpec:
     weight_decay: float = 0.01
     pause_at: int | None = None
     processes: int = 1
+    extend: bool = False
 
     def __post_init__(self) -> None:
         if self.processes < 1:
             raise ConfigError("processes", self.processes, fix="1 (this process) or more data-parallel processes")
         if self.iterations < 0:
             raise ConfigError("iterations", self.iterations, fix="a budget of 0 or more updates")
-        if self.minutes is not None and self.minutes <= 0:
+        if self.minutes is not None and not self.minutes > 0:
             raise ConfigError("minutes", self.minutes, fix="a positive cap, or none")
+        if not (math.isfinite(self.lr) and self.lr > 0):
+            raise ConfigError("lr", self.lr, fix="a positive, finite learning rate (e.g. 3e-4)")
+        if self.threads is not None and self.threads < 1:
+            raise ConfigError("threads", self.threads, fix="1 or more torch threads (or none: torch's default)")
         if self.checkpoint_every < 1:
             raise ConfigError("checkpoint_every", self.checkpoint_every, fix="checkpoint every 1 or more updates")
 
@@ -141,6 +163,18 @@ class Learner(Protocol):
         """Restore :meth:`state_dict`."""
 
 
+def _learner_meta(learner: Learner) -> dict[str, Any]:
+    """What a learner adds to its weights' header for its loader (an optional ``metadata()`` method)."""
+    extra = getattr(learner, "metadata", None)
+    return dict(extra()) if callable(extra) else {}
+
+
+def announce(desc: str, what: str, quiet: bool = False) -> None:
+    """Say on stderr what a phase without a progress bar is doing (setting up envs, rendering, encoding)."""
+    if not quiet:
+        tqdm.write(f"{desc}: {what} ...", file=sys.stderr)
+
+
 def _format(value: float) -> str:
     return "nan" if isinstance(value, float) and math.isnan(value) else f"{value:.4f}"
 
@@ -174,7 +208,7 @@ def train_loop(
     Args:
         learner: The system (its model is moved to ``spec.device``).
         spec: Budget, seed, device.
-        out: Run folder (``checkpoint.pt``, ``log.csv``, ``config.json``).
+        out: Run folder (``config.json``, ``weights.safetensors``, ``state.pt``, ``log.csv``, ``COMPLETE``).
         optimizer: Overrides the default AdamW over the model's parameters.
         quiet: No progress bar.
         desc: The progress bar's label.
@@ -201,28 +235,41 @@ def train_loop(
     learner.model.to(device)
     opt = optimizer or torch.optim.AdamW(learner.model.parameters(), lr=spec.lr, weight_decay=spec.weight_decay)
     config = {"system": system, "kgnav": _version(), "learner": learner.config(), "loop": asdict(spec)}
-    ckpt = checkpoint_path(folder)
+    ckpt = folder / STATE
     state: dict[str, Any] = {"iteration": 0, "elapsed": 0.0, "env_steps": 0, "episodes": 0}
     if ckpt.is_file():
-        saved = read_checkpoint(ckpt, device=device)
-        if saved.get("run") != _comparable(config):
-            saved_at = folder / "config.json"
+        saved = read_checkpoint(ckpt, what="run state", device=device)
+        _check_resume(folder, saved, config, spec)
+        weights, meta = read_weights(folder, what="run weights", device=device, allow_partial=True)
+        if meta.get("iteration") != saved["state"]["iteration"]:
             raise ConfigError(
-                "config",
-                "differs from the checkpoint's",
-                fix=f"use a new --out, or the configuration saved in {saved_at}",
+                "out",
+                str(folder),
+                fix=f"a new folder: its weights (update {meta.get('iteration')}) and state (update "
+                f"{saved['state']['iteration']}) differ, as a crash while saving leaves them",
             )
-        learner.model.load_state_dict(saved["model"])
+        learner.model.load_state_dict(weights)
         opt.load_state_dict(saved["optimizer"])
         learner.load_state_dict(saved["learners"][rank] if group else saved["learner"])
         _set_rng(saved["rngs"][rank] if group else saved["rng"])
         state = saved["state"]
+        note = getattr(learner, "resume_note", None)
+        if lead and callable(note) and state["iteration"] < spec.iterations:
+            print(f"{desc}: resumed at update {state['iteration']}; {note()}", file=sys.stderr)
     elif group is not None:  # every process starts from the lead's weights
         for tensor in learner.model.state_dict().values():
             torch.distributed.broadcast(tensor, 0)
     if lead:
         text = json.dumps(config, indent=2, default=str).encode()
         write_atomic(folder / "config.json", lambda fh: fh.write(text))
+        if state["iteration"] < spec.iterations:  # more to train: the run is incomplete until the end
+            (folder / COMPLETE).unlink(missing_ok=True)
+        elif state["iteration"]:
+            print(
+                f"{desc}: {folder} is complete ({state['iteration']} updates): nothing to train "
+                f"(--iterations N --extend grows its budget)",
+                file=sys.stderr,
+            )
     log_path = folder / "log.csv"
     new_log = state["iteration"] == 0 or not log_path.is_file()
     columns = list(BASE_COLUMNS) + list(learner.columns)
@@ -237,6 +284,7 @@ def train_loop(
             if new_log:
                 writer.writerow(columns)
         start_elapsed, t0 = state["elapsed"], time.perf_counter()
+        cut: str | None = None
         end = spec.iterations if spec.pause_at is None else min(spec.iterations, spec.pause_at)
         while state["iteration"] < end:
             over = cap is not None and start_elapsed + time.perf_counter() - t0 >= cap
@@ -245,6 +293,12 @@ def train_loop(
                 torch.distributed.all_reduce(flag)
                 over = bool(flag.item())
             if over:
+                cut = (
+                    f"--minutes {spec.minutes:g} cut the run at update {state['iteration']} of its "
+                    f"{spec.iterations}: it is incomplete (run the same command again to finish it)"
+                )
+                if lead:
+                    print(f"{desc}: {cut}", file=sys.stderr)
                 break
             phase = learner.phase(state["iteration"], spec.iterations)
             update = learner.update(state["iteration"], phase)
@@ -278,16 +332,57 @@ def train_loop(
             if state["iteration"] % spec.checkpoint_every == 0:
                 if fh is not None:
                     fh.flush()
-                _checkpoint(ckpt, learner, opt, config, state, group)
+                _checkpoint(folder, learner, opt, config, state, spec, group)
     bar.close()
-    _checkpoint(ckpt, learner, opt, config, state, group)
-    return {
+    _checkpoint(folder, learner, opt, config, state, spec, group)
+    complete = state["iteration"] >= spec.iterations
+    if complete and lead:
+        mark_complete(folder, {"iterations": state["iteration"], "elapsed_s": round(state["elapsed"], 2)})
+    summary = {
         "iterations": state["iteration"],
+        "budget": spec.iterations,
+        "complete": complete,
         "elapsed_s": state["elapsed"],
         "env_steps": state["env_steps"],
         "episodes": state["episodes"],
-        "checkpoint": str(ckpt),
+        "checkpoint": str(folder),
     }
+    if cut is not None:
+        summary["cut"] = cut
+    return summary
+
+
+def _check_resume(folder: Path, saved: dict[str, Any], config: dict[str, Any], spec: LoopSpec) -> None:
+    """Refuse a resume whose configuration or budget differs from the run's (``spec.extend`` grows it)."""
+    if saved.get("run") != _comparable(config):
+        mine, theirs = _comparable(config), saved.get("run") or {}
+        differs = sorted(_differences(theirs, mine))[:4]
+        raise ConfigError(
+            "config",
+            f"differs from the run's in {', '.join(differs) or 'its layout'}",
+            fix=f"use a new --out, or the configuration saved in {folder / 'config.json'}",
+        )
+    budget = int(saved.get("budget", spec.iterations))
+    reached = int(saved.get("state", {}).get("iteration", 0))
+    if spec.iterations == budget:
+        return
+    if spec.extend and spec.iterations > budget:
+        return
+    if spec.extend:
+        fix = f"--extend grows a budget: give more than {budget} updates"
+    else:
+        fix = (
+            f"the run's budget is {budget} updates ({reached} done): resume with --iterations {budget}, or "
+            f"--iterations {spec.iterations} --extend to grow it"
+        )
+    raise ConfigError("iterations", spec.iterations, fix=fix)
+
+
+def _differences(a: Any, b: Any, prefix: str = "") -> list[str]:
+    """The dotted paths where two JSON values differ."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return [d for k in sorted(set(a) | set(b)) for d in _differences(a.get(k), b.get(k), f"{prefix}{k}.")]
+    return [] if a == b else [prefix.rstrip(".") or "the whole"]
 
 
 def _version() -> str:
@@ -350,6 +445,9 @@ def train_parallel(
     """
     world = spec.processes
     if world == 1:
+        if system is not None:
+            claim_run(out, system)  # before the setup, not after it
+        announce(desc, "setting up the environments and the model", quiet)
         return train_loop(factory(0, 1), spec, out, quiet=quiet, desc=desc, system=system)
     import multiprocessing as mp
 
@@ -441,7 +539,7 @@ def _process(
 
 def _comparable(config: dict[str, Any]) -> dict[str, Any]:
     """The configuration a resumed run must repeat (the budget and the cap may grow)."""
-    free = ("iterations", "minutes", "checkpoint_every", "pause_at")
+    free = ("iterations", "minutes", "checkpoint_every", "pause_at", "extend")
     loop = {k: v for k, v in config["loop"].items() if k not in free}
     if loop.get("processes") == 1:  # the default: runs saved before the option existed resume
         del loop["processes"]
@@ -468,11 +566,12 @@ def _set_rng(state: dict[str, Any]) -> None:
 
 
 def _checkpoint(
-    path: Path,
+    folder: Path,
     learner: Learner,
     opt: torch.optim.Optimizer,
     config: dict[str, Any],
     state: dict[str, Any],
+    spec: LoopSpec,
     group: Group | None = None,
 ) -> None:
     mine, rng = learner.state_dict(), _rng_state()
@@ -483,14 +582,24 @@ def _checkpoint(
         if group.rank != 0:
             return
         extra = {"learners": [e[0] for e in every], "rngs": [e[1] for e in every]}
+    run = _comparable(config)
+    meta = {
+        "system": config["system"],
+        "kgnav": config["kgnav"],
+        "config": config["learner"].get("model", {}),
+        "run": run,
+        "iteration": state["iteration"],
+        "budget": spec.iterations,
+        **_learner_meta(learner),
+    }
+    save_weights(folder / WEIGHTS, learner.model.state_dict(), meta)  # first: state.pt commits the update
     save_checkpoint(
-        path,
+        folder / STATE,
         {
             "system": config["system"],
-            "model": learner.model.state_dict(),
             "optimizer": opt.state_dict(),
-            "config": config["learner"].get("model", {}),
-            "run": _comparable(config),
+            "run": run,
+            "budget": spec.iterations,
             "learner": mine,
             "state": dict(state),
             "rng": rng,

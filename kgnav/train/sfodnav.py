@@ -1,8 +1,8 @@
 """Training SF-ODNav on the shared loop: the encoder (L_R + L_S + L_C), then the successor-feature layers.
 
 Two learners, each run by :func:`kgnav.train.loop.train_loop` into its own folder of the run
-(``RUN/encoder``, ``RUN/sf``: ``checkpoint.pt``, ``log.csv``, ``config.json``), and the bundle the
-``sfodnav`` planner loads (``RUN/model.pt``):
+(``RUN/encoder``, ``RUN/sf``: each a run folder of :mod:`kgnav.nn.checkpoint`), and the bundle the
+``sfodnav`` planner loads (``RUN/weights.safetensors``, then ``RUN/COMPLETE`` once both stages are):
 
 1. :class:`EncoderLearner` (SF-ODNav Sec. III-B): each update draws siamese pairs cut from 200-step random
    walks (:func:`~kgnav.graph.grid_walks.siamese_pairs`), shows each state in a random appearance variant,
@@ -42,7 +42,7 @@ from torch import Tensor, nn
 from kgnav.envs.grid_env import layout
 from kgnav.errors import ConfigError
 from kgnav.graph.grid_walks import WALK_STEPS, random_walks, siamese_pairs
-from kgnav.nn.checkpoint import claim_run, write_atomic
+from kgnav.nn.checkpoint import COMPLETE, claim_run, write_atomic
 from kgnav.nn.sf_encoder import StateEncoder, contrastive_loss
 from kgnav.nn.successor import SuccessorFeatures, policy_average, sf_targets
 from kgnav.planners.sfodnav_model import (
@@ -57,7 +57,7 @@ from kgnav.planners.sfodnav_model import (
     world_images,
 )
 
-from .loop import LoopSpec, Update, train_loop
+from .loop import LoopSpec, Update, announce, train_loop
 
 __all__ = ["VARIANTS", "EncoderLearner", "SFODNavConfig", "SuccessorLearner", "train_sfodnav"]
 
@@ -274,12 +274,13 @@ def train_sfodnav(
     evaluate: Any = None,
     eval_every: int = 0,
     quiet: bool = False,
+    extend: bool = False,
 ) -> dict[str, Any]:
-    """Train the encoder, then the SF layers, into ``out``; write ``out/model.pt``.
+    """Train the encoder, then the SF layers, into ``out``; write ``out/weights.safetensors``.
 
     Args:
         cfg: The run.
-        out: The run folder (``encoder/``, ``sf/``, ``model.pt``, ``summary.json``).
+        out: The run folder (``encoder/``, ``sf/``, ``weights.safetensors``, ``summary.json``, ``COMPLETE``).
         encoder_iterations: Encoder updates (0 with ``encoder_from``).
         sf_iterations: Successor-feature updates.
         seed: Seeds everything.
@@ -291,11 +292,13 @@ def train_sfodnav(
         evaluate: Learning-curve evaluation, see :class:`SuccessorLearner`.
         eval_every: Its interval in updates.
         quiet: No progress bars.
+        extend: Resume with a larger budget than the run's (see :class:`~kgnav.train.loop.LoopSpec`).
     """
     folder = claim_run(out, "sfodnav")
     folder.mkdir(parents=True, exist_ok=True)
     text = json.dumps({"system": "sfodnav", "config": cfg.to_dict(), "seed": seed}, indent=2).encode()
     write_atomic(folder / "config.json", lambda fh: fh.write(text))  # the run's own; each stage has one too
+    (folder / COMPLETE).unlink(missing_ok=True)
     summary: dict[str, Any] = {"config": cfg.to_dict(), "seed": seed}
     if encoder_from is not None:
         source = load_sfodnav(encoder_from)
@@ -303,10 +306,12 @@ def train_sfodnav(
         encoder = source.encoder
         summary["encoder_from"] = str(encoder_from)
     else:
+        announce("sfodnav encoder", f"rendering {cfg.world} in {cfg.image.variants} appearance variants", quiet)
         learner = EncoderLearner(cfg, seed, device)
         spec = LoopSpec(
             iterations=encoder_iterations,
             minutes=minutes,
+            extend=extend,
             seed=seed,
             device=device,
             threads=threads,
@@ -323,10 +328,13 @@ def train_sfodnav(
     if sf_from is not None:
         init = load_sfodnav(sf_from).sf.state_dict()
         summary["sf_from"] = str(sf_from)
+    copies = f" and {cfg.augment_copies} augmented copies" if cfg.recipe.perturb else ""
+    announce("sfodnav sf", f"encoding every state of {cfg.world}: φ of each appearance variant{copies}", quiet)
     sf_learner = SuccessorLearner(cfg, encoder, seed, device, init=init, evaluate=evaluate, eval_every=eval_every)
     sf_spec = LoopSpec(
         iterations=sf_iterations,
         minutes=minutes,
+        extend=extend,
         seed=seed,
         device=device,
         threads=threads,
@@ -336,7 +344,8 @@ def train_sfodnav(
     )
     summary["sf"] = train_loop(sf_learner, sf_spec, folder / "sf", quiet=quiet, desc="sfodnav sf", system="sfodnav")
     model = SFODNavModel(cfg, encoder.cpu(), sf_learner._model.cpu().eval())
-    summary["model"] = str(model.save(folder / "model.pt"))
+    complete = summary["sf"]["complete"] and (encoder_from is not None or summary["encoder"]["complete"])
+    summary["model"] = str(model.save(folder, complete=complete))
     (folder / "summary.json").write_text(json.dumps(summary, indent=1, default=str))
     return summary
 

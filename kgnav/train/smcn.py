@@ -15,6 +15,7 @@ observe, and on all cells of the crop.
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -28,7 +29,7 @@ from kgnav.envs.completion import IGNORE, CompletionCategories, completion_sampl
 from kgnav.envs.objectnav import ObjectNavTasks
 from kgnav.errors import ConfigError
 from kgnav.metrics import confusion, segmentation_scores
-from kgnav.nn.checkpoint import claim_run, read_checkpoint
+from kgnav.nn.checkpoint import claim_run, read_run
 from kgnav.nn.smcn import SMCN, SMCNConfig, one_hot_map
 
 from .loop import LoopSpec, Update, train_loop
@@ -71,6 +72,17 @@ class SMCNRun:
     def __post_init__(self) -> None:
         if self.class_weight not in ("sqrt", "none"):
             raise ConfigError("class_weight", self.class_weight, fix="'sqrt' or 'none'")
+        for name in ("train_houses", "walks", "batch", "category_houses"):
+            if getattr(self, name) < 1:
+                raise ConfigError(name, getattr(self, name), fix="1 or more")
+        if self.steps < 6:
+            raise ConfigError("steps", self.steps, fix="6 or more frames per walk (samples start at the 5th)")
+        if self.category_houses > self.train_houses:
+            raise ConfigError(
+                "category_houses", self.category_houses, fix=f"at most train_houses = {self.train_houses}"
+            )
+        if not (math.isfinite(self.lr) and self.lr > 0):
+            raise ConfigError("lr", self.lr, fix="a positive, finite learning rate")
 
 
 CHANNELS_LAST_MIN_WIDTH = 8
@@ -177,11 +189,12 @@ def train_smcn(
     device: str = "cpu",
     minutes: float | None = None,
     quiet: bool = False,
+    extend: bool = False,
     threads: int | None = None,
 ) -> dict[str, Any]:
     """Generate the training samples, train for ``iterations`` updates into ``out``; returns the summary.
 
-    ``out`` gets the loop's files (``log.csv``, ``checkpoint.pt``, ``config.json``) and ``data.json``
+    ``out`` gets the loop's run folder (:mod:`kgnav.nn.checkpoint`) and ``data.json``
     (sample counts and how long generating them took).
     """
     import time
@@ -213,6 +226,7 @@ def train_smcn(
     spec = LoopSpec(
         iterations=iterations,
         minutes=minutes,
+        extend=extend,
         seed=seed,
         device=device,
         lr=run.lr,
@@ -225,9 +239,11 @@ def train_smcn(
     return summary
 
 
-def load_smcn(out: str | Path, device: str = "cpu") -> tuple[SMCN, CompletionCategories, SMCNRun]:
+def load_smcn(
+    out: str | Path, device: str = "cpu", allow_partial: bool = False
+) -> tuple[SMCN, CompletionCategories, SMCNRun]:
     """The trained network of a run folder, its categories and its run."""
-    saved = read_checkpoint(out, what="completion checkpoint", device=device, system="smcn")
+    saved = read_run(out, what="completion model", device=device, system="smcn", allow_partial=allow_partial)
     learner = saved.get("run", {}).get("learner", {})
     if "categories" not in learner or "data_seed" not in learner.get("run", {}):
         raise ConfigError("checkpoint", str(out), fix="a run folder of `kgnav train smcn`")
@@ -241,10 +257,15 @@ def load_smcn(out: str | Path, device: str = "cpu") -> tuple[SMCN, CompletionCat
 
 
 def completion_table(
-    out: str | Path, test_houses: int = 40, device: str = "cpu", batch: int = 32, quiet: bool = True
+    out: str | Path,
+    test_houses: int = 40,
+    device: str = "cpu",
+    batch: int = 32,
+    quiet: bool = True,
+    allow_partial: bool = False,
 ) -> dict[str, Any]:
     """SMCN against the "floor" and "nearest" fills on held-out houses; written to ``out/table.json``."""
-    net, categories, run = load_smcn(out, device)
+    net, categories, run = load_smcn(out, device, allow_partial)
     tasks = ObjectNavTasks(seed=run.test_seed)
     inputs, targets = completion_samples(
         tasks, range(test_houses), categories, walks=run.walks, steps=run.steps, seed=run.test_seed, quiet=quiet

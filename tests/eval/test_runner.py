@@ -72,16 +72,14 @@ def azhp_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> str:
     import torch
 
     from kgnav.nn.azhp import AZHPConfig, AZHPModel
-    from kgnav.nn.checkpoint import save_checkpoint
+    from kgnav.nn.checkpoint import save_model
 
     torch.manual_seed(0)
     config = AZHPConfig(variant="full", dim=32, width=16, heads=2, layers=2)
     model = AZHPModel(config)
     with torch.no_grad():  # stop sometimes, so that episodes end at different steps and slots restart apart
         model.navigator.stop[2].bias.fill_(0.3)
-    path = tmp_path_factory.mktemp("azhp") / "checkpoint.pt"
-    save_checkpoint(path, {"config": config.to_dict(), "model": model.state_dict()})
-    return str(path)
+    return str(save_model(tmp_path_factory.mktemp("azhp"), model))
 
 
 @pytest.mark.parametrize("wrappers", [(), ("assistant",)], ids=["bare", "assistant"])

@@ -322,4 +322,4 @@ def test_workers_must_be_positive() -> None:
     proc = subprocess.run(
         [sys.executable, "-m", "kgnav.cli", "serve", "--workers", "0"], capture_output=True, text=True, check=False
     )
-    assert proc.returncode != 0 and "--workers" in proc.stderr and "at least 1" in proc.stderr
+    assert proc.returncode == 2 and "argument --workers: 0 is out of range: give >= 1" in proc.stderr

@@ -23,7 +23,7 @@ def test_the_full_model_learns_with_room_losses_and_asks(tiny_ak: Path) -> None:
     log = pd.read_csv(tiny_ak / "log.csv")
     assert len(log) == 2 and set(log["phase"]) == {"il+room"}
     assert (log["il"] > 0).all() and (log["room"] > 0).all() and (log["asks"] > 0).all()
-    assert (tiny_ak / "model.pt").is_file()
+    assert (tiny_ak / "weights.safetensors").is_file() and (tiny_ak / "COMPLETE").is_file()
 
 
 def test_no_query_never_asks_and_no_knowledge_has_no_room_loss(tmp_path: Path, knowledge_data_dir: Path) -> None:

@@ -12,6 +12,7 @@ import torch
 from torch import nn
 
 from kgnav.errors import ConfigError
+from kgnav.nn.checkpoint import WEIGHTS, mark_complete, read_weights, save_weights
 from kgnav.nn.hspnav import HSPNavConfig
 from kgnav.planners.hspnav_perception import HSPNavState, batch_states, centre_pixel
 from kgnav.train.hspnav import GAMMA, HSPNavRun, double_dqn_loss, train_hspnav
@@ -119,14 +120,13 @@ def test_a_run_records_each_goals_map_channel_and_an_older_run_loads_with_the_to
     train_hspnav(run, tmp_path / "new", iterations=3, quiet=True)
     _, config, _, categories = load_hspnav(tmp_path / "new")
     assert config.goal_input == "mask" and [categories.names[g] for g in config.goal_categories] == list(GOALS)
-    saved = torch.load(tmp_path / "new" / "checkpoint.pt", weights_only=False)
-    model = saved["run"]["learner"]["model"]
+    tensors, meta = read_weights(tmp_path / "new")
+    model = meta["run"]["learner"]["model"]
     del model["goal_input"], model["goal_categories"]  # as a run written before the option
-    token = dict(saved["model"])
-    token["encoder.0.weight"] = token["encoder.0.weight"][:, : config.classes + 1]  # the map channels only
-    saved["model"] = token
+    tensors["encoder.0.weight"] = tensors["encoder.0.weight"][:, : config.classes + 1]  # the map channels only
     (tmp_path / "old").mkdir()
-    torch.save(saved, tmp_path / "old" / "checkpoint.pt")
+    save_weights(tmp_path / "old" / WEIGHTS, tensors, meta)
+    mark_complete(tmp_path / "old", {})
     _, old, _, _ = load_hspnav(tmp_path / "old")
     assert old.goal_input == "token" and old.goal_categories == ()
 

@@ -12,7 +12,7 @@ import torch
 from torch import nn
 
 from kgnav.errors import ConfigError
-from kgnav.nn.checkpoint import read_checkpoint
+from kgnav.nn.checkpoint import read_checkpoint, read_weights
 from kgnav.train.loop import LoopSpec, Update, train_loop, train_parallel
 
 
@@ -51,7 +51,7 @@ class Regression:
 
 
 def _weights(folder: Path) -> list[torch.Tensor]:
-    return list(read_checkpoint(folder / "checkpoint.pt")["model"].values())
+    return list(read_weights(folder, allow_partial=True)[0].values())
 
 
 def test_two_processes_take_the_steps_of_one_on_the_whole_batch(tmp_path: Path) -> None:
@@ -72,7 +72,7 @@ def test_a_resumed_parallel_run_repeats_the_straight_one(tmp_path: Path) -> None
     train_parallel(noisy, straight, tmp_path / "straight")
     paused = LoopSpec(iterations=4, lr=0.05, threads=1, processes=2, checkpoint_every=1, pause_at=2)
     assert train_parallel(noisy, paused, tmp_path / "resumed")["iterations"] == 2
-    assert len(read_checkpoint(tmp_path / "resumed" / "checkpoint.pt")["rngs"]) == 2
+    assert len(read_checkpoint(tmp_path / "resumed" / "state.pt")["rngs"]) == 2
     train_parallel(noisy, straight, tmp_path / "resumed")
     for a, b in zip(_weights(tmp_path / "straight"), _weights(tmp_path / "resumed"), strict=True):
         assert torch.equal(a, b)
@@ -121,12 +121,12 @@ def test_azhp_trains_in_two_processes_from_the_cli(tmp_path: Path) -> None:
     )
     log = pd.read_csv(out / "log.csv")
     assert log["episodes"].tolist() == [4, 8] and log["env_steps"].iloc[-1] > 8  # both halves counted
-    assert read_checkpoint(out / "checkpoint.pt")["run"]["loop"]["processes"] == 2
+    assert read_checkpoint(out / "state.pt")["run"]["loop"]["processes"] == 2
 
 
 def test_a_run_saved_before_the_processes_option_resumes(tmp_path: Path) -> None:
     """A one-process run's saved configuration has no ``processes`` key, as runs saved before it had none."""
     train_loop(Regression(), LoopSpec(iterations=2, threads=1, pause_at=1), tmp_path, quiet=True)
-    saved = read_checkpoint(tmp_path / "checkpoint.pt")
+    saved = read_checkpoint(tmp_path / "state.pt")
     assert "processes" not in saved["run"]["loop"] and "learners" not in saved
     assert train_loop(Regression(), LoopSpec(iterations=2, threads=1), tmp_path, quiet=True)["iterations"] == 2

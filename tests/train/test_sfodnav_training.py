@@ -44,7 +44,7 @@ def test_both_stages_write_logs_checkpoints_and_the_model(tiny_run: Path) -> Non
         with (tiny_run / stage / "log.csv").open() as fh:
             log = list(csv.DictReader(fh))
         assert len(log) == rows and all(float(r[column]) >= 0 for r in log)
-        assert (tiny_run / stage / "checkpoint.pt").is_file()
+        assert (tiny_run / stage / "COMPLETE").is_file()
     model = load_sfodnav(tiny_run)
     assert model.config == TINY
     assert model.psi(np.zeros((3, 32, 96, 3), np.uint8)).shape == (3, 4, 16)
@@ -127,7 +127,7 @@ def test_cli_trains_evaluates_and_renders(tmp_path: Path, capsys: pytest.Capture
         "--eval",
     ]
     assert main(args) == 0
-    assert (out / "model.pt").is_file() and (out / "eval.json").is_file()
+    assert (out / "weights.safetensors").is_file() and (out / "eval.json").is_file()
     png = tmp_path / "heat.png"
     assert (
         main(
