@@ -11,7 +11,7 @@ Side by side in one run, on procedural houses, full AZHP at D_h = 128 (the CPU d
    ``--processes`` processes (``kgnav train azhp --processes 2``). Target: batched ≥ 10× sequential
    (84-90 steps/s before the engine).
 2. Batched rollout without backward (evaluation: ``torch.no_grad``, arg-max), 64 episodes in lock-step,
-   a slot whose episode ends starting the next (:func:`kgnav.train.loop.stream_episodes`), after a warm-up
+   a slot whose episode ends starting the next (:func:`kgnav.envs.rollout.stream_episodes`), after a warm-up
    pass; then the same episodes again, their houses kept (what evaluation on scans, or a second pass, costs).
    Then the same episodes split over ``--processes`` processes (default 2, one per core) of 64 / 2 slots
    each, one torch thread each: ``kgnav run --planner azhp --lockstep 32 --workers 2``'s split, through
@@ -43,11 +43,11 @@ from _common import table
 from bench_envs import machine_speed
 from torch import Tensor
 
+from kgnav.envs.rollout import stream_episodes
 from kgnav.envs.vector import NavVectorEnv
 from kgnav.nn.azhp import AZHPConfig, AZHPModel
 from kgnav.planners.azhp import AZHPAgent
 from kgnav.train.azhp import TrainSpec, train
-from kgnav.train.loop import stream_episodes
 
 HOUSES = {"seed": 0, "episodes": 2000, "per_house": 10}
 

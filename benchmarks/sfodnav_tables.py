@@ -22,12 +22,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import torch
 
 from kgnav.envs.grid_env import layout
 from kgnav.eval.grid_pairs import bound_rows, roll_all
 from kgnav.eval.sfodnav import evaluate_sfodnav, state_features
 from kgnav.planners.sfodnav_model import VARIANTS, SFODNavConfig, load_sfodnav, world_images
+from kgnav.systems.sfodnav.evaluate import curve_evaluation
 from kgnav.train.grid_dqn import DQNConfig, train_goal_dqn
 from kgnav.train.sfodnav import train_sfodnav
 
@@ -289,18 +289,6 @@ def fmt(values: list[float], scale: float = 100.0, digits: int = 2) -> str:
     return f"{statistics.mean(x):.{digits}f} ± {statistics.stdev(x):.{digits}f}"
 
 
-def curve_eval(world: str, other: str | None, encoder: Any, cfg: SFODNavConfig) -> Any:
-    """An evaluation callback for the learning curves (held-out renders)."""
-
-    def evaluate(sf: torch.nn.Module) -> dict[str, float]:
-        out = {"osr": evaluate_sfodnav(sf, world, cfg, encoder=encoder, appearance_seed=HELD_OUT)["osr"]}  # type: ignore[arg-type]
-        if other is not None:
-            out["osr_transfer"] = evaluate_sfodnav(sf, other, cfg, encoder=encoder, appearance_seed=HELD_OUT)["osr"]  # type: ignore[arg-type]
-        return out
-
-    return evaluate
-
-
 def figures(a: argparse.Namespace, out: Path) -> list[str]:
     """Fig. 4 (X1 -> X2) and Fig. 5 (encoders from E1 / E2 / E1+E2 / E3, SF layers on E3), as PNGs."""
     import pandas as pd
@@ -331,7 +319,7 @@ def figures(a: argparse.Namespace, out: Path) -> list[str]:
                 quiet=a.quiet,
                 encoder_from=env1,
                 sf_from=(out / "fig4" / init) if init else None,
-                evaluate=curve_eval(world, other, enc, cfg),
+                evaluate=curve_evaluation(world, other, enc, cfg, HELD_OUT),
                 eval_every=every,
             )
         log = pd.read_csv(folder / "sf" / "log.csv").dropna(subset=["osr"])

@@ -33,14 +33,6 @@ def _exit(capsys: pytest.CaptureFixture[str], argv: list[str]) -> str:
 
 
 PARSER_CASES = {
-    "lr nan": (["train", "azhp", "--lr", "nan", "--out", "R"], "argument --lr: nan is not a finite number"),
-    "lr negative": (["train", "azhp", "--lr", "-0.001", "--out", "R"], "argument --lr: -0.001 is out of range"),
-    "threads 0": (["train", "akcr", "--threads", "0", "--out", "R"], "argument --threads: 0 is out of range"),
-    "batch 0": (["train", "azhp", "--batch", "0", "--out", "R"], "argument --batch: 0 is out of range"),
-    "envs 0": (["train", "hspnav", "--envs", "0", "--out", "R"], "argument --envs: 0 is out of range"),
-    "train houses 0": (["train", "smcn", "--train-houses", "0", "--out", "R"], "argument --train-houses: 0"),
-    "minutes 0": (["train", "sfodnav", "--minutes", "0", "--out", "R"], "argument --minutes: 0 is out of range"),
-    "gamma 1": (["train", "sfodnav", "--gamma", "1", "--out", "R"], "argument --gamma: 1 is out of range"),
     "episodes 1e9": (
         ["run", "--env", "house", "--planner", "random", "--episodes", "1000000000", "--out", "P"],
         "argument --episodes: 1000000000 is out of range: give 1..1,000,000",
@@ -51,8 +43,39 @@ PARSER_CASES = {
     "port 99999": (["serve", "--port", "99999"], "argument --port: 99999 is out of range: give 1..65,535"),
     "port -1": (["serve", "--port", "-1"], "argument --port: -1 is out of range"),
     "top -1": (["kg", "query", "knowledge", "bed", "--top", "-1"], "argument --top: -1 is out of range"),
-    "variant": (["train", "azhp", "--variant", "best", "--out", "R"], "argument --variant: invalid choice"),
+    "unknown flag": (
+        ["run", "--env", "house", "--planner", "random", "--out", "P", "--fast"],
+        "unrecognized arguments",
+    ),
 }
+
+TRAIN_CASES = {
+    "lr nan": (["train", "azhp", "--lr", "nan"], "bad value for lr: nan"),
+    "lr negative": (["train", "azhp", "--lr", "-0.001"], "bad value for lr: -0.001"),
+    "threads 0": (["train", "akcr", "--threads", "0"], "bad value for threads: 0"),
+    "batch 0": (["train", "azhp", "--batch", "0"], "bad value for batch: 0"),
+    "envs 0": (["train", "hspnav", "--envs", "0"], "bad value for envs: 0"),
+    "train houses 0": (["train", "smcn", "--train-houses", "0"], "bad value for train_houses: 0"),
+    "minutes 0": (["train", "sfodnav", "--minutes", "0"], "bad value for minutes: 0"),
+    "gamma 1": (["train", "sfodnav", "--gamma", "1"], "bad value for gamma: 1"),
+    "iterations 0": (["train", "hspnav", "--iterations", "0"], "bad value for iterations: 0"),
+    "episodes text": (["train", "azhp", "--episodes", "many"], "Error parsing --episodes"),
+    "variant": (["train", "azhp", "--variant", "best"], "invalid choice 'best' for argument '--variant'"),
+    "env": (["train", "azhp", "--env", "hous"], "invalid choice 'hous' for argument '--env'"),
+    "device": (["train", "smcn", "--device", "gpu"], "bad value for device: 'gpu'"),
+    "unknown flag": (["train", "akcr", "--hiden", "16"], "Unrecognized options: --hiden"),
+    "no out": (["train", "azhp", "--iterations", "3"], "Missing from kgnav train azhp: --out"),
+}
+
+
+@pytest.mark.parametrize("case", TRAIN_CASES, ids=list(TRAIN_CASES))
+def test_a_bad_training_option_is_one_line_before_any_setup(
+    case: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv, message = TRAIN_CASES[case]
+    out = tmp_path / "run"
+    err = _exit(capsys, [*argv, *([] if case == "no out" else ["--out", str(out)])])
+    assert message in err and err.startswith(f"kgnav train {argv[1]}: error:") and not out.exists()
 
 
 @pytest.mark.parametrize("case", PARSER_CASES, ids=list(PARSER_CASES))
@@ -65,11 +88,11 @@ def test_a_bad_number_is_refused_by_the_parser_in_one_line(case: str, capsys: py
 def test_the_parser_refuses_before_torch_is_imported() -> None:
     code = (
         "import sys\nfrom kgnav.cli import main\n"
-        "rc = main(['train', 'azhp', '--lr', 'nan', '--out', 'R'])\n"
+        "rc = main(['run', '--env', 'house', '--planner', 'random', '--episodes', '0', '--out', 'R'])\n"
         "assert 'torch' not in sys.modules, 'torch imported'\nraise SystemExit(rc)"
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
-    assert done.returncode == 2 and "--lr" in done.stderr and "torch imported" not in done.stderr, done.stderr
+    assert done.returncode == 2 and "--episodes" in done.stderr and "torch imported" not in done.stderr, done.stderr
 
 
 def test_a_learned_planner_needs_a_run_and_a_fixed_one_takes_none(
@@ -121,7 +144,19 @@ def test_an_evaluation_split_the_env_lacks_is_refused_before_training(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     out = tmp_path / "run"
-    argv = ["train", "azhp", "--env", "house", "--iterations", "1", "--out", str(out), "--quiet"]
+    argv = [
+        "train",
+        "azhp",
+        "--pretrain-iterations",
+        "0",
+        "--env",
+        "house",
+        "--iterations",
+        "1",
+        "--out",
+        str(out),
+        "--quiet",
+    ]
     err = _one_line(capsys, [*argv, "--eval", "val_seen"])
     assert "env house has one evaluation split, val" in err
     assert not out.exists()  # nothing was trained

@@ -144,6 +144,8 @@ def test_train_azhp_then_run_and_render(tmp_path: Path, capsys: pytest.CaptureFi
             [
                 "train",
                 "azhp",
+                "--pretrain-iterations",
+                "0",
                 "--env",
                 "house",
                 "--variant",

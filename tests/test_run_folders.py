@@ -25,6 +25,8 @@ def azhp_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
             [
                 "train",
                 "azhp",
+                "--pretrain-iterations",
+                "0",
                 "--env",
                 "house",
                 "--iterations",
@@ -130,7 +132,19 @@ def test_training_into_another_systems_run_or_a_file_touches_nothing(
     afile = tmp_path / "notes.txt"
     afile.write_text("mine\n")
     for argv in (
-        ["train", "azhp", "--env", "house", "--iterations", "1", "--out", str(afile), "--quiet"],
+        [
+            "train",
+            "azhp",
+            "--pretrain-iterations",
+            "0",
+            "--env",
+            "house",
+            "--iterations",
+            "1",
+            "--out",
+            str(afile),
+            "--quiet",
+        ],
         ["train", "smcn", "--iterations", "1", "--out", str(afile), "--quiet"],
     ):
         assert "this is a file" in _one_line_error(capsys, main(argv))
@@ -164,7 +178,21 @@ def test_a_run_of_an_older_kgnav_is_named_as_such(tmp_path: Path, capsys: pytest
     assert "older kgnav" in _one_line_error(capsys, code)
 
 
-TINY_AZHP = ["train", "azhp", "--env", "house", "--batch", "2", "--dim", "32", "--episodes", "20", "--quiet"]
+TINY_AZHP = [
+    "train",
+    "azhp",
+    "--pretrain-iterations",
+    "0",
+    "--env",
+    "house",
+    "--batch",
+    "2",
+    "--dim",
+    "32",
+    "--episodes",
+    "20",
+    "--quiet",
+]
 
 
 def test_a_cut_run_says_so_is_refused_until_finished_and_resumes_only_to_its_budget(
@@ -201,5 +229,5 @@ def test_a_changed_configuration_is_refused_naming_what_differs(
 
     out = tmp_path / "copy"
     shutil.copytree(azhp_run, out)
-    err = _one_line_error(capsys, main([*TINY_AZHP[:-1], "--iterations", "1", "--lr", "0.01", "--out", str(out)]))
+    err = _one_line_error(capsys, main([*TINY_AZHP, "--iterations", "1", "--lr", "0.01", "--out", str(out)]))
     assert "differs from the run's in" in err and "lr" in err

@@ -39,12 +39,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the exit code (0 ok, 2 bad input)."""
     parser = build_parser()
     try:
-        args = parser.parse_args(argv)
+        args, extra = parser.parse_known_args(argv)
+        if extra and not getattr(args, "passthrough", False):
+            parser.error(f"unrecognized arguments: {' '.join(extra)}")
     except SystemExit as done:  # a usage error (one line, :class:`~kgnav.cli.args.OneLineParser`) or --help
         return done.code if isinstance(done.code, int) else 2
+    args.extra = extra  # a passthrough command's own parser reads them (`kgnav train <system>`: its config)
     handler: Handler = args.handler
     try:
         return handler(args)
+    except SystemExit as done:  # a passthrough parser's usage error (one line) or --help
+        return done.code if isinstance(done.code, int) else 2
     except KgnavError as err:
         command = " ".join(
             filter(None, [args.command, getattr(args, "kg_command", None), getattr(args, "model", None)])

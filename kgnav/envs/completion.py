@@ -31,10 +31,11 @@ from numpy.typing import NDArray
 from tqdm.auto import tqdm
 
 from kgnav.errors import ConfigError
+from kgnav.goals import GOAL_CLASSES, GOALS
 from kgnav.graph.semantic_map import LOCAL_MAP, Camera, SemanticMap, egocentric_cells
 
 from .camera import Raycaster
-from .objectnav import GOAL_CLASSES, GOALS, ObjectNavTasks
+from .objectnav import ObjectNavTasks
 
 __all__ = ["IGNORE", "MEMORY", "CompletionCategories", "completion_samples", "fill_unknown"]
 

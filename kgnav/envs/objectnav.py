@@ -46,6 +46,7 @@ from numpy.typing import NDArray
 
 from kgnav.contract import EpisodeRecord, TaskSpec, Vocabulary
 from kgnav.errors import ConfigError, NodeNotFound
+from kgnav.goals import GOAL_CLASSES, GOALS, PAPER_GOAL_COUNTS
 from kgnav.graph.semantic_map import LOCAL_MAP, Camera, subgoal_point
 
 from .camera import Raycaster
@@ -65,21 +66,6 @@ __all__ = [
     "goal_mix",
 ]
 
-GOALS = ("bed", "counter", "shower", "sink", "sofa", "table", "toilet")
-"""HSPNav Sec. IV-A: the 7 goal categories."""
-GOAL_CLASSES = {
-    "bed": ("bed",),
-    "counter": ("kitchen counter",),
-    "shower": ("shower",),
-    "sink": ("sink",),
-    "sofa": ("sofa",),
-    "table": ("dining table", "coffee table", "side table", "patio table", "console table"),
-    "toilet": ("toilet",),
-}
-"""Which house classes count as each goal category."""
-PAPER_GOAL_COUNTS = {"bed": 48, "counter": 66, "shower": 70, "sink": 82, "sofa": 53, "table": 340, "toilet": 28}
-"""HSPNav Sec. IV-A's 687 test episodes by goal category, counted in the authors' ``data/val.json`` (shared as
-``hspnav_vg_relations/objectnav_val_episodes.json``; a test recounts it there)."""
 OBJECTNAV_MAX_STEPS = 500
 """HSPNav Sec. III-A: "the agent is allowed to explore up to 500 steps"."""
 FORWARD = 0.25

@@ -60,7 +60,7 @@ def evaluate_akcr(
     total = int(venv.envs[0].unwrapped.num_episodes)  # type: ignore[attr-defined]
     policy = AKCRPolicy(model)
     records: list[dict[str, float]] = []
-    from kgnav.train.loop import run_episodes
+    from kgnav.envs.rollout import run_episodes
 
     with torch.no_grad():
         external = model.external_features()

@@ -192,7 +192,7 @@ def results_tables(folder: str | Path, results: str = "results") -> str:
 
     Mean ± standard deviation over the seeds found; SR in %, SPL x 100.
     """
-    from kgnav.envs.objectnav import GOALS
+    from kgnav.goals import GOALS
 
     files = sorted(Path(folder, results).glob("*.json"))
     if not files:

@@ -226,7 +226,7 @@ def stream_slot_agent(
     Returns each episode's final ``info`` (in the order of ``episodes``), each episode's
     ``slot_diagnostics`` where the agent has them, and the environment steps.
     """
-    from kgnav.train.loop import stream_episodes
+    from kgnav.envs.rollout import stream_episodes
 
     order = iter(episodes)  # stream_episodes starts them in this order
     running: dict[int, int] = {}  # slot -> episode

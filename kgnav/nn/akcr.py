@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import torch
@@ -58,6 +58,8 @@ AKCR_VARIANTS: dict[str, dict[str, Any]] = {
     "vnla-direct": {"knowledge": False, "ask": True, "policy": "lstm"},
 }
 """AKCR-AH Sec. 6.1 / Fig. 5: the full model, No Query, No Knowledge, neither, and VNLA-Direct."""
+AKCRVariant = Literal["AK", "NQ", "NK", "NQK", "vnla-direct"]
+"""An :data:`AKCR_VARIANTS` name (a checked choice on the command line)."""
 GEOMETRY = 5
 """sin / cos of the relative heading, elevation, distance (m), label count (/ 10)."""
 
@@ -83,7 +85,7 @@ class AKCRConfig:
         max_tokens: Instruction tokens kept.
     """
 
-    variant: str = "AK"
+    variant: AKCRVariant = "AK"
     width: int = AKCR_DW
     hidden: int = AKCR_DH
     confidence: int = AKCR_CONFIDENCE
@@ -106,6 +108,8 @@ class AKCRConfig:
                 raise ConfigError(name, getattr(self, name), fix="a positive size")
         if self.hidden % self.heads or self.width % self.heads:
             raise ConfigError("heads", self.heads, fix=f"divide hidden ({self.hidden}) and width ({self.width})")
+        if not (math.isfinite(self.lr) and self.lr > 0):
+            raise ConfigError("lr", self.lr, fix="a positive, finite learning rate (the paper's 1e-4)")
 
     @property
     def knowledge(self) -> bool:

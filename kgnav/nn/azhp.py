@@ -10,9 +10,10 @@ action with the eq. 11 partition, heuristic selection and fixed-step switching),
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 import torch
 from torch import Tensor, nn
@@ -33,6 +34,8 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "full": {"zones": True, "partition": "learned", "select": "learned", "switch": "ssm"},
 }
 """AZHP Table 4 rows: Base-Net, #1, #2, #3, #4."""
+Variant = Literal["base", "heuristic", "ssm", "szp", "full"]
+"""A :data:`VARIANTS` name (a checked choice on the command line)."""
 
 NODE_EXTRA = 11
 """Node inputs besides the label embedding: visited, frontier, current, Δx, Δy, Δz, distance, visit order,
@@ -77,7 +80,7 @@ class AZHPConfig:
         max_steps: Environment step limit (15 as DUET).
     """
 
-    variant: str = "full"
+    variant: Variant = "full"
     ratio: float = AZHP_RATIO
     thr_d: float = AZHP_THR_D
     thr_s: float = AZHP_THR_S
@@ -113,6 +116,14 @@ class AZHPConfig:
             )
         if self.dim % self.heads:
             raise ConfigError("dim", self.dim, fix=f"dim must be a multiple of heads ({self.heads})")
+        for name in ("dim", "width", "layers", "heads", "batch", "max_steps", "switch_every"):
+            if getattr(self, name) < 1:
+                raise ConfigError(name, getattr(self, name), fix="1 or more")
+        for name, value, top in (("lr", self.lr, None), ("ratio", self.ratio, 1.0), ("thr_d", self.thr_d, None)):
+            if not (math.isfinite(value) and value > 0 and (top is None or value <= top)):
+                raise ConfigError(name, value, fix="a finite number above 0" + (f", at most {top:g}" if top else ""))
+        if not 0.0 < self.gamma < 1.0:
+            raise ConfigError("gamma", self.gamma, fix="a discount in (0, 1)")
 
     @property
     def parts(self) -> dict[str, Any]:

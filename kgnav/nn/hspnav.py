@@ -44,6 +44,7 @@ Examples:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import torch
 from torch import Tensor, nn
@@ -88,7 +89,7 @@ class HSPNavConfig:
     goals: int = 7
     gsp: bool = True
     map_blocks: int = 1
-    goal_input: str = "mask"
+    goal_input: Literal["mask", "tiled", "token"] = "mask"
     goal_categories: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:

@@ -60,7 +60,7 @@ class ContinuousFrontier:
         lead: float = 0.5,
         reach: float = 2.0,
     ) -> None:
-        from kgnav.envs.objectnav import GOAL_CLASSES, GOALS
+        from kgnav.goals import GOAL_CLASSES, GOALS
 
         self.task, self.camera, self.resolution, self.replan = task, camera or Camera(), resolution, replan
         self.relatedness, self.lead, self.reach = relatedness, lead, reach

@@ -167,7 +167,7 @@ class HSPNavSubgoalPolicy:
         origin: tuple[float, float] = (0.0, 0.0),
     ) -> Any:
         """The pixel of the highest Q (the centre excluded)."""
-        from kgnav.envs.objectnav import GOALS
+        from kgnav.goals import GOALS
         from kgnav.planners.subgoal import SubgoalChoice
 
         from .hspnav_perception import HSPNavState, batch_states, gsp_arrays, masked_q

@@ -36,8 +36,8 @@ from numpy.typing import NDArray
 from torch import Tensor
 
 from kgnav.envs.completion import CompletionCategories
-from kgnav.envs.objectnav import GOALS
 from kgnav.errors import DataNotFound
+from kgnav.goals import GOALS
 from kgnav.graph.scene_graph import GSP_D_MAX_CODE, SceneGraph, build_scene_graph, node_features
 from kgnav.graph.semantic_map import Camera, SemanticMap, pixel_offset
 from kgnav.knowledge.hspnav import EMBEDDING_DIM, CategoryEmbedding, hashed_embedding

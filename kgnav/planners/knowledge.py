@@ -96,7 +96,7 @@ class KnowledgePlanner(FrontierPlanner):
 
     def goal_relatedness(self, task: TaskSpec) -> NDArray[np.float64]:
         """On ``objectnav``: each label's room-prior score for each goal category (see the module docstring)."""
-        from kgnav.envs.objectnav import GOAL_CLASSES, GOALS
+        from kgnav.goals import GOAL_CLASSES, GOALS
 
         prior = self.prior(task.vocabulary)
         labels = list(task.vocabulary.labels)

@@ -14,7 +14,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import torch
@@ -67,6 +67,10 @@ VARIANTS = {
     "dsfn-siamese": Recipe(0.0, 1.0, 0.0, 1, False),
 }
 """SF-ODNav Table I's rows: the method, its ablations and the two successor-feature baselines."""
+Variant = Literal[
+    "sfodnav", "no-recon", "no-siamese", "no-contrastive", "no-multistep", "no-perturbation", "dsfn", "dsfn-siamese"
+]
+"""A :data:`VARIANTS` name (a checked choice on the command line)."""
 
 
 @dataclass(frozen=True)
@@ -91,7 +95,7 @@ class SFODNavConfig:
         hidden: Width of the DSFN's hidden layers.
     """
 
-    variant: str = "sfodnav"
+    variant: Variant = "sfodnav"
     world: str = "env1"
     encoder_worlds: tuple[str, ...] = ()
     image: ImageConfig = field(default_factory=lambda: ImageConfig(variants=4))

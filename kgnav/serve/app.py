@@ -35,7 +35,8 @@ from fastapi import FastAPI, Request
 from fastapi.responses import JSONResponse
 from scipy.sparse.csgraph import dijkstra
 
-from kgnav.envs.objectnav import GOALS, SUBGOAL_STEP
+from kgnav.envs.objectnav import SUBGOAL_STEP
+from kgnav.goals import GOALS
 from kgnav.graph.semantic_map import subgoal_point
 from kgnav.planners.subgoal import SubgoalPolicy, TargetOrFrontier
 

@@ -20,6 +20,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from kgnav.errors import ConfigError
+
 __all__ = ["Probe", "System", "Verdict", "gradient_norms", "starved_groups"]
 
 
@@ -79,6 +81,8 @@ class System:
             e.g. map completion).
         probe: Builds the system's :class:`Probe` (imports torch and the system's modules when called).
         needs_data: The ``../shared/data`` sub-folder its probe reads (``None``: runs on the embedded defaults).
+        package: The system's package (``kgnav.systems.azhp``): its ``config.Config`` is the typed
+            configuration ``kgnav train <name>`` is generated from, its ``learner.train(config, out)`` trains.
     """
 
     name: str
@@ -86,6 +90,23 @@ class System:
     planner: str | None
     probe: Callable[[], Probe]
     needs_data: str | None = None
+    package: str | None = None
+
+    def config(self) -> type[Any]:
+        """The system's typed training configuration (``kgnav train <name> --help`` lists its fields)."""
+        from importlib import import_module
+
+        if self.package is None:
+            raise ConfigError("system", self.name, fix="a system with a package (its config.py and learner.py)")
+        return import_module(f"{self.package}.config").Config  # type: ignore[no-any-return]
+
+    def train(self, config: Any, out: str | Path) -> Any:
+        """Train (or resume) into ``out``; returns the :class:`~kgnav.systems.common.Run`."""
+        from importlib import import_module
+
+        if self.package is None:
+            raise ConfigError("system", self.name, fix="a system with a package (its config.py and learner.py)")
+        return import_module(f"{self.package}.learner").train(config, out)
 
 
 def _group(parameter: str) -> str:

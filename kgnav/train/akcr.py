@@ -28,12 +28,13 @@ import torch
 from torch import Tensor, nn
 from torch.nn import functional as F
 
+from kgnav.envs.rollout import run_episodes
 from kgnav.envs.vector import NavVectorEnv
-from kgnav.nn.akcr import AKCRConfig, AKCRModel
+from kgnav.nn.akcr import AKCRConfig, AKCRModel, AKCRVariant
 from kgnav.nn.checkpoint import claim_run
 from kgnav.planners.akcr_model import AKCRPolicy, DataPaths, knowledge_inputs
 
-from .loop import LoopSpec, Update, announce, run_episodes, train_loop
+from .loop import LoopSpec, Update, announce, train_loop
 
 __all__ = ["AKCRLearner", "AKCRRun", "train_akcr"]
 
@@ -222,7 +223,7 @@ def train_akcr(
     return summary
 
 
-def tiny_run(variant: str = "AK", **model: Any) -> AKCRRun:
+def tiny_run(variant: AKCRVariant = "AK", **model: Any) -> AKCRRun:
     """A run small enough for tests (a few houses, small widths)."""
     cfg = replace(AKCRConfig(variant=variant), width=32, hidden=32, confidence=8, heads=2, **model)
     return AKCRRun(model=cfg, env={"split": "train", "episodes": 40, "per_house": 10}, batch=4, room_houses=4)

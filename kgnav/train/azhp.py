@@ -1,7 +1,7 @@
 """Training AZHP on the shared loop: batched rollouts, imitation + auxiliary zone losses, hierarchical TD.
 
 Each update runs ``batch`` episodes in lock-step on a :class:`~kgnav.envs.vector.NavVectorEnv` (one
-batched forward per step for every running episode; :func:`kgnav.train.loop.run_episodes`) and turns the
+batched forward per step for every running episode; :func:`kgnav.envs.rollout.run_episodes`) and turns the
 :class:`~kgnav.planners.azhp.AZHPStep` records into losses (AZHP eq. 15, plus RL in the second phase):
 
     L = λ1 L_zp + λ2 L_zs + λ3 L_nav + L_og + L_ssm  [+ w_RL (L_actor^L + L_critic^L + L_actor^H + L_critic^H)]
@@ -40,6 +40,7 @@ import torch.nn.functional as F
 from torch import Tensor
 from torch.nn.utils.rnn import pad_sequence
 
+from kgnav.envs.rollout import EpisodeTrace, run_episodes
 from kgnav.envs.vector import NavVectorEnv
 from kgnav.errors import ConfigError
 from kgnav.metrics import episode_metrics
@@ -47,7 +48,7 @@ from kgnav.nn.azhp import AZHPConfig, AZHPModel
 from kgnav.nn.checkpoint import load_model
 from kgnav.planners.azhp import IGNORE, AZHPAgent, AZHPStep, Mode
 
-from .loop import EpisodeTrace, LoopSpec, Update, rank_device, run_episodes, train_parallel
+from .loop import LoopSpec, Update, rank_device, train_parallel
 
 PRETRAIN_BATCH = 64
 """AZHP Sec. 4.2: pre-training batches of 64 single-step samples."""

@@ -40,10 +40,11 @@ its best move (:func:`double_dqn_loss`'s ``stops``), so the success reward reach
 from __future__ import annotations
 
 import copy
+import math
 from collections import deque
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import torch
@@ -53,11 +54,12 @@ from torch import Tensor, nn
 
 from kgnav.contract import TeacherSignal
 from kgnav.envs.completion import CompletionCategories
-from kgnav.envs.objectnav import GOALS, ObjectNavEnv, ObjectNavTasks
+from kgnav.envs.objectnav import ObjectNavEnv, ObjectNavTasks
 from kgnav.envs.objectnav_teacher import ORACLE_GAMMA
 from kgnav.envs.segmentation import SegmentationNoise
 from kgnav.envs.wrappers import TeacherSignals
 from kgnav.errors import ConfigError
+from kgnav.goals import GOALS
 from kgnav.nn.checkpoint import claim_run
 from kgnav.nn.hspnav import HSPNavConfig, HSPNavNet
 from kgnav.planners.hspnav_perception import (
@@ -123,7 +125,7 @@ class HSPNavRun:
     max_steps: int = 500
     category_houses: int = 100
     teacher: int = 0
-    teacher_target: str = "advantage"
+    teacher_target: Literal["advantage", "values"] = "advantage"
     augment: bool = False
     subset: tuple[int, ...] | None = None
 
@@ -134,6 +136,8 @@ class HSPNavRun:
             raise ConfigError("envs", self.envs, fix="1 or more episodes stepped per update")
         if self.episodes < 1:
             raise ConfigError("episodes", self.episodes, fix="1 or more training episodes")
+        if not (math.isfinite(self.lr) and self.lr > 0):
+            raise ConfigError("lr", self.lr, fix="a positive, finite learning rate (e.g. 1e-4)")
         if not 1 <= self.batch <= self.replay:
             raise ConfigError("batch", self.batch, fix=f"1 <= batch <= replay ({self.replay})")
         if self.teacher < 0:

@@ -15,8 +15,8 @@ loss to minimise with its parts. :func:`train_loop` does the rest, the same for 
 - a resumed run must repeat the configuration and the budget (``extend``: grow the budget); a run that the
   wall-clock cap cuts says so, on stderr and in its summary.
 
-:func:`run_episodes` is the batched rollout the learners share: a fixed batch of episodes in lock-step to
-their ends, one batched decision per step for every running episode.
+The batched rollouts the learners collect with (:func:`~kgnav.envs.rollout.run_episodes`) live below both
+training and evaluation, in :mod:`kgnav.envs.rollout`.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ import math
 import random
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -53,15 +53,12 @@ from kgnav.nn.checkpoint import (
 )
 
 __all__ = [
-    "EpisodeTrace",
     "Group",
     "Learner",
     "LoopSpec",
     "Update",
     "announce",
     "rank_device",
-    "run_episodes",
-    "stream_episodes",
     "train_loop",
     "train_parallel",
 ]
@@ -327,11 +324,11 @@ def train_loop(
             if writer is not None:
                 row = [state["iteration"], phase, f"{state['elapsed']:.2f}", state["env_steps"], state["episodes"]]
                 writer.writerow([*row, _format(loss), *[_format(logs[c]) for c in learner.columns]])
+                if fh is not None:
+                    fh.flush()  # a reader (a curve, tail -f) sees every update as it lands
             bar.update(1)
             bar.set_postfix(loss=f"{loss:.3f}", refresh=False)
             if state["iteration"] % spec.checkpoint_every == 0:
-                if fh is not None:
-                    fh.flush()
                 _checkpoint(folder, learner, opt, config, state, spec, group)
     bar.close()
     _checkpoint(folder, learner, opt, config, state, spec, group)
@@ -606,108 +603,3 @@ def _checkpoint(
             **extra,
         },
     )
-
-
-@dataclass
-class EpisodeTrace:
-    """One episode of a batched rollout: what each decision produced, the rewards, the final info.
-
-    Attributes:
-        episode: The episode index; ``seed`` its reset seed.
-        decisions: ``(step record, row)`` per step: the decision's batched record and this episode's row in it.
-        rewards: The environment's reward after each step.
-        final: The last ``info`` (``info["episode"]`` is the :class:`~kgnav.contract.EpisodeRecord`).
-    """
-
-    episode: int
-    seed: int
-    decisions: list[tuple[Any, int]] = field(default_factory=list)
-    rewards: list[float] = field(default_factory=list)
-    final: dict[str, Any] = field(default_factory=dict)
-
-
-Decide = Callable[[list[int], list[Any], list[dict[str, Any]]], tuple[list[int], Any]]
-
-
-def run_episodes(
-    venv: Any, episodes: Sequence[tuple[int, int]], start: Callable[[int, Any, dict[str, Any]], None], decide: Decide
-) -> tuple[list[EpisodeTrace], int]:
-    """Run a batch of ``(episode, seed)`` in lock-step to their ends; returns the traces and the env steps.
-
-    Args:
-        venv: A :class:`~kgnav.envs.vector.NavVectorEnv` with at least ``len(episodes)`` sub-environments.
-        episodes: What to run.
-        start: ``start(slot, observation, info)`` at each episode's reset (the agent's ``reset``).
-        decide: ``decide(slots, observations, infos) -> (actions, record)``: one batched decision for the
-            running episodes; ``record`` is kept with each episode's row.
-    """
-    obs, infos = venv.begin(episodes)
-    traces = [EpisodeTrace(int(e), int(s)) for e, s in episodes]
-    for slot, (o, info) in enumerate(zip(obs, infos, strict=True)):
-        start(slot, o, info)
-    running = list(range(len(episodes)))
-    current_obs, current_info = list(obs), list(infos)
-    steps = 0
-    while running:
-        actions, record = decide(running, [current_obs[i] for i in running], [current_info[i] for i in running])
-        results = venv.advance(running, actions)
-        steps += len(running)
-        still = []
-        for row, (slot, (o, reward, term, trunc, info)) in enumerate(zip(running, results, strict=True)):
-            trace = traces[slot]
-            trace.decisions.append((record, row))
-            trace.rewards.append(reward)
-            current_obs[slot], current_info[slot] = o, info
-            if term or trunc:
-                trace.final = info
-            else:
-                still.append(slot)
-        running = still
-    return traces, steps
-
-
-def stream_episodes(
-    venv: Any,
-    episodes: Sequence[tuple[int, int]],
-    start: Callable[[int, Any, dict[str, Any]], None],
-    decide: Decide,
-    finish: Callable[[int, dict[str, Any]], None] | None = None,
-) -> tuple[list[dict[str, Any]], int]:
-    """Run many ``(episode, seed)`` with every sub-environment kept busy.
-
-    A slot whose episode ends starts the next one in the same step (evaluation rollouts, where no update
-    waits for whole batches). Episodes start in the order of ``episodes``; ``finish(slot, final_info)``, if
-    given, is called when a slot's episode ends, before the slot starts another.
-
-    Returns the final ``info`` of each episode, in the order of ``episodes``, and the environment steps.
-    """
-    queue = list(enumerate(episodes))[::-1]
-    finals: list[dict[str, Any]] = [{} for _ in episodes]
-    first = [queue.pop() for _ in range(min(venv.num_envs, len(queue)))]
-    obs, infos = venv.begin([e for _, e in first])
-    owner = [k for k, _ in first]  # which episode each slot runs
-    current_obs, current_info = list(obs), list(infos)
-    for slot in range(len(first)):
-        start(slot, current_obs[slot], current_info[slot])
-    running, steps = list(range(len(first))), 0
-    while running:
-        actions, _ = decide(running, [current_obs[i] for i in running], [current_info[i] for i in running])
-        results = venv.advance(running, actions)
-        steps += len(running)
-        still = []
-        for slot, (o, _, term, trunc, info) in zip(running, results, strict=True):
-            current_obs[slot], current_info[slot] = o, info
-            if not (term or trunc):
-                still.append(slot)
-                continue
-            finals[owner[slot]] = info
-            if finish is not None:
-                finish(slot, info)
-            if queue:
-                k, (episode, seed) = queue.pop()
-                owner[slot] = k
-                current_obs[slot], current_info[slot] = venv.restart(slot, episode, seed)
-                start(slot, current_obs[slot], current_info[slot])
-                still.append(slot)
-        running = still
-    return finals, steps

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import copy
 import json
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -58,6 +59,11 @@ from kgnav.planners.sfodnav_model import (
 )
 
 from .loop import LoopSpec, Update, announce, train_loop
+
+CurveEvaluation = Callable[[SuccessorFeatures], dict[str, float]]
+"""A learning-curve evaluation: the successor features in training, to ``{"osr": ..., "osr_transfer": ...}``
+(:func:`kgnav.systems.sfodnav.evaluate.curve_evaluation` builds one; the caller passes it in because scoring rollouts
+live above training)."""
 
 __all__ = ["VARIANTS", "EncoderLearner", "SFODNavConfig", "SuccessorLearner", "train_sfodnav"]
 
@@ -168,7 +174,7 @@ class SuccessorLearner:
         seed: int = 0,
         device: str = "cpu",
         init: dict[str, Tensor] | None = None,
-        evaluate: Any = None,
+        evaluate: CurveEvaluation | None = None,
         eval_every: int = 0,
     ) -> None:
         self.cfg, self.seed, self.device = cfg, seed, torch.device(device)
@@ -271,7 +277,7 @@ def train_sfodnav(
     minutes: float | None = None,
     encoder_from: str | Path | None = None,
     sf_from: str | Path | None = None,
-    evaluate: Any = None,
+    evaluate: CurveEvaluation | None = None,
     eval_every: int = 0,
     quiet: bool = False,
     extend: bool = False,

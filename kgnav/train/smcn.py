@@ -18,7 +18,7 @@ import json
 import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import torch
@@ -67,7 +67,7 @@ class SMCNRun:
     data_seed: int = 0
     test_seed: int = 1
     category_houses: int = 100
-    class_weight: str = "sqrt"
+    class_weight: Literal["sqrt", "none"] = "sqrt"
 
     def __post_init__(self) -> None:
         if self.class_weight not in ("sqrt", "none"):
@@ -77,10 +77,6 @@ class SMCNRun:
                 raise ConfigError(name, getattr(self, name), fix="1 or more")
         if self.steps < 6:
             raise ConfigError("steps", self.steps, fix="6 or more frames per walk (samples start at the 5th)")
-        if self.category_houses > self.train_houses:
-            raise ConfigError(
-                "category_houses", self.category_houses, fix=f"at most train_houses = {self.train_houses}"
-            )
         if not (math.isfinite(self.lr) and self.lr > 0):
             raise ConfigError("lr", self.lr, fix="a positive, finite learning rate")
 

@@ -20,7 +20,7 @@ def _maps_equal(a: ExploredMap, b: ExploredMap) -> None:
 
 @pytest.mark.parametrize("order", ["ascending", "shuffled"])
 def test_a_batched_update_equals_each_maps_own(order: str) -> None:
-    from kgnav.train.loop import run_episodes
+    from kgnav.envs.rollout import run_episodes
 
     venv = NavVectorEnv.make("house", 5, env_kwargs=HOUSES)
     labels = len(venv.envs[0].unwrapped.vocabulary.labels)  # type: ignore[attr-defined]

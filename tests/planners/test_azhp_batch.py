@@ -144,7 +144,7 @@ def test_kept_instructions_are_encoded_again_when_the_weights_they_read_change()
 
 
 def test_instructions_encoded_once_with_gradients_decide_and_learn_as_fresh_ones() -> None:
-    from kgnav.train.loop import stream_episodes
+    from kgnav.envs.rollout import stream_episodes
 
     torch.manual_seed(0)
     model = AZHPModel(AZHPConfig(**SMALL))
@@ -201,7 +201,7 @@ class _OwnArrays(AZHPAgent):
 
 def _lockstep(agent: AZHPAgent, venv: NavVectorEnv, episodes: int, learn: bool) -> list[Any]:
     """Every decision's slots, actions, logits and padded node features over a stream of episodes."""
-    from kgnav.train.loop import stream_episodes
+    from kgnav.envs.rollout import stream_episodes
 
     out: list[Any] = []
 

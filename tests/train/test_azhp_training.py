@@ -175,9 +175,9 @@ def test_worker_processes_after_a_checkpoint_was_loaded_here(tmp_path: Path) -> 
 
 def test_batched_td_losses_equal_the_per_episode_ones_bit_for_bit() -> None:
     """The batched TD losses (one index per episode) give td_losses' values and gradients exactly."""
+    from kgnav.envs.rollout import run_episodes
     from kgnav.envs.vector import NavVectorEnv
     from kgnav.train.azhp import batch_td_losses, episode_steps, td_losses
-    from kgnav.train.loop import run_episodes
 
     torch.manual_seed(0)
     model = AZHPModel(AZHPConfig(**SMALL))

@@ -201,8 +201,7 @@ def test_the_cli_hands_the_teacher_options_to_the_run(tmp_path: Path, capsys: py
     args = [
         "train",
         "hspnav",
-        "--variant",
-        "no-gsp",
+        "--no-gsp",
         "--iterations",
         "2",
         "--map-size",

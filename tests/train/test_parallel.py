@@ -98,6 +98,8 @@ def test_azhp_trains_in_two_processes_from_the_cli(tmp_path: Path) -> None:
             [
                 "train",
                 "azhp",
+                "--pretrain-iterations",
+                "0",
                 "--env",
                 "house",
                 "--variant",

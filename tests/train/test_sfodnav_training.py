@@ -117,7 +117,7 @@ def test_cli_trains_evaluates_and_renders(tmp_path: Path, capsys: pytest.Capture
         "dsfn",
         "--encoder-iterations",
         "2",
-        "--sf-iterations",
+        "--iterations",
         "2",
         "--variants",
         "1",

@@ -14,5 +14,6 @@ SYSTEM = System(
     "(Appl. Sci. 2022)",
     planner="akcr",
     probe=probe,
+    package="kgnav.systems.akcr",
     needs_data="knowledge",
 )

@@ -27,11 +27,12 @@ def _solve(folder: Path) -> Verdict:
 
 def _learners() -> list[tuple[str, Any, int]]:
     from dataclasses import replace
+    from typing import get_args
 
-    from kgnav.nn.akcr import AKCR_VARIANTS
+    from kgnav.nn.akcr import AKCRVariant
     from kgnav.train.akcr import AKCRLearner, tiny_run
 
-    return [(v, AKCRLearner(replace(tiny_run(v), env=ENV), 0), 2) for v in AKCR_VARIANTS]
+    return [(v, AKCRLearner(replace(tiny_run(v), env=ENV), 0), 2) for v in get_args(AKCRVariant)]
 
 
 def probe() -> Probe:

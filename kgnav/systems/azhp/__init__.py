@@ -13,4 +13,5 @@ SYSTEM = System(
     paper="Adaptive Zone-aware Hierarchical Planner for Vision-Language Navigation (CVPR 2023)",
     planner="azhp",
     probe=probe,
+    package="kgnav.systems.azhp",
 )

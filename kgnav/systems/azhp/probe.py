@@ -32,11 +32,13 @@ def _solve(folder: Path) -> Verdict:
 
 
 def _learners() -> list[tuple[str, Any, int]]:
-    from kgnav.nn.azhp import VARIANTS, AZHPConfig
+    from typing import get_args
+
+    from kgnav.nn.azhp import AZHPConfig, Variant
     from kgnav.train.azhp import AZHPLearner
 
     out = []
-    for variant in VARIANTS:  # one pre-training update, then imitation + zone losses, then RL
+    for variant in get_args(Variant):  # one pre-training update, then imitation + zone losses, then RL
         cfg = AZHPConfig(variant=variant, aux_fraction=0.5, max_steps=MAX_STEPS, **SMALL)
         out.append((variant, AZHPLearner(cfg, _spec(iterations=2, pretrain_iterations=1)), 3))
     return out

@@ -13,4 +13,5 @@ SYSTEM = System(
     paper="HSPNav: Hierarchical Scene Prior Learning for Visual Semantic Navigation Towards Real Settings",
     planner="hspnav",
     probe=probe,
+    package="kgnav.systems.hspnav",
 )

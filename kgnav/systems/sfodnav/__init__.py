@@ -13,4 +13,5 @@ SYSTEM = System(
     paper="SF-ODNav: Successor Feature Framework for Map-less Target-Driven Outdoor Visual Navigation",
     planner="sfodnav",
     probe=probe,
+    package="kgnav.systems.sfodnav",
 )

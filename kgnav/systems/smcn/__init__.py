@@ -14,4 +14,5 @@ SYSTEM = System(
     "(the local scene prior's completion network)",
     planner=None,
     probe=probe,
+    package="kgnav.systems.smcn",
 )

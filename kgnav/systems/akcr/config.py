@@ -1,0 +1,48 @@
+"""``kgnav train akcr``'s typed configuration (the command line is generated from it)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from kgnav.envs.tasks import ASKNAV_SPLITS
+from kgnav.errors import ConfigError
+from kgnav.nn.akcr import AKCRConfig
+from kgnav.systems.common import Common, check_count
+
+__all__ = ["Config"]
+
+
+@dataclass(frozen=True, kw_only=True)
+class Config(Common):
+    """Train AKCR-AH (or an ablation, or VNLA-Direct) on ASKNAV's training houses with student forcing.
+
+    --variant picks the row: AK (full), NQ (never asks), NK (no knowledge), NQK (neither),
+    vnla-direct. Then `kgnav run --env asknav --checkpoint OUT`.
+    """
+
+    iterations: int = 400
+    """Update budget."""
+    model: AKCRConfig = field(default_factory=lambda: AKCRConfig(batch=32))
+    """The network (its variant picks AK, NQ, NK, NQK or VNLA-Direct) and its batch (the paper's 100; 32)."""
+    episodes: int | None = None
+    """Training episodes (None: the split's 12,000)."""
+    house_seed: int = 0
+    """Seed of the houses (the env's)."""
+    knowledge: str = ""
+    """Shared knowledge folder (default: $KGNAV_DATA/knowledge)."""
+    room_houses: int = 100
+    """Training houses whose doors initialise A_R."""
+    eval: tuple[str, ...] = ()
+    """Then score these splits (val_seen val_unseen)."""
+    eval_episodes: int | None = None
+    """At most this many episodes per split."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_count("room_houses", self.room_houses)
+        for name in ("episodes", "eval_episodes"):
+            if getattr(self, name) is not None:
+                check_count(name, getattr(self, name))
+        for split in self.eval:  # before training, not after it
+            if split not in ASKNAV_SPLITS:
+                raise ConfigError("eval", split, fix=f"one of ASKNAV's splits: {', '.join(ASKNAV_SPLITS)}")

@@ -1,0 +1,39 @@
+"""``kgnav train sfodnav``'s typed configuration (the command line is generated from it)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from kgnav.planners.sfodnav_model import SFODNavConfig
+from kgnav.systems.common import Common, check_count
+
+__all__ = ["Config"]
+
+
+@dataclass(frozen=True, kw_only=True)
+class Config(SFODNavConfig, Common):
+    """Train SF-ODNav's encoder (reconstruction, siamese, contrastive losses), then its successor features.
+
+    --iterations is the successor-feature stage's budget, --encoder-iterations the encoder's; each stage
+    resumes from OUT/encoder and OUT/sf. --variant is a row of Table I (sfodnav, no-recon, no-siamese,
+    no-contrastive, no-multistep, no-perturbation, dsfn, dsfn-siamese); then the renders' fields
+    (--variants, ...) and the successor features' (--gamma, --sigma, ...).
+    """
+
+    iterations: int = 2000
+    """Successor-feature updates (the protocol of Table I, benchmarks/sfodnav_tables.py)."""
+    encoder_iterations: int = 600
+    """Encoder updates (none with --encoder-from)."""
+    encoder_from: str | None = None
+    """Reuse the encoder of this run (no encoder training; Fig. 4 / 5)."""
+    sf_from: str | None = None
+    """Start the SF layers from this run's (pre-trained SF layers, Fig. 4)."""
+    eval: bool = False
+    """Score every (start, goal) pair on a held-out appearance seed (OUT/eval.json)."""
+    eval_appearance: int = 1000
+    """Appearance seed of the evaluation renders."""
+
+    def __post_init__(self) -> None:
+        Common.__post_init__(self)
+        SFODNavConfig.__post_init__(self)
+        check_count("encoder_iterations", self.encoder_iterations)
