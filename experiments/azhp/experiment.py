@@ -1,0 +1,28 @@
+"""AZHP's Table 4 on REVERIE val_unseen: the five variants over three seeds, against the non-learned planners."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from runner import Experiment
+
+EXPERIMENT = Experiment(
+    system="azhp",
+    title="AZHP Table 4 (REVERIE val_unseen, 3 seeds)",
+    train=("--env", "reverie"),  # kgnav train azhp's defaults: 150 pre-training + 60 fine-tuning updates
+    rows={
+        "base": ("--variant", "base"),
+        "heuristic": ("--variant", "heuristic"),
+        "ssm": ("--variant", "ssm"),
+        "szp": ("--variant", "szp"),
+        "full": ("--variant", "full"),
+    },
+    reference="base",
+    seeds=(0, 1, 2),
+    evaluate=("--env", "reverie", "--split", "val_unseen", "--workers", "2", "--quiet"),
+    baselines={p: ("--planner", p) for p in ("random", "frontier", "knowledge")},
+    metrics=("sr", "spl", "rgs"),
+)

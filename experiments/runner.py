@@ -1,0 +1,315 @@
+"""The experiment runner: every table row trained per seed, scored beside the baselines, compared over seeds.
+
+An experiment is a folder ``experiments/<name>/`` whose ``experiment.py`` defines ``EXPERIMENT``
+(:class:`Experiment`): the system, the training options every row shares (one budget for all), the rows
+(each its own options), the seeds, the evaluation (``kgnav run`` options: environment, split, episodes)
+and the non-learned baselines to run on the same episodes. The runner
+
+1. trains each (row, seed) with ``kgnav train <system> ... --seed S --out runs/<row>-s<S>`` (a complete run
+   is kept, an interrupted one resumed), ``--jobs`` at a time;
+2. evaluates each run and each baseline (per seed) with ``kgnav run ... --records``: per-episode records;
+3. writes ``results.json`` and ``table.md``: each row's mean ± std over seeds, and every row's difference
+   from the reference row **paired by seed** (mean with a 95 % t interval over the seed-level
+   differences, :func:`kgnav.eval.stats.paired_over_seeds`), the episode-level paired bootstrap as a second
+   figure; and ``curves.png``, each row's training curves (log.csv, mean over seeds).
+
+The evaluation split is the table's: nothing is tuned on it (every option is fixed in ``experiment.py``).
+
+Run: ``python experiments/runner.py experiments/azhp [--jobs 2] [--seeds 0 1 2] [--stage train|eval|table]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import math
+import os
+import statistics
+import subprocess
+import sys
+from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+__all__ = ["Experiment", "Row", "load", "main"]
+
+
+@dataclass(frozen=True)
+class Row:
+    """A learned row: its own ``kgnav train`` options, and ``kgnav run`` options its evaluation adds.
+
+    Attributes:
+        train: Options after the experiment's shared ones (``--variant NK``).
+        evaluate: Options after the experiment's evaluation ones (``--wrapper assistant``).
+    """
+
+    train: tuple[str, ...] = ()
+    evaluate: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """One table: rows of one system trained per seed, and baselines, on the same evaluation episodes.
+
+    Attributes:
+        system: The registry name (``kgnav train <system>``).
+        train: Options every row trains with (the shared budget).
+        rows: Row name -> a :class:`Row` (or just its ``kgnav train`` options).
+        reference: The row every other row (and baseline) is compared with.
+        seeds: Training seeds (each row and baseline runs on every one).
+        evaluate: ``kgnav run`` options of every evaluation (``--env``, ``--split``, ``--episodes``, ...).
+        baselines: Non-learned rows: name -> the ``kgnav run`` options that add the planner (``--planner
+            random``, ``--wrapper assistant``), run on the same episodes and seeds.
+        metrics: Metrics of the table (columns of the per-episode records).
+        eval_seed: The ``kgnav run --seed`` of every evaluation (``None``: each run's training seed). Where
+            the seed picks the episodes' houses (house, asknav, objectnav) it is fixed, so that every row
+            and seed meets the same held-out episodes.
+        title: The table's title.
+        notes: Lines printed under the table (what it is read against).
+    """
+
+    system: str
+    train: tuple[str, ...]
+    rows: dict[str, Row | tuple[str, ...]]
+    reference: str
+    seeds: tuple[int, ...] = (0, 1, 2)
+    evaluate: tuple[str, ...] = ()
+    baselines: dict[str, tuple[str, ...]] = field(default_factory=lambda: {"random": ("--planner", "random")})
+    metrics: tuple[str, ...] = ("sr", "spl")
+    eval_seed: int | None = None
+    title: str = ""
+    notes: tuple[str, ...] = field(default_factory=tuple)
+
+    def __post_init__(self) -> None:
+        if self.reference not in self.rows:
+            raise ValueError(f"reference {self.reference!r} is not a row ({', '.join(self.rows)})")
+        if set(self.rows) & set(self.baselines):
+            raise ValueError(f"a row and a baseline share a name: {sorted(set(self.rows) & set(self.baselines))}")
+
+    def row(self, name: str) -> Row:
+        """The row ``name`` as a :class:`Row`."""
+        row = self.rows[name]
+        return row if isinstance(row, Row) else Row(train=tuple(row))
+
+
+def load(folder: str | Path) -> Experiment:
+    """The ``EXPERIMENT`` of ``folder/experiment.py``."""
+    path = Path(folder) / "experiment.py"
+    spec = importlib.util.spec_from_file_location(f"experiment_{Path(folder).name}", path)
+    if spec is None or spec.loader is None:
+        raise FileNotFoundError(path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    experiment: Experiment = module.EXPERIMENT
+    return experiment
+
+
+def _kgnav(args: Sequence[str], log: Path) -> None:
+    """Run ``kgnav ARGS`` in a fresh process (one torch thread), its output appended to ``log``."""
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    with log.open("a") as fh:
+        fh.write(f"$ kgnav {' '.join(args)}\n")
+        fh.flush()
+        done = subprocess.run(
+            [sys.executable, "-m", "kgnav.cli", *args], stdout=fh, stderr=subprocess.STDOUT, env=env, check=False
+        )
+    if done.returncode != 0:
+        raise RuntimeError(f"`kgnav {' '.join(args)}` exited {done.returncode}; see {log}")
+
+
+def _jobs(out: Path, exp: Experiment, seeds: Sequence[int]) -> tuple[list[list[str]], list[list[str]]]:
+    """The training commands still to run, then the evaluation commands (learned rows and baselines)."""
+    train, evaluate = [], []
+    for name in exp.rows:
+        row = exp.row(name)
+        for seed in seeds:
+            run = out / "runs" / f"{name}-s{seed}"
+            if not (run / "COMPLETE").is_file():
+                train.append(["train", exp.system, *exp.train, *row.train, "--seed", str(seed), "--out", str(run)])
+                train[-1].append("--quiet")
+            records = out / "records" / f"{name}-s{seed}.csv"
+            if not records.is_file():
+                evaluate.append(_run(exp, [*row.evaluate, "--checkpoint", str(run)], seed, records))
+    for name, options in exp.baselines.items():
+        for seed in seeds:
+            records = out / "records" / f"{name}-s{seed}.csv"
+            if not records.is_file():
+                evaluate.append(_run(exp, list(options), seed, records))
+    return train, evaluate
+
+
+def _run(exp: Experiment, who: list[str], seed: int, records: Path) -> list[str]:
+    predictions = records.with_suffix(".json")
+    at = seed if exp.eval_seed is None else exp.eval_seed
+    return ["run", *exp.evaluate, *who, "--seed", str(at), "--records", str(records), "--out", str(predictions)]
+
+
+def run_all(folder: Path, exp: Experiment, seeds: Sequence[int], jobs: int, stage: str) -> None:
+    """Train and evaluate what is missing, ``jobs`` processes at a time."""
+    (folder / "runs").mkdir(parents=True, exist_ok=True)
+    (folder / "records").mkdir(parents=True, exist_ok=True)
+    log = folder / "runner.log"
+    train, evaluate = _jobs(folder, exp, seeds)
+    with ThreadPoolExecutor(jobs) as pool:
+        if stage in ("all", "train"):
+            print(f"training {len(train)} runs ({jobs} at a time; log: {log})", file=sys.stderr)
+            list(pool.map(lambda a: _kgnav(a, log), train))
+        if stage in ("all", "eval"):
+            _, evaluate = _jobs(folder, exp, seeds)
+            print(f"evaluating {len(evaluate)} runs and baselines", file=sys.stderr)
+            list(pool.map(lambda a: _kgnav(a, log), evaluate))
+
+
+def _records(folder: Path, name: str, seeds: Sequence[int]) -> dict[int, Any]:
+    import pandas as pd
+
+    out = {}
+    for seed in seeds:
+        path = folder / "records" / f"{name}-s{seed}.csv"
+        if path.is_file():
+            out[seed] = pd.read_csv(path).set_index("episode").sort_index()
+    return out
+
+
+def results(folder: Path, exp: Experiment, seeds: Sequence[int]) -> dict[str, Any]:
+    """Per-row means over seeds and every row's paired difference from the reference (``results.json``)."""
+    import numpy as np
+
+    from kgnav.eval.stats import episode_bootstrap, paired_over_seeds
+
+    names = [*exp.rows, *exp.baselines]
+    recs = {name: _records(folder, name, seeds) for name in names}
+    reference = recs[exp.reference]
+    out: dict[str, Any] = {"seeds": list(seeds), "rows": {}, "kind": {}}
+    for name in names:
+        have = recs[name]
+        row: dict[str, Any] = {"seeds": sorted(have), "episodes": int(min((len(r) for r in have.values()), default=0))}
+        for metric in exp.metrics:
+            means = {s: float(r[metric].mean()) for s, r in have.items() if metric in r}
+            if not means:
+                continue
+            values = list(means.values())
+            row[metric] = {
+                "mean": statistics.mean(values),
+                "std": statistics.stdev(values) if len(values) > 1 else math.nan,
+                "by_seed": means,
+            }
+            ref = {s: float(r[metric].mean()) for s, r in reference.items() if metric in r}
+            shared = sorted(set(means) & set(ref))
+            if name != exp.reference and shared:
+                seeds_diff = paired_over_seeds({s: means[s] for s in shared}, {s: ref[s] for s in shared})
+                episodes = sorted(set.intersection(*(set(have[s].index) & set(reference[s].index) for s in shared)))
+                a = np.stack([have[s].loc[episodes, metric].to_numpy(float) for s in shared])
+                b = np.stack([reference[s].loc[episodes, metric].to_numpy(float) for s in shared])
+                boot = episode_bootstrap(a, b, draws=4000)
+                row[metric]["vs_reference"] = {
+                    "over_seeds": [seeds_diff.mean, seeds_diff.low, seeds_diff.high, seeds_diff.p],
+                    "over_episodes": [boot.mean, boot.low, boot.high],
+                }
+        out["rows"][name] = row
+        out["kind"][name] = "learned" if name in exp.rows else "baseline"
+    return out
+
+
+def table(exp: Experiment, res: dict[str, Any]) -> str:
+    """The Markdown table of :func:`results`."""
+    head = ["row", "kind", *(m.upper() for m in exp.metrics)]
+    head += [f"Δ{m.upper()} vs {exp.reference} (seeds)" for m in exp.metrics]
+    head += [f"Δ{m.upper()} (episodes)" for m in exp.metrics]
+    lines = [f"### {exp.title or exp.system}", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for name, row in res["rows"].items():
+        cells = [name, res["kind"][name]]
+        for m in exp.metrics:
+            v = row.get(m)
+            cells.append("-" if v is None else _pm(v["mean"], v["std"]))
+        for key in ("over_seeds", "over_episodes"):
+            for m in exp.metrics:
+                d = row.get(m, {}).get("vs_reference")
+                cells.append("" if d is None else _interval(*d[key][:3]))
+        lines.append("| " + " | ".join(cells) + " |")
+    seeds = ", ".join(map(str, res["seeds"]))
+    lines += [
+        "",
+        f"Means over seeds {seeds} (± std over seeds), in %. Δ: the row minus {exp.reference}, paired by seed: the "
+        "mean of the seed-level differences with a 95 % t interval over seeds; beside it the paired bootstrap over "
+        "episodes (episode sampling only, not training luck).",
+        *([""] + list(exp.notes) if exp.notes else []),
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def _pm(mean: float, std: float) -> str:
+    return f"{100 * mean:.1f}" if math.isnan(std) else f"{100 * mean:.1f} ± {100 * std:.1f}"
+
+
+def _interval(mean: float, low: float, high: float) -> str:
+    if math.isnan(low):
+        return f"{100 * mean:+.1f} (1 seed)"
+    return f"{100 * mean:+.1f} [{100 * low:+.1f}, {100 * high:+.1f}]"
+
+
+def curves(folder: Path, exp: Experiment, seeds: Sequence[int]) -> Path | None:
+    """``curves.png``: each row's training loss (and every logged success column), mean over seeds."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import pandas as pd
+
+    logs = {
+        row: [pd.read_csv(p) for s in seeds if (p := folder / "runs" / f"{row}-s{s}" / "log.csv").is_file()]
+        for row in exp.rows
+    }
+    if not any(logs.values()):
+        return None
+    columns = ["loss"] + sorted(
+        {c for frames in logs.values() for f in frames for c in f.columns if c in ("success", "sr", "osr")}
+    )
+    fig, axes = plt.subplots(1, len(columns), figsize=(4.5 * len(columns), 3.2), squeeze=False)
+    for ax, column in zip(axes[0], columns, strict=True):
+        for row, frames in logs.items():
+            frames = [f for f in frames if column in f]
+            if not frames:
+                continue
+            mean = pd.concat([f.set_index("iteration")[column] for f in frames], axis=1).mean(axis=1)
+            window = max(1, len(mean) // 20)
+            ax.plot(mean.index, mean.rolling(window, min_periods=1).mean(), label=row)
+        ax.set_xlabel("update")
+        ax.set_title(column)
+    axes[0][0].legend(fontsize=7)
+    fig.tight_layout()
+    path = folder / "curves.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """The command line."""
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("folder", type=Path, help="the experiment's folder (experiments/<name>)")
+    p.add_argument("--seeds", type=int, nargs="+", help="seeds (default: the experiment's)")
+    p.add_argument("--jobs", type=int, default=2, help="processes at once (default 2)")
+    p.add_argument("--stage", choices=("all", "train", "eval", "table"), default="all")
+    p.add_argument("--out", type=Path, help="where runs and results go (default: the experiment's folder)")
+    a = p.parse_args(argv)
+    exp = load(a.folder)
+    seeds = tuple(a.seeds or exp.seeds)
+    out = a.out or a.folder
+    out.mkdir(parents=True, exist_ok=True)
+    if a.stage != "table":
+        run_all(out, exp, seeds, a.jobs, a.stage)
+    res = results(out, exp, seeds)
+    (out / "results.json").write_text(json.dumps(res, indent=1))
+    text = table(exp, res)
+    (out / "table.md").write_text(text)
+    curves(out, exp, seeds)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

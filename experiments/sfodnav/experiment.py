@@ -1,0 +1,25 @@
+"""SF-ODNav's Table I analogue on env1: the method and its ablations, in held-out appearances."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from runner import Experiment
+
+VARIANTS = ("sfodnav", "no-recon", "no-siamese", "no-contrastive", "no-multistep", "no-perturbation", "dsfn")
+
+EXPERIMENT = Experiment(
+    system="sfodnav",
+    title="SF-ODNav Table I (env1, held-out appearance seed 1000, 3 seeds)",
+    train=("--world", "env1"),  # kgnav train sfodnav's defaults: 600 encoder + 2000 SF updates
+    rows={v: ("--variant", v) for v in VARIANTS},
+    reference="sfodnav",
+    seeds=(0, 1, 2),
+    evaluate=("--env", "grid", "--world", "env1", "--appearance-seed", "1000", "--episodes", "500", "--quiet"),
+    eval_seed=0,  # the same (start, goal) pairs for every row and seed
+    baselines={"random": ("--planner", "random"), "oracle": ("--planner", "oracle")},
+    metrics=("sr", "path_ratio"),
+)

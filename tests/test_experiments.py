@@ -1,0 +1,92 @@
+"""The experiment runner end to end on a tiny AZHP table: runs per (row, seed), baselines, seed-paired stats."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from kgnav.paths import REPO_ROOT
+
+RUNNER = REPO_ROOT / "experiments" / "runner.py"
+
+TINY = """
+import sys
+sys.path.insert(0, {experiments!r})
+from runner import Experiment
+
+EXPERIMENT = Experiment(
+    system="azhp",
+    train=("--env", "house", "--episodes", "12", "--iterations", "2", "--pretrain-iterations", "0",
+           "--batch", "2", "--dim", "32", "--threads", "1"),
+    rows={{"base": ("--variant", "base"), "full": ("--variant", "full")}},
+    reference="base",
+    seeds=(0, 1),
+    evaluate=("--env", "house", "--episodes", "5", "--quiet"),
+    baselines={{"random": ("--planner", "random")}},
+    metrics=("sr", "spl"),
+)
+"""
+
+
+@pytest.mark.skipif(not RUNNER.is_file(), reason="the experiments folder is not in this checkout")
+def test_a_tiny_table_trains_evaluates_and_compares_over_seeds(tmp_path: Path) -> None:
+    folder = tmp_path / "tiny"
+    folder.mkdir()
+    (folder / "experiment.py").write_text(TINY.format(experiments=str(RUNNER.parent)))
+    done = subprocess.run(
+        [sys.executable, str(RUNNER), str(folder), "--jobs", "2"], capture_output=True, text=True, check=False
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    for row in ("base", "full"):
+        for seed in (0, 1):
+            assert (folder / "runs" / f"{row}-s{seed}" / "COMPLETE").is_file()
+    res = json.loads((folder / "results.json").read_text())
+    assert set(res["rows"]) == {"base", "full", "random"} and res["kind"]["random"] == "baseline"
+    full = res["rows"]["full"]["sr"]
+    assert set(full["by_seed"]) == {"0", "1"} and res["rows"]["full"]["episodes"] == 5
+    mean, low, high, _ = full["vs_reference"]["over_seeds"]
+    by_seed = full["by_seed"]
+    base = res["rows"]["base"]["sr"]["by_seed"]
+    assert mean == pytest.approx(sum(by_seed[s] - base[s] for s in by_seed) / 2)
+    assert low <= mean <= high or mean == low == high
+    assert "vs_reference" not in res["rows"]["base"]["sr"]
+    table = (folder / "table.md").read_text()
+    assert "| full | learned |" in table and "| random | baseline |" in table and "paired by seed" in table
+    assert (folder / "curves.png").stat().st_size > 1000
+    again = subprocess.run(  # everything is there: nothing is trained or run again
+        [sys.executable, str(RUNNER), str(folder)], capture_output=True, text=True, check=False
+    )
+    assert again.returncode == 0 and "training 0 runs" in again.stderr and "evaluating 0 runs" in again.stderr
+
+
+EXPERIMENTS = sorted(p.parent.name for p in (REPO_ROOT / "experiments").glob("*/experiment.py"))
+
+
+@pytest.mark.parametrize("name", EXPERIMENTS)
+def test_every_table_row_and_baseline_is_a_valid_command(name: str, tmp_path: Path) -> None:
+    """Each row's ``kgnav train`` options parse into its system's config; each evaluation parses as ``kgnav run``."""
+    sys.path.insert(0, str(RUNNER.parent))
+    from runner import _jobs, load
+
+    from kgnav.cli import build_parser
+    from kgnav.registry import get
+    from kgnav.systems.common import parse_config
+
+    exp = load(REPO_ROOT / "experiments" / name)
+    assert get("system", exp.system).planner is not None and exp.baselines
+    train, evaluate = _jobs(tmp_path, exp, exp.seeds)
+    assert len(train) == len(exp.rows) * len(exp.seeds)
+    assert len(evaluate) == (len(exp.rows) + len(exp.baselines)) * len(exp.seeds)
+    config_class = get("system", exp.system).config()
+    for argv in train:
+        assert argv[:2] == ["train", exp.system]
+        config = parse_config(config_class, argv[2:], f"kgnav train {exp.system}")
+        assert config.seed in exp.seeds
+    parser = build_parser()
+    for argv in evaluate:
+        args, extra = parser.parse_known_args(argv)
+        assert not extra and args.command == "run", (argv, extra)
