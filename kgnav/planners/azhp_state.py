@@ -7,7 +7,7 @@ current zone; :class:`AZHPStep` is what a decision hands the trainer (:mod:`kgna
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import torch
@@ -20,8 +20,10 @@ from kgnav.nn.azhp import NODE_EXTRA
 
 from .base import ExploredMap
 
-__all__ = ["IGNORE", "AZHPStep", "EpisodeMemory"]
+__all__ = ["IGNORE", "AZHPStep", "EpisodeMemory", "Mode"]
 
+Mode = Literal["argmax", "sample", "teacher"]
+"""How a decision picks its action: the argmax, a sample, or the teacher's (teacher forcing)."""
 IGNORE = -100
 """Label of a row that has no target for a loss (``F.cross_entropy``'s ``ignore_index``)."""
 

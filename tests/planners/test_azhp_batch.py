@@ -16,6 +16,7 @@ from kgnav.envs.vector import NavVectorEnv
 from kgnav.nn.azhp import NODE_EXTRA, AZHPConfig, AZHPModel
 from kgnav.planners.azhp import AZHPAgent
 from kgnav.planners.azhp_state import EpisodeMemory
+from kgnav.planners.azhp_zones import batch_distances
 
 SMALL = {"dim": 32, "width": 16, "heads": 4, "layers": 2}
 HOUSES = {"seed": 0, "episodes": 40, "per_house": 4, "max_steps": 15}
@@ -241,5 +242,5 @@ def test_partition_distances_are_the_straight_line_metres_bit_for_bit() -> None:
     pos = (rng.random((5, 9, 3)) * 30).astype(np.float32)
     rows = [3, 0, 4]
     expected = np.sqrt(((pos[rows, :, None, :] - pos[rows, None, :, :]) ** 2).sum(-1))
-    got = AZHPAgent._distances({"pos": pos}, rows)
+    got = batch_distances({"pos": pos}, rows)
     assert got.dtype == np.float32 and np.array_equal(got, expected)
