@@ -298,3 +298,27 @@ def test_the_subgoal_layout_from_the_command_line(tmp_path: Path, capsys: pytest
     assert "--local-map goes with --actions subgoal" in capsys.readouterr().err
     assert main(["run", "--env", "house", "--planner", "random", "--actions", "subgoal", "--out", str(out)]) == 2
     assert "subgoal is objectnav's layout" in capsys.readouterr().err
+
+
+def test_objectnav_segmentation_noise_from_the_command_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """--segmentation noisy is the tables' noise; --miss-rate / --confusion-rate set its rates (no AttributeError)."""
+    from kgnav.cli import build_parser
+    from kgnav.cli.run_cmd import _env_kwargs
+    from kgnav.envs.segmentation import SegmentationNoise
+
+    parser = build_parser()
+
+    def noise(*flags: str) -> object:
+        args = parser.parse_args(["run", "--env", "objectnav", "--planner", "random", "--out", "p", *flags])
+        return _env_kwargs(args, 1).get("noise")
+
+    assert noise() is None  # the true labels, HSPNav's +GT
+    assert noise("--segmentation", "noisy") == SegmentationNoise()
+    assert noise("--segmentation", "noisy", "--miss-rate", "0.2") == SegmentationNoise(miss=0.2)
+    assert noise("--miss-rate", "0.1") == SegmentationNoise(confusion=0.0, flip=0.0, miss=0.1)
+    out = str(tmp_path / "p.json")
+    run = ["run", "--env", "objectnav", "--planner", "random", "--episodes", "1", "--max-steps", "5", "--quiet"]
+    assert main([*run, "--miss-rate", "0.1", "--out", out]) == 0
+    capsys.readouterr()
+    assert main(["run", "--env", "house", "--planner", "random", "--segmentation", "noisy", "--out", out]) == 2
+    assert "use it with --env objectnav" in capsys.readouterr().err

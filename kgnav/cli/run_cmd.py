@@ -59,6 +59,13 @@ def _env_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-steps", type=count(1), help="step limit (default: 15 on real scans, 40 on houses, 25 ASKNAV)")
     p.add_argument("--miss-rate", type=fraction, default=0.0, help="detector noise: probability an object is missed")
     p.add_argument("--confusion-rate", type=fraction, default=0.0, help="detector noise: probability a label is wrong")
+    p.add_argument(
+        "--segmentation",
+        choices=("gt", "noisy"),
+        help="objectnav's labels: the true ones (gt, the default; HSPNav's +GT) or the tables' seeded "
+        "segmentation errors (noisy: 10 %% class confusions, 5 %% flips, 5 %% misses); --miss-rate and "
+        "--confusion-rate set those rates",
+    )
 
 
 def _model_options(p: argparse.ArgumentParser, checkpoint_help: str) -> None:
@@ -258,11 +265,35 @@ def _env_kwargs(args: argparse.Namespace, episodes: int | None = None) -> dict[s
         )
     if args.max_steps is not None:
         kw["max_steps"] = args.max_steps
-    if args.miss_rate or args.confusion_rate:
+    if args.env == "objectnav":
+        noise = _segmentation(args)
+        if noise is not None:
+            kw["noise"] = noise
+    elif getattr(args, "segmentation", None) is not None:
+        from kgnav.errors import ConfigError
+
+        raise ConfigError(
+            "--segmentation", args.segmentation, fix="it sets objectnav's labels: use it with --env objectnav"
+        )
+    elif args.miss_rate or args.confusion_rate:
         from kgnav.envs import DetectorNoise
 
         kw["noise"] = DetectorNoise(args.miss_rate, args.confusion_rate)
     return kw
+
+
+def _segmentation(args: argparse.Namespace) -> Any:
+    """Objectnav's :class:`~kgnav.envs.segmentation.SegmentationNoise` from the flags (``None``: true labels)."""
+    from dataclasses import replace
+
+    from kgnav.envs.segmentation import SegmentationNoise
+
+    rates = {k: v for k, v in (("miss", args.miss_rate), ("confusion", args.confusion_rate)) if v}
+    if getattr(args, "segmentation", None) == "noisy":
+        return replace(SegmentationNoise(), **rates)
+    if rates:  # the rates asked for, and no other error
+        return SegmentationNoise(**{"confusion": 0.0, "flip": 0.0, "miss": 0.0, **rates})
+    return None
 
 
 def format_rows(rows: dict[str, dict[str, float]]) -> str:
