@@ -12,7 +12,7 @@ from runner import Experiment
 EXPERIMENT = Experiment(
     system="azhp",
     title="AZHP Table 4 (REVERIE val_unseen, 3 seeds)",
-    train=("--env", "reverie"),  # kgnav train azhp's defaults: 150 pre-training + 60 fine-tuning updates
+    train=("--env", "reverie"),  # kgnav train azhp's defaults: 400 pre-training + 200 fine-tuning updates
     rows={
         "base": ("--variant", "base"),
         "heuristic": ("--variant", "heuristic"),

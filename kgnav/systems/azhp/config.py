@@ -15,12 +15,12 @@ __all__ = ["Config"]
 class Config(Common):
     """Train AZHP with imitation, the auxiliary zone losses and hierarchical RL (AZHP, CVPR 2023).
 
-    The defaults are the protocol of AZHP's tables (``benchmarks/azhp_tables.py``): REVERIE's training
-    split, the full model (Table 4 row #4), 150 updates of single-step pre-training, then 60 of fine-tuning
+    The defaults are the protocol of AZHP's table in the README: REVERIE's training split, the full model
+    (Table 4 row #4), 400 updates of single-step pre-training (64 samples each), then 200 of fine-tuning
     on 8 episodes each.
     """
 
-    iterations: int = 60
+    iterations: int = 200
     """Update budget of fine-tuning (after --pretrain-iterations)."""
     env: Literal["reverie", "r2r", "house"] = "reverie"
     """Training environment: real scans (REVERIE, R2R) or procedural houses."""
@@ -28,7 +28,7 @@ class Config(Common):
     """Annotation split on real scans."""
     episodes: int = 2000
     """House episodes to train on (--env house)."""
-    pretrain_iterations: int = 150
+    pretrain_iterations: int = 400
     """Updates of single-step pre-training first (batches of 64 samples from teacher trajectories, Sec. 4.2)."""
     processes: int = 1
     """Data-parallel processes, each stepping batch / N episodes of every update (gloo on CPU; one GPU each

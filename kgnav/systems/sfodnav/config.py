@@ -20,9 +20,9 @@ class Config(SFODNavConfig, Common):
     (--variants, ...) and the successor features' (--gamma, --sigma, ...).
     """
 
-    iterations: int = 2000
-    """Successor-feature updates (the protocol of Table I, benchmarks/sfodnav_tables.py)."""
-    encoder_iterations: int = 600
+    iterations: int = 1500
+    """Successor-feature updates (the protocol of the README's Table I)."""
+    encoder_iterations: int = 500
     """Encoder updates (none with --encoder-from)."""
     encoder_from: str | None = None
     """Reuse the encoder of this run (no encoder training; Fig. 4 / 5)."""
