@@ -69,6 +69,9 @@ class Experiment:
             and seed meets the same held-out episodes.
         title: The table's title.
         notes: Lines printed under the table (what it is read against).
+        snapshot_every: Keep each run's weights every that many updates (``--snapshot-every``) ...
+        curve: ... and score every kept snapshot with these ``kgnav run`` options: a fixed slice of the
+            **training** distribution (never the table's split), the learning curve of ``curves.png``.
     """
 
     system: str
@@ -82,6 +85,8 @@ class Experiment:
     eval_seed: int | None = None
     title: str = ""
     notes: tuple[str, ...] = field(default_factory=tuple)
+    snapshot_every: int | None = None
+    curve: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if self.reference not in self.rows:
@@ -130,6 +135,14 @@ def _jobs(out: Path, exp: Experiment, seeds: Sequence[int]) -> tuple[list[list[s
             if not (run / "COMPLETE").is_file():
                 train.append(["train", exp.system, *exp.train, *row.train, "--seed", str(seed), "--out", str(run)])
                 train[-1].append("--quiet")
+                if exp.snapshot_every:
+                    train[-1] += ["--snapshot-every", str(exp.snapshot_every)]
+            for snapshot in sorted((run / "snapshots").glob("weights-*.safetensors")) if exp.curve else ():
+                records = out / "curves" / f"{name}-s{seed}-{snapshot.stem.split('-')[-1]}.csv"
+                if not records.is_file():
+                    planner = get_planner(exp.system)
+                    who = [*row.evaluate, "--planner", planner, "--checkpoint", str(snapshot), "--allow-partial"]
+                    evaluate.append(_run(exp, who, seed, records, options=exp.curve))
             records = out / "records" / f"{name}-s{seed}.csv"
             if not records.is_file():
                 evaluate.append(_run(exp, [*row.evaluate, "--checkpoint", str(run)], seed, records))
@@ -141,16 +154,25 @@ def _jobs(out: Path, exp: Experiment, seeds: Sequence[int]) -> tuple[list[list[s
     return train, evaluate
 
 
-def _run(exp: Experiment, who: list[str], seed: int, records: Path) -> list[str]:
+def get_planner(system: str) -> str:
+    """The planner that runs a ``system`` run (the registry's)."""
+    from kgnav.registry import get
+
+    planner: str = get("system", system).planner
+    return planner
+
+
+def _run(exp: Experiment, who: list[str], seed: int, records: Path, options: Sequence[str] | None = None) -> list[str]:
     predictions = records.with_suffix(".json")
     at = seed if exp.eval_seed is None else exp.eval_seed
-    return ["run", *exp.evaluate, *who, "--seed", str(at), "--records", str(records), "--out", str(predictions)]
+    base = exp.evaluate if options is None else options
+    return ["run", *base, *who, "--seed", str(at), "--records", str(records), "--out", str(predictions)]
 
 
 def run_all(folder: Path, exp: Experiment, seeds: Sequence[int], jobs: int, stage: str) -> None:
     """Train and evaluate what is missing, ``jobs`` processes at a time."""
-    (folder / "runs").mkdir(parents=True, exist_ok=True)
-    (folder / "records").mkdir(parents=True, exist_ok=True)
+    for sub in ("runs", "records", "curves"):
+        (folder / sub).mkdir(parents=True, exist_ok=True)
     log = folder / "runner.log"
     train, evaluate = _jobs(folder, exp, seeds)
     with ThreadPoolExecutor(jobs) as pool:
@@ -268,8 +290,16 @@ def curves(folder: Path, exp: Experiment, seeds: Sequence[int]) -> Path | None:
     columns = ["loss"] + sorted(
         {c for frames in logs.values() for f in frames for c in f.columns if c in ("success", "sr", "osr")}
     )
-    fig, axes = plt.subplots(1, len(columns), figsize=(4.5 * len(columns), 3.2), squeeze=False)
-    for ax, column in zip(axes[0], columns, strict=True):
+    slices = _slice_curves(folder, exp, seeds)
+    panels = len(columns) + bool(slices)
+    fig, axes = plt.subplots(1, panels, figsize=(4.5 * panels, 3.2), squeeze=False)
+    if slices:
+        ax = axes[0][-1]
+        for row, points in slices.items():
+            ax.plot([u for u, _ in points], [100 * v for _, v in points], marker="o", label=row)
+        ax.set_xlabel("update")
+        ax.set_title(f"{exp.metrics[0].upper()} (%) on a slice of the training distribution")
+    for ax, column in zip(axes[0], columns, strict=False):
         for row, frames in logs.items():
             frames = [f for f in frames if column in f]
             if not frames:
@@ -285,6 +315,23 @@ def curves(folder: Path, exp: Experiment, seeds: Sequence[int]) -> Path | None:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def _slice_curves(folder: Path, exp: Experiment, seeds: Sequence[int]) -> dict[str, list[tuple[int, float]]]:
+    """Per row: (update, the first metric on the training slice, mean over the seeds that have it)."""
+    import pandas as pd
+
+    out: dict[str, list[tuple[int, float]]] = {}
+    for row in exp.rows:
+        by_update: dict[int, list[float]] = {}
+        for seed in seeds:
+            for path in (folder / "curves").glob(f"{row}-s{seed}-*.csv"):
+                frame = pd.read_csv(path)
+                if exp.metrics[0] in frame:
+                    by_update.setdefault(int(path.stem.split("-")[-1]), []).append(float(frame[exp.metrics[0]].mean()))
+        if by_update:
+            out[row] = [(u, statistics.mean(v)) for u, v in sorted(by_update.items())]
+    return out
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -303,6 +350,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if a.stage != "table":
         run_all(out, exp, seeds, a.jobs, a.stage)
     res = results(out, exp, seeds)
+    res["curves"] = _slice_curves(out, exp, seeds)
     (out / "results.json").write_text(json.dumps(res, indent=1))
     text = table(exp, res)
     (out / "table.md").write_text(text)

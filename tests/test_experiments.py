@@ -28,6 +28,8 @@ EXPERIMENT = Experiment(
     evaluate=("--env", "house", "--episodes", "5", "--quiet"),
     baselines={{"random": ("--planner", "random")}},
     metrics=("sr", "spl"),
+    snapshot_every=1,
+    curve=("--env", "house", "--episodes", "3", "--quiet"),
 )
 """
 
@@ -57,6 +59,9 @@ def test_a_tiny_table_trains_evaluates_and_compares_over_seeds(tmp_path: Path) -
     table = (folder / "table.md").read_text()
     assert "| full | learned |" in table and "| random | baseline |" in table and "paired by seed" in table
     assert (folder / "curves.png").stat().st_size > 1000
+    for row in ("base", "full"):  # a learning curve: every kept snapshot scored on the training slice
+        assert [u for u, _ in res["curves"][row]] == [1, 2]
+        assert len(list((folder / "curves").glob(f"{row}-s*-*.csv"))) == 4
     again = subprocess.run(  # everything is there: nothing is trained or run again
         [sys.executable, str(RUNNER), str(folder)], capture_output=True, text=True, check=False
     )

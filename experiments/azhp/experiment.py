@@ -25,4 +25,6 @@ EXPERIMENT = Experiment(
     evaluate=("--env", "reverie", "--split", "val_unseen", "--workers", "2", "--quiet"),
     baselines={p: ("--planner", p) for p in ("random", "frontier", "knowledge")},
     metrics=("sr", "spl", "rgs"),
+    snapshot_every=50,  # the learning curve: SR on 200 training episodes every 50 updates
+    curve=("--env", "reverie", "--split", "train", "--episodes", "200", "--workers", "2", "--quiet"),
 )

@@ -76,16 +76,20 @@ class Common:
     """No progress bars."""
     extend: bool = False
     """Resume the run with a larger --iterations than its budget (otherwise refused)."""
+    snapshot_every: int | None = None
+    """Keep the weights every N updates (OUT/snapshots/): the points of a learning curve (None: none)."""
 
     def loop_options(self) -> dict[str, Any]:
         """The common options as the keyword arguments of the systems' training functions."""
-        names = ("iterations", "seed", "device", "threads", "minutes", "quiet", "extend")
+        names = ("iterations", "seed", "device", "threads", "minutes", "quiet", "extend", "snapshot_every")
         return {name: getattr(self, name) for name in names}
 
     def __post_init__(self) -> None:
         check_count("iterations", self.iterations)
         check_count("threads", self.threads)
         check_positive("minutes", self.minutes)
+        if self.snapshot_every is not None:
+            check_count("snapshot_every", self.snapshot_every)
         if not re.fullmatch(r"cpu|cuda(:\d+)?|mps", self.device):
             raise ConfigError("device", self.device, fix="cpu, cuda or cuda:N")
 

@@ -198,6 +198,7 @@ def train_akcr(
     minutes: float | None = None,
     quiet: bool = False,
     extend: bool = False,
+    snapshot_every: int | None = None,
 ) -> dict[str, Any]:
     """Train into the run folder ``out`` (the ``akcr`` planner loads it); write ``out/summary.json``."""
     folder = claim_run(out, "akcr")
@@ -207,6 +208,7 @@ def train_akcr(
         iterations=iterations,
         minutes=minutes,
         extend=extend,
+        snapshot_every=snapshot_every,
         seed=seed,
         device=device,
         threads=threads,

@@ -107,6 +107,7 @@ class TrainSpec:
     lockstep: int | None = None
     processes: int = 1
     extend: bool = False
+    snapshot_every: int | None = None
 
 
 def imitation_losses(steps: list[AZHPStep]) -> dict[str, Tensor]:
@@ -338,7 +339,15 @@ class AZHPLearner:
 
     def config(self) -> dict[str, Any]:
         """The run's configuration (what a resumed run must repeat; the budgets may grow)."""
-        free = ("iterations", "minutes", "checkpoint_every", "pause_at", "processes", "extend")  # the loop has them
+        free = (
+            "iterations",
+            "minutes",
+            "checkpoint_every",
+            "pause_at",
+            "processes",
+            "extend",
+            "snapshot_every",
+        )  # the loop has them
         spec = {k: v for k, v in asdict(self.spec).items() if k not in free}
         return {"model": self.cfg.to_dict(), "spec": spec}
 
@@ -451,6 +460,7 @@ def train(config: AZHPConfig, spec: TrainSpec, out: str | Path, quiet: bool = Fa
         iterations=spec.pretrain_iterations + spec.iterations,
         minutes=spec.minutes,
         extend=spec.extend,
+        snapshot_every=spec.snapshot_every,
         seed=spec.seed,
         checkpoint_every=spec.checkpoint_every,
         device=spec.device,

@@ -436,6 +436,7 @@ def train_hspnav(
     minutes: float | None = None,
     quiet: bool = False,
     extend: bool = False,
+    snapshot_every: int | None = None,
     threads: int | None = None,
 ) -> dict[str, Any]:
     """Train (or resume) into ``out``; returns the loop's summary."""
@@ -447,6 +448,7 @@ def train_hspnav(
         iterations=iterations,
         minutes=minutes,
         extend=extend,
+        snapshot_every=snapshot_every,
         seed=seed,
         device=device,
         lr=run.lr,

@@ -86,6 +86,8 @@ class LoopSpec:
             update's batch, the gradients are averaged over them and every process takes the same step.
         extend: Resuming with a larger ``iterations`` than the run's grows its budget (the schedule's
             phases are laid over the new budget from here on); without it a different budget is refused.
+        snapshot_every: Keep the weights every that many updates as ``snapshots/weights-<update>.safetensors``
+            (``None``: none): the points of a learning curve that an evaluation draws afterwards.
     """
 
     iterations: int = 200
@@ -100,6 +102,7 @@ class LoopSpec:
     pause_at: int | None = None
     processes: int = 1
     extend: bool = False
+    snapshot_every: int | None = None
 
     def __post_init__(self) -> None:
         if self.processes < 1:
@@ -112,6 +115,8 @@ class LoopSpec:
             raise ConfigError("lr", self.lr, fix="a positive, finite learning rate (e.g. 3e-4)")
         if self.threads is not None and self.threads < 1:
             raise ConfigError("threads", self.threads, fix="1 or more torch threads (or none: torch's default)")
+        if self.snapshot_every is not None and self.snapshot_every < 1:
+            raise ConfigError("snapshot_every", self.snapshot_every, fix="1 or more updates, or none")
         if self.checkpoint_every < 1:
             raise ConfigError("checkpoint_every", self.checkpoint_every, fix="checkpoint every 1 or more updates")
 
@@ -328,6 +333,8 @@ def train_loop(
                     fh.flush()  # a reader (a curve, tail -f) sees every update as it lands
             bar.update(1)
             bar.set_postfix(loss=f"{loss:.3f}", refresh=False)
+            if lead and spec.snapshot_every and state["iteration"] % spec.snapshot_every == 0:
+                _snapshot(folder, learner, config, state, spec)
             if state["iteration"] % spec.checkpoint_every == 0:
                 _checkpoint(folder, learner, opt, config, state, spec, group)
     bar.close()
@@ -536,7 +543,7 @@ def _process(
 
 def _comparable(config: dict[str, Any]) -> dict[str, Any]:
     """The configuration a resumed run must repeat (the budget and the cap may grow)."""
-    free = ("iterations", "minutes", "checkpoint_every", "pause_at", "extend")
+    free = ("iterations", "minutes", "checkpoint_every", "pause_at", "extend", "snapshot_every")
     loop = {k: v for k, v in config["loop"].items() if k not in free}
     if loop.get("processes") == 1:  # the default: runs saved before the option existed resume
         del loop["processes"]
@@ -562,6 +569,26 @@ def _set_rng(state: dict[str, Any]) -> None:
         torch.cuda.set_rng_state_all(state["cuda"])
 
 
+def _weights_meta(learner: Learner, config: dict[str, Any], state: dict[str, Any], spec: LoopSpec) -> dict[str, Any]:
+    """The header of a run's weights: what its loader needs (:mod:`kgnav.nn.checkpoint`)."""
+    return {
+        "system": config["system"],
+        "kgnav": config["kgnav"],
+        "config": config["learner"].get("model", {}),
+        "run": _comparable(config),
+        "iteration": state["iteration"],
+        "budget": spec.iterations,
+        **_learner_meta(learner),
+    }
+
+
+def _snapshot(folder: Path, learner: Learner, config: dict[str, Any], state: dict[str, Any], spec: LoopSpec) -> None:
+    """The weights at this update, kept beside the run (``snapshots/``) for a learning curve."""
+    (folder / "snapshots").mkdir(exist_ok=True)
+    path = folder / "snapshots" / f"weights-{state['iteration']:06d}.safetensors"
+    save_weights(path, learner.model.state_dict(), _weights_meta(learner, config, state, spec))
+
+
 def _checkpoint(
     folder: Path,
     learner: Learner,
@@ -580,15 +607,7 @@ def _checkpoint(
             return
         extra = {"learners": [e[0] for e in every], "rngs": [e[1] for e in every]}
     run = _comparable(config)
-    meta = {
-        "system": config["system"],
-        "kgnav": config["kgnav"],
-        "config": config["learner"].get("model", {}),
-        "run": run,
-        "iteration": state["iteration"],
-        "budget": spec.iterations,
-        **_learner_meta(learner),
-    }
+    meta = _weights_meta(learner, config, state, spec)
     save_weights(folder / WEIGHTS, learner.model.state_dict(), meta)  # first: state.pt commits the update
     save_checkpoint(
         folder / STATE,

@@ -281,6 +281,7 @@ def train_sfodnav(
     eval_every: int = 0,
     quiet: bool = False,
     extend: bool = False,
+    snapshot_every: int | None = None,
 ) -> dict[str, Any]:
     """Train the encoder, then the SF layers, into ``out``; write ``out/weights.safetensors``.
 
@@ -299,6 +300,7 @@ def train_sfodnav(
         eval_every: Its interval in updates.
         quiet: No progress bars.
         extend: Resume with a larger budget than the run's (see :class:`~kgnav.train.loop.LoopSpec`).
+        snapshot_every: Keep the SF stage's weights every that many updates (its ``snapshots/``).
     """
     folder = claim_run(out, "sfodnav")
     folder.mkdir(parents=True, exist_ok=True)
@@ -341,6 +343,7 @@ def train_sfodnav(
         iterations=sf_iterations,
         minutes=minutes,
         extend=extend,
+        snapshot_every=snapshot_every,
         seed=seed,
         device=device,
         threads=threads,

@@ -186,6 +186,7 @@ def train_smcn(
     minutes: float | None = None,
     quiet: bool = False,
     extend: bool = False,
+    snapshot_every: int | None = None,
     threads: int | None = None,
 ) -> dict[str, Any]:
     """Generate the training samples, train for ``iterations`` updates into ``out``; returns the summary.
@@ -223,6 +224,7 @@ def train_smcn(
         iterations=iterations,
         minutes=minutes,
         extend=extend,
+        snapshot_every=snapshot_every,
         seed=seed,
         device=device,
         lr=run.lr,

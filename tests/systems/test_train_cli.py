@@ -11,7 +11,17 @@ from kgnav.cli import main
 from kgnav.registry import get, names
 
 SYSTEMS = [n for n in names("system") if get("system", n).package is not None]
-COMMON = ("--out", "--iterations", "--seed", "--device", "--threads", "--minutes", "--quiet", "--extend")
+COMMON = (
+    "--out",
+    "--iterations",
+    "--seed",
+    "--device",
+    "--threads",
+    "--minutes",
+    "--quiet",
+    "--extend",
+    "--snapshot-every",
+)
 
 
 def _leaves(config: type[Any]) -> list[str]:

@@ -39,6 +39,7 @@ def train(config: Config, out: str | Path) -> Run:
         threads=config.threads,
         processes=config.processes,
         extend=config.extend,
+        snapshot_every=config.snapshot_every,
     )
     run = Run(Path(out), train_azhp(config.model, spec, out, quiet=config.quiet))
     if config.eval:
