@@ -72,6 +72,8 @@ class Experiment:
         snapshot_every: Keep each run's weights every that many updates (``--snapshot-every``) ...
         curve: ... and score every kept snapshot with these ``kgnav run`` options: a fixed slice of the
             **training** distribution (never the table's split), the learning curve of ``curves.png``.
+        curve_seed: The ``--seed`` of those runs (``None``: each run's training seed, where the seed picks
+            the training houses).
     """
 
     system: str
@@ -87,6 +89,7 @@ class Experiment:
     notes: tuple[str, ...] = field(default_factory=tuple)
     snapshot_every: int | None = None
     curve: tuple[str, ...] = ()
+    curve_seed: int | None = None
 
     def __post_init__(self) -> None:
         if self.reference not in self.rows:
@@ -142,7 +145,8 @@ def _jobs(out: Path, exp: Experiment, seeds: Sequence[int]) -> tuple[list[list[s
                 if not records.is_file():
                     planner = get_planner(exp.system)
                     who = [*row.evaluate, "--planner", planner, "--checkpoint", str(snapshot), "--allow-partial"]
-                    evaluate.append(_run(exp, who, seed, records, options=exp.curve))
+                    at = seed if exp.curve_seed is None else exp.curve_seed
+                    evaluate.append(_run(exp, who, at, records, options=exp.curve))
             records = out / "records" / f"{name}-s{seed}.csv"
             if not records.is_file():
                 evaluate.append(_run(exp, [*row.evaluate, "--checkpoint", str(run)], seed, records))
@@ -163,8 +167,9 @@ def get_planner(system: str) -> str:
 
 
 def _run(exp: Experiment, who: list[str], seed: int, records: Path, options: Sequence[str] | None = None) -> list[str]:
+    """A ``kgnav run`` command: the evaluation (``options=None``; at ``eval_seed``) or a curve point (at ``seed``)."""
     predictions = records.with_suffix(".json")
-    at = seed if exp.eval_seed is None else exp.eval_seed
+    at = seed if exp.eval_seed is None or options is not None else exp.eval_seed
     base = exp.evaluate if options is None else options
     return ["run", *base, *who, "--seed", str(at), "--records", str(records), "--out", str(predictions)]
 

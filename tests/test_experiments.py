@@ -83,9 +83,13 @@ def test_every_table_row_and_baseline_is_a_valid_command(name: str, tmp_path: Pa
 
     exp = load(REPO_ROOT / "experiments" / name)
     assert get("system", exp.system).planner is not None and exp.baselines
+    first = tmp_path / "runs" / f"{next(iter(exp.rows))}-s{exp.seeds[0]}" / "snapshots"
+    first.mkdir(parents=True)
+    (first / "weights-000050.safetensors").touch()  # a kept snapshot: its curve point is a command too
     train, evaluate = _jobs(tmp_path, exp, exp.seeds)
     assert len(train) == len(exp.rows) * len(exp.seeds)
-    assert len(evaluate) == (len(exp.rows) + len(exp.baselines)) * len(exp.seeds)
+    points = 1 if exp.curve else 0
+    assert len(evaluate) == (len(exp.rows) + len(exp.baselines)) * len(exp.seeds) + points
     config_class = get("system", exp.system).config()
     for argv in train:
         assert argv[:2] == ["train", exp.system]

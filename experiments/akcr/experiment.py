@@ -35,5 +35,8 @@ EXPERIMENT = Experiment(
         "knowledge+assistant": ("--planner", "knowledge", "--wrapper", "assistant"),
     },
     metrics=("sr", "rsr", "spl"),
+    snapshot_every=50,  # the learning curve: SR on 200 training episodes every 50 updates
+    curve=("--env", "asknav", "--split", "train", "--episodes", "200", "--quiet"),
+    curve_seed=0,  # the training houses' seed
     notes=("A row that asks is read against assistant-alone: the success the assistant's steps give a random walker.",),
 )

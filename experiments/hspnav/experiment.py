@@ -26,4 +26,6 @@ EXPERIMENT = Experiment(
         "knowledge": ("--planner", "knowledge"),
     },
     metrics=("sr", "spl"),
+    snapshot_every=500,  # the learning curve: SR on 50 episodes of the run's own training houses
+    curve=("--env", "objectnav", "--episodes", "50", "--quiet"),  # with each row's --actions subgoal
 )
