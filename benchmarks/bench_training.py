@@ -232,7 +232,7 @@ def rollout_processes(batch: int, workers: int, rounds: int) -> list[list[object
     """
     import multiprocessing as mp
 
-    from kgnav.nn.checkpoint import save_model
+    from kgnav.nn.azhp import save_model
 
     torch.manual_seed(0)
     config = AZHPConfig(variant="full")

@@ -40,8 +40,7 @@ SUBGOAL_ONLY = {"hspnav"}  # planners that choose local-map pixels (objectnav's 
 
 @pytest.fixture(scope="module")
 def azhp_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> str:
-    from kgnav.nn.azhp import AZHPConfig, AZHPModel
-    from kgnav.nn.checkpoint import save_model
+    from kgnav.nn.azhp import AZHPConfig, AZHPModel, save_model
 
     torch.manual_seed(0)
     config = AZHPConfig(dim=16, width=8, heads=2, layers=1)

@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 from typing import Any, Literal
 
 import torch
@@ -20,6 +21,7 @@ from torch import Tensor, nn
 
 from kgnav.errors import ConfigError
 
+from .checkpoint import WEIGHTS, mark_complete, read_run, save_weights
 from .gzs import AZHP_DW, GoalZoneSelection
 from .navigator import ZoneNavigator
 from .ssm import AZHP_THR_S, StateSwitcher
@@ -190,3 +192,28 @@ class AZHPModel(nn.Module):
         """Grounding scores of the visible objects, ``(B, O)`` (−inf at empty slots)."""
         scores: Tensor = (self.object_in(labels) * sentence[:, None, :]).sum(-1)
         return scores.masked_fill(~valid, float("-inf"))
+
+
+def load_model(checkpoint: str | Path, device: str = "cpu", allow_partial: bool = False) -> AZHPModel:
+    """The AZHP model of a run folder (or its ``weights.safetensors``), on ``device``."""
+    state = read_run(checkpoint, what="AZHP model", device=device, system="azhp", allow_partial=allow_partial)
+    try:
+        config = AZHPConfig(**state["config"])
+    except (KeyError, TypeError):
+        raise ConfigError("checkpoint", str(checkpoint), fix="a run folder of `kgnav train azhp`") from None
+    model = AZHPModel(config)
+    model.load_state_dict(state["model"])
+    return model.to(device)
+
+
+def save_model(folder: str | Path, model: AZHPModel) -> Path:
+    """Write ``model`` as a complete AZHP run folder (its weights and ``COMPLETE``); returns the folder.
+
+    For a model built or trained outside ``kgnav train azhp`` (which writes the same files through the
+    training loop): ``kgnav run --planner azhp --checkpoint FOLDER`` loads it.
+    """
+    path = Path(folder)
+    path.mkdir(parents=True, exist_ok=True)
+    save_weights(path / WEIGHTS, model.state_dict(), {"system": "azhp", "config": model.config.to_dict()})
+    mark_complete(path, {"system": "azhp"})
+    return path

@@ -31,8 +31,6 @@ from torch import Tensor
 from kgnav.errors import ConfigError, DataFormatError, DataNotFound
 from kgnav.runs import run_folder, run_system
 
-from .azhp import AZHPConfig, AZHPModel
-
 __all__ = [
     "COMPLETE",
     "STATE",
@@ -40,14 +38,12 @@ __all__ = [
     "checkpoint_path",
     "claim_run",
     "inspect_run",
-    "load_model",
     "mark_complete",
     "read_checkpoint",
     "read_run",
     "read_weights",
     "run_system",
     "save_checkpoint",
-    "save_model",
     "save_weights",
     "with_prefix",
     "write_atomic",
@@ -281,28 +277,3 @@ def read_run(
     """A run's ``kgnav`` header with its tensors under ``"model"`` (:func:`read_weights`)."""
     tensors, meta = read_weights(run, what=what, device=device, system=system, allow_partial=allow_partial)
     return {**meta, "model": tensors}
-
-
-def load_model(checkpoint: str | Path, device: str = "cpu", allow_partial: bool = False) -> AZHPModel:
-    """The AZHP model of a run folder (or its ``weights.safetensors``), on ``device``."""
-    state = read_run(checkpoint, what="AZHP model", device=device, system="azhp", allow_partial=allow_partial)
-    try:
-        config = AZHPConfig(**state["config"])
-    except (KeyError, TypeError):
-        raise ConfigError("checkpoint", str(checkpoint), fix="a run folder of `kgnav train azhp`") from None
-    model = AZHPModel(config)
-    model.load_state_dict(state["model"])
-    return model.to(device)
-
-
-def save_model(folder: str | Path, model: AZHPModel) -> Path:
-    """Write ``model`` as a complete AZHP run folder (its weights and ``COMPLETE``); returns the folder.
-
-    For a model built or trained outside ``kgnav train azhp`` (which writes the same files through the
-    training loop): ``kgnav run --planner azhp --checkpoint FOLDER`` loads it.
-    """
-    path = Path(folder)
-    path.mkdir(parents=True, exist_ok=True)
-    save_weights(path / WEIGHTS, model.state_dict(), {"system": "azhp", "config": model.config.to_dict()})
-    mark_complete(path, {"system": "azhp"})
-    return path

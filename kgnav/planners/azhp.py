@@ -30,8 +30,7 @@ from torch import Tensor
 from kgnav.contract import Requirements, TaskSpec, Vocabulary, require
 from kgnav.errors import IncompatibleAgent
 from kgnav.graph.explored import ExploredMaps, SlotArrays
-from kgnav.nn.azhp import NODE_EXTRA, AZHPConfig, AZHPModel
-from kgnav.nn.checkpoint import load_model
+from kgnav.nn.azhp import NODE_EXTRA, AZHPConfig, AZHPModel, load_model
 from kgnav.text import HashingEncoder
 
 from .azhp_batch import ExploredBatching

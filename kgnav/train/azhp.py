@@ -44,8 +44,7 @@ from kgnav.envs.rollout import EpisodeTrace, run_episodes
 from kgnav.envs.vector import NavVectorEnv
 from kgnav.errors import ConfigError
 from kgnav.metrics import episode_metrics
-from kgnav.nn.azhp import AZHPConfig, AZHPModel
-from kgnav.nn.checkpoint import load_model
+from kgnav.nn.azhp import AZHPConfig, AZHPModel, load_model
 from kgnav.planners.azhp import IGNORE, AZHPAgent, AZHPStep, Mode
 
 from .loop import LoopSpec, Update, rank_device, train_parallel

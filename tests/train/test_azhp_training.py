@@ -13,8 +13,7 @@ import torch
 
 from kgnav.envs import TeacherSignals, make
 from kgnav.eval.runner import RunSpec, run
-from kgnav.nn.azhp import AZHPConfig, AZHPModel
-from kgnav.nn.checkpoint import load_model
+from kgnav.nn.azhp import AZHPConfig, AZHPModel, load_model
 from kgnav.planners.azhp import AZHPAgent
 from kgnav.train.azhp import TrainSpec, train
 
