@@ -140,7 +140,7 @@ def _jobs(out: Path, exp: Experiment, seeds: Sequence[int]) -> tuple[list[list[s
                 train[-1].append("--quiet")
                 if exp.snapshot_every:
                     train[-1] += ["--snapshot-every", str(exp.snapshot_every)]
-            for snapshot in sorted((run / "snapshots").glob("weights-*.safetensors")) if exp.curve else ():
+            for snapshot in sorted(run.rglob("snapshots/weights-*.safetensors")) if exp.curve else ():
                 records = out / "curves" / f"{name}-s{seed}-{snapshot.stem.split('-')[-1]}.csv"
                 if not records.is_file():
                     planner = get_planner(exp.system)

@@ -22,4 +22,7 @@ EXPERIMENT = Experiment(
     eval_seed=0,  # the same (start, goal) pairs for every row and seed
     baselines={"random": ("--planner", "random"), "oracle": ("--planner", "oracle")},
     metrics=("sr", "path_ratio"),
+    snapshot_every=250,  # the learning curve: SR on 200 pairs in the training renders every 250 SF updates
+    curve=("--env", "grid", "--world", "env1", "--episodes", "200", "--quiet"),
+    curve_seed=1,
 )

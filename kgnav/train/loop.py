@@ -586,7 +586,9 @@ def _snapshot(folder: Path, learner: Learner, config: dict[str, Any], state: dic
     """The weights at this update, kept beside the run (``snapshots/``) for a learning curve."""
     (folder / "snapshots").mkdir(exist_ok=True)
     path = folder / "snapshots" / f"weights-{state['iteration']:06d}.safetensors"
-    save_weights(path, learner.model.state_dict(), _weights_meta(learner, config, state, spec))
+    own = getattr(learner, "snapshot_state", None)  # a learner whose planner loads more than its model
+    tensors = own() if callable(own) else learner.model.state_dict()
+    save_weights(path, tensors, _weights_meta(learner, config, state, spec))
 
 
 def _checkpoint(

@@ -186,6 +186,7 @@ class SuccessorLearner:
         self.target = copy.deepcopy(self._model).requires_grad_(False)
         self.world = layout(cfg.world)
         encoder = encoder.to(self.device)
+        self.encoder = encoder
         images = torch.from_numpy(world_images(cfg.world, cfg))  # (V, S, H, W, 3)
         v, s = images.shape[:2]
         flat = images.reshape(v * s, *images.shape[2:])
@@ -254,6 +255,13 @@ class SuccessorLearner:
     def config(self) -> dict[str, Any]:
         """The run's definition."""
         return {"model": self.cfg.to_dict(), "seed": self.seed, "stage": "sf"}
+
+    def snapshot_state(self) -> dict[str, Tensor]:
+        """A snapshot is the planner's whole bundle (the frozen encoder and these SF layers), so it loads."""
+        return {
+            **{f"encoder.{k}": v for k, v in self.encoder.state_dict().items()},
+            **{f"sf.{k}": v for k, v in self._model.state_dict().items()},
+        }
 
     def state_dict(self) -> dict[str, Any]:
         """Sample RNG and the target network."""

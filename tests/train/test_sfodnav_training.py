@@ -164,3 +164,19 @@ def test_the_per_goal_dqn_learns_a_small_world_from_one_hot_states() -> None:
     learned = roll_all(world, actions, goals, max_steps=60).summary(world)
     stay = roll_all(world, np.full_like(actions, 2), goals, max_steps=60).summary(world)
     assert learned["osr"] > 0.9 > stay["osr"] + 0.5
+
+
+def test_a_snapshot_of_the_sf_stage_is_a_whole_planner(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """--snapshot-every keeps the encoder with the SF layers: a learning-curve point loads as the planner."""
+    out = tmp_path / "run"
+    train = ["train", "sfodnav", "--world", "X2", "--variant", "dsfn", "--encoder-iterations", "2", "--iterations", "2"]
+    assert main([*train, "--variants", "1", "--snapshot-every", "1", "--out", str(out), "--quiet"]) == 0
+    snapshots = sorted((out / "sf" / "snapshots").glob("weights-*.safetensors"))
+    assert [p.name for p in snapshots] == ["weights-000001.safetensors", "weights-000002.safetensors"]
+    last = load_sfodnav(snapshots[-1], allow_partial=True)
+    final = load_sfodnav(out)
+    for a, b in zip(last.sf.state_dict().values(), final.sf.state_dict().values(), strict=True):
+        assert torch.equal(a, b)  # the last snapshot is the trained network
+    capsys.readouterr()
+    run = ["run", "--env", "grid", "--world", "X2", "--planner", "sfodnav", "--episodes", "2", "--quiet"]
+    assert main([*run, "--checkpoint", str(snapshots[0]), "--allow-partial", "--out", str(tmp_path / "p.json")]) == 0
