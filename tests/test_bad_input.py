@@ -177,3 +177,10 @@ def test_serve_on_a_port_in_use_is_one_line(capsys: pytest.CaptureFixture[str]) 
         port = held.getsockname()[1]
         err = _one_line(capsys, ["serve", "--port", str(port)])
     assert f"bad value for --port: {port}" in err and "a free port" in err
+
+
+def test_a_planner_on_an_env_it_cannot_act_in_is_refused_before_the_env_is_built(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    err = _one_line(capsys, ["run", "--env", "grid", "--planner", "akcr", "--checkpoint", str(tmp_path), "--out", "p"])
+    assert "--planner akcr acts on asknav tasks: --env asknav" in err and "%" not in err  # no progress bar

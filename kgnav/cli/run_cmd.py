@@ -13,6 +13,8 @@ from kgnav.cli.limits import MAX_EPISODES
 __all__ = ["add_parser", "format_rows"]
 
 SCAN_ENVS = ("r2r", "reverie")
+BUILT_IN_KINDS = ("r2r", "reverie", "house", "asknav", "grid", "objectnav")
+"""The built-in environments, each named as the task kind it serves (a plug-in's may differ)."""
 HOUSE_ENVS = ("house", "asknav")
 SHOWN = ("sr", "spl", "osr", "rgs", "rgspl", "rsr", "ne", "tl", "steps", "path_ratio")
 
@@ -197,6 +199,12 @@ def resolve_planner(args: argparse.Namespace, default: str | None = None) -> dic
         if default is None:
             raise ConfigError("--planner", None, fix=f"one of {', '.join(names('planner'))}, or --checkpoint RUN")
         args.planner = default
+    needs = getattr(get("planner", args.planner), "needs", None)
+    kinds = getattr(needs, "kinds", ())
+    if kinds and args.env in BUILT_IN_KINDS and args.env not in kinds:  # before the environment is built
+        raise ConfigError(
+            "--env", args.env, fix=f"--planner {args.planner} acts on {' or '.join(kinds)} tasks: --env {kinds[0]}"
+        )
     if args.planner in learned and checkpoint is None:
         raise ConfigError(
             "--checkpoint",

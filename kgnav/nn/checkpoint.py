@@ -86,7 +86,7 @@ def _check_system(checkpoint: str | Path, system: str | None, saved: dict[str, A
         raise ConfigError(
             "checkpoint",
             str(checkpoint),
-            fix=f"this is a `kgnav train {recorded}` run: run it with --planner {recorded}",
+            fix=f"a `kgnav train {system}` run: this one is a `kgnav train {recorded}` run",
         )
 
 
