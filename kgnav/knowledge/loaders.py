@@ -191,7 +191,10 @@ def read_conceptnet(
     return report
 
 
-_NUMBER = re.compile(r"\s*(-?[0-9]+(?:\.[0-9]*)?(?:[eE][-+]?[0-9]+)?)")
+_NUMBER = re.compile(r"[\t\n\f\r ]*(-?[0-9]+(?:\.[0-9]*)?(?:[eE][-+]?[0-9]+)?)")
+r"""A weight after ``"weight":``. The space before it is RE2's ``\s`` (ASCII, no ``\v``), as the Arrow reader
+(:mod:`kgnav.knowledge.conceptnet_fast`) matches it: Python's ``\s`` would also take U+0085 and the
+other Unicode spaces, and the two readers would disagree on such a row."""
 
 
 def _info_problem(info: str) -> str:

@@ -232,3 +232,16 @@ def test_provenance_same_from_both_readers(knowledge_data_dir: Path) -> None:
     ]
     assert by_fact[0] == by_fact[1]
     assert any(len(p["records"]) > 1 for p in by_fact[0].values())  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("space", ["\x85", "\x0b", "\u2003"])
+def test_both_readers_refuse_a_weight_after_a_non_ascii_space(tmp_path: Path, space: str) -> None:
+    """Hypothesis found it: Python's ``\\s`` took U+0085 before the weight where Arrow's RE2 does not."""
+    row = f'/a/[/r/IsA/,/c/en/a/,/c/en/b/]\t/r/IsA\t/c/en/a\t/c/en/b\t{{"dataset": "/d/x", "weight":{space}1.0}}\n'
+    path = tmp_path / "row.csv"
+    path.write_text(row + row.replace(space, " "), encoding="utf-8")
+    report = read_conceptnet_file(path, GraphBuilder(), errors="skip")
+    with open_text(path) as fh:
+        rows = read_conceptnet(fh, GraphBuilder(), errors="skip")
+    assert (rows.rows, rows.bad) == (1, 1)
+    assert report is None or (report.rows, report.bad) == (1, 1)
