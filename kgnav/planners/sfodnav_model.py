@@ -71,6 +71,8 @@ Variant = Literal[
     "sfodnav", "no-recon", "no-siamese", "no-contrastive", "no-multistep", "no-perturbation", "dsfn", "dsfn-siamese"
 ]
 """A :data:`VARIANTS` name (a checked choice on the command line)."""
+World = Literal["env1", "env2", "env2-842", "X1", "X2", "E1", "E2", "E3"]
+"""A world or region of :mod:`kgnav.graph.grid_layouts` (``LAYOUTS`` and ``REGIONS``; a checked choice)."""
 
 
 @dataclass(frozen=True)
@@ -96,8 +98,8 @@ class SFODNavConfig:
     """
 
     variant: Variant = "sfodnav"
-    world: str = "env1"
-    encoder_worlds: tuple[str, ...] = ()
+    world: World = "env1"
+    encoder_worlds: tuple[World, ...] = ()
     image: ImageConfig = field(default_factory=lambda: ImageConfig(variants=4))
     scene_seed: int = 0
     appearance_seed: int = 0

@@ -79,3 +79,12 @@ def test_the_variant_choices_are_the_variants() -> None:
 
     for choices, variants in ((AZHPVariant, AZHP_VARIANTS), (AKCRVariant, AKCR_VARIANTS), (SFVariant, SF_VARIANTS)):
         assert list(get_args(choices)) == list(variants)
+
+
+def test_the_world_choices_are_the_worlds_and_regions() -> None:
+    from typing import get_args
+
+    from kgnav.graph.grid_layouts import LAYOUTS, REGIONS
+    from kgnav.planners.sfodnav_model import World
+
+    assert list(get_args(World)) == [*LAYOUTS, *REGIONS]
