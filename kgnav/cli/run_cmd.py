@@ -56,7 +56,9 @@ def _env_options(p: argparse.ArgumentParser) -> None:
         "a `kgnav train hspnav` model's own M, 64 by default)",
     )
     p.add_argument("--seed", type=int, default=0, help="seed of episodes, planners and houses (default 0)")
-    p.add_argument("--world", help="grid world or region (env grid; default env1)")
+    from kgnav.graph.grid_layouts import LAYOUTS, REGIONS
+
+    p.add_argument("--world", choices=[*LAYOUTS, *REGIONS], help="grid world or region (env grid; default env1)")
     p.add_argument("--appearance-seed", type=int, help="appearance seed of the grid renders (env grid)")
     p.add_argument("--max-steps", type=count(1), help="step limit (default: 15 on real scans, 40 on houses, 25 ASKNAV)")
     p.add_argument("--miss-rate", type=fraction, default=0.0, help="detector noise: probability an object is missed")
