@@ -47,6 +47,10 @@ PARSER_CASES = {
         ["run", "--env", "house", "--planner", "random", "--out", "P", "--fast"],
         "unrecognized arguments",
     ),
+    "world": (
+        ["run", "--env", "grid", "--world", "envx", "--planner", "random", "--out", "P"],
+        "--world: invalid choice",
+    ),
 }
 
 TRAIN_CASES = {
