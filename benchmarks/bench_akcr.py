@@ -23,8 +23,8 @@ import torch
 from _common import require_data, table
 
 from kgnav.envs import make
-from kgnav.nn.akcr import AKCRConfig, AKCRModel
-from kgnav.planners.akcr_model import knowledge_inputs
+from kgnav.systems.akcr.model import AKCRConfig, AKCRModel
+from kgnav.systems.akcr.policy import knowledge_inputs
 
 
 def median_ms(fn: Callable[[], object], repeats: int = 30) -> float:

@@ -2,7 +2,7 @@
 
 The forward pass takes 64 graphs x 100 nodes at D_h = 256.
 
-The dense path is kgnav's (``kgnav.nn.SceneZonePartition`` + ``GoalZoneSelection`` on padded
+The dense path is kgnav's (``kgnav.systems.azhp.szp.SceneZonePartition`` + ``GoalZoneSelection`` on padded
 ``(B, N, D)`` tensors). The sparse path computes the same equations on a PyG ``Batch`` edge list (edges
 where e_ij < THR_d, ``torch_geometric.utils.softmax`` per row, scatter sums); it is written here only to
 be measured against. Graphs have 60-100 nodes at random positions in a 30 m square.
@@ -19,7 +19,8 @@ import time
 import torch
 from _common import table
 
-from kgnav.nn import GoalZoneSelection, SceneZonePartition
+from kgnav.systems.azhp.gzs import GoalZoneSelection
+from kgnav.systems.azhp.szp import SceneZonePartition
 
 
 def graphs(b: int, n_max: int, d: int, seed: int = 0) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, list[int]]:

@@ -19,7 +19,7 @@ from _common import table
 
 from kgnav.envs.grid_env import layout
 from kgnav.envs.grid_images import GridImages, ImageConfig
-from kgnav.eval.grid_pairs import bound_rows, greedy_actions, roll_all
+from kgnav.systems.sfodnav.pairs import bound_rows, greedy_actions, roll_all
 
 
 def main() -> None:

@@ -45,9 +45,9 @@ from torch import Tensor
 
 from kgnav.envs.rollout import stream_episodes
 from kgnav.envs.vector import NavVectorEnv
-from kgnav.nn.azhp import AZHPConfig, AZHPModel
-from kgnav.planners.azhp import AZHPAgent
-from kgnav.train.azhp import TrainSpec, train
+from kgnav.systems.azhp.agent import AZHPAgent
+from kgnav.systems.azhp.learner import TrainSpec, train_azhp
+from kgnav.systems.azhp.model import AZHPConfig, AZHPModel
 
 HOUSES = {"seed": 0, "episodes": 2000, "per_house": 10}
 
@@ -67,7 +67,7 @@ def _rates(
         processes=procs,
     )
     with tempfile.TemporaryDirectory() as tmp:
-        train(config, spec, tmp, quiet=True)
+        train_azhp(config, spec, tmp, quiet=True)
         log = list(csv.DictReader((Path(tmp) / "log.csv").open()))
     first, warm_row, last = log[iterations - 1], log[warm - 1], log[2 * warm - 1]  # the steady state: warm updates
     steady_steps = int(last["env_steps"]) - int(warm_row["env_steps"])
@@ -101,7 +101,7 @@ def training(
     update of the batched single-process loops (all in lock-step; the sequential loop plays 8).
     """
     with tempfile.TemporaryDirectory() as tmp:  # imports and first kernels, outside every timing
-        train(
+        train_azhp(
             AZHPConfig(variant="full", batch=2),
             TrainSpec("house", HOUSES, iterations=1, threads=threads),
             tmp,
@@ -211,7 +211,7 @@ def matmul_ceiling(nodes: float, dim: int = 128, repeats: int = 200) -> float:
 def _shard(checkpoint: str, slots: int, episodes: list[tuple[int, int]], barrier: Any, queue: Any) -> None:
     """One process of :func:`rollout_processes`: its episodes through AZHP's slot-agent path, 1 torch thread."""
     from kgnav.eval.runner import stream_slot_agent
-    from kgnav.planners.azhp import AZHPPlanner
+    from kgnav.systems.azhp.agent import AZHPPlanner
 
     planner = AZHPPlanner(checkpoint, threads=1)
     venv = NavVectorEnv.make("house", slots, env_kwargs={**HOUSES, "max_steps": 15})
@@ -232,7 +232,7 @@ def rollout_processes(batch: int, workers: int, rounds: int) -> list[list[object
     """
     import multiprocessing as mp
 
-    from kgnav.nn.azhp import save_model
+    from kgnav.systems.azhp.model import save_model
 
     torch.manual_seed(0)
     config = AZHPConfig(variant="full")

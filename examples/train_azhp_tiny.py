@@ -13,9 +13,9 @@ from pathlib import Path
 from kgnav.envs import make
 from kgnav.envs.render import plot_zones, save_png
 from kgnav.eval.runner import RunSpec, run
-from kgnav.nn import AZHPConfig
 from kgnav.planners import make_planner
-from kgnav.train.azhp import TrainSpec, train
+from kgnav.systems.azhp.learner import TrainSpec, train_azhp
+from kgnav.systems.azhp.model import AZHPConfig
 
 
 def main(argv: list[str] | None = None) -> dict[str, float]:
@@ -27,7 +27,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
 
     config = AZHPConfig(variant="full", dim=64, width=32, layers=1, batch=4, lr=1e-3)
     houses = {"seed": 0, "episodes": 400, "per_house": 20}
-    summary = train(config, TrainSpec("house", houses, minutes=args.minutes, iterations=args.iterations), args.out)
+    summary = train_azhp(config, TrainSpec("house", houses, minutes=args.minutes, iterations=args.iterations), args.out)
     print(f"trained {summary['iterations']} updates ({summary['episodes']} episodes) in {summary['elapsed_s']:.0f} s")
 
     test = {"seed": 99, "episodes": 30, "per_house": 10, "max_steps": config.max_steps}

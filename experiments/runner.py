@@ -70,8 +70,9 @@ class Experiment:
         title: The table's title.
         notes: Lines printed under the table (what it is read against).
         snapshot_every: Keep each run's weights every that many updates (``--snapshot-every``) ...
-        curve: ... and score every kept snapshot with these ``kgnav run`` options: a fixed slice of the
-            **training** distribution (never the table's split), the learning curve of ``curves.png``.
+        curve: ... and score every kept snapshot with these ``kgnav run`` options (plus the row's own): a
+            fixed held-out slice of the **training** distribution (val_seen: the training scenes, episodes
+            never trained on; never the table's split), the learning curve of ``curves.png``.
         curve_seed: The ``--seed`` of those runs (``None``: each run's training seed, where the seed picks
             the training houses).
     """

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import importlib
 import warnings
+from pathlib import Path
 from typing import Any
 
 from kgnav.errors import UnknownComponent
@@ -110,8 +111,20 @@ register = REGISTRY.register
 get = REGISTRY.get
 names = REGISTRY.names
 
+
 # Built-in components, named by import path so that looking them up stays cheap: the CLI lists planners
 # and envs without importing torch or gymnasium.
+def _system_folders(agents: bool = False) -> list[str]:
+    """The folders of ``kgnav/systems/`` that hold a system (with ``agents``: those with an ``agent.py``).
+
+    A system is one folder: adding one needs no edit here. Its ``__init__.py`` defines ``SYSTEM`` and its
+    ``agent.py`` (where it runs as a planner) ``PLANNER``, registered under the folder's name.
+    """
+    root = Path(__file__).resolve().parent / "systems"
+    found = (p for p in root.iterdir() if (p / "__init__.py").is_file() and not p.name.startswith("_"))
+    return sorted(p.name for p in found if not agents or (p / "agent.py").is_file())
+
+
 BUILTINS: dict[str, dict[str, str]] = {
     # graph loaders, and the readers of knowledge files into a GraphBuilder
     "loader": {
@@ -137,10 +150,7 @@ BUILTINS: dict[str, dict[str, str]] = {
         "oracle": "kgnav.planners.oracle:OraclePlanner",
         "frontier": "kgnav.planners.frontier:FrontierPlanner",
         "knowledge": "kgnav.planners.knowledge:KnowledgePlanner",
-        "azhp": "kgnav.planners.azhp:AZHPPlanner",
-        "sfodnav": "kgnav.planners.sfodnav:SFODNavPlanner",
-        "akcr": "kgnav.planners.akcr:AKCRPlanner",
-        "hspnav": "kgnav.planners.hspnav:HSPNavPlanner",
+        # and each learned system's agent, by its folder (below)
     },
     # `kgnav run --env` (gymnasium.make("kgnav/House-v0") works too)
     "env": {
@@ -151,11 +161,12 @@ BUILTINS: dict[str, dict[str, str]] = {
         "grid": "kgnav.envs:make_grid",
         "objectnav": "kgnav.envs.objectnav:make_objectnav",
     },
-    # learned systems (kgnav.systems): `kgnav train <name>` and the can-learn meta tests
-    "system": {name: f"kgnav.systems.{name}:SYSTEM" for name in ("azhp", "sfodnav", "akcr", "hspnav", "smcn")},
+    # learned systems (kgnav.systems): `kgnav train <name>` and the can-learn meta tests, one per folder
+    "system": {name: f"kgnav.systems.{name}:SYSTEM" for name in _system_folders()},
     # `kgnav run --wrapper`
     "wrapper": {"teacher": "kgnav.envs.wrappers:TeacherSignals", "assistant": "kgnav.envs.assistant:AskForHelp"},
 }
+BUILTINS["planner"].update({name: f"kgnav.systems.{name}.agent:PLANNER" for name in _system_folders(agents=True)})
 for _kind, _table in BUILTINS.items():
     for _name, _path in _table.items():
         register(_kind, _name, _path)

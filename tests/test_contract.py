@@ -40,7 +40,7 @@ SUBGOAL_ONLY = {"hspnav"}  # planners that choose local-map pixels (objectnav's 
 
 @pytest.fixture(scope="module")
 def azhp_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> str:
-    from kgnav.nn.azhp import AZHPConfig, AZHPModel, save_model
+    from kgnav.systems.azhp.model import AZHPConfig, AZHPModel, save_model
 
     torch.manual_seed(0)
     config = AZHPConfig(dim=16, width=8, heads=2, layers=1)
@@ -49,9 +49,9 @@ def azhp_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> str:
 
 @pytest.fixture(scope="module")
 def sfodnav_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> str:
-    from kgnav.nn.sf_encoder import SFConfig, StateEncoder
-    from kgnav.nn.successor import SuccessorFeatures
-    from kgnav.planners.sfodnav_model import SFODNavConfig, SFODNavModel
+    from kgnav.systems.sfodnav.encoder import SFConfig, StateEncoder
+    from kgnav.systems.sfodnav.model import SFODNavConfig, SFODNavModel
+    from kgnav.systems.sfodnav.successor import SuccessorFeatures
 
     torch.manual_seed(0)
     cfg = SFODNavConfig(world="env1", sf=SFConfig(dim=16), channels=8, hidden=16)
@@ -66,8 +66,8 @@ def akcr_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> str:
     """An untrained tiny AKCR-AH model for the small asknav env ("" without the knowledge data it is built from)."""
     if not (data_root() / "knowledge" / "vg1600_bottomup").is_dir():
         return ""
-    from kgnav.nn.akcr import AKCRConfig, AKCRModel
-    from kgnav.planners.akcr_model import knowledge_inputs, save_akcr
+    from kgnav.systems.akcr.model import AKCRConfig, AKCRModel
+    from kgnav.systems.akcr.policy import knowledge_inputs, save_akcr
 
     torch.manual_seed(0)
     vocabulary = make("asknav", **SMALL_ENVS["asknav"]).vocabulary  # type: ignore[attr-defined]
@@ -84,8 +84,8 @@ def test_every_component_kind_is_registered() -> None:
 
 @pytest.fixture(scope="module")
 def hspnav_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> str:
-    from kgnav.nn.hspnav import HSPNavConfig
-    from kgnav.train.hspnav import HSPNavRun, train_hspnav
+    from kgnav.systems.hspnav.learner import HSPNavRun, train_hspnav
+    from kgnav.systems.hspnav.model import HSPNavConfig
 
     out = tmp_path_factory.mktemp("hspnav")
     run = HSPNavRun(
@@ -162,7 +162,7 @@ def test_hspnav_runs_in_the_subgoal_layout(hspnav_checkpoint: str) -> None:
 
 
 def test_hspnav_asks_its_network_again_only_for_a_new_input(hspnav_checkpoint: str) -> None:
-    from kgnav.planners.hspnav import HSPNavPlanner
+    from kgnav.systems.hspnav.agent import HSPNavPlanner
 
     env = make("objectnav", **{**SMALL_ENVS["objectnav"], "actions": "subgoal", "local_map": 32, "max_steps": 8})
     planner = HSPNavPlanner(hspnav_checkpoint)

@@ -99,3 +99,24 @@ def test_every_table_row_and_baseline_is_a_valid_command(name: str, tmp_path: Pa
     for argv in evaluate:
         args, extra = parser.parse_known_args(argv)
         assert not extra and args.command == "run", (argv, extra)
+
+
+@pytest.mark.parametrize("name", ["azhp", "akcr", "hspnav", "sfodnav"])
+def test_a_learning_curve_never_scores_the_tables_split(name: str) -> None:
+    """The curve is a fixed slice of the training distribution: not the table's split, not its episodes."""
+    sys.path.insert(0, str(RUNNER.parent))
+    from runner import load
+
+    exp = load(REPO_ROOT / "experiments" / name)
+
+    def option(options: tuple[str, ...], flag: str) -> str | None:
+        return options[options.index(flag) + 1] if flag in options else None
+
+    assert exp.curve and exp.snapshot_every
+    split, curve_split = option(exp.evaluate, "--split"), option(exp.curve, "--split")
+    if split is not None:
+        assert curve_split not in (split, "train"), (
+            "held-out episodes of the seen scenes (val_seen): never the trained-on ones, nor the table's"
+        )
+    else:  # houses or renders drawn by a seed: the curve's are the training ones, never the table's
+        assert exp.eval_seed is not None and exp.curve_seed != exp.eval_seed

@@ -102,3 +102,25 @@ def test_no_import_cycle_between_packages() -> None:
     for node in list(edges):
         if node not in state:
             visit(node, [])
+
+
+def test_a_system_folder_imports_no_other_system() -> None:
+    """Each system is one unit: its folder imports the shared layers and itself, never another system."""
+    crossing = []
+    for module, imports in _graph().items():
+        parts = module.split(".")
+        if len(parts) < 3 or parts[1] != "systems":
+            continue
+        for target, _ in imports:
+            theirs = target.split(".")
+            if len(theirs) > 2 and theirs[1] == "systems" and theirs[2] != parts[2] and theirs[2] != "common":
+                crossing.append(f"{module} imports {target}")
+    assert not crossing, "\n".join(crossing)
+
+
+def test_the_learned_systems_live_in_their_folders() -> None:
+    """No system's model, agent or learner is left in the shared packages (issue 39 §1)."""
+    for package in ("nn", "planners", "train", "eval"):
+        names = {p.stem for p in (ROOT / package).glob("*.py")}
+        left = {n for n in names for s in ("azhp", "akcr", "hspnav", "sfodnav", "smcn", "successor") if s in n}
+        assert not left, f"kgnav/{package}/ still holds {sorted(left)}"

@@ -211,7 +211,7 @@ def test_a_cut_run_says_so_is_refused_until_finished_and_resumes_only_to_its_bud
     assert main([*run, "--quiet", "--allow-partial"]) == 0
     capsys.readouterr()
     err = _one_line_error(capsys, main([*TINY_AZHP, "--iterations", "5", "--out", str(out)]))
-    assert "budget is 3 updates (1 done)" in err and "--extend" in err
+    assert "the run's budget is --iterations 3" in err and "--extend" in err
     err = _one_line_error(capsys, main([*TINY_AZHP, "--iterations", "2", "--extend", "--out", str(out)]))
     assert "--extend grows a budget" in err
     assert len((out / "log.csv").read_text().splitlines()) == 2  # the refusals touched nothing
@@ -231,3 +231,27 @@ def test_a_changed_configuration_is_refused_naming_what_differs(
     shutil.copytree(azhp_run, out)
     err = _one_line_error(capsys, main([*TINY_AZHP, "--iterations", "1", "--lr", "0.01", "--out", str(out)]))
     assert "differs from the run's in" in err and "lr" in err
+
+
+def test_a_resume_is_checked_before_anything_is_built(
+    azhp_run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """config.json records the command's configuration: a different one is refused before any setup."""
+    import shutil
+
+    import kgnav.systems.azhp.learner as learner
+
+    assert json.loads((azhp_run / "config.json").read_text())["command"]["dim"] == 32
+    out = tmp_path / "copy"
+    shutil.copytree(azhp_run, out)
+
+    def no_setup(*args: object, **kwargs: object) -> None:
+        raise AssertionError("the learner was set up before the resume was checked")
+
+    monkeypatch.setattr(learner, "train_azhp", no_setup)
+    err = _one_line_error(capsys, main([*TINY_AZHP, "--iterations", "1", "--lr", "0.01", "--out", str(out)]))
+    assert "differs from the run's in --lr (0.0003 -> 0.01)" in err
+    err = _one_line_error(capsys, main([*TINY_AZHP, "--iterations", "4", "--out", str(out)]))
+    assert "the run's budget is --iterations 1" in err
+    err = _one_line_error(capsys, main([*TINY_AZHP, "--iterations", "1", "--seed", "3", "--out", str(out)]))
+    assert "--seed (0 -> 3)" in err

@@ -25,6 +25,8 @@ EXPERIMENT = Experiment(
     evaluate=("--env", "reverie", "--split", "val_unseen", "--workers", "2", "--quiet"),
     baselines={p: ("--planner", p) for p in ("random", "frontier", "knowledge")},
     metrics=("sr", "spl", "rgs"),
-    snapshot_every=50,  # the learning curve: SR on 200 training episodes every 50 updates
-    curve=("--env", "reverie", "--split", "train", "--episodes", "200", "--workers", "2", "--quiet"),
+    # the learning curve: SR every 50 updates on 200 val_seen episodes, the training scans with instructions
+    # never trained on (a held-out slice of the training distribution, not the table's split)
+    snapshot_every=50,
+    curve=("--env", "reverie", "--split", "val_seen", "--episodes", "200", "--workers", "2", "--quiet"),
 )

@@ -19,7 +19,7 @@ EXPERIMENT = Experiment(
     reference="full",
     seeds=(0, 1, 2),
     evaluate=("--env", "objectnav", "--episodes", "687", "--workers", "2", "--quiet"),
-    eval_seed=1000,  # kgnav.eval.hspnav.TEST_SEED: houses no training seed reaches
+    eval_seed=1000,  # kgnav.systems.hspnav.evaluate.TEST_SEED: houses no training seed reaches
     baselines={
         "random-subgoals": ("--planner", "random", *SUBGOAL),
         "frontier": ("--planner", "frontier"),

@@ -20,14 +20,14 @@ Handler = Callable[[argparse.Namespace], int]
 
 def build_parser() -> argparse.ArgumentParser:
     """The full argument parser, with one sub-parser per subcommand."""
-    from kgnav.cli import eval_cmd, kg_cmd, run_cmd, serve_cmd, train_cmd
+    from kgnav.cli import eval_cmd, kg_cmd, render_cmd, run_cmd, serve_cmd, train_cmd
     from kgnav.cli.args import OneLineParser
 
     parser = OneLineParser(
         prog="kgnav", description="Commonsense knowledge and embodied navigation on one graph substrate."
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for module in (eval_cmd, kg_cmd, run_cmd, serve_cmd, train_cmd):
+    for module in (eval_cmd, kg_cmd, run_cmd, render_cmd, serve_cmd, train_cmd):
         module.add_parser(sub)
     return parser
 

@@ -73,7 +73,7 @@ def run_serve(args: argparse.Namespace) -> int:
         uvicorn.run(app, host=args.host, port=args.port, log_level=args.log_level)
         return 0
     if args.checkpoint:  # a bad run fails here, once, rather than in every worker
-        from kgnav.planners.hspnav import load_hspnav
+        from kgnav.systems.hspnav.agent import load_hspnav
 
         load_hspnav(args.checkpoint, "cpu", args.allow_partial)
     print(url, flush=True)

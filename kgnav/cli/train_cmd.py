@@ -52,6 +52,7 @@ def run_train(args: argparse.Namespace) -> int:
     shown = {k: v for k, v in summary.items() if k in SHOWN}
     shown.update({k: {c: v[c] for c in SHOWN if c in v} for k, v in stages.items()})
     print(json.dumps(shown, default=str))
-    if run.evaluation and not isinstance(run.evaluation.get("rows"), list):  # SMCN prints its own table
-        print(json.dumps(run.evaluation, indent=1, default=str))
+    printed = {k: v for k, v in run.evaluation.items() if not (isinstance(v, dict) and "rows" in v)}
+    if printed:  # SMCN prints its own table
+        print(json.dumps(printed, indent=1, default=str))
     return 0

@@ -20,13 +20,15 @@ import gymnasium as gym
 from kgnav.paths import data_root
 from kgnav.registry import get
 
+from .asknav_tasks import AskNavTasks
 from .assistant import AskForHelp, AskRules, Assistant
 from .grid_env import GridNavEnv
 from .house import HouseConfig, HouseGenerator, HousePriors
-from .nav_env import DUET_MAX_STEPS, DetectorNoise, GraphNavEnv, NavState
+from .nav_env import DUET_MAX_STEPS, GraphNavEnv
+from .nav_state import DetectorNoise, NavState
 from .rewards import AZHPHighLevelReward, HSPNavReward, azhp_high_level, azhp_low_level, hspnav_reward, sfodnav_reward
 from .scene import Room, Scene, SceneObject, scene_from_reverie
-from .tasks import ASKNAV_SPLITS, AskNavTasks, HouseTasks, NavTask, ScanTasks, TaskSet
+from .tasks import ASKNAV_SPLITS, HouseTasks, NavTask, ScanTasks, TaskSet
 from .teacher import r2r_teacher_action, shortest_path_action
 from .wrappers import TeacherSignals, wrap
 

@@ -35,7 +35,7 @@ from kgnav.goals import GOAL_CLASSES, GOALS
 from kgnav.graph.semantic_map import LOCAL_MAP, Camera, SemanticMap, egocentric_cells
 
 from .camera import Raycaster
-from .objectnav import ObjectNavTasks
+from .objectnav_tasks import ObjectNavTasks
 
 __all__ = ["IGNORE", "MEMORY", "CompletionCategories", "completion_samples", "fill_unknown"]
 

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from .grid_env import GridNavEnv
-from .nav_env import GraphNavEnv, NavState
+from .nav_env import GraphNavEnv
+from .nav_state import NavState
 
 
 def _state(env: GraphNavEnv) -> NavState:

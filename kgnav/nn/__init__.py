@@ -1,29 +1,9 @@
-"""Learned graph operators (torch): AZHP's zone partition, zone selection, state switcher, navigator.
+"""Learned operators more than one system shares (torch), and the run folder's weights.
 
-Lower layers never import this package; it converts graphs to padded dense tensors at its boundary.
+- :mod:`kgnav.nn.knowledge_gcn`: graph convolution over a knowledge graph (ConceptNet, the detector classes'
+  internal graph).
+- :mod:`kgnav.nn.checkpoint`: ``weights.safetensors`` / ``state.pt`` of a run folder, written atomically.
+
+A system's own networks live in its folder (``kgnav/systems/<name>/model.py``); lower layers never import
+this package, and it never imports a system.
 """
-
-from __future__ import annotations
-
-from .azhp import VARIANTS, AZHPConfig, AZHPModel
-from .gzs import GoalZoneSelection
-from .navigator import ZoneNavigator
-from .ssm import StateSwitcher
-from .szp import Partition, SceneZonePartition, centre_probs
-from .zones import heuristic_centres, heuristic_partition, heuristic_partitions, zone_number
-
-__all__ = [
-    "VARIANTS",
-    "AZHPConfig",
-    "AZHPModel",
-    "GoalZoneSelection",
-    "Partition",
-    "SceneZonePartition",
-    "StateSwitcher",
-    "ZoneNavigator",
-    "centre_probs",
-    "heuristic_centres",
-    "heuristic_partition",
-    "heuristic_partitions",
-    "zone_number",
-]

@@ -244,7 +244,7 @@ def app_from_env() -> FastAPI:
     checkpoint = os.environ.get(ENV_CHECKPOINT)
     if not checkpoint:
         return create_app(body_limit=limit)
-    from kgnav.planners.hspnav import HSPNavSubgoalPolicy
+    from kgnav.systems.hspnav.agent import HSPNavSubgoalPolicy
 
     policy = HSPNavSubgoalPolicy(
         checkpoint, device=os.environ.get(ENV_DEVICE, "cpu"), allow_partial=os.environ.get(ENV_ALLOW_PARTIAL) == "1"

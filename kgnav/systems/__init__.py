@@ -101,12 +101,25 @@ class System:
         return import_module(f"{self.package}.config").Config  # type: ignore[no-any-return]
 
     def train(self, config: Any, out: str | Path) -> Any:
-        """Train (or resume) into ``out``; returns the :class:`~kgnav.systems.common.Run`."""
+        """Train (or resume) into ``out``; returns the :class:`~kgnav.systems.common.Run`.
+
+        A resume with another configuration or budget is refused first, before anything is built
+        (:func:`~kgnav.systems.common.check_resume`); the run's ``config.json`` records this one.
+        """
         from importlib import import_module
 
         if self.package is None:
             raise ConfigError("system", self.name, fix="a system with a package (its config.py and learner.py)")
-        return import_module(f"{self.package}.learner").train(config, out)
+        from kgnav.runs import COMMAND
+
+        from .common import check_resume, command_json
+
+        check_resume(config, out, self.name)  # before the learner builds anything
+        token = COMMAND.set(command_json(config))
+        try:
+            return import_module(f"{self.package}.learner").train(config, out)
+        finally:
+            COMMAND.reset(token)
 
 
 def _group(parameter: str) -> str:

@@ -21,7 +21,7 @@ from typing import Any, TypeVar
 
 from kgnav.errors import ConfigError
 
-__all__ = ["Common", "Run", "check_count", "check_positive", "parse_config", "project"]
+__all__ = ["Common", "Run", "check_count", "check_positive", "check_resume", "command_json", "parse_config", "project"]
 
 C = TypeVar("C")
 
@@ -161,3 +161,72 @@ def parse_config(config: type[C], args: Sequence[str], prog: str, description: s
         if done.code not in (0, None):
             sys.stderr.write(_one_line(captured.getvalue(), prog) + "\n")
         raise
+
+
+FREE = ("out", "quiet", "threads", "device", "minutes", "extend", "snapshot_every", "iterations")
+"""Fields a resume may change: where and how it runs, the cap, the snapshots, and (``--extend``) the budget."""
+EVALUATION = ("eval", "eval_episodes", "eval_appearance", "workers", "test_houses")
+"""Fields of the evaluation after training, which a resume may change too."""
+
+
+def command_json(config: Any) -> dict[str, Any]:
+    """A typed configuration as flat JSON values by field name, as the command line names them.
+
+    What ``config.json`` records as ``command``: a nested dataclass's fields (AZHP's ``model``) sit beside
+    the others, as ``--dim`` does.
+    """
+    import dataclasses
+    import json
+
+    def flat(obj: Any) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for f in dataclasses.fields(obj):
+            value = getattr(obj, f.name)
+            out.update(flat(value) if dataclasses.is_dataclass(value) else {f.name: value})
+        return out
+
+    return json.loads(json.dumps(flat(config), default=str))  # type: ignore[no-any-return]
+
+
+def check_resume(config: Any, out: str | Path, system: str) -> None:
+    """Refuse, before anything is built, a resume of ``out`` with another configuration or budget.
+
+    The run's ``config.json`` records the configuration of the command that started it; a resume must
+    repeat every field but :data:`FREE` and :data:`EVALUATION`, and its ``--iterations`` unless
+    ``--extend`` grows it. A run without that record (a library call, an older run) is checked by the
+    training loop instead, after its setup.
+
+    Raises:
+        ConfigError: If ``out`` is a file or holds another system's run; naming the fields that differ, or
+            the run's budget.
+    """
+    from kgnav.runs import run_command, run_system
+
+    folder = Path(out)
+    if folder.exists() and not folder.is_dir():
+        raise ConfigError("out", str(folder), fix="a folder for the run (this is a file)")
+    other = run_system(folder)
+    if other is not None and other != system:
+        raise ConfigError("out", str(folder), fix=f"a new folder: this one holds a `kgnav train {other}` run")
+    saved = run_command(folder) if folder.is_dir() else None
+    if saved is None or not (any(folder.glob("state.pt")) or any(folder.glob("*/state.pt"))):
+        return  # a new run, or one that never reached its first checkpoint
+    mine = command_json(config)
+    differs = sorted(k for k in set(mine) | set(saved) if k not in FREE + EVALUATION and mine.get(k) != saved.get(k))
+    if differs:
+        shown = ", ".join(f"--{k.replace('_', '-')} ({saved.get(k)} -> {mine.get(k)})" for k in differs[:4])
+        raise ConfigError(
+            "config",
+            f"differs from the run's in {shown}",
+            fix=f"use a new --out, or the configuration saved in {folder / 'config.json'}",
+        )
+    budget, asked = saved.get("iterations"), mine.get("iterations")
+    if not isinstance(budget, int) or asked == budget or (config.extend and asked > budget):
+        return
+    if config.extend:
+        raise ConfigError("iterations", asked, fix=f"--extend grows a budget: give more than {budget} updates")
+    raise ConfigError(
+        "iterations",
+        asked,
+        fix=f"the run's budget is --iterations {budget}: resume with it, or --iterations {asked} --extend to grow it",
+    )

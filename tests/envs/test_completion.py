@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from kgnav.envs.completion import IGNORE, CompletionCategories, completion_samples, fill_unknown
-from kgnav.envs.objectnav import GOALS, ObjectNavTasks
+from kgnav.envs.objectnav import GOALS
+from kgnav.envs.objectnav_tasks import ObjectNavTasks
 from kgnav.errors import ConfigError
 
 

@@ -8,7 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from kgnav.envs import HouseConfig, HouseGenerator, HousePriors
-from kgnav.envs.tasks import AskNavTasks, HouseTasks, hanna_vocabulary
+from kgnav.envs.asknav_tasks import AskNavTasks, hanna_vocabulary
+from kgnav.envs.tasks import HouseTasks
 from kgnav.errors import ConfigError
 
 

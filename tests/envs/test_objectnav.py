@@ -9,16 +9,8 @@ from collections import Counter
 import numpy as np
 import pytest
 
-from kgnav.envs.objectnav import (
-    GOALS,
-    LEFT,
-    MOVE,
-    PAPER_GOAL_COUNTS,
-    STOP,
-    ObjectNavTasks,
-    goal_mix,
-    make_objectnav,
-)
+from kgnav.envs.objectnav import GOALS, LEFT, MOVE, PAPER_GOAL_COUNTS, STOP, make_objectnav
+from kgnav.envs.objectnav_tasks import ObjectNavTasks, goal_mix
 from kgnav.errors import ConfigError
 from kgnav.metrics import episode_metrics
 

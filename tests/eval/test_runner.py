@@ -71,7 +71,7 @@ def test_bad_arguments() -> None:
 def azhp_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> str:
     import torch
 
-    from kgnav.nn.azhp import AZHPConfig, AZHPModel, save_model
+    from kgnav.systems.azhp.model import AZHPConfig, AZHPModel, save_model
 
     torch.manual_seed(0)
     config = AZHPConfig(variant="full", dim=32, width=16, heads=2, layers=2)

@@ -7,7 +7,7 @@ import pytest
 
 from kgnav.envs.vector import NavVectorEnv
 from kgnav.graph.explored import ExploredMap, ExploredMaps
-from kgnav.planners.azhp_batch import add_in_order
+from kgnav.systems.azhp.batch import add_in_order
 
 HOUSES = {"seed": 0, "episodes": 40, "per_house": 4, "max_steps": 12}
 

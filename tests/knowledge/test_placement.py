@@ -40,8 +40,8 @@ def test_singulars() -> None:
 
 
 def test_asknav_labels_mostly_placeable(knowledge_data_dir: Path) -> None:
+    from kgnav.envs.asknav_tasks import hanna_vocabulary
     from kgnav.envs.house import HousePriors
-    from kgnav.envs.tasks import hanna_vocabulary
 
     vocab = hanna_vocabulary(knowledge_data_dir / "vnla_hanna_labels")
     assert vocab is not None

@@ -178,8 +178,8 @@ def test_next_viewpoint_follows_the_shortest_path_or_explores(client: Client) ->
 @pytest.fixture(scope="module")
 def trained_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A tiny ``kgnav train hspnav`` run (32 x 32 Q-map)."""
-    from kgnav.nn.hspnav import HSPNavConfig
-    from kgnav.train.hspnav import HSPNavRun, train_hspnav
+    from kgnav.systems.hspnav.learner import HSPNavRun, train_hspnav
+    from kgnav.systems.hspnav.model import HSPNavConfig
 
     out = tmp_path_factory.mktemp("hspnav")
     run = HSPNavRun(
@@ -199,7 +199,7 @@ def trained_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture(scope="module")
 def trained(trained_run: Path) -> Iterator[tuple[Client, list[str]]]:
-    from kgnav.planners.hspnav import HSPNavSubgoalPolicy
+    from kgnav.systems.hspnav.agent import HSPNavSubgoalPolicy
 
     policy = HSPNavSubgoalPolicy(str(trained_run))
     with _serving(create_app(policy, categories=policy.categories.names)) as c:
@@ -233,10 +233,10 @@ def test_the_trained_model_behind_the_service(trained) -> None:  # type: ignore[
 
 
 def test_the_gsp_free_network_builds_no_graph_from_a_posted_global_map(tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
-    import kgnav.planners.hspnav_perception as perception
-    from kgnav.nn.hspnav import HSPNavConfig
-    from kgnav.planners.hspnav import HSPNavSubgoalPolicy
-    from kgnav.train.hspnav import HSPNavRun, train_hspnav
+    import kgnav.systems.hspnav.perception as perception
+    from kgnav.systems.hspnav.agent import HSPNavSubgoalPolicy
+    from kgnav.systems.hspnav.learner import HSPNavRun, train_hspnav
+    from kgnav.systems.hspnav.model import HSPNavConfig
 
     run = HSPNavRun(
         model=HSPNavConfig(map_size=32, dim=16, gsp=False),

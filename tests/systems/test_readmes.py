@@ -41,3 +41,25 @@ def test_every_name_in_a_system_readme_exists(name: str) -> None:
         for other in re.findall(r"`(\w+)`", rest):
             assert hasattr(home, other) or hasattr(_resolve(module), other), f"{module}: no {other}"
     assert f"kgnav train {name}" in text
+
+
+@pytest.mark.parametrize("name", names("system"))
+def test_a_system_is_one_folder_with_the_same_roles(name: str) -> None:
+    """config, model, learner, evaluate, probe and a README in every system's folder; an agent where it plans.
+
+    The registry finds the system (``SYSTEM``) and its planner (``agent.PLANNER``) by the folder's name.
+    """
+    from kgnav.registry import get
+
+    folder = REPO_ROOT / "kgnav" / "systems" / name
+    files = {p.name for p in folder.iterdir()}
+    assert {"__init__.py", "config.py", "model.py", "learner.py", "evaluate.py", "probe.py", "README.md"} <= files
+    system = get("system", name)
+    assert system.package == f"kgnav.systems.{name}" and callable(
+        importlib.import_module(system.package + ".learner").train
+    )
+    if system.planner is None:
+        assert "agent.py" not in files
+    else:
+        assert system.planner == name and "agent.py" in files
+        assert get("planner", name) is importlib.import_module(f"{system.package}.agent").PLANNER

@@ -71,11 +71,11 @@ def test_the_variant_choices_are_the_variants() -> None:
     """The command line's --variant choices (Literal types) are exactly the variants the models know."""
     from typing import get_args
 
-    from kgnav.nn.akcr import AKCR_VARIANTS, AKCRVariant
-    from kgnav.nn.azhp import VARIANTS as AZHP_VARIANTS
-    from kgnav.nn.azhp import Variant as AZHPVariant
-    from kgnav.planners.sfodnav_model import VARIANTS as SF_VARIANTS
-    from kgnav.planners.sfodnav_model import Variant as SFVariant
+    from kgnav.systems.akcr.model import AKCR_VARIANTS, AKCRVariant
+    from kgnav.systems.azhp.model import VARIANTS as AZHP_VARIANTS
+    from kgnav.systems.azhp.model import Variant as AZHPVariant
+    from kgnav.systems.sfodnav.model import VARIANTS as SF_VARIANTS
+    from kgnav.systems.sfodnav.model import Variant as SFVariant
 
     for choices, variants in ((AZHPVariant, AZHP_VARIANTS), (AKCRVariant, AKCR_VARIANTS), (SFVariant, SF_VARIANTS)):
         assert list(get_args(choices)) == list(variants)
@@ -85,6 +85,6 @@ def test_the_world_choices_are_the_worlds_and_regions() -> None:
     from typing import get_args
 
     from kgnav.graph.grid_layouts import LAYOUTS, REGIONS
-    from kgnav.planners.sfodnav_model import World
+    from kgnav.systems.sfodnav.model import World
 
     assert list(get_args(World)) == [*LAYOUTS, *REGIONS]

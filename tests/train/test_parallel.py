@@ -13,7 +13,9 @@ from torch import nn
 
 from kgnav.errors import ConfigError
 from kgnav.nn.checkpoint import read_checkpoint, read_weights
-from kgnav.train.loop import LoopSpec, Update, train_loop, train_parallel
+from kgnav.train.loop import train_loop
+from kgnav.train.parallel import train_parallel
+from kgnav.train.spec import LoopSpec, Update
 
 
 class Regression:

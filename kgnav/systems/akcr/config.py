@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 from kgnav.envs.tasks import ASKNAV_SPLITS
 from kgnav.errors import ConfigError
-from kgnav.nn.akcr import AKCRConfig
+from kgnav.systems.akcr.model import AKCRConfig
 from kgnav.systems.common import Common, check_count
 
 __all__ = ["Config"]

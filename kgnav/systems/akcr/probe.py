@@ -15,8 +15,8 @@ ENV = {"split": "train", "episodes": 8, "per_house": 8}
 def _solve(folder: Path) -> Verdict:
     from dataclasses import replace
 
-    from kgnav.eval.akcr import evaluate_akcr
-    from kgnav.train.akcr import tiny_run, train_akcr
+    from kgnav.systems.akcr.evaluate import evaluate_akcr
+    from kgnav.systems.akcr.learner import tiny_run, train_akcr
 
     run = replace(tiny_run("AK", lr=1e-3), env=ENV)
     train_akcr(run, folder, iterations=100, seed=0, threads=1, quiet=True)
@@ -29,8 +29,8 @@ def _learners() -> list[tuple[str, Any, int]]:
     from dataclasses import replace
     from typing import get_args
 
-    from kgnav.nn.akcr import AKCRVariant
-    from kgnav.train.akcr import AKCRLearner, tiny_run
+    from kgnav.systems.akcr.learner import AKCRLearner, tiny_run
+    from kgnav.systems.akcr.model import AKCRVariant
 
     return [(v, AKCRLearner(replace(tiny_run(v), env=ENV), 0), 2) for v in get_args(AKCRVariant)]
 

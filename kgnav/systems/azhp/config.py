@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
-from kgnav.nn.azhp import AZHPConfig
+from kgnav.systems.azhp.model import AZHPConfig
 from kgnav.systems.common import Common, check_count
 
 __all__ = ["Config"]

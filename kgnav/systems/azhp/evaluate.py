@@ -59,7 +59,7 @@ def evaluate_run(
     import numpy as np
 
     from kgnav.eval.runner import RunSpec, run, score
-    from kgnav.nn.azhp import load_model
+    from kgnav.systems.azhp.model import load_model
 
     folder = Path(out)
     check_eval_splits(env, splits)

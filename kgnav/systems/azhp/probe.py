@@ -15,18 +15,18 @@ MAX_STEPS = 15
 
 
 def _spec(**kw: Any) -> Any:
-    from kgnav.train.azhp import TrainSpec
+    from kgnav.systems.azhp.learner import TrainSpec
 
     return TrainSpec(env="house", env_kwargs={**HOUSE, "max_steps": MAX_STEPS}, threads=1, **kw)
 
 
 def _solve(folder: Path) -> Verdict:
     from kgnav.eval.runner import RunSpec, run
-    from kgnav.nn.azhp import AZHPConfig
-    from kgnav.train.azhp import train
+    from kgnav.systems.azhp.learner import train_azhp
+    from kgnav.systems.azhp.model import AZHPConfig
 
     cfg = AZHPConfig(variant="full", aux_fraction=1.0, lr=1e-3, max_steps=MAX_STEPS, **SMALL)
-    train(cfg, _spec(iterations=60), folder, quiet=True)
+    train_azhp(cfg, _spec(iterations=60), folder, quiet=True)
     spec = RunSpec("house", "azhp", {**HOUSE, "max_steps": MAX_STEPS}, {"checkpoint": str(folder)})
     return Verdict("success on the 8 training episodes", float(run(spec).summary["sr"]), 0.9)
 
@@ -34,8 +34,8 @@ def _solve(folder: Path) -> Verdict:
 def _learners() -> list[tuple[str, Any, int]]:
     from typing import get_args
 
-    from kgnav.nn.azhp import AZHPConfig, Variant
-    from kgnav.train.azhp import AZHPLearner
+    from kgnav.systems.azhp.learner import AZHPLearner
+    from kgnav.systems.azhp.model import AZHPConfig, Variant
 
     out = []
     for variant in get_args(Variant):  # one pre-training update, then imitation + zone losses, then RL

@@ -15,8 +15,8 @@ MAX_STEPS = 16
 
 
 def _run(**kw: Any) -> Any:
-    from kgnav.nn.hspnav import HSPNavConfig
-    from kgnav.train.hspnav import HSPNavRun
+    from kgnav.systems.hspnav.learner import HSPNavRun
+    from kgnav.systems.hspnav.model import HSPNavConfig
 
     model = HSPNavConfig(map_size=32, dim=16, gsp=kw.pop("gsp", False), map_blocks=0)
     base: dict[str, Any] = {
@@ -37,7 +37,7 @@ def _run(**kw: Any) -> Any:
 
 def _solve(folder: Path) -> Verdict:
     from kgnav.eval.runner import RunSpec, run
-    from kgnav.train.hspnav import train_hspnav
+    from kgnav.systems.hspnav.learner import train_hspnav
 
     train_hspnav(_run(), folder, iterations=300, quiet=True, threads=1)
     env = {"seed": 0, "episodes": 300, "max_steps": MAX_STEPS, "actions": "subgoal", "local_map": 32}
@@ -46,7 +46,7 @@ def _solve(folder: Path) -> Verdict:
 
 
 def _learners() -> list[tuple[str, Any, int]]:
-    from kgnav.train.hspnav import HSPNavLearner
+    from kgnav.systems.hspnav.learner import HSPNavLearner
 
     out = []
     for gsp in (True, False):  # all 300 episodes: graphs with nodes of several neighbours (attention's keys)

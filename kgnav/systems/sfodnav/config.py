@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
-from kgnav.planners.sfodnav_model import SFODNavConfig
+from kgnav.errors import ConfigError
 from kgnav.systems.common import Common, check_count
+from kgnav.systems.sfodnav.model import SFODNavConfig
 
 __all__ = ["Config"]
 
@@ -28,12 +30,19 @@ class Config(SFODNavConfig, Common):
     """Reuse the encoder of this run (no encoder training; Fig. 4 / 5)."""
     sf_from: str | None = None
     """Start the SF layers from this run's (pre-trained SF layers, Fig. 4)."""
-    eval: bool = False
-    """Score every (start, goal) pair on a held-out appearance seed (OUT/eval.json)."""
+    eval: tuple[Literal["train", "held-out"], ...] = ()
+    """Splits to score every (start, goal) pair on, each into OUT/eval_<split>.json: train (the training
+    renders' appearance seed) and held-out (--eval-appearance's renders, the tables' split)."""
     eval_appearance: int = 1000
-    """Appearance seed of the evaluation renders."""
+    """Appearance seed of the held-out renders."""
 
     def __post_init__(self) -> None:
         Common.__post_init__(self)
         SFODNavConfig.__post_init__(self)
         check_count("encoder_iterations", self.encoder_iterations)
+        if self.eval_appearance == self.appearance_seed and "held-out" in self.eval:
+            raise ConfigError(
+                "eval_appearance",
+                self.eval_appearance,
+                fix=f"an appearance seed other than the training renders' ({self.appearance_seed})",
+            )

@@ -12,8 +12,8 @@ __all__ = ["probe"]
 
 def _config() -> Any:
     from kgnav.envs.grid_images import ImageConfig
-    from kgnav.nn.sf_encoder import SFConfig
-    from kgnav.planners.sfodnav_model import SFODNavConfig
+    from kgnav.systems.sfodnav.encoder import SFConfig
+    from kgnav.systems.sfodnav.model import SFODNavConfig
 
     return SFODNavConfig(
         world="X2",
@@ -29,9 +29,9 @@ def _config() -> Any:
 
 
 def _solve(folder: Path) -> Verdict:
-    from kgnav.eval.sfodnav import evaluate_sfodnav
-    from kgnav.planners.sfodnav_model import load_sfodnav
-    from kgnav.train.sfodnav import train_sfodnav
+    from kgnav.systems.sfodnav.evaluate import evaluate_sfodnav
+    from kgnav.systems.sfodnav.learner import train_sfodnav
+    from kgnav.systems.sfodnav.model import load_sfodnav
 
     cfg = _config()
     train_sfodnav(cfg, folder, encoder_iterations=150, sf_iterations=400, seed=0, threads=1, quiet=True)
@@ -40,7 +40,7 @@ def _solve(folder: Path) -> Verdict:
 
 
 def _learners() -> list[tuple[str, Any, int]]:
-    from kgnav.train.sfodnav import EncoderLearner, SuccessorLearner
+    from kgnav.systems.sfodnav.learner import EncoderLearner, SuccessorLearner
 
     cfg = _config()
     encoder = EncoderLearner(cfg, 0)

@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 from kgnav.systems.common import Common, check_count
-from kgnav.train.smcn import SMCNRun
+from kgnav.systems.smcn.learner import SMCNRun
 
 __all__ = ["Config"]
 
@@ -22,8 +23,8 @@ class Config(SMCNRun, Common):
     """Update budget."""
     test_houses: int = 40
     """Held-out houses the table is scored on."""
-    eval: bool = True
-    """Score the trained network on the held-out houses (--no-eval skips the table)."""
+    eval: tuple[Literal["test"], ...] = ("test",)
+    """Splits to score the trained network on: test, the held-out houses (--eval with no split skips it)."""
 
     def __post_init__(self) -> None:
         Common.__post_init__(self)

@@ -16,14 +16,14 @@ FRACTION = 0.5
 
 
 def _run() -> Any:
-    from kgnav.nn.smcn import SMCNConfig
-    from kgnav.train.smcn import SMCNRun
+    from kgnav.systems.smcn.learner import SMCNRun
+    from kgnav.systems.smcn.model import SMCNConfig
 
     return SMCNRun(model=SMCNConfig(width=8, blocks=1), train_houses=2, walks=1, steps=14, batch=8, category_houses=2)
 
 
 def _solve(folder: Path) -> Verdict:
-    from kgnav.train.smcn import train_smcn
+    from kgnav.systems.smcn.learner import train_smcn
 
     train_smcn(_run(), folder, iterations=ITERATIONS, quiet=True, threads=1)
     with (folder / "log.csv").open() as fh:
@@ -36,8 +36,8 @@ def _solve(folder: Path) -> Verdict:
 
 def _learners() -> list[tuple[str, Any, int]]:
     from kgnav.envs.completion import CompletionCategories, completion_samples
-    from kgnav.envs.objectnav import ObjectNavTasks
-    from kgnav.train.smcn import SMCNLearner
+    from kgnav.envs.objectnav_tasks import ObjectNavTasks
+    from kgnav.systems.smcn.learner import SMCNLearner
 
     run = _run()
     tasks = ObjectNavTasks(seed=run.data_seed)

@@ -1,0 +1,99 @@
+"""What AKCR-AH's model reads: its knowledge, one step's observation, the episode's memory bank (numpy)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from torch import Tensor
+
+__all__ = ["KnowledgeInputs", "Memory", "StepInputs"]
+
+
+@dataclass
+class KnowledgeInputs:
+    """What the model is built from: vocabularies, graphs and fixed text features (numpy; see :mod:`.agent`).
+
+    Attributes:
+        labels: The environment's object labels (``observation["labels"]`` ids index them).
+        rooms: Room types (``observation["room"]`` ids).
+        label_features: ``(V, F)`` text embeddings of the labels.
+        label_classes: ``(V,)`` each label's detector class (``-1``: unmapped).
+        node_features: ``(N_E, F)`` text embeddings of the external graph's nodes.
+        external: ``(N_E, N_E)`` normalised Â_E (scipy sparse).
+        internal: ``(C, C)`` normalised initial A_I.
+        room_transitions: ``(R, R)`` initial A_R (row-normalised room-to-room transitions).
+        token_dim: Size of the instruction's token embeddings.
+    """
+
+    labels: tuple[str, ...]
+    rooms: tuple[str, ...]
+    label_features: NDArray[np.float32]
+    label_classes: NDArray[np.int64]
+    node_features: NDArray[np.float32]
+    external: Any
+    internal: NDArray[np.float32]
+    room_transitions: NDArray[np.float64]
+    token_dim: int
+
+
+@dataclass
+class StepInputs:
+    """One step's batched tensors (:meth:`~kgnav.systems.akcr.model.AKCRModel.featurise`).
+
+    Attributes:
+        labels: ``(B, J, L)`` label ids seen in each direction (J = D' neighbours + here; ``-1`` pads).
+        geometry: ``(B, J, GEOMETRY)``.
+        valid: ``(B, J)`` direction exists.
+        classes: ``(B, M)`` the union of the classes seen (``-1`` pads).
+        member: ``(B, J, M)`` class m is seen in direction j.
+        seen: ``(B, U)`` the union of the labels seen (``-1`` pads).
+        seen_member: ``(B, J, U)`` label u is seen in direction j.
+        bag: ``(B, J, V)`` label counts per direction.
+        degree: D', the neighbour slots kept (the batch's largest degree).
+        mask: ``(B, A)`` the env's action mask.
+    """
+
+    labels: Tensor
+    geometry: Tensor
+    valid: Tensor
+    classes: Tensor
+    member: Tensor
+    seen: Tensor
+    seen_member: Tensor
+    bag: Tensor
+    degree: int
+    mask: Tensor
+
+
+def _union(ids: NDArray[np.int64], cap: int) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
+    """Per row of ``ids (B, J, L)``: the distinct ids ``(B, U)`` and whether direction j holds id u ``(B, J, U)``.
+
+    At most ``cap`` ids per row; ``-1`` pads.
+    """
+    rows = [np.unique(r[r >= 0])[:cap] for r in ids.reshape(ids.shape[0], -1)]
+    u = max(1, max(r.size for r in rows))
+    union = np.full((ids.shape[0], u), -1, np.int64)
+    for i, r in enumerate(rows):
+        union[i, : r.size] = r
+    member = (ids[..., None] == union[:, None, None, :]).any(axis=2) & (union[:, None, :] >= 0)
+    return union, member
+
+
+class Memory:
+    """The memory bank M of a batch in lock-step: each decoder layer's inputs so far (causal key/value cache)."""
+
+    def __init__(self) -> None:
+        self.layers: list[Tensor | None] = []
+        self.steps = 0
+        self.lstm: tuple[Tensor, Tensor] | None = None
+
+    def select(self, rows: Tensor) -> Memory:
+        """The bank of a subset of the batch (episodes still running)."""
+        out = Memory()
+        out.layers = [None if x is None else x[rows] for x in self.layers]
+        out.steps = self.steps
+        out.lstm = None if self.lstm is None else (self.lstm[0][rows], self.lstm[1][rows])
+        return out

@@ -1,0 +1,196 @@
+"""The HSPNav agent: a trained sub-goal Q-network (``kgnav train hspnav``) behind the agent contract.
+
+``kgnav run --env objectnav --actions subgoal --planner hspnav --checkpoint RUN``. Each step the frame is
+fused into the episode's map, the local map and the GSP are built
+(:class:`~kgnav.systems.hspnav.perception.HSPNavPerception`), and the agent stops when the stop check
+fires, else moves towards the pixel of the highest Q (the centre pixel excluded; with ``recover``, also the
+directions that just got nowhere: :class:`~kgnav.systems.hspnav.perception.BlockedDirections`). The env's
+local map must
+be the network's M × M (the subgoal layout); anything else is refused at reset with
+:class:`~kgnav.errors.IncompatibleAgent` saying what it needs.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from kgnav.contract import Requirements, TaskSpec
+from kgnav.errors import ConfigError, IncompatibleAgent
+from kgnav.planners.base import Obs, Planner
+
+__all__ = ["PLANNER", "HSPNavPlanner", "HSPNavSubgoalPolicy", "load_hspnav"]
+
+
+def load_hspnav(
+    checkpoint: str | Path, device: str = "cpu", allow_partial: bool = False
+) -> tuple[Any, Any, dict[str, Any], Any]:
+    """The trained network of a ``kgnav train hspnav`` run, its config, its run and its 40 categories."""
+    from kgnav.envs.completion import CompletionCategories
+    from kgnav.envs.objectnav_tasks import ObjectNavTasks
+    from kgnav.nn.checkpoint import read_run
+    from kgnav.systems.hspnav.model import HSPNavConfig, HSPNavNet
+
+    saved = read_run(checkpoint, what="HSPNav model", device=device, system="hspnav", allow_partial=allow_partial)
+    learner = saved.get("run", {}).get("learner", {})
+    if (
+        "categories" not in learner
+        or "map_size" not in learner.get("model", {})
+        or "eps_end" not in learner.get("run", {})
+    ):
+        raise ConfigError("checkpoint", str(checkpoint), fix="a run folder of `kgnav train hspnav`")
+    config = HSPNavConfig(**{"map_blocks": 0, "goal_input": "token", **learner["model"]})  # older runs lack them
+    run = learner["run"]
+    net = HSPNavNet(config).to(device)
+    net.load_state_dict(saved["model"])
+    net.eval()
+    classes = ObjectNavTasks(seed=int(run["seed"])).classes  # the house vocabulary; no house is drawn
+    return net, config, run, CompletionCategories.from_names(learner["categories"], classes)
+
+
+class HSPNavPlanner(Planner):
+    """Greedy HSPNav (or −GSP) from a trained run.
+
+    Args:
+        checkpoint: A ``kgnav train hspnav`` run folder.
+        device: ``"cpu"`` or ``"cuda"``.
+        policy: ``"greedy"`` (the highest Q), or ``"random"``: a uniformly random pixel (the centre excluded)
+            with the same perception and stop check — Table I's random baseline, the ε = 1 policy.
+        recover: Skip directions that got nowhere until the robot moves (greedy only; default off: the
+            policy as trained).
+    """
+
+    name = "hspnav"
+    needs = Requirements(kinds=("objectnav",))
+
+    def __init__(
+        self,
+        checkpoint: str | Path,
+        device: str = "cpu",
+        policy: str = "greedy",
+        recover: bool = False,
+        allow_partial: bool = False,
+    ) -> None:
+        from kgnav.systems.hspnav.perception import BlockedDirections
+
+        if policy not in ("greedy", "random"):
+            raise ConfigError("policy", policy, fix="'greedy' or 'random'")
+        self.net, self.config, self.run, self.categories = load_hspnav(checkpoint, device, allow_partial)
+        self.device, self.policy = device, policy
+        self.blocked = BlockedDirections(self.config.map_size) if recover else None
+
+    def reset(self, task: TaskSpec, observation: Obs, info: dict[str, Any], *, seed: int | None = None) -> None:
+        """Check the layout, start the episode's map."""
+        from kgnav.systems.hspnav.perception import HSPNavPerception, hspnav_knowledge
+
+        super().reset(task, observation, info, seed=seed)
+        m = self.config.map_size
+        if task.num_actions != m * m:
+            raise IncompatibleAgent(
+                self.name,
+                task.kind,
+                [f"the subgoal layout with a {m} x {m} local map (--actions subgoal, local_map={m})"],
+            )
+        relations, encoding = hspnav_knowledge()
+        self.perception = HSPNavPerception(
+            self.categories,
+            task.vocabulary.labels,
+            m,
+            relations=relations,
+            encoding=encoding,
+            gsp=self.config.gsp and self.policy == "greedy",
+        )
+        pose = (float(observation["pose"][0]), float(observation["pose"][1]), float(observation["pose"][2]))
+        self.perception.reset(pose, int(observation["goal"]))
+        if self.blocked is not None:
+            self.blocked.reset()
+        self._last: tuple[Any, torch.Tensor] | None = None  # the last state the network read, and its Q-map
+
+    def act(self, observation: Obs, info: dict[str, Any]) -> int:
+        """Stop when the stop check fires, else the best pixel."""
+        from kgnav.systems.hspnav.perception import batch_states, masked_q, random_subgoal
+
+        state = self.perception.observe(observation)
+        if state.goal_seen:
+            return int(self.task.stop_action)
+        if self.policy == "random":
+            return random_subgoal(self.rng, self.config.map_size)
+        if self._last is not None and state.same_input(self._last[0]):  # e.g. a blocked move: the same answer
+            q = self._last[1]
+        else:
+            with torch.no_grad():
+                q = masked_q(self.net(**batch_states([state], self.config.classes, self.device)), self.config.map_size)
+            self._last = (state, q)
+        self.q = q[0].cpu().numpy().astype(np.float32)
+        if self.blocked is not None:
+            pose = (float(observation["pose"][0]), float(observation["pose"][1]), float(observation["pose"][2]))
+            return self.blocked.choose(q[0], pose)
+        return int(self.q.argmax())
+
+
+class HSPNavSubgoalPolicy:
+    """The trained network as the sub-goal service's policy (``kgnav serve --checkpoint RUN``).
+
+    The posted local map is the network's M × M in its 40 categories (``GET /v1/version`` lists them); a
+    posted global map (with ``global_origin``) gives the GSP, none an empty one (the −GSP network ignores
+    it, and it is not built). The target must be one of
+    HSPNav's 7 goal categories.
+    """
+
+    name = "hspnav"
+
+    def __init__(self, checkpoint: str | Path, device: str = "cpu", allow_partial: bool = False) -> None:
+        from kgnav.systems.hspnav.perception import hspnav_knowledge
+
+        self.net, self.config, self.run, self.categories = load_hspnav(checkpoint, device, allow_partial)
+        self.device = device
+        self.relations, encoding = hspnav_knowledge()
+        from kgnav.knowledge.hspnav import CategoryEmbedding
+
+        self.embed = CategoryEmbedding(encoding)
+        self.aliases = {n: self.embed.relation_name(n) for n in self.categories.names}
+        self.map_size = self.config.map_size
+
+    def choose(
+        self,
+        labels: np.ndarray,
+        target: int,
+        unknown: int,
+        resolution: float,
+        *,
+        global_map: np.ndarray | None = None,
+        pose: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        origin: tuple[float, float] = (0.0, 0.0),
+    ) -> Any:
+        """The pixel of the highest Q (the centre excluded)."""
+        from kgnav.goals import GOALS
+        from kgnav.planners.subgoal import SubgoalChoice
+        from kgnav.systems.hspnav.perception import HSPNavState, batch_states, gsp_arrays, masked_q
+
+        name = self.categories.names[target]
+        if name not in GOALS:
+            raise ValueError(f"target: {name!r}; the model was trained for {', '.join(GOALS)}")
+        m = self.map_size
+        if labels.shape != (m, m):
+            raise ValueError(f"local_map.shape: {list(labels.shape)}; the model's local map is [{m}, {m}]")
+        if global_map is not None and self.config.gsp:  # the −GSP network reads no graph: none is built
+            top = np.where(global_map >= unknown, -1, global_map).astype(np.int16)
+            x, ei, ea = gsp_arrays(
+                top, self.categories.names, self.relations, self.aliases, self.embed, resolution, origin, pose
+            )
+        else:
+            x, ei, ea = gsp_arrays(
+                np.full((1, 1), -1, np.int16), self.categories.names, {}, {}, self.embed, resolution, origin, pose
+            )
+        state = HSPNavState(labels.astype(np.uint8), GOALS.index(name), x, ei, ea)
+        with torch.no_grad():
+            q = masked_q(self.net(**batch_states([state], self.config.classes, self.device)), m)[0]
+        k = int(q.argmax())
+        return SubgoalChoice(k // m, k % m, float(q[k]), "q-map")
+
+
+PLANNER = HSPNavPlanner
+"""The planner ``kgnav run --planner hspnav`` builds (the registry finds it here by name)."""

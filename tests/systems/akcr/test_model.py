@@ -1,0 +1,138 @@
+"""AKCR-AH's operators: the external GCN, the sampled internal graph and its fusion, the model's step."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+import torch
+
+from kgnav.knowledge.detector_graphs import gcn_normalise
+from kgnav.nn.knowledge_gcn import ExternalGCN, InternalKnowledge
+from kgnav.systems.akcr.inputs import KnowledgeInputs, Memory
+from kgnav.systems.akcr.model import AKCRConfig, AKCRModel
+
+C, N, D, H = 12, 20, 16, 8
+
+
+def _graph(seed: int = 0) -> tuple[sp.csr_matrix, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    a = sp.random(N, N, density=0.2, random_state=seed, format="csr")
+    return gcn_normalise(a), rng.normal(size=(N, D)).astype(np.float32)
+
+
+def test_external_gcn_is_the_dense_formula() -> None:
+    torch.manual_seed(0)
+    a, x = _graph()
+    gcn = ExternalGCN(a, x, dim=D, layers=2)
+    out = gcn()
+    dense = torch.as_tensor(a.toarray(), dtype=torch.float32)
+    h = torch.as_tensor(x)
+    for k, layer in enumerate(gcn.layers):
+        h = torch.relu(dense @ (h @ layer.weight.T))  # δ(Â H W)
+        assert torch.allclose(out[k + 1], h, atol=1e-5)
+
+
+def _internal() -> tuple[InternalKnowledge, list[torch.Tensor]]:
+    torch.manual_seed(0)
+    a, x = _graph()
+    external = [t.detach() for t in ExternalGCN(a, x, dim=D)()]
+    start = gcn_normalise(sp.random(C, C, density=0.4, random_state=1)).toarray()
+    return InternalKnowledge(start, external[0][:C].numpy(), hidden=H, dim=D), external
+
+
+def test_fusion_weights_sum_to_one_and_gradients_reach_only_the_sampled_cells() -> None:
+    internal, external = _internal()
+    classes = torch.tensor([[3, 7, 1, -1], [0, 5, -1, -1]])
+    out, alpha = internal(classes, torch.randn(2, H), external)
+    assert out.shape == (2, 4, D) and alpha.shape == (2, 4, 2, 2)
+    assert torch.allclose(alpha.sum(-1), torch.ones(2, 4, 2))
+    assert (out[0, 3] == 0).all() and (out[1, 2:] == 0).all()  # padding
+    out.sum().backward()
+    sampled = {3, 7, 1, 0, 5}
+    rows = set(torch.nonzero(internal.h.grad.abs().sum(1)).flatten().tolist())
+    assert rows and rows <= sampled
+    cells = {tuple(c) for c in torch.nonzero(internal.a.grad).tolist()}
+    allowed = {(i, j) for group in ([3, 7, 1], [0, 5]) for i in group for j in group}
+    assert cells and cells <= allowed  # A_I[X, X] only: never across agents, never unsampled
+
+
+def test_permutation_equivariance_over_the_sampled_classes() -> None:
+    internal, external = _internal()
+    h = torch.randn(1, H)
+    classes = torch.tensor([[3, 7, 1, 9]])
+    perm = torch.tensor([2, 0, 3, 1])
+    out, alpha = internal(classes, h, external)
+    out_p, alpha_p = internal(classes[:, perm], h, external)
+    assert torch.allclose(out[:, perm], out_p, atol=1e-6) and torch.allclose(alpha[:, perm], alpha_p, atol=1e-6)
+
+
+def _inputs(labels: int = 6, rooms: int = 3) -> KnowledgeInputs:
+    rng = np.random.default_rng(0)
+    a, x = _graph()
+    return KnowledgeInputs(
+        labels=tuple(f"l{i}" for i in range(labels)),
+        rooms=tuple(f"r{i}" for i in range(rooms)),
+        label_features=rng.normal(size=(labels, 10)).astype(np.float32),
+        label_classes=np.array([0, 3, 5, -1, 7, 3]),
+        node_features=x,
+        external=a,
+        internal=gcn_normalise(sp.random(C, C, density=0.4, random_state=1)).toarray().astype(np.float32),
+        room_transitions=np.full((rooms, rooms), 1 / rooms),
+        token_dim=10,
+    )
+
+
+def _obs(rng: np.random.Generator, degree: int = 4, slots: int = 3) -> dict[str, np.ndarray]:
+    nbrs = np.full(degree, -1)
+    k = int(rng.integers(1, degree + 1))
+    nbrs[:k] = rng.integers(0, 50, k)
+    labels = rng.integers(-1, 6, (degree, slots))
+    labels[k:] = -1
+    mask = np.zeros(degree + 2, np.int8)
+    mask[:k], mask[degree:] = 1, 1
+    return {
+        "neighbours": nbrs,
+        "labels": rng.integers(-1, 6, slots),
+        "neighbour_labels": labels,
+        "neighbour_geometry": rng.normal(size=(degree, 3)).astype(np.float32),
+        "action_mask": mask,
+        "neighbour_rooms": rng.integers(-1, 3, degree),
+        "room": np.array([1]),
+    }
+
+
+@pytest.mark.parametrize("variant", ["AK", "NK", "vnla-direct"])
+def test_a_step_scores_only_the_valid_actions(variant: str) -> None:
+    torch.manual_seed(0)
+    cfg = AKCRConfig(variant=variant, width=D, hidden=H, confidence=4, heads=2, max_tokens=6)
+    model = AKCRModel(cfg, _inputs())
+    rng = np.random.default_rng(1)
+    obs = [_obs(rng) for _ in range(3)]
+    words = model.encode_instructions([rng.normal(size=(n, 10)).astype(np.float32) for n in (3, 5, 1)])
+    memory = Memory()
+    out = model.step(model.featurise(obs), words, model.initial_state(3), memory, model.external_features())
+    mask = torch.as_tensor(np.stack([o["action_mask"] for o in obs]), dtype=torch.bool)
+    assert torch.isfinite(out["logits"][mask]).all() and torch.isinf(out["logits"][~mask]).all()
+    assert ("room_directions" in out) == (variant == "AK") and memory.steps == 1
+    out["logits"][mask].sum().backward()
+
+
+def test_the_memory_carries_history() -> None:
+    """h_t = f(m_0..m_t): a different first observation changes a later decision's hidden state."""
+    torch.manual_seed(0)
+    cfg = AKCRConfig(variant="AK", width=D, hidden=H, confidence=4, heads=2, max_tokens=6)
+    model = AKCRModel(cfg, _inputs()).eval()
+    rng = np.random.default_rng(2)
+    a, b, later = _obs(rng), _obs(rng), _obs(rng)
+    words = model.encode_instructions([np.ones((3, 10), np.float32)])
+
+    def run(first: dict[str, np.ndarray]) -> torch.Tensor:
+        memory, h = Memory(), model.initial_state(1)
+        ext = model.external_features()
+        h = model.step(model.featurise([first]), words, h, memory, ext)["h"]
+        return model.step(model.featurise([later]), words, h, memory, ext)["h"]
+
+    with torch.no_grad():
+        assert torch.allclose(run(a), run(a))
+        assert not torch.allclose(run(a), run(b))

@@ -1,0 +1,141 @@
+"""AZHP's hierarchy as the authors' code runs it: labels that fire, losses at every step, masking, forcing."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+
+from kgnav.envs import TeacherSignals, make
+from kgnav.systems.azhp.agent import IGNORE, AZHPAgent, AZHPStep
+from kgnav.systems.azhp.losses import auxiliary_losses, imitation_losses
+from kgnav.systems.azhp.model import AZHPConfig, AZHPModel
+
+SMALL = {"dim": 32, "width": 16, "heads": 4, "layers": 1, "batch": 4}
+
+
+def _setup(variant: str = "full", episode: int = 1, **kw: Any) -> tuple[AZHPAgent, Any, Any, dict[str, Any]]:
+    torch.manual_seed(0)
+    env = TeacherSignals(make("house", seed=0, episodes=6, max_steps=15))
+    agent = AZHPAgent(AZHPModel(AZHPConfig(variant=variant, **{**SMALL, **kw})), env.unwrapped.vocabulary)
+    obs, info = env.reset(seed=0, options={"episode": episode})
+    agent.reset(info["task"], obs)
+    return agent, env, obs, info
+
+
+def _episode(agent: AZHPAgent, env: Any, obs: Any, info: dict[str, Any], steps: int = 8, **act: Any) -> list[AZHPStep]:
+    out = []
+    for _ in range(steps):
+        (action,), step = agent.act([obs], [info], learn=True, **act)
+        out.append(step)
+        if agent.episode().task.is_stop(action):
+            break
+        obs, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            break
+    return out
+
+
+def test_phi_weights_receive_gradient() -> None:
+    agent, env, obs, info = _setup(ratio=1.0)
+    steps = _episode(agent, env, obs, info, mode="teacher")
+    loss = torch.stack(list((imitation_losses(steps) | auxiliary_losses(steps)).values())).sum()
+    loss.backward()  # type: ignore[no-untyped-call]
+    szp = agent.model.szp
+    for w in (szp.w_1, szp.w_2, szp.w_3):
+        assert w.weight.grad is not None and float(w.weight.grad.abs().sum()) > 0
+
+
+def test_ssm_label_follows_the_authors_rule_and_fires() -> None:
+    agent, env, obs, info = _setup("ssm", ratio=1.0)
+    steps = _episode(agent, env, obs, info, mode="teacher")
+    labels = []
+    for step in steps:
+        fresh = step.fresh
+        predicted = fresh.scores.argmax(1).tolist()
+        expected = []
+        for j, _ in enumerate(fresh.rows):
+            t = int(step.teacher[j])
+            if t != IGNORE and t < fresh.assign.shape[1] and t < step.logits.shape[1] - 1:
+                expected.append(float(predicted[j] != int(fresh.assign[j, t])))
+        assert [label for _, label in step.ssm] == expected
+        labels += expected
+    assert labels and np.mean(labels) > 0  # the switch label occurs (it was exactly 0 before)
+
+
+def test_zone_losses_at_steps_without_a_switch() -> None:
+    agent, env, obs, info = _setup("full", ratio=1.0, thr_s=1.0)
+    steps = _episode(agent, env, obs, info, mode="argmax")
+    quiet = [s for s in steps if not s.high]  # no high-level decision at this step
+    assert quiet, "the zone was never kept"
+    assert any(s.zp_logp for s in quiet) and any(s.zs for s in quiet)
+    losses = auxiliary_losses(quiet)
+    assert float(losses["zp"].detach()) > 0 and float(losses["zs"].detach()) > 0
+
+
+def test_the_zone_masks_the_logits_and_visited_nodes_are_never_selectable() -> None:
+    agent, env, obs, info = _setup("full", ratio=1.0, thr_s=1.0)
+    for _ in range(6):
+        (action,), step = agent.act([obs], [info], learn=True)
+        nodes = np.flatnonzero(obs["visited"] | obs["frontier"])
+        ep = agent.episode()
+        finite = np.isfinite(step.logits[0, :-1].detach().numpy())
+        assert not (finite & obs["visited"][nodes]).any()  # no visited node can be chosen
+        assert not (np.isfinite(step.full[0, :-1].detach().numpy()) & obs["visited"][nodes]).any()
+        in_zone = ep.zone_mask[nodes] & ~obs["visited"][nodes]
+        if in_zone.any():
+            assert (finite == in_zone).all()  # the zone restricts the action logits
+        t, h = int(step.teacher[0]), int(step.heuristic[0])
+        for label in (t, h):
+            assert label == len(nodes) or not obs["visited"][nodes[label]]
+        if ep.task.is_stop(action):
+            break
+        obs, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            break
+
+
+def test_imitation_selects_the_teachers_zone() -> None:
+    agent, env, obs, info = _setup("full", ratio=1.0, thr_s=0.0)  # a new zone at every step
+    for _ in range(5):
+        (action,), step = agent.act([obs], [info], learn=True, mode="teacher")
+        nodes = np.flatnonzero(obs["visited"] | obs["frontier"])
+        t = int(step.teacher[0])
+        if t < len(nodes):
+            assert agent.episode().zone_mask[nodes[t]]  # the teacher's node lies in the selected zone
+        if agent.episode().task.is_stop(action):
+            break
+        obs, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            break
+
+
+def test_an_exhausted_zone_switches_at_once() -> None:
+    agent, _, obs, info = _setup("ssm", thr_s=1.0)  # the SSM never asks to switch
+    with torch.no_grad():
+        agent.act([obs], [info])
+        ep = agent.episode()
+        ep.zone_mask[:] = False  # a zone with nothing left to visit
+        ep.zone_mask[int(obs["node"])] = True
+        before = ep.stats["partitions"]
+        agent.act([obs], [info])
+    assert ep.stats["partitions"] == before + 1 and ep.stats["exhausted_switches"] == 1
+
+
+def test_imitation_re_partitions_when_the_teachers_node_lies_in_another_zone() -> None:
+    agent, env, obs, info = _setup("ssm", thr_s=1.0)  # the SSM never asks to switch
+    (action,), _ = agent.act([obs], [info], learn=True, mode="teacher")
+    obs, _, _, _, info = env.step(action)
+    ep = agent.episode()
+    nodes = np.flatnonzero(obs["visited"] | obs["frontier"])
+    ep.zone_mask[nodes] = True  # the current zone still has nodes to visit ...
+    ep.assignment[nodes] = ep.zone_id + 1  # ... but the last partition put every node in another zone
+    before = ep.stats["partitions"]
+    _, step = agent.act([obs], [info], learn=True, mode="teacher")
+    assert int(step.teacher[0]) < len(nodes)  # the teacher moves (a node, not stop)
+    assert ep.stats["teacher_switches"] == 1 and ep.stats["partitions"] == before + 1
+    ep.zone_mask[nodes] = True
+    ep.assignment[nodes] = ep.zone_id + 1
+    agent.act([obs], [info], learn=True, mode="sample")  # not imitating (the RL phase): the agent's own choice
+    assert ep.stats["teacher_switches"] == 1
