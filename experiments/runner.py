@@ -175,8 +175,10 @@ def _run(exp: Experiment, who: list[str], seed: int, records: Path, options: Seq
     return ["run", *base, *who, "--seed", str(at), "--records", str(records), "--out", str(predictions)]
 
 
-def run_all(folder: Path, exp: Experiment, seeds: Sequence[int], jobs: int, stage: str) -> None:
-    """Train and evaluate what is missing, ``jobs`` processes at a time."""
+def run_all(folder: Path, exp: Experiment, seeds: Sequence[int], jobs: int, stage: str, quiet: bool = False) -> None:
+    """Train and evaluate what is missing, ``jobs`` processes at a time (a progress bar per stage)."""
+    from tqdm.auto import tqdm
+
     for sub in ("runs", "records", "curves"):
         (folder / sub).mkdir(parents=True, exist_ok=True)
     log = folder / "runner.log"
@@ -184,11 +186,12 @@ def run_all(folder: Path, exp: Experiment, seeds: Sequence[int], jobs: int, stag
     with ThreadPoolExecutor(jobs) as pool:
         if stage in ("all", "train"):
             print(f"training {len(train)} runs ({jobs} at a time; log: {log})", file=sys.stderr)
-            list(pool.map(lambda a: _kgnav(a, log), train))
+            list(tqdm(pool.map(lambda a: _kgnav(a, log), train), total=len(train), desc="train", disable=quiet))
         if stage in ("all", "eval"):
             _, evaluate = _jobs(folder, exp, seeds)
             print(f"evaluating {len(evaluate)} runs and baselines", file=sys.stderr)
-            list(pool.map(lambda a: _kgnav(a, log), evaluate))
+            done = pool.map(lambda a: _kgnav(a, log), evaluate)
+            list(tqdm(done, total=len(evaluate), desc="evaluate", disable=quiet))
 
 
 def _records(folder: Path, name: str, seeds: Sequence[int]) -> dict[int, Any]:
@@ -348,13 +351,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--jobs", type=int, default=2, help="processes at once (default 2)")
     p.add_argument("--stage", choices=("all", "train", "eval", "table"), default="all")
     p.add_argument("--out", type=Path, help="where runs and results go (default: the experiment's folder)")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
     a = p.parse_args(argv)
     exp = load(a.folder)
     seeds = tuple(a.seeds or exp.seeds)
     out = a.out or a.folder
     out.mkdir(parents=True, exist_ok=True)
     if a.stage != "table":
-        run_all(out, exp, seeds, a.jobs, a.stage)
+        run_all(out, exp, seeds, a.jobs, a.stage, quiet=a.quiet)
     res = results(out, exp, seeds)
     res["curves"] = _slice_curves(out, exp, seeds)
     (out / "results.json").write_text(json.dumps(res, indent=1))

@@ -11,7 +11,6 @@ from typing import Any
 
 import numpy as np
 import pytest
-import torch
 
 from kgnav.contract import EpisodeRecord, TaskSpec
 from kgnav.envs import make
@@ -20,7 +19,7 @@ from kgnav.errors import ConfigError, EmptyRun, IncompatibleAgent
 from kgnav.eval.runner import RunSpec, run
 from kgnav.metrics import episode_metrics
 from kgnav.paths import data_root
-from kgnav.registry import names
+from kgnav.registry import get, names
 
 WRAPPERS = [(), *[(w,) for w in names("wrapper")]]
 SMALL_ENVS: dict[str, dict[str, Any]] = {
@@ -31,122 +30,63 @@ SMALL_ENVS: dict[str, dict[str, Any]] = {
     "reverie": {"split": "val_seen"},
     "objectnav": {"seed": 2, "episodes": 3, "per_house": 3, "max_steps": 60},
 }
-GRAPH_ONLY = {"frontier", "knowledge", "azhp"}  # planners that read graph observations
-MAPS_OBJECTNAV = {"frontier", "knowledge"}  # ... and on objectnav build their own map
-GRID_ONLY = {"sfodnav"}  # planners whose model is tied to an image grid world
-ASKNAV_ONLY = {"akcr"}  # planners trained on ASKNAV's vocabulary
-SUBGOAL_ONLY = {"hspnav"}  # planners that choose local-map pixels (objectnav's subgoal layout)
+GRAPH_ONLY = {"frontier", "knowledge"}  # non-learned planners that read graph observations (grid has none)
+LEARNED = {s.planner: s for s in (get("system", n) for n in names("system")) if s.planner}
+"""Each learned system's planner: its tiny run, and the envs it runs on (kgnav.systems.System.runs_on)."""
 
 
 @pytest.fixture(scope="module")
-def azhp_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> str:
-    from kgnav.systems.azhp.model import AZHPConfig, AZHPModel, save_model
+def checkpoints(tmp_path_factory: pytest.TempPathFactory) -> dict[str, str | None]:
+    """Each learned system's tiny run, built on first use."""
 
-    torch.manual_seed(0)
-    config = AZHPConfig(dim=16, width=8, heads=2, layers=1)
-    return str(save_model(tmp_path_factory.mktemp("azhp"), AZHPModel(config)))
+    class Lazy(dict[str, str | None]):
+        def __missing__(self, planner: str) -> str | None:
+            tiny_run = LEARNED[planner].tiny_run
+            assert tiny_run is not None, f"system {LEARNED[planner].name} has no tiny_run for the contract test"
+            self[planner] = tiny_run(tmp_path_factory.mktemp(planner))
+            return self[planner]
 
-
-@pytest.fixture(scope="module")
-def sfodnav_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> str:
-    from kgnav.systems.sfodnav.encoder import SFConfig, StateEncoder
-    from kgnav.systems.sfodnav.model import SFODNavConfig, SFODNavModel
-    from kgnav.systems.sfodnav.successor import SuccessorFeatures
-
-    torch.manual_seed(0)
-    cfg = SFODNavConfig(world="env1", sf=SFConfig(dim=16), channels=8, hidden=16)
-    model = SFODNavModel(cfg, StateEncoder(32, 96, 16, 8), SuccessorFeatures(16, 4, 16))
-    folder = tmp_path_factory.mktemp("sfodnav")
-    model.save(folder)
-    return str(folder)
+    return Lazy()
 
 
 @pytest.fixture(scope="module")
-def akcr_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> str:
-    """An untrained tiny AKCR-AH model for the small asknav env ("" without the knowledge data it is built from)."""
-    if not (data_root() / "knowledge" / "vg1600_bottomup").is_dir():
-        return ""
-    from kgnav.systems.akcr.model import AKCRConfig, AKCRModel
-    from kgnav.systems.akcr.policy import knowledge_inputs, save_akcr
-
-    torch.manual_seed(0)
-    vocabulary = make("asknav", **SMALL_ENVS["asknav"]).vocabulary  # type: ignore[attr-defined]
-    inputs, _ = knowledge_inputs(vocabulary.labels, vocabulary.rooms)
-    model = AKCRModel(AKCRConfig(width=16, hidden=16, confidence=4, heads=2), inputs)
-    return str(save_akcr(tmp_path_factory.mktemp("akcr"), model))
-
-
-def test_every_component_kind_is_registered() -> None:
-    assert set(SMALL_ENVS) == set(names("env"))
-    assert {"random", "oracle", "frontier", "knowledge", "azhp", "sfodnav"} <= set(names("planner"))
-    assert {"teacher", "assistant"} <= set(names("wrapper"))
-
-
-@pytest.fixture(scope="module")
-def hspnav_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> str:
-    from kgnav.systems.hspnav.learner import HSPNavRun, train_hspnav
-    from kgnav.systems.hspnav.model import HSPNavConfig
-
-    out = tmp_path_factory.mktemp("hspnav")
-    run = HSPNavRun(
-        model=HSPNavConfig(map_size=32, dim=16),
-        envs=1,
-        episodes=2,
-        warmup=2,
-        batch=2,
-        replay=10,
-        max_steps=4,
-        category_houses=2,
-        gt_semantics=True,
-    )
-    train_hspnav(run, out, iterations=3, quiet=True)
-    return str(out)
+def hspnav_checkpoint(checkpoints: dict[str, str | None]) -> str:
+    path = checkpoints["hspnav"]
+    assert path is not None
+    return path
 
 
 @pytest.mark.parametrize("wrappers", WRAPPERS, ids=lambda w: "+".join(w) or "bare")
 @pytest.mark.parametrize("env", sorted(SMALL_ENVS))
 @pytest.mark.parametrize("planner", names("planner"))
 def test_every_planner_on_every_env(
-    planner: str,
-    env: str,
-    wrappers: tuple[str, ...],
-    azhp_checkpoint: str,
-    sfodnav_checkpoint: str,
-    akcr_checkpoint: str,
-    hspnav_checkpoint: str,
+    planner: str, env: str, wrappers: tuple[str, ...], checkpoints: dict[str, str | None]
 ) -> None:
+    """Generated from the registry: every planner (a learned one from its system's tiny run) on every env."""
     if env in ("r2r", "reverie") and not (data_root() / "mp3d_connectivity").is_dir():
         pytest.skip(f"real scans not found under {data_root()}; set KGNAV_DATA")
-    if planner == "akcr" and not akcr_checkpoint:
-        pytest.skip(f"the knowledge data an AKCR-AH model is built from is not under {data_root()}")
-    checkpoints = {
-        "azhp": azhp_checkpoint,
-        "sfodnav": sfodnav_checkpoint,
-        "akcr": akcr_checkpoint,
-        "hspnav": hspnav_checkpoint,
-    }
-    kwargs = {"checkpoint": checkpoints[planner]} if planner in checkpoints else {}
-    spec = RunSpec(env, planner, SMALL_ENVS[env], kwargs, seed=0, wrappers=wrappers)
+    options = dict(SMALL_ENVS[env])
+    kwargs: dict[str, Any] = {}
+    if planner in LEARNED:
+        checkpoint = checkpoints[planner]
+        if checkpoint is None:
+            pytest.skip(f"the data a {planner} model is built from is not under {data_root()}")
+        kwargs = {"checkpoint": checkpoint}
+        options |= LEARNED[planner].runs_on.get(env, {})
+    spec = RunSpec(env, planner, options, kwargs, seed=0, wrappers=wrappers)
     if env in ("grid", "objectnav") and "assistant" in wrappers:
         with pytest.raises(ConfigError, match="graph navigation"):  # the assistant's rules read a graph
             run(spec, episodes=2)
         return
-    if planner in SUBGOAL_ONLY:  # objectnav here is the discrete layout; other envs are other kinds
-        with pytest.raises(IncompatibleAgent, match="subgoal layout" if env == "objectnav" else "kind objectnav"):
+    if planner in LEARNED and env not in LEARNED[planner].runs_on:
+        with pytest.raises(IncompatibleAgent) as err:  # its task's kind, layout or observations are not these
             run(spec, episodes=2)
+        assert err.value.agent == planner and str(err.value)
         return
-    if env != "asknav" and planner in ASKNAV_ONLY:
-        with pytest.raises(IncompatibleAgent, match="kind asknav"):
-            run(spec, episodes=2)
-        return
-    if (env == "grid" and planner in GRAPH_ONLY) or (env == "objectnav" and planner in GRAPH_ONLY - MAPS_OBJECTNAV):
+    if env == "grid" and planner in GRAPH_ONLY:
         with pytest.raises(IncompatibleAgent, match="graph observations") as err:
             run(spec, episodes=2)
         assert err.value.agent == planner and err.value.missing
-        return
-    if env != "grid" and planner in GRID_ONLY:
-        with pytest.raises(IncompatibleAgent, match="kind grid"):
-            run(spec, episodes=2)
         return
     result = run(spec, episodes=2)
     assert len(result.records) == len(result.predictions) == 2

@@ -15,8 +15,8 @@ Examples:
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable
-from dataclasses import dataclass
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -81,6 +81,11 @@ class System:
             e.g. map completion).
         probe: Builds the system's :class:`Probe` (imports torch and the system's modules when called).
         needs_data: The ``../shared/data`` sub-folder its probe reads (``None``: runs on the embedded defaults).
+        tiny_run: ``tiny_run(folder) -> checkpoint``: a tiny run of the system (untrained or a few updates) for
+            the contract meta test, which runs its planner on every env (``None`` returned: the data it is
+            built from is missing).
+        runs_on: The envs its planner runs on, each with the env options it needs (HSPNav: objectnav's
+            sub-goal layout); on every other env it must refuse with :class:`~kgnav.errors.IncompatibleAgent`.
         package: The system's package (``kgnav.systems.azhp``): its ``config.Config`` is the typed
             configuration ``kgnav train <name>`` is generated from, its ``learner.train(config, out)`` trains.
     """
@@ -91,6 +96,8 @@ class System:
     probe: Callable[[], Probe]
     needs_data: str | None = None
     package: str | None = None
+    tiny_run: Callable[[Path], str | None] | None = None
+    runs_on: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
 
     def config(self) -> type[Any]:
         """The system's typed training configuration (``kgnav train <name> --help`` lists its fields)."""

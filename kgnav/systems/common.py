@@ -220,7 +220,7 @@ def check_resume(config: Any, out: str | Path, system: str) -> None:
             f"differs from the run's in {shown}",
             fix=f"use a new --out, or the configuration saved in {folder / 'config.json'}",
         )
-    budget, asked = saved.get("iterations"), mine.get("iterations")
+    budget, asked = saved.get("iterations"), int(mine["iterations"])
     if not isinstance(budget, int) or asked == budget or (config.extend and asked > budget):
         return
     if config.extend:

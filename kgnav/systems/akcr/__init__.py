@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from kgnav.systems import System
 
-from .probe import probe
+from .probe import probe, tiny_run
 
 __all__ = ["SYSTEM"]
 
@@ -14,6 +14,8 @@ SYSTEM = System(
     "(Appl. Sci. 2022)",
     planner="akcr",
     probe=probe,
+    tiny_run=tiny_run,
+    runs_on={"asknav": {}},
     package="kgnav.systems.akcr",
     needs_data="knowledge",
 )

@@ -7,7 +7,7 @@ from typing import Any
 
 from kgnav.systems import Probe, Verdict
 
-__all__ = ["probe"]
+__all__ = ["probe", "tiny_run"]
 
 ENV = {"split": "train", "episodes": 8, "per_house": 8}
 
@@ -38,3 +38,22 @@ def _learners() -> list[tuple[str, Any, int]]:
 def probe() -> Probe:
     """See the module docstring."""
     return Probe("8 episodes of the training houses, width 32, 100 updates of 4 episodes", _solve, _learners)
+
+
+def tiny_run(folder: Path) -> str | None:
+    """An untrained tiny AKCR-AH model for the contract test's asknav env (``None`` without its knowledge data)."""
+    from kgnav.paths import data_root
+
+    if not (data_root() / "knowledge" / "vg1600_bottomup").is_dir():
+        return None
+    import torch
+
+    from kgnav.envs import make
+    from kgnav.systems.akcr.model import AKCRConfig, AKCRModel
+    from kgnav.systems.akcr.policy import knowledge_inputs, save_akcr
+
+    torch.manual_seed(0)
+    vocabulary = make("asknav", seed=2, episodes=3, per_house=3).vocabulary  # type: ignore[attr-defined]
+    inputs, _ = knowledge_inputs(vocabulary.labels, vocabulary.rooms)
+    model = AKCRModel(AKCRConfig(width=16, hidden=16, confidence=4, heads=2), inputs)
+    return str(save_akcr(folder, model))

@@ -7,7 +7,7 @@ from typing import Any
 
 from kgnav.systems import Probe, Verdict
 
-__all__ = ["probe"]
+__all__ = ["probe", "tiny_run"]
 
 SMALL: dict[str, Any] = {"dim": 32, "width": 16, "heads": 4, "layers": 1, "batch": 8}
 HOUSE = {"seed": 0, "episodes": 8, "per_house": 8}
@@ -47,3 +47,13 @@ def _learners() -> list[tuple[str, Any, int]]:
 def probe() -> Probe:
     """See the module docstring."""
     return Probe("8 episodes of one house, D_h 32, 60 updates of 8 episodes", _solve, _learners)
+
+
+def tiny_run(folder: Path) -> str:
+    """An untrained tiny AZHP model's run (the contract meta test's checkpoint)."""
+    import torch
+
+    from kgnav.systems.azhp.model import AZHPConfig, AZHPModel, save_model
+
+    torch.manual_seed(0)
+    return str(save_model(folder, AZHPModel(AZHPConfig(dim=16, width=8, heads=2, layers=1))))

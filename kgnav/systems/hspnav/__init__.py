@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from kgnav.systems import System
 
-from .probe import probe
+from .probe import probe, tiny_run
 
 __all__ = ["SYSTEM"]
 
@@ -13,5 +13,7 @@ SYSTEM = System(
     paper="HSPNav: Hierarchical Scene Prior Learning for Visual Semantic Navigation Towards Real Settings",
     planner="hspnav",
     probe=probe,
+    tiny_run=tiny_run,
+    runs_on={"objectnav": {"actions": "subgoal", "local_map": 32}},
     package="kgnav.systems.hspnav",
 )

@@ -7,7 +7,7 @@ from typing import Any
 
 from kgnav.systems import Probe, Verdict
 
-__all__ = ["EPISODES", "probe"]
+__all__ = ["EPISODES", "probe", "tiny_run"]
 
 EPISODES = (133, 66, 216, 141)
 """The four episodes of ``ObjectNavTasks(seed=0, episodes=300)`` with the shortest paths (1.06-1.18 m)."""
@@ -58,3 +58,23 @@ def _learners() -> list[tuple[str, Any, int]]:
 def probe() -> Probe:
     """See the module docstring: Double DQN for 300 updates on the four episodes, true labels, −GSP."""
     return Probe("4 near-goal objectnav episodes, M = 32, d = 16, 300 Double DQN updates", _solve, _learners)
+
+
+def tiny_run(folder: Path) -> str:
+    """Three updates of a tiny HSPNav on two episodes (the contract meta test's checkpoint)."""
+    from kgnav.systems.hspnav.learner import HSPNavRun, train_hspnav
+    from kgnav.systems.hspnav.model import HSPNavConfig
+
+    run = HSPNavRun(
+        model=HSPNavConfig(map_size=32, dim=16),
+        envs=1,
+        episodes=2,
+        warmup=2,
+        batch=2,
+        replay=10,
+        max_steps=4,
+        category_houses=2,
+        gt_semantics=True,
+    )
+    train_hspnav(run, folder, iterations=3, quiet=True)
+    return str(folder)

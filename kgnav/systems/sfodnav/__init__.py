@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from kgnav.systems import System
 
-from .probe import probe
+from .probe import probe, tiny_run
 
 __all__ = ["SYSTEM"]
 
@@ -13,5 +13,7 @@ SYSTEM = System(
     paper="SF-ODNav: Successor Feature Framework for Map-less Target-Driven Outdoor Visual Navigation",
     planner="sfodnav",
     probe=probe,
+    tiny_run=tiny_run,
+    runs_on={"grid": {}},
     package="kgnav.systems.sfodnav",
 )

@@ -31,8 +31,9 @@ from __future__ import annotations
 import copy
 import json
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import IO, TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -410,7 +411,10 @@ def train(config: Config, out: str | Path) -> Run:
         for split in config.eval:
             announce("sfodnav", f"scoring every pair of {config.world} on the {split} renders", config.quiet)
             result = evaluate_sfodnav(model, config.world, cfg, appearance_seed=seeds[split])
-            text = json.dumps(result, indent=1).encode()
-            write_atomic(Path(out) / f"eval_{split}.json", lambda fh, text=text: fh.write(text))
+            write_atomic(Path(out) / f"eval_{split}.json", partial(_write_json, result))
             run.evaluation[split] = result
     return run
+
+
+def _write_json(value: Any, fh: IO[bytes]) -> None:
+    fh.write(json.dumps(value, indent=1).encode())

@@ -7,7 +7,7 @@ from typing import Any
 
 from kgnav.systems import Probe, Verdict
 
-__all__ = ["probe"]
+__all__ = ["probe", "tiny_run"]
 
 
 def _config() -> Any:
@@ -50,3 +50,17 @@ def _learners() -> list[tuple[str, Any, int]]:
 def probe() -> Probe:
     """See the module docstring."""
     return Probe("X2, one render, 150 encoder and 400 successor-feature updates", _solve, _learners)
+
+
+def tiny_run(folder: Path) -> str:
+    """An untrained tiny SF-ODNav model's run on env 1 (the contract meta test's checkpoint)."""
+    import torch
+
+    from kgnav.systems.sfodnav.encoder import SFConfig, StateEncoder
+    from kgnav.systems.sfodnav.model import SFODNavConfig, SFODNavModel
+    from kgnav.systems.sfodnav.successor import SuccessorFeatures
+
+    torch.manual_seed(0)
+    cfg = SFODNavConfig(world="env1", sf=SFConfig(dim=16), channels=8, hidden=16)
+    SFODNavModel(cfg, StateEncoder(32, 96, 16, 8), SuccessorFeatures(16, 4, 16)).save(folder)
+    return str(folder)
