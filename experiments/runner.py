@@ -313,7 +313,10 @@ def curves(folder: Path, exp: Experiment, seeds: Sequence[int]) -> Path | None:
             frames = [f for f in frames if column in f]
             if not frames:
                 continue
-            mean = pd.concat([f.set_index("iteration")[column] for f in frames], axis=1).mean(axis=1)
+            # a run killed after its last checkpoint trains those updates again; runs from before the loop
+            # truncated its log on resume logged them twice: the last row of an update is the one that counts
+            series = [f.drop_duplicates("iteration", keep="last").set_index("iteration")[column] for f in frames]
+            mean = pd.concat(series, axis=1).mean(axis=1)
             window = max(1, len(mean) // 20)
             ax.plot(mean.index, mean.rolling(window, min_periods=1).mean(), label=row)
         ax.set_xlabel("update")

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import io
 import json
 import math
 import sys
@@ -141,6 +142,8 @@ def train_loop(
             )
     log_path = folder / "log.csv"
     new_log = state["iteration"] == 0 or not log_path.is_file()
+    if lead and not new_log:
+        _truncate_log(log_path, state["iteration"])
     columns = list(BASE_COLUMNS) + list(learner.columns)
     cap = None if spec.minutes is None else spec.minutes * 60.0
     bar = tqdm(total=spec.iterations, initial=state["iteration"], disable=quiet or not lead, desc=desc, unit="it")
@@ -251,3 +254,20 @@ def _all_reduce(
     merged = {c: t[4 + 2 * k] / t[5 + 2 * k] if t[5 + 2 * k] else float("nan") for k, c in enumerate(logs)}
     loss = t[1] / with_loss if with_loss else float("nan")
     return with_loss > 0, loss, round(t[2]), round(t[3]), merged
+
+
+def _truncate_log(path: Path, iteration: int) -> None:
+    """Keep ``log.csv``'s rows up to the checkpoint a run resumes from.
+
+    Updates after the last checkpoint are trained again on resume. Their first rows would otherwise stay
+    in the log beside the new ones, and every curve would read each of those updates twice.
+    """
+    with path.open(newline="") as fh:
+        rows = list(csv.reader(fh))
+    kept = rows[:1] + [r for r in rows[1:] if r and r[0].isdigit() and int(r[0]) <= iteration]
+    if len(kept) == len(rows):
+        return
+    text = io.StringIO()
+    csv.writer(text).writerows(kept)
+    data = text.getvalue().encode()
+    write_atomic(path, lambda out: out.write(data))

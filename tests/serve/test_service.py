@@ -177,24 +177,10 @@ def test_next_viewpoint_follows_the_shortest_path_or_explores(client: Client) ->
 
 @pytest.fixture(scope="module")
 def trained_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A tiny ``kgnav train hspnav`` run (32 x 32 Q-map)."""
-    from kgnav.systems.hspnav.learner import HSPNavRun, train_hspnav
-    from kgnav.systems.hspnav.model import HSPNavConfig
+    """A tiny ``kgnav train hspnav`` run (32 x 32 Q-map): the contract test's (:func:`hspnav.probe.tiny_run`)."""
+    from kgnav.systems.hspnav.probe import tiny_run
 
-    out = tmp_path_factory.mktemp("hspnav")
-    run = HSPNavRun(
-        model=HSPNavConfig(map_size=32, dim=16),
-        envs=1,
-        episodes=2,
-        warmup=2,
-        batch=2,
-        replay=10,
-        max_steps=4,
-        category_houses=2,
-        gt_semantics=True,
-    )
-    train_hspnav(run, out, iterations=3, quiet=True)
-    return out
+    return Path(tiny_run(tmp_path_factory.mktemp("hspnav")))
 
 
 @pytest.fixture(scope="module")

@@ -134,3 +134,18 @@ def test_a_run_saved_before_the_processes_option_resumes(tmp_path: Path) -> None
     saved = read_checkpoint(tmp_path / "state.pt")
     assert "processes" not in saved["run"]["loop"] and "learners" not in saved
     assert train_loop(Regression(), LoopSpec(iterations=2, threads=1), tmp_path, quiet=True)["iterations"] == 2
+
+
+def test_a_run_killed_after_its_checkpoint_logs_each_update_once(tmp_path: Path) -> None:
+    """Updates after the last checkpoint are trained again on resume: the log keeps them once, not twice."""
+    straight = LoopSpec(iterations=4, lr=0.05, threads=1, checkpoint_every=2)
+    train_loop(Regression(), straight, tmp_path / "straight", quiet=True)
+    paused = LoopSpec(iterations=4, lr=0.05, threads=1, checkpoint_every=2, pause_at=2)
+    train_loop(Regression(), paused, tmp_path / "killed", quiet=True)
+    log = tmp_path / "killed" / "log.csv"
+    rows = log.read_text().splitlines()
+    log.write_text("\n".join([*rows, rows[-1].replace("2,", "3,", 1)]) + "\n")  # update 3 logged, then killed
+    train_loop(Regression(), straight, tmp_path / "killed", quiet=True)
+    s, r = pd.read_csv(tmp_path / "straight" / "log.csv"), pd.read_csv(log)
+    assert r["iteration"].tolist() == [1, 2, 3, 4]
+    assert r.drop(columns="elapsed_s").equals(s.drop(columns="elapsed_s"))
