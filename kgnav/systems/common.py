@@ -209,7 +209,7 @@ def check_resume(config: Any, out: str | Path, system: str) -> None:
     if other is not None and other != system:
         raise ConfigError("out", str(folder), fix=f"a new folder: this one holds a `kgnav train {other}` run")
     saved = run_command(folder) if folder.is_dir() else None
-    if saved is None or not (any(folder.glob("state.pt")) or any(folder.glob("*/state.pt"))):
+    if saved is None or not ((folder / "state.pt").is_file() or any(folder.glob("*/state.pt"))):
         return  # a new run, or one that never reached its first checkpoint
     mine = command_json(config)
     differs = sorted(k for k in set(mine) | set(saved) if k not in FREE + EVALUATION and mine.get(k) != saved.get(k))
