@@ -148,6 +148,7 @@ BUILTINS: dict[str, dict[str, str]] = {
     "planner": {
         "random": "kgnav.planners.random:RandomPlanner",
         "oracle": "kgnav.planners.oracle:OraclePlanner",
+        "stop": "kgnav.planners.stop:StopPlanner",
         "frontier": "kgnav.planners.frontier:FrontierPlanner",
         "knowledge": "kgnav.planners.knowledge:KnowledgePlanner",
         # and each learned system's agent, by its folder (below)

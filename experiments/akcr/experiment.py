@@ -28,6 +28,7 @@ EXPERIMENT = Experiment(
     evaluate=("--env", "asknav", "--split", "val_unseen", "--episodes", "1000", "--quiet"),
     eval_seed=0,  # the house seed the runs trained with: val_unseen's houses
     baselines={
+        "always-stop": ("--planner", "stop", *LOCAL),
         "random": ("--planner", "random", *LOCAL),
         "assistant-alone": ("--planner", "random", *ASK),
         "frontier": ("--planner", "frontier"),

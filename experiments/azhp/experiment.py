@@ -23,7 +23,7 @@ EXPERIMENT = Experiment(
     reference="base",
     seeds=(0, 1, 2),
     evaluate=("--env", "reverie", "--split", "val_unseen", "--workers", "2", "--quiet"),
-    baselines={p: ("--planner", p) for p in ("random", "frontier", "knowledge")},
+    baselines={p: ("--planner", p) for p in ("stop", "random", "frontier", "knowledge")},
     metrics=("sr", "spl", "rgs"),
     # the learning curve: SR every 50 updates on 200 val_seen episodes, the training scans with instructions
     # never trained on (a held-out slice of the training distribution, not the table's split)

@@ -21,6 +21,7 @@ EXPERIMENT = Experiment(
     evaluate=("--env", "objectnav", "--episodes", "687", "--workers", "2", "--quiet"),
     eval_seed=1000,  # kgnav.systems.hspnav.evaluate.TEST_SEED: houses no training seed reaches
     baselines={
+        "always-stop": ("--planner", "stop", *SUBGOAL),
         "random-subgoals": ("--planner", "random", *SUBGOAL),
         "frontier": ("--planner", "frontier"),
         "knowledge": ("--planner", "knowledge"),

@@ -1,6 +1,6 @@
 """Planners: decision makers behind one protocol (``reset`` then ``act(observation, info) -> action``).
 
-Non-learned planners ship here — ``random``, ``oracle``, ``frontier`` and ``knowledge`` — each named in
+Non-learned planners ship here — ``random``, ``stop``, ``oracle``, ``frontier`` and ``knowledge`` — each named in
 kgnav's registry (``kgnav run --planner NAME``; the names are listed in ``kgnav.registry``). A learned
 system's planner is its agent (``kgnav/systems/<name>/agent.py``), registered under the system's name.
 """

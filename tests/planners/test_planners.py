@@ -21,9 +21,19 @@ def results() -> dict[str, dict[str, float]]:
 
 
 def test_every_planner_runs(results: dict[str, dict[str, float]]) -> None:
-    assert set(results) == {"random", "oracle", "frontier", "knowledge"}
+    assert set(results) == {"random", "stop", "oracle", "frontier", "knowledge"}
     for summary in results.values():
         assert 0.0 <= summary["sr"] <= 1.0 and summary["steps"] >= 1
+
+
+def test_the_stop_row_ends_every_episode_where_it_began(results: dict[str, dict[str, float]]) -> None:
+    assert results["stop"]["steps"] == 1.0 and results["stop"]["sr"] < results["random"]["sr"]
+
+
+@pytest.mark.parametrize("env", ["grid", "objectnav", "asknav"])
+def test_always_stop_is_one_step_on_every_task(env: str) -> None:
+    result = run(RunSpec(env, "stop", {"episodes": 4}, seed=0), episodes=4)
+    assert result.summary["steps"] == 1.0 and 0.0 <= result.summary["sr"] < 1.0
 
 
 def test_oracle_is_perfect(results: dict[str, dict[str, float]]) -> None:
