@@ -6,7 +6,8 @@ Starts ``kgnav serve`` in its own process, then ``--clients`` threads in this on
 still succeeds. The policy behind it is the trivial target-or-frontier one (the floor), or with
 ``--checkpoint RUN`` a trained HSPNav Q-network (``kgnav train hspnav``), then each request also carries a
 200 × 200 global map for the object graph and the local map is the network's M × M.
-Run: ``python benchmarks/bench_serve.py [--seconds 60] [--checkpoint RUN] [--workers N]``
+Run: ``python benchmarks/bench_serve.py [--seconds 60] [--checkpoint RUN] [--workers N] [--max-batch 1 16]``
+(several ``--max-batch`` values run one after another and print side by side: batching off and on).
 """
 
 from __future__ import annotations
@@ -114,16 +115,11 @@ def hammer(
     }
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--seconds", type=float, default=60.0)
-    parser.add_argument("--clients", type=int, default=4)
-    parser.add_argument("--checkpoint", help="a `kgnav train hspnav` run to serve")
-    parser.add_argument("--workers", type=int, default=1, help="server processes (`kgnav serve --workers`)")
-    args = parser.parse_args()
+def serve_and_hammer(args: argparse.Namespace, max_batch: int) -> list[tuple[str, dict[str, float]]]:
+    """Start ``kgnav serve`` with ``--max-batch max_batch``, run both phases, stop it."""
     port = free_port()
     extra = ["--checkpoint", args.checkpoint] if args.checkpoint else []
-    extra += ["--workers", str(args.workers)]
+    extra += ["--workers", str(args.workers), "--max-batch", str(max_batch)]
     server = subprocess.Popen(
         [sys.executable, "-m", "kgnav.cli", "serve", "--port", str(port), *extra],
         env={**os.environ, "OMP_NUM_THREADS": "1"},
@@ -141,28 +137,49 @@ def main() -> None:
         unknown, glob = version["unknown"], bool(args.checkpoint)
         side = int(version["map_size"] or 128)
         print(
-            f"service {version['model']} at {url}, {args.workers} server process(es); {args.clients} client threads, {args.seconds:.0f} s a phase; "
-            f"{side} x {side} local maps{' and 200 x 200 global maps' if glob else ''}"
+            f"service {version['model']} at {url}, {args.workers} server process(es), --max-batch {max_batch}; "
+            f"{args.clients} client threads, {args.seconds:.0f} s a phase; "
+            f"{side} x {side} local maps{' and 200 x 200 global maps' if glob else ''}",
+            flush=True,
         )
         hammer(url, 3.0, args.clients, 0.0, 2, unknown, side, glob)  # warm-up, untimed: every worker up
         rows = [
-            ("valid only", hammer(url, args.seconds, args.clients, 0.0, 0, unknown, side, glob)),
-            ("1 in 4 malformed", hammer(url, args.seconds, args.clients, 0.25, 1, unknown, side, glob)),
+            (f"valid only, batch {max_batch}", hammer(url, args.seconds, args.clients, 0.0, 0, unknown, side, glob)),
+            (f"1 in 4 bad, batch {max_batch}", hammer(url, args.seconds, args.clients, 0.25, 1, unknown, side, glob)),
         ]
-        print(f"{'phase':>18}  {'req/s':>7}  {'valid/s':>7}  {'p50 ms':>6}  {'p99 ms':>6}  {'refused':>7}  errors")
-        for name, r in rows:
+        batching = client.version()["batching"]
+        if batching:
             print(
-                f"{name:>18}  {r['rps']:7.0f}  {r['valid_rps']:7.0f}  {r['p50_ms']:6.2f}  {r['p99_ms']:6.2f}  "
-                f"{r['refused']:7d}  {r['errors']}"
+                f"  one worker's batches: {batching['requests'] / max(batching['batches'], 1):.1f} requests on average"
             )
-        ok = all(r["errors"] == 0 and r["rps"] >= 200 for _, r in rows) and client.health()["status"] == "ok"
-        print(
-            f"target >= 200 requests/s with 0 errors: {'yes' if ok else 'NO'}; server alive after: "
-            f"{client.health()['status']}"
-        )
+        alive = client.health()["status"] == "ok"
+        return [(name, {**r, "alive": float(alive)}) for name, r in rows]
     finally:
         server.terminate()
         server.wait(timeout=10)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--seconds", type=float, default=60.0)
+    parser.add_argument("--clients", type=int, default=4)
+    parser.add_argument("--checkpoint", help="a `kgnav train hspnav` run to serve")
+    parser.add_argument("--workers", type=int, default=1, help="server processes (`kgnav serve --workers`)")
+    parser.add_argument(
+        "--max-batch", type=int, nargs="+", default=[16], help="`kgnav serve --max-batch` values, side by side (1 16)"
+    )
+    args = parser.parse_args()
+    rows = [row for b in args.max_batch for row in serve_and_hammer(args, b)]
+    print(f"{'phase':>22}  {'req/s':>7}  {'valid/s':>7}  {'p50 ms':>6}  {'p99 ms':>6}  {'refused':>7}  errors")
+    for name, r in rows:
+        print(
+            f"{name:>22}  {r['rps']:7.0f}  {r['valid_rps']:7.0f}  {r['p50_ms']:6.2f}  {r['p99_ms']:6.2f}  "
+            f"{r['refused']:7.0f}  {r['errors']:.0f}"
+        )
+    for b in args.max_batch:
+        mine = [r for name, r in rows if name.endswith(f"batch {b}")]
+        ok = all(r["errors"] == 0 and r["rps"] >= 200 and r["p99_ms"] <= 100 and r["alive"] for r in mine)
+        print(f"--max-batch {b}: >= 200 requests/s, p99 <= 100 ms, 0 errors, alive after: {'yes' if ok else 'NO'}")
 
 
 if __name__ == "__main__":

@@ -7,7 +7,7 @@ import socket
 import sys
 from typing import Any
 
-from kgnav.cli.args import count, port
+from kgnav.cli.args import count, number, port
 
 __all__ = ["add_parser"]
 
@@ -39,6 +39,18 @@ def add_parser(sub: Any) -> None:
         help="server processes, each with its own copy of the model and --threads torch threads "
         "(default 1); e.g. one per core",
     )
+    p.add_argument(
+        "--max-batch",
+        type=count(1, 1024),
+        default=16,
+        help="most concurrent requests a trained network answers in one forward pass (default 16; 1: no batching)",
+    )
+    p.add_argument(
+        "--batch-wait-ms",
+        type=number(0.0, 1000.0),
+        default=2.0,
+        help="milliseconds a request waits for others to batch with (default 2)",
+    )
     p.set_defaults(handler=run_serve)
 
 
@@ -62,6 +74,8 @@ def run_serve(args: argparse.Namespace) -> int:
             service.ENV_DEVICE: args.device,
             service.ENV_CHECKPOINT: args.checkpoint or "",
             service.ENV_ALLOW_PARTIAL: "1" if args.allow_partial else "",
+            service.ENV_MAX_BATCH: str(args.max_batch),
+            service.ENV_BATCH_WAIT: str(args.batch_wait_ms / 1000),
         }
     )
     url = f"kgnav serve: http://{args.host}:{args.port} (POST /v1/subgoal, /v1/next_viewpoint; Ctrl-C stops)"

@@ -22,7 +22,7 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["SubgoalChoice", "SubgoalPolicy", "TargetOrFrontier", "labels_of_channels"]
+__all__ = ["BatchedSubgoalPolicy", "SubgoalChoice", "SubgoalPolicy", "TargetOrFrontier", "labels_of_channels"]
 
 
 @dataclass(frozen=True)
@@ -56,6 +56,31 @@ class SubgoalPolicy(Protocol):
         ``global_map`` (category ids, ``origin`` its corner in the world) and the robot's ``pose`` are what a
         policy with an object graph reads; a ``ValueError`` whose message starts with the field is a 422.
         """
+
+
+class BatchedSubgoalPolicy(SubgoalPolicy, Protocol):
+    """A policy whose decisions batch: :meth:`prepare` per request, :meth:`choose_prepared` for many at once.
+
+    The sub-goal service runs each request's :meth:`prepare` on its own and gathers concurrent requests
+    into one :meth:`choose_prepared` call (one forward pass of a network;
+    :class:`kgnav.serve.batching.MicroBatcher`).
+    """
+
+    def prepare(
+        self,
+        labels: NDArray[np.integer],
+        target: int,
+        unknown: int,
+        resolution: float,
+        *,
+        global_map: NDArray[np.integer] | None = None,
+        pose: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        origin: tuple[float, float] = (0.0, 0.0),
+    ) -> object:
+        """One request's inputs, checked (a ``ValueError`` naming the field is a 422), ready to batch."""
+
+    def choose_prepared(self, prepared: list[object]) -> list[SubgoalChoice]:
+        """The sub-goal of each prepared request, in order, from one batched decision."""
 
 
 def labels_of_channels(channels: NDArray[np.floating]) -> NDArray[np.int64]:

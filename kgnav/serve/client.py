@@ -50,9 +50,11 @@ class Client:
             conn = self._local.conn = http.client.HTTPConnection(self.host, self.port, timeout=self.timeout)
         return conn  # type: ignore[no-any-return]
 
-    def request(self, method: str, path: str, body: bytes | None = None) -> dict[str, Any]:
+    def request(
+        self, method: str, path: str, body: bytes | None = None, content_type: str | None = "application/json"
+    ) -> dict[str, Any]:
         """One call; the JSON answer, or :class:`ServiceError` for a 4xx / 5xx status."""
-        headers = {"Content-Type": "application/json"} if body is not None else {}
+        headers = {"Content-Type": content_type} if body is not None and content_type else {}
         for attempt in range(2):  # a keep-alive connection the server closed: reconnect once
             conn = self._connection()
             try:

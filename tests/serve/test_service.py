@@ -309,3 +309,146 @@ def test_workers_must_be_positive() -> None:
         [sys.executable, "-m", "kgnav.cli", "serve", "--workers", "0"], capture_output=True, text=True, check=False
     )
     assert proc.returncode == 2 and "argument --workers: 0 is out of range: give >= 1" in proc.stderr
+
+
+def _valid_body() -> dict[str, object]:
+    return {"local_map": encode_map(_room()), "target": "bed", "pose": {"x": 0, "y": 0, "theta": 0}, "resolution": 0.05}
+
+
+@pytest.mark.parametrize(
+    ("body", "field"),
+    [
+        ('{"resolution": 1' + "0" * 400 + "}", "resolution"),  # a 400-digit integer
+        ("[" * 100_000 + "]" * 100_000, "body: JSON nested too deep"),
+    ],
+    ids=["400-digit-number", "100k-deep"],
+)
+def test_numbers_and_nesting_out_of_range_are_refused_not_500(client: Client, body: str, field: str) -> None:
+    raw = (
+        body
+        if not body.startswith('{"resolution"')
+        else json.dumps(_valid_body())[:-1] + ', "resolution": 1' + "0" * 400 + "}"
+    )
+    with pytest.raises(ServiceError) as err:
+        client.request("POST", "/v1/subgoal", raw.encode())
+    assert err.value.status == 422 and err.value.detail.startswith(field) and len(err.value.detail) < 300
+
+
+@pytest.mark.parametrize(
+    ("edges", "why"),
+    [
+        ([[0, 1e30]], "expected [[i, j], ...] integer"),
+        ([[0, 1.5]], "expected [[i, j], ...] integer"),
+        ([[0.0, 1.0]], "expected [[i, j], ...] integer"),
+        ([[0, True]], "expected [[i, j], ...] integer"),
+        ([0, 1], "expected [[i, j], ...] integer"),
+        ([[0, 10**30]], "an index outside [0, 2)"),
+    ],
+)
+def test_edge_indices_that_are_not_integers_are_refused_not_truncated(client: Client, edges: object, why: str) -> None:
+    body = {"positions": [[0, 0], [1, 0]], "edges": edges, "current": 0, "goal": 1}
+    with pytest.raises(ServiceError) as err:
+        client.request("POST", "/v1/next_viewpoint", json.dumps(body).encode())
+    assert err.value.status == 422 and err.value.detail.startswith(f"edges: {why}")
+
+
+@pytest.mark.parametrize("content_type", ["text/plain", None, "application/x-www-form-urlencoded"])
+def test_a_body_that_is_not_json_by_its_content_type_gets_415(client: Client, content_type: str | None) -> None:
+    for path in ("/v1/subgoal", "/v1/next_viewpoint"):
+        with pytest.raises(ServiceError) as err:
+            client.request("POST", path, json.dumps(_valid_body()).encode(), content_type=content_type)
+        assert err.value.status == 415 and "application/json" in err.value.detail
+    answer = client.request(
+        "POST", "/v1/subgoal", json.dumps(_valid_body()).encode(), "application/json; charset=utf-8"
+    )
+    assert answer["reason"] == "frontier"
+
+
+def test_openapi_describes_every_request_and_answer(client: Client) -> None:
+    spec = client.request("GET", "/openapi.json")
+    schemas = spec["components"]["schemas"]
+    for path, request, answer in [
+        ("/v1/subgoal", "SubgoalRequest", "SubgoalAnswer"),
+        ("/v1/next_viewpoint", "NextViewpointRequest", "NextViewpointAnswer"),
+    ]:
+        post = spec["paths"][path]["post"]
+        assert post["requestBody"]["content"]["application/json"]["schema"]["$ref"].endswith(request)
+        assert post["responses"]["200"]["content"]["application/json"]["schema"]["$ref"].endswith(answer)
+        assert {"413", "415", "422"} <= set(post["responses"])
+    assert {"local_map", "target", "pose", "resolution"} <= set(schemas["SubgoalRequest"]["required"])
+    assert set(schemas["WireMap"]["properties"]) == {"data", "shape", "dtype", "encoding"}
+    assert schemas["NextViewpointRequest"]["properties"]["edges"]["items"]["items"]["type"] == "integer"
+
+
+def test_a_large_global_map_does_not_hold_up_other_requests(trained) -> None:  # type: ignore[no-untyped-def]
+    """A 1024² global map's object graph is built off the event loop: health answers meanwhile."""
+    import time
+
+    client, names = trained
+    k = len(names)
+    rng = np.random.default_rng(0)
+    world = np.full((1024, 1024), k, np.int32)
+    for r, c in rng.integers(0, 1000, (400, 2)):
+        world[r : r + 20, c : c + 20] = rng.integers(2, k)
+    local = np.full((32, 32), k, np.uint8)
+    local[10:22, 10:22] = 0
+    body = {
+        "local_map": encode_map(local),
+        "global_map": encode_map(world),
+        "global_origin": {"x": -4.0, "y": -3.0},
+        "target": "bed",
+        "pose": {"x": 1.0, "y": 2.0, "theta": 0.3},
+        "resolution": 0.05,
+    }
+    raw = json.dumps(body).encode()
+    spent: list[float] = []
+
+    def large() -> None:
+        c = Client(f"http://{client.host}:{client.port}")
+        start = time.perf_counter()
+        for _ in range(4):
+            assert c.request("POST", "/v1/subgoal", raw)["reason"] == "q-map"
+        spent.append(time.perf_counter() - start)
+
+    worker = threading.Thread(target=large)
+    waits = []
+    worker.start()
+    while worker.is_alive():
+        start = time.perf_counter()
+        assert client.health()["status"] == "ok"
+        waits.append(time.perf_counter() - start)
+    worker.join()
+    assert spent and len(waits) >= 4
+    assert max(waits) < spent[0] / 4  # never behind a whole large request
+
+
+def test_concurrent_requests_share_one_forward_pass_and_get_their_own_answers(trained) -> None:  # type: ignore[no-untyped-def]
+    client, names = trained
+    k = len(names)
+    rng = np.random.default_rng(1)
+    bodies = []
+    for i in range(24):
+        local = np.full((32, 32), k, np.uint8)
+        local[8:24, 8:24] = 0
+        local[rng.integers(8, 24), rng.integers(8, 24)] = names.index("bed")
+        bodies.append({"local_map": encode_map(local), "target": ["bed", "table", "sofa"][i % 3]})
+        bodies[-1] |= {"pose": {"x": float(i), "y": 0.0, "theta": 0.1 * i}, "resolution": 0.05}
+    alone = [client.request("POST", "/v1/subgoal", json.dumps(b).encode()) for b in bodies]
+    before = client.version()["batching"]
+    together: list[dict[str, object]] = [{}] * len(bodies)
+
+    def post(i: int) -> None:
+        c = Client(f"http://{client.host}:{client.port}")
+        together[i] = c.request("POST", "/v1/subgoal", json.dumps(bodies[i]).encode())
+
+    threads = [threading.Thread(target=post, args=(i,)) for i in range(len(bodies))]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    after = client.version()["batching"]
+    for a, b in zip(alone, together, strict=True):
+        assert a["pixel"] == b["pixel"] and math.isclose(a["q"], b["q"], rel_tol=1e-4, abs_tol=1e-5)  # type: ignore[arg-type]
+        assert (a["x"], a["y"]) == (b["x"], b["y"])
+    assert after["requests"] - before["requests"] == len(bodies)
+    assert after["batches"] - before["batches"] < len(bodies) and after["largest"] > 1  # some were batched

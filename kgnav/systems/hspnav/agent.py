@@ -166,9 +166,23 @@ class HSPNavSubgoalPolicy:
         origin: tuple[float, float] = (0.0, 0.0),
     ) -> Any:
         """The pixel of the highest Q (the centre excluded)."""
+        state = self.prepare(labels, target, unknown, resolution, global_map=global_map, pose=pose, origin=origin)
+        return self.choose_prepared([state])[0]
+
+    def prepare(
+        self,
+        labels: np.ndarray,
+        target: int,
+        unknown: int,
+        resolution: float,
+        *,
+        global_map: np.ndarray | None = None,
+        pose: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        origin: tuple[float, float] = (0.0, 0.0),
+    ) -> Any:
+        """One request as the network's state: the local map, the goal and the GSP in the robot's frame."""
         from kgnav.goals import GOALS
-        from kgnav.planners.subgoal import SubgoalChoice
-        from kgnav.systems.hspnav.perception import HSPNavState, batch_states, gsp_arrays, masked_q
+        from kgnav.systems.hspnav.perception import HSPNavState, gsp_arrays
 
         name = self.categories.names[target]
         if name not in GOALS:
@@ -177,7 +191,7 @@ class HSPNavSubgoalPolicy:
         if labels.shape != (m, m):
             raise ValueError(f"local_map.shape: {list(labels.shape)}; the model's local map is [{m}, {m}]")
         if global_map is not None and self.config.gsp:  # the −GSP network reads no graph: none is built
-            top = np.where(global_map >= unknown, -1, global_map).astype(np.int16)
+            top = np.where(global_map >= unknown, -1, global_map.astype(np.int16)).astype(np.int16)
             x, ei, ea = gsp_arrays(
                 top, self.categories.names, self.relations, self.aliases, self.embed, resolution, origin, pose
             )
@@ -185,11 +199,19 @@ class HSPNavSubgoalPolicy:
             x, ei, ea = gsp_arrays(
                 np.full((1, 1), -1, np.int16), self.categories.names, {}, {}, self.embed, resolution, origin, pose
             )
-        state = HSPNavState(labels.astype(np.uint8), GOALS.index(name), x, ei, ea)
-        with torch.no_grad():
-            q = masked_q(self.net(**batch_states([state], self.config.classes, self.device)), m)[0]
-        k = int(q.argmax())
-        return SubgoalChoice(k // m, k % m, float(q[k]), "q-map")
+        return HSPNavState(labels.astype(np.uint8), GOALS.index(name), x, ei, ea)
+
+    def choose_prepared(self, prepared: list[Any]) -> list[Any]:
+        """One forward pass for every prepared state (no autograd): the highest-Q pixel of each."""
+        from kgnav.planners.subgoal import SubgoalChoice
+        from kgnav.systems.hspnav.perception import batch_states, masked_q
+
+        m = self.map_size
+        with torch.inference_mode():
+            q = masked_q(self.net(**batch_states(prepared, self.config.classes, self.device)), m)
+        best = q.argmax(dim=1).tolist()
+        top = q.gather(1, q.argmax(dim=1, keepdim=True))[:, 0].tolist()
+        return [SubgoalChoice(k // m, k % m, float(v), "q-map") for k, v in zip(best, top, strict=True)]
 
 
 PLANNER = HSPNavPlanner
