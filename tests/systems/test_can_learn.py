@@ -25,7 +25,6 @@ SYSTEMS = REGISTRY.names("system")
 CANNOT_SOLVE_YET = {
     "akcr": "issue 42: without the assistant the trained policy solves none of its 8 training episodes",
     "azhp": "issue 43: 7 of the 8 training episodes after 60 updates and after 100; the eighth is never solved",
-    "hspnav": "issue 40, defect 6: the greedy Q-map policy reaches none of 4 goals a metre away (300 updates)",
     "sfodnav": "issue 41: the encoder is not place-discriminative; 8 % OSR on X2's pairs in its training render",
 }
 STARVED_YET = {
@@ -33,8 +32,6 @@ STARVED_YET = {
     "layer's gradient",
     "azhp": "issue 43: variant szp's phi (szp.w_1-3) and GZS get none; base, heuristic and ssm hold zone modules "
     "they never use; full's szp.w_h gets 1e-9 of the largest group's",
-    "hspnav": "issue 40: the GSP's nodes have at most one in-neighbour in these episodes, so the graph "
-    "transformer's attention (lin_key, lin_query) is a softmax over one edge and gets no gradient",
     "sfodnav": "issue 41: the reconstruction decoder's gradient falls tenfold a layer; decoder.expand gets 8e-6 "
     "of the largest group's",
 }

@@ -42,7 +42,13 @@ def load_hspnav(
         or "eps_end" not in learner.get("run", {})
     ):
         raise ConfigError("checkpoint", str(checkpoint), fix="a run folder of `kgnav train hspnav`")
-    config = HSPNavConfig(**{"map_blocks": 0, "goal_input": "token", **learner["model"]})  # older runs lack them
+    older = {
+        "map_blocks": 0,
+        "goal_input": "token",
+        "self_loops": False,
+        "log_counts": False,
+    }  # what runs from before each option had
+    config = HSPNavConfig(**{**older, **learner["model"]})
     run = learner["run"]
     net = HSPNavNet(config).to(device)
     net.load_state_dict(saved["model"])

@@ -62,7 +62,7 @@ from kgnav.errors import ConfigError
 from kgnav.goals import GOALS
 from kgnav.nn.checkpoint import claim_run
 from kgnav.systems.common import Run, project
-from kgnav.systems.hspnav.losses import dihedral, double_dqn_loss, teacher_q_loss
+from kgnav.systems.hspnav.losses import dihedral, double_dqn_loss, rank_loss, teacher_q_loss
 from kgnav.systems.hspnav.model import HSPNavConfig, HSPNavNet
 from kgnav.systems.hspnav.perception import (
     HSPNavPerception,
@@ -108,7 +108,10 @@ class HSPNavRun:
         category_houses: Training houses whose object counts pick the 40 categories.
         teacher: Updates at the start that regress the Q-map on the teacher's values (DAgger; see the module
             docstring; 0: Double DQN from scratch, as the paper's eq. 1 alone).
-        teacher_target: ``"advantage"`` or ``"values"``: :func:`teacher_q_loss`'s form.
+        teacher_target: ``"advantage"``, ``"values"`` or ``"distill"``: :func:`teacher_q_loss`'s form.
+        imitation: In the Double DQN updates after the teacher's, the weight λ of the teacher's ranking
+            (:func:`~kgnav.systems.hspnav.losses.rank_loss`) on replayed states that carry its values, beside
+            the TD loss (DQfD's supervised term, Hester et al. 2018, eq. 6; 0: TD alone).
         augment: In the teacher's updates, turn each regressed state and its values by a random symmetry of
             the square about the robot (:func:`dihedral`; −GSP only).
         subset: Train on these episodes of the set only (``None``: all ``episodes``), e.g. a tiny fixed task.
@@ -130,7 +133,8 @@ class HSPNavRun:
     max_steps: int = 500
     category_houses: int = 100
     teacher: int = 0
-    teacher_target: Literal["advantage", "values"] = "advantage"
+    teacher_target: Literal["advantage", "values", "distill"] = "advantage"
+    imitation: float = 0.0
     augment: bool = False
     subset: tuple[int, ...] | None = None
 
@@ -147,7 +151,13 @@ class HSPNavRun:
             raise ConfigError("batch", self.batch, fix=f"1 <= batch <= replay ({self.replay})")
         if self.teacher < 0:
             raise ConfigError("teacher", self.teacher, fix="0 (no teacher) or a number of updates")
-        if self.teacher_target not in ("advantage", "values"):
+        if not (math.isfinite(self.imitation) and self.imitation >= 0):
+            raise ConfigError("imitation", self.imitation, fix="a weight >= 0 (0: Double DQN alone after the teacher)")
+        if self.imitation and not self.teacher:
+            raise ConfigError(
+                "imitation", self.imitation, fix="the teacher's ranking needs the teacher: give --teacher N"
+            )
+        if self.teacher_target not in ("advantage", "values", "distill"):
             raise ConfigError("teacher_target", self.teacher_target, fix="'advantage' or 'values'")
         if self.augment and self.model.gsp:
             raise ConfigError(
@@ -162,7 +172,7 @@ class HSPNavRun:
 class HSPNavLearner:
     """Double DQN on the shared loop; see the module docstring."""
 
-    columns = ("epsilon", "q", "return", "success", "replay", "beta", "gap")
+    columns = ("epsilon", "q", "return", "success", "replay", "beta", "gap", "imitation")
 
     def __init__(self, run: HSPNavRun, device: str, budget: int, seed: int) -> None:
         self.run, self.device, self.budget = run, device, budget
@@ -201,6 +211,7 @@ class HSPNavLearner:
         self.states: list[HSPNavState | None] = [None] * run.envs
         self.returns = [0.0] * run.envs
         self.finished: deque[tuple[float, float]] = deque(maxlen=20)  # the last episodes' (return, success)
+        self.scaled = False  # whether the Q-map's output bias was set from the first teacher batch
 
     @property
     def model(self) -> nn.Module:
@@ -264,7 +275,8 @@ class HSPNavLearner:
             nxt = self.perception[k].observe(obs)
             done = term or trunc
             # every transition is stored, the stop that ends an episode too: terminal, with its full reward
-            self._push((state, action, float(reward), nxt, float(term), values if teaching else None))
+            kept = values if teaching or r.imitation else None  # the teacher's values ride along for imitation
+            self._push((state, action, float(reward), nxt, float(term), kept))
             self.signals[k] = info.get("teacher")
             if done:
                 ended += 1
@@ -297,6 +309,9 @@ class HSPNavLearner:
             s = batch_states(states_t, r.model.classes, self.device)
             movable = np.delete(v, centre_pixel(m), axis=1)
             movable = movable[:, ~np.isnan(movable).any(0)]
+            if not self.scaled:  # the Q-map's output bias starts at the values' level (module docstring)
+                self.net.start_at(float(movable.mean()))
+                self.scaled = True
             logs["q"] = float(movable.mean())
             logs["gap"] = float((movable.max(1) - np.median(movable, axis=1)).mean())
             return Update(
@@ -311,8 +326,16 @@ class HSPNavLearner:
         rew = torch.tensor([b[2] for b in batch], device=self.device, dtype=torch.float32)
         done_t = torch.tensor([b[4] for b in batch], device=self.device, dtype=torch.float32)
         stops = torch.tensor([b[3].goal_seen for b in batch], device=self.device)
-        loss, y = double_dqn_loss(self.net, self.target, s, a, rew, s2, done_t, GAMMA, m, stops)
+        q_all = self.net(**s)
+        loss, y = double_dqn_loss(self.net, self.target, s, a, rew, s2, done_t, GAMMA, m, stops, q_all=q_all)
         logs["q"] = float(y.mean())
+        taught = [k for k, b in enumerate(batch) if b[5] is not None]
+        if r.imitation and taught:
+            oracle = torch.from_numpy(np.stack([batch[k][5] for k in taught])).to(self.device)  # type: ignore[misc]
+            moves = torch.arange(m * m, device=self.device) != centre_pixel(m)
+            imitation = rank_loss(q_all[taught][:, moves], oracle[:, moves])
+            logs["imitation"] = float(imitation.detach())
+            loss = loss + r.imitation * imitation
         return Update(loss, logs, env_steps=steps, episodes=ended)
 
     def _push(self, item: Transition) -> None:
@@ -332,12 +355,13 @@ class HSPNavLearner:
 
     def state_dict(self) -> dict[str, Any]:
         """The target network and the RNG (the replay is not kept: a resumed run refills it)."""
-        return {"target": self.target.state_dict(), "rng": self.rng.bit_generator.state}
+        return {"target": self.target.state_dict(), "rng": self.rng.bit_generator.state, "scaled": self.scaled}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore :meth:`state_dict`."""
         self.target.load_state_dict(state["target"])
         self.rng.bit_generator.state = state["rng"]
+        self.scaled = bool(state.get("scaled", True))  # a run from before the option had long left its start
 
     def resume_note(self) -> str:
         """What a resumed run does not restore (the loop prints it): the replay buffer.

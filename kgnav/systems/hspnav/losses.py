@@ -28,15 +28,16 @@ def double_dqn_loss(
     gamma: float,
     m: int,
     stops: Tensor | None = None,
+    q_all: Tensor | None = None,
 ) -> tuple[Tensor, Tensor]:
     """HSPNav eq. 1 (Double DQN): Huber(Q(s, a), r + γ (1 − done) Q_target(s', a')); and y.
 
     a' = argmax_a' Q(s', a') over the moves (the centre pixel excluded), except where ``stops`` is true: there
     the stop check fires in s', so the policy's next action is the stop (the centre pixel), and the target
     values that one. Its own transition is stored as terminal with eq. 2's success reward, so the +10 of a
-    successful stop reaches the moves that led to it.
+    successful stop reaches the moves that led to it. ``q_all`` is ``online(**s)`` where the caller has it.
     """
-    q = online(**s).gather(1, a[:, None])[:, 0]
+    q = (online(**s) if q_all is None else q_all).gather(1, a[:, None])[:, 0]
     with torch.no_grad():
         best = masked_q(online(**s2), m).argmax(1, keepdim=True)
         if stops is not None:
@@ -71,6 +72,21 @@ def dihedral(
     return turned_l, turned_v
 
 
+DISTILL_TAU, DISTILL_WEIGHT = 0.02, 0.2
+
+
+def rank_loss(q: Tensor, values: Tensor, tau: float = DISTILL_TAU) -> Tensor:
+    """KL(softmax(values / τ) ‖ softmax(q / τ)), averaged over the batch: the teacher's ranking of the pixels.
+
+    Policy distillation's loss (Rusu et al., 2016, "Policy Distillation", eq. 3: the teacher's Q-values
+    sharpened by a temperature), here with the same τ on both sides so that q keeps the values' units.
+    It is blind to a shift of q, so it never fights a TD target over the level of a state's values, only
+    over their order. τ = 0.02 (our choice): the teacher's best pixel beats the median one by 0.1-0.2.
+    """
+    teacher, student = F.log_softmax(values / tau, 1), F.log_softmax(q / tau, 1)
+    return F.kl_div(student, teacher, log_target=True, reduction="batchmean")
+
+
 def teacher_q_loss(online: nn.Module, s: dict[str, Tensor], values: Tensor, m: int, target: str = "values") -> Tensor:
     """The Q-map's regression on the teacher's values, over the movable pixels (the centre, stop, excluded).
 
@@ -85,6 +101,12 @@ def teacher_q_loss(online: nn.Module, s: dict[str, Tensor], values: Tensor, m: i
     show, so its error stays above 1 — where a Huber term's gradient is its sign, the same for every pixel
     of the state, and the plain loss carries nothing about which pixel is better. The offsets, which decide
     the argmax, then get a gradient of their own.
+
+    ``"distill"``: the plain Huber term plus 0.2 × :func:`rank_loss`. The offsets' Huber term above is in
+    its quadratic range (offsets of 0.1-0.2), so its gradient is a hundredth of the mean's; measured on the
+    can-learn probe's 1,200 teacher states (a network started at the values' level,
+    :meth:`~kgnav.systems.hspnav.model.HSPNavNet.start_at`, 600 steps): ``"advantage"`` 29 % of greedy
+    pixels within 45° of the teacher's best and 0.12 value regret, ``"distill"`` 75-80 % and 0.014.
     """
     keep = torch.ones(m * m, dtype=torch.bool, device=values.device)
     keep[centre_pixel(m)] = False
@@ -92,7 +114,9 @@ def teacher_q_loss(online: nn.Module, s: dict[str, Tensor], values: Tensor, m: i
     q, v = online(**s)[:, keep], values[:, keep]
     if target == "values":
         return F.smooth_l1_loss(q, v)
+    if target == "distill":
+        return F.smooth_l1_loss(q, v) + DISTILL_WEIGHT * rank_loss(q, v)
     if target != "advantage":
-        raise ConfigError("teacher_target", target, fix="'values' or 'advantage'")
+        raise ConfigError("teacher_target", target, fix="'values', 'advantage' or 'distill'")
     q_mean, v_mean = q.mean(1, keepdim=True), v.mean(1, keepdim=True)
     return F.smooth_l1_loss(q_mean, v_mean) + F.smooth_l1_loss(q - q_mean, v - v_mean)

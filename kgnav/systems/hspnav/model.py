@@ -18,7 +18,15 @@
   (the checkpoints written before the option load as such).
 - **Graph transformer** GT: node features (:func:`kgnav.graph.scene_graph.node_features`) projected to d,
   then ``graph_blocks`` (2) blocks of PyG's ``TransformerConv`` (4 heads, edge features [distance,
-  relation weight, predicate embedding]) each with a residual and LayerNorm.
+  relation weight, predicate embedding]) each with a residual and LayerNorm. With ``self_loops`` (the
+  default) every node is also its own neighbour, with zero edge features, as GAT's layers add them: the
+  GSP's nodes mostly have one neighbour or none, and attention over a single key is a softmax of one
+  entry, so without the loop the query and key projections got no gradient at all (the can-learn meta
+  test's gradient check). With ``log_counts`` (the default) an edge's Visual Genome relation count enters
+  as log(1 + count): raw counts of 10-1,000 made the edge term of the attention logits a hundred times
+  the nodes' (2.4 against 0.017 on the probe's graphs), so the softmax saturated and the key projection
+  got a millionth of the decoder's gradient. The paper does not say how either enters; the runs written
+  before these options load without them.
 - **Cross-attention** (eqs. 3-4): map tokens are the queries, graph nodes the keys and values. Eq. 4 as
   printed applies the softmax after concatenating the heads' Q K^T / √d V; we read it as standard
   multi-head attention (softmax over the keys inside each head, then concatenation), which is what makes
@@ -49,7 +57,7 @@ from typing import Literal
 import torch
 from torch import Tensor, nn
 from torch_geometric.nn import TransformerConv
-from torch_geometric.utils import to_dense_batch
+from torch_geometric.utils import add_self_loops, to_dense_batch
 
 from kgnav.errors import ConfigError
 
@@ -77,6 +85,8 @@ class HSPNavConfig:
         goal_input: ``"mask"``, ``"tiled"`` or ``"token"``: how the goal enters the encoder (module docstring).
         goal_categories: Each goal's channel among the K map categories (needed by ``"mask"``; the trainer
             fills it from the run's categories).
+        self_loops: Each GSP node also attends to itself in the graph transformer (module docstring).
+        log_counts: The edges' Visual Genome count enters as log(1 + count) (module docstring).
     """
 
     classes: int = 40
@@ -91,6 +101,8 @@ class HSPNavConfig:
     map_blocks: int = 1
     goal_input: Literal["mask", "tiled", "token"] = "mask"
     goal_categories: tuple[int, ...] = ()
+    self_loops: bool = True
+    log_counts: bool = True
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "goal_categories", tuple(int(g) for g in self.goal_categories))  # JSON: a list
@@ -179,6 +191,10 @@ class HSPNavNet(nn.Module):
             if x is not None and x.shape[0] > 0:
                 assert edge_index is not None and edge_attr is not None and batch is not None
                 h = self.node_in(x)
+                if c.log_counts:  # [distance, count, predicate embedding]: the count to log(1 + count)
+                    edge_attr = torch.cat([edge_attr[:, :1], torch.log1p(edge_attr[:, 1:2]), edge_attr[:, 2:]], 1)
+                if c.self_loops:
+                    edge_index, edge_attr = add_self_loops(edge_index, edge_attr, fill_value=0.0, num_nodes=h.shape[0])
                 for conv, norm in zip(self.blocks, self.norms, strict=True):
                     h = norm(h + conv(h, edge_index, edge_attr))
                 dense, present = to_dense_batch(h, batch, batch_size=b)
@@ -189,6 +205,20 @@ class HSPNavNet(nn.Module):
         grid = tokens.transpose(1, 2).reshape(b, c.dim, side, side)
         q: Tensor = self.decoder(grid).flatten(1)
         return q
+
+    @torch.no_grad()
+    def start_at(self, value: float) -> None:
+        """Set the Q-map's output bias to ``value``: every pixel's Q starts at that level.
+
+        Adam moves a parameter by about the learning rate a step, so a Q-map started at 0 spends thousands
+        of updates reaching returns of ~10 (HSPNav's +10 success), and while it climbs the mean's error
+        dominates the clipped gradient and the pixels' ranking learns nothing (measured on the can-learn
+        probe's 1,200 teacher states: 29 % of greedy pixels within 45° of the teacher's best, 0.12 value
+        regret; started at the values' mean, 75 % and 0.02 with :func:`teacher_q_loss`'s ``"distill"``).
+        """
+        last = self.decoder[-1]
+        assert isinstance(last, nn.ConvTranspose2d) and last.bias is not None
+        last.bias.fill_(value)
 
     def _with_goal(self, local: Tensor, goal: Tensor) -> Tensor:
         """The encoder's input: the map, and the goal channels of ``goal_input``."""

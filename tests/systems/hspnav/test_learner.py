@@ -194,6 +194,79 @@ def test_the_advantage_form_splits_each_states_mean_from_the_pixels_offsets() ->
         teacher_q_loss(_Fixed(q), {}, values, 4, "logits")
 
 
+def test_the_rank_loss_reads_the_order_of_the_values_not_their_level() -> None:
+    from kgnav.systems.hspnav.losses import rank_loss, teacher_q_loss
+
+    values = torch.tensor([[10.0, 10.1, 10.2, 10.0]])
+    assert float(rank_loss(values + 5.0, values)) < 1e-6  # a shifted copy ranks the same: no loss
+    wrong = torch.tensor([[10.2, 10.1, 10.0, 10.0]])  # the best pixel is the worst here
+    assert float(rank_loss(wrong, values)) > 1.0
+    right = values.clone().requires_grad_(True)
+    rank_loss(right * 0.5, values).backward()  # a flattened ranking is pushed towards the teacher's best
+    assert right.grad is not None and int(right.grad.argmin()) == 2
+    q, v = torch.zeros(2, 16), torch.ones(2, 16)
+    v[:, 3] = 1.2
+    plain = float(teacher_q_loss(_Fixed(q), {}, v, 4, "values"))
+    assert float(teacher_q_loss(_Fixed(q), {}, v, 4, "distill")) > plain  # the ranking's term on top
+
+
+def test_the_q_map_starts_at_the_first_teacher_batchs_level_once(tmp_path: Path) -> None:
+    from kgnav.systems.hspnav.learner import HSPNavLearner
+
+    run = HSPNavRun(
+        model=HSPNavConfig(map_size=16, dim=16, gsp=False, map_blocks=0),
+        envs=1,
+        episodes=2,
+        warmup=2,
+        batch=2,
+        replay=20,
+        max_steps=4,
+        category_houses=2,
+        gt_semantics=True,
+        teacher=6,
+        teacher_target="distill",
+        imitation=1.0,
+    )
+    learner = HSPNavLearner(run, "cpu", 8, 0)
+    bias = learner.net.decoder[-1].bias
+    levels = []
+    for i in range(8):
+        update = learner.update(i, learner.phase(i, 8))
+        levels.append(float(bias.detach()))
+        if update.loss is not None and i >= 6:
+            assert "imitation" in update.logs  # Double DQN with the teacher's ranking beside it
+    assert learner.scaled and 5.0 < levels[-1] < 15.0  # the values' level (+10 success), set once
+    assert len({round(v, 6) for v in levels[levels.index(levels[-1]) :]}) == 1
+    assert learner.state_dict()["scaled"] is True
+
+
+def test_imitation_needs_the_teacher_and_a_weight() -> None:
+    with pytest.raises(ConfigError, match="imitation"):
+        HSPNavRun(imitation=1.0)
+    with pytest.raises(ConfigError, match="imitation"):
+        HSPNavRun(teacher=10, imitation=float("nan"))
+    HSPNavRun(teacher=10, imitation=0.5)
+
+
+def test_the_graph_transformer_attends_over_a_self_loop_and_log_counts() -> None:
+    from kgnav.systems.hspnav.model import HSPNavNet
+
+    config = HSPNavConfig(classes=5, map_size=16, dim=16, node_dim=10, edge_dim=3, goals=2, goal_categories=(1, 4))
+    x, ei = torch.randn(2, 10), torch.tensor([[0], [1]])
+    attr = torch.tensor([[0.5, 300.0, 0.1]])
+    args = (torch.zeros(1, 6, 16, 16), torch.tensor([0]), x, ei, attr, torch.tensor([0, 0]))
+    torch.manual_seed(0)
+    net = HSPNavNet(config)
+    net(*args).sum().backward()
+    key = net.blocks[0].lin_key.weight.grad
+    assert key is not None and float(key.norm()) > 1e-3  # one neighbour and itself: a softmax of two
+    torch.manual_seed(0)
+    old = HSPNavNet(HSPNavConfig(**{**config.__dict__, "self_loops": False, "log_counts": False}))
+    old(*args).sum().backward()
+    grad = old.blocks[0].lin_key.weight.grad
+    assert grad is None or float(grad.norm()) < 1e-6  # the runs before: one key, no gradient
+
+
 def test_the_cli_hands_the_teacher_options_to_the_run(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     import json
 
