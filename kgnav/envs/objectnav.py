@@ -33,6 +33,7 @@ never get its episodes; the count of draws that found none is ``ObjectNavTasks.s
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Sequence
 from typing import Any
@@ -140,6 +141,13 @@ class ObjectNavEnv(gym.Env[dict[str, Any], np.int64]):
         self.episode: ObjectNavEpisode | None = None
         self.raster: HouseRaster | None = None
         self.last_semantic = np.full((h, w), -1, np.int16)
+
+    def replica(self) -> ObjectNavEnv:
+        """Another environment over the same houses and camera (for lock-step copies, ``kgnav run --lockstep``)."""
+        twin = copy.copy(self)
+        twin.episode, twin.raster, twin._np_random, twin._np_random_seed = None, None, None, None
+        twin.last_semantic = self.last_semantic.copy()
+        return twin
 
     # ------------------------------------------------------------------ episode
     def reset(

@@ -7,11 +7,14 @@ fires, else moves towards the pixel of the highest Q (the centre pixel excluded;
 directions that just got nowhere: :class:`~kgnav.systems.hspnav.perception.BlockedDirections`). The env's
 local map must
 be the network's M × M (the subgoal layout); anything else is refused at reset with
-:class:`~kgnav.errors.IncompatibleAgent` saying what it needs.
+:class:`~kgnav.errors.IncompatibleAgent` saying what it needs. With ``kgnav run --lockstep B`` it is a
+:class:`~kgnav.contract.SlotAgent`: B episodes step together and one forward pass decides for all.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -80,19 +83,31 @@ class HSPNavPlanner(Planner):
         recover: bool = False,
         allow_partial: bool = False,
     ) -> None:
-        from kgnav.systems.hspnav.perception import BlockedDirections
-
         if policy not in ("greedy", "random"):
             raise ConfigError("policy", policy, fix="'greedy' or 'random'")
         self.net, self.config, self.run, self.categories = load_hspnav(checkpoint, device, allow_partial)
-        self.device, self.policy = device, policy
-        self.blocked = BlockedDirections(self.config.map_size) if recover else None
+        self.device, self.policy, self.recover = device, policy, recover
+        self._slots: dict[int, _Slot] = {}
+        self._knowledge: tuple[Any, Any] | None = None  # the relations and embeddings, read once
 
     def reset(self, task: TaskSpec, observation: Obs, info: dict[str, Any], *, seed: int | None = None) -> None:
         """Check the layout, start the episode's map."""
-        from kgnav.systems.hspnav.perception import HSPNavPerception, hspnav_knowledge
-
         super().reset(task, observation, info, seed=seed)
+        self.reset_slot(-1, task, observation, info, seed=seed)
+
+    def act(self, observation: Obs, info: dict[str, Any]) -> int:
+        """Stop when the stop check fires, else the best pixel."""
+        action = self.act_slots([-1], [observation], [info])[0]
+        return action
+
+    def reset_slot(
+        self, slot: int, task: TaskSpec, observation: Obs, info: dict[str, Any], *, seed: int | None = None
+    ) -> None:
+        """Start an episode in ``slot`` (``kgnav run --lockstep B``): its own map, rng and blocked directions."""
+        from kgnav.contract import require
+        from kgnav.systems.hspnav.perception import BlockedDirections, HSPNavPerception, hspnav_knowledge
+
+        require(self.name, self.needs, task, info)
         m = self.config.map_size
         if task.num_actions != m * m:
             raise IncompatibleAgent(
@@ -100,8 +115,10 @@ class HSPNavPlanner(Planner):
                 task.kind,
                 [f"the subgoal layout with a {m} x {m} local map (--actions subgoal, local_map={m})"],
             )
-        relations, encoding = hspnav_knowledge()
-        self.perception = HSPNavPerception(
+        if self._knowledge is None:
+            self._knowledge = hspnav_knowledge()
+        relations, encoding = self._knowledge
+        perception = HSPNavPerception(
             self.categories,
             task.vocabulary.labels,
             m,
@@ -110,31 +127,63 @@ class HSPNavPlanner(Planner):
             gsp=self.config.gsp and self.policy == "greedy",
         )
         pose = (float(observation["pose"][0]), float(observation["pose"][1]), float(observation["pose"][2]))
-        self.perception.reset(pose, int(observation["goal"]))
-        if self.blocked is not None:
-            self.blocked.reset()
-        self._last: tuple[Any, torch.Tensor] | None = None  # the last state the network read, and its Q-map
+        perception.reset(pose, int(observation["goal"]))
+        blocked = BlockedDirections(m) if self.recover else None
+        self._slots[slot] = _Slot(task, perception, blocked, np.random.default_rng(seed))
+        if slot == -1:
+            self.perception = perception
 
-    def act(self, observation: Obs, info: dict[str, Any]) -> int:
-        """Stop when the stop check fires, else the best pixel."""
+    def act_slots(
+        self, slots: Sequence[int], observations: Sequence[Obs], infos: Sequence[dict[str, Any]]
+    ) -> list[int]:
+        """Each running slot's action; the network's Q-maps of all that need one in one batched forward."""
         from kgnav.systems.hspnav.perception import batch_states, masked_q, random_subgoal
 
-        state = self.perception.observe(observation)
-        if state.goal_seen:
-            return int(self.task.stop_action)
-        if self.policy == "random":
-            return random_subgoal(self.rng, self.config.map_size)
-        if self._last is not None and state.same_input(self._last[0]):  # e.g. a blocked move: the same answer
-            q = self._last[1]
-        else:
+        m = self.config.map_size
+        actions: dict[int, int] = {}
+        asks: list[tuple[int, Any]] = []
+        for slot, observation in zip(slots, observations, strict=True):
+            run = self._slots[slot]
+            state = run.perception.observe(observation)
+            if state.goal_seen:
+                actions[slot] = int(run.task.stop_action)
+            elif self.policy == "random":
+                actions[slot] = random_subgoal(run.rng, m)
+            elif run.last is not None and state.same_input(run.last[0]):  # e.g. a blocked move: the same Q
+                run.q = run.last[1]
+            else:
+                asks.append((slot, state))
+        if asks:
             with torch.no_grad():
-                q = masked_q(self.net(**batch_states([state], self.config.classes, self.device)), self.config.map_size)
-            self._last = (state, q)
-        self.q = q[0].cpu().numpy().astype(np.float32)
-        if self.blocked is not None:
-            pose = (float(observation["pose"][0]), float(observation["pose"][1]), float(observation["pose"][2]))
-            return self.blocked.choose(q[0], pose)
-        return int(self.q.argmax())
+                q = masked_q(self.net(**batch_states([st for _, st in asks], self.config.classes, self.device)), m)
+            for k, (slot, state) in enumerate(asks):
+                self._slots[slot].last = (state, q[k : k + 1])
+                self._slots[slot].q = q[k : k + 1]
+        for slot, observation in zip(slots, observations, strict=True):
+            if slot in actions:
+                continue
+            run = self._slots[slot]
+            assert run.q is not None
+            if run.blocked is not None:
+                pose = (float(observation["pose"][0]), float(observation["pose"][1]), float(observation["pose"][2]))
+                actions[slot] = run.blocked.choose(run.q[0], pose)
+            else:
+                actions[slot] = int(run.q[0].argmax())
+            if slot == -1:
+                self.q = run.q[0].cpu().numpy().astype(np.float32)
+        return [actions[slot] for slot in slots]
+
+
+@dataclass
+class _Slot:
+    """One episode's state in :class:`HSPNavPlanner`: its task, map, rng, blocked directions, last Q-map."""
+
+    task: TaskSpec
+    perception: Any
+    blocked: Any
+    rng: np.random.Generator
+    last: tuple[Any, torch.Tensor] | None = None
+    q: torch.Tensor | None = None
 
 
 class HSPNavSubgoalPolicy:

@@ -167,7 +167,7 @@ def test_the_evaluator_hands_recover_to_the_agent(tiny_run: Path, monkeypatch: p
     act = HSPNavPlanner.act
 
     def spy(self: HSPNavPlanner, obs: dict[str, object], info: dict[str, object]) -> int:
-        seen.append(self.blocked is not None)
+        seen.append(self.recover)
         return act(self, obs, info)
 
     monkeypatch.setattr(HSPNavPlanner, "act", spy)
@@ -186,3 +186,17 @@ def test_records_are_written_whole_and_replace_the_old_file(tmp_path: Path) -> N
     saved = json.loads(target.read_text())
     assert saved["records"] == [{"goal": "bed", "sr": 0.0}] and saved["seconds"] == 2.0
     assert [p.name for p in target.parent.iterdir()] == ["0000-0025.json"]
+
+
+def test_lock_step_episodes_get_the_trajectories_of_single_ones(tiny_run: Path) -> None:
+    """``kgnav run --lockstep 3``: three episodes decided by one forward a step, as if run one by one."""
+    from kgnav.eval.runner import RunSpec, run
+
+    env = {"seed": 2, "episodes": 5, "per_house": 5, "actions": "subgoal", "local_map": 32, "max_steps": 12}
+    for recover in (False, True):
+        one = run(RunSpec("objectnav", "hspnav", env, {"checkpoint": str(tiny_run), "recover": recover}, seed=4))
+        many = run(
+            RunSpec("objectnav", "hspnav", env, {"checkpoint": str(tiny_run), "recover": recover}, seed=4, lockstep=3)
+        )
+        assert one.predictions == many.predictions
+        assert one.records["steps"].tolist() == many.records["steps"].tolist()
