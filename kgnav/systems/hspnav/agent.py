@@ -89,6 +89,11 @@ class HSPNavPlanner(Planner):
         self.device, self.policy, self.recover = device, policy, recover
         self._slots: dict[int, _Slot] = {}
         self._knowledge: tuple[Any, Any] | None = None  # the relations and embeddings, read once
+        self.completion = None
+        if self.run.get("completion"):  # the SMCN the run trained with completes the local map here too
+            from kgnav.systems.hspnav.learner import load_completion
+
+            self.completion = load_completion(self.run["completion"], self.categories, device)
 
     def reset(self, task: TaskSpec, observation: Obs, info: dict[str, Any], *, seed: int | None = None) -> None:
         """Check the layout, start the episode's map."""
@@ -122,6 +127,7 @@ class HSPNavPlanner(Planner):
             self.categories,
             task.vocabulary.labels,
             m,
+            completion=self.completion,
             relations=relations,
             encoding=encoding,
             gsp=self.config.gsp and self.policy == "greedy",

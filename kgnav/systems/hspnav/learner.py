@@ -115,6 +115,8 @@ class HSPNavRun:
         augment: In the teacher's updates, turn each regressed state and its values by a random symmetry of
             the square about the robot (:func:`dihedral`; −GSP only).
         subset: Train on these episodes of the set only (``None``: all ``episodes``), e.g. a tiny fixed task.
+        completion: A ``kgnav train smcn`` run whose network completes each step's local map before the Q-map
+            reads it (HSPNav Sec. III-B's m̂_t; its categories must be this run's); ``None``: the observed map.
     """
 
     model: HSPNavConfig = field(default_factory=HSPNavConfig)
@@ -135,6 +137,7 @@ class HSPNavRun:
     teacher: int = 0
     teacher_target: Literal["advantage", "values", "distill"] = "advantage"
     imitation: float = 0.0
+    completion: str | None = None
     augment: bool = False
     subset: tuple[int, ...] | None = None
 
@@ -169,6 +172,29 @@ class HSPNavRun:
             raise ConfigError("eps_start", self.eps_start, fix=f"0 <= eps_end ({self.eps_end}) <= eps_start <= 1")
 
 
+def load_completion(run: str | Path, categories: CompletionCategories, device: str) -> nn.Module:
+    """The completion network of a ``kgnav train smcn`` run, checked against HSPNav's categories.
+
+    Raises:
+        ConfigError: If the run's 40 categories are not ``categories`` (train SMCN on the same houses:
+            ``--category-houses`` and the data seed of both runs agree).
+    """
+    from kgnav.systems.smcn.evaluate import load_smcn
+
+    net, theirs, _ = load_smcn(run, device)
+    if tuple(theirs.names) != tuple(categories.names):
+        differ = sorted(set(theirs.names) ^ set(categories.names))[:4]
+        raise ConfigError(
+            "completion",
+            str(run),
+            fix=f"an SMCN run over HSPNav's {len(categories.names)} categories (they differ in {differ} ...): "
+            "train it on the same category houses and seed",
+        )
+    for p in net.parameters():
+        p.requires_grad_(False)
+    return net
+
+
 class HSPNavLearner:
     """Double DQN on the shared loop; see the module docstring."""
 
@@ -189,11 +215,13 @@ class HSPNavLearner:
             self.envs = [TeacherSignals(e) for e in self.envs]
         relations, encoding = hspnav_knowledge()
         vocabulary = self.envs[0].unwrapped.vocabulary.labels
+        completion = load_completion(run.completion, self.categories, device) if run.completion else None
         self.perception = [
             HSPNavPerception(
                 self.categories,
                 vocabulary,
                 c.map_size,
+                completion=completion,
                 relations=relations,
                 encoding=encoding,
                 camera=e.unwrapped.camera,

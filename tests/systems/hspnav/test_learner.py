@@ -430,3 +430,37 @@ def test_a_move_into_a_state_where_the_stop_check_fires_bootstraps_on_the_stop()
     )
     assert math.isclose(float(y[0]), GAMMA * 10.0, rel_tol=1e-6)  # the stop (centre) valued by the target net
     assert math.isclose(float(y[1]), GAMMA * (16 + 3.0), rel_tol=1e-6)  # the best move otherwise
+
+
+def test_a_run_with_map_completion_completes_the_local_map_in_training_and_in_the_agent(tmp_path: Path) -> None:
+    """``kgnav train hspnav --completion SMCN_RUN``: the SMCN fills the local map's unknown cells (Sec. III-B)."""
+    from kgnav.systems.hspnav.agent import HSPNavPlanner
+    from kgnav.systems.hspnav.learner import HSPNavLearner
+    from kgnav.systems.smcn.learner import SMCNRun, train_smcn
+    from kgnav.systems.smcn.model import SMCNConfig
+
+    smcn = SMCNRun(model=SMCNConfig(width=8, blocks=1), train_houses=2, walks=1, steps=6, batch=4, category_houses=2)
+    train_smcn(smcn, tmp_path / "smcn", iterations=2, quiet=True)
+    base = {
+        "model": HSPNavConfig(map_size=32, dim=16, gsp=False, map_blocks=0),
+        "envs": 1,
+        "episodes": 2,
+        "warmup": 2,
+        "batch": 2,
+        "replay": 10,
+        "max_steps": 4,
+        "category_houses": 2,
+        "gt_semantics": True,
+    }
+    plain = HSPNavLearner(HSPNavRun(**base), "cpu", 4, 0)
+    completed = HSPNavLearner(HSPNavRun(**base, completion=str(tmp_path / "smcn")), "cpu", 4, 0)
+    assert plain.perception[0].completion is None and completed.perception[0].completion is not None
+    unknown = plain.categories.unknown
+    seen = [learner._reset(0) for learner in (plain, completed)]
+    assert (seen[1].local == unknown).sum() < (seen[0].local == unknown).sum()  # filled in beyond the view
+    train_hspnav(HSPNavRun(**base, completion=str(tmp_path / "smcn")), tmp_path / "hsp", iterations=3, quiet=True)
+    assert HSPNavPlanner(tmp_path / "hsp").completion is not None
+    other = SMCNRun(model=SMCNConfig(width=8, blocks=1), train_houses=3, walks=1, steps=6, batch=4, category_houses=3)
+    train_smcn(other, tmp_path / "other", iterations=1, quiet=True)
+    with pytest.raises(ConfigError, match="categories"):
+        HSPNavLearner(HSPNavRun(**base, completion=str(tmp_path / "other")), "cpu", 4, 0)
