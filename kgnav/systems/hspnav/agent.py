@@ -128,6 +128,7 @@ class HSPNavPlanner(Planner):
             task.vocabulary.labels,
             m,
             completion=self.completion,
+            top_k=int(self.run.get("top_k", 1)),
             relations=relations,
             encoding=encoding,
             gsp=self.config.gsp and self.policy == "greedy",

@@ -117,6 +117,8 @@ class HSPNavRun:
         subset: Train on these episodes of the set only (``None``: all ``episodes``), e.g. a tiny fixed task.
         completion: A ``kgnav train smcn`` run whose network completes each step's local map before the Q-map
             reads it (HSPNav Sec. III-B's m̂_t; its categories must be this run's); ``None``: the observed map.
+        top_k: The segmenter's labels per pixel fused into the map (1: its top label; 3: its top 3 with their
+            confidences, as Alg. 1 fuses distributions).
     """
 
     model: HSPNavConfig = field(default_factory=HSPNavConfig)
@@ -138,12 +140,15 @@ class HSPNavRun:
     teacher_target: Literal["advantage", "values", "distill"] = "advantage"
     imitation: float = 0.0
     completion: str | None = None
+    top_k: int = 1
     augment: bool = False
     subset: tuple[int, ...] | None = None
 
     def __post_init__(self) -> None:
         if self.subset is not None and (not self.subset or not all(0 <= i < self.episodes for i in self.subset)):
             raise ConfigError("subset", self.subset, fix=f"indices of episodes in [0, {self.episodes}), at least one")
+        if self.top_k not in (1, 2, 3):
+            raise ConfigError("top_k", self.top_k, fix="1, 2 or 3 labels per pixel (the segmenter gives 3)")
         if self.envs < 1:
             raise ConfigError("envs", self.envs, fix="1 or more episodes stepped per update")
         if self.episodes < 1:
@@ -222,6 +227,7 @@ class HSPNavLearner:
                 vocabulary,
                 c.map_size,
                 completion=completion,
+                top_k=run.top_k,
                 relations=relations,
                 encoding=encoding,
                 camera=e.unwrapped.camera,

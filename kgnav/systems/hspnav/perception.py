@@ -36,7 +36,7 @@ from numpy.typing import NDArray
 from torch import Tensor
 
 from kgnav.envs.completion import CompletionCategories
-from kgnav.errors import DataNotFound
+from kgnav.errors import ConfigError, DataNotFound
 from kgnav.goals import GOALS
 from kgnav.graph.scene_graph import GSP_D_MAX_CODE, SceneGraph, build_scene_graph, node_features
 from kgnav.graph.semantic_map import Camera, SemanticMap, pixel_offset
@@ -106,6 +106,8 @@ class HSPNavPerception:
         camera: The env's camera.
         extent: Side of the global map (m).
         gsp: Build the GSP each step (``False`` for a "−GSP" network, which never reads it: an empty graph).
+        top_k: Labels per pixel fused into the map: 1, the segmenter's top label (the runs before the
+            option), or its top 3 with their confidences (Alg. 1 fuses the distribution; the map keeps 3).
     """
 
     def __init__(
@@ -120,7 +122,11 @@ class HSPNavPerception:
         camera: Camera | None = None,
         extent: float = 40.0,
         gsp: bool = True,
+        top_k: int = 1,
     ) -> None:
+        if top_k not in (1, 2, 3):
+            raise ConfigError("top_k", top_k, fix="1, 2 or 3 labels per pixel (the segmenter gives 3)")
+        self.top_k = top_k
         self.categories, self.map_size, self.completion, self.gsp = categories, map_size, completion, gsp
         self.lookup = categories.lookup(vocabulary[2:]).astype(np.int16)
         self.relations = relations or {}
@@ -155,8 +161,16 @@ class HSPNavPerception:
         labels = np.full((*top.shape, 3), -1, np.int16)
         conf = np.zeros((*top.shape, 3), np.float32)
         seen = top >= 0
-        labels[..., 0] = np.where(seen, self.lookup[np.clip(top, 0, None)], -1)
-        conf[..., 0] = np.where(seen, obs["semantic_conf"][..., 0], 0.0)
+        for k in range(self.top_k):  # the segmenter's k-th label in HSPNav's categories, and its confidence
+            raw = obs["semantic_top3"][..., k]
+            ok = raw >= 0
+            labels[..., k] = np.where(ok, self.lookup[np.clip(raw, 0, None)], -1)
+            conf[..., k] = np.where(ok, obs["semantic_conf"][..., k], 0.0)
+            for j in range(k):  # two labels of one category: one slot with their confidence summed
+                same = ok & (labels[..., k] == labels[..., j])
+                conf[..., j] += np.where(same, conf[..., k], 0.0)
+                labels[..., k] = np.where(same, -1, labels[..., k])
+                conf[..., k] = np.where(same, 0.0, conf[..., k])
         depth = obs["depth"][..., 0]
         m.integrate(depth, labels, conf, pose)
         if self.completion is None:  # the same ids as `_local` of the crop, without building the crop

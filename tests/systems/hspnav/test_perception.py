@@ -136,3 +136,28 @@ def test_a_direction_that_got_nowhere_is_skipped_until_the_robot_moves() -> None
     everything.blocked = [k * math.pi / 8 for k in range(16)]
     everything._last = None
     assert everything.choose(q, pose) == ahead  # every direction blocked: the plain argmax, never no choice
+
+
+def test_the_segmenters_top_3_reach_the_map_with_their_confidences(setup) -> None:  # type: ignore[no-untyped-def]
+    categories, vocab = setup
+    obs = _obs(vocab, "bed", 1.0)
+    top, conf = obs["semantic_top3"], obs["semantic_conf"]
+    assert isinstance(top, np.ndarray) and isinstance(conf, np.ndarray)
+    conf[..., 0] = 0.5  # bed 0.5, then chair 0.3, then bed again 0.1 (one category: 0.6 together)
+    top[..., 1], conf[..., 1] = vocab.index("chair"), 0.3
+    top[..., 2], conf[..., 2] = vocab.index("bed"), 0.1
+    held = {}
+    for k in (1, 3):
+        p = HSPNavPerception(categories, vocab, 32, top_k=k, gsp=False)
+        p.reset((0.0, 0.0, math.pi / 2), GOALS.index("bed"))
+        p.observe(obs)
+        assert p.map is not None
+        seen = p.map.observed
+        held[k] = (p.map.labels[seen], p.map.conf[seen])
+    bed, table = categories.names.index("bed"), int(p.lookup[vocab.index("chair")])
+    assert (held[1][0][:, 1] == -1).all()  # the top label only
+    labels, confs = held[3]
+    assert (labels[:, 0] == bed).all() and (labels[:, 1] == table).all() and (labels[:, 2] == -1).all()
+    assert confs[:, 0].mean() > confs[:, 1].mean() > 0  # bed's 0.6 above chair's 0.3, fused
+    with pytest.raises(Exception, match="top_k"):
+        HSPNavPerception(categories, vocab, 32, top_k=4)
