@@ -235,10 +235,11 @@ def results(folder: Path, exp: Experiment, seeds: Sequence[int]) -> dict[str, An
                 episodes = sorted(set.intersection(*(set(have[s].index) & set(reference[s].index) for s in shared)))
                 a = np.stack([have[s].loc[episodes, metric].to_numpy(float) for s in shared])
                 b = np.stack([reference[s].loc[episodes, metric].to_numpy(float) for s in shared])
-                boot = episode_bootstrap(a, b, draws=4000)
+                both = ~(np.isnan(a).any(0) | np.isnan(b).any(0))  # sr_far: only far starts; path_ratio: successes
+                boot = episode_bootstrap(a[:, both], b[:, both], draws=4000) if both.any() else None
                 row[metric]["vs_reference"] = {
                     "over_seeds": [seeds_diff.mean, seeds_diff.low, seeds_diff.high, seeds_diff.p],
-                    "over_episodes": [boot.mean, boot.low, boot.high],
+                    "over_episodes": [math.nan] * 3 if boot is None else [boot.mean, boot.low, boot.high],
                 }
         out["rows"][name] = row
         out["kind"][name] = "learned" if name in exp.rows else "baseline"
@@ -255,31 +256,41 @@ def table(exp: Experiment, res: dict[str, Any]) -> str:
         cells = [name, res["kind"][name]]
         for m in exp.metrics:
             v = row.get(m)
-            cells.append("-" if v is None else _pm(v["mean"], v["std"]))
+            cells.append("-" if v is None else _pm(v["mean"], v["std"], m))
         for key in ("over_seeds", "over_episodes"):
             for m in exp.metrics:
                 d = row.get(m, {}).get("vs_reference")
-                cells.append("" if d is None else _interval(*d[key][:3]))
+                cells.append("" if d is None else _interval(*d[key][:3], m))
         lines.append("| " + " | ".join(cells) + " |")
     seeds = ", ".join(map(str, res["seeds"]))
     lines += [
         "",
-        f"Means over seeds {seeds} (± std over seeds), in %. Δ: the row minus {exp.reference}, paired by seed: the "
-        "mean of the seed-level differences with a 95 % t interval over seeds; beside it the paired bootstrap over "
+        f"Means over seeds {seeds} (± std over seeds), rates in %. Δ: the row minus {exp.reference}, paired by seed: "
+        "the mean of the seed-level differences with a 95 % t interval over seeds; beside it the paired bootstrap over "
         "episodes (episode sampling only, not training luck).",
         *([""] + list(exp.notes) if exp.notes else []),
     ]
     return "\n".join(lines) + "\n"
 
 
-def _pm(mean: float, std: float) -> str:
-    return f"{100 * mean:.1f}" if math.isnan(std) else f"{100 * mean:.1f} ± {100 * std:.1f}"
+RAW = ("path_ratio", "ne", "tl", "steps", "invalid")
+"""Metrics shown as they are (a ratio, metres, counts); every other metric is a rate, shown in %."""
 
 
-def _interval(mean: float, low: float, high: float) -> str:
+def _pm(mean: float, std: float, metric: str = "sr") -> str:
+    k, f = (1, ".3f") if metric in RAW else (100, ".1f")
+    if math.isnan(mean):
+        return "-"
+    return f"{k * mean:{f}}" if math.isnan(std) else f"{k * mean:{f}} ± {k * std:{f}}"
+
+
+def _interval(mean: float, low: float, high: float, metric: str = "sr") -> str:
+    k, f = (1, "+.3f") if metric in RAW else (100, "+.1f")
+    if math.isnan(mean):
+        return ""
     if math.isnan(low):
-        return f"{100 * mean:+.1f} (1 seed)"
-    return f"{100 * mean:+.1f} [{100 * low:+.1f}, {100 * high:+.1f}]"
+        return f"{k * mean:{f}} (1 seed)"
+    return f"{k * mean:{f}} [{k * low:{f}}, {k * high:{f}}]"
 
 
 def curves(folder: Path, exp: Experiment, seeds: Sequence[int]) -> Path | None:

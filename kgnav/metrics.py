@@ -257,8 +257,9 @@ def episode_metrics(record: EpisodeRecord) -> dict[str, float]:
     Graph tasks: TL, NE, SR, SPL, OSR and steps, plus RGS / RGSPL where stopping names an object (REVERIE,
     houses) and RSR on ASKNAV. SR counts where the episode finished (stopped or at its step limit), as the
     official evaluators score the final viewpoint of every trajectory. Grid worlds: SR (SF-ODNav Sec. IV-A:
-    "stay" within 3 cells), steps, invalid actions and the path ratio: moves (the final "stay" not counted)
-    over the A* optimum (``nan`` on failure).
+    "stay" within 3 cells), SR over the episodes that start farther than that (``sr_far``; ``nan`` for a
+    start inside the goal's cells, where "stay" at once succeeds), steps, invalid actions and the path ratio:
+    moves (the final "stay" not counted) over the A* optimum (``nan`` on failure).
 
     Examples:
         >>> import numpy as np
@@ -272,7 +273,14 @@ def episode_metrics(record: EpisodeRecord) -> dict[str, float]:
     if record.kind == "grid":
         moves = record.steps - int(record.stopped)  # the final "stay" is no move (SF-ODNav Sec. IV-B)
         ratio = moves / record.optimal_steps if succ and record.optimal_steps else float("nan")
-        return {"sr": succ, "steps": float(record.steps), "invalid": float(record.invalid), "path_ratio": ratio}
+        far = float(succ) if not record.at_goal[0] else float("nan")  # SR over starts outside the goal's 3 cells
+        return {
+            "sr": succ,
+            "sr_far": far,
+            "steps": float(record.steps),
+            "invalid": float(record.invalid),
+            "path_ratio": ratio,
+        }
     tl = float(np.sum(np.asarray(record.hop_lengths))) if len(record.nodes) > 1 else 0.0
     out = {
         "tl": tl,

@@ -120,3 +120,37 @@ def test_a_learning_curve_never_scores_the_tables_split(name: str) -> None:
         )
     else:  # houses or renders drawn by a seed: the curve's are the training ones, never the table's
         assert exp.eval_seed is not None and exp.curve_seed != exp.eval_seed
+
+
+def test_ratios_print_as_ratios_and_nan_episodes_leave_the_bootstrap(tmp_path: Path) -> None:
+    """SF-ODNav's metrics: ``path_ratio`` (nan on failures) as a ratio, ``sr_far`` (nan for near starts) in %."""
+    import importlib.util
+
+    import pandas as pd
+
+    spec = importlib.util.spec_from_file_location("runner_under_test", RUNNER)
+    assert spec is not None and spec.loader is not None
+    runner = importlib.util.module_from_spec(spec)
+    sys.modules["runner_under_test"] = runner
+    spec.loader.exec_module(runner)
+    exp = runner.Experiment(
+        system="sfodnav",
+        train=(),
+        rows={"a": (), "b": ()},
+        reference="a",
+        seeds=(0, 1),
+        metrics=("sr", "sr_far", "path_ratio"),
+    )
+    (tmp_path / "records").mkdir()
+    nan = float("nan")
+    for name, sr in (("a", [1, 0, 1, 0]), ("b", [1, 1, 1, 0])):
+        for seed in (0, 1):
+            far = [nan, *sr[1:]]
+            ratio = [1.5 if s else nan for s in sr]
+            frame = {"episode": range(4), "sr": sr, "sr_far": far, "path_ratio": ratio}
+            pd.DataFrame(frame).to_csv(tmp_path / "records" / f"{name}-s{seed}.csv", index=False)
+    res = runner.results(tmp_path, exp, (0, 1))
+    assert res["rows"]["b"]["sr_far"]["mean"] == pytest.approx(2 / 3)  # the near start left out
+    assert res["rows"]["b"]["sr_far"]["vs_reference"]["over_episodes"][0] == pytest.approx(1 / 3)
+    text = runner.table(exp, res)
+    assert "| b | learned | 75.0 ± 0.0 | 66.7 ± 0.0 | 1.500 ± 0.000 |" in text
