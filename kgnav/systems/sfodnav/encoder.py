@@ -44,14 +44,15 @@ class SFConfig:
         dim: φ and ψ size (512, Sec. III-B).
         gamma: Discount of the successor features (the paper searches it; 0.95 here).
         n_step: Steps of the multi-step target (3, eq. 7; 1 is the "without multi-step" ablation).
-        sigma: Std of the Gaussian noise on φ (eq. 8 writes N(0, I); a parameter here).
+        sigma: Std of the Gaussian noise on φ (eq. 8 writes N(0, I); a parameter here). 0.02, the value every
+            run and table of ``kgnav train sfodnav`` used (this default was 0.1 while the CLI's was 0.02).
         m1, m2: The margins of eq. (4).
     """
 
     dim: int = SF_DIM
     gamma: float = 0.95
     n_step: int = 3
-    sigma: float = 0.1
+    sigma: float = 0.02
     m1: float = M1
     m2: float = M2
 

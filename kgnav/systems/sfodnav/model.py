@@ -103,7 +103,7 @@ class SFODNavConfig:
     image: ImageConfig = field(default_factory=lambda: ImageConfig(variants=4))
     scene_seed: int = 0
     appearance_seed: int = 0
-    sf: SFConfig = field(default_factory=lambda: SFConfig(sigma=0.02))
+    sf: SFConfig = field(default_factory=SFConfig)
     pair_batch: int = 64
     sf_batch: int = 256
     target_every: int = 100
