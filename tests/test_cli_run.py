@@ -322,3 +322,30 @@ def test_objectnav_segmentation_noise_from_the_command_line(tmp_path: Path, caps
     capsys.readouterr()
     assert main(["run", "--env", "house", "--planner", "random", "--segmentation", "noisy", "--out", out]) == 2
     assert "use it with --env objectnav" in capsys.readouterr().err
+
+
+def test_a_grid_run_says_which_renders_and_which_sr(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    assert (
+        main(["run", "--env", "grid", "--planner", "stop", "--episodes", "6", "--out", str(tmp_path / "p.json")]) == 0
+    )
+    out, err = capsys.readouterr()
+    assert "the training renders (appearance seed 0)" in err and "SR_FAR" in out and "SF-ODNav's OSR" in out
+    assert (
+        main(
+            [
+                "run",
+                "--env",
+                "grid",
+                "--planner",
+                "stop",
+                "--episodes",
+                "6",
+                "--appearance-seed",
+                "1000",
+                "--out",
+                str(tmp_path / "q.json"),
+            ]
+        )
+        == 0
+    )
+    assert "held-out renders of appearance seed 1000" in capsys.readouterr().err

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from typing import Any
 
@@ -15,7 +16,7 @@ SCAN_ENVS = ("r2r", "reverie")
 BUILT_IN_KINDS = ("r2r", "reverie", "house", "asknav", "grid", "objectnav")
 """The built-in environments, each named as the task kind it serves (a plug-in's may differ)."""
 HOUSE_ENVS = ("house", "asknav")
-SHOWN = ("sr", "spl", "osr", "rgs", "rgspl", "rsr", "ne", "tl", "steps", "path_ratio")
+SHOWN = ("sr", "sr_far", "spl", "osr", "rgs", "rgspl", "rsr", "ne", "tl", "steps", "path_ratio")
 
 
 def _env_options(p: argparse.ArgumentParser) -> None:
@@ -291,7 +292,10 @@ def format_rows(rows: dict[str, dict[str, float]]) -> str:
     lines = [
         "  ".join(x[k].rjust(widths[k]) if k else x[k].ljust(widths[k]) for k in range(len(x))) for x in [head, *body]
     ]
-    return "\n".join(lines) + "\n(SR, SPL, OSR, RGS, RGSPL, RSR in %; NE, TL in m; steps per episode; PR a ratio)"
+    legend = "SR, SPL, OSR, RGS, RGSPL, RSR in %; NE, TL in m; steps per episode; PR a ratio"
+    if "sr_far" in cols:  # grid worlds: SR is SF-ODNav's OSR (stay within 3 cells of the goal)
+        legend = "SR: SF-ODNav's OSR, over all pairs; SR_FAR: over starts outside the goal's 3 cells; " + legend
+    return "\n".join(lines) + f"\n({legend})"
 
 
 def _fmt(col: str, value: float | None) -> str:
@@ -316,6 +320,13 @@ def run_command(args: argparse.Namespace) -> int:
         wrappers=tuple(args.wrapper),
         lockstep=args.lockstep,
     )
+    if args.env == "grid" and not args.quiet:
+        renders = (
+            f"held-out renders of appearance seed {args.appearance_seed} (4 variants)"
+            if args.appearance_seed is not None
+            else "the training renders (appearance seed 0); --appearance-seed N for held-out ones"
+        )
+        print(f"grid: {renders}", file=sys.stderr)
     start = time.perf_counter()
     result = run(spec, episodes=args.episodes, workers=args.workers, ray=args.ray, quiet=args.quiet)
     elapsed = time.perf_counter() - start
