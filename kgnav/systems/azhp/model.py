@@ -181,9 +181,15 @@ class AZHPModel(nn.Module):
         return self.navigator.encode(nodes, node_mask, tokens, token_mask, memory, project=self.node_in)
 
     def value(self, head: nn.Module, h: Tensor, node_mask: Tensor, sentence: Tensor) -> Tensor:
-        """A critic on the mean node feature and the sentence, ``(B,)``."""
+        """A critic on the mean node feature and the sentence, ``(B,)``; its inputs detached.
+
+        The critics learn their own heads only: the authors' ``rollout`` (``chengaopro/AZHP``,
+        ``map_nav_src/models/vilmodel.py`` and both agents) feeds ``self.critic`` and ``self.critic_high``
+        detached navigation states. Without it a critic's TD error, the largest loss of the RL phase (~55 %
+        in full AZHP), trained the shared navigator.
+        """
         pooled = (h * node_mask[..., None]).sum(1) / node_mask.sum(1, keepdim=True).clamp(min=1)
-        out: Tensor = head(torch.cat([pooled, sentence], dim=-1))
+        out: Tensor = head(torch.cat([pooled.detach(), sentence.detach()], dim=-1))
         value: Tensor = out.squeeze(-1)
         return value
 

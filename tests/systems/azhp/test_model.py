@@ -127,6 +127,20 @@ def test_gradients_reach_every_parameter() -> None:
     assert missing == []
 
 
+def test_the_critics_train_their_heads_and_nothing_below_them() -> None:
+    torch.manual_seed(0)
+    model = AZHPModel(AZHPConfig(dim=32, width=16, heads=4, text_dim=24))
+    nodes, tokens = torch.randn(2, 7, 24 + NODE_EXTRA), torch.randn(2, 5, 24)
+    node_mask, token_mask = torch.ones(2, 7, dtype=torch.bool), torch.ones(2, 5, dtype=torch.bool)
+    t, sentence = model.encode_instruction(tokens, token_mask)
+    h = model.encode_nodes(nodes, node_mask, t, token_mask)
+    for head in (model.value_low, model.value_high):
+        model.zero_grad(set_to_none=True)
+        model.value(head, h, node_mask, sentence).pow(2).sum().backward(retain_graph=True)
+        trained = {name.split(".")[0] for name, p in model.named_parameters() if p.grad is not None}
+        assert trained == {"value_low" if head is model.value_low else "value_high"}
+
+
 def test_gzs_and_ssm_follow_their_equations() -> None:
     torch.manual_seed(1)
     model = AZHPModel(AZHPConfig(dim=16, width=8, heads=2, text_dim=8))
