@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -17,6 +18,13 @@ from kgnav.systems.hspnav.learner import GAMMA, HSPNavRun, train_hspnav
 from kgnav.systems.hspnav.losses import double_dqn_loss
 from kgnav.systems.hspnav.model import HSPNavConfig
 from kgnav.systems.hspnav.perception import HSPNavState, batch_states, centre_pixel
+
+
+def _tiny(map_size: int = 16, **fields: Any) -> HSPNavRun:
+    """A run of one env over two episodes of true labels, −GSP, small enough for a unit test."""
+    base = {"envs": 1, "episodes": 2, "warmup": 2, "batch": 2, "replay": 20, "max_steps": 4, "category_houses": 2}
+    model = HSPNavConfig(map_size=map_size, dim=16, gsp=False, map_blocks=0)
+    return HSPNavRun(model=model, gt_semantics=True, **{**base, **fields})
 
 
 class _Fixed(nn.Module):
@@ -213,21 +221,7 @@ def test_the_rank_loss_reads_the_order_of_the_values_not_their_level() -> None:
 def test_the_q_map_starts_at_the_first_teacher_batchs_level_once(tmp_path: Path) -> None:
     from kgnav.systems.hspnav.learner import HSPNavLearner
 
-    run = HSPNavRun(
-        model=HSPNavConfig(map_size=16, dim=16, gsp=False, map_blocks=0),
-        envs=1,
-        episodes=2,
-        warmup=2,
-        batch=2,
-        replay=20,
-        max_steps=4,
-        category_houses=2,
-        gt_semantics=True,
-        teacher=6,
-        teacher_target="distill",
-        imitation=1.0,
-    )
-    learner = HSPNavLearner(run, "cpu", 8, 0)
+    learner = HSPNavLearner(_tiny(teacher=6, teacher_target="distill", imitation=1.0), "cpu", 8, 0)
     bias = learner.net.decoder[-1].bias
     levels = []
     for i in range(8):
@@ -441,26 +435,15 @@ def test_a_run_with_map_completion_completes_the_local_map_in_training_and_in_th
 
     smcn = SMCNRun(model=SMCNConfig(width=8, blocks=1), train_houses=2, walks=1, steps=6, batch=4, category_houses=2)
     train_smcn(smcn, tmp_path / "smcn", iterations=2, quiet=True)
-    base = {
-        "model": HSPNavConfig(map_size=32, dim=16, gsp=False, map_blocks=0),
-        "envs": 1,
-        "episodes": 2,
-        "warmup": 2,
-        "batch": 2,
-        "replay": 10,
-        "max_steps": 4,
-        "category_houses": 2,
-        "gt_semantics": True,
-    }
-    plain = HSPNavLearner(HSPNavRun(**base), "cpu", 4, 0)
-    completed = HSPNavLearner(HSPNavRun(**base, completion=str(tmp_path / "smcn")), "cpu", 4, 0)
+    plain = HSPNavLearner(_tiny(32), "cpu", 4, 0)
+    completed = HSPNavLearner(_tiny(32, completion=str(tmp_path / "smcn")), "cpu", 4, 0)
     assert plain.perception[0].completion is None and completed.perception[0].completion is not None
     unknown = plain.categories.unknown
     seen = [learner._reset(0) for learner in (plain, completed)]
     assert (seen[1].local == unknown).sum() < (seen[0].local == unknown).sum()  # filled in beyond the view
-    train_hspnav(HSPNavRun(**base, completion=str(tmp_path / "smcn")), tmp_path / "hsp", iterations=3, quiet=True)
+    train_hspnav(_tiny(32, completion=str(tmp_path / "smcn")), tmp_path / "hsp", iterations=3, quiet=True)
     assert HSPNavPlanner(tmp_path / "hsp").completion is not None
     other = SMCNRun(model=SMCNConfig(width=8, blocks=1), train_houses=3, walks=1, steps=6, batch=4, category_houses=3)
     train_smcn(other, tmp_path / "other", iterations=1, quiet=True)
     with pytest.raises(ConfigError, match="categories"):
-        HSPNavLearner(HSPNavRun(**base, completion=str(tmp_path / "other")), "cpu", 4, 0)
+        HSPNavLearner(_tiny(32, completion=str(tmp_path / "other")), "cpu", 4, 0)
