@@ -238,7 +238,7 @@ class ZoneControl:
             if aux and learned_select and counts[j] > 1 and valid_np[j, zone]:
                 zs_rows.append(j)
                 zs_labels.append(zone)
-            if self.cfg.parts["switch"] == "ssm":
+            if self.cfg.parts["switch"] == "ssm" and counts[j] > 1:  # one zone: "keep" is the only answer
                 ssm_rows.append(r)
                 ssm_labels.append(float(predicted[j] != zone))  # keep ⇔ selected zone holds it
         # GZS's scores are −inf at the invalid zones: a full row's cross-entropy is that over the valid zones

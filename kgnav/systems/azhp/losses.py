@@ -39,7 +39,15 @@ def imitation_losses(steps: list[AZHPStep]) -> dict[str, Tensor]:
 
 
 def auxiliary_losses(steps: list[AZHPStep]) -> dict[str, Tensor]:
-    """L_zp (eq. 12), L_zs (eq. 13) and L_ssm over a batch's decisions (means)."""
+    """L_zp (eq. 12), L_zs (eq. 13) and L_ssm over a batch's decisions (means).
+
+    L_ssm is class-balanced: "switch" labels are 2-24 % of the rows, so the plain binary cross-entropy
+    settles the switch probability below its 0.5 threshold on nearly every input (a trained full run
+    switched on 0.0 % of val_unseen decisions, issue 43); each switch row is weighted by the batch's
+    keep / switch ratio (``pos_weight``), which is the balanced loss. Rows of a partition with one zone
+    are not in it (their label is always "keep"; the authors' pre-training loss keeps them and is not
+    balanced).
+    """
     out: dict[str, Tensor] = {}
     zp = [-logp.mean() for s in steps for logp in s.zp_logp]
     if zp:
@@ -51,7 +59,9 @@ def auxiliary_losses(steps: list[AZHPStep]) -> dict[str, Tensor]:
     if ssm:
         logits = torch.stack([logit for logit, _ in ssm])
         labels = torch.tensor([label for _, label in ssm], device=logits.device)
-        out["ssm"] = F.binary_cross_entropy_with_logits(logits, labels)
+        positives = float(labels.sum())
+        weight = (len(labels) - positives) / positives if positives else 1.0  # the two classes weigh the same
+        out["ssm"] = F.binary_cross_entropy_with_logits(logits, labels, pos_weight=logits.new_tensor(weight))
     return out
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+import pytest
 import torch
 
 from kgnav.envs import TeacherSignals, make
@@ -57,11 +58,24 @@ def test_ssm_label_follows_the_authors_rule_and_fires() -> None:
         expected = []
         for j, _ in enumerate(fresh.rows):
             t = int(step.teacher[j])
-            if t != IGNORE and t < fresh.assign.shape[1] and t < step.logits.shape[1] - 1:
+            several = int(fresh.valid[j].sum()) > 1  # a partition of one zone carries no switch label
+            if t != IGNORE and t < fresh.assign.shape[1] and t < step.logits.shape[1] - 1 and several:
                 expected.append(float(predicted[j] != int(fresh.assign[j, t])))
         assert [label for _, label in step.ssm] == expected
         labels += expected
     assert labels and np.mean(labels) > 0  # the switch label occurs (it was exactly 0 before)
+
+
+def test_the_switch_loss_weighs_both_classes_the_same() -> None:
+    step = AZHPStep.__new__(AZHPStep)
+    step.zp_logp, step.zs = [], []
+    logits = torch.zeros(4, requires_grad=True)
+    step.ssm = [(logits[k], label) for k, label in enumerate([1.0, 0.0, 0.0, 0.0])]
+    loss = auxiliary_losses([step])["ssm"]
+    loss.backward()  # type: ignore[no-untyped-call]
+    assert logits.grad is not None
+    assert float(logits.grad[0]) == pytest.approx(-3 * float(logits.grad[1]))  # one switch row weighs three keeps
+    assert float(loss) == pytest.approx(1.5 * 0.6931471805599453, rel=1e-6)  # (3 ln 2 + 3 ln 2) / 4
 
 
 def test_zone_losses_at_steps_without_a_switch() -> None:
