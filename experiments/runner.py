@@ -302,13 +302,19 @@ def curves(folder: Path, exp: Experiment, seeds: Sequence[int]) -> Path | None:
     import pandas as pd
 
     logs = {
-        row: [pd.read_csv(p) for s in seeds if (p := folder / "runs" / f"{row}-s{s}" / "log.csv").is_file()]
+        row: [pd.read_csv(p) for s in seeds if (p := _training_log(folder / "runs" / f"{row}-s{s}")) is not None]
         for row in exp.rows
     }
     if not any(logs.values()):
         return None
     columns = ["loss"] + sorted(
-        {c for frames in logs.values() for f in frames for c in f.columns if c in ("success", "sr", "osr")}
+        {
+            c
+            for frames in logs.values()
+            for f in frames
+            for c in f.columns
+            if c in ("success", "sr", "osr") and f[c].notna().any()
+        }
     )
     slices = _slice_curves(folder, exp, seeds)
     panels = len(columns) + bool(slices)
@@ -338,6 +344,16 @@ def curves(folder: Path, exp: Experiment, seeds: Sequence[int]) -> Path | None:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def _training_log(run: Path) -> Path | None:
+    """A run's ``log.csv``; for a run of stages (SF-ODNav's ``encoder/``, ``sf/``), the stage that snapshots."""
+    if (run / "log.csv").is_file():
+        return run / "log.csv"
+    stages = [p.parent for p in sorted(run.glob("*/log.csv"))]
+    snapshotting = [stage for stage in stages if (stage / "snapshots").is_dir()]
+    chosen = snapshotting or stages
+    return chosen[-1] / "log.csv" if chosen else None
 
 
 def _slice_curves(folder: Path, exp: Experiment, seeds: Sequence[int]) -> dict[str, list[tuple[int, float]]]:
