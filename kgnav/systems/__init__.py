@@ -88,6 +88,9 @@ class System:
             sub-goal layout); on every other env it must refuse with :class:`~kgnav.errors.IncompatibleAgent`.
         package: The system's package (``kgnav.systems.azhp``): its ``config.Config`` is the typed
             configuration ``kgnav train <name>`` is generated from, its ``learner.train(config, out)`` trains.
+        load: ``load(run, device)``: the trained model of one of its runs, for another system that reads it
+            through the registry (HSPNav's ``--completion`` asks ``get("system", "smcn").load``): systems
+            never import each other.
     """
 
     name: str
@@ -98,6 +101,7 @@ class System:
     package: str | None = None
     tiny_run: Callable[[Path], str | None] | None = None
     runs_on: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    load: Callable[[str | Path, str], Any] | None = None
 
     def config(self) -> type[Any]:
         """The system's typed training configuration (``kgnav train <name> --help`` lists its fields)."""

@@ -184,9 +184,13 @@ def load_completion(run: str | Path, categories: CompletionCategories, device: s
         ConfigError: If the run's 40 categories are not ``categories`` (train SMCN on the same houses:
             ``--category-houses`` and the data seed of both runs agree).
     """
-    from kgnav.systems.smcn.evaluate import load_smcn
+    from kgnav.registry import get
 
-    net, theirs, _ = load_smcn(run, device)
+    load = get("system", "smcn").load  # through the registry: systems never import each other
+    assert load is not None
+    loaded = load(run, device)
+    net: nn.Module = loaded[0]
+    theirs: CompletionCategories = loaded[1]
     if tuple(theirs.names) != tuple(categories.names):
         differ = sorted(set(theirs.names) ^ set(categories.names))[:4]
         raise ConfigError(
