@@ -102,8 +102,7 @@ class HSPNavPlanner(Planner):
 
     def act(self, observation: Obs, info: dict[str, Any]) -> int:
         """Stop when the stop check fires, else the best pixel."""
-        action = self.act_slots([-1], [observation], [info])[0]
-        return action
+        return self.act_slots([-1], [observation], [info])[0]
 
     def reset_slot(
         self, slot: int, task: TaskSpec, observation: Obs, info: dict[str, Any], *, seed: int | None = None
