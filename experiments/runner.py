@@ -44,10 +44,13 @@ class Row:
     Attributes:
         train: Options after the experiment's shared ones (``--variant NK``).
         evaluate: Options after the experiment's evaluation ones (``--wrapper assistant``).
+        of: Score the runs of this other row instead of training its own (the same weights evaluated another
+            way: a policy trained with the assistant, run without it); ``train`` is then empty.
     """
 
     train: tuple[str, ...] = ()
     evaluate: tuple[str, ...] = ()
+    of: str = ""
 
 
 @dataclass(frozen=True)
@@ -97,6 +100,10 @@ class Experiment:
             raise ValueError(f"reference {self.reference!r} is not a row ({', '.join(self.rows)})")
         if set(self.rows) & set(self.baselines):
             raise ValueError(f"a row and a baseline share a name: {sorted(set(self.rows) & set(self.baselines))}")
+        for name in self.rows:
+            of = self.row(name).of
+            if of and (of not in self.rows or self.row(of).of or self.row(name).train):
+                raise ValueError(f"row {name!r} scores the runs of {of!r}: name a row that trains, and train nothing")
 
     def row(self, name: str) -> Row:
         """The row ``name`` as a :class:`Row`."""
@@ -135,7 +142,12 @@ def _jobs(out: Path, exp: Experiment, seeds: Sequence[int]) -> tuple[list[list[s
     for name in exp.rows:
         row = exp.row(name)
         for seed in seeds:
-            run = out / "runs" / f"{name}-s{seed}"
+            run = out / "runs" / f"{row.of or name}-s{seed}"
+            if row.of:  # another row's runs, scored this row's way
+                records = out / "records" / f"{name}-s{seed}.csv"
+                if (run / "COMPLETE").is_file() and not records.is_file():
+                    evaluate.append(_run(exp, [*row.evaluate, "--checkpoint", str(run)], seed, records))
+                continue
             if not (run / "COMPLETE").is_file():
                 train.append(["train", exp.system, *exp.train, *row.train, "--seed", str(seed), "--out", str(run)])
                 train[-1].append("--quiet")
@@ -304,6 +316,7 @@ def curves(folder: Path, exp: Experiment, seeds: Sequence[int]) -> Path | None:
     logs = {
         row: [pd.read_csv(p) for s in seeds if (p := _training_log(folder / "runs" / f"{row}-s{s}")) is not None]
         for row in exp.rows
+        if not exp.row(row).of
     }
     if not any(logs.values()):
         return None
@@ -361,7 +374,7 @@ def _slice_curves(folder: Path, exp: Experiment, seeds: Sequence[int]) -> dict[s
     import pandas as pd
 
     out: dict[str, list[tuple[int, float]]] = {}
-    for row in exp.rows:
+    for row in (r for r in exp.rows if not exp.row(r).of):
         by_update: dict[int, list[float]] = {}
         for seed in seeds:
             for path in (folder / "curves").glob(f"{row}-s{seed}-*.csv"):

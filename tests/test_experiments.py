@@ -16,13 +16,13 @@ RUNNER = REPO_ROOT / "experiments" / "runner.py"
 TINY = """
 import sys
 sys.path.insert(0, {experiments!r})
-from runner import Experiment
+from runner import Experiment, Row
 
 EXPERIMENT = Experiment(
     system="azhp",
     train=("--env", "house", "--episodes", "12", "--iterations", "2", "--pretrain-iterations", "0",
            "--batch", "2", "--dim", "32", "--threads", "1"),
-    rows={{"base": ("--variant", "base"), "full": ("--variant", "full")}},
+    rows={{"base": ("--variant", "base"), "full": ("--variant", "full"), "full again": Row(of="full")}},
     reference="base",
     seeds=(0, 1),
     evaluate=("--env", "house", "--episodes", "5", "--quiet"),
@@ -47,7 +47,9 @@ def test_a_tiny_table_trains_evaluates_and_compares_over_seeds(tmp_path: Path) -
         for seed in (0, 1):
             assert (folder / "runs" / f"{row}-s{seed}" / "COMPLETE").is_file()
     res = json.loads((folder / "results.json").read_text())
-    assert set(res["rows"]) == {"base", "full", "random"} and res["kind"]["random"] == "baseline"
+    assert set(res["rows"]) == {"base", "full", "full again", "random"} and res["kind"]["random"] == "baseline"
+    assert not (folder / "runs" / "full again-s0").exists()  # a row scoring another's runs trains nothing
+    assert res["rows"]["full again"]["sr"]["by_seed"] == res["rows"]["full"]["sr"]["by_seed"]
     full = res["rows"]["full"]["sr"]
     assert set(full["by_seed"]) == {"0", "1"} and res["rows"]["full"]["episodes"] == 5
     mean, low, high, _ = full["vs_reference"]["over_seeds"]
@@ -87,8 +89,15 @@ def test_every_table_row_and_baseline_is_a_valid_command(name: str, tmp_path: Pa
     first.mkdir(parents=True)
     (first / "weights-000050.safetensors").touch()  # a kept snapshot: its curve point is a command too
     train, evaluate = _jobs(tmp_path, exp, exp.seeds)
-    assert len(train) == len(exp.rows) * len(exp.seeds)
+    trained = [r for r in exp.rows if not exp.row(r).of]
+    assert len(train) == len(trained) * len(exp.seeds)
     points = 1 if exp.curve else 0
+    assert len(evaluate) == (len(trained) + len(exp.baselines)) * len(exp.seeds) + points
+    for row in trained:  # once the runs are complete, rows that score another row's runs are commands too
+        for seed in exp.seeds:
+            (tmp_path / "runs" / f"{row}-s{seed}").mkdir(parents=True, exist_ok=True)
+            (tmp_path / "runs" / f"{row}-s{seed}" / "COMPLETE").touch()
+    _, evaluate = _jobs(tmp_path, exp, exp.seeds)
     assert len(evaluate) == (len(exp.rows) + len(exp.baselines)) * len(exp.seeds) + points
     config_class = get("system", exp.system).config()
     for argv in train:

@@ -11,17 +11,22 @@ from runner import Experiment, Row
 
 ASK = ("--actions", "local", "--wrapper", "assistant")
 LOCAL = ("--actions", "local")
+LOCKSTEP = ("--lockstep", "32")  # a learned row decides for 32 episodes in one forward a step
 
 EXPERIMENT = Experiment(
     system="akcr",
     title="AKCR-AH ablations (ASKNAV val_unseen, 1,000 episodes, 2 seeds)",
     train=(),  # kgnav train akcr's defaults: 400 updates of 32 episodes
     rows={
-        "AK": Row(("--variant", "AK"), ASK),
-        "NQ": Row(("--variant", "NQ"), LOCAL),
-        "NK": Row(("--variant", "NK"), ASK),
-        "NQK": Row(("--variant", "NQK"), LOCAL),
-        "vnla-direct": Row(("--variant", "vnla-direct"), ASK),
+        "AK": Row(("--variant", "AK"), (*ASK, *LOCKSTEP)),
+        "NQ": Row(("--variant", "NQ"), (*LOCAL, *LOCKSTEP)),
+        "NK": Row(("--variant", "NK"), (*ASK, *LOCKSTEP)),
+        "NQK": Row(("--variant", "NQK"), (*LOCAL, *LOCKSTEP)),
+        "vnla-direct": Row(("--variant", "vnla-direct"), (*ASK, *LOCKSTEP)),
+        # the policies trained with the assistant, run without it: what the policy does, not the assistant
+        "AK (no help)": Row(evaluate=(*LOCAL, *LOCKSTEP), of="AK"),
+        "NK (no help)": Row(evaluate=(*LOCAL, *LOCKSTEP), of="NK"),
+        "vnla-direct (no help)": Row(evaluate=(*LOCAL, *LOCKSTEP), of="vnla-direct"),
     },
     reference="AK",
     seeds=(0, 1),
@@ -41,5 +46,8 @@ EXPERIMENT = Experiment(
     snapshot_every=50,
     curve=("--env", "asknav", "--split", "val_seen", "--episodes", "200", "--quiet"),  # with each row's options
     curve_seed=0,  # the house seed the runs trained with
-    notes=("A row that asks is read against assistant-alone: the success the assistant's steps give a random walker.",),
+    notes=(
+        "A row that asks is read against assistant-alone: the success the assistant's steps give a random walker.",
+        "A row '(no help)' is the same runs without the assistant at evaluation: read it against random and frontier.",
+    ),
 )

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 from tqdm.auto import tqdm
 
@@ -202,7 +203,7 @@ def _run_lockstep(
             "lockstep",
             spec.lockstep,
             fix=f"planner {spec.planner!r} decides one episode at a time: run it with lockstep 1 "
-            "(drop --lockstep); slot agents (azhp) take more",
+            "(drop --lockstep); slot agents (akcr, azhp, hspnav) take more",
         )
     if not indices:
         return [], []
@@ -223,7 +224,9 @@ def stream_slot_agent(
 ) -> tuple[list[dict[str, Any]], dict[int, dict[str, float]], int]:
     """Run ``(episode, seed)`` pairs with a :class:`~kgnav.contract.SlotAgent` on ``venv``'s slots, kept busy.
 
-    Returns each episode's final ``info`` (in the order of ``episodes``), each episode's
+    An agent with ``slot_action_probs`` (its last :meth:`act_slots`' distributions, in the env's layout)
+    hands them to the assistant's ask rules, as :func:`rollout` does with ``action_probs``. Returns each
+    episode's final ``info`` (in the order of ``episodes``), each episode's
     ``slot_diagnostics`` where the agent has them, and the environment steps.
     """
     from kgnav.envs.rollout import stream_episodes
@@ -239,7 +242,11 @@ def stream_slot_agent(
         planner.reset_slot(slot, info["task"], obs, info, seed=seed)
 
     def decide(slots: list[int], obs: list[Any], infos: list[dict[str, Any]]) -> tuple[list[int], None]:
-        return planner.act_slots(slots, obs, infos), None
+        actions = planner.act_slots(slots, obs, infos)
+        probs = getattr(planner, "slot_action_probs", None)
+        if probs:  # the ask rules read the agent's distribution where it has one (as rollout's action_probs)
+            venv.set_policy_probs(slots, np.stack(probs))
+        return actions, None
 
     def finish(slot: int, info: dict[str, Any]) -> None:
         if callable(report):

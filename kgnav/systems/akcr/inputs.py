@@ -83,12 +83,28 @@ def _union(ids: NDArray[np.int64], cap: int) -> tuple[NDArray[np.int64], NDArray
 
 
 class Memory:
-    """The memory bank M of a batch in lock-step: each decoder layer's inputs so far (causal key/value cache)."""
+    """The memory bank M of a batch: each decoder layer's inputs so far (causal key/value cache).
+
+    In lock-step training every row is at the same step (``steps``). A slot agent's rows start at different
+    times (``kgnav run --lockstep``): then ``valid (B, T)`` says which cached entries are the row's own
+    episode and ``row_steps (B,)`` is each row's step. Attention over the bank has no positions, so a row's
+    entries need not be contiguous: masking the others gives the row's one-at-a-time result.
+    """
 
     def __init__(self) -> None:
         self.layers: list[Tensor | None] = []
         self.steps = 0
         self.lstm: tuple[Tensor, Tensor] | None = None
+        self.valid: Tensor | None = None
+        self.row_steps: Tensor | None = None
+
+    def step_index(self, batch: int, device: Any) -> Tensor:
+        """Each row's step ``(B,)`` (the step embedding's index)."""
+        if self.row_steps is not None:
+            return self.row_steps
+        import torch
+
+        return torch.full((batch,), self.steps, dtype=torch.long, device=device)
 
     def select(self, rows: Tensor) -> Memory:
         """The bank of a subset of the batch (episodes still running)."""
@@ -96,4 +112,6 @@ class Memory:
         out.layers = [None if x is None else x[rows] for x in self.layers]
         out.steps = self.steps
         out.lstm = None if self.lstm is None else (self.lstm[0][rows], self.lstm[1][rows])
+        out.valid = None if self.valid is None else self.valid[rows]
+        out.row_steps = None if self.row_steps is None else self.row_steps[rows]
         return out

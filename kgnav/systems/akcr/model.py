@@ -140,10 +140,14 @@ class _DecoderLayer(nn.Module):
         self.attn = nn.MultiheadAttention(dim, heads, batch_first=True)
         self.ff = nn.Sequential(nn.Linear(dim, 2 * dim), nn.GELU(), nn.Linear(2 * dim, dim))
 
-    def forward(self, x: Tensor, past: Tensor | None) -> tuple[Tensor, Tensor]:
+    def forward(self, x: Tensor, past: Tensor | None, valid: Tensor | None = None) -> tuple[Tensor, Tensor]:
+        """The new token's output and the layer's bank with it; ``valid (B, T)`` masks others' entries."""
         seq = x[:, None] if past is None else torch.cat([past, x[:, None]], dim=1)
         normed = self.norm1(seq)
-        y = x + self.attn(normed[:, -1:], normed, normed, need_weights=False)[0][:, 0]
+        ignore = None
+        if valid is not None:
+            ignore = ~torch.cat([valid, valid.new_ones((valid.shape[0], 1))], dim=1)
+        y = x + self.attn(normed[:, -1:], normed, normed, key_padding_mask=ignore, need_weights=False)[0][:, 0]
         return y + self.ff(self.norm2(y)), seq
 
 
@@ -349,17 +353,22 @@ class AKCRModel(nn.Module):
             conf = torch.zeros(b, j, cfg.confidence, device=self.device)
         m_t = self.token(torch.cat([f_v, f_o, i_room, i_obj], dim=-1))  # the scene memory token
         if cfg.policy == "memory":
-            y = m_t + self.step_embedding.weight[min(memory.steps, self.step_embedding.num_embeddings - 1)]
+            last = self.step_embedding.num_embeddings - 1
+            y = m_t + self.step_embedding.weight[memory.step_index(b, self.device).clamp(max=last)]
             while len(memory.layers) < len(self.decoder):
                 memory.layers.append(None)
             for k, layer in enumerate(self.decoder):
-                y, memory.layers[k] = layer(y, memory.layers[k])
+                y, memory.layers[k] = layer(y, memory.layers[k], memory.valid)
+            if memory.valid is not None:
+                memory.valid = torch.cat([memory.valid, memory.valid.new_ones((b, 1))], dim=1)
             h_new = y
         else:
             state = memory.lstm or (h, torch.zeros_like(h))
             h_new, c_new = self.cell(torch.cat([f_v, f_o, i_room, i_obj], dim=-1), state)
             memory.lstm = (h_new, c_new)
         memory.steps += 1
+        if memory.row_steps is not None:
+            memory.row_steps = memory.row_steps + 1
         feats = torch.cat([v_hat, f_dir, conf], dim=-1)  # (B, J, ·): [v_j, F^o_j, c_j]
         here = feats[:, -1:]
         candidates = torch.cat(

@@ -8,7 +8,8 @@ value from the room transitions of training houses' doors. Missing files raise
 :class:`~kgnav.errors.DataNotFound` with the path and the fix.
 
 :class:`AKCRPolicy` runs the model for a batch of episodes in lock-step (one ``decide`` per step), keeping
-each episode's instruction encoding, hidden state and memory bank.
+each episode's instruction encoding, hidden state and memory bank. :class:`SlotPolicy` does the same for
+episodes that start and end at their own times (the agent's slots, ``kgnav run --lockstep``).
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ from kgnav.systems.akcr.inputs import KnowledgeInputs, Memory
 from kgnav.systems.akcr.model import AKCRConfig, AKCRModel
 from kgnav.text import TextEncoder, make_encoder
 
-__all__ = ["AKCRPolicy", "DataPaths", "check_vocabulary", "knowledge_inputs", "load_akcr", "save_akcr"]
+__all__ = ["AKCRPolicy", "DataPaths", "SlotPolicy", "check_vocabulary", "knowledge_inputs", "load_akcr", "save_akcr"]
 
 
 @dataclass(frozen=True)
@@ -210,3 +211,96 @@ class AKCRPolicy:
         out = self.model.step(x, self.words, self.h, self.memory, self.external)
         self.h = out["h"]
         return out
+
+
+class SlotPolicy:
+    """The model over slots whose episodes start and end independently (one batched forward per step).
+
+    Each slot keeps its instruction encoding, hidden state, step and its entries of a shared memory bank
+    (:class:`~kgnav.systems.akcr.inputs.Memory` with ``valid`` and ``row_steps``): a slot decides as it
+    would alone. Columns of the bank that no running slot owns any more are dropped.
+
+    Args:
+        model: The network (in eval mode, under ``torch.no_grad``).
+        external: The external GCN's layers (computed once: they depend on the parameters only).
+    """
+
+    def __init__(self, model: AKCRModel, external: list[Tensor] | None) -> None:
+        self.model, self.external = model, external
+        self.encoder = AKCRPolicy(model)  # its instruction-token cache
+        self.words: list[tuple[Tensor, Tensor]] = []
+        dev, hidden = model.device, model.config.hidden
+        self.h = torch.zeros(0, hidden, device=dev)
+        self.memory = Memory()
+        self.memory.valid = torch.zeros(0, 0, dtype=torch.bool, device=dev)
+        self.memory.row_steps = torch.zeros(0, dtype=torch.long, device=dev)
+        if model.config.policy == "memory":
+            self.memory.layers = [torch.zeros(0, 0, hidden, device=dev) for _ in model.decoder]
+        else:
+            self.memory.lstm = (torch.zeros(0, hidden, device=dev), torch.zeros(0, hidden, device=dev))
+
+    def _grow(self, slots: int) -> None:
+        extra = slots - self.h.shape[0]
+        if extra <= 0:
+            return
+        m, dev = self.memory, self.model.device
+        assert m.valid is not None and m.row_steps is not None
+
+        def pad(x: Tensor) -> Tensor:
+            return torch.cat([x, x.new_zeros((extra, *x.shape[1:]))])
+
+        self.h = pad(self.h)
+        m.valid, m.row_steps = pad(m.valid), pad(m.row_steps)
+        m.layers = [None if x is None else pad(x) for x in m.layers]
+        if m.lstm is not None:
+            m.lstm = (pad(m.lstm[0]), pad(m.lstm[1]))
+        empty = (torch.zeros(1, 1, self.model.config.width, device=dev), torch.ones(1, 1, dtype=torch.bool))
+        self.words += [empty] * extra
+
+    def reset(self, slot: int, instruction: str) -> None:
+        """Start an episode in ``slot``: encode its instruction, h = h₀, its memory empty."""
+        self._grow(slot + 1)
+        m = self.model
+        words, pad = m.encode_instructions([self.encoder.tokens(instruction)])
+        self.words[slot] = (words[0], pad[0])
+        self.h[slot] = m.h0
+        assert self.memory.valid is not None and self.memory.row_steps is not None
+        self.memory.valid[slot] = False
+        self.memory.row_steps[slot] = 0
+        if self.memory.lstm is not None:
+            self.memory.lstm[0][slot], self.memory.lstm[1][slot] = m.h0, 0.0
+
+    def step(self, slots: Sequence[int], observations: list[dict[str, Any]]) -> Tensor:
+        """The logits ``(len(slots), A)`` of the running ``slots``, one batched forward."""
+        m, dev = self.model, self.model.device
+        rows = torch.as_tensor(list(slots), dtype=torch.long, device=dev)
+        words = torch.nn.utils.rnn.pad_sequence([self.words[s][0] for s in slots], batch_first=True)
+        pad = torch.nn.utils.rnn.pad_sequence([self.words[s][1].byte() for s in slots], batch_first=True).bool()
+        sub = self.memory.select(rows)
+        out = m.step(m.featurise(observations), (words, pad.to(dev)), self.h[rows], sub, self.external)
+        self.h[rows] = out["h"]
+        self._merge(rows, sub)
+        logits: Tensor = out["logits"]
+        return logits
+
+    def _merge(self, rows: Tensor, sub: Memory) -> None:
+        """Write the stepped rows' bank back: one new column, the others' entries in it invalid."""
+        m = self.memory
+        assert m.valid is not None and m.row_steps is not None and sub.row_steps is not None
+        if sub.valid is not None and sub.valid.shape[1] > m.valid.shape[1]:  # a memory transformer's new column
+
+            def widen(full: Tensor, part: Tensor) -> Tensor:
+                out = torch.cat([full, full.new_zeros((full.shape[0], 1, *full.shape[2:]))], dim=1)
+                out[rows] = part
+                return out
+
+            m.layers = [widen(f, p) for f, p in zip(m.layers, sub.layers, strict=True)]  # type: ignore[arg-type]
+            m.valid = widen(m.valid, sub.valid)
+            keep = m.valid.any(dim=0)
+            first = int(keep.nonzero()[0]) if bool(keep.any()) else m.valid.shape[1]
+            if first:  # columns no slot owns any more
+                m.valid = m.valid[:, first:]
+                m.layers = [x[:, first:] for x in m.layers]  # type: ignore[index]
+        if sub.lstm is not None and m.lstm is not None:
+            m.lstm[0][rows], m.lstm[1][rows] = sub.lstm
+        m.row_steps[rows] = sub.row_steps

@@ -64,3 +64,37 @@ def test_a_checkpoint_of_another_vocabulary_is_refused(tiny_ak: Path) -> None:
     task = TaskSpec("asknav", 26, 25, 0, False, "radius", 25, Vocabulary(("cup", "mug"), tuple(saved["rooms"])))
     with pytest.raises(ConfigError, match=r"labels.*in the env"):
         check_vocabulary(saved, task, str(tiny_ak))
+
+
+@pytest.fixture(scope="module")
+def tiny_lstm(tmp_path_factory: pytest.TempPathFactory, knowledge_data_dir: Path) -> Path:
+    from kgnav.systems.akcr.learner import tiny_run, train_akcr
+
+    out = tmp_path_factory.mktemp("akcr") / "vnla"
+    train_akcr(tiny_run("vnla-direct"), out, iterations=1, threads=1, quiet=True)
+    return out
+
+
+@pytest.mark.parametrize(
+    ("actions", "wrappers"), [("local", ("assistant",)), ("global", ("assistant",)), ("global", ())]
+)
+def test_lock_step_episodes_get_the_trajectories_of_single_ones(
+    tiny_ak: Path, tiny_lstm: Path, actions: str, wrappers: tuple[str, ...]
+) -> None:
+    """``kgnav run --planner akcr --lockstep 4``: slots that start at their own times decide as if alone."""
+    from kgnav.eval.runner import RunSpec, run
+
+    env = {"episodes": 40, "per_house": 10, "actions": actions}
+    for checkpoint in (tiny_ak, tiny_lstm):
+        specs = [
+            RunSpec("asknav", "akcr", env, {"checkpoint": str(checkpoint)}, seed=2, wrappers=wrappers, lockstep=k)
+            for k in (1, 4)
+        ]
+        one, many = (run(spec, episodes=9, quiet=True) for spec in specs)
+        assert one.predictions == many.predictions
+        assert one.records["steps"].tolist() == many.records["steps"].tolist()
+        if wrappers:  # the ask rules read each slot's distribution
+            assert one.records["asks"].tolist() == many.records["asks"].tolist()
+            assert one.records["asks"].sum() > 0
+        if actions == "local":  # episodes end apart, so slots restart apart
+            assert len(set(one.records["steps"])) > 1
