@@ -118,7 +118,7 @@ def add_parser(sub: Any) -> None:
         type=count(1),
         default=1,
         metavar="B",
-        help="episodes each process steps at once, one batched decision per step (a slot agent: akcr, azhp, hspnav; default 1)",
+        help="episodes a process steps at once, one batched decision a step (slot agents: akcr, azhp, hspnav)",
     )
     p.add_argument("--out", required=True, help="predictions JSON to write")
     p.add_argument("--records", help="also write per-episode records (CSV)")

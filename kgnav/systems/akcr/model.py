@@ -1,4 +1,4 @@
-"""AKCR-AH's network (Sensors 2023): knowledge-enabled cross-modal reasoning, room reasoning, a memory transformer.
+"""AKCR-AH's network (Appl. Sci. 2022, 12, 7053): knowledge-enabled cross-modal and room reasoning, memory transformer.
 
 One step for a batch of agents in ASKNAV's local action layout (a neighbour slot, stay, stop); D directions
 are the neighbours plus "here" (what stay and stop look at):
