@@ -99,7 +99,15 @@ class ZoneControl:
         While learning, every step partitions G_t afresh for the auxiliary losses (eqs. 12-13 sum over t)
         and the SSM's label; a row that switches uses that partition. While imitating (``learn`` and not
         sampling), the zone chosen is the teacher's (authors' code: ``now_zone = zone_label``) and a row
-        re-partitions when the teacher's node already belongs to another zone of the last partition.
+        re-partitions when the teacher's next node leaves the zone, in either of two senses:
+
+        - it already belongs to another zone of the last partition (the authors' ``is_train`` rule);
+        - on the fresh partition it lies in another zone than the node the agent stands on.
+
+        The second is our reading of "teacher forcing of the high level": the authors' rule alone almost
+        never fires, since nodes seen after a partition join the current zone (theirs and ours), so after
+        the first, one-zone partition the teacher's next node is always "in the zone" and imitation never
+        shows GZS a re-zone step. The second fires where the teacher crosses a zone boundary.
         """
         graphs, current, selectable = batch["graphs"], batch["current"], batch["selectable_np"]
         b, n = len(graphs), batch["n"]
@@ -116,6 +124,7 @@ class ZoneControl:
         if fresh is not None:
             step.fresh = fresh
             self._auxiliary_labels(batch, fresh, step, labels, switch_logit, aux)
+        crossing = self._teacher_crossings(batch, fresh, labels) if imitating and fresh is not None else [False] * b
         switching = []
         for r, (ep, _, nodes) in enumerate(graphs):
             reason = None
@@ -126,7 +135,9 @@ class ZoneControl:
                 t = labels[r]
                 if not (ep.zone_mask[nodes] & selectable[r, : len(nodes)]).any():
                     reason = "exhausted_switches"  # nothing left to visit in the zone: switch now
-                elif imitating and t != IGNORE and t < len(nodes) and ep.assignment[nodes[t]] not in (-1, ep.zone_id):
+                elif crossing[r] or (
+                    imitating and 0 <= t < len(nodes) and ep.assignment[nodes[t]] not in (-1, ep.zone_id)
+                ):
                     reason = "teacher_switches"
                 elif parts["switch"] == "ssm" and switch_prob[r] >= self.cfg.thr_s:
                     reason = "ssm_switches"
@@ -155,6 +166,16 @@ class ZoneControl:
                 row[:] = selectable[r]
             ep.known_mask[nodes] = True
         return torch.from_numpy(allowed).to(self.device), forced
+
+    @staticmethod
+    def _teacher_crossings(batch: dict[str, Any], fresh: ZoneProposal, labels: list[int]) -> list[bool]:
+        """Per row: on the fresh partition, the teacher's next node lies in another zone than the agent's node."""
+        assign, current = fresh.assign.cpu().numpy(), batch["current_np"]
+        out = []
+        for j, r in enumerate(fresh.rows):
+            t, k = labels[r], len(batch["graphs"][r][2])
+            out.append(t != IGNORE and t < k and int(assign[j, t]) != int(assign[j, int(current[r])]))
+        return out
 
     def _partition(
         self, batch: dict[str, Any], h: Tensor, sentence: Tensor, rows: list[int], learn: bool

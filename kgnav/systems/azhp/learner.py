@@ -15,7 +15,9 @@ batched forward per step for every running episode; :func:`kgnav.envs.rollout.ru
 - L_ssm: binary cross-entropy of the switch score against the authors' code's label: keep (0) when the zone
   selected on the fresh partition holds the teacher's node, switch (1) otherwise.
 - High-level teacher forcing while imitating (the authors' ``if is_train: now_zone = zone_label``): the zone
-  chosen is the teacher's, and the agent re-partitions when the teacher's node already lies in another zone.
+  chosen is the teacher's, and the agent re-partitions when the teacher's next node leaves the zone: it lies
+  in another zone of the last partition (the authors' rule), or of the fresh one than the agent's node (ours:
+  the authors' rule alone never fires after a one-zone first partition; see ``ZoneControl._zones``).
 - Hierarchical TD actor-critic (eqs. 1-4), per episode: low level per step with the environment's AZHP
   reward; high level per sub-goal with r^H = Σ r^L over its interval; y = r + γ v(next) (0 after the last
   step), δ = v − y; actor δ·log π (δ detached), critic ½δ² (eq. 4 writes ln v; a squared TD error is the

@@ -153,3 +153,24 @@ def test_imitation_re_partitions_when_the_teachers_node_lies_in_another_zone() -
     ep.assignment[nodes] = ep.zone_id + 1
     agent.act([obs], [info], learn=True, mode="sample")  # not imitating (the RL phase): the agent's own choice
     assert ep.stats["teacher_switches"] == 1
+
+
+def test_imitation_re_partitions_where_the_teacher_crosses_a_zone_boundary() -> None:
+    """High-level teacher forcing acts: the teacher's path leaves zones, and each time the zone is re-chosen."""
+    switches = 0
+    for episode in range(4):
+        agent, env, obs, info = _setup("ssm", episode=episode, thr_s=1.0)  # the SSM never asks to switch
+        for _ in range(10):
+            before = agent.episode().stats["teacher_switches"]
+            (action,), step = agent.act([obs], [info], learn=True, mode="teacher")
+            ep, t = agent.episode(), int(step.teacher[0])
+            nodes = np.flatnonzero(obs["visited"] | obs["frontier"])
+            if ep.stats["teacher_switches"] > before:
+                switches += 1
+                assert t < len(nodes) and ep.zone_mask[nodes[t]]  # the new zone is the teacher's
+            if ep.task.is_stop(action):
+                break
+            obs, _, terminated, truncated, info = env.step(action)
+            if terminated or truncated:
+                break
+    assert switches > 0
