@@ -36,12 +36,23 @@ import torch
 from numpy.typing import NDArray
 from torch import Tensor, nn
 
-__all__ = ["AKCR_DW", "AKCR_GCN_LAYERS", "ExternalGCN", "InternalKnowledge", "csr_tensor"]
+__all__ = ["AKCR_DW", "AKCR_GCN_LAYERS", "ExternalGCN", "InternalKnowledge", "csr_tensor", "unit"]
 
 AKCR_DW = 300
 """AKCR-AH Sec. 6.1.2: D_w = 300 (node feature width)."""
 AKCR_GCN_LAYERS = 2
 """K = 2 reasoning steps (graph convolutions) on each graph (our choice; the paper says "multi-step")."""
+
+
+def unit(x: Tensor, floor: float = 0.1) -> Tensor:
+    """``x / max(‖x‖, floor)`` along the last axis: a cosine's normalisation whose gradient stays bounded.
+
+    ``F.normalize``'s gradient at a zero vector is 1/eps (1e12): a zero start state h₀ makes its query zero at
+    every episode's first step, and the gradient it then sends back is ~1e8. Below ``floor`` the vector is
+    only scaled (by 1 / ``floor``).
+    """
+    out: Tensor = x / x.norm(dim=-1, keepdim=True).clamp(min=floor)
+    return out
 
 
 def csr_tensor(matrix: sp.spmatrix, dtype: torch.dtype = torch.float32) -> Tensor:
@@ -112,6 +123,10 @@ class InternalKnowledge(nn.Module):
         hidden: Size of the policy's hidden state h_{t−1}.
         dim: D_w.
         layers: K.
+        fuse: Fuse each layer with the external graph's features (``False``: the internal graph alone, no
+            W_h; AKCR-AH's NK ablation).
+        tau: Score the fusion by cosine / ``tau`` instead of the dot product / √D_w (ours: the dot products
+            are ~1e-3 at the start, so α stays at ½ and W_h gets ~1e-6 of the gradient).
 
     Shapes:
         classes: ``(B, M)`` class indices seen by each agent, ``-1`` padding (M ≤ 100).
@@ -127,31 +142,44 @@ class InternalKnowledge(nn.Module):
         hidden: int,
         dim: int = AKCR_DW,
         layers: int = AKCR_GCN_LAYERS,
+        fuse: bool = True,
+        tau: float | None = None,
     ) -> None:
         super().__init__()
         self.a = nn.Parameter(torch.as_tensor(np.asarray(adjacency, dtype=np.float32)).clone())
         self.h = nn.Parameter(torch.as_tensor(np.asarray(features, dtype=np.float32)).clone())
-        self.query = nn.Linear(hidden, dim, bias=False)  # W_h
+        self.query = nn.Linear(hidden, dim, bias=False) if fuse else None  # W_h
         self.layers = nn.ModuleList(nn.Linear(dim, dim, bias=False) for _ in range(layers))  # W_I^(k)
         self.scale = 1.0 / math.sqrt(dim)
+        self.tau = tau
 
-    def forward(self, classes: Tensor, h: Tensor, external: list[Tensor]) -> tuple[Tensor, Tensor]:
-        """H_v^I(K) of the sampled sub-graphs and the fusion weights."""
+    def forward(self, classes: Tensor, h: Tensor, external: list[Tensor] | None) -> tuple[Tensor, Tensor]:
+        """H_v^I(K) of the sampled sub-graphs and the fusion weights (``external=None``: no fusion, α_I = 1)."""
         valid = classes >= 0
         idx = classes.clamp(min=0)
         sub = self.a[idx[:, :, None], idx[:, None, :]]  # (B, M, M): A_I[X, X], gradient to those cells only
         pair = valid[:, :, None] & valid[:, None, :]
         sub = torch.relu(sub) * pair
         adjacency = sub / sub.sum(-1, keepdim=True).clamp(min=1e-6)
-        q = self.query(h)[:, None, :] * self.scale  # (B, 1, D)
+        if (external is None) != (self.query is None):
+            raise ValueError("external features are given exactly when the internal graph fuses them")
+        q = None if self.query is None else self.query(h)[:, None, :]  # (B, 1, D)
+        if q is not None:
+            q = q * self.scale if self.tau is None else unit(q) / self.tau
         x = self.h[idx]  # (B, M, D): H_I[X]
         alphas = []
         flat = valid.flatten()
         for k, layer in enumerate(self.layers):
-            e_feat = external[k][idx]  # H_v^E(k−1)
-            scores = torch.stack([(x * q).sum(-1), (e_feat * q).sum(-1)], dim=-1)
-            alpha = torch.softmax(scores, dim=-1)  # (B, M, 2)
-            fused = alpha[..., :1] * x + alpha[..., 1:] * e_feat  # H̄(k−1)
+            if external is None:  # the internal graph alone (AKCR-AH's NK ablation)
+                alpha = torch.cat([torch.ones_like(x[..., :1]), torch.zeros_like(x[..., :1])], dim=-1)
+                fused = x
+            else:
+                assert q is not None
+                e_feat = external[k][idx]  # H_v^E(k−1)
+                keys = (x, e_feat) if self.tau is None else (unit(x), unit(e_feat))
+                scores = torch.stack([(keys[0] * q).sum(-1), (keys[1] * q).sum(-1)], dim=-1)
+                alpha = torch.softmax(scores, dim=-1)  # (B, M, 2)
+                fused = alpha[..., :1] * x + alpha[..., 1:] * e_feat  # H̄(k−1)
             # W_I^(k) on the sampled nodes only (padding is most of a batch's (B, M) rows)
             projected = fused.new_zeros(fused.shape).flatten(0, 1).index_put((flat,), layer(fused.flatten(0, 1)[flat]))
             x = torch.relu(adjacency @ projected.view_as(fused))

@@ -23,13 +23,11 @@ torch = pytest.importorskip("torch")
 SYSTEMS = REGISTRY.names("system")
 
 CANNOT_SOLVE_YET = {
-    "akcr": "issue 42: without the assistant the trained policy solves none of its 8 training episodes",
+    "akcr": "issue 42: without the assistant the trained policy solves 1 of its 8 training episodes (routed path)",
     "azhp": "issue 43: 7 of the 8 training episodes after 60 updates and after 100; the eighth is never solved",
     "sfodnav": "issue 41: the encoder is not place-discriminative; 8 % OSR on X2's pairs in its training render",
 }
 STARVED_YET = {
-    "akcr": "issue 42: the object enrichment (w_o, w_obj, w_f, internal.query) gets 1e-9-1e-6 of the action "
-    "layer's gradient",
     "azhp": "issue 43: variant szp's phi (szp.w_1-3) and GZS get none; base, heuristic and ssm hold zone modules "
     "they never use; full's szp.w_h gets 1e-9 of the largest group's",
     "sfodnav": "issue 41: the reconstruction decoder's gradient falls tenfold a layer; decoder.expand gets 8e-6 "

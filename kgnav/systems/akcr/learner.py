@@ -8,11 +8,12 @@ evaluation (Sec. 3.4, 5.4). The loss is L = λ1 L_IL + λ2 L_R (Sec. 5.5.3, λ1 
 
 - L_IL = −Σ_t log p_t(a*_t), averaged over the batch's decisions (Sec. 5.5.1);
 - L_R = −log P^R_I(R*) − Σ_j log P^R_j(R*_j) (Sec. 5.5.2): the instruction's goal room and the room of
-  each neighbour direction (and of "here"), averaged over the labelled ones; without knowledge (NK, NQK,
-  VNLA-Direct) there is no room head and L_R = 0.
+  each neighbour direction (and of "here"), averaged over the labelled ones; without a room head
+  (VNLA-Direct; NK and NQK on the ``paper`` knowledge path) L_R = 0.
 
 Adam at 1e-4 (Sec. 6.1.2). :func:`train_akcr` writes the run folder (:mod:`kgnav.nn.checkpoint`):
-``log.csv`` (il, room, asks per episode, training SR), ``state.pt`` (resumable) and ``weights.safetensors``
+``log.csv`` (il, room, asks per episode, training SR, the enrichment's normalised entropy and the spread of
+the room confidence across a state's directions), ``state.pt`` (resumable) and ``weights.safetensors``
 with the vocabularies in its header (what ``kgnav run --planner akcr`` loads).
 """
 
@@ -69,7 +70,7 @@ class AKCRRun:
 class AKCRLearner:
     """The :class:`~kgnav.train.loop.Learner` of AKCR-AH; see the module docstring."""
 
-    columns = ("il", "room", "asks", "sr", "agree")
+    columns = ("il", "room", "asks", "sr", "agree", "enrichment_entropy", "confidence_spread")
 
     def __init__(self, run: AKCRRun, seed: int = 0, device: str = "cpu") -> None:
         self.run, self.seed, self.device = run, seed, device
@@ -137,6 +138,7 @@ class AKCRLearner:
         self._model.train()
         il_terms: list[Tensor] = []
         room_terms: list[Tensor] = []
+        diagnostics: dict[str, list[Tensor]] = {"enrichment_entropy": [], "confidence_spread": []}
         agree = [0, 0]
         instructions: list[str] = [""] * len(episodes)
 
@@ -159,6 +161,9 @@ class AKCRLearner:
             agree[1] += len(slots)
             if "room_directions" in out:
                 room_terms.append(self._room_loss(out, observations, infos))
+            for key, values in diagnostics.items():
+                if key in out:
+                    values.append(out[key])
             self.venv.set_policy_probs(slots, probs.cpu().numpy())  # what the ask rules read
             return actions.tolist(), None
 
@@ -171,6 +176,9 @@ class AKCRLearner:
             room = torch.stack(room_terms).mean()
             loss = loss + self.run.model.lambda_room * room
             logs["room"] = float(room.detach())
+        for key, values in diagnostics.items():  # 1 = a uniform enrichment; the spread of c_j a state sees
+            if values:
+                logs[key] = float(torch.cat(values).float().mean())
         finals = [t.final for t in traces]
         logs["sr"] = float(np.mean([f["success"] and f["stopped"] for f in finals]))
         logs["asks"] = float(np.mean([f.get("asks", 0) for f in finals]))

@@ -22,9 +22,16 @@ are the neighbours plus "here" (what stay and stop look at):
    keys and values are cached, which is exact for a causal stack); p_t = softmax([v_j, F^o_j, c_j] W_a h_t)
    over the valid actions (eq. 8).
 
-Variants (Sec. 6.1): ``knowledge=False`` is NK (object features from label embeddings only, no room
+Steps 3 and 4 follow one of two knowledge paths (``AKCRConfig.knowledge_path``): ``routed`` (the default)
+keeps the equations' parts and makes each carry signal to the action (a residual enrichment over the
+sub-graph around what is seen, cosine attentions with a temperature, a centred log room confidence, A_R
+with a self-transition); ``paper`` is the printed form as first read, kept for the runs trained on it.
+:meth:`AKCRModel.knowledge` gives both, and what was measured on the paper's.
+
+Variants (Sec. 6.1, :data:`AKCR_VARIANTS`): NK is AK without the external graph (routed: the same
+internal-graph label path and room reasoning; paper: object features from label embeddings only, no room
 reasoning); the ask switch (NQ) lives in the environment wrapper; ``policy="lstm"`` is VNLA-Direct's
-encoder-decoder (an LSTM over the instruction, an LSTM cell with attention over it, on the same inputs).
+encoder-decoder (an LSTM over the instruction, an LSTM cell with attention over it, on label embeddings).
 """
 
 from __future__ import annotations
@@ -39,7 +46,7 @@ from numpy.typing import NDArray
 from torch import Tensor, nn
 
 from kgnav.errors import ConfigError
-from kgnav.nn.knowledge_gcn import AKCR_DW, AKCR_GCN_LAYERS, ExternalGCN, InternalKnowledge
+from kgnav.nn.knowledge_gcn import AKCR_DW, AKCR_GCN_LAYERS, ExternalGCN, InternalKnowledge, unit
 from kgnav.systems.akcr.inputs import KnowledgeInputs, Memory, StepInputs, _union
 
 __all__ = ["AKCR_DH", "AKCR_VARIANTS", "AKCRConfig", "AKCRModel", "KnowledgeInputs", "Memory", "StepInputs"]
@@ -51,13 +58,20 @@ AKCR_CONFIDENCE = 128
 AKCR_MAX_OBJECTS = 100
 """AKCR-AH Sec. 3.2.2: the detector keeps the N ≤ 100 most salient objects."""
 AKCR_VARIANTS: dict[str, dict[str, Any]] = {
-    "AK": {"knowledge": True, "ask": True, "policy": "memory"},
-    "NQ": {"knowledge": True, "ask": False, "policy": "memory"},
-    "NK": {"knowledge": False, "ask": True, "policy": "memory"},
-    "NQK": {"knowledge": False, "ask": False, "policy": "memory"},
-    "vnla-direct": {"knowledge": False, "ask": True, "policy": "lstm"},
+    "AK": {"external": True, "ask": True, "policy": "memory"},
+    "NQ": {"external": True, "ask": False, "policy": "memory"},
+    "NK": {"external": False, "ask": True, "policy": "memory"},
+    "NQK": {"external": False, "ask": False, "policy": "memory"},
+    "vnla-direct": {"external": False, "ask": True, "policy": "lstm"},
 }
-"""AKCR-AH Sec. 6.1 / Fig. 5: the full model, No Query, No Knowledge, neither, and VNLA-Direct."""
+"""AKCR-AH Sec. 6.1 / Fig. 5: the full model, No Query, No Knowledge, neither, and VNLA-Direct.
+
+Each row removes one thing: NQ never asks; NK is AK without the external (ConceptNet) graph, keeping the
+label path through the internal graph and the room reasoning (in the ``routed`` knowledge path; in the
+``paper`` one NK also loses those); NQK both; VNLA-Direct is the LSTM encoder-decoder on label embeddings.
+"""
+KnowledgePath = Literal["routed", "paper"]
+"""How the knowledge reaches the action (:class:`AKCRConfig`'s ``knowledge_path``)."""
 AKCRVariant = Literal["AK", "NQ", "NK", "NQK", "vnla-direct"]
 """An :data:`AKCR_VARIANTS` name (a checked choice on the command line)."""
 GEOMETRY = 5
@@ -83,6 +97,13 @@ class AKCRConfig:
         lr: Adam 1e-4 (Sec. 6.1.2).
         batch: Episodes per update (100, Sec. 6.1.2).
         max_tokens: Instruction tokens kept.
+        knowledge_path: ``"routed"`` (ours, the default) or ``"paper"`` (the printed equations as we first read
+            them; runs saved before the routed path load as ``"paper"``). See :meth:`AKCRModel.knowledge`.
+        neighbours: Routed path: external-graph neighbours of each class seen that join the sub-graph the
+            object query attends over (ours).
+        room_self: Routed path: the weight of "stay in the room" in A_R's initial value,
+            (1 − β) T + β I with T the houses' door transitions (ours).
+        enrich_tau: Routed path: the temperature of the enrichment's cosine attention (ours).
     """
 
     variant: AKCRVariant = "AK"
@@ -99,6 +120,10 @@ class AKCRConfig:
     lr: float = 1e-4
     batch: int = 100
     max_tokens: int = 24
+    knowledge_path: KnowledgePath = "routed"
+    neighbours: int = 4
+    room_self: float = 0.5
+    enrich_tau: float = 0.1
 
     def __post_init__(self) -> None:
         if self.variant not in AKCR_VARIANTS:
@@ -110,11 +135,26 @@ class AKCRConfig:
             raise ConfigError("heads", self.heads, fix=f"divide hidden ({self.hidden}) and width ({self.width})")
         if not (math.isfinite(self.lr) and self.lr > 0):
             raise ConfigError("lr", self.lr, fix="a positive, finite learning rate (the paper's 1e-4)")
+        if self.knowledge_path not in ("routed", "paper"):
+            raise ConfigError("knowledge_path", self.knowledge_path, fix="routed or paper")
+        if self.neighbours < 0:
+            raise ConfigError("neighbours", self.neighbours, fix="0 or more external neighbours per class")
+        if not (math.isfinite(self.enrich_tau) and self.enrich_tau > 0):
+            raise ConfigError("enrich_tau", self.enrich_tau, fix="a positive temperature (0.1)")
+        if not 0.0 <= self.room_self <= 1.0:
+            raise ConfigError("room_self", self.room_self, fix="a weight in [0, 1]")
+
+    @property
+    def external(self) -> bool:
+        """Whether the external (ConceptNet) graph is on (AK, NQ)."""
+        return bool(AKCR_VARIANTS[self.variant]["external"])
 
     @property
     def knowledge(self) -> bool:
-        """Whether the knowledge graphs and room reasoning are on (AK, NQ)."""
-        return bool(AKCR_VARIANTS[self.variant]["knowledge"])
+        """Whether the internal graph and room reasoning are on: AK, NQ, NK, NQK routed; AK, NQ on the paper path."""
+        if self.knowledge_path == "paper":
+            return self.external
+        return self.policy == "memory"
 
     @property
     def ask(self) -> bool:
@@ -129,6 +169,21 @@ class AKCRConfig:
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready fields."""
         return asdict(self)
+
+
+def neighbour_table(adjacency: Any, classes: int, n: int) -> NDArray[np.int64]:
+    """``(C, n)``: each class's ``n`` strongest neighbours in the external graph Â_E (``-1`` pads; self excluded)."""
+    import scipy.sparse as sp
+
+    a = sp.csr_matrix(adjacency)
+    out = np.full((classes, n), -1, np.int64)
+    for c in range(classes):
+        row = a.getrow(c)
+        keep = row.indices != c
+        cols, weights = row.indices[keep], row.data[keep]
+        best = cols[np.argsort(-weights, kind="stable")[:n]]
+        out[c, : len(best)] = best
+    return out
 
 
 class _DecoderLayer(nn.Module):
@@ -196,7 +251,9 @@ class AKCRModel(nn.Module):
         self.label_proj = nn.Linear(inputs.label_features.shape[1], w)
         self.direction = nn.Linear(w + GEOMETRY, w)
         self.token_proj = nn.Linear(inputs.token_dim, w)
-        self.position = nn.Embedding(config.max_tokens, w)
+        unused = config.knowledge_path == "paper"  # runs saved before hold VNLA-Direct's unused modules too
+        if config.policy == "memory" or unused:
+            self.position = nn.Embedding(config.max_tokens, w)
         if config.policy == "memory":
             layer = nn.TransformerEncoderLayer(w, config.heads, 2 * w, dropout=0.0, batch_first=True, norm_first=True)
             self.language = nn.TransformerEncoder(layer, 1, enable_nested_tensor=False)
@@ -207,20 +264,37 @@ class AKCRModel(nn.Module):
             nn.Linear(h, w, bias=False),
             nn.Linear(h, w, bias=False),
         )
+        routed = config.knowledge_path == "routed"
         if config.knowledge:
-            self.external = ExternalGCN(inputs.external, inputs.node_features, w, config.gcn_layers)
             classes = inputs.internal.shape[0]
             with torch.no_grad():
-                start = self.external()[0][:classes].detach().numpy()
-            self.internal = InternalKnowledge(inputs.internal, start, h, w, config.gcn_layers)
-            self.w_f = nn.Linear(w, w, bias=False)
+                if config.external:
+                    self.external = ExternalGCN(inputs.external, inputs.node_features, w, config.gcn_layers)
+                    start = self.external()[0][:classes].detach().numpy()
+                else:  # NK: the same start, the class names' text features through a (fixed) projection
+                    names = torch.as_tensor(inputs.node_features[:classes])
+                    start = nn.Linear(names.shape[1], w)(names).numpy() if names.shape[1] != w else names.numpy()
+            tau = config.enrich_tau if routed else None
+            self.internal = InternalKnowledge(
+                inputs.internal, start, h, w, config.gcn_layers, fuse=config.external, tau=tau
+            )
+            if config.external:
+                self.w_f = nn.Linear(w, w, bias=False)
+                if routed:  # the object query starts by attending to the nodes that resemble it
+                    nn.init.eye_(self.w_f.weight)
+                    table = neighbour_table(inputs.external, classes, config.neighbours)
+                    self.register_buffer("neighbours", torch.as_tensor(table), persistent=False)
             self.w_obj = nn.Linear(w, w, bias=False)
             self.room_lang = nn.Linear(w, self.num_rooms)
             self.room_vis = nn.Linear(v, self.num_rooms)
-            self.a_r = nn.Parameter(torch.as_tensor(inputs.room_transitions, dtype=torch.float32).clone())
+            prior = np.asarray(inputs.room_transitions, dtype=np.float64)
+            if routed:
+                prior = (1.0 - config.room_self) * prior + config.room_self * np.eye(len(prior))
+            self.a_r = nn.Parameter(torch.as_tensor(prior, dtype=torch.float32).clone())
         self.actions = nn.Embedding(2, w + w + c)  # stay, stop markers added to "here"
         self.w_a = nn.Linear(w + w + c, h, bias=False)
-        self.token = nn.Linear(4 * w, h)
+        if config.policy == "memory" or unused:
+            self.token = nn.Linear(4 * w, h)
         if config.policy == "memory":
             self.step_embedding = nn.Embedding(64, h)
             self.decoder = nn.ModuleList(_DecoderLayer(h, config.heads) for _ in range(config.memory_layers))
@@ -293,8 +367,8 @@ class AKCRModel(nn.Module):
         return out, pad
 
     def external_features(self) -> list[Tensor] | None:
-        """The external GCN's layers (once per batch forward), or None without knowledge."""
-        return self.external() if self.config.knowledge else None
+        """The external GCN's layers (once per batch forward), or None without the external graph."""
+        return self.external() if self.config.knowledge and self.config.external else None
 
     def initial_state(self, batch: int) -> Tensor:
         """h_{−1}: a learned start state."""
@@ -302,26 +376,81 @@ class AKCRModel(nn.Module):
 
     # ------------------------------------------------------------------ one step
     def knowledge(
-        self, x: StepInputs, h: Tensor, i_obj: Tensor, i_room: Tensor, external: list[Tensor]
+        self, x: StepInputs, h: Tensor, i_obj: Tensor, i_room: Tensor, external: list[Tensor] | None
     ) -> tuple[Tensor, Tensor, Tensor, Tensor, dict[str, Tensor]]:
         """The knowledge step (Sec. 3.2.3-3.2.4): sub-graph gather, fusion, internal GCN, attentions, rooms.
 
         Returns F^o ``(B, D_w)``, F^o per direction ``(B, J, D_w)``, c ``(B, J, 128)``, the enriched Î^o and
-        the room log-distributions and fusion weights.
+        the room log-distributions, fusion weights and two diagnostics (``enrichment_entropy``: the
+        enrichment attention's entropy over ln of its node count, 1 = uniform; ``confidence_spread``: the
+        largest minus the smallest c_j over a state's valid directions).
+
+        The paper's path, as printed: Î^o ← Σ_i softmax_i(H^E_i W_f Î^o) H^E_i over all N_E nodes, then
+        s_j = P^R_I A_R P^R_j repeated into c_j. Measured on it: the attention is uniform over the 1,600
+        class nodes (entropy ln 1600 on every input), so Î^o becomes their mean and the target is erased
+        from the query, and s_j varies by ~4e-4 across a state's directions. The routed path (ours) keeps
+        the equations' parts and makes each carry signal:
+
+        - Î^o ← Î^o + Σ_{i∈S_t} softmax_i(cos(H^E_i, W_f Î^o) / τ) H^E_i (a residual), over S_t = the classes
+          seen and their ``neighbours`` strongest external-graph neighbours (not all N_E nodes), W_f = I at
+          the start so the query first attends to the nodes that resemble it, and a cosine with temperature
+          τ (``enrich_tau``) so that the scores do not vanish with the features' norms (the dot products
+          of the paper's form are ~1e-3 at the start: uniform attention, gradients of ~1e-7);
+        - F^o's attention over the internal graph's nodes (W_o) and the internal / external fusion weights
+          (W_h) are cosines with the same temperature, for the same reason;
+        - A_R starts as (1 − β) T + β I (``room_self``: staying in a room reaches it);
+        - c_j = log s_j − mean_j' log s_j' over the valid directions: the action head reads which
+          direction is likelier to lead to the goal room, on a scale of nats instead of 1e-4.
         """
+        cfg = self.config
         j = x.valid.shape[1]
         nodes, alpha = self.internal(x.classes, h, external)  # (B, M, D_w)
-        c_nodes = external[-1][: self.internal.a.shape[0]]  # (C, D_w)
-        weights = torch.softmax(self.w_f(i_obj) @ c_nodes.T / math.sqrt(c_nodes.shape[1]), dim=-1)
-        i_obj = weights @ c_nodes  # Î^o enriched by the external graph's class nodes
-        scores = _scores(nodes, self.w_obj(i_obj))  # (B, M)
+        extras: dict[str, Tensor] = {"alpha": alpha}
+        if external is not None:
+            if cfg.knowledge_path == "routed":
+                sub = self._subgraph(x.classes)  # (B, S) external node ids, -1 pads
+                keys = external[-1][sub.clamp(min=0)]  # (B, S, D_w)
+                query = unit(self.w_f(i_obj))
+                cosine = torch.matmul(unit(keys), query[..., None])[..., 0]
+                mask = sub >= 0
+                anything = mask.any(-1, keepdim=True)  # a state that sees nothing: no term (and no NaN)
+                scores = torch.where(mask, cosine / cfg.enrich_tau, float("-inf"))
+                weights = torch.softmax(torch.where(anything, scores, torch.zeros_like(scores)), dim=-1) * anything
+                i_obj = i_obj + torch.bmm(weights[:, None], keys)[:, 0]
+                count = (sub >= 0).sum(-1)
+            else:
+                c_nodes = external[-1][: self.internal.a.shape[0]]  # (C, D_w)
+                weights = torch.softmax(self.w_f(i_obj) @ c_nodes.T / math.sqrt(c_nodes.shape[1]), dim=-1)
+                i_obj = weights @ c_nodes  # Î^o enriched by the external graph's class nodes
+                count = torch.full((len(weights),), weights.shape[1], device=weights.device)
+            entropy = -(weights * weights.clamp(min=1e-12).log()).sum(-1)
+            extras["enrichment_entropy"] = (entropy / count.clamp(min=2).log()).detach()
+        if cfg.knowledge_path == "routed":  # a cosine with temperature, as the enrichment's
+            query = unit(self.w_obj(i_obj))
+            scores = torch.matmul(unit(nodes), query[..., None])[..., 0] / cfg.enrich_tau
+        else:
+            scores = _scores(nodes, self.w_obj(i_obj))  # (B, M)
         f_o = _pool(nodes, scores, x.classes >= 0)
         f_dir = _pool(nodes, scores[:, None].expand(-1, j, -1), x.member)  # the same attention, per direction
         p_lang = torch.log_softmax(self.room_lang(i_room), dim=-1)  # P^R_I (Sec. 3.2.4)
         p_dir = torch.log_softmax(self.room_vis(x.bag), dim=-1)  # P^R_j
         s = torch.einsum("br,rq,bjq->bj", p_lang.exp(), self.a_r, p_dir.exp())  # s_t = P_I A_R P_j
-        conf = s[..., None].expand(-1, -1, self.config.confidence)
-        return f_o, f_dir, conf, i_obj, {"room_instruction": p_lang, "room_directions": p_dir, "alpha": alpha}
+        if cfg.knowledge_path == "routed":
+            log_s = torch.log(s.clamp(min=1e-6))
+            mean = (log_s * x.valid).sum(-1, keepdim=True) / x.valid.sum(-1, keepdim=True).clamp(min=1)
+            s = (log_s - mean) * x.valid
+        spread = torch.where(x.valid, s, float("-inf")).amax(-1) - torch.where(x.valid, s, float("inf")).amin(-1)
+        extras["confidence_spread"] = spread.detach()
+        conf = s[..., None].expand(-1, -1, cfg.confidence)
+        return f_o, f_dir, conf, i_obj, {"room_instruction": p_lang, "room_directions": p_dir, **extras}
+
+    def _subgraph(self, classes: Tensor) -> Tensor:
+        """``(B, M · (1 + n))`` external node ids: each class seen and its ``n`` strongest neighbours (-1 pads)."""
+        neighbours: Tensor = self.neighbours  # type: ignore[assignment]
+        table = neighbours[classes.clamp(min=0)]  # (B, M, n)
+        ids = torch.cat([classes[..., None], table], dim=-1)
+        ids = ids.masked_fill((classes < 0)[..., None], -1)
+        return ids.flatten(1)
 
     def step(
         self, x: StepInputs, words: tuple[Tensor, Tensor], h: Tensor, memory: Memory, external: list[Tensor] | None
@@ -342,7 +471,7 @@ class AKCRModel(nn.Module):
         f_v = _attend(v_hat, self.w_v(h), x.valid)  # eq. 3
         out: dict[str, Tensor] = {}
         if cfg.knowledge:
-            assert external is not None
+            assert external is not None or not cfg.external
             f_o, f_dir, conf, i_obj, extras = self.knowledge(x, h, i_obj, i_room, external)
             out |= extras
         else:  # NK / NQK / VNLA-Direct: object evidence from label embeddings only, no room reasoning
@@ -351,8 +480,8 @@ class AKCRModel(nn.Module):
             f_o = _pool(keys, scores, x.seen >= 0)
             f_dir = _pool(keys, scores[:, None].expand(-1, j, -1), x.seen_member)
             conf = torch.zeros(b, j, cfg.confidence, device=self.device)
-        m_t = self.token(torch.cat([f_v, f_o, i_room, i_obj], dim=-1))  # the scene memory token
         if cfg.policy == "memory":
+            m_t = self.token(torch.cat([f_v, f_o, i_room, i_obj], dim=-1))  # the scene memory token
             last = self.step_embedding.num_embeddings - 1
             y = m_t + self.step_embedding.weight[memory.step_index(b, self.device).clamp(max=last)]
             while len(memory.layers) < len(self.decoder):

@@ -157,7 +157,7 @@ def load_akcr(
     saved = read_run(checkpoint, what="AKCR-AH model", device=device, system="akcr", allow_partial=allow_partial)
     if not {"config", "labels", "rooms"} <= set(saved) or "variant" not in saved["config"]:
         raise ConfigError("checkpoint", str(checkpoint), fix="a run folder of `kgnav train akcr`")
-    config = AKCRConfig(**saved["config"])
+    config = AKCRConfig(**{"knowledge_path": "paper", **saved["config"]})  # runs before the routed path
     inputs, _ = knowledge_inputs(saved["labels"], saved["rooms"], paths=paths, top_k=config.top_k)
     model = AKCRModel(config, inputs).to(device)
     model.load_state_dict(saved["model"])

@@ -26,14 +26,19 @@ def test_the_full_model_learns_with_room_losses_and_asks(tiny_ak: Path) -> None:
     assert (tiny_ak / "weights.safetensors").is_file() and (tiny_ak / "COMPLETE").is_file()
 
 
-def test_no_query_never_asks_and_no_knowledge_has_no_room_loss(tmp_path: Path, knowledge_data_dir: Path) -> None:
+def test_no_query_never_asks_and_no_knowledge_keeps_the_room_reasoning(
+    tmp_path: Path, knowledge_data_dir: Path
+) -> None:
+    """NQ never asks; NK is AK without the external graph: the room loss stays, the enrichment goes."""
     from kgnav.systems.akcr.learner import tiny_run, train_akcr
 
     train_akcr(tiny_run("NQ"), tmp_path / "nq", iterations=1, threads=1, quiet=True)
     train_akcr(tiny_run("NK"), tmp_path / "nk", iterations=1, threads=1, quiet=True)
     nq, nk = pd.read_csv(tmp_path / "nq" / "log.csv"), pd.read_csv(tmp_path / "nk" / "log.csv")
     assert (nq["asks"] == 0).all() and nq["room"].notna().all()
-    assert nk["room"].isna().all() and (nk["asks"] > 0).all() and set(nk["phase"]) == {"il"}
+    assert nk["room"].notna().all() and (nk["asks"] > 0).all() and set(nk["phase"]) == {"il+room"}
+    assert nq["enrichment_entropy"].between(0, 1).all() and nk["enrichment_entropy"].isna().all()
+    assert (nk["confidence_spread"] > 0).all()
 
 
 @pytest.mark.parametrize("actions", ["local", "global"])
@@ -98,3 +103,33 @@ def test_lock_step_episodes_get_the_trajectories_of_single_ones(
             assert one.records["asks"].sum() > 0
         if actions == "local":  # episodes end apart, so slots restart apart
             assert len(set(one.records["steps"])) > 1
+
+
+def test_a_run_saved_before_the_routed_path_loads_as_the_paper_path(tmp_path: Path, knowledge_data_dir: Path) -> None:
+    """Runs whose config has no ``knowledge_path`` hold the paper path's modules: they load as it, weights intact."""
+    import torch
+
+    from kgnav.envs import make
+    from kgnav.nn.checkpoint import WEIGHTS, mark_complete, save_weights
+    from kgnav.systems.akcr.model import AKCRConfig, AKCRModel
+    from kgnav.systems.akcr.policy import knowledge_inputs, load_akcr
+
+    vocabulary = make("asknav", seed=2, episodes=3, per_house=3).vocabulary  # type: ignore[attr-defined]
+    inputs, _ = knowledge_inputs(vocabulary.labels, vocabulary.rooms)
+    for variant in ("AK", "vnla-direct"):
+        cfg = AKCRConfig(variant=variant, width=16, hidden=16, confidence=4, heads=2, knowledge_path="paper")  # type: ignore[arg-type]
+        model = AKCRModel(cfg, inputs)
+        old = {
+            k: v
+            for k, v in cfg.to_dict().items()
+            if k not in ("knowledge_path", "neighbours", "room_self", "enrich_tau")
+        }
+        folder = tmp_path / variant
+        folder.mkdir()
+        meta = {"system": "akcr", "config": old, "labels": list(inputs.labels), "rooms": list(inputs.rooms)}
+        save_weights(folder / WEIGHTS, model.state_dict(), meta)
+        mark_complete(folder, {"system": "akcr"})
+        loaded, _ = load_akcr(folder)
+        assert loaded.config.knowledge_path == "paper"
+        for name, value in model.state_dict().items():
+            assert torch.equal(loaded.state_dict()[name], value)

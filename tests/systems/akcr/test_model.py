@@ -102,10 +102,11 @@ def _obs(rng: np.random.Generator, degree: int = 4, slots: int = 3) -> dict[str,
     }
 
 
+@pytest.mark.parametrize("path", ["routed", "paper"])
 @pytest.mark.parametrize("variant", ["AK", "NK", "vnla-direct"])
-def test_a_step_scores_only_the_valid_actions(variant: str) -> None:
+def test_a_step_scores_only_the_valid_actions(variant: str, path: str) -> None:
     torch.manual_seed(0)
-    cfg = AKCRConfig(variant=variant, width=D, hidden=H, confidence=4, heads=2, max_tokens=6)
+    cfg = AKCRConfig(variant=variant, width=D, hidden=H, confidence=4, heads=2, max_tokens=6, knowledge_path=path)
     model = AKCRModel(cfg, _inputs())
     rng = np.random.default_rng(1)
     obs = [_obs(rng) for _ in range(3)]
@@ -114,8 +115,43 @@ def test_a_step_scores_only_the_valid_actions(variant: str) -> None:
     out = model.step(model.featurise(obs), words, model.initial_state(3), memory, model.external_features())
     mask = torch.as_tensor(np.stack([o["action_mask"] for o in obs]), dtype=torch.bool)
     assert torch.isfinite(out["logits"][mask]).all() and torch.isinf(out["logits"][~mask]).all()
-    assert ("room_directions" in out) == (variant == "AK") and memory.steps == 1
+    rooms = variant == "AK" or (variant == "NK" and path == "routed")  # routed NK keeps the room reasoning
+    assert ("room_directions" in out) == rooms and memory.steps == 1
+    assert ("enrichment_entropy" in out) == (variant == "AK")
     out["logits"][mask].sum().backward()
+
+
+def test_ak_is_nk_plus_the_external_graph() -> None:
+    """The ablation removes one thing: NK's parameters are AK's without the external GCN and W_f."""
+    torch.manual_seed(0)
+    names = {}
+    for variant in ("AK", "NK"):
+        cfg = AKCRConfig(variant=variant, width=D, hidden=H, confidence=4, heads=2, max_tokens=6)
+        names[variant] = {n for n, _ in AKCRModel(cfg, _inputs()).named_parameters()}
+    assert names["NK"] < names["AK"]
+    extra = {n.split(".")[0] if not n.startswith("internal.") else n for n in names["AK"] - names["NK"]}
+    assert extra == {"external", "w_f", "internal.query.weight"}
+
+
+def test_the_routed_enrichment_keeps_the_query_and_the_room_confidence_is_centred() -> None:
+    """Î^o + enrichment (a residual), and c_j = log s_j − mean over the valid directions (so Σ_j c_j = 0)."""
+    torch.manual_seed(0)
+    cfg = AKCRConfig(width=D, hidden=H, confidence=4, heads=2, max_tokens=6)
+    model = AKCRModel(cfg, _inputs()).eval()
+    rng = np.random.default_rng(3)
+    x = model.featurise([_obs(rng) for _ in range(3)])
+    h = torch.randn(3, H)
+    i_obj, i_room = torch.randn(3, D), torch.randn(3, D)
+    with torch.no_grad():
+        _, _, conf, enriched, extras = model.knowledge(x, h, i_obj, i_room, model.external_features())
+        nothing = x.classes.clone().fill_(-1)  # a state that sees no class: nothing to enrich with
+        x.classes = nothing
+        _, _, _, kept, _ = model.knowledge(x, h, i_obj, i_room, model.external_features())
+    assert torch.allclose(kept, i_obj)  # the residual: no sub-graph, the query unchanged
+    assert not torch.allclose(enriched, i_obj)
+    c = conf[..., 0]
+    assert torch.allclose((c * x.valid).sum(-1), torch.zeros(3), atol=1e-5)
+    assert (extras["enrichment_entropy"] <= 1 + 1e-6).all() and (extras["confidence_spread"] >= 0).all()
 
 
 def test_the_memory_carries_history() -> None:
