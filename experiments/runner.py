@@ -164,11 +164,26 @@ def _jobs(out: Path, exp: Experiment, seeds: Sequence[int]) -> tuple[list[list[s
             if not records.is_file():
                 evaluate.append(_run(exp, [*row.evaluate, "--checkpoint", str(run)], seed, records))
     for name, options in exp.baselines.items():
-        for seed in seeds:
+        for seed in seeds[:1] if exp.eval_seed is not None else seeds:  # a fixed seed: one run serves all
             records = out / "records" / f"{name}-s{seed}.csv"
             if not records.is_file():
                 evaluate.append(_run(exp, list(options), seed, records))
     return train, evaluate
+
+
+def _share_baselines(out: Path, exp: Experiment, seeds: Sequence[int]) -> None:
+    """With a fixed ``eval_seed`` a baseline's run is the same for every seed: copy the first seed's files."""
+    import shutil
+
+    if exp.eval_seed is None or not seeds:
+        return
+    for name in exp.baselines:
+        for suffix in (".csv", ".json"):
+            first = out / "records" / f"{name}-s{seeds[0]}{suffix}"
+            for seed in seeds[1:]:
+                copy = out / "records" / f"{name}-s{seed}{suffix}"
+                if first.is_file() and not copy.is_file():
+                    shutil.copyfile(first, copy)
 
 
 def get_planner(system: str) -> str:
@@ -204,6 +219,7 @@ def run_all(folder: Path, exp: Experiment, seeds: Sequence[int], jobs: int, stag
             print(f"evaluating {len(evaluate)} runs and baselines", file=sys.stderr)
             done = pool.map(lambda a: _kgnav(a, log), evaluate)
             list(tqdm(done, total=len(evaluate), desc="evaluate", disable=quiet))
+            _share_baselines(folder, exp, seeds)
 
 
 def _records(folder: Path, name: str, seeds: Sequence[int]) -> dict[int, Any]:

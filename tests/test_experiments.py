@@ -26,6 +26,7 @@ EXPERIMENT = Experiment(
     reference="base",
     seeds=(0, 1),
     evaluate=("--env", "house", "--episodes", "5", "--quiet"),
+    eval_seed=3,
     baselines={{"random": ("--planner", "random")}},
     metrics=("sr", "spl"),
     snapshot_every=1,
@@ -50,6 +51,9 @@ def test_a_tiny_table_trains_evaluates_and_compares_over_seeds(tmp_path: Path) -
     assert set(res["rows"]) == {"base", "full", "full again", "random"} and res["kind"]["random"] == "baseline"
     assert not (folder / "runs" / "full again-s0").exists()  # a row scoring another's runs trains nothing
     assert res["rows"]["full again"]["sr"]["by_seed"] == res["rows"]["full"]["sr"]["by_seed"]
+    random = [(folder / "records" / f"random-s{s}.csv").read_text() for s in (0, 1)]
+    runs = [line for line in (folder / "runner.log").read_text().splitlines() if "--planner random" in line]
+    assert random[0] == random[1] and len(runs) == 1  # a fixed eval seed: one run, copied to seed 1
     full = res["rows"]["full"]["sr"]
     assert set(full["by_seed"]) == {"0", "1"} and res["rows"]["full"]["episodes"] == 5
     mean, low, high, _ = full["vs_reference"]["over_seeds"]
@@ -92,13 +96,14 @@ def test_every_table_row_and_baseline_is_a_valid_command(name: str, tmp_path: Pa
     trained = [r for r in exp.rows if not exp.row(r).of]
     assert len(train) == len(trained) * len(exp.seeds)
     points = 1 if exp.curve else 0
-    assert len(evaluate) == (len(trained) + len(exp.baselines)) * len(exp.seeds) + points
+    per_baseline = 1 if exp.eval_seed is not None else len(exp.seeds)  # a fixed seed: one run serves every seed
+    assert len(evaluate) == len(trained) * len(exp.seeds) + len(exp.baselines) * per_baseline + points
     for row in trained:  # once the runs are complete, rows that score another row's runs are commands too
         for seed in exp.seeds:
             (tmp_path / "runs" / f"{row}-s{seed}").mkdir(parents=True, exist_ok=True)
             (tmp_path / "runs" / f"{row}-s{seed}" / "COMPLETE").touch()
     _, evaluate = _jobs(tmp_path, exp, exp.seeds)
-    assert len(evaluate) == (len(exp.rows) + len(exp.baselines)) * len(exp.seeds) + points
+    assert len(evaluate) == len(exp.rows) * len(exp.seeds) + len(exp.baselines) * per_baseline + points
     config_class = get("system", exp.system).config()
     for argv in train:
         assert argv[:2] == ["train", exp.system]
