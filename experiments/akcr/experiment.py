@@ -16,7 +16,9 @@ LOCKSTEP = ("--lockstep", "32")  # a learned row decides for 32 episodes in one 
 EXPERIMENT = Experiment(
     system="akcr",
     title="AKCR-AH ablations (ASKNAV val_unseen, 1,000 episodes, 2 seeds)",
-    train=(),  # kgnav train akcr's defaults: 400 updates of 32 episodes
+    # kgnav train akcr's defaults (400 updates of 32 episodes) on the paper's knowledge path: the table as it
+    # stood before issue 42's routed path (its runs were trained before the option existed, so on this path)
+    train=("--knowledge-path", "paper"),
     rows={
         "AK": Row(("--variant", "AK"), (*ASK, *LOCKSTEP)),
         "NQ": Row(("--variant", "NQ"), (*LOCAL, *LOCKSTEP)),
