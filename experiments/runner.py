@@ -46,11 +46,14 @@ class Row:
         evaluate: Options after the experiment's evaluation ones (``--wrapper assistant``).
         of: Score the runs of this other row instead of training its own (the same weights evaluated another
             way: a policy trained with the assistant, run without it); ``train`` is then empty.
+        against: A row or baseline this row is also read against, paired the same way (its floor: for a
+            policy helped by an assistant, the assistant helping a random walker).
     """
 
     train: tuple[str, ...] = ()
     evaluate: tuple[str, ...] = ()
     of: str = ""
+    against: str = ""
 
 
 @dataclass(frozen=True)
@@ -101,6 +104,9 @@ class Experiment:
         if set(self.rows) & set(self.baselines):
             raise ValueError(f"a row and a baseline share a name: {sorted(set(self.rows) & set(self.baselines))}")
         for name in self.rows:
+            against = self.row(name).against
+            if against and against not in {*self.rows, *self.baselines} - {name}:
+                raise ValueError(f"row {name!r} is read against {against!r}: name another row or a baseline")
             of = self.row(name).of
             if of and (of not in self.rows or self.row(of).of or self.row(name).train):
                 raise ValueError(f"row {name!r} scores the runs of {of!r}: name a row that trains, and train nothing")
@@ -234,11 +240,7 @@ def _records(folder: Path, name: str, seeds: Sequence[int]) -> dict[int, Any]:
 
 
 def results(folder: Path, exp: Experiment, seeds: Sequence[int]) -> dict[str, Any]:
-    """Per-row means over seeds and every row's paired difference from the reference (``results.json``)."""
-    import numpy as np
-
-    from kgnav.eval.stats import episode_bootstrap, paired_over_seeds
-
+    """Per-row means over seeds, each row's paired difference from the reference and its floor (``results.json``)."""
     names = [*exp.rows, *exp.baselines]
     recs = {name: _records(folder, name, seeds) for name in names}
     reference = recs[exp.reference]
@@ -256,22 +258,37 @@ def results(folder: Path, exp: Experiment, seeds: Sequence[int]) -> dict[str, An
                 "std": statistics.stdev(values) if len(values) > 1 else math.nan,
                 "by_seed": means,
             }
-            ref = {s: float(r[metric].mean()) for s, r in reference.items() if metric in r}
-            shared = sorted(set(means) & set(ref))
-            if name != exp.reference and shared:
-                seeds_diff = paired_over_seeds({s: means[s] for s in shared}, {s: ref[s] for s in shared})
-                episodes = sorted(set.intersection(*(set(have[s].index) & set(reference[s].index) for s in shared)))
-                a = np.stack([have[s].loc[episodes, metric].to_numpy(float) for s in shared])
-                b = np.stack([reference[s].loc[episodes, metric].to_numpy(float) for s in shared])
-                both = ~(np.isnan(a).any(0) | np.isnan(b).any(0))  # sr_far: only far starts; path_ratio: successes
-                boot = episode_bootstrap(a[:, both], b[:, both], draws=4000) if both.any() else None
-                row[metric]["vs_reference"] = {
-                    "over_seeds": [seeds_diff.mean, seeds_diff.low, seeds_diff.high, seeds_diff.p],
-                    "over_episodes": [math.nan] * 3 if boot is None else [boot.mean, boot.low, boot.high],
-                }
+            if name != exp.reference and (diff := _paired(have, reference, metric)) is not None:
+                row[metric]["vs_reference"] = diff
+            against = exp.row(name).against if name in exp.rows else ""
+            if against and (diff := _paired(have, recs[against], metric)) is not None:
+                row[metric]["vs_against"] = {"row": against, **diff}
         out["rows"][name] = row
         out["kind"][name] = "learned" if name in exp.rows else "baseline"
     return out
+
+
+def _paired(have: dict[int, Any], other: dict[int, Any], metric: str) -> dict[str, list[float]] | None:
+    """``have`` minus ``other`` on ``metric``: over seeds (paired by seed) and over shared episodes."""
+    import numpy as np
+
+    from kgnav.eval.stats import episode_bootstrap, paired_over_seeds
+
+    means = {s: float(r[metric].mean()) for s, r in have.items() if metric in r}
+    ref = {s: float(r[metric].mean()) for s, r in other.items() if metric in r}
+    shared = sorted(set(means) & set(ref))
+    if not shared:
+        return None
+    seeds_diff = paired_over_seeds({s: means[s] for s in shared}, {s: ref[s] for s in shared})
+    episodes = sorted(set.intersection(*(set(have[s].index) & set(other[s].index) for s in shared)))
+    a = np.stack([have[s].loc[episodes, metric].to_numpy(float) for s in shared])
+    b = np.stack([other[s].loc[episodes, metric].to_numpy(float) for s in shared])
+    both = ~(np.isnan(a).any(0) | np.isnan(b).any(0))  # sr_far: only far starts; path_ratio: successes
+    boot = episode_bootstrap(a[:, both], b[:, both], draws=4000) if both.any() else None
+    return {
+        "over_seeds": [seeds_diff.mean, seeds_diff.low, seeds_diff.high, seeds_diff.p],
+        "over_episodes": [math.nan] * 3 if boot is None else [boot.mean, boot.low, boot.high],
+    }
 
 
 def table(exp: Experiment, res: dict[str, Any]) -> str:
@@ -279,6 +296,10 @@ def table(exp: Experiment, res: dict[str, Any]) -> str:
     head = ["row", "kind", *(m.upper() for m in exp.metrics)]
     head += [f"Δ{m.upper()} vs {exp.reference} (seeds)" for m in exp.metrics]
     head += [f"Δ{m.upper()} (episodes)" for m in exp.metrics]
+    first = exp.metrics[0]
+    floors = any(exp.row(n).against for n in exp.rows)
+    if floors:
+        head.append(f"Δ{first.upper()} vs its floor (seeds)")
     lines = [f"### {exp.title or exp.system}", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for name, row in res["rows"].items():
         cells = [name, res["kind"][name]]
@@ -289,6 +310,9 @@ def table(exp: Experiment, res: dict[str, Any]) -> str:
             for m in exp.metrics:
                 d = row.get(m, {}).get("vs_reference")
                 cells.append("" if d is None else _interval(*d[key][:3], m))
+        if floors:
+            d = row.get(first, {}).get("vs_against")
+            cells.append("" if d is None else f"{_interval(*d['over_seeds'][:3], first)} vs {d['row']}")
         lines.append("| " + " | ".join(cells) + " |")
     seeds = ", ".join(map(str, res["seeds"]))
     lines += [

@@ -22,7 +22,8 @@ EXPERIMENT = Experiment(
     system="azhp",
     train=("--env", "house", "--episodes", "12", "--iterations", "2", "--pretrain-iterations", "0",
            "--batch", "2", "--dim", "32", "--threads", "1"),
-    rows={{"base": ("--variant", "base"), "full": ("--variant", "full"), "full again": Row(of="full")}},
+    rows={{"base": ("--variant", "base"), "full": ("--variant", "full"),
+           "full again": Row(of="full", against="random")}},
     reference="base",
     seeds=(0, 1),
     evaluate=("--env", "house", "--episodes", "5", "--quiet"),
@@ -52,6 +53,11 @@ def test_a_tiny_table_trains_evaluates_and_compares_over_seeds(tmp_path: Path) -
     assert not (folder / "runs" / "full again-s0").exists()  # a row scoring another's runs trains nothing
     assert res["rows"]["full again"]["sr"]["by_seed"] == res["rows"]["full"]["sr"]["by_seed"]
     random = [(folder / "records" / f"random-s{s}.csv").read_text() for s in (0, 1)]
+    floor = res["rows"]["full again"]["sr"]["vs_against"]  # read against its floor, paired by seed like Δ
+    full_sr, random_sr = res["rows"]["full"]["sr"]["by_seed"], res["rows"]["random"]["sr"]["by_seed"]
+    assert floor["row"] == "random"
+    assert floor["over_seeds"][0] == pytest.approx(sum(full_sr[s] - random_sr[s] for s in full_sr) / 2)
+    assert "vs its floor" in (folder / "table.md").read_text()
     runs = [line for line in (folder / "runner.log").read_text().splitlines() if "--planner random" in line]
     assert random[0] == random[1] and len(runs) == 1  # a fixed eval seed: one run, copied to seed 1
     full = res["rows"]["full"]["sr"]

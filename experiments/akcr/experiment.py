@@ -20,15 +20,16 @@ EXPERIMENT = Experiment(
     # stood before issue 42's routed path (its runs were trained before the option existed, so on this path)
     train=("--knowledge-path", "paper"),
     rows={
-        "AK": Row(("--variant", "AK"), (*ASK, *LOCKSTEP)),
-        "NQ": Row(("--variant", "NQ"), (*LOCAL, *LOCKSTEP)),
-        "NK": Row(("--variant", "NK"), (*ASK, *LOCKSTEP)),
-        "NQK": Row(("--variant", "NQK"), (*LOCAL, *LOCKSTEP)),
-        "vnla-direct": Row(("--variant", "vnla-direct"), (*ASK, *LOCKSTEP)),
+        # each row is also read against its floor: the assistant helping a random walker, or random alone
+        "AK": Row(("--variant", "AK"), (*ASK, *LOCKSTEP), against="assistant-alone"),
+        "NQ": Row(("--variant", "NQ"), (*LOCAL, *LOCKSTEP), against="random"),
+        "NK": Row(("--variant", "NK"), (*ASK, *LOCKSTEP), against="assistant-alone"),
+        "NQK": Row(("--variant", "NQK"), (*LOCAL, *LOCKSTEP), against="random"),
+        "vnla-direct": Row(("--variant", "vnla-direct"), (*ASK, *LOCKSTEP), against="assistant-alone"),
         # the policies trained with the assistant, run without it: what the policy does, not the assistant
-        "AK (no help)": Row(evaluate=(*LOCAL, *LOCKSTEP), of="AK"),
-        "NK (no help)": Row(evaluate=(*LOCAL, *LOCKSTEP), of="NK"),
-        "vnla-direct (no help)": Row(evaluate=(*LOCAL, *LOCKSTEP), of="vnla-direct"),
+        "AK (no help)": Row(evaluate=(*LOCAL, *LOCKSTEP), of="AK", against="random"),
+        "NK (no help)": Row(evaluate=(*LOCAL, *LOCKSTEP), of="NK", against="random"),
+        "vnla-direct (no help)": Row(evaluate=(*LOCAL, *LOCKSTEP), of="vnla-direct", against="random"),
     },
     reference="AK",
     seeds=(0, 1),
