@@ -44,10 +44,10 @@ EXPERIMENT = Experiment(
         "knowledge+assistant": ("--planner", "knowledge", "--wrapper", "assistant"),
     },
     metrics=("sr", "rsr", "spl"),
-    # the learning curve: SR every 50 updates on 200 val_seen episodes, new episodes in the training houses
+    # the learning curve: SR every 50 updates on 100 val_seen episodes, new episodes in the training houses
     # (a held-out slice of the training distribution, not the table's split)
     snapshot_every=50,
-    curve=("--env", "asknav", "--split", "val_seen", "--episodes", "200", "--quiet"),  # with each row's options
+    curve=("--env", "asknav", "--split", "val_seen", "--episodes", "100", "--quiet"),  # with each row's options
     curve_seed=0,  # the house seed the runs trained with
     notes=(
         "A row that asks is read against assistant-alone: the success the assistant's steps give a random walker.",
