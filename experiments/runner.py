@@ -167,7 +167,7 @@ def _jobs(out: Path, exp: Experiment, seeds: Sequence[int]) -> tuple[list[list[s
                     at = seed if exp.curve_seed is None else exp.curve_seed
                     evaluate.append(_run(exp, who, at, records, options=exp.curve))
             records = out / "records" / f"{name}-s{seed}.csv"
-            if not records.is_file():
+            if (run / "COMPLETE").is_file() and not records.is_file():  # a run still training is scored later
                 evaluate.append(_run(exp, [*row.evaluate, "--checkpoint", str(run)], seed, records))
     for name, options in exp.baselines.items():
         for seed in seeds[:1] if exp.eval_seed is not None else seeds:  # a fixed seed: one run serves all

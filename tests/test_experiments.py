@@ -103,7 +103,7 @@ def test_every_table_row_and_baseline_is_a_valid_command(name: str, tmp_path: Pa
     assert len(train) == len(trained) * len(exp.seeds)
     points = 1 if exp.curve else 0
     per_baseline = 1 if exp.eval_seed is not None else len(exp.seeds)  # a fixed seed: one run serves every seed
-    assert len(evaluate) == len(trained) * len(exp.seeds) + len(exp.baselines) * per_baseline + points
+    assert len(evaluate) == len(exp.baselines) * per_baseline + points  # runs still to train are scored later
     for row in trained:  # once the runs are complete, rows that score another row's runs are commands too
         for seed in exp.seeds:
             (tmp_path / "runs" / f"{row}-s{seed}").mkdir(parents=True, exist_ok=True)
