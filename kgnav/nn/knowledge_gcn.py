@@ -36,7 +36,7 @@ import torch
 from numpy.typing import NDArray
 from torch import Tensor, nn
 
-__all__ = ["AKCR_DW", "AKCR_GCN_LAYERS", "ExternalGCN", "InternalKnowledge", "csr_tensor", "unit"]
+__all__ = ["AKCR_DW", "AKCR_GCN_LAYERS", "ExternalGCN", "InternalKnowledge", "cosine_scores", "csr_tensor", "unit"]
 
 AKCR_DW = 300
 """AKCR-AH Sec. 6.1.2: D_w = 300 (node feature width)."""
@@ -52,6 +52,12 @@ def unit(x: Tensor, floor: float = 0.1) -> Tensor:
     only scaled (by 1 / ``floor``).
     """
     out: Tensor = x / x.norm(dim=-1, keepdim=True).clamp(min=floor)
+    return out
+
+
+def cosine_scores(keys: Tensor, query: Tensor, tau: float) -> Tensor:
+    """cos(k_i, q) / ``tau``: ``keys (B, N, D)``, ``query (B, D)`` -> ``(B, N)``, gradients bounded by :func:`unit`."""
+    out: Tensor = torch.matmul(unit(keys), unit(query)[..., None])[..., 0] / tau
     return out
 
 

@@ -46,7 +46,7 @@ from numpy.typing import NDArray
 from torch import Tensor, nn
 
 from kgnav.errors import ConfigError
-from kgnav.nn.knowledge_gcn import AKCR_DW, AKCR_GCN_LAYERS, ExternalGCN, InternalKnowledge, unit
+from kgnav.nn.knowledge_gcn import AKCR_DW, AKCR_GCN_LAYERS, ExternalGCN, InternalKnowledge, cosine_scores
 from kgnav.systems.akcr.inputs import KnowledgeInputs, Memory, StepInputs, _union
 
 __all__ = ["AKCR_DH", "AKCR_VARIANTS", "AKCRConfig", "AKCRModel", "KnowledgeInputs", "Memory", "StepInputs"]
@@ -410,11 +410,9 @@ class AKCRModel(nn.Module):
             if cfg.knowledge_path == "routed":
                 sub = self._subgraph(x.classes)  # (B, S) external node ids, -1 pads
                 keys = external[-1][sub.clamp(min=0)]  # (B, S, D_w)
-                query = unit(self.w_f(i_obj))
-                cosine = torch.matmul(unit(keys), query[..., None])[..., 0]
                 mask = sub >= 0
                 anything = mask.any(-1, keepdim=True)  # a state that sees nothing: no term (and no NaN)
-                scores = torch.where(mask, cosine / cfg.enrich_tau, float("-inf"))
+                scores = torch.where(mask, cosine_scores(keys, self.w_f(i_obj), cfg.enrich_tau), float("-inf"))
                 weights = torch.softmax(torch.where(anything, scores, torch.zeros_like(scores)), dim=-1) * anything
                 i_obj = i_obj + torch.bmm(weights[:, None], keys)[:, 0]
                 count = (sub >= 0).sum(-1)
@@ -426,8 +424,7 @@ class AKCRModel(nn.Module):
             entropy = -(weights * weights.clamp(min=1e-12).log()).sum(-1)
             extras["enrichment_entropy"] = (entropy / count.clamp(min=2).log()).detach()
         if cfg.knowledge_path == "routed":  # a cosine with temperature, as the enrichment's
-            query = unit(self.w_obj(i_obj))
-            scores = torch.matmul(unit(nodes), query[..., None])[..., 0] / cfg.enrich_tau
+            scores = cosine_scores(nodes, self.w_obj(i_obj), cfg.enrich_tau)
         else:
             scores = _scores(nodes, self.w_obj(i_obj))  # (B, M)
         f_o = _pool(nodes, scores, x.classes >= 0)
