@@ -23,7 +23,6 @@ torch = pytest.importorskip("torch")
 SYSTEMS = REGISTRY.names("system")
 
 CANNOT_SOLVE_YET = {
-    "akcr": "issue 42: without the assistant the trained policy solves 1 of its 8 training episodes (routed path)",
     "azhp": "issue 43: 7 of the 8 training episodes after 60 updates and after 100; the eighth is never solved",
     "sfodnav": "issue 41: the encoder is not place-discriminative; 8 % OSR on X2's pairs in its training render",
 }

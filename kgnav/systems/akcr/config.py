@@ -32,6 +32,8 @@ class Config(Common):
     """Shared knowledge folder (default: $KGNAV_DATA/knowledge)."""
     room_houses: int = 100
     """Training houses whose doors initialise A_R."""
+    assisted: float = 1.0
+    """Share of training episodes the assistant may help in (1: all, the paper's); the rest run unhelped."""
     eval: tuple[str, ...] = ()
     """Then score these splits (val_seen val_unseen)."""
     eval_episodes: int | None = None
@@ -40,6 +42,8 @@ class Config(Common):
     def __post_init__(self) -> None:
         super().__post_init__()
         check_count("room_houses", self.room_houses)
+        if not 0.0 <= self.assisted <= 1.0:
+            raise ConfigError("assisted", self.assisted, fix="a share in [0, 1] (1: the assistant in every episode)")
         for name in ("episodes", "eval_episodes"):
             if getattr(self, name) is not None:
                 check_count(name, getattr(self, name))

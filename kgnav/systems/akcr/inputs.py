@@ -54,6 +54,7 @@ class StepInputs:
         bag: ``(B, J, V)`` label counts per direction.
         degree: D', the neighbour slots kept (the batch's largest degree).
         mask: ``(B, A)`` the env's action mask.
+        distances: ``(B, J, L)`` metres from the direction's node to each label's object (``-1``: unknown).
     """
 
     labels: Tensor
@@ -66,6 +67,7 @@ class StepInputs:
     bag: Tensor
     degree: int
     mask: Tensor
+    distances: Tensor | None = None
 
 
 def _union(ids: NDArray[np.int64], cap: int) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:

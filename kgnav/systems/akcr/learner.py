@@ -29,6 +29,7 @@ import torch
 from torch import Tensor, nn
 from torch.nn import functional as F
 
+from kgnav.envs.assistant import AskForHelp, Assistant
 from kgnav.envs.rollout import run_episodes
 from kgnav.envs.vector import NavVectorEnv
 from kgnav.nn.checkpoint import claim_run
@@ -54,6 +55,9 @@ class AKCRRun:
         batch: Episodes per update (the paper's 100; smaller on CPU).
         knowledge: Where the knowledge files are.
         room_houses: Training houses whose doors initialise A_R.
+        assisted: The share of training episodes in which the assistant may help (1: every one, as the
+            paper trains; ours). The others run on the policy's own actions alone, so that it also learns
+            the states it reaches without help (what ``AK, no help`` is scored on).
     """
 
     model: AKCRConfig = field(default_factory=AKCRConfig)
@@ -61,6 +65,7 @@ class AKCRRun:
     batch: int = 100
     knowledge: str = ""
     room_houses: int = 100
+    assisted: float = 1.0
 
     def env_kwargs(self) -> dict[str, Any]:
         """The training env's arguments, in the local layout."""
@@ -87,6 +92,8 @@ class AKCRLearner:
         self.policy = AKCRPolicy(self._model)
         self.room_index = {r: k for k, r in enumerate(vocabulary.rooms)}
         self.rng = np.random.default_rng(seed)
+        self.assistants = [_assistant(env) for env in self.venv.envs] if run.model.ask else []
+        self.budgets = [a.rules.budget for a in self.assistants]
         self.order: list[int] = []
         self.cursor = 0
 
@@ -135,6 +142,10 @@ class AKCRLearner:
     def update(self, iteration: int, phase: str) -> Update:
         """One batch of episodes, the loss over every decision."""
         episodes = self._batch()
+        if self.run.assisted < 1.0:  # this batch's unassisted episodes get no budget
+            helped = self.rng.random(len(episodes)) < self.run.assisted
+            for assistant, budget, on in zip(self.assistants, self.budgets, helped, strict=False):
+                assistant.rules = replace(assistant.rules, budget=budget if on else 0)
         self._model.train()
         il_terms: list[Tensor] = []
         room_terms: list[Tensor] = []
@@ -199,6 +210,13 @@ class AKCRLearner:
         return lang_term + (vis * labelled).sum() / labelled.sum().clamp(min=1)
 
 
+def _assistant(env: Any) -> Assistant:
+    """The assistant of a wrapped env (the :class:`~kgnav.envs.assistant.AskForHelp` in its chain)."""
+    while not isinstance(env, AskForHelp):
+        env = env.env
+    return env.assistant
+
+
 def train_akcr(
     run: AKCRRun,
     out: str | Path,
@@ -254,6 +272,7 @@ def train(config: Config, out: str | Path) -> Run:
         batch=config.model.batch,
         knowledge=config.knowledge,
         room_houses=config.room_houses,
+        assisted=config.assisted,
     )
     run = Run(Path(out), train_akcr(run_config, out, **config.loop_options()))
     for split in config.eval:

@@ -6,8 +6,8 @@ are the neighbours plus "here" (what stay and stop look at):
 1. Language (Sec. 3.2.1): a Transformer encoder with position embeddings over the instruction's token
    embeddings gives Ê; Î^R_t and Î^o_t attend over it with W_R h_{t−1} and W_O h_{t−1} (eqs. 1-2).
 2. Vision (Sec. 3.2.2): a direction's feature v̂_j is its embedded object labels (mean) plus its geometry
-   (relative heading as sin / cos, elevation, distance, label count) — no images here; F^v_t attends over
-   the directions with W_v h_{t−1} (eq. 3).
+   (relative heading as sin / cos, elevation, distance, label count; the memory policy on the routed path
+   also whether the agent has been there) — no images here; F^v_t attends over the directions with W_v h_{t−1} (eq. 3).
 3. Knowledge (Sec. 3.2.3, :mod:`kgnav.nn.knowledge_gcn`): the classes seen from here and from the
    neighbours (≤ 100) index the internal graph, fused with the external GCN; Î^o_t is enriched by attention
    over the class nodes of H_E^(K) (W_f), then F^o_t attends over the sampled nodes' H_v^I(K) (W_o). We
@@ -20,7 +20,8 @@ are the neighbours plus "here" (what stay and stop look at):
 5. Memory (Sec. 3.3): m_t = [F^v_t, F^o_t, Î^R_t, Î^o_t] (projected to D_h); h_t = f(m_0..m_t), a causal
    Transformer decoder with a step embedding (only the new token is computed each step: earlier tokens'
    keys and values are cached, which is exact for a causal stack); p_t = softmax([v_j, F^o_j, c_j] W_a h_t)
-   over the valid actions (eq. 8).
+   over the valid actions (eq. 8); the memory policy on the routed path appends e_j, the target evidence
+   (:meth:`AKCRModel.target_evidence`). VNLA-Direct keeps its inputs.
 
 Steps 3 and 4 follow one of two knowledge paths (``AKCRConfig.knowledge_path``): ``routed`` (the default)
 keeps the equations' parts and makes each carry signal to the action (a residual enrichment over the
@@ -45,6 +46,7 @@ import torch
 from numpy.typing import NDArray
 from torch import Tensor, nn
 
+from kgnav.envs.nav_env import ASKNAV_SUCCESS_RADIUS
 from kgnav.errors import ConfigError
 from kgnav.nn.knowledge_gcn import AKCR_DW, AKCR_GCN_LAYERS, ExternalGCN, InternalKnowledge, cosine_scores
 from kgnav.systems.akcr.inputs import KnowledgeInputs, Memory, StepInputs, _union
@@ -75,7 +77,8 @@ KnowledgePath = Literal["routed", "paper"]
 AKCRVariant = Literal["AK", "NQ", "NK", "NQK", "vnla-direct"]
 """An :data:`AKCR_VARIANTS` name (a checked choice on the command line)."""
 GEOMETRY = 5
-"""sin / cos of the relative heading, elevation, distance (m), label count (/ 10)."""
+"""sin / cos of the relative heading, elevation, distance (m), label count (/ 10); the memory policy on the routed
+path adds a sixth, whether the agent has been at the node (the env's explored map: ``observation["visited"]``)."""
 
 
 @dataclass(frozen=True)
@@ -248,8 +251,14 @@ class AKCRModel(nn.Module):
         self.num_rooms = max(1, len(inputs.rooms))
         self.register_buffer("label_features", torch.as_tensor(inputs.label_features), persistent=False)
         self.register_buffer("label_classes", torch.as_tensor(inputs.label_classes), persistent=False)
+        routed = config.knowledge_path == "routed"
+        reads = routed and config.policy == "memory"  # VNLA-Direct keeps its inputs
+        self.geometry = GEOMETRY + int(reads)
         self.label_proj = nn.Linear(inputs.label_features.shape[1], w)
-        self.direction = nn.Linear(w + GEOMETRY, w)
+        self.direction = nn.Linear(w + self.geometry, w)
+        features = np.asarray(inputs.label_features, np.float32)
+        unit_labels = features / np.maximum(np.linalg.norm(features, axis=1, keepdims=True), 1e-8)
+        self.register_buffer("unit_labels", torch.as_tensor(unit_labels), persistent=False)
         self.token_proj = nn.Linear(inputs.token_dim, w)
         unused = config.knowledge_path == "paper"  # runs saved before hold VNLA-Direct's unused modules too
         if config.policy == "memory" or unused:
@@ -264,7 +273,6 @@ class AKCRModel(nn.Module):
             nn.Linear(h, w, bias=False),
             nn.Linear(h, w, bias=False),
         )
-        routed = config.knowledge_path == "routed"
         if config.knowledge:
             classes = inputs.internal.shape[0]
             with torch.no_grad():
@@ -291,8 +299,9 @@ class AKCRModel(nn.Module):
             if routed:
                 prior = (1.0 - config.room_self) * prior + config.room_self * np.eye(len(prior))
             self.a_r = nn.Parameter(torch.as_tensor(prior, dtype=torch.float32).clone())
+        self.evidence = 8 * max(1, c // 8) if reads else 0  # the target evidence block (routed path)
         self.actions = nn.Embedding(2, w + w + c)  # stay, stop markers added to "here"
-        self.w_a = nn.Linear(w + w + c, h, bias=False)
+        self.w_a = nn.Linear(w + w + c + self.evidence, h, bias=False)
         if config.policy == "memory" or unused:
             self.token = nn.Linear(4 * w, h)
         if config.policy == "memory":
@@ -316,11 +325,24 @@ class AKCRModel(nn.Module):
         here = np.stack([o["labels"] for o in observations])[:, None, :]
         seen = np.stack([o["neighbour_labels"] for o in observations])[:, :degree]
         labels = np.concatenate([seen, here], axis=1)  # (B, J, L)
-        geo = np.zeros((len(observations), degree + 1, GEOMETRY), np.float32)
+        far = np.concatenate(
+            [
+                np.stack([o["neighbour_label_distances"] for o in observations])[:, :degree],
+                np.stack([o["label_distances"] for o in observations])[:, None, :],
+            ],
+            axis=1,
+        )
+        geo = np.zeros((len(observations), degree + 1, self.geometry), np.float32)
         g = np.stack([o["neighbour_geometry"] for o in observations])[:, :degree]
         geo[:, :degree, 0], geo[:, :degree, 1] = np.sin(g[..., 0]), np.cos(g[..., 0])
         geo[:, :degree, 2], geo[:, :degree, 3] = g[..., 1], g[..., 2]
         geo[..., 4] = (labels >= 0).sum(-1) / 10.0
+        if self.geometry > GEOMETRY:  # been there: the neighbour, and "here" always
+            visited = np.stack([o["visited"] for o in observations])
+            geo[:, :degree, 5] = np.take_along_axis(visited, np.clip(nbrs[:, :degree], 0, None), 1) * (
+                nbrs[:, :degree] >= 0
+            )
+            geo[:, degree, 5] = 1.0
         valid = np.concatenate([nbrs[:, :degree] >= 0, np.ones((len(observations), 1), bool)], axis=1)
         lookup = self.inputs.label_classes
         cls = np.where(labels >= 0, lookup[np.clip(labels, 0, None)], -1)
@@ -346,10 +368,16 @@ class AKCRModel(nn.Module):
             t(bag, torch.float32),
             degree,
             t(mask, torch.bool),
+            t(far, torch.float32),
         )
 
-    def encode_instructions(self, tokens: list[NDArray[np.float32]]) -> tuple[Tensor, Tensor]:
-        """Ê ``(B, T, D_w)`` and its padding mask ``(B, T)`` (True: a token) from per-instruction token embeddings."""
+    def encode_instructions(self, tokens: list[NDArray[np.float32]]) -> tuple[Tensor, Tensor, Tensor]:
+        """Ê ``(B, T, D_w)``, its padding mask ``(B, T)`` (True: a token) and the tokens' unit text features.
+
+        The unit features ``(B, T, D_text)`` are the text encoder's token vectors scaled to norm 1 (zeros
+        pad): the label names' features come from the same encoder, so the routed path's target evidence
+        (:meth:`target_evidence`) compares the two without learning the comparison.
+        """
         cfg = self.config
         n = max(1, min(cfg.max_tokens, max(len(x) for x in tokens)))
         x = np.zeros((len(tokens), n, tokens[0].shape[1] if tokens[0].size else self.inputs.token_dim), np.float32)
@@ -358,13 +386,15 @@ class AKCRModel(nn.Module):
             k = min(n, len(e))
             x[i, :k], mask[i, :k] = e[:k], True
         mask[:, 0] = True  # an empty instruction still has one (zero) token
-        xt = self.token_proj(torch.as_tensor(x, device=self.device))
+        raw = torch.as_tensor(x, device=self.device)
+        xt = self.token_proj(raw)
         pad = torch.as_tensor(mask, device=self.device)
+        unit = raw / raw.norm(dim=-1, keepdim=True).clamp(min=1e-8)
         if cfg.policy == "memory":
             xt = xt + self.position(torch.arange(n, device=self.device))[None]
-            return self.language(xt, src_key_padding_mask=~pad), pad
+            return self.language(xt, src_key_padding_mask=~pad), pad, unit
         out, _ = self.encoder_lstm(xt)
-        return out, pad
+        return out, pad, unit
 
     def external_features(self) -> list[Tensor] | None:
         """The external GCN's layers (once per batch forward), or None without the external graph."""
@@ -441,6 +471,41 @@ class AKCRModel(nn.Module):
         conf = s[..., None].expand(-1, -1, cfg.confidence)
         return f_o, f_dir, conf, i_obj, {"room_instruction": p_lang, "room_directions": p_dir, **extras}
 
+    def target_evidence(self, x: StepInputs, unit: Tensor, object_scores: Tensor) -> Tensor:
+        """e_j ``(B, J, 4)``: how well, and how near, direction j sees the instruction's object (routed path).
+
+        Two matches, each as it is and weighted by nearness (exp(−d / 2 m) for a label's object d metres from
+        the direction's node, 2 m being ASKNAV's success radius): the best label's cosine with the object
+        phrase (the words' text features averaged with the object query's attention, eq. 2's weights, so
+        that it sharpens as W_O learns to read the object's words: "clothes hangers" as one phrase), and the
+        best label's cosine with any single word. Label and word features come from the same text encoder,
+        so the comparison is exact from the first update and holds for labels no training episode named.
+
+        The paper scores actions on [v_t, c_t] (eq. 8) and leaves how the target's presence in a direction
+        reaches the action open. :meth:`step` gives each score, repeated (as c_j is), to the moves in one
+        block of the candidate features and to stop (here's) in another, so that "the target is here"
+        and "the target is over there" can weigh differently. Without it the target reaches the action only
+        through a mean of label embeddings (one label among twenty) and the pooled F^o_j (a convex mix
+        whatever the match), and the labels seen from the neighbours in one room are the room's: AK trained
+        on the paper's path, run without help on 100 val_unseen episodes, stopped in 73 % of them, at the
+        goal in 1 %, and walked through a goal node without stopping in 9 %.
+        """
+        unit_labels: Tensor = self.unit_labels  # type: ignore[assignment]
+        weights = torch.softmax(object_scores, dim=-1)  # (B, T)
+        phrase = torch.bmm(weights[:, None], unit)[:, 0]
+        phrase = phrase / phrase.norm(dim=-1, keepdim=True).clamp(min=1e-8)
+        tables = (phrase @ unit_labels.T, torch.matmul(unit, unit_labels.T).amax(1))  # (B, V) each
+        labels = x.labels.clamp(min=0).flatten(1)  # (B, J·L)
+        seen = (x.labels >= 0).flatten(1)
+        near = torch.zeros_like(x.labels, dtype=torch.float32)
+        if x.distances is not None:  # exp(−d / r), r = the success radius: 1 at the object, ~0 across a room
+            near = torch.where(x.distances >= 0, torch.exp(-x.distances / ASKNAV_SUCCESS_RADIUS), 0.5)
+        scores = []
+        for table in tables:
+            per = torch.gather(table, 1, labels).masked_fill(~seen, 0.0).view(x.labels.shape).clamp(min=0.0)
+            scores += [per.amax(-1) * x.valid, (per * near).amax(-1) * x.valid]
+        return torch.stack(scores, dim=-1)
+
     def _subgraph(self, classes: Tensor) -> Tensor:
         """``(B, M · (1 + n))`` external node ids: each class seen and its ``n`` strongest neighbours (-1 pads)."""
         neighbours: Tensor = self.neighbours  # type: ignore[assignment]
@@ -450,7 +515,12 @@ class AKCRModel(nn.Module):
         return ids.flatten(1)
 
     def step(
-        self, x: StepInputs, words: tuple[Tensor, Tensor], h: Tensor, memory: Memory, external: list[Tensor] | None
+        self,
+        x: StepInputs,
+        words: tuple[Tensor, Tensor, Tensor],
+        h: Tensor,
+        memory: Memory,
+        external: list[Tensor] | None,
     ) -> dict[str, Tensor]:
         """One decision: logits over the env's actions, the new hidden state, the room distributions.
 
@@ -458,13 +528,14 @@ class AKCRModel(nn.Module):
         ``room_instruction (B, R)``, ``room_directions (B, J, R)`` (log-probabilities) and ``alpha``.
         """
         cfg = self.config
-        tokens, pad = words
+        tokens, pad, unit = words
         lab = self.label_proj(self.label_features)  # (V, D_w)
         b, j = x.valid.shape
         mean = torch.matmul(x.bag, lab) / x.bag.sum(-1, keepdim=True).clamp(min=1)  # (B, J, D_w)
         v_hat = torch.tanh(self.direction(torch.cat([mean, x.geometry], dim=-1)))  # (B, J, D_w)
         i_room = _attend(tokens, self.w_r(h), pad)  # eq. 1
-        i_obj = _attend(tokens, self.w_o(h), pad)  # eq. 2
+        object_scores = _scores(tokens, self.w_o(h))
+        i_obj = _pool(tokens, object_scores, pad)  # eq. 2
         f_v = _attend(v_hat, self.w_v(h), x.valid)  # eq. 3
         out: dict[str, Tensor] = {}
         if cfg.knowledge:
@@ -500,6 +571,14 @@ class AKCRModel(nn.Module):
         candidates = torch.cat(
             [feats[:, :-1], here + self.actions.weight[None, :1], here + self.actions.weight[None, 1:]], 1
         )
+        if self.evidence:  # moves read their direction's evidence, stop reads here's, in separate blocks
+            e = self.target_evidence(x, unit, object_scores.masked_fill(~pad, float("-inf")))  # (B, J, 4)
+            out["target_evidence"] = e.detach()
+            k = self.evidence // 8
+            block = candidates.new_zeros((b, j + 1, 8, k))
+            block[:, : j - 1, :4] = e[:, :-1, :, None]
+            block[:, j, 4:] = e[:, -1, :, None]
+            candidates = torch.cat([candidates, block.flatten(2)], dim=-1)
         scores = (self.w_a(candidates) * h_new[:, None]).sum(-1) / math.sqrt(cfg.hidden)  # eq. 8
         full = scores.new_full((b, x.mask.shape[1]), float("-inf"))
         d = x.degree

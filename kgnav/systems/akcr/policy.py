@@ -177,7 +177,7 @@ class AKCRPolicy:
         self.model = model
         self.encoder = make_encoder(encoder) if isinstance(encoder, str) else encoder
         self._tokens: dict[str, NDArray[np.float32]] = {}
-        self.words: tuple[Tensor, Tensor] | None = None
+        self.words: tuple[Tensor, Tensor, Tensor] | None = None
         self.h = torch.zeros(0)
         self.memory = Memory()
         self.external: list[Tensor] | None = None
@@ -205,7 +205,7 @@ class AKCRPolicy:
         if rows != self.rows:  # some episodes ended: keep the others' state
             keep = torch.as_tensor([self.rows.index(r) for r in rows], device=self.model.device)
             self.h, self.memory = self.h[keep], self.memory.select(keep)
-            self.words = (self.words[0][keep], self.words[1][keep])
+            self.words = (self.words[0][keep], self.words[1][keep], self.words[2][keep])
             self.rows = rows
         x = self.model.featurise(observations)
         out = self.model.step(x, self.words, self.h, self.memory, self.external)
@@ -228,7 +228,7 @@ class SlotPolicy:
     def __init__(self, model: AKCRModel, external: list[Tensor] | None) -> None:
         self.model, self.external = model, external
         self.encoder = AKCRPolicy(model)  # its instruction-token cache
-        self.words: list[tuple[Tensor, Tensor]] = []
+        self.words: list[tuple[Tensor, Tensor, Tensor]] = []
         dev, hidden = model.device, model.config.hidden
         self.h = torch.zeros(0, hidden, device=dev)
         self.memory = Memory()
@@ -254,15 +254,19 @@ class SlotPolicy:
         m.layers = [None if x is None else pad(x) for x in m.layers]
         if m.lstm is not None:
             m.lstm = (pad(m.lstm[0]), pad(m.lstm[1]))
-        empty = (torch.zeros(1, 1, self.model.config.width, device=dev), torch.ones(1, 1, dtype=torch.bool))
+        empty = (
+            torch.zeros(1, self.model.config.width, device=dev),
+            torch.ones(1, dtype=torch.bool),
+            torch.zeros(1, self.model.inputs.token_dim, device=dev),
+        )
         self.words += [empty] * extra
 
     def reset(self, slot: int, instruction: str) -> None:
         """Start an episode in ``slot``: encode its instruction, h = h₀, its memory empty."""
         self._grow(slot + 1)
         m = self.model
-        words, pad = m.encode_instructions([self.encoder.tokens(instruction)])
-        self.words[slot] = (words[0], pad[0])
+        words, pad, unit = m.encode_instructions([self.encoder.tokens(instruction)])
+        self.words[slot] = (words[0], pad[0], unit[0])
         self.h[slot] = m.h0
         assert self.memory.valid is not None and self.memory.row_steps is not None
         self.memory.valid[slot] = False
@@ -276,8 +280,9 @@ class SlotPolicy:
         rows = torch.as_tensor(list(slots), dtype=torch.long, device=dev)
         words = torch.nn.utils.rnn.pad_sequence([self.words[s][0] for s in slots], batch_first=True)
         pad = torch.nn.utils.rnn.pad_sequence([self.words[s][1].byte() for s in slots], batch_first=True).bool()
+        unit = torch.nn.utils.rnn.pad_sequence([self.words[s][2] for s in slots], batch_first=True)
         sub = self.memory.select(rows)
-        out = m.step(m.featurise(observations), (words, pad.to(dev)), self.h[rows], sub, self.external)
+        out = m.step(m.featurise(observations), (words, pad.to(dev), unit), self.h[rows], sub, self.external)
         self.h[rows] = out["h"]
         self._merge(rows, sub)
         logits: Tensor = out["logits"]

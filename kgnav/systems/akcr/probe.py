@@ -1,4 +1,9 @@
-"""AKCR-AH's tiny task: eight ASKNAV-style episodes of the training houses, solved without the assistant."""
+"""AKCR-AH's tiny task: eight short ASKNAV-style episodes of the training houses, solved without the assistant.
+
+Short: a step limit of 12 keeps episodes of at most 11 hops, so that the task asks the learner to imitate
+the teacher on its training episodes, not to be right twenty times in a row; trained with the assistant
+(as AK is), it must then reach the goal and stop there alone.
+"""
 
 from __future__ import annotations
 
@@ -9,7 +14,7 @@ from kgnav.systems import Probe, Verdict
 
 __all__ = ["probe", "tiny_run"]
 
-ENV = {"split": "train", "episodes": 8, "per_house": 8}
+ENV = {"split": "train", "episodes": 8, "per_house": 8, "max_steps": 12}
 
 
 def _solve(folder: Path) -> Verdict:
@@ -18,9 +23,9 @@ def _solve(folder: Path) -> Verdict:
     from kgnav.systems.akcr.evaluate import evaluate_akcr
     from kgnav.systems.akcr.learner import tiny_run, train_akcr
 
-    run = replace(tiny_run("AK", lr=1e-3), env=ENV)
-    train_akcr(run, folder, iterations=100, seed=0, threads=1, quiet=True)
-    rows = evaluate_akcr(folder, "train", 8, batch=8, ask=False, env={"per_house": 8})
+    run = replace(tiny_run("AK", lr=2e-3), env=ENV)
+    train_akcr(run, folder, iterations=200, seed=0, threads=1, quiet=True)
+    rows = evaluate_akcr(folder, "train", 8, batch=8, ask=False, env={"per_house": 8, "max_steps": 12})
     success = sum(r["sr"] for r in rows) / len(rows)
     return Verdict("success without help on the 8 training episodes", float(success), 0.9)
 
@@ -37,7 +42,9 @@ def _learners() -> list[tuple[str, Any, int]]:
 
 def probe() -> Probe:
     """See the module docstring."""
-    return Probe("8 episodes of the training houses, width 32, 100 updates of 4 episodes", _solve, _learners)
+    return Probe(
+        "8 episodes of ≤ 11 hops in a training house, width 32, 200 updates of 4 episodes at lr 2e-3", _solve, _learners
+    )
 
 
 def tiny_run(folder: Path) -> str | None:

@@ -41,6 +41,25 @@ def test_no_query_never_asks_and_no_knowledge_keeps_the_room_reasoning(
     assert (nk["confidence_spread"] > 0).all()
 
 
+def test_the_assisted_share_leaves_some_episodes_unhelped(knowledge_data_dir: Path) -> None:
+    """``assisted``: only that share of a batch's episodes may ask; the others run on the policy alone."""
+    from dataclasses import replace
+
+    from kgnav.systems.akcr.learner import AKCRLearner, tiny_run
+
+    for share in (0.0, 0.5):
+        learner = AKCRLearner(replace(tiny_run("AK"), batch=8, assisted=share), seed=0)
+        learner.update(0, "il+room")
+        budgets = [a.rules.budget for a in learner.assistants]
+        assert set(budgets) <= {0, 10} and (sum(budgets) == 0) == (share == 0.0)
+        if share == 0.0:
+            assert learner.update(1, "il+room").logs["asks"] == 0
+    with pytest.raises(ConfigError, match="assisted"):
+        from kgnav.systems.akcr.config import Config
+
+        Config(out=Path("x"), assisted=1.5)
+
+
 @pytest.mark.parametrize("actions", ["local", "global"])
 def test_the_agent_runs_with_and_without_the_assistant(tiny_ak: Path, actions: str) -> None:
     from kgnav.eval.runner import RunSpec, run

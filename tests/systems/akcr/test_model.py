@@ -10,7 +10,7 @@ import torch
 from kgnav.knowledge.detector_graphs import gcn_normalise
 from kgnav.nn.knowledge_gcn import ExternalGCN, InternalKnowledge
 from kgnav.systems.akcr.inputs import KnowledgeInputs, Memory
-from kgnav.systems.akcr.model import AKCRConfig, AKCRModel
+from kgnav.systems.akcr.model import GEOMETRY, AKCRConfig, AKCRModel
 
 C, N, D, H = 12, 20, 16, 8
 
@@ -93,9 +93,12 @@ def _obs(rng: np.random.Generator, degree: int = 4, slots: int = 3) -> dict[str,
     mask[:k], mask[degree:] = 1, 1
     return {
         "neighbours": nbrs,
+        "visited": rng.integers(0, 2, 50).astype(np.int8),
         "labels": rng.integers(-1, 6, slots),
         "neighbour_labels": labels,
         "neighbour_geometry": rng.normal(size=(degree, 3)).astype(np.float32),
+        "label_distances": rng.uniform(0, 6, slots).astype(np.float32),
+        "neighbour_label_distances": rng.uniform(0, 6, (degree, slots)).astype(np.float32),
         "action_mask": mask,
         "neighbour_rooms": rng.integers(-1, 3, degree),
         "room": np.array([1]),
@@ -172,3 +175,32 @@ def test_the_memory_carries_history() -> None:
     with torch.no_grad():
         assert torch.allclose(run(a), run(a))
         assert not torch.allclose(run(a), run(b))
+
+
+def test_the_target_evidence_finds_the_direction_that_sees_the_instructions_object() -> None:
+    """e_j: 1 where a label's text feature is one of the words' (less with the object's distance), the phrase
+    score sharpening with eq. 2's attention."""
+    torch.manual_seed(0)
+    cfg = AKCRConfig(width=D, hidden=H, confidence=4, heads=2, max_tokens=6)
+    inputs = _inputs()
+    model = AKCRModel(cfg, inputs).eval()
+    rng = np.random.default_rng(4)
+    obs = _obs(rng, degree=4)
+    obs["neighbours"][:3] = [5, 6, 7]
+    obs["neighbour_labels"][:3] = [[2, 0, -1], [0, 1, -1], [-1, -1, -1]]  # label 2 seen only to the first
+    obs["neighbour_label_distances"][0, 0] = 2.0  # its object 2 m from there
+    obs["labels"][:] = [1, -1, -1]
+    obs["visited"][:] = 0
+    obs["visited"][6] = 1
+    words = rng.normal(size=(3, 10)).astype(np.float32)
+    words[1] = 3.0 * inputs.label_features[2]  # the instruction's object word is label 2's name
+    x = model.featurise([obs])
+    unit = model.encode_instructions([words])[2]
+    with torch.no_grad():
+        uniform = model.target_evidence(x, unit, torch.zeros(1, 3))[0]
+        on_object = model.target_evidence(x, unit, torch.tensor([[-9.0, 9.0, -9.0]]))[0]
+    assert uniform[0, 2] == pytest.approx(1.0, abs=1e-5) and (uniform[1:, 2] < 0.99).all()
+    assert uniform[0, 3] == pytest.approx(np.exp(-1.0), abs=1e-5)  # nearness: exp(-2 m / the 2 m radius)
+    assert on_object[0, 0] == pytest.approx(1.0, abs=1e-3) and uniform[0, 0] < on_object[0, 0]
+    assert (uniform[2] == 0).all()  # a direction that sees nothing
+    assert x.geometry[0, :3, GEOMETRY].tolist() == [0.0, 1.0, 0.0] and x.geometry[0, -1, GEOMETRY] == 1.0
