@@ -54,9 +54,9 @@ def test_the_assisted_share_leaves_some_episodes_unhelped(knowledge_data_dir: Pa
         assert set(budgets) <= {0, 10} and (sum(budgets) == 0) == (share == 0.0)
         if share == 0.0:
             assert learner.update(1, "il+room").logs["asks"] == 0
-    with pytest.raises(ConfigError, match="assisted"):
-        from kgnav.systems.akcr.config import Config
+    from kgnav.systems.akcr.config import Config
 
+    with pytest.raises(ConfigError, match="assisted"):
         Config(out=Path("x"), assisted=1.5)
 
 
