@@ -15,24 +15,19 @@ LOCKSTEP = ("--lockstep", "32")  # a learned row decides for 32 episodes in one 
 
 EXPERIMENT = Experiment(
     system="akcr",
-    title="AKCR-AH ablations (ASKNAV val_unseen, 1,000 episodes, 2 seeds)",
-    # kgnav train akcr's defaults (400 updates of 32 episodes) on the paper's knowledge path: the table as it
-    # stood before issue 42's routed path (its runs were trained before the option existed, so on this path)
-    train=("--knowledge-path", "paper"),
+    title="AKCR-AH on the routed knowledge path: AK and NK (ASKNAV val_unseen, 1,000 episodes, 3 seeds)",
+    # kgnav train akcr's defaults: 200 updates of 32 episodes at Adam 5e-4, the routed knowledge path
+    train=(),
     rows={
-        # each row is also read against its floor: the assistant helping a random walker, or random alone
+        # each row is also read against its floor: the assistant helping a random walker
         "AK": Row(("--variant", "AK"), (*ASK, *LOCKSTEP), against="assistant-alone"),
-        "NQ": Row(("--variant", "NQ"), (*LOCAL, *LOCKSTEP), against="random"),
         "NK": Row(("--variant", "NK"), (*ASK, *LOCKSTEP), against="assistant-alone"),
-        "NQK": Row(("--variant", "NQK"), (*LOCAL, *LOCKSTEP), against="random"),
-        "vnla-direct": Row(("--variant", "vnla-direct"), (*ASK, *LOCKSTEP), against="assistant-alone"),
-        # the policies trained with the assistant, run without it: what the policy does, not the assistant
-        "AK (no help)": Row(evaluate=(*LOCAL, *LOCKSTEP), of="AK", against="random"),
-        "NK (no help)": Row(evaluate=(*LOCAL, *LOCKSTEP), of="NK", against="random"),
-        "vnla-direct (no help)": Row(evaluate=(*LOCAL, *LOCKSTEP), of="vnla-direct", against="random"),
+        # the policies trained with the assistant, run without it, read against frontier exploration
+        "AK (no help)": Row(evaluate=(*LOCAL, *LOCKSTEP), of="AK", against="frontier"),
+        "NK (no help)": Row(evaluate=(*LOCAL, *LOCKSTEP), of="NK", against="frontier"),
     },
     reference="AK",
-    seeds=(0, 1),
+    seeds=(0, 1, 2),
     evaluate=("--env", "asknav", "--split", "val_unseen", "--episodes", "1000", "--quiet"),
     eval_seed=0,  # the house seed the runs trained with: val_unseen's houses
     baselines={
@@ -51,6 +46,6 @@ EXPERIMENT = Experiment(
     curve_seed=0,  # the house seed the runs trained with
     notes=(
         "A row that asks is read against assistant-alone: the success the assistant's steps give a random walker.",
-        "A row '(no help)' is the same runs without the assistant at evaluation: read it against random and frontier.",
+        "A row '(no help)' is the same runs without the assistant at evaluation, read against frontier.",
     ),
 )

@@ -20,10 +20,11 @@ class Config(Common):
     vnla-direct. Then `kgnav run --env asknav --checkpoint OUT`.
     """
 
-    iterations: int = 400
-    """Update budget."""
-    model: AKCRConfig = field(default_factory=lambda: AKCRConfig(batch=32))
-    """The network (its variant picks AK, NQ, NK, NQK or VNLA-Direct) and its batch (the paper's 100; 32)."""
+    iterations: int = 200
+    """Update budget (experiments/akcr's protocol)."""
+    model: AKCRConfig = field(default_factory=lambda: AKCRConfig(batch=32, lr=5e-4))
+    """The network (its variant picks AK, NQ, NK, NQK or VNLA-Direct), its batch and learning rate (the paper's
+    100 and 1e-4; 32 and 5e-4 here, experiments/akcr's protocol: fewer, smaller updates on CPU)."""
     episodes: int | None = None
     """Training episodes (None: the split's 12,000)."""
     house_seed: int = 0
