@@ -166,7 +166,7 @@ def spl_duet(succ: float, gt_length: float, length: float) -> float:
 def dtw(dist: Dist, pred: Sequence[int], ref: Sequence[int]) -> float:
     """Dynamic time warping cost between two node sequences, with ``dist`` as the ground cost.
 
-    DTW[i][j] = d(p_i, r_j) + min(DTW[i-1][j], DTW[i][j-1], DTW[i-1][j-1]), DTW[0][0] = 0
+    ``DTW[i][j] = d(p_i, r_j) + min(DTW[i-1][j], DTW[i][j-1], DTW[i-1][j-1])``, ``DTW[0][0] = 0``
     (Ilharco et al. 2019, eq. 2).
     """
     n, m = len(pred), len(ref)

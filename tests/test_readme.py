@@ -45,6 +45,7 @@ def test_every_documented_command_parses() -> None:
     from kgnav.systems.common import parse_config
 
     files = [REPO_ROOT / "README.md", *sorted((REPO_ROOT / "kgnav" / "systems").glob("*/README.md"))]
+    files += sorted((REPO_ROOT / "docs").rglob("*.md"))
     parser = build_parser()
     seen = 0
     for path in files:

@@ -86,7 +86,10 @@ class AskNavTasks(HouseTasks):
         conceptnet: ConceptNet ``AtLocation`` dump that places more of the labels (with ``labels_dir``).
         categories: Matterport3D ``category_mapping.tsv``, the same.
         train_houses: Houses of the training split (``val_seen`` must stay within them).
-        seed, episodes, per_house, max_hops: As :class:`HouseTasks`.
+        seed: As :class:`HouseTasks`.
+        episodes: As :class:`HouseTasks`.
+        per_house: As :class:`HouseTasks`.
+        max_hops: As :class:`HouseTasks`.
     """
 
     kind = "asknav"

@@ -244,7 +244,8 @@ class RegionImages:
 
     Args:
         region: A :class:`~kgnav.graph.grid.SubWorld`.
-        seed, config: As :class:`GridImages`, for the parent world.
+        seed: As :class:`GridImages`, for the parent world.
+        config: As :class:`GridImages`, for the parent world.
     """
 
     def __init__(
