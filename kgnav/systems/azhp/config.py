@@ -15,7 +15,7 @@ __all__ = ["Config"]
 class Config(Common):
     """Train AZHP with imitation, the auxiliary zone losses and hierarchical RL (AZHP, CVPR 2023).
 
-    The defaults are the protocol of AZHP's table in the README: REVERIE's training split, the full model
+    The defaults are the protocol of AZHP's table (experiments/azhp): REVERIE's training split, the full model
     (Table 4 row #4), 400 updates of single-step pre-training (64 samples each), then 200 of fine-tuning
     on 8 episodes each.
     """

@@ -23,7 +23,7 @@ class Config(SFODNavConfig, Common):
     """
 
     iterations: int = 1500
-    """Successor-feature updates (the protocol of the README's Table I)."""
+    """Successor-feature updates (the protocol of Table I in experiments/sfodnav)."""
     encoder_iterations: int = 500
     """Encoder updates (none with --encoder-from)."""
     encoder_from: str | None = None
