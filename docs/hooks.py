@@ -4,6 +4,8 @@
   the same paths, so that a system page links to its results and an experiment README's own links hold.
 - ``<!-- include: PATH -->`` in a page is replaced by the file at PATH (from the repository root): a
   system page shows its system folder's README.
+- ``<!-- benchmark docstrings -->`` is replaced by every ``benchmarks/*.py`` script's docstring: what it
+  compares and its targets, as the script states them.
 - ``reference/<module>.md`` is generated for every public module of ``kgnav`` (``::: kgnav.x.y``, rendered
   by mkdocstrings from the docstrings), with ``reference/index.md`` listing them.
 """
@@ -19,6 +21,18 @@ from mkdocs.structure.files import File, Files
 
 ROOT = Path(__file__).resolve().parents[1]
 INCLUDE = re.compile(r"<!-- include: (\S+) -->")
+BENCHMARKS = "<!-- benchmark docstrings -->"
+
+
+def benchmark_docstrings() -> str:
+    """One section per ``benchmarks/*.py``: its command, then its docstring."""
+    import ast
+
+    parts = []
+    for script in sorted((ROOT / "benchmarks").glob("*.py")):
+        text = ast.get_docstring(ast.parse(script.read_text())) or "(no docstring)"
+        parts.append(f"### `python benchmarks/{script.name}`\n\n{text}\n")
+    return "\n".join(parts)
 
 
 def public_modules() -> list[str]:
@@ -74,4 +88,6 @@ def on_page_markdown(markdown: str, page: Any, config: Any, files: Files) -> str
     """
     if page.file.src_uri.startswith("experiments/"):
         markdown = markdown.replace("](../../docs/", "](../../")
+    if BENCHMARKS in markdown:
+        markdown = markdown.replace(BENCHMARKS, benchmark_docstrings())
     return INCLUDE.sub(lambda m: _demoted((ROOT / m.group(1)).read_text()), markdown)
