@@ -54,7 +54,8 @@ class StepInputs:
         bag: ``(B, J, V)`` label counts per direction.
         degree: D', the neighbour slots kept (the batch's largest degree).
         mask: ``(B, A)`` the env's action mask.
-        distances: ``(B, J, L)`` metres from the direction's node to each label's object (``-1``: unknown).
+        distances: ``(B, J, L)`` metres from the direction's node to each label's object (``-1``: unknown);
+            only where the model reads the target evidence.
     """
 
     labels: Tensor

@@ -325,13 +325,15 @@ class AKCRModel(nn.Module):
         here = np.stack([o["labels"] for o in observations])[:, None, :]
         seen = np.stack([o["neighbour_labels"] for o in observations])[:, :degree]
         labels = np.concatenate([seen, here], axis=1)  # (B, J, L)
-        far = np.concatenate(
-            [
-                np.stack([o["neighbour_label_distances"] for o in observations])[:, :degree],
-                np.stack([o["label_distances"] for o in observations])[:, None, :],
-            ],
-            axis=1,
-        )
+        far = None
+        if self.evidence:  # metres to each label's object: the target evidence's nearness
+            far = np.concatenate(
+                [
+                    np.stack([o["neighbour_label_distances"] for o in observations])[:, :degree],
+                    np.stack([o["label_distances"] for o in observations])[:, None, :],
+                ],
+                axis=1,
+            )
         geo = np.zeros((len(observations), degree + 1, self.geometry), np.float32)
         g = np.stack([o["neighbour_geometry"] for o in observations])[:, :degree]
         geo[:, :degree, 0], geo[:, :degree, 1] = np.sin(g[..., 0]), np.cos(g[..., 0])
@@ -368,7 +370,7 @@ class AKCRModel(nn.Module):
             t(bag, torch.float32),
             degree,
             t(mask, torch.bool),
-            t(far, torch.float32),
+            None if far is None else t(far, torch.float32),
         )
 
     def encode_instructions(self, tokens: list[NDArray[np.float32]]) -> tuple[Tensor, Tensor, Tensor]:
@@ -497,9 +499,9 @@ class AKCRModel(nn.Module):
         tables = (phrase @ unit_labels.T, torch.matmul(unit, unit_labels.T).amax(1))  # (B, V) each
         labels = x.labels.clamp(min=0).flatten(1)  # (B, J·L)
         seen = (x.labels >= 0).flatten(1)
-        near = torch.zeros_like(x.labels, dtype=torch.float32)
-        if x.distances is not None:  # exp(−d / r), r = the success radius: 1 at the object, ~0 across a room
-            near = torch.where(x.distances >= 0, torch.exp(-x.distances / ASKNAV_SUCCESS_RADIUS), 0.5)
+        assert x.distances is not None  # featurise gives them where the evidence is read
+        # exp(−d / r), r = the success radius: 1 at the object, ~0 across a room; 0.5 where d is unknown
+        near = torch.where(x.distances >= 0, torch.exp(-x.distances / ASKNAV_SUCCESS_RADIUS), 0.5)
         scores = []
         for table in tables:
             per = torch.gather(table, 1, labels).masked_fill(~seen, 0.0).view(x.labels.shape).clamp(min=0.0)
