@@ -5,6 +5,10 @@ Targets (the SF-ODNav issue): environment 1 with 4 variants renders in at most 2
 start rolled out at once) in at most 60 s on environment 1 (5.6M pairs) and 120 s on environment 2
 (11.4M), within 2 GB. ψ here is random: the timing does not depend on what was learned.
 
+Then how place-discriminative the renders are (issue 41): the share of each state's 10 nearest raw-pixel
+neighbours within 3 cells (target ≥ 0.8) and exact successor features' OSR on raw, centred pixels and
+one-hot states (``bound_rows``), over all pairs and over the pairs farther than 3 cells.
+
 Run: ``python benchmarks/bench_grid.py [--variants 4] [--max-steps 100]``
 """
 
@@ -72,13 +76,22 @@ def main() -> None:
         )
     )
     print(
-        "\n## Table I floor and ceiling on env1: exact successor features (gamma 0.95) on raw pixels and one-hot states\n"
+        "\n## Table I floor and ceiling on env1: exact successor features (gamma 0.95) on pixels and one-hot states"
+        " (10-NN locality: target >= 0.8 on raw pixels)\n"
     )
     print(
         table(
-            ["features", "OSR %", "PR", "timeout %", "invalid %"],
+            ["features", "10-NN locality", "OSR %", "OSR far %", "PR", "timeout %", "invalid %"],
             [
-                [k, f"{100 * v['osr']:.2f}", f"{v['pr']:.3f}", f"{100 * v['timeout']:.2f}", f"{100 * v['invalid']:.2f}"]
+                [
+                    k,
+                    f"{v['locality']:.3f}",
+                    f"{100 * v['osr']:.2f}",
+                    f"{100 * v['osr_far']:.2f}",
+                    f"{v['pr']:.3f}",
+                    f"{100 * v['timeout']:.2f}",
+                    f"{100 * v['invalid']:.2f}",
+                ]
                 for k, v in bounds.items()
             ],
         )

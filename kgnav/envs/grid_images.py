@@ -4,9 +4,19 @@ SF-ODNav observes 1280×480 camera frames (resized to 256×96) recorded per (cel
 camera here, each state gets a rendered view instead: the cells ahead drawn in perspective with
 their terrain textures, landmarks (hydrants, trees, benches) scaled by depth, a distant skyline
 (buildings and tree lines around the area, seen with parallax: where they stand in the view tells
-roughly where the camera is, as it does outdoors), a sky whose colour follows seeded lighting, and
-per-state colour jitter — enough structure for an encoder to learn that nearby states look alike,
-small enough (default 96×32) to train on CPU.
+roughly where the camera is, as it does outdoors) and a sky — small enough (default 96×32) to train on CPU.
+
+Places can be told apart, as in the paper's street images: the ground cover of every district has its own
+colours (a seeded field that varies smoothly over the area at two scales, :func:`district_field`), so
+views from nearby states look alike and views from far apart do not. ``benchmarks/bench_grid.py`` measures
+it: the share of each state's 10 nearest raw-pixel neighbours that lie within 3 cells is 0.89 on
+environment 1 (0.43 before the districts, with 14 distant buildings instead of 60, twice the landmarks
+and per-state lighting noise; chance 0.07).
+
+Appearances change the pixels but not the place: a variant relights the view, shifts its colour balance
+and moves the camera (a lateral offset and a yaw). Appearance seed 0 keeps variant 0 as the base view (the
+training renders); every other appearance seed draws all its variants, so held-out renders never show a
+training image.
 """
 
 from __future__ import annotations
@@ -45,7 +55,11 @@ class ImageConfig:
         width, height: Pixels (96×32 by default).
         landmark_rate: Probability that a cell holds a landmark (three times as likely in forest cells,
             and mostly trees there).
-        jitter: Std of per-state brightness noise.
+        district: Strength of the districts' colours: the colour of a cell's ground cover and landmark is
+            its terrain's (or landmark's) times ``1 + tanh(district × field) / 2`` per channel, within
+            half and one and a half of it (0: every district alike).
+        district_scales: Length scales of the district field, in cells (a fine and a coarse one).
+        jitter: Std of a variant's colour balance.
         view_depth: Cells visible ahead.
         skyline: Distant buildings and tree lines around the area (0: none).
         variants: Renders per state: variant 0 is the state's base view; the others change the lighting,
@@ -57,11 +71,13 @@ class ImageConfig:
 
     width: int = 96
     height: int = 32
-    landmark_rate: float = 0.08
+    landmark_rate: float = 0.04
+    district: float = 2.0
+    district_scales: tuple[float, ...] = (5.0, 15.0)
     jitter: float = 0.06
     view_depth: int = 8
     variants: int = 1
-    skyline: int = 14
+    skyline: int = 60
     offset: float = 0.3
     yaw: float = 8.0
     light: float = 0.25
@@ -72,7 +88,9 @@ class ImageConfig:
         for name in ("width", "height", "view_depth", "variants"):
             if getattr(self, name) < 1:
                 raise ConfigError(name, getattr(self, name), fix="a positive number")
-        for name in ("landmark_rate", "jitter", "offset", "yaw", "light"):
+        if not self.district_scales or min(self.district_scales) <= 0:
+            raise ConfigError("district_scales", self.district_scales, fix="one or more positive lengths in cells")
+        for name in ("landmark_rate", "district", "jitter", "offset", "yaw", "light"):
             if getattr(self, name) < 0:
                 raise ConfigError(name, getattr(self, name), fix="0 or more")
 
@@ -101,8 +119,8 @@ class GridImages:
         self.landmark = np.full((rmax, cmax), -1, np.int64)
         has = rng.random(len(r)) < self.cfg.landmark_rate
         self.landmark[r[has], c[has]] = rng.integers(0, len(LANDMARKS), int(has.sum()))
-        self.sun = rng.uniform(0.8, 1.15, size=world.num_states)
-        self.tint = rng.normal(0.0, self.cfg.jitter, size=(world.num_states, 3))
+        field = district_field((rmax, cmax), self.cfg.district_scales, np.random.default_rng([seed, 0xD15]))
+        self.district = 1.0 + 0.5 * np.tanh(self.cfg.district * field)  # colour factors in (0.5, 1.5)
         self.forest = np.zeros((rmax, cmax), bool)  # cells of the forest palette
         first_last = FOREST_COLUMNS.get(world.name)
         if first_last is not None:
@@ -129,11 +147,13 @@ class GridImages:
         self.light = np.ones((v, n))
         self.balance = np.zeros((v, n, 3))
         self.camera = np.zeros((v, n, 2))  # lateral offset (cells), yaw (fraction of the half-width)
-        if v > 1:
-            self.light[1:] = 1.0 + look.uniform(-self.cfg.light, self.cfg.light, size=(v - 1, n))
-            self.balance[1:] = look.normal(0.0, self.cfg.jitter, size=(v - 1, n, 3))
-            self.camera[1:, :, 0] = look.uniform(-self.cfg.offset, self.cfg.offset, size=(v - 1, n))
-            self.camera[1:, :, 1] = look.uniform(-self.cfg.yaw, self.cfg.yaw, size=(v - 1, n)) / 45.0  # 90° HFOV
+        first = 1 if appearance_seed == 0 else 0  # seed 0 keeps the base view as variant 0
+        drawn = v - first
+        if drawn > 0:
+            self.light[first:] = 1.0 + look.uniform(-self.cfg.light, self.cfg.light, size=(drawn, n))
+            self.balance[first:] = look.normal(0.0, self.cfg.jitter, size=(drawn, n, 3))
+            self.camera[first:, :, 0] = look.uniform(-self.cfg.offset, self.cfg.offset, size=(drawn, n))
+            self.camera[first:, :, 1] = look.uniform(-self.cfg.yaw, self.cfg.yaw, size=(drawn, n)) / 45.0  # 90° HFOV
         self._cache: dict[tuple[int, int], U8] = {}
 
     def __call__(self, state: int, variant: int = 0) -> U8:
@@ -163,7 +183,7 @@ class GridImages:
         img = np.zeros((h, w, 3), np.float32)
         horizon = h // 2
         offset, yaw = self.camera[variant, state]
-        sun = self.sun[state] * self.light[variant, state]
+        sun = self.light[variant, state]
         sky = np.linspace(1.0, 0.7, horizon)[:, None] * np.array([120, 170, 230], np.float32)
         img[:horizon] = sky[:, None, :] * sun
         self._draw_skyline(img, row, col, fwd, right, horizon, offset, yaw)
@@ -179,11 +199,12 @@ class GridImages:
         forest = np.zeros(fr.shape, bool)
         forest[inside] = self.forest[fr[inside], fc[inside]]
         colours = np.where(forest[..., None], FOREST[np.maximum(kind, 0)], TERRAINS[np.maximum(kind, 0)])
+        colours = colours * self.district[np.where(inside, fr, 0), np.where(inside, fc, 0)]
         ground = np.where(kind[..., None] >= 0, colours, np.array([60, 60, 64], np.float32))
         texture = 1.0 + 0.08 * np.sin(fr * 2.1 + fc * 1.3)[..., None]
         img[horizon:] = ground * texture * sun
         self._draw_landmarks(img, row, col, fwd, right, horizon, offset, yaw)
-        img *= 1.0 + self.tint[state] + self.balance[variant, state]
+        img *= 1.0 + self.balance[variant, state]
         return np.clip(img, 0, 255).astype(np.uint8)
 
     def _draw_skyline(
@@ -236,7 +257,27 @@ class GridImages:
                 bottom = min(h, int(horizon + (h - horizon) / (d + 0.5)))
                 if x + half < 0 or x - half >= w:
                     continue
-                img[top:bottom, max(0, x - half) : min(w, x + half)] = np.array(colour, np.float32)
+                paint = np.array(colour, np.float32) * self.district[r, c]
+                img[top:bottom, max(0, x - half) : min(w, x + half)] = paint
+
+
+def district_field(shape: tuple[int, int], scales: tuple[float, ...], rng: np.random.Generator) -> NDArray[np.float64]:
+    """A smooth random colour field over a ``(rows, cols)`` area, ``(rows, cols, 3)``, unit std overall.
+
+    At each length scale ℓ, about 1.5 Gaussian bumps of width ℓ per ℓ × ℓ cells, each with a random RGB
+    weight; the scales add with equal weight. Its correlation falls smoothly with distance, so nearby
+    cells share colours and far ones do not.
+    """
+    rr, cc = np.mgrid[0 : shape[0], 0 : shape[1]].astype(np.float64)
+    out = np.zeros((*shape, 3))
+    for scale in scales:
+        layer = np.zeros((*shape, 3))
+        for _ in range(max(4, int(1.5 * shape[0] * shape[1] / scale**2))):
+            r0, c0, width = rng.uniform(0, shape[0]), rng.uniform(0, shape[1]), scale * rng.uniform(0.7, 1.4)
+            bump = np.exp(-((rr - r0) ** 2 + (cc - c0) ** 2) / (2 * width**2))
+            layer += bump[..., None] * rng.normal(0.0, 1.0, 3)
+        out += layer / max(float(layer.std()), 1e-9)
+    return out / max(float(out.std()), 1e-9)
 
 
 class RegionImages:

@@ -143,7 +143,8 @@ def test_appearance_variants() -> None:
     views = [images(50, v).astype(np.int64) for v in range(4)]
     assert all(np.abs(views[0] - v).mean() > 1 for v in views[1:])  # lighting, colour, camera differ
     other = GridImages(world, seed=2, config=cfg, appearance_seed=1)
-    assert np.array_equal(other(50, 0), images(50, 0)) and not np.array_equal(other(50, 2), images(50, 2))
+    # held-out appearances share no render with the training ones, the base view included
+    assert not any(np.array_equal(other(50, v), images(50, u)) for v in range(4) for u in range(4))
     assert np.array_equal(GridImages(world, seed=2, config=cfg, appearance_seed=1)(50, 2), other(50, 2))
     with pytest.raises(ConfigError):
         images(50, 4)
@@ -152,12 +153,31 @@ def test_appearance_variants() -> None:
     forest = GridImages(layout("env2"))
     assert forest.forest[:, :16].all() and not forest.forest[:, 16:].any()  # E2 forest, E3 grassland
     env2 = layout("env2")
-    in_forest, in_grass = env2.state((10, 3), NORTH), env2.state((10, 24), NORTH)
+    in_forest, in_grass = env2.state((10, 3), NORTH), env2.state((10, 24), EAST)  # the grass view sees no forest
     before = forest(in_forest), forest(in_grass)
     forest.forest[:] = False  # the same world in the grassland palette
     forest._cache.clear()
     assert not np.array_equal(forest(in_forest), before[0]) and np.array_equal(forest(in_grass), before[1])
     assert FOREST.mean() < 80  # darker than the grassland palette
+
+
+def test_nearby_states_look_alike_and_far_ones_do_not() -> None:
+    """The districts make places tell apart (issue 41): raw-pixel neighbours are mostly within 3 cells."""
+    import torch
+
+    from kgnav.envs.grid_images import GridImages, ImageConfig
+
+    world = layout("env1")
+
+    def locality(config: ImageConfig) -> float:
+        raw = torch.as_tensor(GridImages(world, config=config).all().reshape(world.num_states, -1), dtype=torch.float32)
+        d = torch.cdist(raw, raw).fill_diagonal_(float("inf"))
+        cells = world.cells[np.arange(world.num_states) // 4]
+        near = d.topk(10, largest=False).indices.numpy()
+        return float((np.abs(cells[near] - cells[:, None]) <= 3).all(-1).mean())
+
+    districts, alike = locality(ImageConfig()), locality(ImageConfig(district=0.0, skyline=14))
+    assert districts >= 0.85 and districts > alike + 0.1, (districts, alike)
 
 
 def test_observations_draw_seeded_variants() -> None:

@@ -146,7 +146,10 @@ class SFODNavConfig:
     def from_dict(cls, d: dict[str, Any]) -> SFODNavConfig:
         """Inverse of :meth:`to_dict`."""
         d = dict(d)
-        d["image"] = ImageConfig(**d["image"])
+        image = dict(d["image"])
+        image.setdefault("district", 0.0)  # a run from before the districts: its renders had none
+        image["district_scales"] = tuple(image.get("district_scales", ImageConfig.district_scales))
+        d["image"] = ImageConfig(**image)
         d["sf"] = SFConfig(**d["sf"])
         d["encoder_worlds"] = tuple(d.get("encoder_worlds", ()))
         return cls(**d)

@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 from kgnav.graph.grid import STAY, GridWorld
 from kgnav.metrics import GRID_SUCCESS_CELLS
 
-__all__ = ["AllPairs", "bound_rows", "exact_successor_features", "greedy_actions", "roll_all"]
+__all__ = ["AllPairs", "bound_rows", "exact_successor_features", "far_osr", "greedy_actions", "locality", "roll_all"]
 
 SUCCESS, STAYED_FAR, INVALID, TIMEOUT = 0, 1, 2, 3
 """Outcome codes of a run."""
@@ -137,20 +137,52 @@ def exact_successor_features(world: GridWorld, phi: NDArray[np.float64], gamma: 
     return torch.from_numpy(psi)
 
 
+def locality(world: GridWorld, features: NDArray[np.floating] | torch.Tensor, k: int = 10) -> float:
+    """The share of each state's ``k`` nearest neighbours in feature space (Euclidean) within 3 cells of it.
+
+    How place-discriminative features are: 1 when look-alikes are always nearby, ``~0.07`` on environment 1
+    by chance (the share of other states within 3 cells in x and in y).
+
+    Examples:
+        >>> from kgnav.graph.grid import GridWorld
+        >>> world = GridWorld([8] * 8)
+        >>> cells = world.cells[np.arange(world.num_states) // 4].astype(float)
+        >>> locality(world, cells)  # the cell itself: every neighbour is nearby
+        1.0
+    """
+    x = torch.as_tensor(np.asarray(features), dtype=torch.float32).reshape(world.num_states, -1)
+    d = torch.cdist(x, x).fill_diagonal_(float("inf"))
+    near = d.topk(k, largest=False).indices.numpy()
+    cells = world.cells[np.arange(world.num_states) // 4]
+    return float((np.abs(cells[near] - cells[:, None]) <= GRID_SUCCESS_CELLS).all(-1).mean())
+
+
+def far_osr(world: GridWorld, result: AllPairs) -> float:
+    """OSR over the pairs whose start is more than 3 cells from the goal (where staying at once fails)."""
+    cells = world.cells[np.arange(result.outcome.shape[1]) // 4]
+    far = ~(np.abs(cells[None, :] - cells[result.goals][:, None]) <= GRID_SUCCESS_CELLS).all(-1)
+    return float(((result.outcome == SUCCESS) & far).sum() / max(int(far.sum()), 1))
+
+
 def bound_rows(
     world: GridWorld, images: NDArray[np.uint8], gamma: float = 0.95, max_steps: int = 100
 ) -> dict[str, dict[str, float]]:
     """Table I's floor and ceiling: exact successor features on raw pixels and on one-hot states.
 
     One-hot φ makes every state distinct (the best any encoder can do for this policy); raw pixels are
-    what an encoder starts from. Both use the exact ψ, so the rows measure the features, not learning.
+    what an encoder starts from, as they are and centred (the mean image removed: on uncentred pixels the
+    common brightness swamps the goal's term). All use the exact ψ, so the rows measure the features, not
+    learning. Each row has ``osr_far`` (:func:`far_osr`) and ``locality`` (:func:`locality`).
     """
+    raw = images.reshape(len(images), -1).astype(np.float64) / 255.0
     rows = {}
     for name, phi in (
         ("one-hot", np.eye(world.num_states)),
-        ("raw pixels", images.reshape(len(images), -1).astype(np.float64) / 255.0),
+        ("raw pixels", raw),
+        ("centred pixels", raw - raw.mean(0)),
     ):
         psi = exact_successor_features(world, phi, gamma).float()
         actions = greedy_actions(psi, valid=torch.from_numpy(world.transitions >= 0))  # invalid: never chosen
-        rows[name] = roll_all(world, actions, max_steps=max_steps).summary(world)
+        result = roll_all(world, actions, max_steps=max_steps)
+        rows[name] = result.summary(world) | {"osr_far": far_osr(world, result), "locality": locality(world, phi)}
     return rows
