@@ -24,13 +24,12 @@ SYSTEMS = REGISTRY.names("system")
 
 CANNOT_SOLVE_YET = {
     "azhp": "issue 43: 7 of the 8 training episodes after 60 updates and after 100; the eighth is never solved",
-    "sfodnav": "issue 41: the encoder is not place-discriminative; 8 % OSR on X2's pairs in its training render",
+    "sfodnav": "issue 41: 13 % OSR on X2's pairs in its training render; exact successor features on its learned phi "
+    "reach 30 % and on centred pixels 39 %",
 }
 STARVED_YET = {
     "azhp": "issue 43: variant szp's phi (szp.w_1-3) and GZS get none; base, heuristic and ssm hold zone modules "
     "they never use; full's szp.w_h gets 1e-9 of the largest group's",
-    "sfodnav": "issue 41: the reconstruction decoder's gradient falls tenfold a layer; decoder.expand gets 8e-6 "
-    "of the largest group's",
 }
 
 

@@ -101,8 +101,17 @@ class StateEncoder(nn.Module):
         return out
 
 
+def _norm(channels: int) -> nn.GroupNorm:
+    """Group normalisation (8 channels a group where they divide) between the decoder's layers."""
+    return nn.GroupNorm(max(1, channels // 8), channels)
+
+
 class Reconstruction(nn.Module):
-    """The L_R decoder: φ → image through transposed convolutions (trained with MSE)."""
+    """The L_R decoder: φ → image through transposed convolutions (trained with MSE).
+
+    Each transposed convolution but the last is group-normalised: without it the gradient that L_R sends
+    back fell about tenfold a layer, and the first layer got 8e-6 of the siamese head's (issue 41).
+    """
 
     def __init__(self, height: int = 32, width: int = 96, dim: int = SF_DIM, channels: int = 32) -> None:
         super().__init__()
@@ -111,10 +120,13 @@ class Reconstruction(nn.Module):
         self.expand = nn.Linear(dim, 4 * c * self.grid[0] * self.grid[1])
         self.layers = nn.Sequential(
             nn.ConvTranspose2d(4 * c, 2 * c, 4, 2, 1),
+            _norm(2 * c),
             nn.ReLU(),
             nn.ConvTranspose2d(2 * c, 2 * c, 4, 2, 1),
+            _norm(2 * c),
             nn.ReLU(),
             nn.ConvTranspose2d(2 * c, c, 4, 2, 1),
+            _norm(c),
             nn.ReLU(),
             nn.ConvTranspose2d(c, 3, 4, 2, 1),
         )

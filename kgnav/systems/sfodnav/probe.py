@@ -40,11 +40,14 @@ def _solve(folder: Path) -> Verdict:
 
 
 def _learners() -> list[tuple[str, Any, int]]:
+    import copy
+
     from kgnav.systems.sfodnav.learner import EncoderLearner, SuccessorLearner
 
     cfg = _config()
     encoder = EncoderLearner(cfg, 0)
-    return [("encoder", encoder, 2), ("sf", SuccessorLearner(cfg, encoder._model.encoder.requires_grad_(False), 0), 2)]
+    frozen = copy.deepcopy(encoder._model.encoder).requires_grad_(False)  # the encoder's own stay trainable
+    return [("encoder", encoder, 2), ("sf", SuccessorLearner(cfg, frozen, 0), 2)]
 
 
 def probe() -> Probe:
