@@ -14,10 +14,10 @@ from kgnav.errors import ConfigError
 from kgnav.systems.sfodnav.encoder import StateEncoder
 from kgnav.systems.sfodnav.learner import CurveEvaluation
 from kgnav.systems.sfodnav.model import SFODNavConfig, SFODNavModel, embed, world_images
-from kgnav.systems.sfodnav.pairs import greedy_actions, roll_all
+from kgnav.systems.sfodnav.pairs import exact_successor_features, far_osr, greedy_actions, locality, roll_all
 from kgnav.systems.sfodnav.successor import SuccessorFeatures
 
-__all__ = ["curve_evaluation", "evaluate_sfodnav", "state_features"]
+__all__ = ["curve_evaluation", "evaluate_sfodnav", "feature_ceiling", "state_features"]
 
 
 def evaluate_sfodnav(
@@ -31,12 +31,13 @@ def evaluate_sfodnav(
     encoder: StateEncoder | None = None,
     goals: NDArray[np.int64] | None = None,
 ) -> dict[str, float]:
-    """All-pairs OSR / PR / timeout / invalid of a model on ``world`` rendered with ``appearance_seed``.
+    """All-pairs OSR / PR / timeout / invalid / ``osr_far`` of a model on ``world`` in ``appearance_seed``'s renders.
 
-    Every state is shown in one appearance variant drawn by ``view_seed`` (a state looks the same
-    whenever it is visited in a run); ψ of every state and ψ(g, stay) are computed once and every start
-    rolls towards every goal (or those of ``goals``) at once (:func:`kgnav.systems.sfodnav.pairs.roll_all`). The
-    learned policy acts as it is: an invalid move is a failure (SF-ODNav Sec. V-A).
+    ``osr_far`` is OSR over the pairs whose start is more than 3 cells from the goal. Every state is shown
+    in one appearance variant drawn by ``view_seed`` (a state looks the same whenever it is visited in a
+    run); ψ of every state and ψ(g, stay) are computed once and every start rolls towards every goal (or
+    those of ``goals``) at once (:func:`kgnav.systems.sfodnav.pairs.roll_all`). The learned policy acts as
+    it is: an invalid move is a failure (SF-ODNav Sec. V-A).
     """
     if isinstance(model, SFODNavModel):
         encoder, sf = model.encoder, model.sf
@@ -52,7 +53,30 @@ def evaluate_sfodnav(
     with torch.no_grad():
         psi = sf(phi.to(dev)).float()
     sf.train(was)
-    return roll_all(grid, greedy_actions(psi, goals), goals, max_steps=max_steps).summary(grid)
+    result = roll_all(grid, greedy_actions(psi, goals), goals, max_steps=max_steps)
+    return result.summary(grid) | {"osr_far": far_osr(grid, result)}
+
+
+def feature_ceiling(
+    model: SFODNavModel, world: str, *, appearance_seed: int = 1000, view_seed: int = 0, max_steps: int = 100
+) -> dict[str, float]:
+    """What the run's encoder allows: exact successor features on its φ, and how place-discriminative φ is.
+
+    ``exact_osr`` / ``exact_osr_far``: the greedy policy of eq. 10 on ψ solved in closed form under π̄ with
+    the run's γ (:func:`kgnav.systems.sfodnav.successor.closed_form`) from the same φ the network sees,
+    invalid moves masked; the network's OSR is read against it. ``locality``: the share of each state's 10
+    nearest φ within 3 cells (:func:`kgnav.systems.sfodnav.pairs.locality`).
+    """
+    cfg, grid = model.config, layout(world)
+    phi = state_features(model.encoder, world, cfg, appearance_seed, view_seed).double().cpu().numpy()
+    psi = exact_successor_features(grid, phi, cfg.sf_config.gamma).float()
+    actions = greedy_actions(psi, valid=torch.from_numpy(grid.transitions >= 0))
+    result = roll_all(grid, actions, max_steps=max_steps)
+    return {
+        "exact_osr": result.summary(grid)["osr"],
+        "exact_osr_far": far_osr(grid, result),
+        "locality": locality(grid, phi),
+    }
 
 
 def state_features(

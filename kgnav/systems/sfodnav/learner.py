@@ -388,9 +388,10 @@ def train(config: Config, out: str | Path) -> Run:
     """Train (or resume) both stages into ``out``; then score every pair on ``config.eval``'s splits.
 
     Each split is written to ``OUT/eval_<split>.json``: ``train`` renders with the training appearance seed,
-    ``held-out`` with ``config.eval_appearance`` (the tables' split).
+    ``held-out`` with ``config.eval_appearance`` (the tables' split); beside the network's OSR, the
+    ceiling its encoder allows (:func:`~kgnav.systems.sfodnav.evaluate.feature_ceiling`).
     """
-    from kgnav.systems.sfodnav.evaluate import evaluate_sfodnav
+    from kgnav.systems.sfodnav.evaluate import evaluate_sfodnav, feature_ceiling
     from kgnav.systems.sfodnav.model import SFODNavConfig, load_sfodnav
 
     cfg = project(config, SFODNavConfig)
@@ -411,6 +412,7 @@ def train(config: Config, out: str | Path) -> Run:
         for split in config.eval:
             announce("sfodnav", f"scoring every pair of {config.world} on the {split} renders", config.quiet)
             result = evaluate_sfodnav(model, config.world, cfg, appearance_seed=seeds[split])
+            result |= feature_ceiling(model, config.world, appearance_seed=seeds[split])
             write_atomic(Path(out) / f"eval_{split}.json", partial(_write_json, result))
             run.evaluation[split] = result
     return run

@@ -56,3 +56,15 @@ def test_exact_one_hot_successor_features_navigate_almost_everywhere() -> None:
     rows = bound_rows(world, images, gamma=0.95, max_steps=80)
     assert rows["one-hot"]["osr"] > 0.99 and rows["one-hot"]["invalid"] == 0.0
     assert rows["raw pixels"]["osr"] < rows["one-hot"]["osr"]  # noise features guide far worse
+    assert rows["one-hot"]["osr_far"] > 0.99
+    assert rows["raw pixels"]["locality"] < 0.5  # noise images: neighbours anywhere
+
+
+def test_far_osr_counts_only_starts_outside_the_goal_cells() -> None:
+    from kgnav.graph.grid import STAY, GridWorld
+    from kgnav.systems.sfodnav.pairs import far_osr
+
+    world = GridWorld([12] * 10, name="square")
+    always_stay = np.full((world.num_states, world.num_states), STAY, np.int8)
+    result = roll_all(world, always_stay, max_steps=10)
+    assert result.summary(world)["osr"] > 0.1 and far_osr(world, result) == 0.0
