@@ -63,11 +63,15 @@ class Probe:
             minute), then measure the trained system on the same task.
         learners: ``learners() -> [(label, learner, budget), ...]``: a tiny learner of each training stage
             (or variant) and the update budget its phases are laid over, for :func:`gradient_norms`.
+        inert: Parameter groups that the paper's own equations leave without a gradient on the probe's
+            task, each with why (group name -> reason); the gradient test leaves them out and checks that
+            each still exists. A bug never goes here: only a property of the method as published.
     """
 
     task: str
     solve: Callable[[Path], Verdict]
     learners: Callable[[], list[tuple[str, Any, int]]]
+    inert: Mapping[str, str] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)

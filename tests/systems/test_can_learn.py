@@ -1,7 +1,8 @@
 """Every learned system can learn: generated from the registry's ``system`` kind (kgnav.systems).
 
 For each system, (1) it trains on its probe's tiny fixed task and must then solve it, and (2) every parameter
-group of its model gets a gradient from its learner's updates, in every stage. A plug-in system is covered
+group of its model gets a gradient from its learner's updates, in every stage (but the groups its probe
+declares inert by the paper's own equations, each with why). A plug-in system is covered
 as soon as it is registered.
 
 Systems that do not pass yet are strict expected failures, each naming the issue that fixes it: the day
@@ -27,10 +28,7 @@ CANNOT_SOLVE_YET = {
     "sfodnav": "issue 41: 13 % OSR on X2's pairs in its training render; exact successor features on its learned phi "
     "reach 30 % and on centred pixels 39 %",
 }
-STARVED_YET = {
-    "azhp": "issue 43: variant szp's phi (szp.w_1-3) and GZS get none; base, heuristic and ssm hold zone modules "
-    "they never use; full's szp.w_h gets 1e-9 of the largest group's",
-}
+STARVED_YET: dict[str, str] = {}
 
 
 def _system(name: str) -> System:
@@ -61,9 +59,12 @@ def test_every_parameter_group_gets_a_gradient(name: str, request: pytest.Fixtur
     _expect(name, STARVED_YET, request)
     torch.manual_seed(0)
     torch.set_num_threads(1)
-    starved = {}
-    for label, learner, budget in system.probe().learners():
+    starved, seen = {}, set()
+    probe = system.probe()
+    for label, learner, budget in probe.learners():
         norms = gradient_norms(learner, budget)
         assert norms, f"{name} {label}: no trainable parameter"
-        starved |= {f"{label}: {group}": norm for group, norm in starved_groups(norms).items()}
+        seen |= set(norms)
+        starved |= {f"{label}: {g}": norm for g, norm in starved_groups(norms).items() if g not in probe.inert}
     assert not starved, f"{name}: groups without a gradient (norm, against the largest group's): {starved}"
+    assert set(probe.inert) <= seen, f"{name} declares inert groups it does not have: {set(probe.inert) - seen}"

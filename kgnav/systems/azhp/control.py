@@ -117,7 +117,10 @@ class ZoneControl:
             return batch["selectable"], forced
         imitating = learn and mode != "sample"
         rows = torch.arange(b, device=self.device)
-        switch_logit = self.model.ssm.logit(sentence, h[rows, current])
+        if self.model.ssm is not None:
+            switch_logit = self.model.ssm.logit(sentence, h[rows, current])
+        else:  # fixed-step switching: no switch score
+            switch_logit = torch.full((b,), float("-inf"), device=self.device)
         switch_prob = torch.sigmoid(switch_logit).tolist()
         labels = teacher.tolist()
         fresh = self._partition(batch, h, sentence, list(range(b)), learn=True) if learn else None
@@ -201,6 +204,7 @@ class ZoneControl:
         hs, ms = h.index_select(0, index), mask[index]  # index_select: a cheap backward
         zp: list[Tensor | None] = [None] * s
         if learned:
+            assert self.model.szp is not None
             part = self.model.szp(hs, dist, ms, torch.tensor(n_z, device=dev))
             centres, assign = part.centres, part.assign
             at = centres.clamp(min=0)
@@ -211,6 +215,8 @@ class ZoneControl:
             if learn:
                 probs, _ = centre_probs(part.scores, hc, dist)  # L_zp (eq. 12) on the eq. 11 labels
                 logp = torch.log(probs.gather(2, hl[..., None]).squeeze(-1).clamp(min=1e-8))
+                if self.model.gzs is None:
+                    logp = logp + self._centre_loglik(part.phi, hc, ms)
                 # each row's nodes, cut from one index (one cheap backward)
                 at = torch.from_numpy(np.concatenate([j * n + np.arange(k) for j, k in enumerate(sizes)])).to(dev)
                 zp = list(torch.split(logp.reshape(-1).index_select(0, at), sizes))
@@ -223,7 +229,7 @@ class ZoneControl:
         open_zone = (members & batch["selectable"][index][..., None]).any(1)  # zones holding a node left to visit
         usable = valid & open_zone
         valid = torch.where(usable.any(1, keepdim=True), usable, valid)  # a zone must leave something to visit
-        if self.cfg.parts["select"] == "learned":
+        if self.model.gzs is not None:
             scores = self.model.gzs(sentence.index_select(0, index), zones, valid)
         else:  # heuristic: the zone whose mean feature is closest to the instruction's
             scores = (
@@ -232,6 +238,22 @@ class ZoneControl:
                 .masked_fill(~valid, -2.0)
             )
         return ZoneProposal(rows, centres, assign, scores, valid, zp)
+
+    @staticmethod
+    def _centre_loglik(phi: Tensor, centres: Tensor, mask: Tensor) -> Tensor:
+        """Per node, log P(its eq. 11 centre-ness) under φ: log φ_i at the eq. 11 centres, log(1 − φ_i) elsewhere.
+
+        Our reading for variant #3 (learned SZP, heuristic selection): φ (eq. 7) picks the zone centres by
+        top-k, which carries no gradient, and in full AZHP it learns through the centre features that GZS
+        reads (the authors' ``x[perm] * fitness[perm]``); with a heuristic selector nothing reads it, so its
+        W_1-W_3 would stay at their initial values. Here L_zp's labels teach it too: the eq. 11 partition's
+        centres are the nodes φ should rank first.
+        """
+        is_centre = torch.zeros(phi.shape, dtype=torch.bool, device=phi.device)
+        rows, cols = torch.nonzero(centres >= 0, as_tuple=True)
+        is_centre[rows, centres[rows, cols]] = True
+        p = phi.masked_fill(~mask, 0.5).clamp(1e-6, 1 - 1e-6)
+        return torch.where(is_centre, torch.log(p), torch.log1p(-p))
 
     def _auxiliary_labels(
         self,
@@ -292,6 +314,7 @@ class ZoneControl:
                 if t != IGNORE and t < len(batch["graphs"][r][2]):
                     picks_l[j] = int(assign_np[j, t])
         index = torch.tensor(rows, device=self.device)
+        assert self.model.value_high is not None  # every variant with zones has the high-level critic
         value_high = self.model.value(
             self.model.value_high, h.index_select(0, index), batch["mask"][index], sentence.index_select(0, index)
         )

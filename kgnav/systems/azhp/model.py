@@ -36,6 +36,8 @@ VARIANTS: dict[str, dict[str, Any]] = {
 }
 """AZHP Table 4 rows: Base-Net, #1, #2, #3, #4."""
 Variant = Literal["base", "heuristic", "ssm", "szp", "full"]
+OPTIONAL_PARTS = frozenset({"szp", "gzs", "ssm", "value_high"})
+"""The parts a variant may not hold (see :class:`AZHPModel`)."""
 """A :data:`VARIANTS` name (a checked choice on the command line)."""
 
 NODE_EXTRA = 11
@@ -139,8 +141,11 @@ class AZHPConfig:
 class AZHPModel(nn.Module):
     """AZHP's network (see the module docstring).
 
-    Every part exists in every variant, so checkpoints share one layout; a variant simply does not call
-    the parts it replaces by heuristics.
+    A variant holds only the parts it uses: SZP with the learned partition (``szp``, ``full``), GZS with
+    the learned selection (``full``), SSM with the learned switch (``ssm``, ``szp``, ``full``) and the
+    high-level critic wherever there are zones (every variant but ``base``). The others are ``None``, so no
+    trainable parameter sits unused (a checkpoint from before, which held every part, loads without the
+    unused ones: they never acted).
 
     Args:
         config: Sizes and switches.
@@ -153,12 +158,13 @@ class AZHPModel(nn.Module):
         self.node_in = nn.Sequential(nn.Linear(config.text_dim + NODE_EXTRA, d), nn.LayerNorm(d))
         self.token_in = nn.Sequential(nn.Linear(config.text_dim, d), nn.LayerNorm(d))
         self.navigator = ZoneNavigator(d, config.layers, config.heads)
-        self.szp = SceneZonePartition(d, config.thr_d)
-        self.gzs = GoalZoneSelection(d, config.width)
-        self.ssm = StateSwitcher(d, config.width)
+        parts = config.parts
+        self.szp = SceneZonePartition(d, config.thr_d) if parts["partition"] == "learned" else None
+        self.gzs = GoalZoneSelection(d, config.width) if parts["select"] == "learned" else None
+        self.ssm = StateSwitcher(d, config.width) if parts["switch"] == "ssm" else None
         self.object_in = nn.Linear(config.text_dim, d)
         self.value_low = nn.Sequential(nn.Linear(2 * d, d), nn.ReLU(), nn.Linear(d, 1))
-        self.value_high = nn.Sequential(nn.Linear(2 * d, d), nn.ReLU(), nn.Linear(d, 1))
+        self.value_high = nn.Sequential(nn.Linear(2 * d, d), nn.ReLU(), nn.Linear(d, 1)) if parts["zones"] else None
 
     def encode_instruction(self, tokens: Tensor, token_mask: Tensor) -> tuple[Tensor, Tensor]:
         """Token features I ``(B, L, D)`` and the sentence feature Î ``(B, D)`` (masked mean)."""
@@ -207,7 +213,9 @@ def load_model(checkpoint: str | Path, device: str = "cpu", allow_partial: bool 
     except (KeyError, TypeError):
         raise ConfigError("checkpoint", str(checkpoint), fix="a run folder of `kgnav train azhp`") from None
     model = AZHPModel(config)
-    model.load_state_dict(state["model"])
+    unused = OPTIONAL_PARTS - {name.split(".")[0] for name in model.state_dict()}
+    weights = {k: v for k, v in state["model"].items() if k.split(".")[0] not in unused}  # they never acted
+    model.load_state_dict(weights)
     return model.to(device)
 
 

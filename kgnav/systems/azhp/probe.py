@@ -44,9 +44,19 @@ def _learners() -> list[tuple[str, Any, int]]:
     return out
 
 
+INERT = {
+    "szp.w_h": "AZHP eq. 6, s_ij = σ([h_i W_H, h_j] W_S), splits into h_i W_H W_S[:D] + h_j W_S[D:]; the first "
+    "term is the same along row i, so every row softmax over j (Z = S H, and P over the centres) cancels it "
+    "wherever σ is linear. W_H learns only where a row's pre-activations straddle LeakyReLU's kink, which on "
+    "these node features (a component shared by every node) they never do; the authors' AdaptiveZonePartition "
+    "(chengaopro/AZHP, zonemodel.py: self.lin on the target node, softmax over its sources) has the same form",
+}
+"""Groups the paper's equations leave without a gradient on this task (see :class:`kgnav.systems.Probe`)."""
+
+
 def probe() -> Probe:
     """See the module docstring."""
-    return Probe("8 episodes of one house, D_h 32, 60 updates of 8 episodes", _solve, _learners)
+    return Probe("8 episodes of one house, D_h 32, 60 updates of 8 episodes", _solve, _learners, inert=INERT)
 
 
 def tiny_run(folder: Path) -> str:
