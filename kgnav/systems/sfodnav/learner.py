@@ -5,9 +5,11 @@ Two learners, each run by :func:`kgnav.train.loop.train_loop` into its own folde
 ``sfodnav`` planner loads (``RUN/weights.safetensors``, then ``RUN/COMPLETE`` once both stages are):
 
 1. :class:`EncoderLearner` (SF-ODNav Sec. III-B): each update draws siamese pairs cut from 200-step random
-   walks (:func:`~kgnav.graph.grid_walks.siamese_pairs`), shows each state in a random appearance variant,
-   augments it (HSV-like colour jitter, translation, scaling, rotation: an affine warp) and minimises the
-   variant's weighted sum of L_R (reconstruction MSE), L_S (siamese cross-entropy) and L_C (eq. 4).
+   walks (:func:`~kgnav.graph.grid_walks.siamese_pairs`; achievable pairs facing the origin's heading,
+   ``SFODNavConfig.same_heading``), shows each state in a random appearance variant, augments it (HSV-like
+   colour jitter, translation, scaling, rotation: an affine warp) and minimises the variant's weighted sum
+   of L_R (MSE of the decoded augmented image against the original render), L_S (siamese cross-entropy)
+   and L_C (eq. 4).
 2. :class:`SuccessorLearner` (Sec. III-C): the encoder frozen, every state's φ precomputed (each
    appearance variant, plus augmented copies for eq. 8's perturbation); each update draws states and
    valid actions, follows the uniform random policy π̄ over valid actions (stay included) for n steps
@@ -97,6 +99,9 @@ class EncoderLearner:
             walks = random_walks(world, WALK_STEPS, stay=False, seed=seed * 1000 + k)
             dist = world.step_distances if cfg.drop_near is not None else None
             s1, s2, y = siamese_pairs(walks, drop_near=cfg.drop_near, distances=dist)
+            if cfg.same_heading:  # achievable pairs facing the origin's way (see SFODNavConfig.same_heading)
+                keep = (y == 1) | (s1 % 4 == s2 % 4)
+                s1, s2, y = s1[keep], s2[keep], y[keep]
             pairs.append(np.stack([np.full_like(s1, k), s1, s2, y], 1))
         self.pairs = np.concatenate(pairs)
         self.rng = np.random.default_rng([seed, 0xE2C])
@@ -111,27 +116,29 @@ class EncoderLearner:
         """One phase."""
         return "encoder"
 
-    def _batch(self, worlds: NDArray[np.int64], states: NDArray[np.int64]) -> Tensor:
+    def _batch(self, worlds: NDArray[np.int64], states: NDArray[np.int64]) -> tuple[Tensor, Tensor]:
+        """The renders of ``states`` (each in a drawn appearance variant) and their augmented copies."""
         v = self.rng.integers(self.cfg.image.variants, size=len(states))
         out = torch.empty((len(states), *self.images[0].shape[2:]), dtype=torch.uint8)
         for k in np.unique(worlds):
             rows = np.flatnonzero(worlds == k)
             out[rows] = self.images[k][v[rows], states[rows]]
-        return augment(to_tensor(out).to(self.device), self.gen)
+        original = to_tensor(out).to(self.device)
+        return original, augment(original, self.gen)
 
     def update(self, iteration: int, phase: str) -> Update:
         """One batch of pairs through the three losses."""
         r = self.cfg.recipe
         rows = self.pairs[self.rng.integers(len(self.pairs), size=self.cfg.pair_batch)]
         w, s1, s2, y = rows[:, 0], rows[:, 1], rows[:, 2], torch.as_tensor(rows[:, 3], device=self.device)
-        x = self._batch(np.concatenate([w, w]), np.concatenate([s1, s2]))
+        original, x = self._batch(np.concatenate([w, w]), np.concatenate([s1, s2]))
         m = self._model
         phi = m.encoder(x)
         p1, p2 = phi[: len(s1)], phi[len(s1) :]
         logs: dict[str, float] = {}
         loss = phi.new_zeros(())
-        if r.recon:
-            l_r = F.mse_loss(m.decoder(phi), x)
+        if r.recon:  # L_R: from the augmented image's φ back to the original image (SF-ODNav Sec. III-B)
+            l_r = F.mse_loss(m.decoder(phi), original)
             loss, logs["l_r"] = loss + r.recon * l_r, float(l_r.detach())
         logits = m.siamese(p1, p2)
         logs["pair_acc"] = float((logits.argmax(1) == y).float().mean())

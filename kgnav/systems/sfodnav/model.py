@@ -93,6 +93,11 @@ class SFODNavConfig:
         augment_copies: Augmented renders per state and variant kept for eq. 8's perturbation.
         drop_near: The checked pair rule (drop "unachievable" pairs within this many steps; ``None``: the
             paper's rule).
+        same_heading: Keep only the "achievable" pairs that face the origin's heading. Our reading of the
+            paper's rule on these renders: a forward camera at the same cell turned 90° sees other cells,
+            so three in four of the rule's achievable pairs (only 26 % keep the heading) share no pixels,
+            and pulling them together (L_S, L_C) teaches φ to ignore the view; the paper's street images
+            overlap across short moves. ``False``: every achievable pair of the rule.
         channels: Width of the encoder's first convolution.
         hidden: Width of the DSFN's hidden layers.
     """
@@ -109,6 +114,7 @@ class SFODNavConfig:
     target_every: int = 100
     augment_copies: int = 2
     drop_near: int | None = None
+    same_heading: bool = True
     channels: int = 32
     hidden: int = 512
 
@@ -148,6 +154,7 @@ class SFODNavConfig:
         d = dict(d)
         image = dict(d["image"])
         image.setdefault("district", 0.0)  # a run from before the districts: its renders had none
+        d.setdefault("same_heading", False)  # and its pairs were the rule's, every heading
         image["district_scales"] = tuple(image.get("district_scales", ImageConfig.district_scales))
         d["image"] = ImageConfig(**image)
         d["sf"] = SFConfig(**d["sf"])

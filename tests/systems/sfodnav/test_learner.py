@@ -93,6 +93,24 @@ def test_pi_bar_draws_valid_actions_uniformly(tiny_run: Path) -> None:
     assert np.allclose(freq, 1 / len(valid), atol=0.03)
 
 
+def test_encoder_pairs_face_the_origin_and_reconstruction_targets_the_original() -> None:
+    from dataclasses import replace
+
+    from kgnav.systems.sfodnav.learner import EncoderLearner
+    from kgnav.systems.sfodnav.model import to_tensor, world_images
+
+    same, rule = EncoderLearner(TINY, 0), EncoderLearner(replace(TINY, same_heading=False), 0)
+    for learner in (same, rule):
+        near = learner.pairs[learner.pairs[:, 3] == 0]
+        facing = float(np.mean(near[:, 1] % 4 == near[:, 2] % 4))
+        assert facing == 1.0 if learner is same else facing < 0.5, facing  # the rule: mostly other headings
+    states = np.arange(6)
+    original, augmented = same._batch(np.zeros(6, np.int64), states)
+    renders = to_tensor(world_images("X2", TINY).reshape(-1, 32, 96, 3)).view(2, -1, 3, 32, 96)[:, states]
+    assert all(any(torch.equal(original[k], renders[v, k]) for v in range(2)) for k in range(6))  # a render
+    assert not torch.equal(original, augmented)  # the encoder sees the augmented copy; L_R targets the original
+
+
 def test_augmentation_at_zero_strength_is_the_identity() -> None:
     x = torch.rand(2, 3, 32, 96)
     gen = torch.Generator().manual_seed(0)
