@@ -152,6 +152,7 @@ def _render_objectnav(args: argparse.Namespace, planner_kwargs: dict[str, Any]) 
 def _render_grid(args: argparse.Namespace) -> int:
     """SF-ODNav's Fig. 1: successor-feature similarity to one goal, and the longest successful greedy path."""
     import numpy as np
+    import torch
 
     from kgnav.envs.render import plot_grid_values, save_png
     from kgnav.errors import ConfigError
@@ -171,7 +172,8 @@ def _render_grid(args: argparse.Namespace) -> int:
     goal = int(env.episodes[args.episode][1])  # type: ignore[attr-defined]
     psi = model.psi(images).float()
     similarity = (psi[:, STAY] @ psi[goal, STAY]).numpy().reshape(-1, 4).mean(1)  # per cell, over headings
-    actions = greedy_actions(psi, goals=np.array([goal]))
+    valid = torch.from_numpy(world.transitions >= 0)  # masked as the planner masks them
+    actions = greedy_actions(psi, goals=np.array([goal]), valid=valid)
     result = roll_all(world, actions, goals=np.array([goal]), max_steps=env.max_steps)  # type: ignore[attr-defined]
     won = np.flatnonzero(result.outcome[0] == SUCCESS)
     path: list[tuple[int, int]] = []

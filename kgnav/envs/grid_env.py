@@ -8,7 +8,9 @@ the goal state pays SF-ODNav's +1 but ends nothing (``end_at_goal=True`` ends th
 training-time variant, which then scores as a stop). A forward
 move into a cell that does not exist is invalid; as in the paper's evaluation it ends the episode as
 a failure (``invalid="fail"``), or, as its trajectory generation does, it is refused and the agent
-stays where it is (``invalid="stay"``).
+stays where it is (``invalid="stay"``). ``info["valid_actions"]`` says which of the four actions are valid
+where the agent stands (on the paper's street-view graph, whether an image lies ahead): every planner that
+reads it masks the invalid ones, the same way in every row of a table.
 """
 
 from __future__ import annotations
@@ -225,6 +227,7 @@ class GridNavEnv(gym.Env[dict[str, NDArray[np.uint8]], np.int64]):
             "invalid": invalid,
             "success": success,
             "steps": self.steps,
+            "valid_actions": self.world.transitions[self.state] >= 0,
         }
 
     def optimal_steps(self) -> int:

@@ -34,6 +34,9 @@ class RandomPlanner(Planner):
     def act(self, observation: Obs, info: dict[str, Any]) -> int:
         """A uniformly random neighbour or stop."""
         if not self.task.graph and not self.task.neighbour_actions:
+            valid = info.get("valid_actions")  # grid worlds: uniform over the valid actions
+            if valid is not None:
+                return int(self.rng.choice(np.flatnonzero(valid)))
             return int(self.rng.integers(self.task.num_actions))
         can_stop = int(observation["step"]) >= self.min_steps
         if self.task.neighbour_actions:  # local layout: a neighbour slot, or stop

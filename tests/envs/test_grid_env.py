@@ -195,3 +195,19 @@ def test_observations_draw_seeded_variants() -> None:
     assert trace(3) == trace(3)
     first = trace(3)
     assert len(set(first)) > 3 or first[0] != first[4]  # states repeat, appearances vary
+
+
+def test_info_names_the_valid_actions_and_the_random_planner_keeps_to_them() -> None:
+    from kgnav.planners.random import RandomPlanner
+
+    env = GridNavEnv("env1", episodes=4)
+    obs, first = env.reset(seed=0, options={"episode": 0})
+    wall = int(np.flatnonzero(env.world.transitions[:, FORWARD] < 0)[0])  # a state facing out of the world
+    env.state = wall
+    info = env._info(False, False)
+    assert info["valid_actions"].tolist() == (env.world.transitions[wall] >= 0).tolist()
+    assert not info["valid_actions"][FORWARD] and info["valid_actions"][STAY]
+    planner = RandomPlanner()
+    planner.reset(first["task"], obs, first, seed=0)
+    picks = {planner.act(obs, info) for _ in range(200)}
+    assert FORWARD not in picks and picks == {LEFT, STAY, RIGHT}

@@ -55,8 +55,12 @@ class SFODNavPlanner(Planner):
         return psi @ self.goal
 
     def act(self, observation: Obs, info: dict[str, Any]) -> int:
-        """The greedy action."""
-        return int(self.q_values(observation).argmax())
+        """The greedy action among the valid ones (``info["valid_actions"]``, where the env gives it)."""
+        q = self.q_values(observation)
+        valid = info.get("valid_actions")
+        if valid is not None:
+            q = q.masked_fill(~torch.as_tensor(np.asarray(valid, bool)), float("-inf"))
+        return int(q.argmax())
 
 
 PLANNER = SFODNavPlanner

@@ -36,8 +36,8 @@ def evaluate_sfodnav(
     ``osr_far`` is OSR over the pairs whose start is more than 3 cells from the goal. Every state is shown
     in one appearance variant drawn by ``view_seed`` (a state looks the same whenever it is visited in a
     run); ψ of every state and ψ(g, stay) are computed once and every start rolls towards every goal (or
-    those of ``goals``) at once (:func:`kgnav.systems.sfodnav.pairs.roll_all`). The learned policy acts as
-    it is: an invalid move is a failure (SF-ODNav Sec. V-A).
+    those of ``goals``) at once (:func:`kgnav.systems.sfodnav.pairs.roll_all`). Invalid actions are masked,
+    as the planner masks them with the env's ``info["valid_actions"]`` and as every row of a table does.
     """
     if isinstance(model, SFODNavModel):
         encoder, sf = model.encoder, model.sf
@@ -53,7 +53,8 @@ def evaluate_sfodnav(
     with torch.no_grad():
         psi = sf(phi.to(dev)).float()
     sf.train(was)
-    result = roll_all(grid, greedy_actions(psi, goals), goals, max_steps=max_steps)
+    valid = torch.from_numpy(grid.transitions >= 0).to(psi.device)  # masked as the planner masks them
+    result = roll_all(grid, greedy_actions(psi, goals, valid=valid), goals, max_steps=max_steps)
     return result.summary(grid) | {"osr_far": far_osr(grid, result)}
 
 

@@ -66,6 +66,19 @@ def test_the_planner_runs_through_the_runner_and_refuses_another_world(tiny_run:
         run(other, episodes=1)
 
 
+def test_the_planner_never_chooses_an_action_the_env_calls_invalid(tiny_run: Path) -> None:
+    from kgnav.envs.grid_env import GridNavEnv
+    from kgnav.systems.sfodnav.agent import SFODNavPlanner
+
+    planner = SFODNavPlanner(tiny_run)
+    env = GridNavEnv("X2", images=TINY.image, episodes=2)
+    obs, info = env.reset(seed=0, options={"episode": 0})
+    planner.reset(info["task"], obs, info, seed=0)
+    best = int(planner.q_values(obs).argmax())
+    masked = {**info, "valid_actions": np.arange(4) != best}  # the network's favourite made invalid
+    assert planner.act(obs, masked) != best and planner.act(obs, info) == best
+
+
 def test_image_size_mismatch_names_both(tiny_run: Path) -> None:
     model = load_sfodnav(tiny_run)
     with pytest.raises(ConfigError, match=r"64x128 \(the checkpoint here was trained on 32x96\)"):
