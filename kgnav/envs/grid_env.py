@@ -60,8 +60,10 @@ class GridNavEnv(gym.Env[dict[str, NDArray[np.uint8]], np.int64]):
         world: A :class:`GridWorld` or a layout name (``"env1"``, ``"env2"``).
         max_steps: Step limit.
         invalid: ``"fail"`` (paper evaluation) or ``"stay"``.
-        images: Image size, dressing and appearance variants (``ImageConfig(variants=4)``): each
-            observation then shows its state in a variant drawn by the env's seeded generator.
+        images: Image size, dressing and appearance variants (``ImageConfig(variants=4)``): each episode
+            then draws one variant per state from the env's seeded generator, and a state (the goal too)
+            shows that variant whenever it is seen in the episode, as SF-ODNav's all-pairs evaluator shows
+            each state in one drawn variant.
         scene_seed: The layout seed of the rendered world (terrain, landmarks, base lighting).
         appearance_seed: Seeds the appearance variants (evaluate on another one for unseen appearances).
         episodes: Number of fixed (start, goal) episodes, drawn from ``episode_seed``, that
@@ -94,7 +96,7 @@ class GridNavEnv(gym.Env[dict[str, NDArray[np.uint8]], np.int64]):
         self.max_steps, self.invalid, self.render_mode = max_steps, invalid, render_mode
         self.end_at_goal = end_at_goal
         self.images = images_for(self.world, scene_seed, images, appearance_seed)
-        self.goal_variant = 0
+        self.views = np.zeros(self.world.num_states, np.int64)  # the episode's variant of every state
         shape = (self.images.cfg.height, self.images.cfg.width, 3)
         image = spaces.Box(0, 255, shape, np.uint8)
         self.observation_space = spaces.Dict({"image": image, "goal": image})  # type: ignore[assignment]
@@ -138,7 +140,8 @@ class GridNavEnv(gym.Env[dict[str, NDArray[np.uint8]], np.int64]):
             if not 0 <= value < n:
                 raise ConfigError(name, value, fix=f"a state in 0..{n - 1}")
         self.state, self.steps, self.invalid_moves, self.path = self.start, 0, 0, [self.start]
-        self.goal_variant = self._variant()
+        count = self.images.cfg.variants
+        self.views = self.np_random.integers(count, size=n) if count > 1 else np.zeros(n, np.int64)
         info = self._info(False, False)
         info["task"] = TaskSpec(
             kind="grid",
@@ -207,14 +210,10 @@ class GridNavEnv(gym.Env[dict[str, NDArray[np.uint8]], np.int64]):
             optimal_steps=optimal,
         )
 
-    def _variant(self) -> int:
-        count = self.images.cfg.variants
-        return int(self.np_random.integers(count)) if count > 1 else 0
-
     def _obs(self) -> dict[str, NDArray[np.uint8]]:
         return {
-            "image": self.images(self.state, self._variant()).copy(),
-            "goal": self.images(self.goal, self.goal_variant).copy(),
+            "image": self.images(self.state, int(self.views[self.state])).copy(),
+            "goal": self.images(self.goal, int(self.views[self.goal])).copy(),
         }
 
     def _info(self, invalid: bool, stopped: bool) -> dict[str, Any]:

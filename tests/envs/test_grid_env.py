@@ -187,14 +187,15 @@ def test_observations_draw_seeded_variants() -> None:
         env = GridNavEnv("env1", images=ImageConfig(variants=4), episodes=3)
         obs, _ = env.reset(seed=seed, options={"episode": 0})
         out = [obs["image"].tobytes()]
-        for a in (LEFT, LEFT, RIGHT, RIGHT):  # turning back: the same state, maybe another appearance
+        for a in (LEFT, LEFT, RIGHT, RIGHT):  # turning back: the same state
             obs, *_ = env.step(a)
             out.append(obs["image"].tobytes())
         return out
 
     assert trace(3) == trace(3)
     first = trace(3)
-    assert len(set(first)) > 3 or first[0] != first[4]  # states repeat, appearances vary
+    assert first[0] == first[4] and first[1] == first[3]  # within an episode a state keeps its appearance
+    assert any(trace(seed) != first for seed in range(4, 9))  # other episodes draw other appearances
 
 
 def test_info_names_the_valid_actions_and_the_random_planner_keeps_to_them() -> None:
