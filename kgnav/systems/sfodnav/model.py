@@ -89,9 +89,10 @@ class SFODNavConfig:
         sf: γ, n, σ and the margins (``n_step`` is set by the variant).
         pair_batch: Siamese pairs per encoder update.
         sf_batch: (state, action) samples per successor-feature update. 1,024: the greedy policy of eq. 10
-            needs precise ψ, and larger batches bring the network nearer its exact ceiling (env1, one
-            encoder: 9.5 % OSR at 256 and 11.5 % at 1,024, of 16.1 %; X2: 18 % at 256 and 24 % at 4,096,
-            of 31 %). The SF stage then takes about 7 minutes on one core.
+            needs precise ψ, and larger batches bring the network nearer its exact ceiling (env1, three
+            encoders: +2.0, −0.2 and +1.6 points of OSR against 256, e.g. 9.5 → 11.5 % of a 16.1 %
+            ceiling; X2: 18 % at 256 and 24 % at 4,096, of 31 %). The SF stage then takes about 7 minutes
+            on one core.
         target_every: Updates between copies of the target network (Sec. III-C: "fixed intervals").
         augment_copies: Augmented renders per state and variant kept for eq. 8's perturbation.
         drop_near: The checked pair rule (drop "unachievable" pairs within this many steps; ``None``: the
