@@ -172,7 +172,7 @@ def _render_grid(args: argparse.Namespace) -> int:
     goal = int(env.episodes[args.episode][1])  # type: ignore[attr-defined]
     psi = model.psi(images).float()
     similarity = (psi[:, STAY] @ psi[goal, STAY]).numpy().reshape(-1, 4).mean(1)  # per cell, over headings
-    valid = torch.from_numpy(world.transitions >= 0)  # masked as the planner masks them
+    valid = torch.from_numpy(world.valid)  # masked as the planner masks them
     actions = greedy_actions(psi, goals=np.array([goal]), valid=valid)
     result = roll_all(world, actions, goals=np.array([goal]), max_steps=env.max_steps)  # type: ignore[attr-defined]
     won = np.flatnonzero(result.outcome[0] == SUCCESS)

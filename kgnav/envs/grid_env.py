@@ -226,7 +226,7 @@ class GridNavEnv(gym.Env[dict[str, NDArray[np.uint8]], np.int64]):
             "invalid": invalid,
             "success": success,
             "steps": self.steps,
-            "valid_actions": self.world.transitions[self.state] >= 0,
+            "valid_actions": self.world.valid[self.state],
         }
 
     def optimal_steps(self) -> int:

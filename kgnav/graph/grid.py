@@ -100,6 +100,11 @@ class GridWorld:
         self.transitions = self._transitions()
 
     @property
+    def valid(self) -> NDArray[np.bool_]:
+        """``(num_states, 4)``: true where an action is valid (every turn and stay; forward into a cell)."""
+        return self.transitions >= 0
+
+    @property
     def num_cells(self) -> int:
         """Number of cells."""
         return int(self.cells.shape[0])

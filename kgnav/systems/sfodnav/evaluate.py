@@ -14,7 +14,7 @@ from kgnav.errors import ConfigError
 from kgnav.systems.sfodnav.encoder import StateEncoder
 from kgnav.systems.sfodnav.learner import CurveEvaluation
 from kgnav.systems.sfodnav.model import SFODNavConfig, SFODNavModel, embed, world_images
-from kgnav.systems.sfodnav.pairs import exact_successor_features, far_osr, greedy_actions, locality, roll_all
+from kgnav.systems.sfodnav.pairs import exact_row, far_osr, greedy_actions, roll_all
 from kgnav.systems.sfodnav.successor import SuccessorFeatures
 
 __all__ = ["curve_evaluation", "evaluate_sfodnav", "feature_ceiling", "state_features"]
@@ -53,7 +53,7 @@ def evaluate_sfodnav(
     with torch.no_grad():
         psi = sf(phi.to(dev)).float()
     sf.train(was)
-    valid = torch.from_numpy(grid.transitions >= 0).to(psi.device)  # masked as the planner masks them
+    valid = torch.from_numpy(grid.valid).to(psi.device)  # masked as the planner masks them
     result = roll_all(grid, greedy_actions(psi, goals, valid=valid), goals, max_steps=max_steps)
     return result.summary(grid) | {"osr_far": far_osr(grid, result)}
 
@@ -70,14 +70,8 @@ def feature_ceiling(
     """
     cfg, grid = model.config, layout(world)
     phi = state_features(model.encoder, world, cfg, appearance_seed, view_seed).double().cpu().numpy()
-    psi = exact_successor_features(grid, phi, cfg.sf_config.gamma).float()
-    actions = greedy_actions(psi, valid=torch.from_numpy(grid.transitions >= 0))
-    result = roll_all(grid, actions, max_steps=max_steps)
-    return {
-        "exact_osr": result.summary(grid)["osr"],
-        "exact_osr_far": far_osr(grid, result),
-        "locality": locality(grid, phi),
-    }
+    row = exact_row(grid, phi, cfg.sf_config.gamma, max_steps)
+    return {"exact_osr": row["osr"], "exact_osr_far": row["osr_far"], "locality": row["locality"]}
 
 
 def state_features(

@@ -29,7 +29,16 @@ from numpy.typing import NDArray
 from kgnav.graph.grid import STAY, GridWorld
 from kgnav.metrics import GRID_SUCCESS_CELLS
 
-__all__ = ["AllPairs", "bound_rows", "exact_successor_features", "far_osr", "greedy_actions", "locality", "roll_all"]
+__all__ = [
+    "AllPairs",
+    "bound_rows",
+    "exact_row",
+    "exact_successor_features",
+    "far_osr",
+    "greedy_actions",
+    "locality",
+    "roll_all",
+]
 
 SUCCESS, STAYED_FAR, INVALID, TIMEOUT = 0, 1, 2, 3
 """Outcome codes of a run."""
@@ -164,6 +173,16 @@ def far_osr(world: GridWorld, result: AllPairs) -> float:
     return float(((result.outcome == SUCCESS) & far).sum() / max(int(far.sum()), 1))
 
 
+def exact_row(world: GridWorld, phi: NDArray[np.floating], gamma: float, max_steps: int = 100) -> dict[str, float]:
+    """The greedy policy on exact ψ of features ``phi``, invalid moves masked.
+
+    Returns its summary, with ``osr_far`` (:func:`far_osr`) and φ's ``locality`` (:func:`locality`).
+    """
+    psi = exact_successor_features(world, np.asarray(phi, np.float64), gamma).float()
+    result = roll_all(world, greedy_actions(psi, valid=torch.from_numpy(world.valid)), max_steps=max_steps)
+    return result.summary(world) | {"osr_far": far_osr(world, result), "locality": locality(world, phi)}
+
+
 def bound_rows(
     world: GridWorld, images: NDArray[np.uint8], gamma: float = 0.95, max_steps: int = 100
 ) -> dict[str, dict[str, float]]:
@@ -175,14 +194,5 @@ def bound_rows(
     learning. Each row has ``osr_far`` (:func:`far_osr`) and ``locality`` (:func:`locality`).
     """
     raw = images.reshape(len(images), -1).astype(np.float64) / 255.0
-    rows = {}
-    for name, phi in (
-        ("one-hot", np.eye(world.num_states)),
-        ("raw pixels", raw),
-        ("centred pixels", raw - raw.mean(0)),
-    ):
-        psi = exact_successor_features(world, phi, gamma).float()
-        actions = greedy_actions(psi, valid=torch.from_numpy(world.transitions >= 0))  # invalid: never chosen
-        result = roll_all(world, actions, max_steps=max_steps)
-        rows[name] = result.summary(world) | {"osr_far": far_osr(world, result), "locality": locality(world, phi)}
-    return rows
+    features = {"one-hot": np.eye(world.num_states), "raw pixels": raw, "centred pixels": raw - raw.mean(0)}
+    return {name: exact_row(world, phi, gamma, max_steps) for name, phi in features.items()}
