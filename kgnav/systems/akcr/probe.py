@@ -15,6 +15,9 @@ from kgnav.systems import Probe, Verdict
 __all__ = ["probe", "tiny_run"]
 
 ENV = {"split": "train", "episodes": 8, "per_house": 8, "max_steps": 12}
+ITERATIONS, LR = 140, 4e-3
+"""The budget: 140 updates at lr 4e-3 solve 8/8 in 45 s on one core (200 at 2e-3 took 66-69 s in CI, over the
+60 s a case may take); 100 updates solve 6/8, as do 120 at lr 3e-3."""
 
 
 def _solve(folder: Path) -> Verdict:
@@ -23,8 +26,8 @@ def _solve(folder: Path) -> Verdict:
     from kgnav.systems.akcr.evaluate import evaluate_akcr
     from kgnav.systems.akcr.learner import tiny_run, train_akcr
 
-    run = replace(tiny_run("AK", lr=2e-3), env=ENV)
-    train_akcr(run, folder, iterations=200, seed=0, threads=1, quiet=True)
+    run = replace(tiny_run("AK", lr=LR), env=ENV)
+    train_akcr(run, folder, iterations=ITERATIONS, seed=0, threads=1, quiet=True)
     rows = evaluate_akcr(folder, "train", 8, batch=8, ask=False, env={"per_house": 8, "max_steps": 12})
     success = sum(r["sr"] for r in rows) / len(rows)
     return Verdict("success without help on the 8 training episodes", float(success), 0.9)
@@ -43,7 +46,9 @@ def _learners() -> list[tuple[str, Any, int]]:
 def probe() -> Probe:
     """See the module docstring."""
     return Probe(
-        "8 episodes of ≤ 11 hops in a training house, width 32, 200 updates of 4 episodes at lr 2e-3", _solve, _learners
+        f"8 episodes of ≤ 11 hops in a training house, width 32, {ITERATIONS} updates of 4 episodes at lr {LR:g}",
+        _solve,
+        _learners,
     )
 
 
