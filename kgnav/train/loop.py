@@ -128,6 +128,8 @@ def train_loop(
     elif group is not None:  # every process starts from the lead's weights
         for tensor in learner.model.state_dict().values():
             torch.distributed.broadcast(tensor, 0)
+    for g in opt.param_groups:  # the schedule's start (a resumed optimiser brings its own)
+        g.setdefault("initial_lr", g["lr"])
     if lead:
         recorded = config if COMMAND.get() is None else {**config, "command": COMMAND.get()}
         text = json.dumps(recorded, indent=2, default=str).encode()
@@ -189,6 +191,8 @@ def train_loop(
                     learner.model, stepped, loss, env_steps, episodes, logs
                 )
             if stepped:
+                if spec.lr_end != 1.0:
+                    _schedule(opt, state["iteration"], spec)
                 if spec.clip is not None:
                     torch.nn.utils.clip_grad_norm_(learner.model.parameters(), spec.clip)
                 opt.step()
@@ -224,6 +228,13 @@ def train_loop(
     if cut is not None:
         summary["cut"] = cut
     return summary
+
+
+def _schedule(opt: torch.optim.Optimizer, iteration: int, spec: LoopSpec) -> None:
+    """Each group's learning rate at update ``iteration``: linear from its start to ``spec.lr_end`` times it."""
+    done = min(1.0, iteration / max(1, spec.iterations))
+    for g in opt.param_groups:
+        g["lr"] = g["initial_lr"] * (1.0 - (1.0 - spec.lr_end) * done)
 
 
 def _all_reduce(

@@ -68,8 +68,9 @@ def _comparable(config: dict[str, Any]) -> dict[str, Any]:
     """The configuration a resumed run must repeat (the budget and the cap may grow)."""
     free = ("iterations", "minutes", "checkpoint_every", "pause_at", "extend", "snapshot_every")
     loop = {k: v for k, v in config["loop"].items() if k not in free}
-    if loop.get("processes") == 1:  # the default: runs saved before the option existed resume
-        del loop["processes"]
+    for key, default in (("processes", 1), ("lr_end", 1.0)):  # runs saved before the option existed resume
+        if loop.get(key) == default:
+            del loop[key]
     return json.loads(json.dumps({"learner": config["learner"], "loop": loop}, default=str))  # type: ignore[no-any-return]
 
 

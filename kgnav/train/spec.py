@@ -31,6 +31,9 @@ class LoopSpec:
         threads: torch's intra-op threads on CPU (``None``: torch's default, one per core).
         clip: Gradient-norm clip (``None``: off).
         lr: Learning rate of the default optimiser (AdamW).
+        lr_end: Decay every learning rate linearly to ``lr_end`` times its start over the budget (1: constant).
+            Set from the update's index before each step (a resumed run keeps its schedule; ``extend`` lays
+            the rest of it over the new budget).
         weight_decay: Its weight decay.
         pause_at: Stop this call after that many updates (a checkpoint is written); the budget still sets
             the schedule, and calling again resumes it as if it had never stopped.
@@ -50,6 +53,7 @@ class LoopSpec:
     threads: int | None = None
     clip: float | None = 5.0
     lr: float = 3e-4
+    lr_end: float = 1.0
     weight_decay: float = 0.01
     pause_at: int | None = None
     processes: int = 1
@@ -65,6 +69,8 @@ class LoopSpec:
             raise ConfigError("minutes", self.minutes, fix="a positive cap, or none")
         if not (math.isfinite(self.lr) and self.lr > 0):
             raise ConfigError("lr", self.lr, fix="a positive, finite learning rate (e.g. 3e-4)")
+        if not (math.isfinite(self.lr_end) and 0.0 <= self.lr_end <= 1.0):
+            raise ConfigError("lr_end", self.lr_end, fix="a factor in [0, 1] (1: a constant learning rate)")
         if self.threads is not None and self.threads < 1:
             raise ConfigError("threads", self.threads, fix="1 or more torch threads (or none: torch's default)")
         if self.snapshot_every is not None and self.snapshot_every < 1:
