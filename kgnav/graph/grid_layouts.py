@@ -20,5 +20,6 @@ REGIONS: dict[str, tuple[str, tuple[int, int] | None, tuple[int, int] | None]] =
     "E1": ("env1", None, None),  # Sec. IV-D: the first environment
     "E2": ("env2", None, (1, 16)),  # the forest area: columns 1-16, 2,048 states
     "E3": ("env2", None, (17, 27)),  # the grassland area: columns 17-27, 1,328 states
+    "tiny": ("env1", (41, 46), None),  # ours: env1's last six rows, 48 cells, 192 states (the can-learn probe)
 }
-"""SF-ODNav's named regions: (world, 1-based inclusive rows, columns)."""
+"""SF-ODNav's named regions (and our ``tiny``): (world, 1-based inclusive rows, columns)."""

@@ -27,8 +27,6 @@ CANNOT_SOLVE_YET = {
     "azhp": "issue 43: 5 of the 8 training episodes after 60 updates (L_nav still falling); at 100 updates and lr "
     "3e-3 Base-Net solves 8/8 and full 6/8, whose training rollouts (the teacher's zones) solve 8/8: GZS's own zone "
     "choices at test lose 2",
-    "sfodnav": "issue 41: 11 % OSR on X2's pairs in its training render; exact successor features on its learned phi "
-    "reach 29 % and on centred pixels 39 %",
 }
 STARVED_YET: dict[str, str] = {}
 

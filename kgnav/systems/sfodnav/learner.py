@@ -11,10 +11,11 @@ Two learners, each run by :func:`kgnav.train.loop.train_loop` into its own folde
    of L_R (MSE of the decoded augmented image against the original render), L_S (siamese cross-entropy)
    and L_C (eq. 4).
 2. :class:`SuccessorLearner` (Sec. III-C): the encoder frozen, every state's φ precomputed (each
-   appearance variant, plus augmented copies for eq. 8's perturbation); each update draws states and
+   appearance variant, plus augmented copies for eq. 8's perturbation, whose inputs are drawn from the
+   copies and the observed renders); each update draws states and
    valid actions, follows the uniform random policy π̄ over valid actions (stay included) for n steps
    and regresses ψ(φ̃(s), a) on eq. 7's n-step target against a target network copied every
-   ``target_every`` updates.
+   ``target_every`` updates, at ``SFODNavConfig.sf_lr`` decayed linearly to ``sf_lr_end`` of it.
 
 Our readings, where the paper is silent: φ is L2-normalised before the successor features (L_C trains
 its cosine geometry, and the noise σ of eq. 8 is then relative to a unit vector); the cumulants are scaled
@@ -211,7 +212,7 @@ class SuccessorLearner:
                 embed(encoder, flat, transform=lambda x: augment(x, gen)).view(v, s, -1)
                 for _ in range(cfg.augment_copies)
             ]
-            self.phi_aug = torch.cat(copies)
+            self.phi_aug = torch.cat([self.phi, *copies])  # the observed renders are one of the draws
         self.table = torch.as_tensor(self.world.transitions, device=self.device)
         self.valid = self.table >= 0
         self.rng = torch.Generator().manual_seed(seed + 2)
@@ -370,7 +371,8 @@ def train_sfodnav(
         device=device,
         threads=threads,
         clip=10.0,
-        lr=3e-4,
+        lr=cfg.sf_lr,
+        lr_end=cfg.sf_lr_end,
         weight_decay=0.0,
     )
     summary["sf"] = train_loop(sf_learner, sf_spec, folder / "sf", quiet=quiet, desc="sfodnav sf", system="sfodnav")

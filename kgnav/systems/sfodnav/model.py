@@ -11,6 +11,7 @@ Training is :mod:`kgnav.systems.sfodnav.learner`; the all-pairs evaluation :mod:
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -71,7 +72,7 @@ Variant = Literal[
     "sfodnav", "no-recon", "no-siamese", "no-contrastive", "no-multistep", "no-perturbation", "dsfn", "dsfn-siamese"
 ]
 """A :data:`VARIANTS` name (a checked choice on the command line)."""
-World = Literal["env1", "env2", "env2-842", "X1", "X2", "E1", "E2", "E3"]
+World = Literal["env1", "env2", "env2-842", "X1", "X2", "E1", "E2", "E3", "tiny"]
 """A world or region of :mod:`kgnav.graph.grid_layouts` (``LAYOUTS`` and ``REGIONS``; a checked choice)."""
 
 
@@ -94,7 +95,10 @@ class SFODNavConfig:
             ceiling; X2: 18 % at 256 and 24 % at 4,096, of 31 %). The SF stage then takes about 7 minutes
             on one core.
         target_every: Updates between copies of the target network (Sec. III-C: "fixed intervals").
-        augment_copies: Augmented renders per state and variant kept for eq. 8's perturbation.
+        augment_copies: Augmented renders per state and variant kept for eq. 8's perturbation. The network's
+            inputs are drawn from them and the observed renders (our reading: the identity is one of
+            augment()'s draws). Without the observed renders among them, the network is never shown the
+            φ it is evaluated on: on the probe's world (192 states) that cost 5 points of OSR.
         drop_near: The checked pair rule (drop "unachievable" pairs within this many steps; ``None``: the
             paper's rule).
         same_heading: Keep only the "achievable" pairs that face the origin's heading. Our reading of the
@@ -104,6 +108,11 @@ class SFODNavConfig:
             overlap across short moves. ``False``: every achievable pair of the rule.
         channels: Width of the encoder's first convolution.
         hidden: Width of the DSFN's hidden layers.
+        sf_lr: The successor-feature stage's learning rate (Adam(W)); the paper searches it with a genetic
+            algorithm (Sec. III-C) and gives no value.
+        sf_lr_end: Its linear decay over the stage's budget, to ``sf_lr × sf_lr_end`` (1: constant). The
+            greedy policy of eq. 10 reads differences between the actions' ψ, about a quarter of ψ's norm,
+            and a constant rate leaves them noisy.
     """
 
     variant: Variant = "sfodnav"
@@ -121,6 +130,8 @@ class SFODNavConfig:
     same_heading: bool = True
     channels: int = 32
     hidden: int = 512
+    sf_lr: float = 3e-4
+    sf_lr_end: float = 1.0
 
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:
@@ -130,6 +141,10 @@ class SFODNavConfig:
                 raise ConfigError(name, getattr(self, name), fix="1 or more")
         for w in (self.world, *self.encoder_worlds):
             layout(w)  # unknown names list the valid ones
+        if not (math.isfinite(self.sf_lr) and self.sf_lr > 0):
+            raise ConfigError("sf_lr", self.sf_lr, fix="a positive, finite learning rate (e.g. 1e-3)")
+        if not (math.isfinite(self.sf_lr_end) and 0.0 <= self.sf_lr_end <= 1.0):
+            raise ConfigError("sf_lr_end", self.sf_lr_end, fix="a factor in [0, 1] (1: a constant learning rate)")
 
     @property
     def recipe(self) -> Recipe:
@@ -159,6 +174,7 @@ class SFODNavConfig:
         image = dict(d["image"])
         image.setdefault("district", 0.0)  # a run from before the districts: its renders had none
         d.setdefault("same_heading", False)  # and its pairs were the rule's, every heading
+        d.setdefault("sf_lr", 3e-4)  # and its successor features trained at a constant 3e-4
         image["district_scales"] = tuple(image.get("district_scales", ImageConfig.district_scales))
         d["image"] = ImageConfig(**image)
         d["sf"] = SFConfig(**d["sf"])
