@@ -76,6 +76,8 @@ COLUMNS = (
     "train_sr",
     "zp_rate",
     "zs_rate",
+    "zs_acc",
+    "zs_chance",
     "ssm_rate",
     "ssm_switch_label",
     "high_rate",

@@ -79,13 +79,19 @@ def label_rates(steps: list[AZHPStep]) -> dict[str, float]:
     """How often each auxiliary label occurs, per decision.
 
     L_zp and L_zs rows (fresh partitions with two or more zones), SSM labels and the share of them that
-    say "switch", and high-level decisions.
+    say "switch", and high-level decisions; and how often GZS's arg-max is L_zs's label (``zs_acc``)
+    against a uniform pick among each row's zones (``zs_chance``).
     """
     decisions = sum(len(s.slots) for s in steps)
     if not decisions:
         return {}
     ssm = [label for s in steps for _, label in s.ssm]
+    zs = [(scores.detach(), label) for s in steps for scores, label in s.zs]
+    hits = [float(int(scores.argmax()) == label) for scores, label in zs]
+    chance = [1.0 / float(torch.isfinite(scores).sum().clamp(min=1)) for scores, _ in zs]
     return {
+        "zs_acc": float(np.mean(hits)) if hits else float("nan"),
+        "zs_chance": float(np.mean(chance)) if chance else float("nan"),
         "zp_rate": sum(len(s.zp_logp) for s in steps) / decisions,
         "zs_rate": sum(len(s.zs) for s in steps) / decisions,
         "ssm_rate": len(ssm) / decisions,

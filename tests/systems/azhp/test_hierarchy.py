@@ -10,7 +10,7 @@ import torch
 
 from kgnav.envs import TeacherSignals, make
 from kgnav.systems.azhp.agent import IGNORE, AZHPAgent, AZHPStep
-from kgnav.systems.azhp.losses import auxiliary_losses, imitation_losses
+from kgnav.systems.azhp.losses import auxiliary_losses, imitation_losses, label_rates
 from kgnav.systems.azhp.model import AZHPConfig, AZHPModel
 
 SMALL = {"dim": 32, "width": 16, "heads": 4, "layers": 1, "batch": 4}
@@ -76,6 +76,16 @@ def test_the_switch_loss_weighs_both_classes_the_same() -> None:
     assert logits.grad is not None
     assert float(logits.grad[0]) == pytest.approx(-3 * float(logits.grad[1]))  # one switch row weighs three keeps
     assert float(loss) == pytest.approx(1.5 * 0.6931471805599453, rel=1e-6)  # (3 ln 2 + 3 ln 2) / 4
+
+
+def test_the_selection_accuracy_counts_arg_max_hits_against_a_uniform_pick() -> None:
+    step = AZHPStep.__new__(AZHPStep)
+    step.slots, step.zp_logp, step.ssm, step.high = [0, 1], [], [], []
+    inf = float("-inf")
+    step.zs = [(torch.tensor([0.1, 2.0, inf]), 1), (torch.tensor([3.0, 0.0, 1.0, 0.5]), 2)]  # a hit, a miss
+    rates = label_rates([step])
+    assert rates["zs_acc"] == 0.5
+    assert rates["zs_chance"] == pytest.approx((1 / 2 + 1 / 4) / 2)  # the invalid zone is no choice
 
 
 def test_zone_losses_at_steps_without_a_switch() -> None:
