@@ -24,9 +24,10 @@ torch = pytest.importorskip("torch")
 SYSTEMS = REGISTRY.names("system")
 
 CANNOT_SOLVE_YET = {
-    "azhp": "issue 43: 5 of the 8 training episodes after 60 updates (L_nav still falling); at 100 updates and lr "
-    "3e-3 Base-Net solves 8/8 and full 6/8, whose training rollouts (the teacher's zones) solve 8/8: GZS's own zone "
-    "choices at test lose 2",
+    "azhp": "issue 43: 5 of the 8 training episodes after 60 updates; at lr 3e-3 Base-Net solves 8/8 at 100 updates "
+    "and full 6/8 at 100 and 150, 7/8 at 200: its training rollouts (the teacher's zones) solve 8/8, and at test "
+    "each failure is a step where GZS's zone lacks the teacher's node. GZS's arg-max hits L_zs's label on 0.81-0.93 "
+    "of the rows (log.csv zs_acc; a uniform pick 0.40); GZS width 32 gives 7/8, lambda_zs 10 gives 2/8",
 }
 STARVED_YET: dict[str, str] = {}
 
