@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import ast
+import contextlib
 import importlib
 import re
 import subprocess
+from pathlib import Path
 
 import pytest
 
-from kgnav.paths import REPO_ROOT
+from kgnav.paths import REPO_ROOT, data_root
 
 DOCS = REPO_ROOT / "docs"
 BLOCK = re.compile(r"^```python\n(.*?)^```", re.S | re.M)
@@ -39,6 +41,59 @@ def test_a_python_example_compiles_and_its_kgnav_imports_exist(where: str, code:
                     importlib.import_module(alias.name)
 
 
+YOURS = {
+    "docs/guides/training.md#0": "import numpy as np\nactions, i = np.zeros(64, np.int64), 0",
+    "docs/guides/service.md#0": "import numpy as np\n"
+    "from kgnav.serve.app import DEFAULT_CATEGORIES\n"
+    "local_labels = np.full((64, 64), len(DEFAULT_CATEGORIES), np.uint8)  # unknown\n"
+    "local_labels[20:44, 20:44] = 0  # seen floor around the robot\n"
+    "x, y, theta = 1.0, -2.0, 0.7\n"
+    "positions, edges = [[k, 0.0, 0.0] for k in range(8)], [[k, k + 1] for k in range(7)]",
+}
+"""The names a guide's example leaves to the reader (its robot's map and pose, its agent's actions), set before it."""
+
+
+@pytest.mark.parametrize(("where", "code"), _python_blocks(), ids=[w for w, _ in _python_blocks()])
+def test_a_python_example_runs(where: str, code: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Each example runs as a user would run it from a checkout: beside ``knowledge/``, with ``../shared/data``.
+
+    The working folder is a scratch copy of that layout (links to the repository's ``knowledge/`` and to the
+    data), so an example that writes files writes them there. A service example talks to the service run
+    in a thread of this process (the address it names is replaced by that one's).
+    """
+    data = data_root()
+    uses_data = "../shared/data" in code or "AtLocation.csv" in code or 'make("reverie"' in code
+    if uses_data and not data.is_dir():
+        pytest.skip(f"{where} reads {data}; set KGNAV_DATA to the data folder")
+    work = tmp_path / "checkout"
+    work.mkdir()
+    (work / "knowledge").symlink_to(REPO_ROOT / "knowledge")
+    (tmp_path / "shared").mkdir()
+    (tmp_path / "shared" / "data").symlink_to(data)
+    (work / "AtLocation.csv").symlink_to(data / "knowledge" / "aloof_conceptnet56_household" / "AtLocation.csv")
+    monkeypatch.chdir(work)
+    namespace: dict[str, object] = {"__name__": "__example__"}
+    with contextlib.ExitStack() as stack:
+        if "kgnav.serve" in code:
+            pytest.importorskip("uvicorn", reason=f"{where} needs the service: pip install 'kgnav[serve]'")
+            import kgnav.serve
+            from kgnav.serve.app import create_app
+            from kgnav.serve.local import serving
+
+            url = stack.enter_context(serving(create_app()))
+            real = kgnav.serve.Client
+            monkeypatch.setattr(kgnav.serve, "Client", lambda _address, **kw: real(url, **kw))
+        exec(compile(YOURS.get(where, ""), f"{where} (the reader's names)", "exec"), namespace)
+        exec(compile(code, where, "exec"), namespace)
+
+
+CORRECTED = {
+    'venv.infos[i]["task"], venv.infos[i]["teacher"]  # the per-episode infos agents read': "a step's info has no "
+    "task (only an episode's first does): the example raised KeyError once it ran; it reads each where it is",
+}
+"""Lines of the README before the site that were wrong, each with why (corrected, not dropped)."""
+
+
 def test_every_line_that_left_the_readme_is_in_the_docs_or_an_experiment() -> None:
     """Moved, not dropped: each line of the README before the site is in the README, a docs page or a results page."""
     try:
@@ -56,7 +111,7 @@ def test_every_line_that_left_the_readme_is_in_the_docs_or_an_experiment() -> No
     def key(line: str) -> str:  # a heading may have moved a level
         return line.strip().lstrip("#").strip()
 
-    kept = {key(line) for path in homes for line in path.read_text().splitlines()}
+    kept = {key(line) for path in homes for line in path.read_text().splitlines()} | set(CORRECTED)
     lost = [line for line in before.splitlines() if key(line) and key(line) not in kept]
     assert not lost, f"{len(lost)} README lines are nowhere now, e.g. {lost[:3]}"
 
