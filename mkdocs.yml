@@ -40,6 +40,7 @@ validation:
 nav:
   - Getting started: index.md
   - Guides:
+      - Navigation graphs, scans and zones: guides/graphs.md
       - Running and scoring planners: guides/running.md
       - The agent contract: guides/contract.md
       - Batched rollouts and training: guides/training.md
