@@ -17,7 +17,7 @@ __all__ = ["probe", "tiny_run"]
 ENV = {"split": "train", "episodes": 8, "per_house": 8, "max_steps": 12}
 ITERATIONS, LR = 140, 4e-3
 """The budget: 140 updates at lr 4e-3 solve 8/8 in 45 s on one core (200 at 2e-3 took 66-69 s in CI, over the
-60 s a case may take); 100 updates solve 6/8, as do 120 at lr 3e-3."""
+60 s a case may take); 100 updates solve 6/8, and 120 at lr 3e-3 solve 5/8."""
 
 
 def _solve(folder: Path) -> Verdict:
