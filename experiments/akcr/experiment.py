@@ -15,7 +15,7 @@ LOCKSTEP = ("--lockstep", "32")  # a learned row decides for 32 episodes in one 
 
 EXPERIMENT = Experiment(
     system="akcr",
-    title="AKCR-AH on the routed knowledge path: Fig. 5's ablations (ASKNAV val_unseen, 1,000 episodes, 3 seeds)",
+    title="AKCR-AH on the routed knowledge path: AK, NK, NQ, NQK (ASKNAV val_unseen, 1,000 episodes, 3 seeds)",
     # kgnav train akcr's defaults: 200 updates of 32 episodes at Adam 5e-4, the routed knowledge path
     train=(),
     rows={
@@ -25,8 +25,7 @@ EXPERIMENT = Experiment(
         # the rows that never ask train and run without the assistant, read against frontier exploration
         "NQ": Row(("--variant", "NQ"), (*LOCAL, *LOCKSTEP), against="frontier"),
         "NQK": Row(("--variant", "NQK"), (*LOCAL, *LOCKSTEP), against="frontier"),
-        # VNLA-Direct: the LSTM encoder-decoder on label embeddings, with the assistant (direct intervention)
-        "VNLA-Direct": Row(("--variant", "vnla-direct"), (*ASK, *LOCKSTEP), against="assistant-alone"),
+        # VNLA-Direct (--variant vnla-direct, with the assistant) is not run on the routed path yet
         # the policies trained with the assistant, run without it, read against frontier exploration
         "AK (no help)": Row(evaluate=(*LOCAL, *LOCKSTEP), of="AK", against="frontier"),
         "NK (no help)": Row(evaluate=(*LOCAL, *LOCKSTEP), of="NK", against="frontier"),
