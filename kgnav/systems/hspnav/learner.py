@@ -207,7 +207,9 @@ def load_completion(run: str | Path, categories: CompletionCategories, device: s
 class HSPNavLearner:
     """Double DQN on the shared loop; see the module docstring."""
 
-    columns = ("epsilon", "q", "return", "success", "replay", "beta", "gap", "imitation")
+    columns = ("epsilon", "q", "return", "success", "replay", "beta", "gap", "imitation", "stops_stored")
+    """``stops_stored``: the share of the episodes ended by a stop so far whose stop entered the replay as a
+    terminal transition (eq. 2's +10 reaches a TD target only so; issue 40's first defect made it 0)."""
 
     def __init__(self, run: HSPNavRun, device: str, budget: int, seed: int) -> None:
         self.run, self.device, self.budget = run, device, budget
@@ -250,6 +252,7 @@ class HSPNavLearner:
         self.returns = [0.0] * run.envs
         self.finished: deque[tuple[float, float]] = deque(maxlen=20)  # the last episodes' (return, success)
         self.scaled = False  # whether the Q-map's output bias was set from the first teacher batch
+        self.stops = [0, 0]  # episodes ended by a stop, and their stops stored terminal (_push counts them)
 
     @property
     def model(self) -> nn.Module:
@@ -316,6 +319,7 @@ class HSPNavLearner:
             kept = values if teaching or r.imitation else None  # the teacher's values ride along for imitation
             self._push((state, action, float(reward), nxt, float(term), kept))
             self.signals[k] = info.get("teacher")
+            self.stops[0] += int(term)
             if done:
                 ended += 1
                 self.finished.append((self.returns[k], float(info["success"])))
@@ -323,6 +327,8 @@ class HSPNavLearner:
             else:
                 self.states[k] = nxt
         logs = {"epsilon": eps, "replay": float(len(self.buffer))}
+        if self.stops[0]:
+            logs["stops_stored"] = self.stops[1] / self.stops[0]
         if teaching:
             logs["beta"] = beta
         if self.finished:
@@ -377,6 +383,7 @@ class HSPNavLearner:
         return Update(loss, logs, env_steps=steps, episodes=ended)
 
     def _push(self, item: Transition) -> None:
+        self.stops[1] += int(item[4] > 0)  # a terminal transition: an episode's stop
         if len(self.buffer) < self.run.replay:
             self.buffer.append(item)
         else:
@@ -393,13 +400,19 @@ class HSPNavLearner:
 
     def state_dict(self) -> dict[str, Any]:
         """The target network and the RNG (the replay is not kept: a resumed run refills it)."""
-        return {"target": self.target.state_dict(), "rng": self.rng.bit_generator.state, "scaled": self.scaled}
+        return {
+            "target": self.target.state_dict(),
+            "rng": self.rng.bit_generator.state,
+            "scaled": self.scaled,
+            "stops": list(self.stops),
+        }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore :meth:`state_dict`."""
         self.target.load_state_dict(state["target"])
         self.rng.bit_generator.state = state["rng"]
         self.scaled = bool(state.get("scaled", True))  # a run from before the option had long left its start
+        self.stops = [int(v) for v in state.get("stops", (0, 0))]  # a run from before the count: from here on
 
     def resume_note(self) -> str:
         """What a resumed run does not restore (the loop prints it): the replay buffer.

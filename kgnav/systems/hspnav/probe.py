@@ -3,7 +3,11 @@
 The learner is the system's: 250 updates regressing the Q-map on the teacher's values (``"distill"``: its
 ranking of the pixels, :func:`~kgnav.systems.hspnav.losses.rank_loss`), then Double DQN with the
 teacher's ranking kept as DQfD's supervised term (``imitation``); −GSP, true labels, M = 32, d = 16. The
-greedy Q-map policy must then reach the goal on ≥ 90 % of the four episodes, without ``recover``.
+greedy Q-map policy must then reach the goal on ≥ 90 % of the four episodes, without ``recover``; and
+≥ 90 % of the training episodes that ended in a stop must have stored it in the replay as a terminal
+transition (``log.csv``'s ``stops_stored``). The distilled ranking and the stop check solve the task
+without the +10 of eq. 2 reaching a TD target, so without the second half the probe passed with issue
+40's first defect put back (stops never stored): it must fail then, and it does.
 Measured over training seeds 0-2: 4 of 4 each (the advantage form of the teacher's loss, the default
 before, reached 1 of 4 and Double DQN alone none).
 """
@@ -48,13 +52,18 @@ def _run(**kw: Any) -> Any:
 
 
 def _solve(folder: Path) -> Verdict:
+    import pandas as pd
+
     from kgnav.eval.runner import RunSpec, run
     from kgnav.systems.hspnav.learner import train_hspnav
 
     train_hspnav(_run(), folder, iterations=300, quiet=True, threads=1)
     env = {"seed": 0, "episodes": 300, "max_steps": MAX_STEPS, "actions": "subgoal", "local_map": 32}
     result = run(RunSpec("objectnav", "hspnav", env, {"checkpoint": str(folder)}), episodes=list(EPISODES))
-    return Verdict(f"greedy success on the {len(EPISODES)} training episodes", float(result.summary["sr"]), 0.9)
+    sr = float(result.summary["sr"])
+    stored = float(pd.read_csv(folder / "log.csv")["stops_stored"].dropna().iloc[-1])
+    what = f"the smaller of greedy success on the {len(EPISODES)} training episodes ({sr:.3g})"
+    return Verdict(f"{what} and the share of training stops stored terminal ({stored:.3g})", min(sr, stored), 0.9)
 
 
 def _learners() -> list[tuple[str, Any, int]]:
