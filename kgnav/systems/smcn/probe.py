@@ -10,7 +10,10 @@ from kgnav.systems import Probe, Verdict
 
 __all__ = ["probe"]
 
-ITERATIONS = 150
+ITERATIONS, LR = 100, 3e-3
+"""The budget: 100 updates at lr 3e-3 bring the loss to 0.33 of its start in 35-38 s on one core; 150 at the
+training default 1e-3 reached 0.495, just inside the bound, in 54 s (up to 54 s in CI, against the 60 s a
+case may take); 100 at 2e-3 reach 0.46."""
 FRACTION = 0.5
 """The probe's bound: the last 10 updates' mean loss at most this fraction of the first 10's."""
 
@@ -19,7 +22,8 @@ def _run() -> Any:
     from kgnav.systems.smcn.learner import SMCNRun
     from kgnav.systems.smcn.model import SMCNConfig
 
-    return SMCNRun(model=SMCNConfig(width=8, blocks=1), train_houses=2, walks=1, steps=14, batch=8, category_houses=2)
+    model = SMCNConfig(width=8, blocks=1)
+    return SMCNRun(model=model, train_houses=2, walks=1, steps=14, batch=8, category_houses=2, lr=LR)
 
 
 def _solve(folder: Path) -> Verdict:
@@ -48,4 +52,4 @@ def _learners() -> list[tuple[str, Any, int]]:
 
 def probe() -> Probe:
     """See the module docstring."""
-    return Probe(f"20 completion samples of 2 houses, width 8, {ITERATIONS} updates", _solve, _learners)
+    return Probe(f"20 completion samples of 2 houses, width 8, {ITERATIONS} updates at lr {LR:g}", _solve, _learners)
