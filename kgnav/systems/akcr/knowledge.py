@@ -162,7 +162,7 @@ class KnowledgeStep:
         on the paper's path, run without help on 100 val_unseen episodes, stopped in 73 % of them, at the
         goal in 1 %, and walked through a goal node without stopping in 9 %.
         """
-        unit_labels: Tensor = self.unit_labels  # type: ignore[assignment]
+        unit_labels = self.unit_labels
         weights = torch.softmax(object_scores, dim=-1)  # (B, T)
         phrase = torch.bmm(weights[:, None], unit)[:, 0]
         phrase = phrase / phrase.norm(dim=-1, keepdim=True).clamp(min=1e-8)
@@ -180,8 +180,7 @@ class KnowledgeStep:
 
     def _subgraph(self, classes: Tensor) -> Tensor:
         """``(B, M · (1 + n))`` external node ids: each class seen and its ``n`` strongest neighbours (-1 pads)."""
-        neighbours: Tensor = self.neighbours  # type: ignore[assignment]
-        table = neighbours[classes.clamp(min=0)]  # (B, M, n)
+        table = self.neighbours[classes.clamp(min=0)]  # (B, M, n)
         ids = torch.cat([classes[..., None], table], dim=-1)
         ids = ids.masked_fill((classes < 0)[..., None], -1)
         return ids.flatten(1)
