@@ -40,6 +40,7 @@ PARSER_CASES = {
     "episodes text": (["run", "--env", "house", "--planner", "random", "--episodes", "all", "--out", "P"], "whole"),
     "run threads 0": (["run", "--env", "house", "--planner", "random", "--threads", "0", "--out", "P"], "--threads"),
     "miss rate 2": (["run", "--env", "house", "--planner", "random", "--miss-rate", "2", "--out", "P"], "<= 1"),
+    "max hops 0": (["run", "--env", "asknav", "--planner", "random", "--max-hops", "0", "--out", "P"], "--max-hops"),
     "port 99999": (["serve", "--port", "99999"], "argument --port: 99999 is out of range: give 1..65,535"),
     "port -1": (["serve", "--port", "-1"], "argument --port: -1 is out of range"),
     "top -1": (["kg", "query", "knowledge", "bed", "--top", "-1"], "argument --top: -1 is out of range"),

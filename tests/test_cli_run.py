@@ -349,3 +349,19 @@ def test_a_grid_run_says_which_renders_and_which_sr(capsys: pytest.CaptureFixtur
         == 0
     )
     assert "held-out renders of appearance seed 1000" in capsys.readouterr().err
+
+
+def test_a_walking_budget_from_the_command_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """--max-hops reaches a graph env (a global planner walks no farther than the local layout could)."""
+    import json
+
+    runs = {}
+    for flags in ((), ("--max-hops", "4")):
+        out = tmp_path / f"p{len(flags)}.json"
+        args = ["run", "--env", "asknav", "--planner", "frontier", "--episodes", "20", "--quiet", *flags]
+        assert main([*args, "--out", str(out)]) == 0
+        runs[len(flags)] = [len(p["trajectory"]) - 1 for p in json.loads(out.read_text())]
+    capsys.readouterr()
+    assert max(runs[2]) == 4 < max(runs[0])
+    assert main(["run", "--env", "grid", "--planner", "stop", "--max-hops", "5", "--out", str(tmp_path / "g")]) == 2
+    assert "--max-hops: 5; a walking budget in edges is for graph envs" in capsys.readouterr().err

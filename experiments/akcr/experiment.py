@@ -40,6 +40,10 @@ EXPERIMENT = Experiment(
         "assistant-alone": ("--planner", "random", *ASK),
         "frontier": ("--planner", "frontier"),
         "knowledge": ("--planner", "knowledge"),
+        # the same planners on the learned rows' walking budget: a global move costs one step per hop
+        # walked, as the local layout's 25 steps allow 25 hops (or 24 and a stop)
+        "frontier (25 hops)": ("--planner", "frontier", "--max-hops", "25"),
+        "knowledge (25 hops)": ("--planner", "knowledge", "--max-hops", "25"),
         "knowledge+assistant": ("--planner", "knowledge", "--wrapper", "assistant"),
     },
     metrics=("sr", "rsr", "spl"),

@@ -61,6 +61,12 @@ def _env_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--world", choices=[*LAYOUTS, *REGIONS], help="grid world or region (env grid; default env1)")
     p.add_argument("--appearance-seed", type=int, help="appearance seed of the grid renders (env grid)")
     p.add_argument("--max-steps", type=count(1), help="step limit (default: 15 on real scans, 40 on houses, 25 ASKNAV)")
+    p.add_argument(
+        "--max-hops",
+        type=count(1),
+        help="graph envs: a walking budget beside the step limit, the episode ends after this many edges walked "
+        "(--actions global --max-hops 25 walks what the local layout walks in its 25 steps; default none)",
+    )
     p.add_argument("--miss-rate", type=fraction, default=0.0, help="detector noise: probability an object is missed")
     p.add_argument("--confusion-rate", type=fraction, default=0.0, help="detector noise: probability a label is wrong")
     p.add_argument(
@@ -223,6 +229,10 @@ def _env_kwargs(args: argparse.Namespace, episodes: int | None = None) -> dict[s
                 args.miss_rate or args.confusion_rate,
                 fix="detector noise applies to labelled graph environments, not grid worlds",
             )
+        if getattr(args, "max_hops", None) is not None:
+            from kgnav.errors import ConfigError
+
+            raise ConfigError("--max-hops", args.max_hops, fix="a walking budget in edges is for graph envs")
         if args.max_steps is not None:
             kw["max_steps"] = args.max_steps
         return kw
@@ -252,6 +262,12 @@ def _env_kwargs(args: argparse.Namespace, episodes: int | None = None) -> dict[s
         )
     if args.max_steps is not None:
         kw["max_steps"] = args.max_steps
+    if getattr(args, "max_hops", None) is not None:
+        if args.env == "objectnav":
+            from kgnav.errors import ConfigError
+
+            raise ConfigError("--max-hops", args.max_hops, fix="a walking budget in edges is for graph envs")
+        kw["max_hops"] = args.max_hops
     if args.env == "objectnav":
         noise = _segmentation(args)
         if noise is not None:

@@ -72,6 +72,11 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         render_mode: ``"rgb_array"`` for :meth:`render`.
         actions: ``"global"`` (move to any explored node; DUET / AZHP) or ``"local"`` (a neighbour slot,
             stay or stop; VNLA / AKCR-AH); see the module docstring.
+        max_hops: A walking budget beside the step limit (``None``: none): the episode is truncated once
+            the agent has walked this many edges, and a global move is cut where the budget runs out. A
+            planner of the global layout with ``max_hops = max_steps`` walks what an agent of the local
+            layout may walk in ``max_steps`` actions (one per hop, one for the stop), so the two layouts
+            can be compared on one budget.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 2}  # noqa: RUF012
@@ -85,12 +90,16 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         success_radius: float | None = None,
         render_mode: str | None = None,
         actions: str = "global",
+        max_hops: int | None = None,
     ) -> None:
         if actions not in ACTION_LAYOUTS:
             raise ConfigError("actions", actions, fix=f"one of {', '.join(ACTION_LAYOUTS)}")
         if max_steps < 1:
             raise ConfigError("max_steps", max_steps, fix="allow at least one step")
+        if max_hops is not None and max_hops < 1:
+            raise ConfigError("max_hops", max_hops, fix="allow at least one hop, or None for no walking budget")
         self.tasks, self.max_steps, self.render_mode = tasks, max_steps, render_mode
+        self.max_hops = max_hops
         self.encoder = make_encoder(encoder) if isinstance(encoder, str) else encoder
         self.noise = noise or DetectorNoise()
         default_radius = ASKNAV_SUCCESS_RADIUS if tasks.kind == "asknav" else M.SUCCESS_DISTANCE
@@ -265,7 +274,8 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         s.steps += 1
         s.invalid += invalid
         s.history.append(s.node)
-        truncated = not stopped and s.steps >= self.max_steps
+        walked_out = self.max_hops is not None and len(s.trajectory) - 1 >= self.max_hops
+        truncated = not stopped and (s.steps >= self.max_steps or walked_out)
         s.done = stopped or truncated
         info = self._info(invalid, previous, stopped=stopped, left=previous_node)
         info["moved"] = self._moved
@@ -281,6 +291,10 @@ class GraphNavEnv(gym.Env[dict[str, Any], np.int64]):
         path = [target] if target in tables.nbr_sets[s.node] else self.explored_path(s.node, target)
         if not path:
             return False
+        if self.max_hops is not None:  # the walking budget cuts the move short
+            path = path[: max(0, self.max_hops - (len(s.trajectory) - 1))]
+            if not path:
+                return False
         edge = -1
         for hop in path:
             edge = tables.hop_edge[s.node][hop]

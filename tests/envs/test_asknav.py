@@ -93,3 +93,36 @@ def test_asknav_places_most_of_its_vocabulary(knowledge_data_dir: Path) -> None:
     placement = env.tasks.placement  # type: ignore[attr-defined]
     assert placement is not None and len(env.tasks.labels) >= 200  # type: ignore[attr-defined]
     assert len(placement.labels) + len(placement.left_out) == 289
+
+
+def _walk(env: GraphNavEnv, episode: int) -> tuple[list[int], dict[str, object], bool]:
+    """A frontier planner's episode in the global layout: the trajectory, the last info, whether it stopped."""
+    from kgnav.planners import make_planner
+
+    planner = make_planner("frontier")
+    obs, info = env.reset(seed=episode, options={"episode": episode})
+    planner.reset(info["task"], obs, info, seed=episode)
+    while True:
+        obs, _, terminated, truncated, info = env.step(planner.act(obs, info))
+        if terminated or truncated:
+            assert env.state is not None
+            return list(env.state.trajectory), info, bool(terminated)
+
+
+def test_a_walking_budget_cuts_global_moves_where_the_local_layout_would_stop() -> None:
+    free = make("asknav", episodes=60)
+    budget = make("asknav", episodes=60, max_hops=6)
+    assert isinstance(free, GraphNavEnv) and isinstance(budget, GraphNavEnv)
+    cut = 0
+    for i in range(60):
+        whole, end, stopped = _walk(free, i)
+        walked, info, stopped_b = _walk(budget, i)
+        if len(whole) - 1 < 6:  # within the budget nothing changes, the stop included
+            assert walked == whole and stopped_b == stopped and info["success"] == end["success"]
+            continue
+        # past it: the same walk up to the budget, then the episode ends without a stop
+        cut += 1
+        assert walked == whole[:7] and not stopped_b and info["hops"] == 6
+    assert cut >= 10  # the budget bit in enough episodes to mean something
+    with pytest.raises(ConfigError, match="max_hops"):
+        make("asknav", episodes=2, max_hops=0)
