@@ -175,6 +175,17 @@ class EmptyRun(KgnavError, ValueError):
         super().__init__(f"the run on {env!r} produced no episode; {fix}")
 
 
+class LearnerLost(KgnavError, RuntimeError):
+    """A data-parallel learner process stopped mid-run; the run folder keeps its last complete checkpoint."""
+
+    def __init__(self, folder: str, rank: int, iteration: int, cause: str) -> None:
+        self.folder, self.rank, self.iteration = folder, rank, iteration
+        super().__init__(
+            f"{folder}: the learner of rank {rank} stopped mid-run ({cause}); the run keeps its checkpoint at "
+            f"update {iteration}: run the same command again to resume from it"
+        )
+
+
 class ServiceError(KgnavError, RuntimeError):
     """The sub-goal service refused a request (its HTTP status and its message, which names the field)."""
 

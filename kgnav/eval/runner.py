@@ -28,7 +28,7 @@ import numpy as np
 import pandas as pd
 from tqdm.auto import tqdm
 
-from kgnav.errors import ConfigError, DataNotFound, EmptyRun
+from kgnav.errors import ConfigError, EmptyRun
 
 Record = dict[str, Any]
 
@@ -330,17 +330,9 @@ def _run_processes(
 def _run_ray(
     spec: RunSpec, indices: list[int], workers: int, address: bool | str, quiet: bool
 ) -> list[tuple[list[Record], list[Record]]]:
-    try:
-        import ray
-    except ImportError:
-        raise DataNotFound("ray", what="Ray", fix="pip install 'kgnav[distributed]'") from None
-    if not ray.is_initialized():
-        kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False, "ignore_reinit_error": True}
-        if isinstance(address, str):
-            kwargs["address"] = address
-        else:
-            kwargs["num_cpus"] = max(workers, 1)
-        ray.init(**kwargs)
+    from kgnav.cluster import connect_ray
+
+    ray = connect_ray(address, workers)
     remote = ray.remote(_run_chunk)
     chunks = _chunks(indices, max(workers, 1) * 4)
     refs = [remote.remote(spec, c) for c in chunks]

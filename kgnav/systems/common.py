@@ -163,8 +163,9 @@ def parse_config(config: type[C], args: Sequence[str], prog: str, description: s
         raise
 
 
-FREE = ("out", "quiet", "threads", "device", "minutes", "extend", "snapshot_every", "iterations")
-"""Fields a resume may change: where and how it runs, the cap, the snapshots, and (``--extend``) the budget."""
+FREE = ("out", "quiet", "threads", "device", "minutes", "extend", "snapshot_every", "iterations", "ray")
+"""Fields a resume may change: where and how it runs (Ray or not), the cap, the snapshots, and (``--extend``)
+the budget."""
 EVALUATION = ("eval", "eval_episodes", "eval_appearance", "workers", "test_houses")
 """Fields of the evaluation after training, which a resume may change too."""
 

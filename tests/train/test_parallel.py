@@ -11,7 +11,7 @@ import pytest
 import torch
 from torch import nn
 
-from kgnav.errors import ConfigError
+from kgnav.errors import ConfigError, LearnerLost
 from kgnav.nn.checkpoint import read_checkpoint, read_weights
 from kgnav.train.loop import train_loop
 from kgnav.train.parallel import train_parallel
@@ -91,38 +91,18 @@ def test_several_processes_need_train_parallel(tmp_path: Path) -> None:
         LoopSpec(processes=0)
 
 
+AZHP_TINY = (
+    *("train", "azhp", "--pretrain-iterations", "0", "--env", "house", "--variant", "full", "--iterations", "2"),
+    *("--batch", "4", "--dim", "32", "--episodes", "20", "--processes", "2", "--quiet"),
+)
+"""Two fine-tuning updates of a small AZHP in two processes."""
+
+
 def test_azhp_trains_in_two_processes_from_the_cli(tmp_path: Path) -> None:
     from kgnav.cli import main
 
     out = tmp_path / "azhp"
-    assert (
-        main(
-            [
-                "train",
-                "azhp",
-                "--pretrain-iterations",
-                "0",
-                "--env",
-                "house",
-                "--variant",
-                "full",
-                "--iterations",
-                "2",
-                "--batch",
-                "4",
-                "--dim",
-                "32",
-                "--episodes",
-                "20",
-                "--processes",
-                "2",
-                "--out",
-                str(out),
-                "--quiet",
-            ]
-        )
-        == 0
-    )
+    assert main([*AZHP_TINY, "--out", str(out)]) == 0
     log = pd.read_csv(out / "log.csv")
     assert log["episodes"].tolist() == [4, 8] and log["env_steps"].iloc[-1] > 8  # both halves counted
     assert read_checkpoint(out / "state.pt")["run"]["loop"]["processes"] == 2
@@ -149,3 +129,91 @@ def test_a_run_killed_after_its_checkpoint_logs_each_update_once(tmp_path: Path)
     s, r = pd.read_csv(tmp_path / "straight" / "log.csv"), pd.read_csv(log)
     assert r["iteration"].tolist() == [1, 2, 3, 4]
     assert r.drop(columns="elapsed_s").equals(s.drop(columns="elapsed_s"))
+
+
+def test_two_learners_on_ray_take_the_steps_of_one_on_the_whole_batch(tmp_path: Path) -> None:
+    """Rank 1 as a Ray task on a local cluster: the same weights and log as one process on the whole batch."""
+    pytest.importorskip("ray", reason="Ray trains across machines: pip install 'kgnav[distributed]'")
+    import sys
+
+    import ray
+
+    ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])  # this file is not importable on the workers
+
+    spec = LoopSpec(iterations=6, lr=0.05, threads=1)
+    train_loop(Regression(), spec, tmp_path / "one", quiet=True)
+    try:
+        two = LoopSpec(iterations=6, lr=0.05, threads=1, processes=2)
+        train_parallel(Regression, two, tmp_path / "ray", quiet=True, ray="local")
+        for a, b in zip(_weights(tmp_path / "one"), _weights(tmp_path / "ray"), strict=True):
+            assert torch.allclose(a, b, atol=1e-6) and not torch.equal(a, Regression().model.weight.data)
+        one, on_ray = pd.read_csv(tmp_path / "one" / "log.csv"), pd.read_csv(tmp_path / "ray" / "log.csv")
+        assert on_ray["env_steps"].tolist() == one["env_steps"].tolist()
+        assert (on_ray["loss"] - one["loss"]).abs().max() < 1e-5
+        # a run begun on Ray resumes in local processes (where it runs is not part of the run)
+        longer = LoopSpec(iterations=8, lr=0.05, threads=1, processes=2, extend=True)
+        assert train_parallel(Regression, longer, tmp_path / "ray", quiet=True)["iterations"] == 8
+    finally:
+        ray.shutdown()
+    with pytest.raises(ConfigError, match="2 or more processes"):
+        train_parallel(Regression, spec, tmp_path / "solo", ray="local")
+
+
+class Dies(Regression):
+    """Rank 1 dies at its fourth update the first time it runs (``marker`` is created then)."""
+
+    def __init__(self, rank: int = 0, world: int = 1, marker: str = "") -> None:
+        super().__init__(rank, world)
+        self.marker = Path(marker)
+
+    def update(self, iteration: int, phase: str) -> Update:
+        if self.rank == 1 and iteration == 3 and not self.marker.exists():
+            import os
+
+            self.marker.touch()
+            os._exit(1)  # the learner's process is gone, as a lost node's
+        return super().update(iteration, phase)
+
+
+def test_a_learner_lost_on_ray_leaves_the_last_checkpoint_and_the_run_resumes(tmp_path: Path) -> None:
+    pytest.importorskip("ray", reason="Ray trains across machines: pip install 'kgnav[distributed]'")
+    import sys
+
+    import ray
+
+    ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])
+    spec = LoopSpec(iterations=6, lr=0.05, threads=1, processes=2, checkpoint_every=1)
+    straight = tmp_path / "straight"
+    train_parallel(Regression, spec, straight, quiet=True)
+    factory = partial(Dies, marker=str(tmp_path / "died"))
+    run = tmp_path / "run"
+    try:
+        with pytest.raises(LearnerLost, match="rank 1 stopped mid-run .* checkpoint at update 3: run the same command"):
+            train_parallel(factory, spec, run, quiet=True, ray="local")
+        assert (tmp_path / "died").exists()
+        assert read_checkpoint(run / "state.pt")["state"]["iteration"] == 3  # the updates all learners finished
+        assert train_parallel(factory, spec, run, quiet=True, ray="local")["iterations"] == 6
+    finally:
+        ray.shutdown()
+    for a, b in zip(_weights(straight), _weights(run), strict=True):
+        assert torch.allclose(a, b, atol=1e-6)
+    logged = pd.read_csv(run / "log.csv")
+    assert logged["iteration"].tolist() == list(range(1, 7))  # each update logged once
+
+
+def test_azhp_on_ray_trains_the_run_of_two_local_processes(tmp_path: Path) -> None:
+    """`kgnav train azhp --processes 2 --ray local`: rank 1 on a local Ray cluster, the same run as without Ray."""
+    pytest.importorskip("ray", reason="Ray trains across machines: pip install 'kgnav[distributed]'")
+    import ray
+
+    from kgnav.cli import main
+
+    assert main([*AZHP_TINY, "--out", str(tmp_path / "local")]) == 0
+    try:
+        assert main([*AZHP_TINY, "--ray", "local", "--out", str(tmp_path / "ray")]) == 0
+    finally:
+        ray.shutdown()
+    for a, b in zip(_weights(tmp_path / "local"), _weights(tmp_path / "ray"), strict=True):
+        assert torch.equal(a, b)
+    here, there = (pd.read_csv(tmp_path / k / "log.csv").drop(columns="elapsed_s") for k in ("local", "ray"))
+    assert there.equals(here) and there["episodes"].tolist() == [4, 8]

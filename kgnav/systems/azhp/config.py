@@ -33,6 +33,9 @@ class Config(Common):
     processes: int = 1
     """Data-parallel processes, each stepping batch / N episodes of every update (gloo on CPU; one GPU each
     with --device cuda)."""
+    ray: str | None = None
+    """Place the processes of rank 1 and up on Ray: local (a local cluster) or a cluster's ADDRESS; rank 0,
+    the progress and the run folder stay on this machine (None: this machine's processes)."""
     model: AZHPConfig = field(default_factory=AZHPConfig)
     """The model and its losses (variant: a row of Table 4)."""
     eval: tuple[str, ...] = ()

@@ -277,7 +277,9 @@ class AZHPLearner:
         return self._update(parts, env_steps, len(episodes), float("nan"), label_rates([step]))
 
 
-def train_azhp(config: AZHPConfig, spec: TrainSpec, out: str | Path, quiet: bool = False) -> dict[str, Any]:
+def train_azhp(
+    config: AZHPConfig, spec: TrainSpec, out: str | Path, quiet: bool = False, ray: str | None = None
+) -> dict[str, Any]:
     """Train (or resume) AZHP into folder ``out`` on the shared loop; returns a summary of the run.
 
     Args:
@@ -285,6 +287,8 @@ def train_azhp(config: AZHPConfig, spec: TrainSpec, out: str | Path, quiet: bool
         spec: Environment, budgets (pre-training + fine-tuning iterations), seed, device.
         out: Run folder (:mod:`kgnav.nn.checkpoint`).
         quiet: No progress bar.
+        ray: Place the learners of rank 1 and up on Ray (``"local"`` or a cluster's address; ``None``: this
+            machine's processes); see :func:`kgnav.train.parallel.train_parallel`.
     """
     loop = LoopSpec(
         iterations=spec.pretrain_iterations + spec.iterations,
@@ -302,7 +306,13 @@ def train_azhp(config: AZHPConfig, spec: TrainSpec, out: str | Path, quiet: bool
         processes=spec.processes,
     )
     return train_parallel(
-        partial(AZHPLearner, config, spec), loop, out, quiet=quiet, desc=f"azhp {config.variant}", system="azhp"
+        partial(AZHPLearner, config, spec),
+        loop,
+        out,
+        quiet=quiet,
+        desc=f"azhp {config.variant}",
+        system="azhp",
+        ray=ray,
     )
 
 
@@ -332,7 +342,7 @@ def train(config: Config, out: str | Path) -> Run:
         extend=config.extend,
         snapshot_every=config.snapshot_every,
     )
-    run = Run(Path(out), train_azhp(config.model, spec, out, quiet=config.quiet))
+    run = Run(Path(out), train_azhp(config.model, spec, out, quiet=config.quiet, ray=config.ray))
     if config.eval:
         run.evaluation = evaluate_run(
             out,
