@@ -15,16 +15,18 @@ LOCKSTEP = ("--lockstep", "32")  # a learned row decides for 32 episodes in one 
 
 EXPERIMENT = Experiment(
     system="akcr",
-    title="AKCR-AH on the routed knowledge path: AK, NK, NQ, NQK (ASKNAV val_unseen, 1,000 episodes, 3 seeds)",
-    # kgnav train akcr's defaults: 200 updates of 32 episodes at Adam 5e-4, the routed knowledge path
+    title="AKCR-AH with greedy rollouts and the revisit features: AK, NK (ASKNAV val_unseen, 1,000 episodes, 3 seeds)",
+    # kgnav train akcr's defaults: 200 updates of 32 episodes at Adam 5e-4, the routed knowledge path, greedy
+    # rollouts, the revisit features
     train=(),
     rows={
         # each row is also read against its floor: the assistant helping a random walker
         "AK": Row(("--variant", "AK"), (*ASK, *LOCKSTEP), against="assistant-alone"),
         "NK": Row(("--variant", "NK"), (*ASK, *LOCKSTEP), against="assistant-alone"),
         # the rows that never ask train and run without the assistant, read against frontier exploration
-        "NQ": Row(("--variant", "NQ"), (*LOCAL, *LOCKSTEP), against="frontier"),
-        "NQK": Row(("--variant", "NQK"), (*LOCAL, *LOCKSTEP), against="frontier"),
+        # (not run at the greedy rollouts yet: their table at the sampled ones is in README.md)
+        # "NQ": Row(("--variant", "NQ"), (*LOCAL, *LOCKSTEP), against="frontier"),
+        # "NQK": Row(("--variant", "NQK"), (*LOCAL, *LOCKSTEP), against="frontier"),
         # VNLA-Direct (--variant vnla-direct, with the assistant) is not run on the routed path yet
         # the policies trained with the assistant, run without it, read against frontier exploration
         "AK (no help)": Row(evaluate=(*LOCAL, *LOCKSTEP), of="AK", against="frontier"),

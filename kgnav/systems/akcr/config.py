@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Literal
 
 from kgnav.envs.tasks import ASKNAV_SPLITS
 from kgnav.errors import ConfigError
@@ -35,6 +36,11 @@ class Config(Common):
     """Training houses whose doors initialise A_R."""
     assisted: float = 1.0
     """Share of training episodes the assistant may help in (1: all, the paper's); the rest run unhelped."""
+    rollout: Literal["sample", "greedy"] = "greedy"
+    """The training episodes' own action where the assistant does not step in: greedy (argmax p_t, the action
+    evaluation takes; experiments/akcr's protocol) or sample (a_t ~ p_t, the paper's student forcing, Sec.
+    5.5.1). Sampled episodes return by chance where the teacher then says "the same way again", and the
+    policy learns to walk back to a visited neighbour (experiments/akcr/README.md)."""
     eval: tuple[str, ...] = ()
     """Then score these splits (val_seen val_unseen)."""
     eval_episodes: int | None = None

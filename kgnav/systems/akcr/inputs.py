@@ -9,7 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 from torch import Tensor
 
-__all__ = ["KnowledgeInputs", "Memory", "StepInputs"]
+__all__ = ["KnowledgeInputs", "Memory", "StepInputs", "Visits"]
 
 
 @dataclass
@@ -118,3 +118,35 @@ class Memory:
         out.valid = None if self.valid is None else self.valid[rows]
         out.row_steps = None if self.row_steps is None else self.row_steps[rows]
         return out
+
+
+class Visits:
+    """Where each episode of a batch has been: arrivals per node and the node it came from (its own walk).
+
+    The policy's own record of its trajectory, kept per row (or slot) beside the network's memory:
+    :meth:`see` counts an observation's node as one arrival when the agent moved there (a stay or a
+    refused move is not one) and returns the observation with ``"arrivals"`` (times at each neighbour, and
+    ``"here_before"``, earlier arrivals here) and ``"came_from"`` (the node of the last move, -1 at the
+    start) added, which :meth:`AKCRModel.featurise` reads when the config asks (``revisits``). The env's
+    ``observation["visited"]`` says only whether a node was ever entered; "here" is then always visited,
+    so a policy cannot tell a first arrival from a return to a node it left the wrong way.
+    """
+
+    def __init__(self) -> None:
+        self.rows: dict[int, tuple[dict[int, int], list[int]]] = {}
+
+    def reset(self, row: int) -> None:
+        """Forget ``row``'s walk (a new episode there)."""
+        self.rows.pop(row, None)
+
+    def see(self, row: int, obs: dict[str, Any]) -> dict[str, Any]:
+        """``obs`` (a shallow copy) with ``row``'s arrivals and where it came from, after counting this node."""
+        counts, walk = self.rows.setdefault(row, ({}, []))
+        node = int(obs["node"])
+        if not walk or walk[-1] != node:
+            walk.append(node)
+            counts[node] = counts.get(node, 0) + 1
+        nbrs = obs["neighbours"]
+        arrivals = np.array([counts.get(int(v), 0) if v >= 0 else 0 for v in nbrs.tolist()], np.float32)
+        came_from = walk[-2] if len(walk) > 1 else -1
+        return {**obs, "arrivals": arrivals, "here_before": counts[node] - 1, "came_from": came_from}

@@ -22,7 +22,7 @@ from __future__ import annotations
 import json
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 import torch
@@ -58,6 +58,9 @@ class AKCRRun:
         assisted: The share of training episodes in which the assistant may help (1: every one, as the
             paper trains; ours). The others run on the policy's own actions alone, so that it also learns
             the states it reaches without help (what ``AK, no help`` is scored on).
+        rollout: The action the training episodes take where the assistant does not step in: ``"sample"``
+            a_t ~ p_t (student forcing, Sec. 5.5.1) or ``"greedy"`` argmax p_t, the action evaluation takes
+            (DAgger's rule: the states labelled are the ones the greedy policy reaches).
     """
 
     model: AKCRConfig = field(default_factory=AKCRConfig)
@@ -66,6 +69,7 @@ class AKCRRun:
     knowledge: str = ""
     room_houses: int = 100
     assisted: float = 1.0
+    rollout: Literal["sample", "greedy"] = "sample"
 
     def env_kwargs(self) -> dict[str, Any]:
         """The training env's arguments, in the local layout."""
@@ -167,7 +171,8 @@ class AKCRLearner:
             teacher = torch.as_tensor([int(i["teacher"].shortest) for i in infos], device=self.device)
             il_terms.append(F.cross_entropy(logits, teacher, reduction="sum"))
             probs = torch.softmax(logits.detach(), dim=-1)
-            actions = torch.multinomial(probs, 1)[:, 0]  # student forcing (Sec. 5.5.1)
+            greedy = self.run.rollout == "greedy"  # else student forcing's sample (Sec. 5.5.1)
+            actions = probs.argmax(-1) if greedy else torch.multinomial(probs, 1)[:, 0]
             agree[0] += int((logits.detach().argmax(-1) == teacher).sum())
             agree[1] += len(slots)
             if "room_directions" in out:
@@ -273,6 +278,7 @@ def train(config: Config, out: str | Path) -> Run:
         knowledge=config.knowledge,
         room_houses=config.room_houses,
         assisted=config.assisted,
+        rollout=config.rollout,
     )
     run = Run(Path(out), train_akcr(run_config, out, **config.loop_options()))
     for split in config.eval:

@@ -78,7 +78,8 @@ AKCRVariant = Literal["AK", "NQ", "NK", "NQK", "vnla-direct"]
 """An :data:`AKCR_VARIANTS` name (a checked choice on the command line)."""
 GEOMETRY = 5
 """sin / cos of the relative heading, elevation, distance (m), label count (/ 10); the memory policy on the routed
-path adds a sixth, whether the agent has been at the node (the env's explored map: ``observation["visited"]``)."""
+path adds a sixth, whether the agent has been at the node (the env's explored map: ``observation["visited"]``),
+and with ``AKCRConfig.revisits`` a seventh and eighth, its arrivals there and whether the last move came from it."""
 
 
 @dataclass(frozen=True)
@@ -107,6 +108,11 @@ class AKCRConfig:
         room_self: Routed path: the weight of "stay in the room" in A_R's initial value,
             (1 − β) T + β I with T the houses' door transitions (ours).
         enrich_tau: Routed path: the temperature of the enrichment's cosine attention (ours).
+        revisits: Memory policy on the routed path: each direction also says how often the agent arrived
+            there (for "here": before now) and whether it is where the last move came from (ours; runs
+            saved before it load without). Without them a policy that imitates the shortest-path teacher
+            learns that a visited neighbour is often the teacher's move (the way back after a wrong one)
+            and walks back and forth: see :class:`~kgnav.systems.akcr.inputs.Visits`.
     """
 
     variant: AKCRVariant = "AK"
@@ -127,6 +133,7 @@ class AKCRConfig:
     neighbours: int = 4
     room_self: float = 0.5
     enrich_tau: float = 0.1
+    revisits: bool = True
 
     def __post_init__(self) -> None:
         if self.variant not in AKCR_VARIANTS:
@@ -212,7 +219,8 @@ class AKCRModel(KnowledgeStep, nn.Module):
         self.register_buffer("label_classes", torch.as_tensor(inputs.label_classes), persistent=False)
         routed = config.knowledge_path == "routed"
         reads = routed and config.policy == "memory"  # VNLA-Direct keeps its inputs
-        self.geometry = GEOMETRY + int(reads)
+        self.revisits = reads and config.revisits
+        self.geometry = GEOMETRY + int(reads) + 2 * int(self.revisits)
         self.label_proj = nn.Linear(inputs.label_features.shape[1], w)
         self.direction = nn.Linear(w + self.geometry, w)
         features = np.asarray(inputs.label_features, np.float32)
@@ -304,6 +312,13 @@ class AKCRModel(KnowledgeStep, nn.Module):
                 nbrs[:, :degree] >= 0
             )
             geo[:, degree, 5] = 1.0
+        if self.revisits:  # arrivals (capped at 3) and the way back (Visits: the policy's own walk; none: zeros)
+            none = np.zeros(nbrs.shape[1], np.float32)
+            arrivals = np.stack([o.get("arrivals", none) for o in observations])[:, :degree]
+            geo[:, :degree, 6] = np.minimum(arrivals, 3) / 3
+            geo[:, degree, 6] = np.minimum([o.get("here_before", 0) for o in observations], 3) / 3
+            came = np.array([o.get("came_from", -1) for o in observations])[:, None]
+            geo[:, :degree, 7] = (nbrs[:, :degree] == came) & (came >= 0)
         valid = np.concatenate([nbrs[:, :degree] >= 0, np.ones((len(observations), 1), bool)], axis=1)
         lookup = self.inputs.label_classes
         cls = np.where(labels >= 0, lookup[np.clip(labels, 0, None)], -1)

@@ -28,7 +28,7 @@ from torch import Tensor
 from kgnav.contract import TaskSpec
 from kgnav.errors import ConfigError
 from kgnav.paths import data_root
-from kgnav.systems.akcr.inputs import KnowledgeInputs, Memory
+from kgnav.systems.akcr.inputs import KnowledgeInputs, Memory, Visits
 from kgnav.systems.akcr.model import AKCRConfig, AKCRModel
 from kgnav.text import TextEncoder, make_encoder
 
@@ -157,7 +157,8 @@ def load_akcr(
     saved = read_run(checkpoint, what="AKCR-AH model", device=device, system="akcr", allow_partial=allow_partial)
     if not {"config", "labels", "rooms"} <= set(saved) or "variant" not in saved["config"]:
         raise ConfigError("checkpoint", str(checkpoint), fix="a run folder of `kgnav train akcr`")
-    config = AKCRConfig(**{"knowledge_path": "paper", **saved["config"]})  # runs before the routed path
+    # runs saved before the routed path, and before the revisit features
+    config = AKCRConfig(**{"knowledge_path": "paper", "revisits": False, **saved["config"]})
     inputs, _ = knowledge_inputs(saved["labels"], saved["rooms"], paths=paths, top_k=config.top_k)
     model = AKCRModel(config, inputs).to(device)
     model.load_state_dict(saved["model"])
@@ -182,6 +183,7 @@ class AKCRPolicy:
         self.memory = Memory()
         self.external: list[Tensor] | None = None
         self.rows: list[int] = []
+        self.visits = Visits()
 
     def tokens(self, text: str) -> NDArray[np.float32]:
         """Token embeddings of an instruction (cached: ASKNAV repeats its instructions)."""
@@ -197,6 +199,7 @@ class AKCRPolicy:
         self.h = m.initial_state(len(instructions))
         self.memory = Memory()
         self.rows = list(range(len(instructions)))
+        self.visits = Visits()
 
     def step(self, rows: Sequence[int], observations: list[dict[str, Any]]) -> dict[str, Tensor]:
         """One decision for the batch rows ``rows`` (a shrinking subset as episodes end)."""
@@ -207,6 +210,8 @@ class AKCRPolicy:
             self.h, self.memory = self.h[keep], self.memory.select(keep)
             self.words = (self.words[0][keep], self.words[1][keep], self.words[2][keep])
             self.rows = rows
+        if self.model.revisits:
+            observations = [self.visits.see(r, o) for r, o in zip(rows, observations, strict=True)]
         x = self.model.featurise(observations)
         out = self.model.step(x, self.words, self.h, self.memory, self.external)
         self.h = out["h"]
@@ -228,6 +233,7 @@ class SlotPolicy:
     def __init__(self, model: AKCRModel, external: list[Tensor] | None) -> None:
         self.model, self.external = model, external
         self.encoder = AKCRPolicy(model)  # its instruction-token cache
+        self.visits = Visits()
         self.words: list[tuple[Tensor, Tensor, Tensor]] = []
         dev, hidden = model.device, model.config.hidden
         self.h = torch.zeros(0, hidden, device=dev)
@@ -271,6 +277,7 @@ class SlotPolicy:
         assert self.memory.valid is not None and self.memory.row_steps is not None
         self.memory.valid[slot] = False
         self.memory.row_steps[slot] = 0
+        self.visits.reset(slot)
         if self.memory.lstm is not None:
             self.memory.lstm[0][slot], self.memory.lstm[1][slot] = m.h0, 0.0
 
@@ -282,6 +289,8 @@ class SlotPolicy:
         pad = torch.nn.utils.rnn.pad_sequence([self.words[s][1].byte() for s in slots], batch_first=True).bool()
         unit = torch.nn.utils.rnn.pad_sequence([self.words[s][2] for s in slots], batch_first=True)
         sub = self.memory.select(rows)
+        if m.revisits:
+            observations = [self.visits.see(s, o) for s, o in zip(slots, observations, strict=True)]
         out = m.step(m.featurise(observations), (words, pad.to(dev), unit), self.h[rows], sub, self.external)
         self.h[rows] = out["h"]
         self._merge(rows, sub)

@@ -204,3 +204,22 @@ def test_the_target_evidence_finds_the_direction_that_sees_the_instructions_obje
     assert on_object[0, 0] == pytest.approx(1.0, abs=1e-3) and uniform[0, 0] < on_object[0, 0]
     assert (uniform[2] == 0).all()  # a direction that sees nothing
     assert x.geometry[0, :3, GEOMETRY].tolist() == [0.0, 1.0, 0.0] and x.geometry[0, -1, GEOMETRY] == 1.0
+
+
+def test_visits_tell_a_return_from_a_first_arrival() -> None:
+    """The policy's own walk: arrivals per neighbour, earlier arrivals here, the way back; a stay is no arrival."""
+    from kgnav.systems.akcr.inputs import Visits
+
+    def obs(node: int, *nbrs: int) -> dict[str, object]:
+        return {"node": node, "neighbours": np.array([*nbrs, -1, -1])}
+
+    visits = Visits()
+    first = visits.see(0, obs(1, 2, 3))
+    assert first["here_before"] == 0 and first["came_from"] == -1 and first["arrivals"].tolist() == [0, 0, 0, 0]
+    visits.see(0, obs(2, 1, 4))  # 1 -> 2
+    assert visits.see(0, obs(2, 1, 4))["here_before"] == 0  # a stay at 2 is not a second arrival
+    back = visits.see(0, obs(1, 2, 3))  # 2 -> 1: a return
+    assert back["here_before"] == 1 and back["came_from"] == 2 and back["arrivals"].tolist() == [1, 0, 0, 0]
+    assert visits.see(1, obs(1, 2, 3))["here_before"] == 0  # rows keep their own walks
+    visits.reset(0)
+    assert visits.see(0, obs(1, 2, 3))["here_before"] == 0
