@@ -59,6 +59,7 @@ TRAIN_CASES = {
     "lr negative": (["train", "azhp", "--lr", "-0.001"], "bad value for lr: -0.001"),
     "threads 0": (["train", "akcr", "--threads", "0"], "bad value for threads: 0"),
     "batch 0": (["train", "azhp", "--batch", "0"], "bad value for batch: 0"),
+    "ray one process": (["train", "azhp", "--ray", "local"], "bad value for ray: 'local'; Ray places the processes"),
     "envs 0": (["train", "hspnav", "--envs", "0"], "bad value for envs: 0"),
     "train houses 0": (["train", "smcn", "--train-houses", "0"], "bad value for train_houses: 0"),
     "minutes 0": (["train", "sfodnav", "--minutes", "0"], "bad value for minutes: 0"),

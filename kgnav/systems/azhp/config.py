@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
+from kgnav.errors import ConfigError
 from kgnav.systems.azhp.model import AZHPConfig
 from kgnav.systems.common import Common, check_count
 
@@ -50,6 +51,10 @@ class Config(Common):
         check_count("episodes", self.episodes)
         check_count("pretrain_iterations", self.pretrain_iterations, 0)
         check_count("processes", self.processes)
+        if self.ray is not None and self.processes == 1:
+            raise ConfigError(
+                "ray", self.ray, fix="Ray places the processes of rank 1 and up: add --processes 2 or more"
+            )
         check_count("workers", self.workers)
         if self.eval_episodes is not None:
             check_count("eval_episodes", self.eval_episodes)

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+import torch
 
 from kgnav.errors import ConfigError
 
@@ -58,6 +59,22 @@ def test_the_assisted_share_leaves_some_episodes_unhelped(knowledge_data_dir: Pa
 
     with pytest.raises(ConfigError, match="assisted"):
         Config(out=Path("x"), assisted=1.5)
+
+
+def test_greedy_rollouts_take_the_argmax_and_sampled_ones_draw(knowledge_data_dir: Path) -> None:
+    """``rollout``: greedy training episodes do not depend on the sampling RNG; sampled ones do."""
+    from dataclasses import replace
+
+    from kgnav.systems.akcr.learner import AKCRLearner, tiny_run
+
+    def walked(rollout: str, draws: int) -> tuple[int, float]:
+        learner = AKCRLearner(replace(tiny_run("NQ"), batch=8, rollout=rollout), seed=0)
+        torch.manual_seed(draws)  # the draws of the sampled actions
+        update = learner.update(0, "il+room")
+        return update.env_steps, round(update.logs["il"], 6)
+
+    assert walked("greedy", 1) == walked("greedy", 2)
+    assert len({walked("sample", k) for k in (1, 2, 3)}) > 1
 
 
 @pytest.mark.parametrize("actions", ["local", "global"])
