@@ -8,12 +8,16 @@ first houses excluded): environment steps per second and updates per second, the
 ``--repeats`` runs (the machine is shared: read the ratios, and their spread over runs).
 
 Beside the measurement, the cost model of an update with M learners: each learner steps ``batch / M``
-episodes and backpropagates them (the measured one-learner time divided by M, the compute that parallels),
-then the gradients are all-reduced (ring all-reduce: each learner sends and receives 2 (M − 1) / M times
-the gradient's bytes); rollout workers would add, per update, the weights' bytes broadcast to each worker
-and the episodes' bytes returned. Printed for M = 1, 2, 8, 64 at a network bandwidth of ``--gbps``, so a
-user can read off what a cluster would give; the per-update fixed cost (Ray's task dispatch, the
-rendezvous once per run) is the measured two-learner time minus the model's.
+episodes in lock-step and backpropagates them, t(b) = a + c b with a (a step's fixed cost: one batched
+forward whatever the batch) and c (per episode) fitted to one process at ``batch`` and ``batch / 2``
+episodes; then the gradients are all-reduced (ring all-reduce: each learner sends and receives
+2 (M − 1) / M times the gradient's bytes); rollout workers would add, per update, the weights' bytes
+broadcast to each worker and the episodes' bytes returned. Printed for M = 1, 2, 8, 64 at a network
+bandwidth of ``--gbps``, so a user can read off what a cluster would give, for the batch split over
+the learners and for each learner stepping the whole ``batch`` (a larger batch an update); the overhead
+of two learners
+(the process group's calls, Ray's placement, two processes on this machine's cores) is the measured
+two-learner time minus the model's, and is added for every M > 1.
 
 Run: ``python benchmarks/bench_distributed.py [--iterations 12] [--skip 4] [--batch 16] [--dim 64]
 [--repeats 2] [--gbps 10]``
@@ -45,8 +49,8 @@ def _rates(folder: Path, skip: int) -> tuple[float, float]:
     return steps / seconds, (len(rows) - skip) / seconds
 
 
-def _train(args: argparse.Namespace, processes: int, ray: str | None) -> tuple[float, float]:
-    config = AZHPConfig(variant="full", dim=args.dim, batch=args.batch)
+def _train(args: argparse.Namespace, processes: int, ray: str | None, batch: int) -> tuple[float, float]:
+    config = AZHPConfig(variant="full", dim=args.dim, batch=batch)
     spec = TrainSpec(
         "house",
         {"seed": 0, "episodes": 200},
@@ -71,15 +75,17 @@ def main() -> None:
     parser.add_argument("--gbps", type=float, default=10.0, help="network bandwidth of the cost model (Gbit/s)")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    setups: dict[str, tuple[int, str | None]] = {
-        "1 learner": (1, None),
-        "2 local processes": (2, None),
-        "2 learners, rank 1 on Ray": (2, "local"),
+    half = max(1, args.batch // 2)
+    setups: dict[str, tuple[int, str | None, int]] = {
+        "1 learner": (1, None, args.batch),
+        "2 local processes": (2, None, args.batch),
+        "2 learners, rank 1 on Ray": (2, "local", args.batch),
+        f"1 learner, {half} episodes (the model's fit)": (1, None, half),
     }
     measured: dict[str, list[tuple[float, float]]] = {k: [] for k in setups}
     for _ in range(args.repeats):
-        for name, (processes, ray) in setups.items():
-            measured[name].append(_train(args, processes, ray))
+        for name, (processes, ray, batch) in setups.items():
+            measured[name].append(_train(args, processes, ray, batch))
     try:
         import ray as ray_module
 
@@ -99,26 +105,41 @@ def main() -> None:
     model = AZHPModel(AZHPConfig(variant="full", dim=args.dim))
     grad_bytes = sum(p.numel() * p.element_size() for p in model.parameters() if p.requires_grad)
     weight_bytes = sum(p.numel() * p.element_size() for p in model.parameters())
-    compute = 1.0 / one  # seconds of one update's stepping and backward in one learner
+    full_s = 1.0 / one  # seconds of one update on the whole batch in one learner
+    half_s = 1.0 / statistics.median(u for _, u in measured[f"1 learner, {half} episodes (the model's fit)"])
+    per_episode = max(0.0, (full_s - half_s) / (args.batch - half)) if args.batch > half else 0.0
+    fixed_step = max(0.0, full_s - per_episode * args.batch)
+
+    def compute(m: int) -> float:
+        return fixed_step + per_episode * args.batch / m
+
     bandwidth = args.gbps * 1e9 / 8
     measured_two = 1.0 / statistics.median(u for _, u in measured["2 learners, rank 1 on Ray"])
-    fixed = max(0.0, measured_two - (compute / 2 + 2 * 0.5 * grad_bytes / bandwidth))
+    overhead = max(0.0, measured_two - (compute(2) + grad_bytes / bandwidth))
     model_rows = []
     for m in (1, 2, 8, 64):
         allreduce = 2 * (m - 1) / m * grad_bytes / bandwidth
-        seconds = compute / m + allreduce + (fixed if m > 1 else 0.0)
-        model_rows.append([m, compute / m * 1e3, allreduce * 1e3, seconds * 1e3, 1.0 / seconds, compute / seconds])
+        seconds = compute(m) + allreduce + (overhead if m > 1 else 0.0)
+        model_rows.append([m, compute(m) * 1e3, allreduce * 1e3, seconds * 1e3, 1.0 / seconds, full_s / seconds])
     print(
-        f"\ncost model: gradients {grad_bytes / 2**20:.2f} MiB (weights {weight_bytes / 2**20:.2f} MiB, what a rollout "
-        f"worker would receive each update), {args.gbps:g} Gbit/s, a fixed {fixed * 1e3:.1f} ms an update beyond "
-        "compute and all-reduce (the measured 2-learner Ray time minus the model's)"
+        f"\ncost model: t(b) = {fixed_step * 1e3:.0f} ms + {per_episode * 1e3:.1f} ms x b episodes an update; "
+        f"gradients {grad_bytes / 2**20:.2f} MiB (weights {weight_bytes / 2**20:.2f} MiB, what a rollout worker "
+        f"would receive each update) at {args.gbps:g} Gbit/s; {overhead * 1e3:.0f} ms an update of two learners' "
+        "overhead (measured on Ray minus the model)"
     )
+    print(f"the batch of {args.batch} episodes split over M learners (the same updates, sooner):")
     print(
         table(
             ["learners M", "compute ms", "all-reduce ms", "update ms", "updates/s", "speed-up"],
             model_rows,
         )
     )
+    weak = []
+    for m in (1, 2, 8, 64):
+        seconds = full_s + 2 * (m - 1) / m * grad_bytes / bandwidth + (overhead if m > 1 else 0.0)
+        weak.append([m, m * args.batch, seconds * 1e3, m * args.batch / seconds, m * full_s / seconds])
+    print(f"each of M learners stepping {args.batch} episodes (an M times larger batch an update, as the papers'):")
+    print(table(["learners M", "episodes an update", "update ms", "episodes/s", "speed-up"], weak))
 
 
 if __name__ == "__main__":
