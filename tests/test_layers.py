@@ -14,7 +14,7 @@ from kgnav.paths import REPO_ROOT
 
 LAYERS: list[set[str]] = [
     {"errors", "paths"},
-    {"registry", "contract", "jsonio", "runs", "goals"},
+    {"registry", "contract", "jsonio", "runs", "goals", "cluster"},
     {"metrics"},
     {"text", "graph", "knowledge"},
     {"datasets"},
