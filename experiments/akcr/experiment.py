@@ -15,7 +15,7 @@ LOCKSTEP = ("--lockstep", "32")  # a learned row decides for 32 episodes in one 
 
 EXPERIMENT = Experiment(
     system="akcr",
-    title="AKCR-AH with greedy rollouts and the revisit features: AK, NK (ASKNAV val_unseen, 1,000 episodes, 3 seeds)",
+    title="AKCR-AH with greedy rollouts and the revisit features: AK, NK (ASKNAV val_unseen, 1,000 episodes, 5 seeds)",
     # kgnav train akcr's defaults: 200 updates of 32 episodes at Adam 5e-4, the routed knowledge path, greedy
     # rollouts, the revisit features
     train=(),
@@ -33,7 +33,7 @@ EXPERIMENT = Experiment(
         "NK (no help)": Row(evaluate=(*LOCAL, *LOCKSTEP), of="NK", against="frontier"),
     },
     reference="AK",
-    seeds=(0, 1, 2),
+    seeds=(0, 1, 2, 3, 4),
     evaluate=("--env", "asknav", "--split", "val_unseen", "--episodes", "1000", "--quiet"),
     eval_seed=0,  # the house seed the runs trained with: val_unseen's houses
     baselines={
