@@ -36,7 +36,7 @@ def train_parallel(
     straight one with the same number of processes exactly (tested).
 
     With ``ray`` (``"local"``: a local cluster; else a cluster's address) the processes of rank 1 and up are
-    Ray tasks placed by the cluster (one CPU each, or one GPU with ``spec.device`` on CUDA), meeting this
+    Ray actors placed by the cluster (one CPU each, or one GPU with ``spec.device`` on CUDA), meeting this
     process at a TCP rendezvous on its node; rank 0 stays here, so the progress, ``log.csv`` and the
     checkpoints are this machine's as without Ray. The run is the same run either way: a run started on
     Ray resumes without it and the other way round, with the same number of processes. On a cluster the
